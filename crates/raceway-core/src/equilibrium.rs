@@ -1,0 +1,368 @@
+//! Static equilibrium of the healthy bearing at t = 0 (MODEL.md §5): the
+//! initial state of every case.
+//!
+//! With R_a = 0, e = 0 and all velocities 0, each ball's radial equation
+//! K_i⟨δ_i⟩^{3/2} − K_o⟨δ_o⟩^{3/2} + F_c = 0 is monotone in u_j and is solved
+//! exactly for a given ring position (safeguarded Newton on the outer
+//! deflection). Since F_c > 0 presses every ball outwards, a ball clear of
+//! the inner race sits against the outer race carrying only F_c (the
+//! unloaded-ball rule). That reduces the
+//! problem to two unknowns (x, y), solved by damped Newton with the analytic
+//! Jacobian Σ k_j (cos θ_j, sin θ_j)ᵀ(cos θ_j, sin θ_j), where k_j is the
+//! series stiffness dQ/dr of ball j; nalgebra does the 2×2 solves.
+
+use std::f64::consts::PI;
+
+use nalgebra::{Matrix2, Vector2};
+
+use crate::error::CaseError;
+use crate::params::{BallModel, CaseParams};
+
+/// The equilibrium state and the ball loads there.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Equilibrium {
+    /// Inner-ring centre, m.
+    pub x_m: f64,
+    /// Inner-ring centre, m (the load acts along +y).
+    pub y_m: f64,
+    /// Ball radial displacements u_j, m (empty for massless balls).
+    pub ball_displacement_m: Vec<f64>,
+    /// Inner-race contact force of each ball, N (0 for an unloaded ball).
+    pub inner_load_n: Vec<f64>,
+    /// Outer-race contact force of each ball, N (F_c for an unloaded
+    /// inertial ball).
+    pub outer_load_n: Vec<f64>,
+    /// Newton iterations used.
+    pub iterations: usize,
+    /// Remaining ring force residual |Σ Q_j (cos θ_j, sin θ_j) − (0, W)|, N.
+    pub residual_n: f64,
+}
+
+impl Equilibrium {
+    /// The largest ball load (inner or outer contact), N.
+    pub fn max_ball_load_n(&self) -> f64 {
+        self.inner_load_n
+            .iter()
+            .chain(&self.outer_load_n)
+            .fold(0.0f64, |m, &q| m.max(q))
+    }
+
+    /// The state vector [x, y, 0, 0, u…, 0…] for the given ball model.
+    pub fn initial_state(&self, balls: BallModel) -> Vec<f64> {
+        let mut s = vec![self.x_m, self.y_m, 0.0, 0.0];
+        if balls == BallModel::Inertial {
+            s.extend_from_slice(&self.ball_displacement_m);
+            s.extend(std::iter::repeat_n(0.0, self.ball_displacement_m.len()));
+        }
+        s
+    }
+}
+
+/// One ball's response to the ring's radial approach r: (Q_i, Q_o, u, dQ_i/dr).
+#[derive(Clone, Copy, Debug)]
+struct BallResponse {
+    inner_n: f64,
+    outer_n: f64,
+    displacement_m: f64,
+    stiffness_n_per_m: f64,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum BallLaw {
+    /// Inertial ball: K_i, K_o, G_r/4, F_c.
+    Inertial {
+        ki: f64,
+        ko: f64,
+        quarter_clearance_m: f64,
+        centrifugal_n: f64,
+    },
+    /// Massless ball: K (series), G_r/2.
+    Massless { k: f64, half_clearance_m: f64 },
+}
+
+impl BallLaw {
+    fn response(self, r_m: f64) -> BallResponse {
+        match self {
+            BallLaw::Massless {
+                k,
+                half_clearance_m,
+            } => {
+                let d = r_m - half_clearance_m;
+                if d > 0.0 {
+                    BallResponse {
+                        inner_n: k * d * d.sqrt(),
+                        outer_n: k * d * d.sqrt(),
+                        displacement_m: 0.0,
+                        stiffness_n_per_m: 1.5 * k * d.sqrt(),
+                    }
+                } else {
+                    BallResponse {
+                        inner_n: 0.0,
+                        outer_n: 0.0,
+                        displacement_m: 0.0,
+                        stiffness_n_per_m: 0.0,
+                    }
+                }
+            }
+            BallLaw::Inertial {
+                ki,
+                ko,
+                quarter_clearance_m,
+                centrifugal_n,
+            } => {
+                // Total approach shared by the two contacts: δ_i + δ_o = s.
+                let s = r_m - 2.0 * quarter_clearance_m;
+                let free_outer = (centrifugal_n / ko).powf(2.0 / 3.0);
+                if s <= free_outer {
+                    // Clear of the inner race: Q_o = F_c.
+                    return BallResponse {
+                        inner_n: 0.0,
+                        outer_n: centrifugal_n,
+                        displacement_m: quarter_clearance_m + free_outer,
+                        stiffness_n_per_m: 0.0,
+                    };
+                }
+                // Solve h(δ_o) = K_i (s − δ_o)^{3/2} − K_o δ_o^{3/2} + F_c = 0,
+                // decreasing on [free_outer, s]: safeguarded Newton.
+                let h = |d: f64| ki * (s - d).max(0.0).powf(1.5) - ko * d.powf(1.5) + centrifugal_n;
+                let (mut lo, mut hi) = (free_outer, s);
+                // Start from the equal-share guess of the series law.
+                let mut d = s * ki.powf(2.0 / 3.0) / (ki.powf(2.0 / 3.0) + ko.powf(2.0 / 3.0));
+                d = d.clamp(lo, hi);
+                for _ in 0..200 {
+                    let hv = h(d);
+                    if hv > 0.0 {
+                        lo = d;
+                    } else {
+                        hi = d;
+                    }
+                    let dh = -1.5 * ki * (s - d).max(0.0).sqrt() - 1.5 * ko * d.sqrt();
+                    let mut next = d - hv / dh;
+                    if !(next > lo && next < hi) {
+                        next = 0.5 * (lo + hi);
+                    }
+                    if (next - d).abs() <= 1e-15 * s {
+                        d = next;
+                        break;
+                    }
+                    d = next;
+                }
+                let di = s - d;
+                let kin = 1.5 * ki * di.sqrt();
+                let kout = 1.5 * ko * d.sqrt();
+                BallResponse {
+                    inner_n: ki * di * di.sqrt(),
+                    outer_n: ko * d * d.sqrt(),
+                    displacement_m: quarter_clearance_m + d,
+                    stiffness_n_per_m: kin * kout / (kin + kout),
+                }
+            }
+        }
+    }
+}
+
+/// Solves the static equilibrium of the healthy bearing of `params` at
+/// t = 0 (ball j at θ_d + 2π(j−1)/n_b), with e = 0.
+pub fn solve(params: &CaseParams) -> Result<Equilibrium, CaseError> {
+    let s = params.spec();
+    let law = match s.balls {
+        BallModel::Inertial => BallLaw::Inertial {
+            ki: params.hertz().inner_n_per_m15,
+            ko: params.hertz().outer_n_per_m15,
+            quarter_clearance_m: 0.25 * s.radial_clearance_m,
+            centrifugal_n: params.centrifugal_force_n(),
+        },
+        BallModel::Massless => BallLaw::Massless {
+            k: params.hertz().series_n_per_m15,
+            half_clearance_m: 0.5 * s.radial_clearance_m,
+        },
+    };
+    let angles: Vec<(f64, f64)> = (0..s.n_balls)
+        .map(|j| {
+            let a = s.defect_center_rad + 2.0 * PI * j as f64 / s.n_balls as f64;
+            (a.cos(), a.sin())
+        })
+        .collect();
+    let load = Vector2::new(0.0, s.load_n);
+
+    // Ring force balance: F(p) = Σ Q_j e_j − (0, W), Jacobian Σ k_j e_j e_jᵀ.
+    let evaluate = |p: Vector2<f64>| {
+        let mut f = -load;
+        let mut jac = Matrix2::zeros();
+        for &(c, sn) in &angles {
+            let e = Vector2::new(c, sn);
+            let b = law.response(p.dot(&e));
+            f += b.inner_n * e;
+            jac += b.stiffness_n_per_m * e * e.transpose();
+        }
+        (f, jac)
+    };
+
+    let force_scale = s.load_n.max(params.centrifugal_force_n()).max(1e-9);
+    let tolerance_n = 1e-13 * force_scale;
+    let series_k = params.hertz().series_n_per_m15;
+    // Start as if one ball carried the whole load: an over-estimate that
+    // puts several balls in contact, from where Newton descends.
+    // With no load any position clear of the races balances; take the centre.
+    let mut p = if s.load_n == 0.0 {
+        Vector2::zeros()
+    } else {
+        Vector2::new(
+            0.0,
+            0.5 * s.radial_clearance_m + (s.load_n / series_k).powf(2.0 / 3.0),
+        )
+    };
+    let (mut f, mut jac) = evaluate(p);
+    let mut iterations = 0;
+    const MAX_ITERATIONS: usize = 200;
+    while f.norm() > tolerance_n {
+        if iterations == MAX_ITERATIONS {
+            return Err(CaseError::Equilibrium {
+                iterations,
+                residual_n: f.norm(),
+            });
+        }
+        iterations += 1;
+        let step = match jac.lu().solve(&(-f)) {
+            Some(step) if step.iter().all(|v| v.is_finite()) => step,
+            // No ball in contact (singular Jacobian): move along the load.
+            _ => Vector2::new(0.0, (s.load_n.max(1.0) / series_k).powf(2.0 / 3.0)),
+        };
+        // Backtrack until the residual decreases.
+        let mut lambda = 1.0;
+        loop {
+            let trial = p + lambda * step;
+            let (ft, jt) = evaluate(trial);
+            if ft.norm() < f.norm() || lambda < 1e-6 {
+                p = trial;
+                f = ft;
+                jac = jt;
+                break;
+            }
+            lambda *= 0.5;
+        }
+    }
+
+    let responses: Vec<BallResponse> = angles
+        .iter()
+        .map(|&(c, sn)| law.response(p.x * c + p.y * sn))
+        .collect();
+    let ball_displacement_m = match s.balls {
+        BallModel::Inertial => responses.iter().map(|b| b.displacement_m).collect(),
+        BallModel::Massless => Vec::new(),
+    };
+    Ok(Equilibrium {
+        x_m: p.x,
+        y_m: p.y,
+        ball_displacement_m,
+        inner_load_n: responses.iter().map(|b| b.inner_n).collect(),
+        outer_load_n: responses.iter().map(|b| b.outer_n).collect(),
+        iterations,
+        residual_n: f.norm(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{InertialBearing, MasslessBearing};
+    use crate::ode::OdeSystem;
+    use crate::params::CaseSpec;
+
+    fn healthy(rpm: f64) -> CaseSpec {
+        let mut s = CaseSpec::paper_table1(rpm);
+        s.defect_amplitude_m = 0.0;
+        s.unbalance_eccentricity_m = 0.0;
+        s
+    }
+
+    #[test]
+    fn defaults_match_the_contract() {
+        let params = CaseParams::new(healthy(1200.0)).unwrap();
+        let eq = solve(&params).unwrap();
+        // Forces balance W to 1e-9 relative: check through the equations of
+        // motion themselves (all accelerations vanish).
+        let model = InertialBearing::new(&params);
+        let y0 = eq.initial_state(BallModel::Inertial);
+        let mut dy = vec![0.0; model.dim()];
+        model.rhs(0.0, &y0, &mut dy);
+        let w = 1000.0;
+        let m_s = 0.2093;
+        assert!((dy[2] * m_s).abs() < 1e-9 * w, "x force {}", dy[2] * m_s);
+        assert!((dy[3] * m_s).abs() < 1e-9 * w, "y force {}", dy[3] * m_s);
+        for a in &dy[4 + 7..] {
+            assert!((a * 0.0293).abs() < 1e-9 * w, "ball force {}", a * 0.0293);
+        }
+        let sum_y: f64 = eq
+            .inner_load_n
+            .iter()
+            .enumerate()
+            .map(|(j, q)| q * (PI / 2.0 + 2.0 * PI * j as f64 / 7.0).sin())
+            .sum();
+        assert!((sum_y - w).abs() < 1e-9 * w);
+
+        let q_max = eq.inner_load_n.iter().cloned().fold(0.0, f64::max);
+        assert!((q_max - 720.0).abs() < 3.0, "most loaded ball {q_max} N");
+        assert!(
+            (eq.y_m * 1e6 - 19.89).abs() < 0.05,
+            "y = {} um",
+            eq.y_m * 1e6
+        );
+        assert!(eq.x_m.abs() < 1e-12);
+        // Unloaded balls carry only their centrifugal force, 1.61 N at 1200 rpm.
+        let fc = params.centrifugal_force_n();
+        assert!((fc - 1.61).abs() < 0.01, "F_c = {fc}");
+        let unloaded: Vec<_> = (0..7).filter(|&j| eq.inner_load_n[j] == 0.0).collect();
+        assert!(!unloaded.is_empty());
+        for j in unloaded {
+            assert!(
+                (eq.outer_load_n[j] - fc).abs() < 1e-9,
+                "ball {j}: {}",
+                eq.outer_load_n[j]
+            );
+        }
+    }
+
+    #[test]
+    fn stribeck_for_zero_clearance_massless() {
+        let mut spec = healthy(600.0);
+        spec.radial_clearance_m = 0.0;
+        spec.balls = BallModel::Massless;
+        let params = CaseParams::new(spec).unwrap();
+        let eq = solve(&params).unwrap();
+        let q_max = eq.inner_load_n.iter().cloned().fold(0.0, f64::max);
+        let stribeck = 4.37 * 1000.0 / 7.0;
+        assert!(
+            (q_max - stribeck).abs() / stribeck < 0.02,
+            "{q_max} vs {stribeck}"
+        );
+        let model = MasslessBearing::new(&params);
+        let mut dy = [0.0; 4];
+        model.rhs(0.0, &eq.initial_state(BallModel::Massless), &mut dy);
+        assert!((dy[3] * 0.2093).abs() < 1e-9 * 1000.0);
+    }
+
+    #[test]
+    fn equilibrium_off_axis_defect_centre() {
+        // θ_d = 30°: the ball set is not symmetric about the load, so x ≠ 0.
+        let mut spec = healthy(900.0);
+        spec.defect_center_rad = 30f64.to_radians();
+        let params = CaseParams::new(spec).unwrap();
+        let eq = solve(&params).unwrap();
+        let model = InertialBearing::new(&params);
+        let mut dy = vec![0.0; model.dim()];
+        model.rhs(0.0, &eq.initial_state(BallModel::Inertial), &mut dy);
+        for a in &dy[2..4] {
+            assert!((a * 0.2093).abs() < 1e-9 * 1000.0);
+        }
+    }
+
+    #[test]
+    fn zero_load_centres_the_ring() {
+        let mut spec = healthy(900.0);
+        spec.load_n = 0.0;
+        let params = CaseParams::new(spec).unwrap();
+        let eq = solve(&params).unwrap();
+        assert!(eq.y_m.abs() < 1e-9 && eq.x_m.abs() < 1e-9, "{eq:?}");
+    }
+}

@@ -1,0 +1,117 @@
+//! Structured errors of the solver crate.
+
+use thiserror::Error;
+
+/// A parameter outside its physical range.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum ParamError {
+    /// The value is NaN or infinite.
+    #[error("{field} = {value} is not a finite number")]
+    NotFinite {
+        /// Field name as spelled in the spec struct.
+        field: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// The value violates a bound.
+    #[error("{field} = {value} is out of range: {requirement}")]
+    OutOfRange {
+        /// Field name as spelled in the spec struct.
+        field: &'static str,
+        /// The offending value.
+        value: f64,
+        /// The bound, in words.
+        requirement: String,
+    },
+}
+
+impl ParamError {
+    /// The name of the offending field.
+    pub fn field(&self) -> &'static str {
+        match self {
+            ParamError::NotFinite { field, .. } | ParamError::OutOfRange { field, .. } => field,
+        }
+    }
+}
+
+/// Why one case could not produce a result.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum CaseError {
+    /// Invalid physical parameters.
+    #[error("invalid parameter: {0}")]
+    Params(#[from] ParamError),
+    /// Invalid solver settings.
+    #[error("invalid solver setting {field} = {value}: {requirement}")]
+    Solver {
+        /// Setting name as in [`crate::SolverConfig`].
+        field: &'static str,
+        /// The offending value.
+        value: f64,
+        /// What is allowed.
+        requirement: String,
+    },
+    /// The fixed step does not divide the internal sample period 1/(q f_sr).
+    #[error(
+        "step_s = {step_s:e} s does not divide the internal sample period {sample_period_s:e} s \
+         (1/(oversample × sample_rate_hz)); nearest steps that do: {nearest_below_s:e} s and \
+         {nearest_above_s:e} s"
+    )]
+    StepDoesNotDivide {
+        /// The requested step, s.
+        step_s: f64,
+        /// 1/(q f_sr), s.
+        sample_period_s: f64,
+        /// The largest dividing step below the request, s.
+        nearest_below_s: f64,
+        /// The smallest dividing step above the request (≤ the period), s.
+        nearest_above_s: f64,
+    },
+    /// Newton's method for the static equilibrium did not converge.
+    #[error(
+        "static equilibrium did not converge after {iterations} Newton iterations \
+         (force residual {residual_n:e} N)"
+    )]
+    Equilibrium {
+        /// Iterations spent.
+        iterations: usize,
+        /// Remaining force residual, N.
+        residual_n: f64,
+    },
+    /// The integration diverged (non-finite or unphysical state).
+    #[error(
+        "integration diverged at t = {time_s:.6} s with step {step_s:e} s: {reason}; the \
+         explicit-RK stability limit for this stiffness is about {stability_limit_s:e} s, \
+         use a step below it (e.g. {suggested_step_s:e} s) or method = \"adaptive\""
+    )]
+    Diverged {
+        /// Simulated time of detection, s.
+        time_s: f64,
+        /// Step in use, s.
+        step_s: f64,
+        /// Estimate of the largest stable step, s.
+        stability_limit_s: f64,
+        /// A step that should work, s.
+        suggested_step_s: f64,
+        /// What was seen.
+        reason: String,
+    },
+    /// The adaptive integrator could not meet its tolerance.
+    #[error(
+        "adaptive step size fell to {step_s:e} s at t = {time_s:.6} s without meeting the \
+         tolerance; loosen rtol or check the parameters"
+    )]
+    StepSizeUnderflow {
+        /// Simulated time, s.
+        time_s: f64,
+        /// Step at failure, s.
+        step_s: f64,
+    },
+    /// The adaptive integrator took more steps than allowed.
+    #[error("adaptive integrator exceeded {max_steps} steps at t = {time_s:.6} s")]
+    TooManySteps {
+        /// The limit.
+        max_steps: u64,
+        /// Simulated time, s.
+        time_s: f64,
+    },
+}

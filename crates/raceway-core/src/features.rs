@@ -1,0 +1,211 @@
+//! The features of one case (MODEL.md §7): the columns of the results table.
+
+use crate::kinematics::Kinematics;
+use crate::spectrum::{SpectrumPlan, find_peak};
+
+/// Every feature of one case. Units are in the names.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Features {
+    /// Kinematic ball-pass frequency of the outer race, Hz.
+    pub bpfo_hz: f64,
+    /// Kinematic ball-pass frequency of the inner race, Hz.
+    pub bpfi_hz: f64,
+    /// Kinematic cage frequency, Hz.
+    pub ftf_hz: f64,
+    /// Kinematic ball-spin frequency, Hz.
+    pub bsf_hz: f64,
+    /// Shaft frequency f_s, Hz.
+    pub shaft_hz: f64,
+    /// Refined frequency of the largest line within ±2 % of BPFO, Hz.
+    pub bpfo_peak_hz: f64,
+    /// Its amplitude (bin value, Hann-corrected), m/s².
+    pub bpfo_peak_amp_ms2: f64,
+    /// Refined frequency of the largest line within ±2 % of 2×BPFO, Hz.
+    pub bpfo2_peak_hz: f64,
+    /// Its amplitude, m/s².
+    pub bpfo2_peak_amp_ms2: f64,
+    /// Refined frequency of the largest line within ±2 % of 3×BPFO, Hz.
+    pub bpfo3_peak_hz: f64,
+    /// Its amplitude, m/s².
+    pub bpfo3_peak_amp_ms2: f64,
+    /// Refined frequency of the largest line within ±2 % of f_s, Hz.
+    pub shaft_peak_hz: f64,
+    /// Its amplitude, m/s².
+    pub shaft_peak_amp_ms2: f64,
+    /// Standard deviation of ÿ, m/s².
+    pub rms_ms2: f64,
+    /// max |ÿ − mean|, m/s².
+    pub peak_ms2: f64,
+    /// peak / rms.
+    pub crest_factor: f64,
+    /// m4 / m2² (3 for a Gaussian).
+    pub kurtosis: f64,
+    /// Largest squared-envelope line within ±2 % of BPFO, (m/s²)².
+    pub env_bpfo_amp_ms2sq: f64,
+    /// Largest Hertz contact force over balls and internal samples, N.
+    pub max_contact_force_n: f64,
+    /// Largest ball load at the static equilibrium, N.
+    pub max_ball_load_n: f64,
+    /// Static displacement of the inner ring along the load at equilibrium, µm.
+    pub static_deflection_um: f64,
+}
+
+/// Column name and unit of each feature, in [`Features::values`] order.
+pub const FEATURE_COLUMNS: [(&str, &str); 21] = [
+    ("bpfo_hz", "Hz"),
+    ("bpfi_hz", "Hz"),
+    ("ftf_hz", "Hz"),
+    ("bsf_hz", "Hz"),
+    ("shaft_hz", "Hz"),
+    ("bpfo_peak_hz", "Hz"),
+    ("bpfo_peak_amp_ms2", "m/s^2"),
+    ("bpfo2_peak_hz", "Hz"),
+    ("bpfo2_peak_amp_ms2", "m/s^2"),
+    ("bpfo3_peak_hz", "Hz"),
+    ("bpfo3_peak_amp_ms2", "m/s^2"),
+    ("shaft_peak_hz", "Hz"),
+    ("shaft_peak_amp_ms2", "m/s^2"),
+    ("rms_ms2", "m/s^2"),
+    ("peak_ms2", "m/s^2"),
+    ("crest_factor", "1"),
+    ("kurtosis", "1"),
+    ("env_bpfo_amp_ms2sq", "(m/s^2)^2"),
+    ("max_contact_force_n", "N"),
+    ("max_ball_load_n", "N"),
+    ("static_deflection_um", "um"),
+];
+
+impl Features {
+    /// The values in [`FEATURE_COLUMNS`] order.
+    pub fn values(&self) -> [f64; 21] {
+        [
+            self.bpfo_hz,
+            self.bpfi_hz,
+            self.ftf_hz,
+            self.bsf_hz,
+            self.shaft_hz,
+            self.bpfo_peak_hz,
+            self.bpfo_peak_amp_ms2,
+            self.bpfo2_peak_hz,
+            self.bpfo2_peak_amp_ms2,
+            self.bpfo3_peak_hz,
+            self.bpfo3_peak_amp_ms2,
+            self.shaft_peak_hz,
+            self.shaft_peak_amp_ms2,
+            self.rms_ms2,
+            self.peak_ms2,
+            self.crest_factor,
+            self.kurtosis,
+            self.env_bpfo_amp_ms2sq,
+            self.max_contact_force_n,
+            self.max_ball_load_n,
+            self.static_deflection_um,
+        ]
+    }
+}
+
+/// Time-domain statistics of a record (mean removed): standard deviation,
+/// max |a − mean|, crest factor and kurtosis m4/m2².
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TimeStats {
+    /// Mean, same unit as the signal.
+    pub mean: f64,
+    /// Standard deviation (population), same unit.
+    pub rms: f64,
+    /// max |a − mean|.
+    pub peak: f64,
+    /// peak / rms (NaN for a constant signal).
+    pub crest_factor: f64,
+    /// m4 / m2² (NaN for a constant signal).
+    pub kurtosis: f64,
+}
+
+/// Computes [`TimeStats`] of `signal` in two passes (mean, then central
+/// moments) for accuracy.
+pub fn time_stats(signal: &[f64]) -> TimeStats {
+    let n = signal.len() as f64;
+    let mean = signal.iter().sum::<f64>() / n;
+    let (mut m2, mut m4, mut peak) = (0.0, 0.0, 0.0f64);
+    for &a in signal {
+        let d = a - mean;
+        let d2 = d * d;
+        m2 += d2;
+        m4 += d2 * d2;
+        peak = peak.max(d.abs());
+    }
+    m2 /= n;
+    m4 /= n;
+    let rms = m2.sqrt();
+    TimeStats {
+        mean,
+        rms,
+        peak,
+        crest_factor: peak / rms,
+        kurtosis: m4 / (m2 * m2),
+    }
+}
+
+/// Spectral features of the recorded acceleration, computed by
+/// [`spectral_features`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpectralFeatures {
+    /// (refined frequency Hz, amplitude) of the lines at BPFO, 2×, 3×, f_s.
+    pub lines: [(f64, f64); 4],
+    /// Largest squared-envelope line within ±2 % of BPFO, (m/s²)².
+    pub env_bpfo_amp: f64,
+}
+
+/// Relative half-width of the search band around each characteristic line.
+pub const LINE_BAND_RELATIVE: f64 = 0.02;
+
+/// Computes the line features and the envelope line of `accel` (mean not yet
+/// removed) sampled at `sample_rate_hz`, using the plan's reusable buffers.
+/// The amplitude and envelope spectra are left in `plan` for the caller.
+pub fn spectral_features(
+    plan: &mut SpectrumPlan,
+    accel: &[f64],
+    sample_rate_hz: f64,
+    kinematics: &Kinematics,
+) -> SpectralFeatures {
+    plan.amplitude_spectrum(accel);
+    plan.squared_envelope_spectrum(accel, sample_rate_hz);
+    let bpfo = kinematics.bpfo_hz;
+    let targets = [bpfo, 2.0 * bpfo, 3.0 * bpfo, kinematics.shaft_hz];
+    let n = accel.len();
+    let amp = plan.amplitude();
+    let lines = targets.map(|f| {
+        let peak = find_peak(amp, n, sample_rate_hz, f, LINE_BAND_RELATIVE);
+        (peak.freq_hz, peak.amp)
+    });
+    let env = find_peak(plan.envelope(), n, sample_rate_hz, bpfo, LINE_BAND_RELATIVE);
+    SpectralFeatures {
+        lines,
+        env_bpfo_amp: env.amp,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_stats_of_a_sine() {
+        let n = 10_000;
+        let a: Vec<f64> = (0..n)
+            .map(|i| 3.0 + 2.0 * (2.0 * std::f64::consts::PI * 7.0 * i as f64 / n as f64).sin())
+            .collect();
+        let s = time_stats(&a);
+        approx::assert_relative_eq!(s.mean, 3.0, epsilon = 1e-12);
+        approx::assert_relative_eq!(s.rms, 2.0 / 2f64.sqrt(), max_relative = 1e-12);
+        approx::assert_relative_eq!(s.peak, 2.0, max_relative = 1e-6);
+        approx::assert_relative_eq!(s.crest_factor, 2f64.sqrt(), max_relative = 1e-6);
+        // Kurtosis of a sine is 1.5.
+        approx::assert_relative_eq!(s.kurtosis, 1.5, max_relative = 1e-9);
+    }
+
+    #[test]
+    fn column_list_matches_values() {
+        let names: std::collections::HashSet<_> = FEATURE_COLUMNS.iter().map(|c| c.0).collect();
+        assert_eq!(names.len(), FEATURE_COLUMNS.len());
+    }
+}

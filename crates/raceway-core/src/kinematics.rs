@@ -1,0 +1,88 @@
+//! Rolling kinematics and characteristic frequencies (MODEL.md §2).
+
+use std::f64::consts::PI;
+
+/// Shaft and cage speeds and the bearing's characteristic frequencies, with a
+/// stationary outer ring.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Kinematics {
+    /// ω_s = 2π N / 60, rad/s.
+    pub shaft_speed_rad_s: f64,
+    /// ω_c = (ω_s/2)(1 − (d_b/D_p) cos α), rad/s.
+    pub cage_speed_rad_s: f64,
+    /// f_s = ω_s / 2π, Hz.
+    pub shaft_hz: f64,
+    /// BPFO = (n_b f_s / 2)(1 − (d_b/D_p) cos α), Hz.
+    pub bpfo_hz: f64,
+    /// BPFI = (n_b f_s / 2)(1 + (d_b/D_p) cos α), Hz.
+    pub bpfi_hz: f64,
+    /// FTF = (f_s / 2)(1 − (d_b/D_p) cos α), Hz.
+    pub ftf_hz: f64,
+    /// BSF = (D_p f_s / (2 d_b))(1 − ((d_b/D_p) cos α)²), Hz.
+    pub bsf_hz: f64,
+}
+
+impl Kinematics {
+    /// Kinematics of a bearing with `n_balls` balls of diameter
+    /// `ball_diameter_m` on pitch diameter `pitch_diameter_m`, contact angle
+    /// `contact_angle_rad`, shaft at `speed_rpm`.
+    pub fn new(
+        n_balls: usize,
+        ball_diameter_m: f64,
+        pitch_diameter_m: f64,
+        contact_angle_rad: f64,
+        speed_rpm: f64,
+    ) -> Kinematics {
+        let shaft_speed_rad_s = 2.0 * PI * speed_rpm / 60.0;
+        let shaft_hz = speed_rpm / 60.0;
+        let gamma = ball_diameter_m / pitch_diameter_m * contact_angle_rad.cos();
+        let n = n_balls as f64;
+        Kinematics {
+            shaft_speed_rad_s,
+            cage_speed_rad_s: 0.5 * shaft_speed_rad_s * (1.0 - gamma),
+            shaft_hz,
+            bpfo_hz: 0.5 * n * shaft_hz * (1.0 - gamma),
+            bpfi_hz: 0.5 * n * shaft_hz * (1.0 + gamma),
+            ftf_hz: 0.5 * shaft_hz * (1.0 - gamma),
+            bsf_hz: pitch_diameter_m * shaft_hz / (2.0 * ball_diameter_m) * (1.0 - gamma * gamma),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bpfo_matches_model_md() {
+        for (rpm, expected_hz) in [
+            (300.0, 12.185),
+            (600.0, 24.370),
+            (900.0, 36.556),
+            (1200.0, 48.741),
+        ] {
+            let k = Kinematics::new(7, 17.463e-3, 57.5e-3, 0.0, rpm);
+            // MODEL.md quotes 3 decimals; the ratio BPFO/f_s = 2.43703 to 5.
+            assert!((k.bpfo_hz / k.shaft_hz - 2.43703).abs() < 1e-5);
+            assert!(
+                (k.bpfo_hz - 2.43703 * rpm / 60.0).abs() < 1e-4,
+                "{rpm} rpm: {} Hz",
+                k.bpfo_hz
+            );
+            assert!(
+                (k.bpfo_hz - expected_hz).abs() < 1e-3,
+                "{rpm}: {}",
+                k.bpfo_hz
+            );
+        }
+    }
+
+    #[test]
+    fn frequency_identities() {
+        let k = Kinematics::new(9, 12e-3, 60e-3, 0.2, 1750.0);
+        // BPFO + BPFI = n_b f_s; BPFO = n_b FTF.
+        assert!((k.bpfo_hz + k.bpfi_hz - 9.0 * k.shaft_hz).abs() < 1e-9);
+        assert!((k.bpfo_hz - 9.0 * k.ftf_hz).abs() < 1e-9);
+        assert!((k.cage_speed_rad_s / (2.0 * PI) - k.ftf_hz).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,396 @@
+//! Case parameters (MODEL.md §1): the raw [`CaseSpec`] a caller proposes and
+//! the validated [`CaseParams`] the solver runs.
+//!
+//! Everything is SI, with the unit in the field name. The paper's Table 1 is
+//! [`CaseSpec::paper_table1`]; there is deliberately no `Default`, so that no
+//! physics hides behind `..Default::default()`.
+
+use std::f64::consts::PI;
+
+use crate::error::ParamError;
+use crate::hertz::HertzConstants;
+use crate::kinematics::Kinematics;
+
+/// Shape of the material removed from the outer raceway (MODEL.md §4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum DefectProfile {
+    /// w(θ) = R_a sin(2π n_w φ / θ_arc) inside the arc (the paper's profile).
+    Sine,
+    /// A flat-bottomed spall: w = R_a inside the arc.
+    Flat,
+}
+
+impl DefectProfile {
+    /// The spelling used in sweep files and output columns.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DefectProfile::Sine => "sine",
+            DefectProfile::Flat => "flat",
+        }
+    }
+}
+
+/// How the balls enter the equations of motion (MODEL.md §5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum BallModel {
+    /// Each ball has mass and a radial degree of freedom: 2 + n_b DOF.
+    Inertial,
+    /// Massless balls, series Hertz stiffness: the classic 2-DOF model.
+    Massless,
+}
+
+impl BallModel {
+    /// The spelling used in sweep files and output columns.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            BallModel::Inertial => "inertial",
+            BallModel::Massless => "massless",
+        }
+    }
+}
+
+/// The parameters of one case, as proposed (not yet validated). SI units.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaseSpec {
+    /// Number of balls n_b.
+    pub n_balls: usize,
+    /// Ball diameter d_b, m.
+    pub ball_diameter_m: f64,
+    /// Pitch diameter D_p, m.
+    pub pitch_diameter_m: f64,
+    /// Contact angle α, rad.
+    pub contact_angle_rad: f64,
+    /// Mass of one ball m_b, kg.
+    pub ball_mass_kg: f64,
+    /// Moving mass of the inner ring m_s, kg (paper eq. 20; a fixed default,
+    /// not re-derived from m_b).
+    pub shaft_mass_kg: f64,
+    /// Rotor mass M carrying the unbalance, kg (enters only F_u = M e ω_s²).
+    pub rotor_mass_kg: f64,
+    /// Radial load W along +y, N.
+    pub load_n: f64,
+    /// Inner groove curvature ratio f_i = r_i / d_b (> 0.5).
+    pub groove_curvature_inner: f64,
+    /// Outer groove curvature ratio f_o = r_o / d_b (> 0.5).
+    pub groove_curvature_outer: f64,
+    /// Young's modulus E, Pa.
+    pub youngs_modulus_pa: f64,
+    /// Poisson ratio ν.
+    pub poisson_ratio: f64,
+    /// Radial internal clearance G_r (total diametral play), m.
+    pub radial_clearance_m: f64,
+    /// Inner-ring damping c_s, N·s/m.
+    pub inner_damping_ns_per_m: f64,
+    /// Ball radial damping c_b, N·s/m.
+    pub ball_damping_ns_per_m: f64,
+    /// Unbalance eccentricity e, m.
+    pub unbalance_eccentricity_m: f64,
+    /// Shaft speed N, rpm.
+    pub speed_rpm: f64,
+    /// Defect amplitude R_a, m (0 = healthy bearing).
+    pub defect_amplitude_m: f64,
+    /// Angular extent of the defect θ_arc, rad.
+    pub defect_arc_rad: f64,
+    /// Number of sine waves n_w in the arc.
+    pub defect_waves: f64,
+    /// Angle of the defect centre θ_d from +x towards +y, rad.
+    pub defect_center_rad: f64,
+    /// Defect shape.
+    pub defect_profile: DefectProfile,
+    /// Ball model.
+    pub balls: BallModel,
+}
+
+impl CaseSpec {
+    /// MODEL.md §1 (the paper's Table 1 and the contract's completions) at
+    /// `speed_rpm`.
+    pub fn paper_table1(speed_rpm: f64) -> CaseSpec {
+        CaseSpec {
+            n_balls: 7,
+            ball_diameter_m: 17.463e-3,
+            pitch_diameter_m: 57.5e-3,
+            contact_angle_rad: 0.0,
+            ball_mass_kg: 0.0293,
+            shaft_mass_kg: 0.2093,
+            rotor_mass_kg: 3.0,
+            load_n: 1000.0,
+            groove_curvature_inner: 0.52,
+            groove_curvature_outer: 0.52,
+            youngs_modulus_pa: 208e9,
+            poisson_ratio: 0.3,
+            radial_clearance_m: 12e-6,
+            inner_damping_ns_per_m: 200.0,
+            ball_damping_ns_per_m: 50.0,
+            unbalance_eccentricity_m: 10e-6,
+            speed_rpm,
+            defect_amplitude_m: 10e-6,
+            defect_arc_rad: 15f64.to_radians(),
+            defect_waves: 8.0,
+            defect_center_rad: 90f64.to_radians(),
+            defect_profile: DefectProfile::Sine,
+            balls: BallModel::Inertial,
+        }
+    }
+}
+
+/// Validated case parameters with the derived constants the model needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaseParams {
+    spec: CaseSpec,
+    hertz: HertzConstants,
+    kinematics: Kinematics,
+}
+
+fn check(
+    field: &'static str,
+    value: f64,
+    ok: bool,
+    requirement: impl Into<String>,
+) -> Result<(), ParamError> {
+    if !value.is_finite() {
+        return Err(ParamError::NotFinite { field, value });
+    }
+    if ok {
+        Ok(())
+    } else {
+        Err(ParamError::OutOfRange {
+            field,
+            value,
+            requirement: requirement.into(),
+        })
+    }
+}
+
+impl CaseParams {
+    /// Validates `spec` and derives the Hertz constants and kinematics.
+    ///
+    /// Errors name the field (as spelled in [`CaseSpec`]) and the bound.
+    pub fn new(spec: CaseSpec) -> Result<CaseParams, ParamError> {
+        let s = &spec;
+        if s.n_balls < 3 {
+            return Err(ParamError::OutOfRange {
+                field: "n_balls",
+                value: s.n_balls as f64,
+                requirement: "at least 3 balls".into(),
+            });
+        }
+        if s.n_balls > 64 {
+            return Err(ParamError::OutOfRange {
+                field: "n_balls",
+                value: s.n_balls as f64,
+                requirement: "at most 64 balls".into(),
+            });
+        }
+        check(
+            "ball_diameter_m",
+            s.ball_diameter_m,
+            s.ball_diameter_m > 0.0,
+            "must be > 0",
+        )?;
+        check(
+            "pitch_diameter_m",
+            s.pitch_diameter_m,
+            s.pitch_diameter_m > s.ball_diameter_m,
+            format!("must exceed ball_diameter_m = {}", s.ball_diameter_m),
+        )?;
+        // Balls must fit on the pitch circle: n_b d_b < π D_p.
+        check(
+            "n_balls",
+            s.n_balls as f64,
+            (s.n_balls as f64) * s.ball_diameter_m < PI * s.pitch_diameter_m,
+            format!(
+                "{} balls of {} m do not fit on a pitch circle of {} m (need n_b d_b < π D_p)",
+                s.n_balls, s.ball_diameter_m, s.pitch_diameter_m
+            ),
+        )?;
+        check(
+            "contact_angle_rad",
+            s.contact_angle_rad,
+            (0.0..PI / 2.0).contains(&s.contact_angle_rad),
+            "must be in [0, π/2)",
+        )?;
+        check(
+            "ball_mass_kg",
+            s.ball_mass_kg,
+            s.ball_mass_kg > 0.0,
+            "must be > 0",
+        )?;
+        check(
+            "shaft_mass_kg",
+            s.shaft_mass_kg,
+            s.shaft_mass_kg > 0.0,
+            "must be > 0",
+        )?;
+        check(
+            "rotor_mass_kg",
+            s.rotor_mass_kg,
+            s.rotor_mass_kg > 0.0,
+            "must be > 0",
+        )?;
+        check("load_n", s.load_n, s.load_n >= 0.0, "must be >= 0")?;
+        check(
+            "groove_curvature_inner",
+            s.groove_curvature_inner,
+            s.groove_curvature_inner > 0.5,
+            "must be > 0.5 (groove radius larger than the ball radius)",
+        )?;
+        check(
+            "groove_curvature_outer",
+            s.groove_curvature_outer,
+            s.groove_curvature_outer > 0.5,
+            "must be > 0.5 (groove radius larger than the ball radius)",
+        )?;
+        check(
+            "youngs_modulus_pa",
+            s.youngs_modulus_pa,
+            s.youngs_modulus_pa > 0.0,
+            "must be > 0",
+        )?;
+        check(
+            "poisson_ratio",
+            s.poisson_ratio,
+            s.poisson_ratio > -1.0 && s.poisson_ratio < 0.5,
+            "must be in (-1, 0.5)",
+        )?;
+        check(
+            "radial_clearance_m",
+            s.radial_clearance_m,
+            s.radial_clearance_m >= 0.0,
+            "must be >= 0",
+        )?;
+        check(
+            "inner_damping_ns_per_m",
+            s.inner_damping_ns_per_m,
+            s.inner_damping_ns_per_m >= 0.0,
+            "must be >= 0",
+        )?;
+        check(
+            "ball_damping_ns_per_m",
+            s.ball_damping_ns_per_m,
+            s.ball_damping_ns_per_m >= 0.0,
+            "must be >= 0",
+        )?;
+        check(
+            "unbalance_eccentricity_m",
+            s.unbalance_eccentricity_m,
+            s.unbalance_eccentricity_m >= 0.0,
+            "must be >= 0",
+        )?;
+        check("speed_rpm", s.speed_rpm, s.speed_rpm > 0.0, "must be > 0")?;
+        check(
+            "defect_amplitude_m",
+            s.defect_amplitude_m,
+            s.defect_amplitude_m >= 0.0,
+            "must be >= 0 (0 is a healthy bearing)",
+        )?;
+        let ball_spacing_rad = 2.0 * PI / s.n_balls as f64;
+        check(
+            "defect_arc_rad",
+            s.defect_arc_rad,
+            s.defect_arc_rad > 0.0 && s.defect_arc_rad <= ball_spacing_rad,
+            format!(
+                "must be in (0, {ball_spacing_rad}] rad: no wider than the ball spacing 2π/n_b"
+            ),
+        )?;
+        check(
+            "defect_waves",
+            s.defect_waves,
+            s.defect_waves > 0.0,
+            "must be > 0",
+        )?;
+        check("defect_center_rad", s.defect_center_rad, true, "")?;
+        let hertz = HertzConstants::from_geometry(
+            s.ball_diameter_m,
+            s.pitch_diameter_m,
+            s.contact_angle_rad,
+            s.groove_curvature_inner,
+            s.groove_curvature_outer,
+            s.youngs_modulus_pa,
+            s.poisson_ratio,
+        );
+        let kinematics = Kinematics::new(
+            s.n_balls,
+            s.ball_diameter_m,
+            s.pitch_diameter_m,
+            s.contact_angle_rad,
+            s.speed_rpm,
+        );
+        Ok(CaseParams {
+            spec,
+            hertz,
+            kinematics,
+        })
+    }
+
+    /// The validated values.
+    pub fn spec(&self) -> &CaseSpec {
+        &self.spec
+    }
+
+    /// Hertz constants derived from the geometry (MODEL.md §3).
+    pub fn hertz(&self) -> &HertzConstants {
+        &self.hertz
+    }
+
+    /// Speeds and characteristic frequencies (MODEL.md §2).
+    pub fn kinematics(&self) -> &Kinematics {
+        &self.kinematics
+    }
+
+    /// Centrifugal force on one ball, F_c = m_b (D_p/2) ω_c², N.
+    pub fn centrifugal_force_n(&self) -> f64 {
+        let w = self.kinematics.cage_speed_rad_s;
+        self.spec.ball_mass_kg * 0.5 * self.spec.pitch_diameter_m * w * w
+    }
+
+    /// Unbalance force amplitude F_u = M e ω_s², N.
+    pub fn unbalance_force_n(&self) -> f64 {
+        let w = self.kinematics.shaft_speed_rad_s;
+        self.spec.rotor_mass_kg * self.spec.unbalance_eccentricity_m * w * w
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_defaults_validate() {
+        CaseParams::new(CaseSpec::paper_table1(1200.0)).unwrap();
+    }
+
+    fn rejects(mutate: impl FnOnce(&mut CaseSpec), field: &str) {
+        let mut spec = CaseSpec::paper_table1(600.0);
+        mutate(&mut spec);
+        let err = CaseParams::new(spec).unwrap_err();
+        assert_eq!(err.field(), field, "{err}");
+    }
+
+    #[test]
+    fn nonsense_is_rejected_naming_the_field() {
+        rejects(|s| s.ball_mass_kg = -1.0, "ball_mass_kg");
+        rejects(|s| s.shaft_mass_kg = 0.0, "shaft_mass_kg");
+        rejects(|s| s.rotor_mass_kg = 0.0, "rotor_mass_kg");
+        rejects(|s| s.ball_diameter_m = 0.06, "pitch_diameter_m");
+        rejects(|s| s.n_balls = 2, "n_balls");
+        rejects(|s| s.n_balls = 20, "n_balls");
+        rejects(|s| s.radial_clearance_m = -1e-6, "radial_clearance_m");
+        rejects(|s| s.groove_curvature_inner = 0.5, "groove_curvature_inner");
+        rejects(|s| s.groove_curvature_outer = 0.4, "groove_curvature_outer");
+        rejects(|s| s.defect_arc_rad = 60f64.to_radians(), "defect_arc_rad");
+        rejects(|s| s.speed_rpm = 0.0, "speed_rpm");
+        rejects(|s| s.load_n = -5.0, "load_n");
+        rejects(|s| s.defect_amplitude_m = -1e-6, "defect_amplitude_m");
+        rejects(|s| s.poisson_ratio = 0.5, "poisson_ratio");
+        rejects(|s| s.youngs_modulus_pa = f64::NAN, "youngs_modulus_pa");
+    }
+
+    #[test]
+    fn error_message_names_field_and_bound() {
+        let mut spec = CaseSpec::paper_table1(600.0);
+        spec.ball_mass_kg = -0.01;
+        let msg = CaseParams::new(spec).unwrap_err().to_string();
+        assert!(msg.contains("ball_mass_kg"), "{msg}");
+        assert!(msg.contains("> 0"), "{msg}");
+    }
+}

@@ -1,0 +1,640 @@
+//! One case, end to end: validate the solver settings, find the static
+//! equilibrium, integrate (settle, then record at q·f_sr), band-limit and
+//! decimate, and extract the features (MODEL.md §5–7).
+//!
+//! The choice of ball model and integrator is made once, here, and the hot
+//! loop is a monomorphised generic function (push the `if` up).
+
+use realfft::RealFftPlanner;
+use rustfft::FftPlanner;
+
+use crate::equilibrium::{self, Equilibrium};
+use crate::error::CaseError;
+use crate::features::{Features, spectral_features, time_stats};
+use crate::integrate::{AdaptiveError, Dopri5, Rk4, Tolerances};
+use crate::model::{
+    ContactObserver, InertialBearing, MasslessBearing, X_ACCEL, Y_ACCEL, state_scales,
+};
+use crate::ode::OdeSystem;
+use crate::params::{BallModel, CaseParams};
+use crate::sampling::Decimator;
+use crate::spectrum::SpectrumPlan;
+
+/// The integration method and its accuracy setting.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Method {
+    /// Classical RK4 at a fixed step that divides 1/(q f_sr).
+    Rk4 {
+        /// Step, s.
+        step_s: f64,
+    },
+    /// Dormand–Prince 5(4) with dense output. The absolute tolerance of each
+    /// state component is rtol × its scale (1 µm for displacements, 1 mm/s
+    /// for velocities; see [`crate::model::state_scales`]).
+    Adaptive {
+        /// Relative tolerance.
+        rtol: f64,
+    },
+}
+
+impl Method {
+    /// The name used in sweep files and output columns.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Rk4 { .. } => "rk4",
+            Method::Adaptive { .. } => "adaptive",
+        }
+    }
+}
+
+/// Integration and recording settings (MODEL.md §6).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverConfig {
+    /// Integrator.
+    pub method: Method,
+    /// Simulated time integrated and discarded before the record, s.
+    pub settle_s: f64,
+    /// Length of the record, s.
+    pub record_s: f64,
+    /// Recorded sample rate f_sr, Hz.
+    pub sample_rate_hz: f64,
+    /// Internal oversampling factor q (anti-aliasing).
+    pub oversample: usize,
+    /// Return the recorded signals in [`CaseResult::signals`].
+    pub keep_signals: bool,
+    /// Return the spectra in [`CaseResult::spectrum`].
+    pub keep_spectrum: bool,
+}
+
+impl SolverConfig {
+    /// MODEL.md §6: RK4 at 1 µs, 0.1 s settle, 1 s record at 20 kHz, q = 10.
+    pub fn contract_defaults() -> SolverConfig {
+        SolverConfig {
+            method: Method::Rk4 { step_s: 1e-6 },
+            settle_s: 0.1,
+            record_s: 1.0,
+            sample_rate_hz: 20_000.0,
+            oversample: 10,
+            keep_signals: false,
+            keep_spectrum: false,
+        }
+    }
+
+    /// N = round(record_s × f_sr).
+    pub fn record_len(&self) -> usize {
+        (self.record_s * self.sample_rate_hz).round() as usize
+    }
+
+    /// The internal sample period 1/(q f_sr), s.
+    pub fn internal_period_s(&self) -> f64 {
+        1.0 / (self.oversample as f64 * self.sample_rate_hz)
+    }
+
+    fn validate(&self) -> Result<(), CaseError> {
+        let bad = |field: &'static str, value: f64, requirement: &str| CaseError::Solver {
+            field,
+            value,
+            requirement: requirement.to_string(),
+        };
+        if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
+            return Err(bad("sample_rate_hz", self.sample_rate_hz, "must be > 0"));
+        }
+        if !(self.record_s.is_finite() && self.record_s > 0.0) {
+            return Err(bad("record_s", self.record_s, "must be > 0"));
+        }
+        if self.record_len() < 64 {
+            return Err(bad(
+                "record_s",
+                self.record_s,
+                "record_s × sample_rate_hz must give at least 64 samples",
+            ));
+        }
+        if self.record_len() > 50_000_000 {
+            return Err(bad(
+                "record_s",
+                self.record_s,
+                "at most 5e7 recorded samples",
+            ));
+        }
+        if !(self.settle_s.is_finite() && self.settle_s >= 0.0) {
+            return Err(bad("settle_s", self.settle_s, "must be >= 0"));
+        }
+        if self.oversample == 0 || self.oversample > 1000 {
+            return Err(bad(
+                "oversample",
+                self.oversample as f64,
+                "must be in 1..=1000",
+            ));
+        }
+        match self.method {
+            Method::Rk4 { step_s } => {
+                if !(step_s.is_finite() && step_s > 0.0) {
+                    return Err(bad("step_s", step_s, "must be > 0"));
+                }
+            }
+            Method::Adaptive { rtol } => {
+                if !(rtol.is_finite() && (1e-14..=1e-1).contains(&rtol)) {
+                    return Err(bad("rtol", rtol, "must be in [1e-14, 0.1]"));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Work counters of a case.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SolverStats {
+    /// Accepted integrator steps.
+    pub steps: u64,
+    /// Rejected steps (adaptive only).
+    pub rejected_steps: u64,
+    /// Right-hand-side evaluations: the integrator's plus one per internal
+    /// sample (the recorded acceleration is evaluated from the equations).
+    pub rhs_evals: u64,
+}
+
+/// The static equilibrium that started the case.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EquilibriumSummary {
+    /// Inner-ring x, µm.
+    pub x_um: f64,
+    /// Inner-ring y (along the load), µm.
+    pub y_um: f64,
+    /// Largest ball load, N.
+    pub max_ball_load_n: f64,
+    /// Newton iterations.
+    pub iterations: usize,
+}
+
+/// The recorded (anti-aliased, decimated) signals.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordedSignals {
+    /// f_sr, Hz.
+    pub sample_rate_hz: f64,
+    /// Simulated time of the first sample, s.
+    pub start_time_s: f64,
+    /// Inner-ring ẍ, m/s².
+    pub accel_x_ms2: Vec<f64>,
+    /// Inner-ring ÿ (the vibration signal), m/s².
+    pub accel_y_ms2: Vec<f64>,
+}
+
+/// The amplitude and squared-envelope spectra of ÿ, bins k = 0..=N/2.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpectrumOutput {
+    /// Bin spacing f_sr / N, Hz: f_k = k × bin_hz.
+    pub bin_hz: f64,
+    /// Hann amplitude spectrum A_k, m/s².
+    pub amp_ms2: Vec<f64>,
+    /// Squared-envelope spectrum, (m/s²)².
+    pub env_amp_ms2sq: Vec<f64>,
+}
+
+/// Everything one case produces.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaseResult {
+    /// The features (MODEL.md §7).
+    pub features: Features,
+    /// Work done.
+    pub stats: SolverStats,
+    /// The starting equilibrium.
+    pub equilibrium: EquilibriumSummary,
+    /// Present when [`SolverConfig::keep_signals`].
+    pub signals: Option<RecordedSignals>,
+    /// Present when [`SolverConfig::keep_spectrum`].
+    pub spectrum: Option<SpectrumOutput>,
+}
+
+/// Reusable FFT plans and buffers: one per thread, reused across cases, so
+/// that a sweep plans each transform length once.
+pub struct Workspace {
+    real_planner: RealFftPlanner<f64>,
+    complex_planner: FftPlanner<f64>,
+    decimator: Option<Decimator>,
+    spectrum: Option<SpectrumPlan>,
+    internal_y: Vec<f64>,
+    internal_x: Vec<f64>,
+    recorded_y: Vec<f64>,
+    recorded_x: Vec<f64>,
+}
+
+impl std::fmt::Debug for Workspace {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Workspace").finish_non_exhaustive()
+    }
+}
+
+/// Runs one case with a fresh [`Workspace`]. A sweep should keep one
+/// workspace per thread and call [`Workspace::simulate`].
+pub fn simulate(params: &CaseParams, config: &SolverConfig) -> Result<CaseResult, CaseError> {
+    Workspace::new().simulate(params, config)
+}
+
+/// What the recording loop hands back.
+struct Recording {
+    stats: SolverStats,
+    max_contact_force_n: f64,
+}
+
+/// RK4 stability boundary on the imaginary axis, |hλ| ≤ 2√2.
+const RK4_STABILITY_RADIUS: f64 = 2.828;
+
+/// Largest physically meaningful displacement: a tenth of the ball diameter.
+fn displacement_bound_m(params: &CaseParams) -> f64 {
+    0.1 * params.spec().ball_diameter_m
+}
+
+/// Estimate of RK4's largest stable step for the stiffness at the
+/// equilibrium: 2√2/ω_max with ω_max² the largest of (k_i + k_o)/m_b over
+/// the balls (inertial) and Σ k_j / m_s for the ring, k = dQ/dδ = 1.5 K^{2/3} Q^{1/3}.
+fn stability_limit_s(params: &CaseParams, eq: &Equilibrium) -> f64 {
+    let s = params.spec();
+    let h = params.hertz();
+    let k = |kk: f64, q: f64| 1.5 * kk.powf(2.0 / 3.0) * q.max(0.0).cbrt();
+    let mut omega_sq_max = 0.0f64;
+    let mut ring_k = 0.0;
+    for (&qi, &qo) in eq.inner_load_n.iter().zip(&eq.outer_load_n) {
+        match s.balls {
+            BallModel::Inertial => {
+                let (ki, ko) = (k(h.inner_n_per_m15, qi), k(h.outer_n_per_m15, qo));
+                omega_sq_max = omega_sq_max.max((ki + ko) / s.ball_mass_kg);
+                if ki + ko > 0.0 {
+                    ring_k += ki * ko / (ki + ko);
+                }
+            }
+            BallModel::Massless => ring_k += k(h.series_n_per_m15, qi),
+        }
+    }
+    omega_sq_max = omega_sq_max.max(ring_k / s.shaft_mass_kg);
+    if omega_sq_max > 0.0 {
+        RK4_STABILITY_RADIUS / omega_sq_max.sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The step m = P/h must be a whole number (to 1e-9 relative).
+fn steps_per_period(step_s: f64, period_s: f64) -> Result<u64, CaseError> {
+    let ratio = period_s / step_s;
+    let m = ratio.round();
+    if m >= 1.0 && (ratio - m).abs() <= 1e-9 * ratio {
+        return Ok(m as u64);
+    }
+    let up = ratio.ceil().max(1.0);
+    let down = ratio.floor();
+    Err(CaseError::StepDoesNotDivide {
+        step_s,
+        sample_period_s: period_s,
+        nearest_below_s: period_s / up,
+        nearest_above_s: if down >= 1.0 {
+            period_s / down
+        } else {
+            period_s
+        },
+    })
+}
+
+impl Default for Workspace {
+    fn default() -> Self {
+        Workspace::new()
+    }
+}
+
+impl Workspace {
+    /// An empty workspace; plans are made on first use for each length.
+    pub fn new() -> Workspace {
+        Workspace {
+            real_planner: RealFftPlanner::new(),
+            complex_planner: FftPlanner::new(),
+            decimator: None,
+            spectrum: None,
+            internal_y: Vec::new(),
+            internal_x: Vec::new(),
+            recorded_y: Vec::new(),
+            recorded_x: Vec::new(),
+        }
+    }
+
+    /// Runs one case (see the module docs), reusing plans and buffers.
+    pub fn simulate(
+        &mut self,
+        params: &CaseParams,
+        config: &SolverConfig,
+    ) -> Result<CaseResult, CaseError> {
+        config.validate()?;
+        let period_s = config.internal_period_s();
+        // Reject a non-dividing step before any work.
+        let steps_per_sample = match config.method {
+            Method::Rk4 { step_s } => Some(steps_per_period(step_s, period_s)?),
+            Method::Adaptive { .. } => None,
+        };
+        let eq = equilibrium::solve(params)?;
+        let spec = params.spec();
+        let y0 = eq.initial_state(spec.balls);
+        let n = config.record_len();
+        let q = config.oversample;
+        let internal_len = n * q;
+        self.internal_y.resize(internal_len, 0.0);
+        self.internal_x.resize(internal_len, 0.0);
+
+        let settle_periods = (config.settle_s / period_s - 1e-9).ceil().max(0.0) as u64;
+        let guard = Guard {
+            bound_m: displacement_bound_m(params),
+            stability_limit_s: stability_limit_s(params, &eq),
+            period_s,
+        };
+        let plan = RecordPlan {
+            settle_periods,
+            period_s,
+            internal_len,
+        };
+        let recording = match spec.balls {
+            BallModel::Inertial => {
+                let model = InertialBearing::new(params);
+                self.record(
+                    &model,
+                    &y0,
+                    config,
+                    steps_per_sample,
+                    &plan,
+                    &guard,
+                    spec.balls,
+                    spec.n_balls,
+                )?
+            }
+            BallModel::Massless => {
+                let model = MasslessBearing::new(params);
+                self.record(
+                    &model,
+                    &y0,
+                    config,
+                    steps_per_sample,
+                    &plan,
+                    &guard,
+                    spec.balls,
+                    spec.n_balls,
+                )?
+            }
+        };
+
+        // Anti-alias and decimate.
+        if self
+            .decimator
+            .as_ref()
+            .is_none_or(|d| d.record_len() != n || d.oversample() != q)
+        {
+            self.decimator = Some(Decimator::new(n, q, &mut self.real_planner));
+        }
+        let decimator = self.decimator.as_mut().expect("just built");
+        self.recorded_y.resize(n, 0.0);
+        decimator.decimate(&self.internal_y, &mut self.recorded_y);
+        if config.keep_signals {
+            self.recorded_x.resize(n, 0.0);
+            decimator.decimate(&self.internal_x, &mut self.recorded_x);
+        }
+
+        // Features.
+        if self.spectrum.as_ref().is_none_or(|p| p.len() != n) {
+            self.spectrum = Some(SpectrumPlan::new(
+                n,
+                &mut self.real_planner,
+                &mut self.complex_planner,
+            ));
+        }
+        let plan = self.spectrum.as_mut().expect("just built");
+        let kin = params.kinematics();
+        let spectral = spectral_features(plan, &self.recorded_y, config.sample_rate_hz, kin);
+        let ts = time_stats(&self.recorded_y);
+        let [l1, l2, l3, ls] = spectral.lines;
+        let features = Features {
+            bpfo_hz: kin.bpfo_hz,
+            bpfi_hz: kin.bpfi_hz,
+            ftf_hz: kin.ftf_hz,
+            bsf_hz: kin.bsf_hz,
+            shaft_hz: kin.shaft_hz,
+            bpfo_peak_hz: l1.0,
+            bpfo_peak_amp_ms2: l1.1,
+            bpfo2_peak_hz: l2.0,
+            bpfo2_peak_amp_ms2: l2.1,
+            bpfo3_peak_hz: l3.0,
+            bpfo3_peak_amp_ms2: l3.1,
+            shaft_peak_hz: ls.0,
+            shaft_peak_amp_ms2: ls.1,
+            rms_ms2: ts.rms,
+            peak_ms2: ts.peak,
+            crest_factor: ts.crest_factor,
+            kurtosis: ts.kurtosis,
+            env_bpfo_amp_ms2sq: spectral.env_bpfo_amp,
+            max_contact_force_n: recording.max_contact_force_n,
+            max_ball_load_n: eq.max_ball_load_n(),
+            static_deflection_um: eq.y_m * 1e6,
+        };
+        let spectrum = config.keep_spectrum.then(|| SpectrumOutput {
+            bin_hz: config.sample_rate_hz / n as f64,
+            amp_ms2: plan.amplitude().to_vec(),
+            env_amp_ms2sq: plan.envelope().to_vec(),
+        });
+        let signals = config.keep_signals.then(|| RecordedSignals {
+            sample_rate_hz: config.sample_rate_hz,
+            start_time_s: settle_periods as f64 * period_s,
+            accel_x_ms2: self.recorded_x.clone(),
+            accel_y_ms2: self.recorded_y.clone(),
+        });
+        Ok(CaseResult {
+            features,
+            stats: recording.stats,
+            equilibrium: EquilibriumSummary {
+                x_um: eq.x_m * 1e6,
+                y_um: eq.y_m * 1e6,
+                max_ball_load_n: eq.max_ball_load_n(),
+                iterations: eq.iterations,
+            },
+            signals,
+            spectrum,
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn record<M: OdeSystem + ContactObserver>(
+        &mut self,
+        model: &M,
+        y0: &[f64],
+        config: &SolverConfig,
+        steps_per_sample: Option<u64>,
+        plan: &RecordPlan,
+        guard: &Guard,
+        balls: BallModel,
+        n_balls: usize,
+    ) -> Result<Recording, CaseError> {
+        let mut sink = Sink {
+            internal_y: &mut self.internal_y,
+            internal_x: &mut self.internal_x,
+            dy: vec![0.0; model.dim()],
+            max_contact_force_n: 0.0,
+            observations: 0,
+        };
+        let stats = match (config.method, steps_per_sample) {
+            (Method::Rk4 { .. }, Some(m)) => record_rk4(model, y0, m, plan, guard, &mut sink)?,
+            (Method::Adaptive { rtol }, _) => {
+                let atol = state_scales(balls, n_balls)
+                    .into_iter()
+                    .map(|s| s * rtol)
+                    .collect();
+                record_adaptive(model, y0, Tolerances { rtol, atol }, plan, guard, &mut sink)?
+            }
+            (Method::Rk4 { .. }, None) => unreachable!("RK4 steps are checked before recording"),
+        };
+        let stats = SolverStats {
+            steps: stats.steps,
+            rejected_steps: stats.rejected_steps,
+            rhs_evals: stats.rhs_evals + sink.observations,
+        };
+        Ok(Recording {
+            stats,
+            max_contact_force_n: sink.max_contact_force_n,
+        })
+    }
+}
+
+/// Where the internal samples go.
+struct Sink<'a> {
+    internal_y: &'a mut [f64],
+    internal_x: &'a mut [f64],
+    dy: Vec<f64>,
+    max_contact_force_n: f64,
+    observations: u64,
+}
+
+impl Sink<'_> {
+    /// Records sample `i` at (t, y): ÿ and ẍ from the equations of motion.
+    #[inline]
+    fn observe<M: OdeSystem + ContactObserver>(
+        &mut self,
+        model: &M,
+        i: usize,
+        t_s: f64,
+        y: &[f64],
+    ) {
+        model.rhs(t_s, y, &mut self.dy);
+        self.observations += 1;
+        self.internal_y[i] = self.dy[Y_ACCEL];
+        self.internal_x[i] = self.dy[X_ACCEL];
+        self.max_contact_force_n = self
+            .max_contact_force_n
+            .max(model.max_contact_force_n(t_s, y));
+    }
+}
+
+struct RecordPlan {
+    settle_periods: u64,
+    period_s: f64,
+    internal_len: usize,
+}
+
+struct Guard {
+    bound_m: f64,
+    stability_limit_s: f64,
+    period_s: f64,
+}
+
+impl Guard {
+    /// Fails the case when the state is non-finite or beyond the physical bound.
+    fn check<M: ContactObserver>(
+        &self,
+        model: &M,
+        t_s: f64,
+        y: &[f64],
+        step_s: f64,
+    ) -> Result<(), CaseError> {
+        let d = model.max_displacement_m(y);
+        let reason = if !y.iter().all(|v| v.is_finite()) {
+            "the state became non-finite".to_string()
+        } else if d > self.bound_m {
+            format!(
+                "a displacement reached {:.3e} m, beyond the physical bound {:.3e} m (a tenth of the ball diameter)",
+                d, self.bound_m
+            )
+        } else {
+            return Ok(());
+        };
+        let suggested = {
+            let target = 0.5 * self.stability_limit_s.min(self.period_s);
+            self.period_s / (self.period_s / target).ceil()
+        };
+        Err(CaseError::Diverged {
+            time_s: t_s,
+            step_s,
+            stability_limit_s: self.stability_limit_s,
+            suggested_step_s: suggested,
+            reason,
+        })
+    }
+}
+
+fn record_rk4<M: OdeSystem + ContactObserver>(
+    model: &M,
+    y0: &[f64],
+    steps_per_sample: u64,
+    plan: &RecordPlan,
+    guard: &Guard,
+    sink: &mut Sink<'_>,
+) -> Result<crate::integrate::IntegratorStats, CaseError> {
+    // The exact step that divides the period.
+    let h = plan.period_s / steps_per_sample as f64;
+    let mut rk = Rk4::new(model.dim());
+    let mut y = y0.to_vec();
+    let total = plan.settle_periods + plan.internal_len as u64;
+    for p in 0..total {
+        let t = p as f64 * plan.period_s;
+        guard.check(model, t, &y, h)?;
+        if p >= plan.settle_periods {
+            sink.observe(model, (p - plan.settle_periods) as usize, t, &y);
+        }
+        if p + 1 < total {
+            rk.advance(model, t, &mut y, h, steps_per_sample);
+        }
+    }
+    Ok(rk.stats)
+}
+
+fn record_adaptive<M: OdeSystem + ContactObserver>(
+    model: &M,
+    y0: &[f64],
+    tol: Tolerances,
+    plan: &RecordPlan,
+    guard: &Guard,
+    sink: &mut Sink<'_>,
+) -> Result<crate::integrate::IntegratorStats, CaseError> {
+    const H0_S: f64 = 1e-7;
+    // Cap the step so that no defect wave (≥ ~0.1 ms at the speeds of
+    // interest) can be stepped over unseen.
+    const H_MAX_S: f64 = 1e-4;
+    const MAX_STEPS: u64 = 200_000_000;
+    let mut solver = Dopri5::new(model, 0.0, y0, tol, H0_S, H_MAX_S, MAX_STEPS);
+    let mut y = y0.to_vec();
+    let total = plan.settle_periods + plan.internal_len as u64;
+    for p in 0..total {
+        let t = p as f64 * plan.period_s;
+        while solver.t() < t {
+            solver.step(model).map_err(|e| match e {
+                AdaptiveError::StepSizeUnderflow { time_s, step_s } => {
+                    CaseError::StepSizeUnderflow { time_s, step_s }
+                }
+                AdaptiveError::TooManySteps { time_s, max_steps } => {
+                    CaseError::TooManySteps { time_s, max_steps }
+                }
+            })?;
+            guard.check(model, solver.t(), solver.y(), solver.t() - solver.t_prev())?;
+        }
+        if p == 0 {
+            y.copy_from_slice(solver.y());
+        } else {
+            solver.interpolate(t, &mut y);
+        }
+        if p >= plan.settle_periods {
+            sink.observe(model, (p - plan.settle_periods) as usize, t, &y);
+        }
+    }
+    Ok(solver.stats)
+}
