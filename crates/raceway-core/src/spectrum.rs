@@ -217,7 +217,7 @@ pub fn find_peak(
 ) -> Peak {
     let bin_hz = sample_rate_hz / n as f64;
     let last = amplitude.len() - 1;
-    if !(target_hz > 0.0) || target_hz >= last as f64 * bin_hz {
+    if target_hz.is_nan() || target_hz <= 0.0 || target_hz >= last as f64 * bin_hz {
         return Peak {
             bin: 0,
             freq_hz: f64::NAN,
@@ -285,15 +285,44 @@ mod tests {
             .collect()
     }
 
+    /// Hann window response to a sine δ bins off the bin centre, relative to
+    /// on-bin: sinc(δ)/(1 − δ²).
+    fn hann_response(delta: f64) -> f64 {
+        if delta == 0.0 {
+            return 1.0;
+        }
+        let x = PI * delta;
+        x.sin() / x / (1.0 - delta * delta)
+    }
+
     #[test]
     fn sine_on_and_off_bin_amplitude_and_frequency() {
         let (n, fs) = (20_000, 20_000.0);
         let bin = fs / n as f64;
-        for (f, phase) in [(48.0, 0.3), (48.5, 1.1), (48.25, 2.0), (1234.7, 0.0)] {
+        for (f, phase) in [
+            (48.0, 0.3),
+            (48.5, 1.1),
+            (48.25, 2.0),
+            (48.1, 0.7),
+            (1234.7, 0.0),
+        ] {
             let x = sine(n, fs, f, 2.5, phase);
             let (_, amp) = amplitude_spectrum(&x, fs);
             let p = find_peak(&amp, n, fs, f, 0.02);
-            assert!((p.amp - 2.5).abs() / 2.5 < 0.015, "f={f}: amp {}", p.amp);
+            // The amplitude is the bin's own value (MODEL.md §7): the true
+            // amplitude times the Hann response at the offset, to 1.5 %...
+            let delta = (f / bin - p.bin as f64).abs();
+            let expected = 2.5 * hann_response(delta);
+            assert!(
+                (p.amp - expected).abs() / expected < 0.015,
+                "f={f}: amp {} vs {expected}",
+                p.amp
+            );
+            // ...and never below the Hann scalloping bound (−1.42 dB at ½ bin).
+            assert!(p.amp >= 2.5 * 0.848, "f={f}: amp {}", p.amp);
+            if delta <= 0.1 {
+                assert!((p.amp - 2.5).abs() / 2.5 < 0.015, "f={f}: amp {}", p.amp);
+            }
             assert!((p.freq_hz - f).abs() < 0.1 * bin, "f={f}: {}", p.freq_hz);
         }
         // On a bin the amplitude is exact.

@@ -1,0 +1,306 @@
+//! Physics validation of the solver against analytic results and the
+//! contract's reference figures (MODEL.md §5–8). Each test can fail.
+
+use raceway_core::equilibrium;
+use raceway_core::integrate::{Dopri5, Rk4, Tolerances};
+use raceway_core::model::{InertialBearing, state_scales};
+use raceway_core::ode::OdeSystem;
+use raceway_core::spectrum::find_peak;
+use raceway_core::{BallModel, CaseError, CaseParams, CaseSpec, Method, SolverConfig, simulate};
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+/// The healthy, unforced bearing of the defaults (R_a = 0, e = 0).
+fn healthy_spec(rpm: f64) -> CaseSpec {
+    let mut s = CaseSpec::paper_table1(rpm);
+    s.defect_amplitude_m = 0.0;
+    s.unbalance_eccentricity_m = 0.0;
+    s
+}
+
+/// A healthy bearing with its cage held still, displaced from equilibrium
+/// by `dy_m` along the load: a smooth autonomous test problem.
+fn still_cage_problem(spec: CaseSpec, dy_m: f64) -> (InertialBearing, Vec<f64>) {
+    let params = CaseParams::new(spec).unwrap();
+    let eq = equilibrium::solve(&params).unwrap();
+    let mut model = InertialBearing::new(&params);
+    model.common_mut().set_cage_speed_rad_s(0.0);
+    let mut y0 = eq.initial_state(BallModel::Inertial);
+    y0[1] += dy_m;
+    (model, y0)
+}
+
+fn rk4_final_state(model: &InertialBearing, y0: &[f64], step_s: f64, duration_s: f64) -> Vec<f64> {
+    let n = (duration_s / step_s).round() as u64;
+    let mut rk = Rk4::new(model.dim());
+    let mut y = y0.to_vec();
+    rk.advance(model, 0.0, &mut y, step_s, n);
+    y
+}
+
+#[test]
+fn rk4_is_fourth_order_on_the_healthy_bearing() {
+    let (model, y0) = still_cage_problem(healthy_spec(1200.0), 0.2e-6);
+    let duration = 2e-3;
+    let reference = rk4_final_state(&model, &y0, 0.125e-6, duration);
+    let error = |h: f64| {
+        let y = rk4_final_state(&model, &y0, h, duration);
+        // Error of the ring position, m.
+        (y[0] - reference[0]).hypot(y[1] - reference[1])
+    };
+    let (e2, e1) = (error(2e-6), error(1e-6));
+    let ratio = e2 / e1;
+    assert!(
+        (ratio - 16.0).abs() <= 3.0,
+        "error ratio {ratio} ({e2:e} / {e1:e})"
+    );
+}
+
+#[test]
+fn adaptive_pair_meets_its_tolerance_against_a_tighter_run() {
+    let (model, y0) = still_cage_problem(healthy_spec(1200.0), 0.5e-6);
+    let scales = state_scales(BallModel::Inertial, 7);
+    let run = |rtol: f64| {
+        let tol = Tolerances {
+            rtol,
+            atol: scales.iter().map(|s| s * rtol).collect(),
+        };
+        let mut s = Dopri5::new(&model, 0.0, &y0, tol, 1e-7, 1e-4, 10_000_000);
+        let t_end = 5e-3;
+        while s.t() < t_end {
+            s.step(&model).unwrap();
+        }
+        let mut y = vec![0.0; y0.len()];
+        s.interpolate(t_end, &mut y);
+        (y, s.stats)
+    };
+    let (reference, _) = run(1e-12);
+    let amplitude_m = 0.5e-6;
+    let mut previous_error = f64::INFINITY;
+    for rtol in [1e-5, 1e-7, 1e-9] {
+        let (y, stats) = run(rtol);
+        // Global error of the ring position, relative to the oscillation
+        // amplitude, must be within the requested relative tolerance.
+        let err = (y[0] - reference[0]).hypot(y[1] - reference[1]) / amplitude_m;
+        assert!(
+            err < rtol,
+            "rtol {rtol}: relative ring error {err:e} ({stats:?})"
+        );
+        assert!(
+            err < previous_error,
+            "tightening rtol must reduce the error"
+        );
+        previous_error = err;
+    }
+}
+
+#[test]
+fn undamped_still_cage_conserves_energy_to_fourth_order() {
+    let mut spec = healthy_spec(1200.0);
+    spec.inner_damping_ns_per_m = 0.0;
+    spec.ball_damping_ns_per_m = 0.0;
+    let (model, y_eq) = still_cage_problem(spec.clone(), 0.0);
+    let (_, y0) = still_cage_problem(spec, 1.0e-6);
+    let e_eq = model.energy_j(0.0, &y_eq);
+    let e0 = model.energy_j(0.0, &y0);
+    let oscillation_energy = e0 - e_eq;
+    assert!(oscillation_energy > 0.0);
+    let drift = |h: f64| {
+        let n = (0.1 / h).round() as u64;
+        let mut rk = Rk4::new(model.dim());
+        let mut y = y0.clone();
+        let mut worst = 0.0f64;
+        for i in 0..n {
+            rk.step(&model, i as f64 * h, &mut y, h);
+            if i % 50 == 0 {
+                worst = worst.max((model.energy_j(0.0, &y) - e0).abs());
+            }
+        }
+        worst.max((model.energy_j(0.0, &y) - e0).abs())
+    };
+    let (d1, d05) = (drift(1e-6), drift(0.5e-6));
+    assert!(
+        d1 < 1e-3 * oscillation_energy,
+        "drift {d1:e} J of {oscillation_energy:e} J"
+    );
+    assert!(
+        d1 / d05 >= 16.0,
+        "halving the step cut the drift only {}x",
+        d1 / d05
+    );
+}
+
+fn default_case(rpm: f64, amplitude_um: f64, eccentricity_um: f64) -> CaseParams {
+    let mut s = CaseSpec::paper_table1(rpm);
+    s.defect_amplitude_m = amplitude_um * 1e-6;
+    s.unbalance_eccentricity_m = eccentricity_um * 1e-6;
+    CaseParams::new(s).unwrap()
+}
+
+#[test]
+fn rk4_and_adaptive_agree_on_the_default_case() {
+    let params = default_case(1200.0, 10.0, 10.0);
+    let rk4 = simulate(&params, &SolverConfig::contract_defaults()).unwrap();
+    let mut cfg = SolverConfig::contract_defaults();
+    cfg.method = Method::Adaptive { rtol: 1e-10 };
+    let dp = simulate(&params, &cfg).unwrap();
+    let (a, b) = (&rk4.features, &dp.features);
+    assert!(
+        rel(a.rms_ms2, b.rms_ms2) < 1e-4,
+        "rms {} vs {}",
+        a.rms_ms2,
+        b.rms_ms2
+    );
+    assert!(
+        rel(a.kurtosis, b.kurtosis) < 1e-4,
+        "kurtosis {} vs {}",
+        a.kurtosis,
+        b.kurtosis
+    );
+    assert!(
+        rel(a.env_bpfo_amp_ms2sq, b.env_bpfo_amp_ms2sq) < 1e-4,
+        "envelope {} vs {}",
+        a.env_bpfo_amp_ms2sq,
+        b.env_bpfo_amp_ms2sq
+    );
+    assert!(dp.stats.rejected_steps > 0 && dp.stats.steps > 0);
+    assert_eq!(rk4.stats.rejected_steps, 0);
+}
+
+#[test]
+fn healthy_bearing_shows_only_the_varying_compliance_line() {
+    let cfg = SolverConfig::contract_defaults();
+    let healthy = simulate(&default_case(1200.0, 0.0, 0.0), &cfg)
+        .unwrap()
+        .features;
+    let defect = simulate(&default_case(1200.0, 10.0, 0.0), &cfg)
+        .unwrap()
+        .features;
+    // Varying-compliance vibration: about 0.01 m/s² at BPFO.
+    assert!(
+        (0.005..0.02).contains(&healthy.bpfo_peak_amp_ms2),
+        "healthy BPFO line {} m/s²",
+        healthy.bpfo_peak_amp_ms2
+    );
+    assert!(rel(healthy.bpfo_peak_hz, healthy.bpfo_hz) < 0.002);
+    // No unbalance, no shaft line.
+    assert!(healthy.shaft_peak_amp_ms2 < 1e-3 * healthy.bpfo_peak_amp_ms2);
+    assert!(
+        healthy.rms_ms2 * 1000.0 < defect.rms_ms2,
+        "{} vs {}",
+        healthy.rms_ms2,
+        defect.rms_ms2
+    );
+    assert!(
+        healthy.env_bpfo_amp_ms2sq * 1000.0 < defect.env_bpfo_amp_ms2sq,
+        "{} vs {}",
+        healthy.env_bpfo_amp_ms2sq,
+        defect.env_bpfo_amp_ms2sq
+    );
+}
+
+#[test]
+fn anti_aliasing_removes_the_false_lines() {
+    let params = default_case(1200.0, 10.0, 10.0);
+    let run = |q: usize| {
+        let mut cfg = SolverConfig::contract_defaults();
+        cfg.oversample = q;
+        cfg.keep_spectrum = true;
+        let r = simulate(&params, &cfg).unwrap();
+        let sp = r.spectrum.unwrap();
+        let n = cfg.record_len();
+        let false_line = find_peak(
+            &sp.amp_ms2,
+            n,
+            cfg.sample_rate_hz,
+            r.features.bpfo_hz / 3.0,
+            0.02,
+        );
+        (false_line.amp, r.features.bpfo_peak_amp_ms2)
+    };
+    let (aliased, bpfo_aliased) = run(1);
+    let (clean, bpfo_clean) = run(10);
+    assert!(
+        (1.2..1.6).contains(&aliased),
+        "q = 1: false line {aliased} m/s²"
+    );
+    assert!(clean < 1e-3, "q = 10: false line {clean} m/s²");
+    assert!(
+        rel(bpfo_aliased, bpfo_clean) < 0.02,
+        "BPFO line {bpfo_aliased} vs {bpfo_clean}"
+    );
+}
+
+#[test]
+fn paper_step_diverges_with_a_clear_error() {
+    let params = default_case(1200.0, 10.0, 10.0);
+    let mut cfg = SolverConfig::contract_defaults();
+    cfg.method = Method::Rk4 { step_s: 1e-3 };
+    cfg.sample_rate_hz = 1000.0;
+    cfg.oversample = 1;
+    let err = simulate(&params, &cfg).unwrap_err();
+    match &err {
+        CaseError::Diverged {
+            step_s,
+            stability_limit_s,
+            ..
+        } => {
+            assert_eq!(*step_s, 1e-3);
+            assert!(
+                (5e-6..1e-4).contains(stability_limit_s),
+                "limit {stability_limit_s}"
+            );
+        }
+        other => panic!("expected divergence, got {other:?}"),
+    }
+    let msg = err.to_string();
+    assert!(
+        msg.contains("stability limit") && msg.contains("diverged"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_step_that_does_not_divide_the_sample_period_is_rejected_up_front() {
+    let params = default_case(600.0, 10.0, 10.0);
+    let mut cfg = SolverConfig::contract_defaults();
+    cfg.method = Method::Rk4 { step_s: 1.3e-6 };
+    match simulate(&params, &cfg).unwrap_err() {
+        CaseError::StepDoesNotDivide {
+            nearest_below_s,
+            nearest_above_s,
+            sample_period_s,
+            ..
+        } => {
+            assert!((sample_period_s - 5e-6).abs() < 1e-15);
+            assert!(
+                (nearest_below_s - 1.25e-6).abs() < 1e-15,
+                "{nearest_below_s}"
+            );
+            assert!(
+                (nearest_above_s - 5e-6 / 3.0).abs() < 1e-15,
+                "{nearest_above_s}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn massless_model_runs_and_sees_the_defect() {
+    let mut s = CaseSpec::paper_table1(900.0);
+    s.balls = BallModel::Massless;
+    let mut cfg = SolverConfig::contract_defaults();
+    cfg.record_s = 0.25;
+    let defect = simulate(&CaseParams::new(s.clone()).unwrap(), &cfg)
+        .unwrap()
+        .features;
+    s.defect_amplitude_m = 0.0;
+    let healthy = simulate(&CaseParams::new(s).unwrap(), &cfg)
+        .unwrap()
+        .features;
+    assert!(defect.rms_ms2 > 10.0 * healthy.rms_ms2);
+    assert!(defect.max_contact_force_n > healthy.max_contact_force_n);
+}
