@@ -1,1 +1,196 @@
-fn main() {}
+//! `raceway`: batch parameter sweeps of the ball-bearing vibration model.
+//!
+//! `raceway run [SWEEP.toml]` validates a sweep file, runs its cases in
+//! parallel and writes `cases.parquet`, `spectra.parquet` and `summary.json`
+//! to `results/<name>/`; with no file it runs the paper's speed sweep, which
+//! is compiled in. `raceway plan SWEEP.toml` lists the cases without running.
+
+mod keys;
+mod output;
+mod plan;
+mod run;
+mod sweep;
+
+use std::num::NonZeroUsize;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+
+use crate::sweep::Sweep;
+
+/// `sweeps/paper-speed.toml`, compiled in so that a fresh clone runs with no
+/// files: the paper's Table 2 (MODEL.md §8).
+const EMBEDDED_SWEEP: &str = include_str!("../../../sweeps/paper-speed.toml");
+/// How the embedded sweep is named in messages and summaries.
+const EMBEDDED_NAME: &str = "paper-speed.toml (embedded)";
+
+/// Exit status when every case ran but some failed (results are written).
+const EXIT_CASES_FAILED: u8 = 1;
+/// Exit status for an invalid sweep file or an I/O error (nothing written).
+const EXIT_ERROR: u8 = 2;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "raceway",
+    version,
+    about = "Parameter sweeps of a ball bearing with a distributed outer-race defect",
+    after_help = "Exit status: 0 all cases ok; 1 the sweep ran but some cases failed \
+                  (results written, failures recorded); 2 invalid sweep file or I/O error."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run a sweep and write results/<name>/ (cases.parquet, spectra.parquet, summary.json).
+    Run {
+        /// The sweep file; without it, the embedded paper speed sweep
+        /// (sweeps/paper-speed.toml) runs.
+        sweep: Option<PathBuf>,
+        /// Results folder [default: results/<name>]
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Worker threads [default: all cores]
+        #[arg(long, value_name = "N")]
+        threads: Option<NonZeroUsize>,
+    },
+    /// Validate a sweep and list its cases without running them.
+    Plan {
+        /// The sweep file; without it, the embedded paper speed sweep.
+        sweep: Option<PathBuf>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Reads and validates the sweep (the embedded one when `path` is None).
+fn load(path: Option<&PathBuf>) -> Result<Sweep> {
+    let (label, text) = match path {
+        Some(p) => (
+            p.display().to_string(),
+            std::fs::read_to_string(p)
+                .with_context(|| format!("reading sweep file {}", p.display()))?,
+        ),
+        None => (EMBEDDED_NAME.to_string(), EMBEDDED_SWEEP.to_string()),
+    };
+    Ok(Sweep::parse(&label, &text)?)
+}
+
+/// Writes to stdout; a closed pipe (`raceway plan x | head`) is not an error.
+fn emit(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e).context("writing to stdout"),
+        _ => Ok(()),
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Plan { sweep, json } => {
+            let sweep = load(sweep.as_ref())?;
+            let text = if json {
+                format!("{}\n", serde_json::to_string_pretty(&plan::json(&sweep))?)
+            } else {
+                plan::text(&sweep)
+            };
+            emit(&text)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Run {
+            sweep,
+            out,
+            threads,
+        } => {
+            let sweep = load(sweep.as_ref())?;
+            let out_dir = out.unwrap_or_else(|| PathBuf::from("results").join(&sweep.name));
+            let threads = threads
+                .map(NonZeroUsize::get)
+                .or_else(|| {
+                    std::thread::available_parallelism()
+                        .ok()
+                        .map(NonZeroUsize::get)
+                })
+                .unwrap_or(1);
+            let report = run::run(&sweep, &run::RunOptions { out_dir, threads })?;
+            let ok = report.total - report.failed;
+            let mut text = format!(
+                "raceway: {} cases ({ok} ok, {} failed) in {:.1} s; results:\n",
+                report.total, report.failed, report.wall_s
+            );
+            for f in &report.files {
+                text.push_str(&format!("  {}\n", f.display()));
+            }
+            emit(&text)?;
+            if report.failed > 0 {
+                eprintln!(
+                    "raceway: {} case(s) failed; see status/error in cases.parquet and failures in summary.json",
+                    report.failed
+                );
+                Ok(ExitCode::from(EXIT_CASES_FAILED))
+            } else {
+                Ok(ExitCode::SUCCESS)
+            }
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(EXIT_ERROR)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn cli_is_well_formed() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn embedded_sweep_is_the_paper_speed_series() {
+        let s = Sweep::parse(EMBEDDED_NAME, EMBEDDED_SWEEP).unwrap();
+        assert_eq!(s.name, "paper-speed");
+        assert_eq!(s.case_count, 4);
+        assert_eq!(
+            s.axes[0].values,
+            [300.0, 600.0, 900.0, 1200.0]
+                .map(keys::Value::Real)
+                .to_vec()
+        );
+    }
+
+    #[test]
+    fn shipped_sweeps_are_valid() {
+        for (file, text, cases) in [
+            (
+                "paper-defect.toml",
+                include_str!("../../../sweeps/paper-defect.toml"),
+                4,
+            ),
+            (
+                "doe-example.toml",
+                include_str!("../../../sweeps/doe-example.toml"),
+                36,
+            ),
+        ] {
+            let s = Sweep::parse(file, text).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(s.case_count, cases, "{file}");
+        }
+    }
+}

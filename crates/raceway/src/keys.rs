@@ -1,0 +1,434 @@
+//! The parameter keys of a sweep file: their names (unit in the name), kinds,
+//! units, defaults and conversion to the core's SI types.
+//!
+//! This table is the single source of truth for the sweep-file keys and the
+//! parameter columns of `cases.parquet` (same names, same order). Defaults are
+//! not written here: they are read from [`CaseSpec::paper_table1`] and
+//! [`SolverConfig::contract_defaults`] (MODEL.md §1 and §6), converted to the
+//! sweep-file units. The only defaults that the contract does not give are
+//! `rtol` (raceway's choice, [`DEFAULT_RTOL`]) and `speed_rpm` (none: every
+//! sweep must set it).
+
+use raceway_core::{BallModel, CaseSpec, DefectProfile, Method, SolverConfig};
+
+/// Relative tolerance of `method = "adaptive"` when `rtol` is not given.
+/// MODEL.md gives no default; 1e-8 keeps the features of periodic cases
+/// within about 1e-5 of RK4 at 1 µs.
+pub const DEFAULT_RTOL: f64 = 1e-8;
+
+/// Which table of the sweep file a fixed key belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Section {
+    /// `[model]`: the physics of MODEL.md §1.
+    Model,
+    /// `[solver]`: integration and recording (MODEL.md §6).
+    Solver,
+}
+
+impl Section {
+    /// The table name as written in the file.
+    pub fn table(self) -> &'static str {
+        match self {
+            Section::Model => "[model]",
+            Section::Solver => "[solver]",
+        }
+    }
+}
+
+/// The type of a key's value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// A finite real number.
+    Real,
+    /// A whole number >= 0.
+    Count,
+    /// One of a fixed set of words.
+    Choice(&'static [&'static str]),
+}
+
+/// One parameter key.
+#[derive(Clone, Copy, Debug)]
+pub struct Key {
+    /// Name in the sweep file and the output column.
+    pub name: &'static str,
+    /// Table it belongs to when fixed.
+    pub section: Section,
+    /// Value type.
+    pub kind: Kind,
+    /// Unit of the value in the file and the column ("1" when dimensionless,
+    /// "" for words).
+    pub unit: &'static str,
+    /// Field of [`CaseSpec`] it sets (for mapping the core's errors back), or
+    /// "" for solver keys.
+    pub spec_field: &'static str,
+    /// What the key is.
+    pub doc: &'static str,
+}
+
+const PROFILES: &[&str] = &["sine", "flat"];
+const BALLS: &[&str] = &["inertial", "massless"];
+const METHODS: &[&str] = &["rk4", "adaptive"];
+
+const fn key(
+    name: &'static str,
+    section: Section,
+    kind: Kind,
+    unit: &'static str,
+    spec_field: &'static str,
+    doc: &'static str,
+) -> Key {
+    Key {
+        name,
+        section,
+        kind,
+        unit,
+        spec_field,
+        doc,
+    }
+}
+
+use Kind::{Choice, Count, Real};
+use Section::{Model, Solver};
+
+/// Every key, in output-column order.
+#[rustfmt::skip]
+pub const KEYS: &[Key] = &[
+    key("speed_rpm", Model, Real, "rpm", "speed_rpm", "shaft speed N"),
+    key("load_n", Model, Real, "N", "load_n", "radial load W along +y"),
+    key("defect_amplitude_um", Model, Real, "um", "defect_amplitude_m", "defect amplitude R_a (0 = healthy)"),
+    key("defect_arc_deg", Model, Real, "deg", "defect_arc_rad", "angular extent of the defect"),
+    key("defect_waves", Model, Real, "1", "defect_waves", "number of sine waves in the arc"),
+    key("defect_center_deg", Model, Real, "deg", "defect_center_rad", "defect centre angle from +x towards +y"),
+    key("defect_profile", Model, Choice(PROFILES), "", "defect_profile", "defect shape"),
+    key("radial_clearance_um", Model, Real, "um", "radial_clearance_m", "radial internal clearance G_r (total play)"),
+    key("n_balls", Model, Count, "1", "n_balls", "number of balls"),
+    key("ball_diameter_mm", Model, Real, "mm", "ball_diameter_m", "ball diameter d_b"),
+    key("pitch_diameter_mm", Model, Real, "mm", "pitch_diameter_m", "pitch diameter D_p"),
+    key("contact_angle_deg", Model, Real, "deg", "contact_angle_rad", "contact angle"),
+    key("ball_mass_kg", Model, Real, "kg", "ball_mass_kg", "mass of one ball"),
+    key("shaft_mass_kg", Model, Real, "kg", "shaft_mass_kg", "moving mass of the inner ring m_s"),
+    key("rotor_mass_kg", Model, Real, "kg", "rotor_mass_kg", "rotor mass carrying the unbalance"),
+    key("unbalance_eccentricity_um", Model, Real, "um", "unbalance_eccentricity_m", "unbalance eccentricity e"),
+    key("inner_damping_ns_per_m", Model, Real, "N*s/m", "inner_damping_ns_per_m", "inner-ring damping c_s"),
+    key("ball_damping_ns_per_m", Model, Real, "N*s/m", "ball_damping_ns_per_m", "ball radial damping c_b"),
+    key("groove_curvature_inner", Model, Real, "1", "groove_curvature_inner", "inner groove curvature ratio f_i"),
+    key("groove_curvature_outer", Model, Real, "1", "groove_curvature_outer", "outer groove curvature ratio f_o"),
+    key("youngs_modulus_gpa", Model, Real, "GPa", "youngs_modulus_pa", "Young's modulus E"),
+    key("poisson_ratio", Model, Real, "1", "poisson_ratio", "Poisson ratio"),
+    key("balls", Model, Choice(BALLS), "", "balls", "ball model"),
+    key("method", Solver, Choice(METHODS), "", "", "integrator"),
+    key("step_s", Solver, Real, "s", "", "RK4 step (rk4 only)"),
+    key("rtol", Solver, Real, "1", "", "relative tolerance (adaptive only)"),
+    key("settle_s", Solver, Real, "s", "", "settling time integrated and discarded"),
+    key("record_s", Solver, Real, "s", "", "record length"),
+    key("sample_rate_hz", Solver, Real, "Hz", "", "recorded sample rate"),
+    key("oversample", Solver, Count, "1", "", "internal oversampling factor q"),
+];
+
+/// Index of `name` in [`KEYS`].
+pub fn index(name: &str) -> Option<usize> {
+    KEYS.iter().position(|k| k.name == name)
+}
+
+/// Index of a key that must exist (a programming error otherwise).
+fn idx(name: &str) -> usize {
+    index(name).unwrap_or_else(|| unreachable!("no key {name}"))
+}
+
+/// The value of one key in one case.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    /// A real number in the key's unit.
+    Real(f64),
+    /// A whole number.
+    Count(u64),
+    /// A word from the key's choices.
+    Choice(&'static str),
+    /// Not applicable (`step_s` of an adaptive case, `rtol` of an RK4 case)
+    /// or not given (`speed_rpm` before validation).
+    Absent,
+}
+
+impl Value {
+    /// As JSON, for `plan --json` and `summary.json`.
+    pub fn to_json(&self) -> serde_json::Value {
+        match self {
+            Value::Real(x) => serde_json::json!(x),
+            Value::Count(n) => serde_json::json!(n),
+            Value::Choice(s) => serde_json::json!(s),
+            Value::Absent => serde_json::Value::Null,
+        }
+    }
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::Real(x) => write!(f, "{}", fmt_real(*x)),
+            Value::Count(n) => write!(f, "{n}"),
+            Value::Choice(s) => write!(f, "\"{s}\""),
+            Value::Absent => write!(f, "-"),
+        }
+    }
+}
+
+/// Shortest round-trip text of `x`, in exponent form when very small or
+/// large ("1e-6", not "0.000001").
+pub fn fmt_real(x: f64) -> String {
+    let a = x.abs();
+    if a != 0.0 && !(1e-3..1e7).contains(&a) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// Rounds to 12 significant digits: the decimal value a person wrote, after
+/// a unit conversion or a range step added its rounding error.
+pub fn tidy(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    format!("{x:.11e}").parse().unwrap_or(x)
+}
+
+/// The default of every key, in sweep-file units, from MODEL.md's defaults.
+pub fn defaults() -> Vec<Value> {
+    // speed_rpm has no default; the placeholder is overwritten below.
+    let s = CaseSpec::paper_table1(f64::NAN);
+    let c = SolverConfig::contract_defaults();
+    let step_s = match c.method {
+        Method::Rk4 { step_s } => Value::Real(step_s),
+        Method::Adaptive { .. } => Value::Absent,
+    };
+    let method = c.method.name();
+    let r = |x: f64| Value::Real(tidy(x));
+    KEYS.iter()
+        .map(|k| match k.name {
+            "speed_rpm" => Value::Absent,
+            "load_n" => r(s.load_n),
+            "defect_amplitude_um" => r(s.defect_amplitude_m * 1e6),
+            "defect_arc_deg" => r(s.defect_arc_rad.to_degrees()),
+            "defect_waves" => r(s.defect_waves),
+            "defect_center_deg" => r(s.defect_center_rad.to_degrees()),
+            "defect_profile" => Value::Choice(s.defect_profile.as_str()),
+            "radial_clearance_um" => r(s.radial_clearance_m * 1e6),
+            "n_balls" => Value::Count(s.n_balls as u64),
+            "ball_diameter_mm" => r(s.ball_diameter_m * 1e3),
+            "pitch_diameter_mm" => r(s.pitch_diameter_m * 1e3),
+            "contact_angle_deg" => r(s.contact_angle_rad.to_degrees()),
+            "ball_mass_kg" => r(s.ball_mass_kg),
+            "shaft_mass_kg" => r(s.shaft_mass_kg),
+            "rotor_mass_kg" => r(s.rotor_mass_kg),
+            "unbalance_eccentricity_um" => r(s.unbalance_eccentricity_m * 1e6),
+            "inner_damping_ns_per_m" => r(s.inner_damping_ns_per_m),
+            "ball_damping_ns_per_m" => r(s.ball_damping_ns_per_m),
+            "groove_curvature_inner" => r(s.groove_curvature_inner),
+            "groove_curvature_outer" => r(s.groove_curvature_outer),
+            "youngs_modulus_gpa" => r(s.youngs_modulus_pa / 1e9),
+            "poisson_ratio" => r(s.poisson_ratio),
+            "balls" => Value::Choice(s.balls.as_str()),
+            "method" => Value::Choice(method),
+            "step_s" => step_s.clone(),
+            "rtol" => Value::Real(DEFAULT_RTOL),
+            "settle_s" => r(c.settle_s),
+            "record_s" => r(c.record_s),
+            "sample_rate_hz" => r(c.sample_rate_hz),
+            "oversample" => Value::Count(c.oversample as u64),
+            other => unreachable!("no default for {other}"),
+        })
+        .collect()
+}
+
+/// Converts a value of the key `name` (file units) to the SI value of its
+/// [`CaseSpec`] field (for messages).
+pub fn to_si(name: &str, x: f64) -> f64 {
+    match name {
+        "defect_amplitude_um" | "radial_clearance_um" | "unbalance_eccentricity_um" => x / 1e6,
+        "ball_diameter_mm" | "pitch_diameter_mm" => x / 1e3,
+        "defect_arc_deg" | "defect_center_deg" | "contact_angle_deg" => x.to_radians(),
+        "youngs_modulus_gpa" => x * 1e9,
+        _ => x,
+    }
+}
+
+/// The sweep key that sets the [`CaseSpec`] field `field`.
+pub fn key_of_spec_field(field: &str) -> Option<usize> {
+    KEYS.iter()
+        .position(|k| !k.spec_field.is_empty() && k.spec_field == field)
+}
+
+/// Blanks the keys that do not apply to the case's method (`step_s` for
+/// adaptive, `rtol` for rk4), so that they read as null in the outputs.
+pub fn blank_inapplicable(values: &mut [Value]) {
+    match values[idx("method")] {
+        Value::Choice("adaptive") => values[idx("step_s")] = Value::Absent,
+        _ => values[idx("rtol")] = Value::Absent,
+    }
+}
+
+/// Builds the core's spec and solver settings from one case's values
+/// (every key present, in [`KEYS`] order, already type-checked).
+pub fn assemble(values: &[Value], keep_spectrum: bool) -> (CaseSpec, SolverConfig) {
+    let real = |name: &str| match values[idx(name)] {
+        Value::Real(x) => to_si(name, x),
+        ref v => unreachable!("{name} is {v:?}, not a number"),
+    };
+    let count = |name: &str| match values[idx(name)] {
+        Value::Count(n) => usize::try_from(n).unwrap_or(usize::MAX),
+        ref v => unreachable!("{name} is {v:?}, not a count"),
+    };
+    let word = |name: &str| match values[idx(name)] {
+        Value::Choice(s) => s,
+        ref v => unreachable!("{name} is {v:?}, not a word"),
+    };
+    let spec = CaseSpec {
+        n_balls: count("n_balls"),
+        ball_diameter_m: real("ball_diameter_mm"),
+        pitch_diameter_m: real("pitch_diameter_mm"),
+        contact_angle_rad: real("contact_angle_deg"),
+        ball_mass_kg: real("ball_mass_kg"),
+        shaft_mass_kg: real("shaft_mass_kg"),
+        rotor_mass_kg: real("rotor_mass_kg"),
+        load_n: real("load_n"),
+        groove_curvature_inner: real("groove_curvature_inner"),
+        groove_curvature_outer: real("groove_curvature_outer"),
+        youngs_modulus_pa: real("youngs_modulus_gpa"),
+        poisson_ratio: real("poisson_ratio"),
+        radial_clearance_m: real("radial_clearance_um"),
+        inner_damping_ns_per_m: real("inner_damping_ns_per_m"),
+        ball_damping_ns_per_m: real("ball_damping_ns_per_m"),
+        unbalance_eccentricity_m: real("unbalance_eccentricity_um"),
+        speed_rpm: real("speed_rpm"),
+        defect_amplitude_m: real("defect_amplitude_um"),
+        defect_arc_rad: real("defect_arc_deg"),
+        defect_waves: real("defect_waves"),
+        defect_center_rad: real("defect_center_deg"),
+        defect_profile: match word("defect_profile") {
+            "flat" => DefectProfile::Flat,
+            _ => DefectProfile::Sine,
+        },
+        balls: match word("balls") {
+            "massless" => BallModel::Massless,
+            _ => BallModel::Inertial,
+        },
+    };
+    let method = match word("method") {
+        "adaptive" => Method::Adaptive { rtol: real("rtol") },
+        _ => Method::Rk4 {
+            step_s: real("step_s"),
+        },
+    };
+    let config = SolverConfig {
+        method,
+        settle_s: real("settle_s"),
+        record_s: real("record_s"),
+        sample_rate_hz: real("sample_rate_hz"),
+        oversample: count("oversample"),
+        keep_signals: false,
+        keep_spectrum,
+    };
+    (spec, config)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_reproduce_the_contract() {
+        let mut v = defaults();
+        v[idx("speed_rpm")] = Value::Real(600.0);
+        let (spec, config) = assemble(&v, false);
+        let paper = CaseSpec::paper_table1(600.0);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-14 * b.abs().max(1e-300);
+        assert_eq!(spec.n_balls, paper.n_balls);
+        assert_eq!(spec.balls, paper.balls);
+        assert_eq!(spec.defect_profile, paper.defect_profile);
+        let pairs = [
+            (spec.ball_diameter_m, paper.ball_diameter_m),
+            (spec.pitch_diameter_m, paper.pitch_diameter_m),
+            (spec.ball_mass_kg, paper.ball_mass_kg),
+            (spec.shaft_mass_kg, paper.shaft_mass_kg),
+            (spec.rotor_mass_kg, paper.rotor_mass_kg),
+            (spec.load_n, paper.load_n),
+            (spec.groove_curvature_inner, paper.groove_curvature_inner),
+            (spec.groove_curvature_outer, paper.groove_curvature_outer),
+            (spec.youngs_modulus_pa, paper.youngs_modulus_pa),
+            (spec.poisson_ratio, paper.poisson_ratio),
+            (spec.radial_clearance_m, paper.radial_clearance_m),
+            (spec.inner_damping_ns_per_m, paper.inner_damping_ns_per_m),
+            (spec.ball_damping_ns_per_m, paper.ball_damping_ns_per_m),
+            (
+                spec.unbalance_eccentricity_m,
+                paper.unbalance_eccentricity_m,
+            ),
+            (spec.speed_rpm, paper.speed_rpm),
+            (spec.defect_amplitude_m, paper.defect_amplitude_m),
+            (spec.defect_arc_rad, paper.defect_arc_rad),
+            (spec.defect_waves, paper.defect_waves),
+            (spec.defect_center_rad, paper.defect_center_rad),
+        ];
+        for (i, (a, b)) in pairs.iter().enumerate() {
+            assert!(close(*a, *b), "field #{i}: {a} vs {b}");
+        }
+        assert_eq!(spec.contact_angle_rad, 0.0);
+        let c = SolverConfig::contract_defaults();
+        assert_eq!(config.method, c.method);
+        assert_eq!(config.settle_s, c.settle_s);
+        assert_eq!(config.record_s, c.record_s);
+        assert_eq!(config.sample_rate_hz, c.sample_rate_hz);
+        assert_eq!(config.oversample, c.oversample);
+    }
+
+    #[test]
+    fn every_spec_field_has_a_key() {
+        for field in [
+            "n_balls",
+            "ball_diameter_m",
+            "pitch_diameter_m",
+            "contact_angle_rad",
+            "ball_mass_kg",
+            "shaft_mass_kg",
+            "rotor_mass_kg",
+            "load_n",
+            "groove_curvature_inner",
+            "groove_curvature_outer",
+            "youngs_modulus_pa",
+            "poisson_ratio",
+            "radial_clearance_m",
+            "inner_damping_ns_per_m",
+            "ball_damping_ns_per_m",
+            "unbalance_eccentricity_m",
+            "speed_rpm",
+            "defect_amplitude_m",
+            "defect_arc_rad",
+            "defect_waves",
+            "defect_center_rad",
+            "defect_profile",
+            "balls",
+        ] {
+            assert!(key_of_spec_field(field).is_some(), "{field}");
+        }
+    }
+
+    #[test]
+    fn every_key_is_documented_in_the_sweeps_readme() {
+        let readme = include_str!("../../../sweeps/README.md");
+        for k in KEYS {
+            assert!(
+                readme.contains(&format!("`{}`", k.name)),
+                "sweeps/README.md does not document `{}`",
+                k.name
+            );
+        }
+    }
+
+    #[test]
+    fn tidy_removes_conversion_noise() {
+        assert_eq!(tidy(0.1 + 0.2), 0.3);
+        assert_eq!(tidy(17.463e-3 * 1e3), 17.463);
+        assert_eq!(tidy(15f64.to_radians().to_degrees()), 15.0);
+        assert_eq!(tidy(-2.5e-7), -2.5e-7);
+    }
+}

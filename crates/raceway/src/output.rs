@@ -1,0 +1,520 @@
+//! The results folder: `cases.parquet`, `spectra.parquet` and `summary.json`.
+//!
+//! Parquet files are streamed (rows are appended in `case_id` order as cases
+//! finish and flushed in row groups, so memory does not grow with the sweep),
+//! compressed with zstd, and carry the sweep name, file hash and raceway
+//! version in their key-value metadata. Every numeric column's unit is in its
+//! Arrow field metadata under "unit". Each file is written under a temporary
+//! name in the destination folder and renamed into place only when complete.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use arrow::array::{ArrayRef, Float64Builder, Int64Builder, StringBuilder};
+use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use arrow::record_batch::RecordBatch;
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::WriterProperties;
+use raceway_core::{CaseResult, FEATURE_COLUMNS, SpectrumOutput};
+
+use crate::keys::{KEYS, Kind, Value};
+use crate::sweep::Sweep;
+
+/// Rows of `cases.parquet` buffered before they are handed to the writer.
+const CASE_BATCH_ROWS: usize = 256;
+/// Rows per row group of `cases.parquet`.
+const CASE_ROW_GROUP_ROWS: usize = 4096;
+/// Rows of `spectra.parquet` buffered before they are handed to the writer.
+const SPECTRA_BATCH_ROWS: usize = 65_536;
+/// Rows per row group of `spectra.parquet`.
+const SPECTRA_ROW_GROUP_ROWS: usize = 262_144;
+
+/// The version and commit this binary was built from.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+/// `git rev-parse HEAD` at build time, or "unknown".
+pub const GIT_COMMIT: &str = env!("RACEWAY_GIT_COMMIT");
+
+/// What one case produced, as the writer needs it.
+#[derive(Debug)]
+pub struct Outcome {
+    /// The case.
+    pub id: usize,
+    /// Wall time of the case, s.
+    pub wall_s: f64,
+    /// The result, or the error message.
+    pub result: Result<CaseResult, String>,
+}
+
+/// A file written under a temporary name and renamed into place by
+/// [`PendingFile::commit`]; dropped uncommitted, the temporary is removed.
+#[derive(Debug)]
+pub struct PendingFile {
+    tmp: PathBuf,
+    dest: PathBuf,
+    done: bool,
+}
+
+impl PendingFile {
+    /// Creates `dir/.name.partial` for the eventual `dir/name`.
+    pub fn create(dir: &Path, name: &str) -> Result<(PendingFile, File)> {
+        let tmp = dir.join(format!(".{name}.partial"));
+        let dest = dir.join(name);
+        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        Ok((
+            PendingFile {
+                tmp,
+                dest,
+                done: false,
+            },
+            file,
+        ))
+    }
+
+    /// Renames the temporary to its final name.
+    pub fn commit(mut self) -> Result<PathBuf> {
+        std::fs::rename(&self.tmp, &self.dest).with_context(|| {
+            format!("renaming {} to {}", self.tmp.display(), self.dest.display())
+        })?;
+        self.done = true;
+        Ok(self.dest.clone())
+    }
+}
+
+impl Drop for PendingFile {
+    fn drop(&mut self) {
+        if !self.done {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+fn unit_field(name: &str, data_type: DataType, nullable: bool, unit: &str) -> Field {
+    let field = Field::new(name, data_type, nullable);
+    if unit.is_empty() {
+        field
+    } else {
+        field.with_metadata([("unit", unit)])
+    }
+}
+
+fn properties(sweep: &Sweep, table: &str, row_group_rows: usize) -> Result<WriterProperties> {
+    let kv = |k: &str, v: &str| KeyValue::new(format!("raceway.{k}"), v.to_string());
+    Ok(WriterProperties::builder()
+        .set_compression(Compression::ZSTD(ZstdLevel::try_new(3)?))
+        .set_max_row_group_row_count(Some(row_group_rows))
+        .set_key_value_metadata(Some(vec![
+            kv("table", table),
+            kv("sweep_name", &sweep.name),
+            kv("sweep_sha256", &sweep.sha256),
+            kv("version", VERSION),
+            kv("git_commit", GIT_COMMIT),
+        ]))
+        .build())
+}
+
+enum Column {
+    F64(Float64Builder),
+    I64(Int64Builder),
+    Str(StringBuilder),
+}
+
+impl Column {
+    fn finish(&mut self) -> ArrayRef {
+        match self {
+            Column::F64(b) => Arc::new(b.finish()),
+            Column::I64(b) => Arc::new(b.finish()),
+            Column::Str(b) => Arc::new(b.finish()),
+        }
+    }
+
+    fn f64(&mut self, v: Option<f64>) {
+        match self {
+            Column::F64(b) => b.append_option(v),
+            _ => unreachable!("column is not Float64"),
+        }
+    }
+
+    fn i64(&mut self, v: Option<i64>) {
+        match self {
+            Column::I64(b) => b.append_option(v),
+            _ => unreachable!("column is not Int64"),
+        }
+    }
+
+    fn str(&mut self, v: Option<&str>) {
+        match self {
+            Column::Str(b) => b.append_option(v),
+            _ => unreachable!("column is not Utf8"),
+        }
+    }
+}
+
+fn builder(data_type: &DataType) -> Column {
+    match data_type {
+        DataType::Float64 => Column::F64(Float64Builder::new()),
+        DataType::Int64 => Column::I64(Int64Builder::new()),
+        _ => Column::Str(StringBuilder::new()),
+    }
+}
+
+/// The schema of `cases.parquet`: case_id, status, error, every key, every
+/// feature, solver statistics, wall_s.
+pub fn cases_schema() -> SchemaRef {
+    let mut fields = vec![
+        unit_field("case_id", DataType::Int64, false, "1"),
+        Field::new("status", DataType::Utf8, false),
+        Field::new("error", DataType::Utf8, true),
+    ];
+    for key in KEYS {
+        // Only the method-specific settings can be absent.
+        let nullable = matches!(key.name, "step_s" | "rtol");
+        fields.push(match key.kind {
+            Kind::Real => unit_field(key.name, DataType::Float64, nullable, key.unit),
+            Kind::Count => unit_field(key.name, DataType::Int64, nullable, key.unit),
+            Kind::Choice(_) => Field::new(key.name, DataType::Utf8, nullable),
+        });
+    }
+    for (name, unit) in FEATURE_COLUMNS {
+        fields.push(unit_field(name, DataType::Float64, true, unit));
+    }
+    for name in ["steps", "rejected_steps", "rhs_evals"] {
+        fields.push(unit_field(name, DataType::Int64, true, "1"));
+    }
+    fields.push(unit_field("wall_s", DataType::Float64, false, "s"));
+    Arc::new(Schema::new(fields))
+}
+
+/// The schema of `spectra.parquet`.
+pub fn spectra_schema() -> SchemaRef {
+    Arc::new(Schema::new(vec![
+        unit_field("case_id", DataType::Int64, false, "1"),
+        unit_field("freq_hz", DataType::Float64, false, "Hz"),
+        unit_field("amp_ms2", DataType::Float64, false, "m/s^2"),
+        unit_field("env_amp_ms2sq", DataType::Float64, false, "(m/s^2)^2"),
+    ]))
+}
+
+/// A streaming Parquet table.
+struct Table {
+    schema: SchemaRef,
+    columns: Vec<Column>,
+    rows: usize,
+    batch_rows: usize,
+    writer: ArrowWriter<File>,
+    file: PendingFile,
+}
+
+impl Table {
+    fn create(
+        dir: &Path,
+        name: &str,
+        schema: SchemaRef,
+        props: WriterProperties,
+        batch_rows: usize,
+    ) -> Result<Table> {
+        let (pending, file) = PendingFile::create(dir, name)?;
+        let writer = ArrowWriter::try_new(file, schema.clone(), Some(props))
+            .with_context(|| format!("starting {name}"))?;
+        let columns = schema
+            .fields()
+            .iter()
+            .map(|f| builder(f.data_type()))
+            .collect();
+        Ok(Table {
+            schema,
+            columns,
+            rows: 0,
+            batch_rows,
+            writer,
+            file: pending,
+        })
+    }
+
+    fn end_row(&mut self) -> Result<()> {
+        self.rows += 1;
+        if self.rows >= self.batch_rows {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        if self.rows == 0 {
+            return Ok(());
+        }
+        let arrays: Vec<ArrayRef> = self.columns.iter_mut().map(Column::finish).collect();
+        let batch = RecordBatch::try_new(self.schema.clone(), arrays)?;
+        self.writer.write(&batch)?;
+        self.rows = 0;
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<PendingFile> {
+        self.flush()?;
+        let file = self.writer.into_inner()?;
+        file.sync_all()?;
+        Ok(self.file)
+    }
+}
+
+/// Feature min/max over ok cases.
+#[derive(Clone, Debug)]
+pub struct FeatureRange {
+    /// Smallest finite value.
+    pub min: f64,
+    /// Largest finite value.
+    pub max: f64,
+}
+
+/// The writers of one run, fed in `case_id` order.
+pub struct ResultsWriter<'a> {
+    sweep: &'a Sweep,
+    cases: Table,
+    spectra: Option<Table>,
+    /// Count of cases written.
+    pub written: usize,
+    /// Count of failed cases written.
+    pub failed: usize,
+    /// Every failure: case_id and message.
+    pub failures: Vec<(usize, String)>,
+    /// Per-feature range over ok cases, [`FEATURE_COLUMNS`] order.
+    pub ranges: Vec<Option<FeatureRange>>,
+}
+
+impl std::fmt::Debug for ResultsWriter<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ResultsWriter")
+            .field("written", &self.written)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'a> ResultsWriter<'a> {
+    /// Opens the temporary files in `dir`.
+    pub fn create(sweep: &'a Sweep, dir: &Path) -> Result<ResultsWriter<'a>> {
+        let cases = Table::create(
+            dir,
+            "cases.parquet",
+            cases_schema(),
+            properties(sweep, "cases", CASE_ROW_GROUP_ROWS)?,
+            CASE_BATCH_ROWS,
+        )?;
+        let spectra = if sweep.output.spectra {
+            Some(Table::create(
+                dir,
+                "spectra.parquet",
+                spectra_schema(),
+                properties(sweep, "spectra", SPECTRA_ROW_GROUP_ROWS)?,
+                SPECTRA_BATCH_ROWS,
+            )?)
+        } else {
+            None
+        };
+        Ok(ResultsWriter {
+            sweep,
+            cases,
+            spectra,
+            written: 0,
+            failed: 0,
+            failures: Vec::new(),
+            ranges: vec![None; FEATURE_COLUMNS.len()],
+        })
+    }
+
+    /// Appends one case (the next in `case_id` order).
+    pub fn push(&mut self, outcome: &Outcome) -> Result<()> {
+        debug_assert_eq!(outcome.id, self.written);
+        let values = self.sweep.case_values(outcome.id);
+        let mut cols = self.cases.columns.iter_mut();
+        let mut next = || {
+            cols.next()
+                .unwrap_or_else(|| unreachable!("schema mismatch"))
+        };
+        next().i64(Some(outcome.id as i64));
+        match &outcome.result {
+            Ok(_) => {
+                next().str(Some("ok"));
+                next().str(None);
+            }
+            Err(msg) => {
+                next().str(Some("failed"));
+                next().str(Some(msg));
+            }
+        }
+        for v in &values {
+            let col = next();
+            match v {
+                Value::Real(x) => col.f64(Some(*x)),
+                Value::Count(n) => col.i64(Some(i64::try_from(*n).unwrap_or(i64::MAX))),
+                Value::Choice(s) => col.str(Some(s)),
+                Value::Absent => match col {
+                    Column::F64(_) => col.f64(None),
+                    Column::I64(_) => col.i64(None),
+                    Column::Str(_) => col.str(None),
+                },
+            }
+        }
+        match &outcome.result {
+            Ok(r) => {
+                for (i, x) in r.features.values().iter().enumerate() {
+                    next().f64(Some(*x));
+                    if x.is_finite() {
+                        let range = self.ranges[i].get_or_insert(FeatureRange { min: *x, max: *x });
+                        range.min = range.min.min(*x);
+                        range.max = range.max.max(*x);
+                    }
+                }
+                next().i64(Some(r.stats.steps as i64));
+                next().i64(Some(r.stats.rejected_steps as i64));
+                next().i64(Some(r.stats.rhs_evals as i64));
+            }
+            Err(msg) => {
+                for _ in 0..FEATURE_COLUMNS.len() + 3 {
+                    let col = next();
+                    match col {
+                        Column::F64(_) => col.f64(None),
+                        _ => col.i64(None),
+                    }
+                }
+                self.failed += 1;
+                self.failures.push((outcome.id, msg.clone()));
+            }
+        }
+        next().f64(Some(outcome.wall_s));
+        self.cases.end_row()?;
+
+        if let (Some(table), Ok(r)) = (&mut self.spectra, &outcome.result)
+            && let Some(s) = &r.spectrum
+        {
+            write_spectrum(table, outcome.id, s)?;
+        }
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Finishes the Parquet files (still under their temporary names).
+    pub fn finish(self) -> Result<FinishedTables> {
+        let cases = self.cases.finish()?;
+        let spectra = self.spectra.map(Table::finish).transpose()?;
+        Ok(FinishedTables {
+            cases,
+            spectra,
+            failed: self.failed,
+            failures: self.failures,
+            ranges: self.ranges,
+        })
+    }
+}
+
+fn write_spectrum(table: &mut Table, id: usize, s: &SpectrumOutput) -> Result<()> {
+    for (k, (a, e)) in s.amp_ms2.iter().zip(&s.env_amp_ms2sq).enumerate() {
+        let c = &mut table.columns;
+        c[0].i64(Some(id as i64));
+        c[1].f64(Some(k as f64 * s.bin_hz));
+        c[2].f64(Some(*a));
+        c[3].f64(Some(*e));
+        table.end_row()?;
+    }
+    Ok(())
+}
+
+/// Completed tables awaiting their rename, and what the summary needs.
+#[derive(Debug)]
+pub struct FinishedTables {
+    /// `cases.parquet`.
+    pub cases: PendingFile,
+    /// `spectra.parquet`, when asked for.
+    pub spectra: Option<PendingFile>,
+    /// Count of failed cases.
+    pub failed: usize,
+    /// case_id and message of each failure.
+    pub failures: Vec<(usize, String)>,
+    /// Per-feature range over ok cases.
+    pub ranges: Vec<Option<FeatureRange>>,
+}
+
+/// Keeps the bins of `s` at or below `max_hz`.
+pub fn truncate_spectrum(s: &mut SpectrumOutput, max_hz: Option<f64>) {
+    if let Some(max_hz) = max_hz {
+        let keep = ((max_hz / s.bin_hz) * (1.0 + 1e-12)).floor() as usize + 1;
+        s.amp_ms2.truncate(keep);
+        s.env_amp_ms2sq.truncate(keep);
+    }
+}
+
+/// Formats a time as RFC 3339 UTC, e.g. "2024-05-06T07:08:09Z".
+pub fn rfc3339(t: std::time::SystemTime) -> String {
+    let secs = t
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let days = secs.div_euclid(86_400);
+    let rem = secs.rem_euclid(86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, UNIX_EPOCH};
+
+    #[test]
+    fn rfc3339_known_instants() {
+        assert_eq!(rfc3339(UNIX_EPOCH), "1970-01-01T00:00:00Z");
+        let t = UNIX_EPOCH + Duration::from_secs(951_782_400); // leap day 2000
+        assert_eq!(rfc3339(t), "2000-02-29T00:00:00Z");
+        let t = UNIX_EPOCH + Duration::from_secs(1_735_689_599);
+        assert_eq!(rfc3339(t), "2024-12-31T23:59:59Z");
+    }
+
+    #[test]
+    fn schema_has_every_key_and_feature_with_units() {
+        let schema = cases_schema();
+        for key in KEYS {
+            let f = schema.field_with_name(key.name).unwrap();
+            if !matches!(key.kind, Kind::Choice(_)) {
+                assert_eq!(f.metadata().get("unit").map(String::as_str), Some(key.unit));
+            }
+        }
+        for (name, unit) in FEATURE_COLUMNS {
+            let f = schema.field_with_name(name).unwrap();
+            assert_eq!(f.metadata().get("unit").map(String::as_str), Some(unit));
+        }
+        let names: Vec<&str> = schema.fields().iter().map(|f| f.name().as_str()).collect();
+        let mut unique = names.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(unique.len(), names.len(), "duplicate column names");
+    }
+
+    #[test]
+    fn spectrum_truncation_keeps_bins_up_to_max() {
+        let mut s = SpectrumOutput {
+            bin_hz: 2.0,
+            amp_ms2: vec![0.0; 100],
+            env_amp_ms2sq: vec![0.0; 100],
+        };
+        truncate_spectrum(&mut s, Some(10.0));
+        assert_eq!(s.amp_ms2.len(), 6); // 0, 2, 4, 6, 8, 10 Hz
+        assert_eq!(s.env_amp_ms2sq.len(), 6);
+    }
+}

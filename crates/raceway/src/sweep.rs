@@ -1,0 +1,1178 @@
+//! Sweep files: TOML parsed into wire structs at the boundary, then validated
+//! once into a [`Sweep`] whose cases are the cartesian product of its axes.
+//!
+//! Validation is complete before anything runs: every key, every value and
+//! every case's physics (the core's [`CaseParams::new`]) is checked, and the
+//! problems are reported together, each with file, line and column.
+//!
+//! Expansion order: the axes in the order they appear in `[grid]`, the last
+//! one varying fastest (as nested loops read top to bottom). A case's
+//! `case_id` is its index in that order, so it is stable for a given file.
+//! Cases are computed on demand from their id, so a sweep of any size takes
+//! the same memory.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::ops::Range;
+
+use raceway_core::{CaseError, CaseParams, Method, ParamError, SolverConfig};
+use serde::Deserialize;
+use sha2::{Digest, Sha256};
+use toml::Spanned;
+
+use crate::keys::{self, KEYS, Kind, Section, Value};
+
+/// Most values one axis may have.
+pub const MAX_AXIS_LEN: usize = 1_000_000;
+/// Most cases one sweep may have.
+pub const MAX_CASES: usize = 10_000_000;
+/// Case errors reported in full before "and N more".
+const MAX_CASE_PROBLEMS: usize = 5;
+
+/// Top-level keys of a sweep file.
+const TOP_KEYS: &[&str] = &["name", "description", "model", "grid", "solver", "output"];
+/// Keys of `[output]`.
+const OUTPUT_KEYS: &[&str] = &["spectra", "spectra_max_hz"];
+/// Keys of a range axis.
+const RANGE_KEYS: &[&str] = &["start", "stop", "num", "step"];
+
+type WireTable = BTreeMap<Spanned<String>, Spanned<toml::Value>>;
+
+/// The file as written (boundary type; validated into [`Sweep`]).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WireSweep {
+    name: Spanned<String>,
+    description: Option<String>,
+    model: Option<WireTable>,
+    grid: Option<WireTable>,
+    solver: Option<WireTable>,
+    output: Option<WireOutput>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WireOutput {
+    spectra: Option<bool>,
+    spectra_max_hz: Option<Spanned<f64>>,
+}
+
+/// One problem in a sweep file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    /// 1-based line and column, when known.
+    pub at: Option<(usize, usize)>,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+/// Everything wrong with a sweep file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepError {
+    /// The file, as named to the user.
+    pub file: String,
+    /// The problems, in file order where possible.
+    pub problems: Vec<Problem>,
+}
+
+impl fmt::Display for SweepError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let n = self.problems.len();
+        write!(
+            f,
+            "invalid sweep file {} ({n} problem{}); nothing was run",
+            self.file,
+            if n == 1 { "" } else { "s" }
+        )?;
+        for p in &self.problems {
+            match p.at {
+                Some((line, col)) => write!(f, "\n  {}:{line}:{col}: {}", self.file, p.message)?,
+                None => write!(f, "\n  {}: {}", self.file, p.message)?,
+            }
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for SweepError {}
+
+/// Where a key's value comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Origin {
+    /// MODEL.md's default.
+    Default,
+    /// Fixed in `[model]` or `[solver]`.
+    Fixed,
+    /// A grid axis.
+    Axis,
+}
+
+/// One grid axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Axis {
+    /// Index into [`KEYS`].
+    pub key: usize,
+    /// Its values, in file order.
+    pub values: Vec<Value>,
+}
+
+/// `[output]` settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutputSettings {
+    /// Write `spectra.parquet`.
+    pub spectra: bool,
+    /// Highest frequency written to `spectra.parquet`, Hz (None: all bins).
+    pub spectra_max_hz: Option<f64>,
+}
+
+/// A validated sweep.
+#[derive(Clone, Debug)]
+pub struct Sweep {
+    /// Name (also the default results folder).
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// The file as named to the user.
+    pub file: String,
+    /// sha256 of the file's bytes, lower-case hex.
+    pub sha256: String,
+    /// Every key's value before the axes are applied.
+    pub base: Vec<Value>,
+    /// Where each key's value comes from.
+    pub origin: Vec<Origin>,
+    /// Grid axes in expansion order.
+    pub axes: Vec<Axis>,
+    /// `[output]`.
+    pub output: OutputSettings,
+    /// Number of cases (product of the axis lengths).
+    pub case_count: usize,
+    /// Byte span of each key in the file, for messages.
+    spans: Vec<Option<Range<usize>>>,
+    text_lines: LineIndex,
+}
+
+/// One case, ready to run.
+#[derive(Clone, Debug)]
+pub struct Case {
+    /// Validated physics.
+    pub params: CaseParams,
+    /// Solver settings.
+    pub config: SolverConfig,
+}
+
+/// Byte offset to line and column.
+#[derive(Clone, Debug)]
+struct LineIndex {
+    starts: Vec<usize>,
+    text: String,
+}
+
+impl LineIndex {
+    fn new(text: &str) -> LineIndex {
+        let mut starts = vec![0];
+        starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
+        LineIndex {
+            starts,
+            text: text.to_string(),
+        }
+    }
+
+    fn at(&self, offset: usize) -> (usize, usize) {
+        let offset = offset.min(self.text.len());
+        let line = self.starts.partition_point(|&s| s <= offset);
+        let start = self.starts[line - 1];
+        let col = self.text[start..offset].chars().count() + 1;
+        (line, col)
+    }
+}
+
+/// The closest of `candidates` to `word`, if any is close enough to be a
+/// likely typo.
+pub fn closest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+    candidates
+        .into_iter()
+        .map(|c| (strsim::jaro_winkler(word, c), c))
+        .filter(|(score, c)| *score >= 0.8 || strsim::damerau_levenshtein(word, c) <= 1)
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| c)
+}
+
+fn did_you_mean<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> String {
+    match closest(word, candidates) {
+        Some(c) => format!("; did you mean `{c}`?"),
+        None => String::new(),
+    }
+}
+
+/// A short description of what a key accepts.
+fn allowed(key: &keys::Key) -> String {
+    match key.kind {
+        Kind::Real if key.unit == "1" => "a number".into(),
+        Kind::Real => format!("a number in {}", key.unit),
+        Kind::Count => "a whole number".into(),
+        Kind::Choice(words) => format!(
+            "one of {}",
+            words
+                .iter()
+                .map(|w| format!("\"{w}\""))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+/// Reads one scalar value of `key`.
+fn scalar(key: &keys::Key, v: &toml::Value) -> Result<Value, String> {
+    let bad = || {
+        format!(
+            "`{}` must be {}, not {} `{}`",
+            key.name,
+            allowed(key),
+            v.type_str(),
+            v
+        )
+    };
+    match key.kind {
+        Kind::Real => {
+            let x = match v {
+                toml::Value::Integer(i) => *i as f64,
+                toml::Value::Float(x) => *x,
+                _ => return Err(bad()),
+            };
+            if x.is_finite() {
+                Ok(Value::Real(x))
+            } else {
+                Err(format!("`{}` must be a finite number, not {x}", key.name))
+            }
+        }
+        Kind::Count => match v {
+            toml::Value::Integer(i) if *i >= 0 => Ok(Value::Count(*i as u64)),
+            toml::Value::Float(x) if *x >= 0.0 && x.fract() == 0.0 && *x < 1e15 => {
+                Ok(Value::Count(*x as u64))
+            }
+            _ => Err(bad()),
+        },
+        Kind::Choice(words) => match v {
+            toml::Value::String(s) => match words.iter().find(|w| **w == s.as_str()) {
+                Some(w) => Ok(Value::Choice(w)),
+                None => Err(format!(
+                    "`{}` must be {}, not \"{s}\"{}",
+                    key.name,
+                    allowed(key),
+                    match closest(s, words.iter().copied()) {
+                        Some(c) => format!("; did you mean \"{c}\"?"),
+                        None => String::new(),
+                    }
+                )),
+            },
+            _ => Err(bad()),
+        },
+    }
+}
+
+fn range_number(key: &keys::Key, t: &toml::Table, field: &str) -> Result<Option<f64>, String> {
+    match t.get(field) {
+        None => Ok(None),
+        Some(toml::Value::Integer(i)) => Ok(Some(*i as f64)),
+        Some(toml::Value::Float(x)) if x.is_finite() => Ok(Some(*x)),
+        Some(other) => Err(format!(
+            "`{}`: range `{field}` must be a finite number, not {} `{other}`",
+            key.name,
+            other.type_str()
+        )),
+    }
+}
+
+/// Reads a grid axis: a list, `{start, stop, num}` or `{start, stop, step}`.
+fn axis_values(key: &keys::Key, v: &toml::Value) -> Result<Vec<Value>, String> {
+    let forms = "a list of values, { start, stop, num } or { start, stop, step }";
+    match v {
+        toml::Value::Array(items) => {
+            if items.is_empty() {
+                return Err(format!("grid axis `{}` is an empty list", key.name));
+            }
+            if items.len() > MAX_AXIS_LEN {
+                return Err(format!(
+                    "grid axis `{}` has {} values, at most {MAX_AXIS_LEN} allowed",
+                    key.name,
+                    items.len()
+                ));
+            }
+            items.iter().map(|item| scalar(key, item)).collect()
+        }
+        toml::Value::Table(t) => {
+            if let Kind::Choice(_) = key.kind {
+                return Err(format!(
+                    "grid axis `{}` takes a list of words ({}), not a range",
+                    key.name,
+                    allowed(key)
+                ));
+            }
+            for k in t.keys() {
+                if !RANGE_KEYS.contains(&k.as_str()) {
+                    return Err(format!(
+                        "grid axis `{}`: unknown range key `{k}`{}; a range is {forms}",
+                        key.name,
+                        did_you_mean(k, RANGE_KEYS.iter().copied())
+                    ));
+                }
+            }
+            let start = range_number(key, t, "start")?;
+            let stop = range_number(key, t, "stop")?;
+            let (Some(start), Some(stop)) = (start, stop) else {
+                return Err(format!(
+                    "grid axis `{}`: a range needs both `start` and `stop`; it is {forms}",
+                    key.name
+                ));
+            };
+            let reals = match (t.get("num"), range_number(key, t, "step")?) {
+                (Some(_), Some(_)) => {
+                    return Err(format!(
+                        "grid axis `{}`: give either `num` or `step`, not both",
+                        key.name
+                    ));
+                }
+                (None, None) => {
+                    return Err(format!(
+                        "grid axis `{}`: a range needs `num` or `step`; it is {forms}",
+                        key.name
+                    ));
+                }
+                (Some(num), None) => {
+                    let num = match num {
+                        toml::Value::Integer(n) if *n >= 1 && *n as usize <= MAX_AXIS_LEN => {
+                            *n as usize
+                        }
+                        _ => {
+                            return Err(format!(
+                                "grid axis `{}`: `num` must be a whole number in 1..={MAX_AXIS_LEN}, not `{num}`",
+                                key.name
+                            ));
+                        }
+                    };
+                    if num == 1 && start != stop {
+                        return Err(format!(
+                            "grid axis `{}`: num = 1 needs start = stop",
+                            key.name
+                        ));
+                    }
+                    (0..num)
+                        .map(|i| {
+                            if i + 1 == num {
+                                stop
+                            } else {
+                                keys::tidy(start + (stop - start) * i as f64 / (num - 1) as f64)
+                            }
+                        })
+                        .collect::<Vec<f64>>()
+                }
+                (None, Some(step)) => {
+                    let span = (stop - start) / step;
+                    if step == 0.0 || span < -1e-9 {
+                        return Err(format!(
+                            "grid axis `{}`: step = {step} does not lead from start = {start} to stop = {stop}",
+                            key.name
+                        ));
+                    }
+                    let count = (span.max(0.0) * (1.0 + 1e-12) + 1e-9).floor() + 1.0;
+                    if count > MAX_AXIS_LEN as f64 {
+                        return Err(format!(
+                            "grid axis `{}` would have {count} values, at most {MAX_AXIS_LEN} allowed",
+                            key.name
+                        ));
+                    }
+                    (0..count as usize)
+                        .map(|i| keys::tidy(start + step * i as f64))
+                        .collect()
+                }
+            };
+            match key.kind {
+                Kind::Count => reals
+                    .into_iter()
+                    .map(|x| {
+                        if x >= 0.0 && x.fract() == 0.0 {
+                            Ok(Value::Count(x as u64))
+                        } else {
+                            Err(format!(
+                                "grid axis `{}`: the range gives {x}, but `{}` must be a whole number",
+                                key.name, key.name
+                            ))
+                        }
+                    })
+                    .collect(),
+                _ => Ok(reals.into_iter().map(Value::Real).collect()),
+            }
+        }
+        other => Err(format!(
+            "grid axis `{}` must be {forms}, not {} `{other}`; to fix one value write it in {}",
+            key.name,
+            other.type_str(),
+            key.section.table()
+        )),
+    }
+}
+
+/// Adds a suggestion to serde's "unknown field" messages.
+fn explain_unknown_field(message: &str) -> String {
+    let Some(rest) = message.split("unknown field `").nth(1) else {
+        return message.to_string();
+    };
+    let Some(field) = rest.split('`').next() else {
+        return message.to_string();
+    };
+    if let Some(i) = keys::index(field) {
+        return format!(
+            "`{field}` is a parameter: fix it in {} or make it an axis in [grid]",
+            KEYS[i].section.table()
+        );
+    }
+    let head = message.split(", expected").next().unwrap_or(message);
+    let candidates = TOP_KEYS.iter().chain(OUTPUT_KEYS).copied();
+    match closest(field, candidates) {
+        Some(c) => format!("{head}; did you mean `{c}`?"),
+        None => format!(
+            "{head}; allowed at the top level: {}; in [output]: {}",
+            TOP_KEYS.join(", "),
+            OUTPUT_KEYS.join(", ")
+        ),
+    }
+}
+
+/// The sha256 of `bytes` in lower-case hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+struct Problems<'a> {
+    lines: &'a LineIndex,
+    list: Vec<(usize, Problem)>,
+}
+
+impl Problems<'_> {
+    fn push(&mut self, span: Option<Range<usize>>, message: String) {
+        let at = span.as_ref().map(|s| self.lines.at(s.start));
+        let order = span.map_or(usize::MAX, |s| s.start);
+        self.list.push((order, Problem { at, message }));
+    }
+}
+
+impl Sweep {
+    /// Parses and validates the sweep file `text`, named `file` in messages.
+    pub fn parse(file: &str, text: &str) -> Result<Sweep, SweepError> {
+        let lines = LineIndex::new(text);
+        let fail = |problems: Vec<Problem>| SweepError {
+            file: file.to_string(),
+            problems,
+        };
+        let wire: WireSweep = toml::from_str(text).map_err(|e| {
+            let at = e.span().map(|s| lines.at(s.start));
+            fail(vec![Problem {
+                at,
+                message: explain_unknown_field(e.message().trim()),
+            }])
+        })?;
+        let mut problems = Problems {
+            lines: &lines,
+            list: Vec::new(),
+        };
+        let name = wire.name.get_ref().clone();
+        let name_ok = !name.is_empty()
+            && !name.starts_with('.')
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+        if !name_ok {
+            problems.push(
+                Some(wire.name.span()),
+                format!(
+                    "`name` = \"{name}\" must be a folder name: letters, digits, '-', '_' and '.', not starting with '.'"
+                ),
+            );
+        }
+
+        let mut base = keys::defaults();
+        let mut origin = vec![Origin::Default; KEYS.len()];
+        let mut spans: Vec<Option<Range<usize>>> = vec![None; KEYS.len()];
+        // Keys written in the file, valid or not (to avoid follow-on errors).
+        let mut mentioned = vec![false; KEYS.len()];
+
+        // Fixed values.
+        for (section, table) in [
+            (Section::Model, &wire.model),
+            (Section::Solver, &wire.solver),
+        ] {
+            let Some(table) = table else { continue };
+            for (k, v) in table {
+                let Some(i) = keys::index(k.get_ref()) else {
+                    let same: Vec<&str> = KEYS
+                        .iter()
+                        .filter(|key| key.section == section)
+                        .map(|key| key.name)
+                        .collect();
+                    problems.push(
+                        Some(k.span()),
+                        format!(
+                            "unknown key `{}` in {}{}",
+                            k.get_ref(),
+                            section.table(),
+                            match closest(k.get_ref(), KEYS.iter().map(|key| key.name)) {
+                                Some(c) => format!("; did you mean `{c}`?"),
+                                None => format!("; allowed keys: {}", same.join(", ")),
+                            }
+                        ),
+                    );
+                    continue;
+                };
+                let key = &KEYS[i];
+                mentioned[i] = true;
+                if key.section != section {
+                    problems.push(
+                        Some(k.span()),
+                        format!(
+                            "`{}` belongs in {}, not {}",
+                            key.name,
+                            key.section.table(),
+                            section.table()
+                        ),
+                    );
+                    continue;
+                }
+                if matches!(v.get_ref(), toml::Value::Array(_) | toml::Value::Table(_)) {
+                    problems.push(
+                        Some(v.span()),
+                        format!(
+                            "`{}` in {} takes one value ({}); to sweep it, make it an axis in [grid]",
+                            key.name,
+                            section.table(),
+                            allowed(key)
+                        ),
+                    );
+                    continue;
+                }
+                match scalar(key, v.get_ref()) {
+                    Ok(value) => {
+                        base[i] = value;
+                        origin[i] = Origin::Fixed;
+                        spans[i] = Some(k.span());
+                    }
+                    Err(msg) => problems.push(Some(v.span()), msg),
+                }
+            }
+        }
+
+        // Axes, in file order.
+        let mut axes: Vec<(usize, Axis)> = Vec::new();
+        if let Some(grid) = &wire.grid {
+            for (k, v) in grid {
+                let Some(i) = keys::index(k.get_ref()) else {
+                    problems.push(
+                        Some(k.span()),
+                        format!(
+                            "unknown key `{}` in [grid]{}",
+                            k.get_ref(),
+                            match closest(k.get_ref(), KEYS.iter().map(|key| key.name)) {
+                                Some(c) => format!("; did you mean `{c}`?"),
+                                None => format!(
+                                    "; allowed keys: {}",
+                                    KEYS.iter()
+                                        .map(|key| key.name)
+                                        .collect::<Vec<_>>()
+                                        .join(", ")
+                                ),
+                            }
+                        ),
+                    );
+                    continue;
+                };
+                let key = &KEYS[i];
+                mentioned[i] = true;
+                if origin[i] == Origin::Fixed {
+                    let (line, _) = spans[i].as_ref().map_or((0, 0), |s| lines.at(s.start));
+                    problems.push(
+                        Some(k.span()),
+                        format!(
+                            "`{}` is fixed in {} (line {line}) and also a grid axis; a key is either fixed or an axis",
+                            key.name,
+                            key.section.table()
+                        ),
+                    );
+                    continue;
+                }
+                match axis_values(key, v.get_ref()) {
+                    Ok(values) => {
+                        origin[i] = Origin::Axis;
+                        spans[i] = Some(k.span());
+                        axes.push((k.span().start, Axis { key: i, values }));
+                    }
+                    Err(msg) => problems.push(Some(v.span()), msg),
+                }
+            }
+        }
+        axes.sort_by_key(|(start, _)| *start);
+        let axes: Vec<Axis> = axes.into_iter().map(|(_, a)| a).collect();
+
+        let speed = keys::index("speed_rpm").unwrap_or_default();
+        if !mentioned[speed] {
+            problems.push(
+                None,
+                "`speed_rpm` has no default: set it in [model] or make it an axis in [grid]".into(),
+            );
+        }
+
+        // Method-specific settings.
+        let method_i = keys::index("method").unwrap_or_default();
+        if origin[method_i] != Origin::Axis {
+            let method = base[method_i].clone();
+            for (setting, applies) in [("step_s", "rk4"), ("rtol", "adaptive")] {
+                let i = keys::index(setting).unwrap_or_default();
+                if origin[i] != Origin::Default && method != Value::Choice(applies) {
+                    problems.push(
+                        spans[i].clone(),
+                        format!(
+                            "`{setting}` applies only to method = \"{applies}\", but method is {method}"
+                        ),
+                    );
+                }
+            }
+        }
+
+        let output = match wire.output {
+            None => OutputSettings {
+                spectra: false,
+                spectra_max_hz: None,
+            },
+            Some(out) => {
+                let spectra = out.spectra.unwrap_or(false);
+                if let Some(max) = &out.spectra_max_hz {
+                    let x = *max.get_ref();
+                    if !spectra {
+                        problems.push(
+                            Some(max.span()),
+                            "`spectra_max_hz` has no effect without `spectra = true` in [output]"
+                                .into(),
+                        );
+                    } else if !(x.is_finite() && x > 0.0) {
+                        problems.push(
+                            Some(max.span()),
+                            format!("`spectra_max_hz` must be a number of Hz > 0, not {x}"),
+                        );
+                    }
+                }
+                OutputSettings {
+                    spectra,
+                    spectra_max_hz: out.spectra_max_hz.map(|s| s.into_inner()),
+                }
+            }
+        };
+
+        let mut case_count: usize = 1;
+        for axis in &axes {
+            case_count = case_count.saturating_mul(axis.values.len());
+        }
+        if case_count > MAX_CASES {
+            problems.push(
+                None,
+                format!(
+                    "the grid has {case_count} cases ({}), at most {MAX_CASES} allowed",
+                    axes.iter()
+                        .map(|a| format!("{} × {}", KEYS[a.key].name, a.values.len()))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            );
+        }
+
+        if !problems.list.is_empty() {
+            let mut list = problems.list;
+            list.sort_by_key(|(order, _)| *order);
+            return Err(fail(list.into_iter().map(|(_, p)| p).collect()));
+        }
+
+        let sweep = Sweep {
+            name,
+            description: wire.description.unwrap_or_default(),
+            file: file.to_string(),
+            sha256: sha256_hex(text.as_bytes()),
+            base,
+            origin,
+            axes,
+            output,
+            case_count,
+            spans,
+            text_lines: lines.clone(),
+        };
+
+        // Every case's physics, before anything runs.
+        let mut case_problems = Vec::new();
+        let mut failed_cases = 0usize;
+        for id in 0..sweep.case_count {
+            if let Err((span, message)) = sweep.case(id).map(|_| ()) {
+                failed_cases += 1;
+                if case_problems.len() < MAX_CASE_PROBLEMS {
+                    case_problems.push(Problem {
+                        at: span.map(|s| lines.at(s.start)),
+                        message,
+                    });
+                }
+            }
+        }
+        if failed_cases > 0 {
+            if failed_cases > case_problems.len() {
+                case_problems.push(Problem {
+                    at: None,
+                    message: format!(
+                        "... and {} more invalid cases ({failed_cases} of {} in all)",
+                        failed_cases - case_problems.len(),
+                        sweep.case_count
+                    ),
+                });
+            }
+            return Err(fail(case_problems));
+        }
+        Ok(sweep)
+    }
+
+    /// Every key's value in case `id` (file units, [`KEYS`] order), with the
+    /// keys that do not apply to its method blanked.
+    pub fn case_values(&self, id: usize) -> Vec<Value> {
+        let mut values = self.base.clone();
+        let mut rest = id;
+        for axis in self.axes.iter().rev() {
+            let n = axis.values.len();
+            values[axis.key] = axis.values[rest % n].clone();
+            rest /= n;
+        }
+        keys::blank_inapplicable(&mut values);
+        values
+    }
+
+    /// "speed_rpm = 600, load_n = 500": the axis values of case `id`.
+    pub fn describe_case(&self, id: usize) -> String {
+        let values = self.case_values(id);
+        let axes: Vec<String> = self
+            .axes
+            .iter()
+            .map(|a| format!("{} = {}", KEYS[a.key].name, values[a.key]))
+            .collect();
+        if axes.is_empty() {
+            format!("case {id}")
+        } else {
+            format!("case {id} ({})", axes.join(", "))
+        }
+    }
+
+    /// "file:line:col" of where `key` is set, or "" for a default.
+    fn key_at(&self, key: usize) -> Option<Range<usize>> {
+        self.spans[key].clone()
+    }
+
+    /// Builds and validates case `id`. The error carries the span to point
+    /// at and a message naming the case and the parameter.
+    pub fn case(&self, id: usize) -> Result<Case, (Option<Range<usize>>, String)> {
+        let values = self.case_values(id);
+        let (spec, config) = keys::assemble(&values, self.output.spectra);
+        let first_axis_span = self.axes.first().and_then(|a| self.key_at(a.key));
+        let origin_note = |i: usize| match self.origin[i] {
+            Origin::Default => " (default)",
+            Origin::Fixed => "",
+            Origin::Axis => "",
+        };
+        if let Err((key, message)) = check_solver(&config) {
+            let i = keys::index(key).unwrap_or_default();
+            return Err((
+                self.key_at(i).or(first_axis_span),
+                format!("{}: {message}", self.describe_case(id)),
+            ));
+        }
+        match CaseParams::new(spec) {
+            Ok(params) => Ok(Case { params, config }),
+            Err(e) => {
+                let field = e.field();
+                let key = keys::key_of_spec_field(field);
+                let (span, what) = match key {
+                    Some(i) => {
+                        let value = match &e {
+                            ParamError::NotFinite { value, .. }
+                            | ParamError::OutOfRange { value, .. } => *value,
+                        };
+                        let shown = match &values[i] {
+                            Value::Real(x) => keys::fmt_real(*x),
+                            _ => format!("{value}"),
+                        };
+                        (
+                            self.key_at(i).or(first_axis_span),
+                            format!("{} = {shown}{}", KEYS[i].name, origin_note(i)),
+                        )
+                    }
+                    None => (first_axis_span, field.to_string()),
+                };
+                Err((
+                    span,
+                    format!(
+                        "{}: invalid {what}: {e} (SI units, as the solver sees it)",
+                        self.describe_case(id)
+                    ),
+                ))
+            }
+        }
+    }
+
+    /// The line where the key is set (None for defaults).
+    pub fn line_of(&self, key: usize) -> Option<usize> {
+        self.spans[key]
+            .as_ref()
+            .map(|s| self.text_lines.at(s.start).0)
+    }
+}
+
+/// Checks the solver settings before any case runs. This mirrors the core's
+/// own checks (`SolverConfig` validation and the fixed step dividing the
+/// internal sample period, MODEL.md §6), which are not public; the core
+/// checks again when the case runs. Returns the key and the message.
+fn check_solver(c: &SolverConfig) -> Result<(), (&'static str, String)> {
+    let need = |ok: bool, key: &'static str, value: f64, rule: &str| {
+        if ok {
+            Ok(())
+        } else {
+            Err((key, format!("{key} = {value} is invalid: {rule}")))
+        }
+    };
+    need(
+        c.sample_rate_hz > 0.0,
+        "sample_rate_hz",
+        c.sample_rate_hz,
+        "must be > 0",
+    )?;
+    need(c.record_s > 0.0, "record_s", c.record_s, "must be > 0")?;
+    need(
+        c.record_len() >= 64,
+        "record_s",
+        c.record_s,
+        "record_s × sample_rate_hz must give at least 64 samples",
+    )?;
+    need(
+        c.record_len() <= 50_000_000,
+        "record_s",
+        c.record_s,
+        "at most 5e7 recorded samples",
+    )?;
+    need(c.settle_s >= 0.0, "settle_s", c.settle_s, "must be >= 0")?;
+    need(
+        (1..=1000).contains(&c.oversample),
+        "oversample",
+        c.oversample as f64,
+        "must be in 1..=1000",
+    )?;
+    match c.method {
+        Method::Rk4 { step_s } => {
+            need(step_s > 0.0, "step_s", step_s, "must be > 0")?;
+            let period_s = c.internal_period_s();
+            let ratio = period_s / step_s;
+            let m = ratio.round();
+            if !(m >= 1.0 && (ratio - m).abs() <= 1e-9 * ratio) {
+                let up = ratio.ceil().max(1.0);
+                let down = ratio.floor();
+                let e = CaseError::StepDoesNotDivide {
+                    step_s,
+                    sample_period_s: period_s,
+                    nearest_below_s: period_s / up,
+                    nearest_above_s: if down >= 1.0 {
+                        period_s / down
+                    } else {
+                        period_s
+                    },
+                };
+                return Err(("step_s", e.to_string()));
+            }
+        }
+        Method::Adaptive { rtol } => need(
+            (1e-14..=1e-1).contains(&rtol),
+            "rtol",
+            rtol,
+            "must be in [1e-14, 0.1]",
+        )?,
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Sweep, SweepError> {
+        Sweep::parse("t.toml", text)
+    }
+
+    fn err(text: &str) -> SweepError {
+        parse(text).expect_err("should be invalid")
+    }
+
+    fn reals(sweep: &Sweep, axis: usize) -> Vec<f64> {
+        sweep.axes[axis]
+            .values
+            .iter()
+            .map(|v| match v {
+                Value::Real(x) => *x,
+                Value::Count(n) => *n as f64,
+                other => panic!("{other:?}"),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn grid_is_the_cartesian_product_last_axis_fastest() {
+        let s = parse(
+            "name = \"g\"\n[grid]\nspeed_rpm = [300, 600, 900]\nload_n = { start = 500, stop = 2000, num = 4 }\nballs = [\"inertial\", \"massless\"]\n",
+        )
+        .unwrap();
+        assert_eq!(s.case_count, 24);
+        assert_eq!(reals(&s, 1), vec![500.0, 1000.0, 1500.0, 2000.0]);
+        let speed = keys::index("speed_rpm").unwrap();
+        let load = keys::index("load_n").unwrap();
+        let balls = keys::index("balls").unwrap();
+        let v0 = s.case_values(0);
+        assert_eq!(v0[speed], Value::Real(300.0));
+        assert_eq!(v0[load], Value::Real(500.0));
+        assert_eq!(v0[balls], Value::Choice("inertial"));
+        let v1 = s.case_values(1);
+        assert_eq!(v1[balls], Value::Choice("massless"));
+        assert_eq!(v1[load], Value::Real(500.0));
+        let v2 = s.case_values(2);
+        assert_eq!(v2[load], Value::Real(1000.0));
+        let last = s.case_values(23);
+        assert_eq!(last[speed], Value::Real(900.0));
+        assert_eq!(last[load], Value::Real(2000.0));
+        assert_eq!(last[balls], Value::Choice("massless"));
+        // Every combination exactly once.
+        let mut seen = std::collections::BTreeSet::new();
+        for id in 0..s.case_count {
+            let v = s.case_values(id);
+            seen.insert(format!("{} {} {}", v[speed], v[load], v[balls]));
+        }
+        assert_eq!(seen.len(), 24);
+    }
+
+    #[test]
+    fn axes_follow_file_order_not_key_order() {
+        let s = parse("name = \"g\"\n[grid]\nload_n = [1, 2]\nspeed_rpm = [300, 600]\n").unwrap();
+        assert_eq!(KEYS[s.axes[0].key].name, "load_n");
+        assert_eq!(KEYS[s.axes[1].key].name, "speed_rpm");
+    }
+
+    #[test]
+    fn step_ranges_include_the_stop_and_are_tidy() {
+        let s = parse(
+            "name = \"g\"\n[model]\nspeed_rpm = 600\n[grid]\ndefect_amplitude_um = { start = 0, stop = 1, step = 0.1 }\n",
+        )
+        .unwrap();
+        let v = reals(&s, 0);
+        assert_eq!(v.len(), 11);
+        assert_eq!(v[3], 0.3);
+        assert_eq!(v[10], 1.0);
+        let s = parse(
+            "name = \"g\"\n[model]\nspeed_rpm = 600\n[grid]\nn_balls = { start = 6, stop = 9, step = 1 }\n",
+        )
+        .unwrap();
+        assert_eq!(
+            s.axes[0].values,
+            (6..=9).map(Value::Count).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn no_axes_is_one_case() {
+        let s = parse("name = \"one\"\n[model]\nspeed_rpm = 600\n").unwrap();
+        assert_eq!(s.case_count, 1);
+        assert_eq!(s.describe_case(0), "case 0");
+    }
+
+    #[test]
+    fn fixed_values_and_defaults_fill_every_key() {
+        let s = parse(
+            "name = \"f\"\n[model]\nspeed_rpm = 600\nload_n = 1500\n[solver]\nrecord_s = 0.5\n",
+        )
+        .unwrap();
+        let v = s.case_values(0);
+        assert_eq!(v[keys::index("load_n").unwrap()], Value::Real(1500.0));
+        assert_eq!(v[keys::index("record_s").unwrap()], Value::Real(0.5));
+        assert_eq!(v[keys::index("n_balls").unwrap()], Value::Count(7));
+        assert_eq!(v[keys::index("method").unwrap()], Value::Choice("rk4"));
+        assert_eq!(v[keys::index("rtol").unwrap()], Value::Absent);
+        assert_eq!(s.origin[keys::index("load_n").unwrap()], Origin::Fixed);
+        assert_eq!(
+            s.origin[keys::index("ball_mass_kg").unwrap()],
+            Origin::Default
+        );
+    }
+
+    #[test]
+    fn misspelled_keys_get_a_suggestion_and_a_position() {
+        let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[grid]\nload_nn = [1, 2]\n");
+        assert_eq!(e.problems.len(), 1);
+        assert_eq!(e.problems[0].at, Some((5, 1)));
+        assert!(
+            e.problems[0].message.contains("did you mean `load_n`"),
+            "{e}"
+        );
+        let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\nball_diameter_m = 17\n");
+        assert!(e.problems[0].message.contains("`ball_diameter_mm`"), "{e}");
+        let e = err("name = \"x\"\n[grd]\nspeed_rpm = [1]\n");
+        assert!(e.to_string().contains("did you mean `grid`"), "{e}");
+        assert_eq!(e.problems[0].at.map(|a| a.0), Some(2));
+        let e = err(
+            "name = \"x\"\n[model]\nspeed_rpm = 600\n[output]\nspectra = true\nspectra_max = 5\n",
+        );
+        assert!(
+            e.to_string().contains("did you mean `spectra_max_hz`"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn values_are_type_checked() {
+        let e = err(
+            "name = \"x\"\n[model]\nspeed_rpm = \"fast\"\nballs = \"inertal\"\nn_balls = 7.5\n",
+        );
+        assert_eq!(e.problems.len(), 3, "{e}");
+        let text = e.to_string();
+        assert!(
+            text.contains("t.toml:3:13: `speed_rpm` must be a number in rpm"),
+            "{text}"
+        );
+        assert!(text.contains("did you mean \"inertial\""), "{text}");
+        assert!(text.contains("`n_balls` must be a whole number"), "{text}");
+    }
+
+    #[test]
+    fn a_key_is_fixed_or_an_axis_not_both() {
+        let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[grid]\nspeed_rpm = [1, 2]\n");
+        assert!(
+            e.to_string()
+                .contains("fixed in [model] (line 3) and also a grid axis"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn wrong_section_and_list_in_fixed_table() {
+        let e = err("name = \"x\"\n[model]\nspeed_rpm = [600, 900]\nstep_s = 1e-6\n");
+        let text = e.to_string();
+        assert!(text.contains("make it an axis in [grid]"), "{text}");
+        assert!(text.contains("`step_s` belongs in [solver]"), "{text}");
+    }
+
+    #[test]
+    fn bad_ranges_are_explained() {
+        for (range, expect) in [
+            ("{ start = 1, stop = 2 }", "needs `num` or `step`"),
+            ("{ start = 1, stop = 2, num = 3, step = 1 }", "not both"),
+            ("{ start = 1, stop = 2, nm = 3 }", "did you mean `num`"),
+            ("{ start = 2, stop = 1, step = 1 }", "does not lead"),
+            ("{ start = 1, stop = 2, num = 0 }", "`num` must be"),
+            ("[]", "empty list"),
+            ("600", "to fix one value write it in [model]"),
+        ] {
+            let e = err(&format!("name = \"x\"\n[grid]\nspeed_rpm = {range}\n"));
+            assert!(e.to_string().contains(expect), "{range}: {e}");
+            assert_eq!(e.problems[0].at.map(|a| a.0), Some(3), "{range}");
+        }
+    }
+
+    #[test]
+    fn speed_is_required_and_method_settings_must_apply() {
+        let e = err("name = \"x\"\n");
+        assert!(e.to_string().contains("`speed_rpm` has no default"), "{e}");
+        let e = err(
+            "name = \"x\"\n[model]\nspeed_rpm = 600\n[solver]\nmethod = \"adaptive\"\nstep_s = 1e-6\n",
+        );
+        assert!(
+            e.to_string()
+                .contains("`step_s` applies only to method = \"rk4\""),
+            "{e}"
+        );
+        let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[solver]\nrtol = 1e-6\n");
+        assert!(
+            e.to_string()
+                .contains("`rtol` applies only to method = \"adaptive\""),
+            "{e}"
+        );
+        // With method as an axis both may be given; each case uses its own.
+        let s = parse(
+            "name = \"x\"\n[model]\nspeed_rpm = 600\n[solver]\nstep_s = 5e-7\nrtol = 1e-7\n[grid]\nmethod = [\"rk4\", \"adaptive\"]\n",
+        )
+        .unwrap();
+        assert_eq!(
+            s.case_values(0)[keys::index("rtol").unwrap()],
+            Value::Absent
+        );
+        assert_eq!(
+            s.case_values(1)[keys::index("step_s").unwrap()],
+            Value::Absent
+        );
+        assert_eq!(
+            s.case_values(1)[keys::index("rtol").unwrap()],
+            Value::Real(1e-7)
+        );
+    }
+
+    #[test]
+    fn invalid_physics_names_case_parameter_and_line() {
+        let e = err(
+            "name = \"x\"\n[model]\nspeed_rpm = 600\n[grid]\nball_diameter_mm = [17.463, 70]\nload_n = [1000, 2000]\n",
+        );
+        let text = e.to_string();
+        // Cases 2 and 3 have 70 mm balls, which exceed the default pitch.
+        assert_eq!(e.problems.len(), 2, "{text}");
+        assert!(
+            text.contains("case 2 (ball_diameter_mm = 70, load_n = 1000)"),
+            "{text}"
+        );
+        assert!(
+            text.contains("pitch_diameter_mm = 57.5 (default)"),
+            "{text}"
+        );
+        let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\nball_mass_kg = -1\n");
+        assert_eq!(e.problems[0].at, Some((4, 1)), "{e}");
+        assert!(e.to_string().contains("invalid ball_mass_kg = -1"), "{e}");
+    }
+
+    #[test]
+    fn non_dividing_step_is_rejected_before_running() {
+        let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[solver]\nstep_s = 3e-6\n");
+        let text = e.to_string();
+        assert!(text.contains("does not divide"), "{text}");
+        assert!(text.contains("t.toml:5:1"), "{text}");
+    }
+
+    #[test]
+    fn malformed_toml_has_a_position() {
+        let e = err("name = \"x\"\n[model]\nspeed_rpm = = 600\n");
+        assert_eq!(e.problems[0].at.map(|a| a.0), Some(3), "{e}");
+    }
+
+    #[test]
+    fn bad_names_are_rejected() {
+        let e = err("name = \"../evil\"\n[model]\nspeed_rpm = 600\n");
+        assert!(e.to_string().contains("must be a folder name"), "{e}");
+    }
+
+    #[test]
+    fn closest_finds_typos_only() {
+        assert_eq!(
+            closest("speed_rp", KEYS.iter().map(|k| k.name)),
+            Some("speed_rpm")
+        );
+        assert_eq!(closest("zzz", KEYS.iter().map(|k| k.name)), None);
+    }
+
+    #[test]
+    fn hash_is_sha256() {
+        assert_eq!(
+            sha256_hex(b"abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+}
