@@ -29,11 +29,16 @@ fn rhs(c: &mut Criterion) {
     c.bench_function("rhs/inertial_7_balls", |b| {
         b.iter(|| inertial.rhs(black_box(1.3e-4), black_box(&y), black_box(&mut dy)))
     });
+    c.bench_function("rhs/inertial_7_balls_none_in_defect", |b| {
+        b.iter(|| inertial.rhs(black_box(5e-3), black_box(&y), black_box(&mut dy)))
+    });
     let mut massless_spec = CaseSpec::paper_table1(1200.0);
     massless_spec.balls = BallModel::Massless;
     let mp = CaseParams::new(massless_spec).unwrap();
     let massless = MasslessBearing::new(&mp);
-    let ym = equilibrium::solve(&mp).unwrap().initial_state(BallModel::Massless);
+    let ym = equilibrium::solve(&mp)
+        .unwrap()
+        .initial_state(BallModel::Massless);
     let mut dym = [0.0; 4];
     c.bench_function("rhs/massless_7_balls", |b| {
         b.iter(|| massless.rhs(black_box(1.3e-4), black_box(&ym), black_box(&mut dym)))

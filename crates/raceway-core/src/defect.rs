@@ -1,6 +1,6 @@
 //! The distributed outer-race defect (MODEL.md §4).
 
-use std::f64::consts::PI;
+use std::f64::consts::{PI, TAU};
 
 use crate::params::DefectProfile;
 
@@ -39,22 +39,28 @@ impl Defect {
         self.amplitude_m == 0.0
     }
 
-    /// w at an angle from the defect centre given as (cos α, sin α), m.
+    /// w at an angle α from the defect centre, given as cos α and a way to
+    /// compute α itself (any representative; it is wrapped here), m.
     ///
-    /// The cheap test cos α ≥ cos(θ_arc/2) skips the trig for balls outside
-    /// the arc; inside it α = atan2(sin α, cos α) ∈ [−θ_arc/2, θ_arc/2] and
-    /// φ = α + θ_arc/2.
+    /// The cheap test cos α ≥ cos(θ_arc/2) skips everything for balls
+    /// outside the arc (θ_arc ≤ 2π/3 < π, so the test is exact); inside it
+    /// α is wrapped to (−π, π], φ = α + θ_arc/2, and the sine is the fast
+    /// kernel of the hot loop.
     #[inline]
-    pub fn depth_at(&self, cos_alpha: f64, sin_alpha: f64) -> f64 {
+    pub fn depth_at(&self, cos_alpha: f64, alpha_rad: impl FnOnce() -> f64) -> f64 {
         if cos_alpha < self.cos_half_arc {
             return 0.0;
         }
-        let phi = sin_alpha.atan2(cos_alpha) + 0.5 * self.arc_rad;
+        let a = alpha_rad();
+        let a = a - TAU * (a / TAU).round();
+        let phi = a + 0.5 * self.arc_rad;
         if !(0.0..self.arc_rad).contains(&phi) {
             return 0.0;
         }
         match self.profile {
-            DefectProfile::Sine => self.amplitude_m * (self.wavenumber_per_rad * phi).sin(),
+            DefectProfile::Sine => {
+                self.amplitude_m * crate::trig::sin_cos(self.wavenumber_per_rad * phi).0
+            }
             DefectProfile::Flat => self.amplitude_m,
         }
     }
@@ -85,7 +91,7 @@ mod tests {
             for i in 0..20_000 {
                 let theta = -7.0 + 14.0 * i as f64 / 20_000.0;
                 let alpha = theta - center;
-                let fast = d.depth_at(alpha.cos(), alpha.sin());
+                let fast = d.depth_at(alpha.cos(), || alpha + 6.0 * TAU);
                 let slow = d.depth_at_angle(theta, center);
                 assert!(
                     (fast - slow).abs() < 1e-15,
@@ -102,9 +108,9 @@ mod tests {
         // A quarter wave into the arc the depth is R_a.
         let quarter = arc / 32.0;
         let a = -0.5 * arc + quarter;
-        assert!((d.depth_at(a.cos(), a.sin()) - 10e-6).abs() < 1e-12);
+        assert!((d.depth_at(a.cos(), || a) - 10e-6).abs() < 1e-12);
         // Just outside the arc it is zero.
         let out = 0.5 * arc + 1e-6;
-        assert_eq!(d.depth_at(out.cos(), out.sin()), 0.0);
+        assert_eq!(d.depth_at(out.cos(), || out), 0.0);
     }
 }

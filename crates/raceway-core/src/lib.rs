@@ -22,6 +22,7 @@ pub mod params;
 pub mod sampling;
 pub mod simulate;
 pub mod spectrum;
+mod trig;
 
 pub use error::{CaseError, ParamError};
 pub use features::{FEATURE_COLUMNS, Features};

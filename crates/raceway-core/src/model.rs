@@ -24,8 +24,9 @@ pub const Y_ACCEL: usize = 3;
 /// the inner-ring forcing.
 #[derive(Clone, Debug)]
 pub struct BearingCommon {
-    /// (cos, sin) of 2π(j−1)/n_b: ball j's angle from the defect centre at t = 0.
-    ball_offsets: Vec<(f64, f64)>,
+    /// (cos, sin, angle) of 2π(j−1)/n_b: ball j's angle from the defect
+    /// centre at t = 0.
+    ball_offsets: Vec<(f64, f64, f64)>,
     /// (cos θ_d, sin θ_d).
     defect_center: (f64, f64),
     /// ω_c, rad/s: the rate of every ball angle.
@@ -50,7 +51,7 @@ impl BearingCommon {
         let ball_offsets = (0..n)
             .map(|j| {
                 let a = 2.0 * PI * j as f64 / n as f64;
-                (a.cos(), a.sin())
+                (a.cos(), a.sin(), a)
             })
             .collect();
         BearingCommon {
@@ -76,18 +77,19 @@ impl BearingCommon {
         self.ball_offsets.len()
     }
 
-    /// (cos ω_c t, sin ω_c t): one trig call per evaluation; each ball's angle
-    /// is then a rotation of its precomputed offset.
+    /// (cos ω_c t, sin ω_c t, ω_c t): one trig call per evaluation; each
+    /// ball's angle is then a rotation of its precomputed offset.
     #[inline]
-    fn cage_rotation(&self, t_s: f64) -> (f64, f64) {
-        let (s, c) = (self.cage_speed_rad_s * t_s).sin_cos();
-        (c, s)
+    fn cage_rotation(&self, t_s: f64) -> (f64, f64, f64) {
+        let angle = self.cage_speed_rad_s * t_s;
+        let (s, c) = crate::trig::sin_cos(angle);
+        (c, s, angle)
     }
 
     /// Ball j's geometry at cage rotation `rot`: returns
     /// ((cos θ_j, sin θ_j), w(θ_j)).
     #[inline]
-    fn ball(&self, offset: (f64, f64), rot: (f64, f64)) -> ((f64, f64), f64) {
+    fn ball(&self, offset: (f64, f64, f64), rot: (f64, f64, f64)) -> ((f64, f64), f64) {
         // α_j = 2π(j−1)/n_b + ω_c t, the angle from the defect centre.
         let ca = offset.0 * rot.0 - offset.1 * rot.1;
         let sa = offset.1 * rot.0 + offset.0 * rot.1;
@@ -95,14 +97,14 @@ impl BearingCommon {
         let (cd, sd) = self.defect_center;
         let c = cd * ca - sd * sa;
         let s = sd * ca + cd * sa;
-        ((c, s), self.defect.depth_at(ca, sa))
+        ((c, s), self.defect.depth_at(ca, || offset.2 + rot.2))
     }
 
     /// Inner-ring accelerations from the summed contact force (fx, fy) on the
     /// ring: m_s ẍ = f_x − c_s ẋ + F_u cos ω_s t; m_s ÿ = f_y − c_s ẏ + W + F_u sin ω_s t.
     #[inline]
     fn ring_accel(&self, t_s: f64, fx: f64, fy: f64, vx: f64, vy: f64) -> (f64, f64) {
-        let (su, cu) = (self.shaft_speed_rad_s * t_s).sin_cos();
+        let (su, cu) = crate::trig::sin_cos(self.shaft_speed_rad_s * t_s);
         let inv_m = 1.0 / self.shaft_mass_kg;
         let c = self.inner_damping_ns_per_m;
         (
@@ -120,14 +122,12 @@ impl BearingCommon {
     }
 }
 
-/// ⟨δ⟩^{3/2}: δ√δ for δ > 0, else 0.
+/// ⟨δ⟩^{3/2}: δ√δ for δ > 0, else 0. Branch-free: contacts open and close
+/// unpredictably, and a mispredicted branch costs more than the sqrt.
 #[inline(always)]
 fn pos_pow15(delta_m: f64) -> f64 {
-    if delta_m > 0.0 {
-        delta_m * delta_m.sqrt()
-    } else {
-        0.0
-    }
+    let d = delta_m.max(0.0);
+    d * d.sqrt()
 }
 
 /// The 2 + n_b DOF model with ball inertia (MODEL.md §5).

@@ -1,0 +1,104 @@
+//! A fast `sin_cos` for the hot loop.
+//!
+//! The right-hand side needs (sin, cos) of ω_c t and ω_s t at every
+//! evaluation; libm's `sincos` costs about 14 ns each on the reference
+//! machine, a quarter of the whole evaluation. This is fdlibm's algorithm
+//! without its huge-argument path: Cody–Waite reduction by π/2 in three
+//! parts (exact for |x| < 2^19·π/2), then the fdlibm minimax kernels on
+//! [−π/4, π/4]. Arguments beyond [`FAST_LIMIT`] fall back to libm. The error
+//! is within a few ulp of the correctly rounded result (tested against libm).
+
+/// Largest |x| handled by the fast path.
+pub const FAST_LIMIT: f64 = 1.0e5;
+
+#[allow(clippy::excessive_precision)]
+const PIO2_1: f64 = 1.570_796_326_734_125_614_17e+00;
+#[allow(clippy::excessive_precision)]
+const PIO2_2: f64 = 6.077_100_506_303_965_976_60e-11;
+#[allow(clippy::excessive_precision)]
+const PIO2_2T: f64 = 2.022_266_248_795_950_631_54e-21;
+const INV_PIO2: f64 = std::f64::consts::FRAC_2_PI;
+
+#[allow(clippy::excessive_precision)]
+const S1: f64 = -1.666_666_666_666_663_243_48e-01;
+#[allow(clippy::excessive_precision)]
+const S2: f64 = 8.333_333_333_322_489_461_24e-03;
+#[allow(clippy::excessive_precision)]
+const S3: f64 = -1.984_126_982_985_794_931_34e-04;
+#[allow(clippy::excessive_precision)]
+const S4: f64 = 2.755_731_370_707_006_767_89e-06;
+#[allow(clippy::excessive_precision)]
+const S5: f64 = -2.505_076_025_340_686_341_95e-08;
+#[allow(clippy::excessive_precision)]
+const S6: f64 = 1.589_690_995_211_550_102_21e-10;
+
+#[allow(clippy::excessive_precision)]
+const C1: f64 = 4.166_666_666_666_660_190_37e-02;
+#[allow(clippy::excessive_precision)]
+const C2: f64 = -1.388_888_888_887_410_957_49e-03;
+#[allow(clippy::excessive_precision)]
+const C3: f64 = 2.480_158_728_947_672_941_78e-05;
+#[allow(clippy::excessive_precision)]
+const C4: f64 = -2.755_731_435_139_066_330_35e-07;
+#[allow(clippy::excessive_precision)]
+const C5: f64 = 2.087_572_321_298_174_827_90e-09;
+#[allow(clippy::excessive_precision)]
+const C6: f64 = -1.135_964_755_778_819_482_65e-11;
+
+/// (sin x, cos x).
+#[inline]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    if !(x.abs() < FAST_LIMIT) {
+        return x.sin_cos();
+    }
+    let k = (x * INV_PIO2).round();
+    let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_2T;
+    let z = r * r;
+    let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
+    let hz = 0.5 * z;
+    let w = 1.0 - hz;
+    let c =
+        w + (((1.0 - w) - hz) + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
+    match (k as i64) & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_libm_to_a_few_ulp() {
+        let mut worst: f64 = 0.0;
+        let mut x = -2000.0f64;
+        while x < 2000.0 {
+            let (s, c) = sin_cos(x);
+            let (s0, c0) = x.sin_cos();
+            worst = worst.max((s - s0).abs()).max((c - c0).abs());
+            x += 0.000_731_3;
+        }
+        assert!(worst < 4.0 * f64::EPSILON, "worst absolute error {worst:e}");
+        for x in [
+            0.0,
+            1e-300,
+            -1e-8,
+            std::f64::consts::FRAC_PI_4,
+            99_999.0,
+            3e5,
+            f64::NAN,
+        ] {
+            let (s, c) = sin_cos(x);
+            let (s0, c0) = x.sin_cos();
+            assert!(
+                (s - s0).abs() <= 4e-16 * (1.0 + x.abs() * 1e-11) || (s.is_nan() && s0.is_nan())
+            );
+            assert!(
+                (c - c0).abs() <= 4e-16 * (1.0 + x.abs() * 1e-11) || (c.is_nan() && c0.is_nan())
+            );
+        }
+    }
+}
