@@ -48,7 +48,7 @@ const C6: f64 = -1.135_964_755_778_819_482_65e-11;
 /// (sin x, cos x).
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    if !(x.abs() < FAST_LIMIT) {
+    if x.is_nan() || x.abs() >= FAST_LIMIT {
         return x.sin_cos();
     }
     let k = (x * INV_PIO2).round();
