@@ -218,12 +218,12 @@ impl MasslessBearing {
     }
 }
 
-impl OdeSystem for InertialBearing {
-    fn dim(&self) -> usize {
-        4 + 2 * self.common.n_balls()
-    }
-
-    fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
+impl InertialBearing {
+    /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force
+    /// (else 0). One body serves the integrator and the observer, chosen at
+    /// compile time.
+    #[inline(always)]
+    fn evaluate<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
         let c = &self.common;
         let n = c.n_balls();
         let rot = c.cage_rotation(t_s);
@@ -231,7 +231,7 @@ impl OdeSystem for InertialBearing {
         let (u, v) = y[4..4 + 2 * n].split_at(n);
         let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
         let inv_mb = 1.0 / self.ball_mass_kg;
-        let (mut fx, mut fy) = (0.0, 0.0);
+        let (mut fx, mut fy, mut q_max) = (0.0, 0.0, 0.0f64);
         for ((((&offset, &uj), &vj), duj), dvj) in c
             .ball_offsets
             .iter()
@@ -248,12 +248,53 @@ impl OdeSystem for InertialBearing {
             *dvj = (qi - qo + self.centrifugal_force_n - self.ball_damping_ns_per_m * vj) * inv_mb;
             fx -= qi * ct;
             fy -= qi * st;
+            if TRACK_FORCE {
+                q_max = q_max.max(qi).max(qo);
+            }
         }
         let (ax, ay) = c.ring_accel(t_s, fx, fy, y[2], y[3]);
         dy[0] = y[2];
         dy[1] = y[3];
         dy[2] = ax;
         dy[3] = ay;
+        q_max
+    }
+}
+
+impl MasslessBearing {
+    /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force.
+    #[inline(always)]
+    fn evaluate<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        let c = &self.common;
+        let rot = c.cage_rotation(t_s);
+        let (x, yy) = (y[0], y[1]);
+        let (mut fx, mut fy, mut q_max) = (0.0, 0.0, 0.0f64);
+        for &offset in &c.ball_offsets {
+            let ((ct, st), w) = c.ball(offset, rot);
+            let r = x * ct + yy * st;
+            let q = self.series_k * pos_pow15(r - self.half_clearance_m - w);
+            fx -= q * ct;
+            fy -= q * st;
+            if TRACK_FORCE {
+                q_max = q_max.max(q);
+            }
+        }
+        let (ax, ay) = c.ring_accel(t_s, fx, fy, y[2], y[3]);
+        dy[0] = y[2];
+        dy[1] = y[3];
+        dy[2] = ax;
+        dy[3] = ay;
+        q_max
+    }
+}
+
+impl OdeSystem for InertialBearing {
+    fn dim(&self) -> usize {
+        4 + 2 * self.common.n_balls()
+    }
+
+    fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
+        self.evaluate::<false>(t_s, y, dy);
     }
 }
 
@@ -263,30 +304,15 @@ impl OdeSystem for MasslessBearing {
     }
 
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
-        let c = &self.common;
-        let rot = c.cage_rotation(t_s);
-        let (x, yy) = (y[0], y[1]);
-        let (mut fx, mut fy) = (0.0, 0.0);
-        for &offset in &c.ball_offsets {
-            let ((ct, st), w) = c.ball(offset, rot);
-            let r = x * ct + yy * st;
-            let q = self.series_k * pos_pow15(r - self.half_clearance_m - w);
-            fx -= q * ct;
-            fy -= q * st;
-        }
-        let (ax, ay) = c.ring_accel(t_s, fx, fy, y[2], y[3]);
-        dy[0] = y[2];
-        dy[1] = y[3];
-        dy[2] = ax;
-        dy[3] = ay;
+        self.evaluate::<false>(t_s, y, dy);
     }
 }
 
 /// Observables beyond the state derivative.
-pub trait ContactObserver {
-    /// The largest Hertz contact force over all balls and both races at
-    /// (t, y), N.
-    fn max_contact_force_n(&self, t_s: f64, y: &[f64]) -> f64;
+pub trait ContactObserver: OdeSystem {
+    /// Writes f(t, y) into `dy` (as [`OdeSystem::rhs`]) and returns the
+    /// largest Hertz contact force over all balls and both races, N.
+    fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64;
 
     /// Largest |displacement| component of the state (ring and balls), m:
     /// the divergence guard compares it with a physical bound.
@@ -294,20 +320,8 @@ pub trait ContactObserver {
 }
 
 impl ContactObserver for InertialBearing {
-    fn max_contact_force_n(&self, t_s: f64, y: &[f64]) -> f64 {
-        let c = &self.common;
-        let n = c.n_balls();
-        let rot = c.cage_rotation(t_s);
-        let u = &y[4..4 + n];
-        let mut q_max = 0.0f64;
-        for (&offset, &uj) in c.ball_offsets.iter().zip(u) {
-            let ((ct, st), w) = c.ball(offset, rot);
-            let r = y[0] * ct + y[1] * st;
-            let qi = self.inner_k * pos_pow15(r - uj - self.quarter_clearance_m);
-            let qo = self.outer_k * pos_pow15(uj - self.quarter_clearance_m - w);
-            q_max = q_max.max(qi).max(qo);
-        }
-        q_max
+    fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        self.evaluate::<true>(t_s, y, dy)
     }
 
     fn max_displacement_m(&self, y: &[f64]) -> f64 {
@@ -320,16 +334,8 @@ impl ContactObserver for InertialBearing {
 }
 
 impl ContactObserver for MasslessBearing {
-    fn max_contact_force_n(&self, t_s: f64, y: &[f64]) -> f64 {
-        let c = &self.common;
-        let rot = c.cage_rotation(t_s);
-        let mut q_max = 0.0f64;
-        for &offset in &c.ball_offsets {
-            let ((ct, st), w) = c.ball(offset, rot);
-            let r = y[0] * ct + y[1] * st;
-            q_max = q_max.max(self.series_k * pos_pow15(r - self.half_clearance_m - w));
-        }
-        q_max
+    fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        self.evaluate::<true>(t_s, y, dy)
     }
 
     fn max_displacement_m(&self, y: &[f64]) -> f64 {

@@ -509,20 +509,12 @@ struct Sink<'a> {
 impl Sink<'_> {
     /// Records sample `i` at (t, y): ÿ and ẍ from the equations of motion.
     #[inline]
-    fn observe<M: OdeSystem + ContactObserver>(
-        &mut self,
-        model: &M,
-        i: usize,
-        t_s: f64,
-        y: &[f64],
-    ) {
-        model.rhs(t_s, y, &mut self.dy);
+    fn observe<M: ContactObserver>(&mut self, model: &M, i: usize, t_s: f64, y: &[f64]) {
+        let q_max = model.rhs_and_max_contact_force_n(t_s, y, &mut self.dy);
         self.observations += 1;
         self.internal_y[i] = self.dy[Y_ACCEL];
         self.internal_x[i] = self.dy[X_ACCEL];
-        self.max_contact_force_n = self
-            .max_contact_force_n
-            .max(model.max_contact_force_n(t_s, y));
+        self.max_contact_force_n = self.max_contact_force_n.max(q_max);
     }
 }
 

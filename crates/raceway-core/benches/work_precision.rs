@@ -1,0 +1,94 @@
+//! Work-precision table of the integrators on full cases:
+//! `cargo bench -p raceway-core --bench work_precision`.
+//!
+//! For each method setting: the median wall time of one default case
+//! (1.1 s simulated) over REPEATS runs on one thread, and the relative
+//! error of `rms_ms2`, `kurtosis` and `env_bpfo_amp_ms2sq` against a tight
+//! reference (RK4 at 0.25 µs). Two cases: 1200 rpm and 300 rpm, 10 µm,
+//! 1000 N, the other parameters at their MODEL.md defaults.
+
+use std::time::Instant;
+
+use raceway_core::{CaseParams, CaseSpec, Features, Method, SolverConfig, simulate::Workspace};
+
+const REPEATS: usize = 3;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn run(
+    ws: &mut Workspace,
+    params: &CaseParams,
+    method: Method,
+    repeats: usize,
+) -> (Features, f64, u64) {
+    let mut cfg = SolverConfig::contract_defaults();
+    cfg.method = method;
+    let mut times = Vec::new();
+    let mut out = None;
+    for _ in 0..repeats {
+        let t = Instant::now();
+        let r = ws.simulate(params, &cfg).expect("case runs");
+        times.push(t.elapsed().as_secs_f64());
+        out = Some(r);
+    }
+    let r = out.expect("at least one repeat");
+    (r.features, median(times), r.stats.rhs_evals)
+}
+
+fn main() {
+    // `cargo bench` passes --bench; `cargo test --benches` would pass nothing
+    // useful: accept and ignore arguments.
+    let quick = std::env::args().any(|a| a == "--quick");
+    let repeats = if quick { 1 } else { REPEATS };
+    let methods = [
+        Method::Rk4 { step_s: 0.5e-6 },
+        Method::Rk4 { step_s: 1e-6 },
+        Method::Rk4 { step_s: 1.25e-6 },
+        Method::Rk4 { step_s: 2.5e-6 },
+        Method::Adaptive { rtol: 1e-4 },
+        Method::Adaptive { rtol: 1e-5 },
+        Method::Adaptive { rtol: 1e-6 },
+        Method::Adaptive { rtol: 1e-7 },
+        Method::Adaptive { rtol: 1e-8 },
+    ];
+    let mut ws = Workspace::new();
+    println!(
+        "| case | method | setting | median ms | rhs evals | rel err rms | rel err kurtosis | rel err env_bpfo |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for rpm in [1200.0, 300.0] {
+        let params = CaseParams::new(CaseSpec::paper_table1(rpm)).expect("defaults are valid");
+        let (reference, _, _) = run(&mut ws, &params, Method::Rk4 { step_s: 0.25e-6 }, 1);
+        for method in methods {
+            let (f, secs, evals) =
+                match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    run(&mut ws, &params, method, repeats)
+                })) {
+                    Ok(r) => r,
+                    Err(_) => {
+                        println!(
+                            "| {rpm} rpm | {} | {method:?} | failed | | | | |",
+                            method.name()
+                        );
+                        continue;
+                    }
+                };
+            let rel = |a: f64, b: f64| ((a - b) / b).abs();
+            let setting = match method {
+                Method::Rk4 { step_s } => format!("step {:.2} µs", step_s * 1e6),
+                Method::Adaptive { rtol } => format!("rtol {rtol:.0e}"),
+            };
+            println!(
+                "| {rpm} rpm | {} | {setting} | {:.1} | {evals} | {:.1e} | {:.1e} | {:.1e} |",
+                method.name(),
+                secs * 1e3,
+                rel(f.rms_ms2, reference.rms_ms2),
+                rel(f.kurtosis, reference.kurtosis),
+                rel(f.env_bpfo_amp_ms2sq, reference.env_bpfo_amp_ms2sq),
+            );
+        }
+    }
+}
