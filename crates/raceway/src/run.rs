@@ -65,7 +65,7 @@ pub struct RunReport {
 fn run_case(sweep: &Sweep, id: usize, ws: &mut Workspace) -> Outcome {
     let start = Instant::now();
     let result = match sweep.case(id) {
-        Err((_, msg)) => Err(msg),
+        Err(problem) => Err(problem.to_string()),
         Ok(case) => {
             match catch_unwind(AssertUnwindSafe(|| ws.simulate(&case.params, &case.config))) {
                 Ok(Ok(mut r)) => {

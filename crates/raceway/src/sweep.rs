@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::ops::Range;
 
-use raceway_core::{CaseError, CaseParams, Method, ParamError, SolverConfig};
+use raceway_core::{CaseError, CaseParams, Method, SolverConfig};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use toml::Spanned;
@@ -149,6 +149,23 @@ pub struct Sweep {
     /// Byte span of each key in the file, for messages.
     spans: Vec<Option<Range<usize>>>,
     text_lines: LineIndex,
+}
+
+/// Why one case is invalid.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaseProblem {
+    /// Where the offending key is set in the file (None for a default).
+    pub span: Option<Range<usize>>,
+    /// "case 3 (speed_rpm = 600, load_n = -5)".
+    pub case: String,
+    /// The parameter and what is wrong with it.
+    pub detail: String,
+}
+
+impl fmt::Display for CaseProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.case, self.detail)
+    }
 }
 
 /// One case, ready to run.
@@ -705,32 +722,49 @@ impl Sweep {
             text_lines: lines.clone(),
         };
 
-        // Every case's physics, before anything runs.
-        let mut case_problems = Vec::new();
+        // Every case's physics, before anything runs. A problem that does
+        // not depend on the axes would repeat in every case: each distinct
+        // problem is reported once, with its first case and a count.
+        let mut distinct: Vec<(CaseProblem, usize)> = Vec::new();
         let mut failed_cases = 0usize;
         for id in 0..sweep.case_count {
-            if let Err((span, message)) = sweep.case(id).map(|_| ()) {
+            if let Err(p) = sweep.case(id) {
                 failed_cases += 1;
-                if case_problems.len() < MAX_CASE_PROBLEMS {
-                    case_problems.push(Problem {
-                        at: span.map(|s| lines.at(s.start)),
-                        message,
-                    });
+                if let Some((_, n)) = distinct.iter_mut().find(|(q, _)| q.detail == p.detail) {
+                    *n += 1;
+                } else if distinct.len() < MAX_CASE_PROBLEMS {
+                    distinct.push((p, 1));
                 }
             }
         }
         if failed_cases > 0 {
-            if failed_cases > case_problems.len() {
-                case_problems.push(Problem {
+            let mut shown = 0;
+            let mut list: Vec<Problem> = distinct
+                .into_iter()
+                .map(|(p, n)| {
+                    shown += n;
+                    let more = match n {
+                        1 => String::new(),
+                        2 => " (and 1 more case)".to_string(),
+                        n => format!(" (and {} more cases)", n - 1),
+                    };
+                    Problem {
+                        at: p.span.map(|s| lines.at(s.start)),
+                        message: format!("{}: {}{more}", p.case, p.detail),
+                    }
+                })
+                .collect();
+            if failed_cases > shown {
+                list.push(Problem {
                     at: None,
                     message: format!(
                         "... and {} more invalid cases ({failed_cases} of {} in all)",
-                        failed_cases - case_problems.len(),
+                        failed_cases - shown,
                         sweep.case_count
                     ),
                 });
             }
-            return Err(fail(case_problems));
+            return Err(fail(list));
         }
         Ok(sweep)
     }
@@ -769,53 +803,43 @@ impl Sweep {
         self.spans[key].clone()
     }
 
-    /// Builds and validates case `id`. The error carries the span to point
-    /// at and a message naming the case and the parameter.
-    pub fn case(&self, id: usize) -> Result<Case, (Option<Range<usize>>, String)> {
+    /// Builds and validates case `id`.
+    pub fn case(&self, id: usize) -> Result<Case, CaseProblem> {
         let values = self.case_values(id);
         let (spec, config) = keys::assemble(&values, self.output.spectra);
-        let first_axis_span = self.axes.first().and_then(|a| self.key_at(a.key));
-        let origin_note = |i: usize| match self.origin[i] {
-            Origin::Default => " (default)",
-            Origin::Fixed => "",
-            Origin::Axis => "",
+        let problem = |key: Option<usize>, detail: String| CaseProblem {
+            span: key.and_then(|i| self.key_at(i)),
+            case: self.describe_case(id),
+            detail,
         };
         if let Err((key, message)) = check_solver(&config) {
-            let i = keys::index(key).unwrap_or_default();
-            return Err((
-                self.key_at(i).or(first_axis_span),
-                format!("{}: {message}", self.describe_case(id)),
-            ));
+            return Err(problem(keys::index(key), message));
         }
         match CaseParams::new(spec) {
             Ok(params) => Ok(Case { params, config }),
             Err(e) => {
-                let field = e.field();
-                let key = keys::key_of_spec_field(field);
-                let (span, what) = match key {
+                let key = keys::key_of_spec_field(e.field());
+                let detail = match key {
+                    // Same name, same unit: the core's message says it all.
+                    Some(i) if KEYS[i].name == e.field() => e.to_string(),
                     Some(i) => {
-                        let value = match &e {
-                            ParamError::NotFinite { value, .. }
-                            | ParamError::OutOfRange { value, .. } => *value,
-                        };
                         let shown = match &values[i] {
                             Value::Real(x) => keys::fmt_real(*x),
-                            _ => format!("{value}"),
+                            other => other.to_string(),
                         };
-                        (
-                            self.key_at(i).or(first_axis_span),
-                            format!("{} = {shown}{}", KEYS[i].name, origin_note(i)),
+                        let note = if self.origin[i] == Origin::Default {
+                            " (default)"
+                        } else {
+                            ""
+                        };
+                        format!(
+                            "invalid {} = {shown}{note}; the solver says (SI units): {e}",
+                            KEYS[i].name
                         )
                     }
-                    None => (first_axis_span, field.to_string()),
+                    None => e.to_string(),
                 };
-                Err((
-                    span,
-                    format!(
-                        "{}: invalid {what}: {e} (SI units, as the solver sees it)",
-                        self.describe_case(id)
-                    ),
-                ))
+                Err(problem(key, detail))
             }
         }
     }
@@ -1124,8 +1148,11 @@ mod tests {
             "name = \"x\"\n[model]\nspeed_rpm = 600\n[grid]\nball_diameter_mm = [17.463, 70]\nload_n = [1000, 2000]\n",
         );
         let text = e.to_string();
-        // Cases 2 and 3 have 70 mm balls, which exceed the default pitch.
-        assert_eq!(e.problems.len(), 2, "{text}");
+        // Cases 2 and 3 have 70 mm balls, which exceed the default pitch:
+        // one problem, reported once with its first case and a count.
+        assert_eq!(e.problems.len(), 1, "{text}");
+        assert!(text.contains("(and 1 more case)"), "{text}");
+        assert_eq!(e.problems[0].at, None, "the offending key is a default");
         assert!(
             text.contains("case 2 (ball_diameter_mm = 70, load_n = 1000)"),
             "{text}"
@@ -1136,7 +1163,19 @@ mod tests {
         );
         let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\nball_mass_kg = -1\n");
         assert_eq!(e.problems[0].at, Some((4, 1)), "{e}");
-        assert!(e.to_string().contains("invalid ball_mass_kg = -1"), "{e}");
+        assert!(
+            e.to_string().contains("ball_mass_kg = -1 is out of range"),
+            "{e}"
+        );
+        // Distinct problems are reported separately, at their axis.
+        let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[grid]\nload_n = [-1, -2, 5]\n");
+        assert_eq!(e.problems.len(), 2, "{e}");
+        assert_eq!(e.problems[1].at, Some((5, 1)), "{e}");
+        assert!(
+            e.to_string()
+                .contains("case 1 (load_n = -2): load_n = -2 is out of range: must be >= 0"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -1,0 +1,481 @@
+//! End-to-end tests of the `raceway` binary: run it on small sweeps (short
+//! records so that each case takes milliseconds) and read its Parquet and
+//! JSON outputs back.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use arrow::array::{Array, AsArray, RecordBatch};
+use arrow::datatypes::{DataType, Float64Type, Int64Type};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use sha2::{Digest, Sha256};
+
+/// Fast solver settings: 0.05 s records at 5 kHz, RK4 at 5 µs.
+const FAST: &str = "[solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\nrecord_s = 0.05\nsample_rate_hz = 5000\noversample = 4\n";
+
+fn raceway(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_raceway"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("running raceway")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// All rows of a Parquet file as one batch, its key-value metadata, and the
+/// Arrow schema's field units.
+struct Table {
+    batch: RecordBatch,
+    kv: BTreeMap<String, String>,
+}
+
+impl Table {
+    fn read(path: &Path) -> Table {
+        let builder = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap()).unwrap();
+        let kv = builder
+            .metadata()
+            .file_metadata()
+            .key_value_metadata()
+            .map(|kvs| {
+                kvs.iter()
+                    .map(|kv| (kv.key.clone(), kv.value.clone().unwrap_or_default()))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let schema = builder.schema().clone();
+        let batches: Vec<RecordBatch> = builder.build().unwrap().map(Result::unwrap).collect();
+        let batch = arrow::compute::concat_batches(&schema, &batches).unwrap();
+        Table { batch, kv }
+    }
+
+    fn rows(&self) -> usize {
+        self.batch.num_rows()
+    }
+
+    fn unit(&self, column: &str) -> Option<String> {
+        let schema = self.batch.schema();
+        let field = schema.field_with_name(column).unwrap();
+        field.metadata().get("unit").cloned()
+    }
+
+    fn f64s(&self, column: &str) -> Vec<Option<f64>> {
+        let a = self.batch.column_by_name(column).unwrap();
+        assert_eq!(a.data_type(), &DataType::Float64, "{column}");
+        a.as_primitive::<Float64Type>().iter().collect()
+    }
+
+    fn f64s_ok(&self, column: &str) -> Vec<f64> {
+        self.f64s(column)
+            .into_iter()
+            .map(|v| v.unwrap_or_else(|| panic!("null in {column}")))
+            .collect()
+    }
+
+    fn i64s(&self, column: &str) -> Vec<Option<i64>> {
+        let a = self.batch.column_by_name(column).unwrap();
+        assert_eq!(a.data_type(), &DataType::Int64, "{column}");
+        a.as_primitive::<Int64Type>().iter().collect()
+    }
+
+    fn strs(&self, column: &str) -> Vec<Option<String>> {
+        let a = self.batch.column_by_name(column).unwrap();
+        a.as_string::<i32>()
+            .iter()
+            .map(|s| s.map(str::to_string))
+            .collect()
+    }
+
+    /// The batch without the `wall_s` column (the only one allowed to
+    /// differ between two runs).
+    fn without_wall_time(&self) -> RecordBatch {
+        let keep: Vec<usize> = (0..self.batch.num_columns())
+            .filter(|&i| self.batch.schema().field(i).name() != "wall_s")
+            .collect();
+        self.batch.project(&keep).unwrap()
+    }
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+const GRID: &str = "name = \"grid-test\"\ndescription = \"three axes\"\n\
+[model]\nball_mass_kg = 0.03\ndefect_profile = \"flat\"\n\
+[grid]\nspeed_rpm = [600, 1200]\ndefect_amplitude_um = [0, 5, 10]\nload_n = { start = 500, stop = 1000, num = 2 }\n\
+[output]\nspectra = true\nspectra_max_hz = 400\n";
+
+#[test]
+fn grid_sweep_rows_order_parameters_units_and_summary() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = format!("{GRID}{FAST}");
+    write(tmp.path(), "grid.toml", &text);
+    let out = raceway(tmp.path(), &["run", "grid.toml", "--threads", "2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let dir = tmp.path().join("results/grid-test");
+    assert_eq!(
+        files_in(&dir),
+        ["cases.parquet", "spectra.parquet", "summary.json"],
+        "no temporary files may remain"
+    );
+
+    let cases = Table::read(&dir.join("cases.parquet"));
+    // Row count = product of the axis lengths.
+    assert_eq!(cases.rows(), 2 * 3 * 2);
+    let ids: Vec<i64> = cases
+        .i64s("case_id")
+        .into_iter()
+        .map(Option::unwrap)
+        .collect();
+    assert_eq!(ids, (0..12).collect::<Vec<i64>>());
+    // Expansion order: the last axis fastest; values round-trip exactly.
+    let mut expect = Vec::new();
+    for speed in [600.0, 1200.0] {
+        for amp in [0.0, 5.0, 10.0] {
+            for load in [500.0, 1000.0] {
+                expect.push((speed, amp, load));
+            }
+        }
+    }
+    let got: Vec<(f64, f64, f64)> = cases
+        .f64s_ok("speed_rpm")
+        .into_iter()
+        .zip(cases.f64s_ok("defect_amplitude_um"))
+        .zip(cases.f64s_ok("load_n"))
+        .map(|((s, a), l)| (s, a, l))
+        .collect();
+    assert_eq!(got, expect);
+    // Fixed and default parameters are columns too.
+    assert!(cases.f64s_ok("ball_mass_kg").iter().all(|&m| m == 0.03));
+    assert!(
+        cases
+            .f64s_ok("pitch_diameter_mm")
+            .iter()
+            .all(|&d| d == 57.5)
+    );
+    assert!(cases.i64s("n_balls").iter().all(|&n| n == Some(7)));
+    assert!(cases.i64s("oversample").iter().all(|&n| n == Some(4)));
+    assert!(cases.f64s_ok("step_s").iter().all(|&h| h == 5e-6));
+    assert!(cases.f64s("rtol").iter().all(Option::is_none));
+    assert!(
+        cases
+            .strs("defect_profile")
+            .iter()
+            .all(|s| s.as_deref() == Some("flat"))
+    );
+    assert!(
+        cases
+            .strs("method")
+            .iter()
+            .all(|s| s.as_deref() == Some("rk4"))
+    );
+    assert!(
+        cases
+            .strs("status")
+            .iter()
+            .all(|s| s.as_deref() == Some("ok"))
+    );
+    assert!(cases.strs("error").iter().all(Option::is_none));
+    // Features: present, physical, and unit-tagged.
+    let bpfo = cases.f64s_ok("bpfo_hz");
+    assert!((bpfo[0] - 2.43703 * 10.0).abs() < 1e-3, "{}", bpfo[0]);
+    assert!(cases.f64s_ok("rms_ms2").iter().all(|&r| r > 0.0));
+    assert!(cases.i64s("steps").iter().all(|s| s.unwrap() > 0));
+    assert!(cases.f64s_ok("wall_s").iter().all(|&w| w >= 0.0));
+    for (column, unit) in [
+        ("speed_rpm", "rpm"),
+        ("defect_amplitude_um", "um"),
+        ("load_n", "N"),
+        ("step_s", "s"),
+        ("bpfo_peak_amp_ms2", "m/s^2"),
+        ("env_bpfo_amp_ms2sq", "(m/s^2)^2"),
+        ("wall_s", "s"),
+    ] {
+        assert_eq!(cases.unit(column).as_deref(), Some(unit), "{column}");
+    }
+    // File metadata: name, hash of the file, version.
+    let sha = Sha256::digest(text.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect::<String>();
+    assert_eq!(cases.kv["raceway.sweep_name"], "grid-test");
+    assert_eq!(cases.kv["raceway.sweep_sha256"], sha);
+    assert_eq!(cases.kv["raceway.version"], env!("CARGO_PKG_VERSION"));
+
+    // Spectra: long format, ok cases only, up to spectra_max_hz.
+    let spectra = Table::read(&dir.join("spectra.parquet"));
+    let freq = spectra.f64s_ok("freq_hz");
+    let sid: Vec<i64> = spectra
+        .i64s("case_id")
+        .into_iter()
+        .map(Option::unwrap)
+        .collect();
+    // 0.05 s records: 20 Hz bins, 0..=400 Hz is 21 bins per case.
+    assert_eq!(spectra.rows(), 12 * 21);
+    assert!(freq.iter().all(|&f| (0.0..=400.0 + 1e-9).contains(&f)));
+    assert!(
+        sid.windows(2).all(|w| w[0] <= w[1]),
+        "spectra in case_id order"
+    );
+    assert_eq!(spectra.unit("amp_ms2").as_deref(), Some("m/s^2"));
+    assert_eq!(spectra.kv["raceway.sweep_sha256"], sha);
+
+    // Summary.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["name"], "grid-test");
+    assert_eq!(summary["description"], "three axes");
+    assert_eq!(summary["sweep_sha256"], sha.as_str());
+    assert_eq!(summary["cases"]["total"], 12);
+    assert_eq!(summary["cases"]["ok"], 12);
+    assert_eq!(summary["cases"]["failed"], 0);
+    assert_eq!(summary["threads"], 2);
+    assert_eq!(summary["axes"].as_array().unwrap().len(), 3);
+    assert_eq!(summary["axes"][2]["key"], "load_n");
+    assert_eq!(
+        summary["axes"][2]["values"],
+        serde_json::json!([500.0, 1000.0])
+    );
+    let rms = cases.f64s_ok("rms_ms2");
+    let max_rms = rms.iter().cloned().fold(f64::MIN, f64::max);
+    assert_eq!(summary["features"]["rms_ms2"]["max"], max_rms);
+    assert!(summary["started_at"].as_str().unwrap().ends_with('Z'));
+    assert!(summary["throughput_cases_per_s"].as_f64().unwrap() > 0.0);
+    assert!(summary["git_commit"].as_str().is_some());
+}
+
+#[test]
+fn two_runs_give_identical_values() {
+    let tmp = tempfile::tempdir().unwrap();
+    write(tmp.path(), "grid.toml", &format!("{GRID}{FAST}"));
+    for (out, threads) in [("a", "1"), ("b", "2")] {
+        let o = raceway(
+            tmp.path(),
+            &["run", "grid.toml", "--out", out, "--threads", threads],
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let a = Table::read(&tmp.path().join("a/cases.parquet"));
+    let b = Table::read(&tmp.path().join("b/cases.parquet"));
+    assert_eq!(a.without_wall_time(), b.without_wall_time());
+    let sa = Table::read(&tmp.path().join("a/spectra.parquet"));
+    let sb = Table::read(&tmp.path().join("b/spectra.parquet"));
+    assert_eq!(sa.batch, sb.batch);
+}
+
+#[test]
+fn a_diverging_case_fails_alone_and_the_exit_code_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    // At 1 kHz and oversample 1 the internal period is 1 ms: both steps
+    // divide it, but RK4 at 1 ms is far above its stability limit.
+    write(
+        tmp.path(),
+        "diverge.toml",
+        "name = \"diverge\"\n[model]\nspeed_rpm = 600\n\
+         [solver]\nmethod = \"rk4\"\nsettle_s = 0.01\nrecord_s = 0.1\nsample_rate_hz = 1000\noversample = 1\n\
+         [grid]\nstep_s = [1e-5, 1e-3]\nload_n = [800, 1000]\n",
+    );
+    let out = raceway(tmp.path(), &["run", "diverge.toml"]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let dir = tmp.path().join("results/diverge");
+    let cases = Table::read(&dir.join("cases.parquet"));
+    assert_eq!(cases.rows(), 4);
+    let status: Vec<String> = cases
+        .strs("status")
+        .into_iter()
+        .map(Option::unwrap)
+        .collect();
+    assert_eq!(status, ["ok", "ok", "failed", "failed"]);
+    let errors = cases.strs("error");
+    assert!(errors[0].is_none() && errors[1].is_none());
+    let message = errors[2].as_deref().unwrap();
+    assert!(message.contains("diverged"), "{message}");
+    assert!(message.contains("stability limit"), "{message}");
+    let rms = cases.f64s("rms_ms2");
+    assert!(rms[0].is_some() && rms[1].is_some());
+    assert!(
+        rms[2].is_none() && rms[3].is_none(),
+        "no garbage for failed cases"
+    );
+    assert!(cases.i64s("steps")[3].is_none());
+    assert_eq!(cases.f64s_ok("step_s"), [1e-5, 1e-5, 1e-3, 1e-3]);
+
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["cases"]["failed"], 2);
+    assert_eq!(summary["cases"]["ok"], 2);
+    assert_eq!(summary["failures"][0]["case_id"], 2);
+    assert!(
+        summary["failures"][0]["error"]
+            .as_str()
+            .unwrap()
+            .contains("diverged")
+    );
+    // No spectra asked for: no spectra file.
+    assert_eq!(files_in(&dir), ["cases.parquet", "summary.json"]);
+}
+
+/// Runs an invalid sweep: exit status 2, the message on stderr, nothing
+/// written.
+fn rejected(name: &str, text: &str) -> String {
+    let tmp = tempfile::tempdir().unwrap();
+    write(tmp.path(), name, text);
+    let out = raceway(tmp.path(), &["run", name]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("nothing was run"), "{err}");
+    assert_eq!(
+        files_in(tmp.path()),
+        [name],
+        "nothing may be written: {err}"
+    );
+    // `plan` rejects it the same way.
+    let out = raceway(tmp.path(), &["plan", name]);
+    assert_eq!(out.status.code(), Some(2));
+    err
+}
+
+#[test]
+fn malformed_toml_is_rejected_with_its_position() {
+    let err = rejected(
+        "broken.toml",
+        "name = \"broken\"\n[model]\nspeed_rpm = 600 rpm\nload_n = 1000\n",
+    );
+    assert!(err.contains("broken.toml:3:"), "{err}");
+}
+
+#[test]
+fn misspelled_key_is_rejected_with_a_suggestion() {
+    let err = rejected(
+        "typo.toml",
+        &format!("name = \"typo\"\n[model]\nspeed_rpm = 600\ndefect_amplitud_um = 20\n{FAST}"),
+    );
+    assert!(err.contains("typo.toml:4:1"), "{err}");
+    assert!(
+        err.contains("unknown key `defect_amplitud_um` in [model]"),
+        "{err}"
+    );
+    assert!(err.contains("did you mean `defect_amplitude_um`?"), "{err}");
+}
+
+#[test]
+fn physically_invalid_values_are_rejected_naming_case_and_parameter() {
+    let err = rejected(
+        "bad.toml",
+        &format!(
+            "name = \"bad\"\n[model]\nspeed_rpm = 600\n[grid]\nload_n = [1000, -5]\nradial_clearance_um = [12]\n{FAST}"
+        ),
+    );
+    assert!(err.contains("bad.toml:5:1"), "{err}");
+    assert!(
+        err.contains("case 1 (load_n = -5, radial_clearance_um = 12)"),
+        "{err}"
+    );
+    assert!(
+        err.contains("load_n = -5 is out of range: must be >= 0"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_key_both_fixed_and_an_axis_is_rejected() {
+    let err = rejected(
+        "both.toml",
+        "name = \"both\"\n[model]\nspeed_rpm = 600\n[grid]\nspeed_rpm = [600, 900]\n",
+    );
+    assert!(err.contains("both.toml:5:1"), "{err}");
+    assert!(err.contains("either fixed or an axis"), "{err}");
+}
+
+#[test]
+fn plan_lists_the_cases_without_running() {
+    let tmp = tempfile::tempdir().unwrap();
+    write(tmp.path(), "grid.toml", &format!("{GRID}{FAST}"));
+    let out = raceway(tmp.path(), &["plan", "grid.toml", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let plan: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(plan["case_count"], 12);
+    let cases = plan["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 12);
+    assert_eq!(
+        cases[1],
+        serde_json::json!({"case_id": 1, "speed_rpm": 600.0, "defect_amplitude_um": 0.0, "load_n": 1000.0})
+    );
+    assert_eq!(plan["parameters"]["ball_mass_kg"]["origin"], "fixed");
+    assert_eq!(plan["parameters"]["n_balls"]["origin"], "default");
+    assert_eq!(plan["parameters"]["n_balls"]["value"], 7);
+    let out = raceway(tmp.path(), &["plan", "grid.toml"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("12 cases = speed_rpm (2) × defect_amplitude_um (3) × load_n (2)"),
+        "{text}"
+    );
+    assert_eq!(files_in(tmp.path()), ["grid.toml"], "plan writes nothing");
+}
+
+#[test]
+fn a_rerun_without_spectra_removes_the_old_spectra_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    write(tmp.path(), "grid.toml", &format!("{GRID}{FAST}"));
+    assert!(
+        raceway(tmp.path(), &["run", "grid.toml", "--out", "r"])
+            .status
+            .success()
+    );
+    let no_spectra = format!("{GRID}{FAST}").replace("spectra = true\nspectra_max_hz = 400\n", "");
+    write(tmp.path(), "grid.toml", &no_spectra);
+    let out = raceway(tmp.path(), &["run", "grid.toml", "--out", "r"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        files_in(&tmp.path().join("r")),
+        ["cases.parquet", "summary.json"]
+    );
+}
+
+#[test]
+fn no_argument_run_is_the_embedded_paper_sweep_from_an_empty_directory() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = raceway(tmp.path(), &["run"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("results/paper-speed/cases.parquet"),
+        "{stdout}"
+    );
+    let dir = tmp.path().join("results/paper-speed");
+    let cases = Table::read(&dir.join("cases.parquet"));
+    assert_eq!(cases.f64s_ok("speed_rpm"), [300.0, 600.0, 900.0, 1200.0]);
+    assert!(
+        cases
+            .strs("status")
+            .iter()
+            .all(|s| s.as_deref() == Some("ok"))
+    );
+    // The defect line sits at BPFO (MODEL.md §8): within the ±2 % band.
+    let bpfo = cases.f64s_ok("bpfo_hz");
+    let peak = cases.f64s_ok("bpfo_peak_hz");
+    for (b, p) in bpfo.iter().zip(&peak) {
+        assert!((p - b).abs() <= 0.02 * b, "peak {p} vs BPFO {b}");
+    }
+    let spectra = Table::read(&dir.join("spectra.parquet"));
+    assert!(spectra.f64s_ok("freq_hz").iter().all(|&f| f <= 1000.0));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["name"], "paper-speed");
+    assert_eq!(summary["cases"]["ok"], 4);
+}
