@@ -121,7 +121,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             let report = run::run(&sweep, &run::RunOptions { out_dir, threads })?;
             let ok = report.total - report.failed;
             let mut text = format!(
-                "raceway: {} cases ({ok} ok, {} failed) in {:.1} s; results:\n",
+                "raceway: {} cases ({ok} ok, {} failed) in {:.2} s; results:\n",
                 report.total, report.failed, report.wall_s
             );
             for f in &report.files {

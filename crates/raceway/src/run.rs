@@ -358,18 +358,17 @@ fn summary_json(
         .filter(|(i, _)| sweep.origin[*i] == crate::sweep::Origin::Fixed)
         .map(|(i, k)| (k.name.to_string(), sweep.base[i].to_json()))
         .collect();
-    let features: serde_json::Map<String, serde_json::Value> = FEATURE_COLUMNS
+    // A list, in column order (a JSON object would lose the order).
+    let features: Vec<serde_json::Value> = FEATURE_COLUMNS
         .iter()
         .zip(&tables.ranges)
         .map(|((name, unit), range)| {
-            (
-                name.to_string(),
-                json!({
-                    "unit": unit,
-                    "min": range.as_ref().map(|r| r.min),
-                    "max": range.as_ref().map(|r| r.max),
-                }),
-            )
+            json!({
+                "name": name,
+                "unit": unit,
+                "min": range.as_ref().map(|r| r.min),
+                "max": range.as_ref().map(|r| r.max),
+            })
         })
         .collect();
     let failures: Vec<serde_json::Value> = tables

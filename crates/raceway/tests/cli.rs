@@ -253,7 +253,11 @@ fn grid_sweep_rows_order_parameters_units_and_summary() {
     );
     let rms = cases.f64s_ok("rms_ms2");
     let max_rms = rms.iter().cloned().fold(f64::MIN, f64::max);
-    assert_eq!(summary["features"]["rms_ms2"]["max"], max_rms);
+    let features = summary["features"].as_array().unwrap();
+    let rms_entry = features.iter().find(|f| f["name"] == "rms_ms2").unwrap();
+    assert_eq!(rms_entry["max"], max_rms);
+    assert_eq!(rms_entry["unit"], "m/s^2");
+    assert_eq!(features[0]["name"], "bpfo_hz", "features in column order");
     assert!(summary["started_at"].as_str().unwrap().ends_with('Z'));
     assert!(summary["throughput_cases_per_s"].as_f64().unwrap() > 0.0);
     assert!(summary["git_commit"].as_str().is_some());
