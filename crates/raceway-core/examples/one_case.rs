@@ -43,6 +43,15 @@ fn main() {
                 "line at BPFO/3: {:.4e} m/s^2 at {:.3} Hz",
                 third.amp, third.freq_hz
             );
+            if std::env::var_os("SECTION").is_some() {
+                let base = r.section_y_um[0];
+                let d: Vec<String> = r
+                    .section_y_um
+                    .iter()
+                    .map(|y| format!("{:.2e}", y - base))
+                    .collect();
+                println!("section y - y0 (um): {}", d.join(" "));
+            }
             println!("{:?}", r.stats);
             println!("{:?}", r.equilibrium);
         }

@@ -42,6 +42,11 @@ pub struct Features {
     pub kurtosis: f64,
     /// Largest squared-envelope line within ±2 % of BPFO, (m/s²)².
     pub env_bpfo_amp_ms2sq: f64,
+    /// Period of the response in BPFO periods (1..=8), 0 when the
+    /// stroboscopic section does not repeat (see [`crate::poincare`]).
+    pub response_period: f64,
+    /// Spread of the section's y values, µm.
+    pub poincare_spread_um: f64,
     /// Largest Hertz contact force over balls and internal samples, N.
     pub max_contact_force_n: f64,
     /// Largest ball load at the static equilibrium, N.
@@ -51,7 +56,7 @@ pub struct Features {
 }
 
 /// Column name and unit of each feature, in [`Features::values`] order.
-pub const FEATURE_COLUMNS: [(&str, &str); 21] = [
+pub const FEATURE_COLUMNS: [(&str, &str); 23] = [
     ("bpfo_hz", "Hz"),
     ("bpfi_hz", "Hz"),
     ("ftf_hz", "Hz"),
@@ -70,6 +75,8 @@ pub const FEATURE_COLUMNS: [(&str, &str); 21] = [
     ("crest_factor", "1"),
     ("kurtosis", "1"),
     ("env_bpfo_amp_ms2sq", "(m/s^2)^2"),
+    ("response_period", "1"),
+    ("poincare_spread_um", "um"),
     ("max_contact_force_n", "N"),
     ("max_ball_load_n", "N"),
     ("static_deflection_um", "um"),
@@ -77,7 +84,7 @@ pub const FEATURE_COLUMNS: [(&str, &str); 21] = [
 
 impl Features {
     /// The values in [`FEATURE_COLUMNS`] order.
-    pub fn values(&self) -> [f64; 21] {
+    pub fn values(&self) -> [f64; 23] {
         [
             self.bpfo_hz,
             self.bpfi_hz,
@@ -97,6 +104,8 @@ impl Features {
             self.crest_factor,
             self.kurtosis,
             self.env_bpfo_amp_ms2sq,
+            self.response_period,
+            self.poincare_spread_um,
             self.max_contact_force_n,
             self.max_ball_load_n,
             self.static_deflection_um,

@@ -19,6 +19,7 @@ pub mod kinematics;
 pub mod model;
 pub mod ode;
 pub mod params;
+pub mod poincare;
 pub mod sampling;
 pub mod simulate;
 pub mod spectrum;

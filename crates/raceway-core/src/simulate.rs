@@ -17,6 +17,7 @@ use crate::model::{
 };
 use crate::ode::OdeSystem;
 use crate::params::{BallModel, CaseParams};
+use crate::poincare::{Periodicity, SectionSampler};
 use crate::sampling::Decimator;
 use crate::spectrum::SpectrumPlan;
 
@@ -200,6 +201,9 @@ pub struct CaseResult {
     pub stats: SolverStats,
     /// The starting equilibrium.
     pub equilibrium: EquilibriumSummary,
+    /// The stroboscopic Poincaré section: inner-ring y at each BPFO period
+    /// of the record, µm (for bifurcation diagrams).
+    pub section_y_um: Vec<f64>,
     /// Present when [`SolverConfig::keep_signals`].
     pub signals: Option<RecordedSignals>,
     /// Present when [`SolverConfig::keep_spectrum`].
@@ -234,6 +238,8 @@ pub fn simulate(params: &CaseParams, config: &SolverConfig) -> Result<CaseResult
 /// What the recording loop hands back.
 struct Recording {
     stats: SolverStats,
+    periodicity: Periodicity,
+    section_y_um: Vec<f64>,
     max_contact_force_n: f64,
 }
 
@@ -345,6 +351,7 @@ impl Workspace {
             period_s,
         };
         let plan = RecordPlan {
+            section_period_s: 1.0 / params.kinematics().bpfo_hz,
             settle_periods,
             period_s,
             internal_len,
@@ -426,6 +433,8 @@ impl Workspace {
             crest_factor: ts.crest_factor,
             kurtosis: ts.kurtosis,
             env_bpfo_amp_ms2sq: spectral.env_bpfo_amp,
+            response_period: f64::from(recording.periodicity.response_period),
+            poincare_spread_um: recording.periodicity.poincare_spread_um,
             max_contact_force_n: recording.max_contact_force_n,
             max_ball_load_n: eq.max_ball_load_n(),
             static_deflection_um: eq.y_m * 1e6,
@@ -450,6 +459,7 @@ impl Workspace {
                 max_ball_load_n: eq.max_ball_load_n(),
                 iterations: eq.iterations,
             },
+            section_y_um: recording.section_y_um,
             signals,
             spectrum,
         })
@@ -468,6 +478,10 @@ impl Workspace {
         n_balls: usize,
     ) -> Result<Recording, CaseError> {
         let mut sink = Sink {
+            section: SectionSampler::new(
+                plan.settle_periods as f64 * plan.period_s,
+                plan.section_period_s,
+            ),
             internal_y: &mut self.internal_y,
             internal_x: &mut self.internal_x,
             dy: vec![0.0; model.dim()],
@@ -490,8 +504,12 @@ impl Workspace {
             rejected_steps: stats.rejected_steps,
             rhs_evals: stats.rhs_evals + sink.observations,
         };
+        let periodicity = sink.section.periodicity();
+        let section_y_um = sink.section.points().iter().map(|p| p[1] * 1e6).collect();
         Ok(Recording {
             stats,
+            periodicity,
+            section_y_um,
             max_contact_force_n: sink.max_contact_force_n,
         })
     }
@@ -499,6 +517,7 @@ impl Workspace {
 
 /// Where the internal samples go.
 struct Sink<'a> {
+    section: SectionSampler,
     internal_y: &'a mut [f64],
     internal_x: &'a mut [f64],
     dy: Vec<f64>,
@@ -515,10 +534,13 @@ impl Sink<'_> {
         self.internal_y[i] = self.dy[Y_ACCEL];
         self.internal_x[i] = self.dy[X_ACCEL];
         self.max_contact_force_n = self.max_contact_force_n.max(q_max);
+        self.section.record_range([y[0], y[1], y[2], y[3]]);
     }
 }
 
 struct RecordPlan {
+    /// The forcing period 1/BPFO, s: the Poincaré section's stride.
+    section_period_s: f64,
     settle_periods: u64,
     period_s: f64,
     internal_len: usize,
@@ -577,14 +599,44 @@ fn record_rk4<M: OdeSystem + ContactObserver>(
     let mut rk = Rk4::new(model.dim());
     let mut y = y0.to_vec();
     let total = plan.settle_periods + plan.internal_len as u64;
+    let record_end_s = (total - 1) as f64 * plan.period_s;
+    let mut section_state = y.clone();
     for p in 0..total {
         let t = p as f64 * plan.period_s;
         guard.check(model, t, &y, h)?;
         if p >= plan.settle_periods {
             sink.observe(model, (p - plan.settle_periods) as usize, t, &y);
         }
-        if p + 1 < total {
+        if p + 1 == total {
+            // A section time on the very last sample.
+            let t_k = sink.section.next_time_s();
+            if (t_k - t).abs() <= 1e-9 * h {
+                sink.section.push_point([y[0], y[1], y[2], y[3]]);
+            }
+            break;
+        }
+        let period_end_s = t + plan.period_s;
+        if sink.section.next_time_s() >= period_end_s - 1e-9 * h {
             rk.advance(model, t, &mut y, h, steps_per_sample);
+            continue;
+        }
+        // A section time falls in this period: step by step, and take a
+        // partial step from the grid point before it.
+        for j in 0..steps_per_sample {
+            let t_j = t + j as f64 * h;
+            loop {
+                let t_k = sink.section.next_time_s();
+                if t_k >= t_j + h - 1e-9 * h || t_k > record_end_s {
+                    break;
+                }
+                section_state.copy_from_slice(&y);
+                if t_k - t_j > 1e-9 * h {
+                    rk.step(model, t_j, &mut section_state, t_k - t_j);
+                }
+                let s = &section_state;
+                sink.section.push_point([s[0], s[1], s[2], s[3]]);
+            }
+            rk.step(model, t_j, &mut y, h);
         }
     }
     Ok(rk.stats)
@@ -605,7 +657,9 @@ fn record_adaptive<M: OdeSystem + ContactObserver>(
     const MAX_STEPS: u64 = 200_000_000;
     let mut solver = Dopri5::new(model, 0.0, y0, tol, H0_S, H_MAX_S, MAX_STEPS);
     let mut y = y0.to_vec();
+    let mut section_state = y0.to_vec();
     let total = plan.settle_periods + plan.internal_len as u64;
+    let record_end_s = (total - 1) as f64 * plan.period_s;
     for p in 0..total {
         let t = p as f64 * plan.period_s;
         while solver.t() < t {
@@ -618,6 +672,16 @@ fn record_adaptive<M: OdeSystem + ContactObserver>(
                 }
             })?;
             guard.check(model, solver.t(), solver.y(), solver.t() - solver.t_prev())?;
+            // Section points inside the record, from the dense output.
+            loop {
+                let t_k = sink.section.next_time_s();
+                if t_k > solver.t() || t_k > record_end_s {
+                    break;
+                }
+                solver.interpolate(t_k, &mut section_state);
+                let s = &section_state;
+                sink.section.push_point([s[0], s[1], s[2], s[3]]);
+            }
         }
         if p == 0 {
             y.copy_from_slice(solver.y());

@@ -304,3 +304,42 @@ fn massless_model_runs_and_sees_the_defect() {
     assert!(defect.rms_ms2 > 10.0 * healthy.rms_ms2);
     assert!(defect.max_contact_force_n > healthy.max_contact_force_n);
 }
+
+fn period_of(rpm: f64, amplitude_um: f64) -> (f64, f64) {
+    let f = simulate(
+        &default_case(rpm, amplitude_um, 0.0),
+        &SolverConfig::contract_defaults(),
+    )
+    .unwrap()
+    .features;
+    (f.response_period, f.poincare_spread_um)
+}
+
+#[test]
+fn stroboscopic_section_separates_periodic_from_non_periodic_responses() {
+    // MODEL.md §8, with e = 0: periodic at 300–1200 rpm with 10 µm and at
+    // 600 rpm with 20 µm; not periodic at 1200 rpm with 20 or 40 µm.
+    for (rpm, amp) in [
+        (1200.0, 0.0),
+        (300.0, 10.0),
+        (600.0, 10.0),
+        (900.0, 10.0),
+        (1200.0, 10.0),
+        (600.0, 20.0),
+    ] {
+        let (period, spread) = period_of(rpm, amp);
+        assert_eq!(
+            period, 1.0,
+            "{rpm} rpm, {amp} um: period {period}, spread {spread} um"
+        );
+        assert!(spread < 1e-3, "{rpm} rpm, {amp} um: spread {spread} um");
+    }
+    for amp in [20.0, 40.0] {
+        let (period, spread) = period_of(1200.0, amp);
+        assert_eq!(
+            period, 0.0,
+            "1200 rpm, {amp} um: period {period}, spread {spread} um"
+        );
+        assert!(spread > 1e-3, "1200 rpm, {amp} um: spread {spread} um");
+    }
+}
