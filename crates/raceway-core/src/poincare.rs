@@ -78,9 +78,9 @@ impl SectionSampler {
 
     /// Widens the record's motion range with one sample (x, y, ẋ, ẏ).
     pub fn record_range(&mut self, state: [f64; 4]) {
-        for i in 0..4 {
-            self.min[i] = self.min[i].min(state[i]);
-            self.max[i] = self.max[i].max(state[i]);
+        for ((lo, hi), v) in self.min.iter_mut().zip(&mut self.max).zip(state) {
+            *lo = lo.min(v);
+            *hi = hi.max(v);
         }
     }
 
