@@ -282,52 +282,50 @@ pub fn assemble(values: &[Value], keep_spectrum: bool) -> (CaseSpec, SolverConfi
         Value::Choice(s) => s,
         ref v => unreachable!("{name} is {v:?}, not a word"),
     };
-    let spec = CaseSpec {
-        n_balls: count("n_balls"),
-        ball_diameter_m: real("ball_diameter_mm"),
-        pitch_diameter_m: real("pitch_diameter_mm"),
-        contact_angle_rad: real("contact_angle_deg"),
-        ball_mass_kg: real("ball_mass_kg"),
-        shaft_mass_kg: real("shaft_mass_kg"),
-        rotor_mass_kg: real("rotor_mass_kg"),
-        load_n: real("load_n"),
-        groove_curvature_inner: real("groove_curvature_inner"),
-        groove_curvature_outer: real("groove_curvature_outer"),
-        youngs_modulus_pa: real("youngs_modulus_gpa"),
-        poisson_ratio: real("poisson_ratio"),
-        radial_clearance_m: real("radial_clearance_um"),
-        inner_damping_ns_per_m: real("inner_damping_ns_per_m"),
-        ball_damping_ns_per_m: real("ball_damping_ns_per_m"),
-        unbalance_eccentricity_m: real("unbalance_eccentricity_um"),
-        speed_rpm: real("speed_rpm"),
-        defect_amplitude_m: real("defect_amplitude_um"),
-        defect_arc_rad: real("defect_arc_deg"),
-        defect_waves: real("defect_waves"),
-        defect_center_rad: real("defect_center_deg"),
-        defect_profile: match word("defect_profile") {
-            "flat" => DefectProfile::Flat,
-            _ => DefectProfile::Sine,
-        },
-        balls: match word("balls") {
-            "massless" => BallModel::Massless,
-            _ => BallModel::Inertial,
-        },
+    // Start from the contract's values so that a field the core gains later
+    // keeps its MODEL.md default until it gets a key here.
+    let mut spec = CaseSpec::paper_table1(real("speed_rpm"));
+    spec.n_balls = count("n_balls");
+    spec.ball_diameter_m = real("ball_diameter_mm");
+    spec.pitch_diameter_m = real("pitch_diameter_mm");
+    spec.contact_angle_rad = real("contact_angle_deg");
+    spec.ball_mass_kg = real("ball_mass_kg");
+    spec.shaft_mass_kg = real("shaft_mass_kg");
+    spec.rotor_mass_kg = real("rotor_mass_kg");
+    spec.load_n = real("load_n");
+    spec.groove_curvature_inner = real("groove_curvature_inner");
+    spec.groove_curvature_outer = real("groove_curvature_outer");
+    spec.youngs_modulus_pa = real("youngs_modulus_gpa");
+    spec.poisson_ratio = real("poisson_ratio");
+    spec.radial_clearance_m = real("radial_clearance_um");
+    spec.inner_damping_ns_per_m = real("inner_damping_ns_per_m");
+    spec.ball_damping_ns_per_m = real("ball_damping_ns_per_m");
+    spec.unbalance_eccentricity_m = real("unbalance_eccentricity_um");
+    spec.defect_amplitude_m = real("defect_amplitude_um");
+    spec.defect_arc_rad = real("defect_arc_deg");
+    spec.defect_waves = real("defect_waves");
+    spec.defect_center_rad = real("defect_center_deg");
+    spec.defect_profile = match word("defect_profile") {
+        "flat" => DefectProfile::Flat,
+        _ => DefectProfile::Sine,
     };
-    let method = match word("method") {
+    spec.balls = match word("balls") {
+        "massless" => BallModel::Massless,
+        _ => BallModel::Inertial,
+    };
+    let mut config = SolverConfig::contract_defaults();
+    config.method = match word("method") {
         "adaptive" => Method::Adaptive { rtol: real("rtol") },
         _ => Method::Rk4 {
             step_s: real("step_s"),
         },
     };
-    let config = SolverConfig {
-        method,
-        settle_s: real("settle_s"),
-        record_s: real("record_s"),
-        sample_rate_hz: real("sample_rate_hz"),
-        oversample: count("oversample"),
-        keep_signals: false,
-        keep_spectrum,
-    };
+    config.settle_s = real("settle_s");
+    config.record_s = real("record_s");
+    config.sample_rate_hz = real("sample_rate_hz");
+    config.oversample = count("oversample");
+    config.keep_signals = false;
+    config.keep_spectrum = keep_spectrum;
     (spec, config)
 }
 

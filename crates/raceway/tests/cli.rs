@@ -483,3 +483,43 @@ fn no_argument_run_is_the_embedded_paper_sweep_from_an_empty_directory() {
     assert_eq!(summary["name"], "paper-speed");
     assert_eq!(summary["cases"]["ok"], 4);
 }
+
+#[test]
+fn uneven_cases_are_written_in_case_id_order() {
+    // Case 0 records 400 times longer than the 99 others: they finish first
+    // and wait in the reorder buffer, whose window (64 cases ahead at 2
+    // threads) then also holds the workers back until case 0 is written.
+    let tmp = tempfile::tempdir().unwrap();
+    let mut records = vec!["5.12".to_string()];
+    records.extend(std::iter::repeat_n("0.0128".to_string(), 99));
+    write(
+        tmp.path(),
+        "uneven.toml",
+        &format!(
+            "name = \"uneven\"\n[model]\nspeed_rpm = 900\n\
+             [solver]\nstep_s = 5e-6\nsettle_s = 0.001\nsample_rate_hz = 5000\noversample = 4\n\
+             [grid]\nrecord_s = [{}]\n",
+            records.join(", ")
+        ),
+    );
+    let out = raceway(tmp.path(), &["run", "uneven.toml", "--threads", "2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let cases = Table::read(&tmp.path().join("results/uneven/cases.parquet"));
+    assert_eq!(cases.rows(), 100);
+    let ids: Vec<i64> = cases
+        .i64s("case_id")
+        .into_iter()
+        .map(Option::unwrap)
+        .collect();
+    assert_eq!(ids, (0..100).collect::<Vec<i64>>());
+    let record = cases.f64s_ok("record_s");
+    assert_eq!(record[0], 5.12);
+    assert!(record[1..].iter().all(|&r| r == 0.0128));
+    // Each row carries its own case's work: the long case took ~100x the steps.
+    let steps: Vec<i64> = cases
+        .i64s("steps")
+        .into_iter()
+        .map(Option::unwrap)
+        .collect();
+    assert!(steps[0] > 50 * steps[1], "{} vs {}", steps[0], steps[1]);
+}
