@@ -65,6 +65,10 @@ struct BallResponse {
     outer_n: f64,
     displacement_m: f64,
     stiffness_n_per_m: f64,
+    /// The ball's potential V(r) with dV/dr = Q_i (its contacts' Hertz
+    /// energy less the work of F_c), J: the ring's equilibrium minimises
+    /// Σ V_j − W y, which is convex since every Q_j(r) is non-decreasing.
+    potential_j: f64,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -94,6 +98,7 @@ impl BallLaw {
                         outer_n: k * d * d.sqrt(),
                         displacement_m: 0.0,
                         stiffness_n_per_m: 1.5 * k * d.sqrt(),
+                        potential_j: 0.4 * k * d * d * d.sqrt(),
                     }
                 } else {
                     BallResponse {
@@ -101,6 +106,7 @@ impl BallLaw {
                         outer_n: 0.0,
                         displacement_m: 0.0,
                         stiffness_n_per_m: 0.0,
+                        potential_j: 0.0,
                     }
                 }
             }
@@ -120,6 +126,8 @@ impl BallLaw {
                         outer_n: centrifugal_n,
                         displacement_m: quarter_clearance_m + free_outer,
                         stiffness_n_per_m: 0.0,
+                        potential_j: 0.4 * ko * free_outer.powf(2.5)
+                            - centrifugal_n * (quarter_clearance_m + free_outer),
                     };
                 }
                 // Solve h(δ_o) = K_i (s − δ_o)^{3/2} − K_o δ_o^{3/2} + F_c = 0,
@@ -155,6 +163,8 @@ impl BallLaw {
                     outer_n: ko * d * d.sqrt(),
                     displacement_m: quarter_clearance_m + d,
                     stiffness_n_per_m: kin * kout / (kin + kout),
+                    potential_j: 0.4 * ki * di * di * di.sqrt() + 0.4 * ko * d * d * d.sqrt()
+                        - centrifugal_n * (quarter_clearance_m + d),
                 }
             }
         }
@@ -185,25 +195,31 @@ pub fn solve(params: &CaseParams) -> Result<Equilibrium, CaseError> {
         .collect();
     let load = Vector2::new(0.0, s.load_n);
 
-    // Ring force balance: F(p) = Σ Q_j e_j − (0, W), Jacobian Σ k_j e_j e_jᵀ.
+    // Ring equilibrium: the minimum of the convex potential
+    // Π(p) = Σ V_j(p·e_j) − W p_y, whose gradient is the force residual
+    // F(p) = Σ Q_j e_j − (0, W) and whose Hessian is H = Σ k_j e_j e_jᵀ.
     let evaluate = |p: Vector2<f64>| {
+        let mut pi = -load.dot(&p);
         let mut f = -load;
-        let mut jac = Matrix2::zeros();
+        let mut hess = Matrix2::zeros();
         for &(c, sn) in &angles {
             let e = Vector2::new(c, sn);
             let b = law.response(p.dot(&e));
+            pi += b.potential_j;
             f += b.inner_n * e;
-            jac += b.stiffness_n_per_m * e * e.transpose();
+            hess += b.stiffness_n_per_m * e * e.transpose();
         }
-        (f, jac)
+        (pi, f, hess)
     };
 
     let force_scale = s.load_n.max(params.centrifugal_force_n()).max(1e-9);
     let tolerance_n = 1e-13 * force_scale;
     let series_k = params.hertz().series_n_per_m15;
-    // Start as if one ball carried the whole load: an over-estimate that
-    // puts several balls in contact, from where Newton descends.
-    // With no load any position clear of the races balances; take the centre.
+    // A stiffness scale for steps where H is singular (fewer than two balls
+    // in contact): the series stiffness of one ball carrying W.
+    let stiffness_scale = 1.5 * series_k.powf(2.0 / 3.0) * force_scale.cbrt();
+    // Start as if the ball on the load line carried the whole load; with no
+    // load any position clear of the races balances: take the centre.
     let mut p = if s.load_n == 0.0 {
         Vector2::zeros()
     } else {
@@ -212,9 +228,9 @@ pub fn solve(params: &CaseParams) -> Result<Equilibrium, CaseError> {
             0.5 * s.radial_clearance_m + (s.load_n / series_k).powf(2.0 / 3.0),
         )
     };
-    let (mut f, mut jac) = evaluate(p);
+    let (mut pi, mut f, mut hess) = evaluate(p);
     let mut iterations = 0;
-    const MAX_ITERATIONS: usize = 200;
+    const MAX_ITERATIONS: usize = 500;
     while f.norm() > tolerance_n {
         if iterations == MAX_ITERATIONS {
             return Err(CaseError::Equilibrium {
@@ -223,23 +239,39 @@ pub fn solve(params: &CaseParams) -> Result<Equilibrium, CaseError> {
             });
         }
         iterations += 1;
-        let step = match jac.lu().solve(&(-f)) {
-            Some(step) if step.iter().all(|v| v.is_finite()) => step,
-            // No ball in contact (singular Jacobian): move along the load.
-            _ => Vector2::new(0.0, (s.load_n.max(1.0) / series_k).powf(2.0 / 3.0)),
-        };
-        // Backtrack until the residual decreases.
-        let mut lambda = 1.0;
-        loop {
-            let trial = p + lambda * step;
-            let (ft, jt) = evaluate(trial);
-            if ft.norm() < f.norm() || lambda < 1e-6 {
-                p = trial;
-                f = ft;
-                jac = jt;
+        // Newton on the regularised Hessian (a neutral direction, e.g. x
+        // with one ball loaded on the load line, stays put); when that is no
+        // descent direction, the scaled gradient.
+        let regularised = hess + Matrix2::identity() * (1e-8 * hess.trace() + 1e-300);
+        let newton = regularised
+            .lu()
+            .solve(&(-f))
+            .filter(|d| d.iter().all(|v| v.is_finite()) && d.dot(&f) < 0.0);
+        let gradient = -f / stiffness_scale;
+        let mut accepted = false;
+        for direction in newton.into_iter().chain(std::iter::once(gradient)) {
+            // Backtrack until the potential decreases (Armijo) or, near the
+            // solution where Π is flat to round-off, the residual does.
+            let mut lambda = 1.0;
+            while lambda > 1e-12 {
+                let trial = p + lambda * direction;
+                let (pt, ft, ht) = evaluate(trial);
+                if pt <= pi + 1e-4 * lambda * f.dot(&direction) || ft.norm() < f.norm() {
+                    (p, pi, f, hess) = (trial, pt, ft, ht);
+                    accepted = true;
+                    break;
+                }
+                lambda *= 0.5;
+            }
+            if accepted {
                 break;
             }
-            lambda *= 0.5;
+        }
+        if !accepted {
+            return Err(CaseError::Equilibrium {
+                iterations,
+                residual_n: f.norm(),
+            });
         }
     }
 
@@ -364,5 +396,80 @@ mod tests {
         let params = CaseParams::new(spec).unwrap();
         let eq = solve(&params).unwrap();
         assert!(eq.y_m.abs() < 1e-9 && eq.x_m.abs() < 1e-9, "{eq:?}");
+    }
+
+    /// Solves and checks the equations of motion vanish (to 1e-9 of the
+    /// force scale) at the equilibrium state.
+    fn check_balanced(spec: CaseSpec) -> Equilibrium {
+        let label = format!(
+            "W={} G_r={:e} θ_d={} n_b={} {:?} rpm={}",
+            spec.load_n,
+            spec.radial_clearance_m,
+            spec.defect_center_rad,
+            spec.n_balls,
+            spec.balls,
+            spec.speed_rpm
+        );
+        let params = CaseParams::new(spec.clone()).unwrap();
+        let eq = solve(&params).unwrap_or_else(|e| panic!("{label}: {e}"));
+        let scale = spec.load_n.max(params.centrifugal_force_n());
+        let y0 = eq.initial_state(spec.balls);
+        let mut dy = vec![0.0; y0.len()];
+        match spec.balls {
+            BallModel::Inertial => InertialBearing::new(&params).rhs(0.0, &y0, &mut dy),
+            BallModel::Massless => MasslessBearing::new(&params).rhs(0.0, &y0, &mut dy),
+        }
+        let fx = dy[2] * spec.shaft_mass_kg;
+        let fy = dy[3] * spec.shaft_mass_kg;
+        assert!(
+            fx.abs() <= 1e-9 * scale && fy.abs() <= 1e-9 * scale,
+            "{label}: ring force ({fx}, {fy})"
+        );
+        for a in &dy[4 + spec.n_balls.min(dy.len() - 4)..] {
+            assert!(
+                (a * spec.ball_mass_kg).abs() <= 1e-9 * scale,
+                "{label}: ball force {}",
+                a * spec.ball_mass_kg
+            );
+        }
+        eq
+    }
+
+    #[test]
+    fn robust_for_small_loads_large_clearances_and_few_balls() {
+        for rpm in [300.0, 1200.0, 12_000.0] {
+            for w in [
+                0.5, 1.0, 6.0, 7.0, 10.0, 13.0, 20.0, 33.0, 52.0, 54.0, 100.0, 400.0,
+            ] {
+                let mut s = healthy(rpm);
+                s.load_n = w;
+                let eq = check_balanced(s);
+                // Symmetric about the load line: no sideways drift.
+                assert!(eq.x_m.abs() < 1e-9, "W={w} rpm={rpm}: x = {}", eq.x_m);
+            }
+        }
+        for balls in [BallModel::Inertial, BallModel::Massless] {
+            for center_deg in [90.0, 37.0, -90.0] {
+                for clearance_um in [0.0, 30.0, 69.0, 82.0, 100.0, 150.0, 300.0] {
+                    let mut s = healthy(900.0);
+                    s.balls = balls;
+                    s.defect_center_rad = f64::to_radians(center_deg);
+                    s.radial_clearance_m = clearance_um * 1e-6;
+                    let eq = check_balanced(s);
+                    if center_deg == 90.0 {
+                        assert!(eq.x_m.abs() < 1e-9, "x = {}", eq.x_m);
+                    }
+                }
+            }
+        }
+        for n in [3, 4, 5] {
+            for clearance_um in [0.0, 12.0, 29.0, 29.5, 30.0] {
+                let mut s = healthy(600.0);
+                s.n_balls = n;
+                s.radial_clearance_m = clearance_um * 1e-6;
+                s.defect_arc_rad = 10f64.to_radians();
+                check_balanced(s);
+            }
+        }
     }
 }

@@ -63,8 +63,23 @@ pub enum CaseError {
         sample_period_s: f64,
         /// The largest dividing step below the request, s.
         nearest_below_s: f64,
-        /// The smallest dividing step above the request (≤ the period), s.
+        /// The smallest dividing step above the request, s.
         nearest_above_s: f64,
+    },
+    /// The fixed step is longer than the internal sample period.
+    #[error(
+        "step_s = {step_s:e} s is longer than the internal sample period {sample_period_s:e} s \
+         (1/(oversample × sample_rate_hz)), which it must divide; the largest valid step is \
+         {sample_period_s:e} s, and the explicit-RK stability limit for this bearing is about \
+         {stability_limit_s:e} s"
+    )]
+    StepExceedsSamplePeriod {
+        /// The requested step, s.
+        step_s: f64,
+        /// 1/(q f_sr), s.
+        sample_period_s: f64,
+        /// Estimate of the largest stable step, s.
+        stability_limit_s: f64,
     },
     /// Newton's method for the static equilibrium did not converge.
     #[error(
@@ -80,8 +95,8 @@ pub enum CaseError {
     /// The integration diverged (non-finite or unphysical state).
     #[error(
         "integration diverged at t = {time_s:.6} s with step {step_s:e} s: {reason}; the \
-         explicit-RK stability limit for this stiffness is about {stability_limit_s:e} s, \
-         use a step below it (e.g. {suggested_step_s:e} s) or method = \"adaptive\""
+         explicit-RK stability limit for this stiffness is about {stability_limit_s:e} s; \
+         {advice}"
     )]
     Diverged {
         /// Simulated time of detection, s.
@@ -90,15 +105,19 @@ pub enum CaseError {
         step_s: f64,
         /// Estimate of the largest stable step, s.
         stability_limit_s: f64,
-        /// A step that should work, s.
+        /// A step that should work, s (fixed step: one that divides the
+        /// sample period, half the limit or less).
         suggested_step_s: f64,
         /// What was seen.
         reason: String,
+        /// What to change.
+        advice: String,
     },
     /// The adaptive integrator could not meet its tolerance.
     #[error(
         "adaptive step size fell to {step_s:e} s at t = {time_s:.6} s without meeting the \
-         tolerance; loosen rtol or check the parameters"
+         tolerance (a state that is diverging or not finite does this too); loosen rtol or \
+         check the parameters"
     )]
     StepSizeUnderflow {
         /// Simulated time, s.

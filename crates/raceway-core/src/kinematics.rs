@@ -55,23 +55,25 @@ mod tests {
 
     #[test]
     fn bpfo_matches_model_md() {
-        for (rpm, expected_hz) in [
+        // BPFO / f_s = (7/2)(1 − 17.463/57.5), computed by hand: 2.434_034_78…
+        // (MODEL.md quotes 2.43703; its Hz values are rounded to 1 mHz).
+        let ratio: f64 = 3.5 * (1.0 - 17.463 / 57.5);
+        assert!((ratio - 2.43703).abs() < 1e-5);
+        for (rpm, printed_hz) in [
             (300.0, 12.185),
             (600.0, 24.370),
             (900.0, 36.556),
             (1200.0, 48.741),
         ] {
             let k = Kinematics::new(7, 17.463e-3, 57.5e-3, 0.0, rpm);
-            // MODEL.md quotes 3 decimals; the ratio BPFO/f_s = 2.43703 to 5.
-            assert!((k.bpfo_hz / k.shaft_hz - 2.43703).abs() < 1e-5);
             assert!(
-                (k.bpfo_hz - 2.43703 * rpm / 60.0).abs() < 1e-4,
+                (k.bpfo_hz - ratio * rpm / 60.0).abs() < 1e-4,
                 "{rpm} rpm: {} Hz",
                 k.bpfo_hz
             );
             assert!(
-                (k.bpfo_hz - expected_hz).abs() < 1e-3,
-                "{rpm}: {}",
+                (k.bpfo_hz - printed_hz).abs() <= 5e-4,
+                "{rpm} rpm: {} Hz",
                 k.bpfo_hz
             );
         }

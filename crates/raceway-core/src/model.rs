@@ -24,9 +24,13 @@ pub const Y_ACCEL: usize = 3;
 /// the inner-ring forcing.
 #[derive(Clone, Debug)]
 pub struct BearingCommon {
-    /// (cos, sin, angle) of 2π(j−1)/n_b: ball j's angle from the defect
-    /// centre at t = 0.
-    ball_offsets: Vec<(f64, f64, f64)>,
+    /// cos(θ_d + 2π(j−1)/n_b): ball j's direction at t = 0 (structure of
+    /// arrays, so that the per-ball passes vectorise).
+    ball_cos0: Vec<f64>,
+    /// sin(θ_d + 2π(j−1)/n_b).
+    ball_sin0: Vec<f64>,
+    /// 2π(j−1)/n_b, rad: ball j's angle from the defect centre at t = 0.
+    ball_offset_rad: Vec<f64>,
     /// (cos θ_d, sin θ_d).
     defect_center: (f64, f64),
     /// ω_c, rad/s: the rate of every ball angle.
@@ -48,14 +52,12 @@ impl BearingCommon {
     fn new(params: &CaseParams) -> BearingCommon {
         let s = params.spec();
         let n = s.n_balls;
-        let ball_offsets = (0..n)
-            .map(|j| {
-                let a = 2.0 * PI * j as f64 / n as f64;
-                (a.cos(), a.sin(), a)
-            })
-            .collect();
+        let ball_offset_rad: Vec<f64> = (0..n).map(|j| 2.0 * PI * j as f64 / n as f64).collect();
+        let theta0 = |j: usize| s.defect_center_rad + ball_offset_rad[j];
         BearingCommon {
-            ball_offsets,
+            ball_cos0: (0..n).map(|j| theta0(j).cos()).collect(),
+            ball_sin0: (0..n).map(|j| theta0(j).sin()).collect(),
+            ball_offset_rad,
             defect_center: (s.defect_center_rad.cos(), s.defect_center_rad.sin()),
             cage_speed_rad_s: params.kinematics().cage_speed_rad_s,
             shaft_speed_rad_s: params.kinematics().shaft_speed_rad_s,
@@ -74,30 +76,50 @@ impl BearingCommon {
 
     /// Number of balls.
     pub fn n_balls(&self) -> usize {
-        self.ball_offsets.len()
+        self.ball_offset_rad.len()
     }
 
-    /// (cos ω_c t, sin ω_c t, ω_c t): one trig call per evaluation; each
-    /// ball's angle is then a rotation of its precomputed offset.
-    #[inline]
-    fn cage_rotation(&self, t_s: f64) -> (f64, f64, f64) {
+    /// Ball directions and defect depths at `t_s`: for j < n_b,
+    /// (cos θ_j, sin θ_j) into `cos_out`, `sin_out` and w(θ_j) into
+    /// `depth_out` (slices of length n_b).
+    ///
+    /// θ_j = θ_d + 2π(j−1)/n_b + ω_c t: one `sin_cos` of ω_c t per call, then
+    /// each ball's direction is a rotation of its precomputed one. The
+    /// defect is evaluated only for balls inside its arc (cos(θ_j − θ_d) ≥
+    /// cos(θ_arc/2)), in a separate scalar pass.
+    #[inline(always)]
+    fn ball_geometry(
+        &self,
+        t_s: f64,
+        cos_out: &mut [f64],
+        sin_out: &mut [f64],
+        depth_out: &mut [f64],
+    ) {
         let angle = self.cage_speed_rad_s * t_s;
-        let (s, c) = crate::trig::sin_cos(angle);
-        (c, s, angle)
-    }
-
-    /// Ball j's geometry at cage rotation `rot`: returns
-    /// ((cos θ_j, sin θ_j), w(θ_j)).
-    #[inline]
-    fn ball(&self, offset: (f64, f64, f64), rot: (f64, f64, f64)) -> ((f64, f64), f64) {
-        // α_j = 2π(j−1)/n_b + ω_c t, the angle from the defect centre.
-        let ca = offset.0 * rot.0 - offset.1 * rot.1;
-        let sa = offset.1 * rot.0 + offset.0 * rot.1;
-        // θ_j = θ_d + α_j.
+        let (sr, cr) = crate::trig::sin_cos(angle);
+        for (((c, s), &c0), &s0) in cos_out
+            .iter_mut()
+            .zip(sin_out.iter_mut())
+            .zip(&self.ball_cos0)
+            .zip(&self.ball_sin0)
+        {
+            *c = c0 * cr - s0 * sr;
+            *s = s0 * cr + c0 * sr;
+        }
+        if self.defect.is_healthy() {
+            depth_out.fill(0.0);
+            return;
+        }
         let (cd, sd) = self.defect_center;
-        let c = cd * ca - sd * sa;
-        let s = sd * ca + cd * sa;
-        ((c, s), self.defect.depth_at(ca, || offset.2 + rot.2))
+        for (((w, &c), &s), &offset) in depth_out
+            .iter_mut()
+            .zip(cos_out.iter())
+            .zip(sin_out.iter())
+            .zip(&self.ball_offset_rad)
+        {
+            // cos(θ_j − θ_d) by the dot product with the defect centre.
+            *w = self.defect.depth_at(c * cd + s * sd, || offset + angle);
+        }
     }
 
     /// Inner-ring accelerations from the summed contact force (fx, fy) on the
@@ -180,11 +202,12 @@ impl InertialBearing {
     pub fn energy_j(&self, t_s: f64, y: &[f64]) -> f64 {
         let n = self.common.n_balls();
         let c = &self.common;
-        let rot = c.cage_rotation(t_s);
+        let (mut cos_t, mut sin_t, mut depth) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        c.ball_geometry(t_s, &mut cos_t, &mut sin_t, &mut depth);
         let (u, v) = y[4..4 + 2 * n].split_at(n);
         let mut e = 0.5 * c.shaft_mass_kg * (y[2] * y[2] + y[3] * y[3]) - c.load_n * y[1];
-        for (j, &offset) in c.ball_offsets.iter().enumerate() {
-            let ((ct, st), w) = c.ball(offset, rot);
+        for j in 0..n {
+            let (ct, st, w) = (cos_t[j], sin_t[j], depth[j]);
             let r = y[0] * ct + y[1] * st;
             let di = r - u[j] - self.quarter_clearance_m;
             let d_o = u[j] - self.quarter_clearance_m - w;
@@ -218,40 +241,66 @@ impl MasslessBearing {
     }
 }
 
+/// Largest ball count (the parameters are validated against it).
+pub const MAX_BALLS: usize = 64;
+
+/// Stack-buffer capacity of the common path: bearings of up to 16 balls
+/// (nearly all deep-groove sizes) use 16-element buffers, larger ones 64.
+/// Zeroing 64-element buffers costs a quarter of an evaluation, measured.
+const SMALL_BALLS: usize = 16;
+
 impl InertialBearing {
     /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force
     /// (else 0). One body serves the integrator and the observer, chosen at
-    /// compile time.
+    /// compile time. Per-ball work is in passes over stack arrays, which
+    /// the compiler vectorises.
     #[inline(always)]
-    fn evaluate<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+    fn evaluate<const TRACK_FORCE: bool, const CAP: usize>(
+        &self,
+        t_s: f64,
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> f64 {
         let c = &self.common;
         let n = c.n_balls();
-        let rot = c.cage_rotation(t_s);
+        let mut cos_buf = [0.0; CAP];
+        let mut sin_buf = [0.0; CAP];
+        let mut depth_buf = [0.0; CAP];
+        let mut fx_buf = [0.0; CAP];
+        let mut fy_buf = [0.0; CAP];
+        let (cos_t, sin_t, depth) = (&mut cos_buf[..n], &mut sin_buf[..n], &mut depth_buf[..n]);
+        let (fx_j, fy_j) = (&mut fx_buf[..n], &mut fy_buf[..n]);
+        c.ball_geometry(t_s, cos_t, sin_t, depth);
         let (x, yy) = (y[0], y[1]);
         let (u, v) = y[4..4 + 2 * n].split_at(n);
         let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
         let inv_mb = 1.0 / self.ball_mass_kg;
-        let (mut fx, mut fy, mut q_max) = (0.0, 0.0, 0.0f64);
-        for ((((&offset, &uj), &vj), duj), dvj) in c
-            .ball_offsets
+        let (ki, ko, g4) = (self.inner_k, self.outer_k, self.quarter_clearance_m);
+        let (fc, cb) = (self.centrifugal_force_n, self.ball_damping_ns_per_m);
+        let mut q_max = 0.0f64;
+        for (((((((&ct, &st), &w), &uj), &vj), dvj), fxj), fyj) in cos_t
             .iter()
+            .zip(sin_t.iter())
+            .zip(depth.iter())
             .zip(u)
             .zip(v)
-            .zip(du.iter_mut())
             .zip(dv.iter_mut())
+            .zip(fx_j.iter_mut())
+            .zip(fy_j.iter_mut())
         {
-            let ((ct, st), w) = c.ball(offset, rot);
             let r = x * ct + yy * st;
-            let qi = self.inner_k * pos_pow15(r - uj - self.quarter_clearance_m);
-            let qo = self.outer_k * pos_pow15(uj - self.quarter_clearance_m - w);
-            *duj = vj;
-            *dvj = (qi - qo + self.centrifugal_force_n - self.ball_damping_ns_per_m * vj) * inv_mb;
-            fx -= qi * ct;
-            fy -= qi * st;
+            let qi = ki * pos_pow15(r - uj - g4);
+            let qo = ko * pos_pow15(uj - g4 - w);
+            *dvj = (qi - qo + fc - cb * vj) * inv_mb;
+            *fxj = qi * ct;
+            *fyj = qi * st;
             if TRACK_FORCE {
                 q_max = q_max.max(qi).max(qo);
             }
         }
+        du.copy_from_slice(v);
+        let fx = -fx_j.iter().sum::<f64>();
+        let fy = -fy_j.iter().sum::<f64>();
         let (ax, ay) = c.ring_accel(t_s, fx, fy, y[2], y[3]);
         dy[0] = y[2];
         dy[1] = y[3];
@@ -264,21 +313,41 @@ impl InertialBearing {
 impl MasslessBearing {
     /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force.
     #[inline(always)]
-    fn evaluate<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+    fn evaluate<const TRACK_FORCE: bool, const CAP: usize>(
+        &self,
+        t_s: f64,
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> f64 {
         let c = &self.common;
-        let rot = c.cage_rotation(t_s);
+        let n = c.n_balls();
+        let mut cos_buf = [0.0; CAP];
+        let mut sin_buf = [0.0; CAP];
+        let mut depth_buf = [0.0; CAP];
+        let mut fx_buf = [0.0; CAP];
+        let mut fy_buf = [0.0; CAP];
+        let (cos_t, sin_t, depth) = (&mut cos_buf[..n], &mut sin_buf[..n], &mut depth_buf[..n]);
+        let (fx_j, fy_j) = (&mut fx_buf[..n], &mut fy_buf[..n]);
+        c.ball_geometry(t_s, cos_t, sin_t, depth);
         let (x, yy) = (y[0], y[1]);
-        let (mut fx, mut fy, mut q_max) = (0.0, 0.0, 0.0f64);
-        for &offset in &c.ball_offsets {
-            let ((ct, st), w) = c.ball(offset, rot);
-            let r = x * ct + yy * st;
-            let q = self.series_k * pos_pow15(r - self.half_clearance_m - w);
-            fx -= q * ct;
-            fy -= q * st;
+        let (k, g2) = (self.series_k, self.half_clearance_m);
+        let mut q_max = 0.0f64;
+        for ((((&ct, &st), &w), fxj), fyj) in cos_t
+            .iter()
+            .zip(sin_t.iter())
+            .zip(depth.iter())
+            .zip(fx_j.iter_mut())
+            .zip(fy_j.iter_mut())
+        {
+            let q = k * pos_pow15(x * ct + yy * st - g2 - w);
+            *fxj = q * ct;
+            *fyj = q * st;
             if TRACK_FORCE {
                 q_max = q_max.max(q);
             }
         }
+        let fx = -fx_j.iter().sum::<f64>();
+        let fy = -fy_j.iter().sum::<f64>();
         let (ax, ay) = c.ring_accel(t_s, fx, fy, y[2], y[3]);
         dy[0] = y[2];
         dy[1] = y[3];
@@ -294,7 +363,11 @@ impl OdeSystem for InertialBearing {
     }
 
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
-        self.evaluate::<false>(t_s, y, dy);
+        if self.common.n_balls() <= SMALL_BALLS {
+            self.evaluate::<false, SMALL_BALLS>(t_s, y, dy);
+        } else {
+            self.evaluate::<false, MAX_BALLS>(t_s, y, dy);
+        }
     }
 }
 
@@ -304,7 +377,11 @@ impl OdeSystem for MasslessBearing {
     }
 
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
-        self.evaluate::<false>(t_s, y, dy);
+        if self.common.n_balls() <= SMALL_BALLS {
+            self.evaluate::<false, SMALL_BALLS>(t_s, y, dy);
+        } else {
+            self.evaluate::<false, MAX_BALLS>(t_s, y, dy);
+        }
     }
 }
 
@@ -321,7 +398,11 @@ pub trait ContactObserver: OdeSystem {
 
 impl ContactObserver for InertialBearing {
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        self.evaluate::<true>(t_s, y, dy)
+        if self.common.n_balls() <= SMALL_BALLS {
+            self.evaluate::<true, SMALL_BALLS>(t_s, y, dy)
+        } else {
+            self.evaluate::<true, MAX_BALLS>(t_s, y, dy)
+        }
     }
 
     fn max_displacement_m(&self, y: &[f64]) -> f64 {
@@ -335,7 +416,11 @@ impl ContactObserver for InertialBearing {
 
 impl ContactObserver for MasslessBearing {
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        self.evaluate::<true>(t_s, y, dy)
+        if self.common.n_balls() <= SMALL_BALLS {
+            self.evaluate::<true, SMALL_BALLS>(t_s, y, dy)
+        } else {
+            self.evaluate::<true, MAX_BALLS>(t_s, y, dy)
+        }
     }
 
     fn max_displacement_m(&self, y: &[f64]) -> f64 {
@@ -360,4 +445,111 @@ pub fn state_scales(balls: BallModel, n_balls: usize) -> Vec<f64> {
         s.extend(std::iter::repeat_n(VELOCITY_SCALE_M_S, n_balls));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::{CaseSpec, DefectProfile};
+
+    /// MODEL.md §5 written out literally, one ball at a time.
+    fn literal_rhs(p: &CaseParams, t: f64, y: &[f64]) -> Vec<f64> {
+        let s = p.spec();
+        let n = s.n_balls;
+        let h = p.hertz();
+        let k = p.kinematics();
+        let defect = Defect::new(
+            s.defect_profile,
+            s.defect_amplitude_m,
+            s.defect_arc_rad,
+            s.defect_waves,
+        );
+        let fc = s.ball_mass_kg * s.pitch_diameter_m / 2.0 * k.cage_speed_rad_s.powi(2);
+        let fu = s.rotor_mass_kg * s.unbalance_eccentricity_m * k.shaft_speed_rad_s.powi(2);
+        let pos = |d: f64| if d > 0.0 { d.powf(1.5) } else { 0.0 };
+        let mut dy = vec![0.0; y.len()];
+        let (mut fx, mut fy) = (0.0, 0.0);
+        for j in 0..n {
+            let theta =
+                s.defect_center_rad + 2.0 * PI * j as f64 / n as f64 + k.cage_speed_rad_s * t;
+            let w = defect.depth_at_angle(theta, s.defect_center_rad);
+            let r = y[0] * theta.cos() + y[1] * theta.sin();
+            let q = match s.balls {
+                BallModel::Inertial => {
+                    let u = y[4 + j];
+                    let qi = h.inner_n_per_m15 * pos(r - u - s.radial_clearance_m / 4.0);
+                    let qo = h.outer_n_per_m15 * pos(u - s.radial_clearance_m / 4.0 - w);
+                    dy[4 + j] = y[4 + n + j];
+                    dy[4 + n + j] =
+                        (qi - qo + fc - s.ball_damping_ns_per_m * y[4 + n + j]) / s.ball_mass_kg;
+                    qi
+                }
+                BallModel::Massless => h.series_n_per_m15 * pos(r - s.radial_clearance_m / 2.0 - w),
+            };
+            fx -= q * theta.cos();
+            fy -= q * theta.sin();
+        }
+        let ws = k.shaft_speed_rad_s * t;
+        dy[0] = y[2];
+        dy[1] = y[3];
+        dy[2] = (fx - s.inner_damping_ns_per_m * y[2] + fu * ws.cos()) / s.shaft_mass_kg;
+        dy[3] = (fy - s.inner_damping_ns_per_m * y[3] + s.load_n + fu * ws.sin()) / s.shaft_mass_kg;
+        dy
+    }
+
+    #[test]
+    fn rhs_matches_the_literal_equations() {
+        // A cheap deterministic pseudo-random sequence.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rand = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (n, balls, profile, center_deg, alpha) in [
+            (7, BallModel::Inertial, DefectProfile::Sine, 90.0, 0.0),
+            (7, BallModel::Massless, DefectProfile::Sine, 30.0, 0.0),
+            (9, BallModel::Inertial, DefectProfile::Flat, -45.0, 0.3),
+            (20, BallModel::Inertial, DefectProfile::Sine, 200.0, 0.0),
+            (40, BallModel::Massless, DefectProfile::Flat, 0.0, 0.1),
+        ] {
+            let mut spec = CaseSpec::paper_table1(1100.0);
+            spec.n_balls = n;
+            spec.balls = balls;
+            spec.defect_profile = profile;
+            spec.defect_center_rad = f64::to_radians(center_deg);
+            spec.contact_angle_rad = alpha;
+            spec.defect_arc_rad = (2.0 * PI / n as f64).min(15f64.to_radians());
+            if n > 10 {
+                spec.ball_diameter_m = 4e-3;
+            }
+            let params = CaseParams::new(spec).unwrap();
+            let dim = match balls {
+                BallModel::Inertial => 4 + 2 * n,
+                BallModel::Massless => 4,
+            };
+            let mut dy = vec![0.0; dim];
+            for _ in 0..2000 {
+                let t = rand() * 0.5;
+                let mut y: Vec<f64> = (0..dim).map(|_| (rand() - 0.5) * 4e-5).collect();
+                y[1] += 2e-5;
+                for v in &mut y[2..4] {
+                    *v *= 1e3;
+                }
+                match balls {
+                    BallModel::Inertial => InertialBearing::new(&params).rhs(t, &y, &mut dy),
+                    BallModel::Massless => MasslessBearing::new(&params).rhs(t, &y, &mut dy),
+                }
+                let expected = literal_rhs(&params, t, &y);
+                for (i, (a, b)) in dy.iter().zip(&expected).enumerate() {
+                    let scale = expected.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                    assert!(
+                        (a - b).abs() <= 1e-9 * scale,
+                        "n={n} {balls:?} t={t} component {i}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
 }

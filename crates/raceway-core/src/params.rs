@@ -174,7 +174,7 @@ impl CaseParams {
                 requirement: "at least 3 balls".into(),
             });
         }
-        if s.n_balls > 64 {
+        if s.n_balls > crate::model::MAX_BALLS {
             return Err(ParamError::OutOfRange {
                 field: "n_balls",
                 value: s.n_balls as f64,

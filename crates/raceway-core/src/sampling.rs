@@ -72,10 +72,6 @@ impl Decimator {
     pub fn decimate(&mut self, internal: &[f64], recorded: &mut [f64]) {
         assert_eq!(internal.len(), self.internal_len);
         assert_eq!(recorded.len(), self.record_len);
-        if self.internal_len == self.record_len {
-            recorded.copy_from_slice(internal);
-            return;
-        }
         self.forward_in.copy_from_slice(internal);
         self.forward
             .process_with_scratch(

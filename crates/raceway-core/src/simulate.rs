@@ -273,6 +273,18 @@ fn stability_limit_s(params: &CaseParams, eq: &Equilibrium) -> f64 {
         }
     }
     omega_sq_max = omega_sq_max.max(ring_k / s.shaft_mass_kg);
+    if omega_sq_max == 0.0 {
+        // No contact at equilibrium (no load): estimate from one ball
+        // carrying its centrifugal force or 1 N, whichever is larger.
+        let q = params.centrifugal_force_n().max(1.0);
+        let stiff = match s.balls {
+            BallModel::Inertial => {
+                (k(h.inner_n_per_m15, q) + k(h.outer_n_per_m15, q)) / s.ball_mass_kg
+            }
+            BallModel::Massless => k(h.series_n_per_m15, q) / s.shaft_mass_kg,
+        };
+        omega_sq_max = stiff;
+    }
     if omega_sq_max > 0.0 {
         RK4_STABILITY_RADIUS / omega_sq_max.sqrt()
     } else {
@@ -281,23 +293,24 @@ fn stability_limit_s(params: &CaseParams, eq: &Equilibrium) -> f64 {
 }
 
 /// The step m = P/h must be a whole number (to 1e-9 relative).
-fn steps_per_period(step_s: f64, period_s: f64) -> Result<u64, CaseError> {
+fn steps_per_period(step_s: f64, period_s: f64, stability_limit_s: f64) -> Result<u64, CaseError> {
     let ratio = period_s / step_s;
     let m = ratio.round();
     if m >= 1.0 && (ratio - m).abs() <= 1e-9 * ratio {
         return Ok(m as u64);
     }
-    let up = ratio.ceil().max(1.0);
-    let down = ratio.floor();
+    if ratio < 1.0 {
+        return Err(CaseError::StepExceedsSamplePeriod {
+            step_s,
+            sample_period_s: period_s,
+            stability_limit_s,
+        });
+    }
     Err(CaseError::StepDoesNotDivide {
         step_s,
         sample_period_s: period_s,
-        nearest_below_s: period_s / up,
-        nearest_above_s: if down >= 1.0 {
-            period_s / down
-        } else {
-            period_s
-        },
+        nearest_below_s: period_s / ratio.ceil(),
+        nearest_above_s: period_s / ratio.floor(),
     })
 }
 
@@ -330,12 +343,14 @@ impl Workspace {
     ) -> Result<CaseResult, CaseError> {
         config.validate()?;
         let period_s = config.internal_period_s();
-        // Reject a non-dividing step before any work.
+        // The equilibrium is cheap (microseconds) and gives the stability
+        // estimate; a non-dividing step is rejected before any integration.
+        let eq = equilibrium::solve(params)?;
+        let stability_limit_s = stability_limit_s(params, &eq);
         let steps_per_sample = match config.method {
-            Method::Rk4 { step_s } => Some(steps_per_period(step_s, period_s)?),
+            Method::Rk4 { step_s } => Some(steps_per_period(step_s, period_s, stability_limit_s)?),
             Method::Adaptive { .. } => None,
         };
-        let eq = equilibrium::solve(params)?;
         let spec = params.spec();
         let y0 = eq.initial_state(spec.balls);
         let n = config.record_len();
@@ -346,8 +361,9 @@ impl Workspace {
 
         let settle_periods = (config.settle_s / period_s - 1e-9).ceil().max(0.0) as u64;
         let guard = Guard {
+            adaptive: matches!(config.method, Method::Adaptive { .. }),
             bound_m: displacement_bound_m(params),
-            stability_limit_s: stability_limit_s(params, &eq),
+            stability_limit_s,
             period_s,
         };
         let plan = RecordPlan {
@@ -547,6 +563,7 @@ struct RecordPlan {
 }
 
 struct Guard {
+    adaptive: bool,
     bound_m: f64,
     stability_limit_s: f64,
     period_s: f64,
@@ -576,12 +593,20 @@ impl Guard {
             let target = 0.5 * self.stability_limit_s.min(self.period_s);
             self.period_s / (self.period_s / target).ceil()
         };
+        let advice = if self.adaptive {
+            "tighten rtol (the adaptive error control let the state run away)".to_string()
+        } else {
+            format!(
+                "use a step below it that divides the sample period (e.g. step_s = {suggested:e}) or method = \"adaptive\""
+            )
+        };
         Err(CaseError::Diverged {
             time_s: t_s,
             step_s,
             stability_limit_s: self.stability_limit_s,
             suggested_step_s: suggested,
             reason,
+            advice,
         })
     }
 }

@@ -120,8 +120,8 @@ impl SpectrumPlan {
     /// [500 Hz, min(9 kHz, 0.45 f_sr)], inverse-transformed as the analytic
     /// signal z (positive bins doubled, negative ones zero), |z|² with its
     /// mean removed, then the Hann amplitude spectrum. Result in
-    /// [`SpectrumPlan::envelope`]; all zeros when the band is empty
-    /// (f_sr below about 1.1 kHz).
+    /// [`SpectrumPlan::envelope`]; all NaN when the band is empty
+    /// (f_sr below about 1.1 kHz): there is no envelope to read.
     pub fn squared_envelope_spectrum(&mut self, signal: &[f64], sample_rate_hz: f64) {
         assert_eq!(signal.len(), self.n);
         let n = self.n;
@@ -138,7 +138,7 @@ impl SpectrumPlan {
         let k_hi = ((f_hi / bin_hz).floor() as usize).min(n / 2);
         self.analytic.fill(Complex64::default());
         if k_lo > k_hi {
-            self.envelope.fill(0.0);
+            self.envelope.fill(f64::NAN);
             return;
         }
         let scale = 2.0 / n as f64;
@@ -207,7 +207,8 @@ pub struct Peak {
 /// interpolation of ln A over the three bins around it when that bin is a
 /// strict local maximum (offset clamped to ±½ bin), else the bin's own
 /// frequency. `n` is the record length (spectrum bins are n/2 + 1). A target
-/// at or beyond the Nyquist frequency gives NaNs.
+/// at or beyond the Nyquist frequency, or one whose nearest bin is DC (the
+/// record is too short to resolve it), gives NaNs.
 pub fn find_peak(
     amplitude: &[f64],
     n: usize,
@@ -226,7 +227,7 @@ pub fn find_peak(
     }
     let lo = ((target_hz * (1.0 - band_relative)) / bin_hz).ceil() as usize;
     let hi = (((target_hz * (1.0 + band_relative)) / bin_hz).floor() as usize).min(last);
-    let mut best = if lo <= hi {
+    let best = if lo <= hi {
         let mut b = lo;
         for k in lo..=hi {
             if amplitude[k] > amplitude[b] {
@@ -238,7 +239,13 @@ pub fn find_peak(
         ((target_hz / bin_hz).round() as usize).min(last)
     };
     if best == 0 {
-        best = 1.min(last);
+        // The target is within half a bin of DC: the record is too short
+        // to resolve it.
+        return Peak {
+            bin: 0,
+            freq_hz: f64::NAN,
+            amp: f64::NAN,
+        };
     }
     let amp = amplitude[best];
     let mut offset = 0.0;

@@ -289,6 +289,49 @@ fn a_step_that_does_not_divide_the_sample_period_is_rejected_up_front() {
 }
 
 #[test]
+fn a_step_longer_than_the_sample_period_names_the_largest_valid_step_and_the_limit() {
+    let params = default_case(1200.0, 10.0, 10.0);
+    let mut cfg = SolverConfig::contract_defaults();
+    cfg.method = Method::Rk4 { step_s: 1e-3 };
+    let err = simulate(&params, &cfg).unwrap_err();
+    match &err {
+        CaseError::StepExceedsSamplePeriod {
+            sample_period_s,
+            stability_limit_s,
+            ..
+        } => {
+            assert!((sample_period_s - 5e-6).abs() < 1e-15);
+            assert!(
+                (1e-5..5e-5).contains(stability_limit_s),
+                "{stability_limit_s}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(err.to_string().contains("largest valid step"), "{err}");
+}
+
+#[test]
+fn low_sample_rates_give_nan_not_zero_for_what_cannot_be_measured() {
+    // f_sr = 400 Hz: Nyquist 200 Hz is above 3×BPFO at 900 rpm (110 Hz) but
+    // the envelope band [500 Hz, 0.45 f_sr] is empty.
+    let params = default_case(900.0, 10.0, 10.0);
+    let mut cfg = SolverConfig::contract_defaults();
+    cfg.sample_rate_hz = 400.0;
+    cfg.record_s = 0.5;
+    cfg.oversample = 250; // 100 kHz internal, 10 µs period: 1 µs divides it
+    let f = simulate(&params, &cfg).unwrap().features;
+    assert!(f.env_bpfo_amp_ms2sq.is_nan());
+    assert!(f.bpfo3_peak_amp_ms2.is_finite() && f.bpfo_peak_amp_ms2 > 0.0);
+    // With oversample = 1 the ideal low-pass still runs (no shortcut).
+    cfg.sample_rate_hz = 20_000.0;
+    cfg.oversample = 1;
+    cfg.record_s = 0.1;
+    let f = simulate(&params, &cfg).unwrap().features;
+    assert!(f.rms_ms2.is_finite() && f.env_bpfo_amp_ms2sq.is_finite());
+}
+
+#[test]
 fn massless_model_runs_and_sees_the_defect() {
     let mut s = CaseSpec::paper_table1(900.0);
     s.balls = BallModel::Massless;
