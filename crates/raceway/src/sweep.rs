@@ -536,7 +536,13 @@ impl Sweep {
                             k.get_ref(),
                             section.table(),
                             match closest(k.get_ref(), KEYS.iter().map(|key| key.name)) {
-                                Some(c) => format!("; did you mean `{c}`?"),
+                                Some(c) => {
+                                    // Presumably meant: no follow-on "missing" error.
+                                    if let Some(j) = keys::index(c) {
+                                        mentioned[j] = true;
+                                    }
+                                    format!("; did you mean `{c}`?")
+                                }
                                 None => format!("; allowed keys: {}", same.join(", ")),
                             }
                         ),
@@ -591,7 +597,13 @@ impl Sweep {
                             "unknown key `{}` in [grid]{}",
                             k.get_ref(),
                             match closest(k.get_ref(), KEYS.iter().map(|key| key.name)) {
-                                Some(c) => format!("; did you mean `{c}`?"),
+                                Some(c) => {
+                                    // Presumably meant: no follow-on "missing" error.
+                                    if let Some(j) = keys::index(c) {
+                                        mentioned[j] = true;
+                                    }
+                                    format!("; did you mean `{c}`?")
+                                }
                                 None => format!(
                                     "; allowed keys: {}",
                                     KEYS.iter()
@@ -861,7 +873,12 @@ fn check_solver(c: &SolverConfig) -> Result<(), (&'static str, String)> {
         if ok {
             Ok(())
         } else {
-            Err((key, format!("{key} = {value} is invalid: {rule}")))
+            let e = CaseError::Solver {
+                field: key,
+                value,
+                requirement: rule.to_string(),
+            };
+            Err((key, e.to_string()))
         }
     };
     need(
@@ -897,17 +914,21 @@ fn check_solver(c: &SolverConfig) -> Result<(), (&'static str, String)> {
             let ratio = period_s / step_s;
             let m = ratio.round();
             if !(m >= 1.0 && (ratio - m).abs() <= 1e-9 * ratio) {
-                let up = ratio.ceil().max(1.0);
-                let down = ratio.floor();
+                if ratio < 1.0 {
+                    return Err((
+                        "step_s",
+                        format!(
+                            "step_s = {step_s:e} s is longer than the internal sample period \
+                             {period_s:e} s (1/(oversample × sample_rate_hz)), which it must \
+                             divide; the largest valid step is {period_s:e} s"
+                        ),
+                    ));
+                }
                 let e = CaseError::StepDoesNotDivide {
                     step_s,
                     sample_period_s: period_s,
-                    nearest_below_s: period_s / up,
-                    nearest_above_s: if down >= 1.0 {
-                        period_s / down
-                    } else {
-                        period_s
-                    },
+                    nearest_below_s: period_s / ratio.ceil(),
+                    nearest_above_s: period_s / ratio.floor(),
                 };
                 return Err(("step_s", e.to_string()));
             }
@@ -1041,6 +1062,10 @@ mod tests {
             e.problems[0].message.contains("did you mean `load_n`"),
             "{e}"
         );
+        // A misspelled speed_rpm gives one error, not also "speed_rpm missing".
+        let e = err("name = \"x\"\n[grid]\nsped_rpm = [1, 2]\n");
+        assert_eq!(e.problems.len(), 1, "{e}");
+        assert!(e.to_string().contains("did you mean `speed_rpm`"), "{e}");
         let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\nball_diameter_m = 17\n");
         assert!(e.problems[0].message.contains("`ball_diameter_mm`"), "{e}");
         let e = err("name = \"x\"\n[grd]\nspeed_rpm = [1]\n");
@@ -1184,6 +1209,16 @@ mod tests {
         let text = e.to_string();
         assert!(text.contains("does not divide"), "{text}");
         assert!(text.contains("t.toml:5:1"), "{text}");
+    }
+
+    #[test]
+    fn step_longer_than_the_sample_period_is_rejected() {
+        let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[solver]\nstep_s = 1e-4\n");
+        let text = e.to_string();
+        assert!(
+            text.contains("longer than the internal sample period 5e-6 s"),
+            "{text}"
+        );
     }
 
     #[test]
