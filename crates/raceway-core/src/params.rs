@@ -21,8 +21,16 @@ pub enum DefectProfile {
 }
 
 impl DefectProfile {
+    /// Every profile, in documentation order.
+    pub const ALL: [DefectProfile; 2] = [DefectProfile::Sine, DefectProfile::Flat];
+
+    /// The profile spelled `name` (as in [`DefectProfile::as_str`]).
+    pub fn from_name(name: &str) -> Option<DefectProfile> {
+        DefectProfile::ALL.into_iter().find(|p| p.as_str() == name)
+    }
+
     /// The spelling used in sweep files and output columns.
-    pub fn as_str(self) -> &'static str {
+    pub const fn as_str(self) -> &'static str {
         match self {
             DefectProfile::Sine => "sine",
             DefectProfile::Flat => "flat",
@@ -40,8 +48,16 @@ pub enum BallModel {
 }
 
 impl BallModel {
+    /// Every ball model, default first.
+    pub const ALL: [BallModel; 2] = [BallModel::Inertial, BallModel::Massless];
+
+    /// The model spelled `name` (as in [`BallModel::as_str`]).
+    pub fn from_name(name: &str) -> Option<BallModel> {
+        BallModel::ALL.into_iter().find(|b| b.as_str() == name)
+    }
+
     /// The spelling used in sweep files and output columns.
-    pub fn as_str(self) -> &'static str {
+    pub const fn as_str(self) -> &'static str {
         match self {
             BallModel::Inertial => "inertial",
             BallModel::Massless => "massless",

@@ -91,6 +91,37 @@ impl SolverConfig {
         1.0 / (self.oversample as f64 * self.sample_rate_hz)
     }
 
+    /// Checks these settings for `params` without running anything: the
+    /// ranges of every setting and, for RK4, that the step divides the
+    /// internal sample period (the error names the nearest steps that do,
+    /// or the largest valid step and the stability limit). The same checks
+    /// run at the start of [`simulate`]; a runner calls this to reject a
+    /// sweep before any case runs.
+    pub fn check(&self, params: &CaseParams) -> Result<(), CaseError> {
+        self.validate()?;
+        if let Method::Rk4 { step_s } = self.method {
+            let eq = equilibrium::solve(params)?;
+            steps_per_period(
+                step_s,
+                self.internal_period_s(),
+                stability_limit_s(params, &eq),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// The name of the setting an error of [`SolverConfig::check`] is about
+    /// (as spelled in sweep files), if any.
+    pub fn error_setting(error: &CaseError) -> Option<&'static str> {
+        match error {
+            CaseError::Solver { field, .. } => Some(field),
+            CaseError::StepDoesNotDivide { .. } | CaseError::StepExceedsSamplePeriod { .. } => {
+                Some("step_s")
+            }
+            _ => None,
+        }
+    }
+
     fn validate(&self) -> Result<(), CaseError> {
         let bad = |field: &'static str, value: f64, requirement: &str| CaseError::Solver {
             field,

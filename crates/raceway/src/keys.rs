@@ -65,8 +65,11 @@ pub struct Key {
     pub doc: &'static str,
 }
 
-const PROFILES: &[&str] = &["sine", "flat"];
-const BALLS: &[&str] = &["inertial", "massless"];
+const PROFILES: &[&str] = &[
+    DefectProfile::ALL[0].as_str(),
+    DefectProfile::ALL[1].as_str(),
+];
+const BALLS: &[&str] = &[BallModel::ALL[0].as_str(), BallModel::ALL[1].as_str()];
 const METHODS: &[&str] = &["rk4", "adaptive"];
 
 const fn key(
@@ -305,14 +308,10 @@ pub fn assemble(values: &[Value], keep_spectrum: bool) -> (CaseSpec, SolverConfi
     spec.defect_arc_rad = real("defect_arc_deg");
     spec.defect_waves = real("defect_waves");
     spec.defect_center_rad = real("defect_center_deg");
-    spec.defect_profile = match word("defect_profile") {
-        "flat" => DefectProfile::Flat,
-        _ => DefectProfile::Sine,
-    };
-    spec.balls = match word("balls") {
-        "massless" => BallModel::Massless,
-        _ => BallModel::Inertial,
-    };
+    spec.defect_profile = DefectProfile::from_name(word("defect_profile"))
+        .unwrap_or_else(|| unreachable!("defect_profile was validated against PROFILES"));
+    spec.balls = BallModel::from_name(word("balls"))
+        .unwrap_or_else(|| unreachable!("balls was validated against BALLS"));
     let mut config = SolverConfig::contract_defaults();
     config.method = match word("method") {
         "adaptive" => Method::Adaptive { rtol: real("rtol") },

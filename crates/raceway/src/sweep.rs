@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::ops::Range;
 
-use raceway_core::{CaseError, CaseParams, Method, SolverConfig};
+use raceway_core::{CaseParams, SolverConfig};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use toml::Spanned;
@@ -824,11 +824,16 @@ impl Sweep {
             case: self.describe_case(id),
             detail,
         };
-        if let Err((key, message)) = check_solver(&config) {
-            return Err(problem(keys::index(key), message));
-        }
         match CaseParams::new(spec) {
-            Ok(params) => Ok(Case { params, config }),
+            // The core's own checks of the solver settings for this case
+            // (ranges; an RK4 step must divide the internal sample period).
+            Ok(params) => match config.check(&params) {
+                Ok(()) => Ok(Case { params, config }),
+                Err(e) => {
+                    let key = SolverConfig::error_setting(&e).and_then(keys::index);
+                    Err(problem(key, e.to_string()))
+                }
+            },
             Err(e) => {
                 let key = keys::key_of_spec_field(e.field());
                 let detail = match key {
@@ -862,85 +867,6 @@ impl Sweep {
             .as_ref()
             .map(|s| self.text_lines.at(s.start).0)
     }
-}
-
-/// Checks the solver settings before any case runs. This mirrors the core's
-/// own checks (`SolverConfig` validation and the fixed step dividing the
-/// internal sample period, MODEL.md §6), which are not public; the core
-/// checks again when the case runs. Returns the key and the message.
-fn check_solver(c: &SolverConfig) -> Result<(), (&'static str, String)> {
-    let need = |ok: bool, key: &'static str, value: f64, rule: &str| {
-        if ok {
-            Ok(())
-        } else {
-            let e = CaseError::Solver {
-                field: key,
-                value,
-                requirement: rule.to_string(),
-            };
-            Err((key, e.to_string()))
-        }
-    };
-    need(
-        c.sample_rate_hz > 0.0,
-        "sample_rate_hz",
-        c.sample_rate_hz,
-        "must be > 0",
-    )?;
-    need(c.record_s > 0.0, "record_s", c.record_s, "must be > 0")?;
-    need(
-        c.record_len() >= 64,
-        "record_s",
-        c.record_s,
-        "record_s × sample_rate_hz must give at least 64 samples",
-    )?;
-    need(
-        c.record_len() <= 50_000_000,
-        "record_s",
-        c.record_s,
-        "at most 5e7 recorded samples",
-    )?;
-    need(c.settle_s >= 0.0, "settle_s", c.settle_s, "must be >= 0")?;
-    need(
-        (1..=1000).contains(&c.oversample),
-        "oversample",
-        c.oversample as f64,
-        "must be in 1..=1000",
-    )?;
-    match c.method {
-        Method::Rk4 { step_s } => {
-            need(step_s > 0.0, "step_s", step_s, "must be > 0")?;
-            let period_s = c.internal_period_s();
-            let ratio = period_s / step_s;
-            let m = ratio.round();
-            if !(m >= 1.0 && (ratio - m).abs() <= 1e-9 * ratio) {
-                if ratio < 1.0 {
-                    return Err((
-                        "step_s",
-                        format!(
-                            "step_s = {step_s:e} s is longer than the internal sample period \
-                             {period_s:e} s (1/(oversample × sample_rate_hz)), which it must \
-                             divide; the largest valid step is {period_s:e} s"
-                        ),
-                    ));
-                }
-                let e = CaseError::StepDoesNotDivide {
-                    step_s,
-                    sample_period_s: period_s,
-                    nearest_below_s: period_s / ratio.ceil(),
-                    nearest_above_s: period_s / ratio.floor(),
-                };
-                return Err(("step_s", e.to_string()));
-            }
-        }
-        Method::Adaptive { rtol } => need(
-            (1e-14..=1e-1).contains(&rtol),
-            "rtol",
-            rtol,
-            "must be in [1e-14, 0.1]",
-        )?,
-    }
-    Ok(())
 }
 
 #[cfg(test)]
