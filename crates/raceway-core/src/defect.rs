@@ -52,7 +52,7 @@ impl Defect {
             return 0.0;
         }
         let a = alpha_rad();
-        let a = a - TAU * (a / TAU).round();
+        let a = a - TAU * crate::trig::round_small(a / TAU);
         let phi = a + 0.5 * self.arc_rad;
         if !(0.0..self.arc_rad).contains(&phi) {
             return 0.0;

@@ -85,8 +85,7 @@ impl BearingCommon {
     ///
     /// θ_j = θ_d + 2π(j−1)/n_b + ω_c t: one `sin_cos` of ω_c t per call, then
     /// each ball's direction is a rotation of its precomputed one. The
-    /// defect is evaluated only for balls inside its arc (cos(θ_j − θ_d) ≥
-    /// cos(θ_arc/2)), in a separate scalar pass.
+    /// defect is evaluated only for the one ball that can be inside its arc.
     #[inline(always)]
     fn ball_geometry(
         &self,
@@ -106,20 +105,22 @@ impl BearingCommon {
             *c = c0 * cr - s0 * sr;
             *s = s0 * cr + c0 * sr;
         }
+        depth_out.fill(0.0);
         if self.defect.is_healthy() {
-            depth_out.fill(0.0);
             return;
         }
+        // The arc is no wider than the ball spacing (validated), so at most
+        // one ball is inside it: the one whose angle from the defect centre,
+        // α_j = 2π j/n_b + ω_c t, is nearest 0.
+        let n = self.ball_offset_rad.len();
+        let spacing = std::f64::consts::TAU / n as f64;
+        let j = (crate::trig::round_small(-angle / spacing) as i64).rem_euclid(n as i64) as usize;
         let (cd, sd) = self.defect_center;
-        for (((w, &c), &s), &offset) in depth_out
-            .iter_mut()
-            .zip(cos_out.iter())
-            .zip(sin_out.iter())
-            .zip(&self.ball_offset_rad)
-        {
-            // cos(θ_j − θ_d) by the dot product with the defect centre.
-            *w = self.defect.depth_at(c * cd + s * sd, || offset + angle);
-        }
+        let (c, s) = (cos_out[j], sin_out[j]);
+        // cos(θ_j − θ_d) by the dot product with the defect centre.
+        depth_out[j] = self
+            .defect
+            .depth_at(c * cd + s * sd, || self.ball_offset_rad[j] + angle);
     }
 
     /// Inner-ring accelerations from the summed contact force (fx, fy) on the
@@ -278,22 +279,18 @@ impl InertialBearing {
         let (ki, ko, g4) = (self.inner_k, self.outer_k, self.quarter_clearance_m);
         let (fc, cb) = (self.centrifugal_force_n, self.ball_damping_ns_per_m);
         let mut q_max = 0.0f64;
-        for (((((((&ct, &st), &w), &uj), &vj), dvj), fxj), fyj) in cos_t
-            .iter()
-            .zip(sin_t.iter())
-            .zip(depth.iter())
-            .zip(u)
-            .zip(v)
-            .zip(dv.iter_mut())
-            .zip(fx_j.iter_mut())
-            .zip(fy_j.iter_mut())
-        {
+        // Equal lengths up front, so the indexed loop has no bounds checks
+        // and vectorises.
+        let (sin_t, depth, u, v) = (&sin_t[..n], &depth[..n], &u[..n], &v[..n]);
+        let (dv, fx_j, fy_j) = (&mut dv[..n], &mut fx_j[..n], &mut fy_j[..n]);
+        for j in 0..n {
+            let (ct, st) = (cos_t[j], sin_t[j]);
             let r = x * ct + yy * st;
-            let qi = ki * pos_pow15(r - uj - g4);
-            let qo = ko * pos_pow15(uj - g4 - w);
-            *dvj = (qi - qo + fc - cb * vj) * inv_mb;
-            *fxj = qi * ct;
-            *fyj = qi * st;
+            let qi = ki * pos_pow15(r - u[j] - g4);
+            let qo = ko * pos_pow15(u[j] - g4 - depth[j]);
+            dv[j] = (qi - qo + fc - cb * v[j]) * inv_mb;
+            fx_j[j] = qi * ct;
+            fy_j[j] = qi * st;
             if TRACK_FORCE {
                 q_max = q_max.max(qi).max(qo);
             }

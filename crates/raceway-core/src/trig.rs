@@ -45,13 +45,29 @@ const C5: f64 = 2.087_572_321_298_174_827_90e-09;
 #[allow(clippy::excessive_precision)]
 const C6: f64 = -1.135_964_755_778_819_482_65e-11;
 
+/// 1.5 × 2^52: adding it to |x| < 2^51 leaves x rounded to an integer in
+/// the low mantissa bits.
+const ROUNDING_MAGIC: f64 = 6_755_399_441_055_744.0;
+
+/// x rounded to a nearest whole number (ties to even), for |x| < 2^51.
+/// `f64::round` is a libm call on the x86-64 baseline (no SSE4.1
+/// `roundsd`), about 50 instructions, and `as i64` a saturating
+/// conversion; this is two additions.
+#[inline(always)]
+pub fn round_small(x: f64) -> f64 {
+    (x + ROUNDING_MAGIC) - ROUNDING_MAGIC
+}
+
 /// (sin x, cos x).
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
     if x.is_nan() || x.abs() >= FAST_LIMIT {
         return x.sin_cos();
     }
-    let k = (x * INV_PIO2).round();
+    let shifted = x * INV_PIO2 + ROUNDING_MAGIC;
+    let k = shifted - ROUNDING_MAGIC;
+    // k mod 4 from the low mantissa bits (two's complement-like for k < 0).
+    let quadrant = shifted.to_bits() & 3;
     let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_2T;
     let z = r * r;
     let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
@@ -59,7 +75,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     let w = 1.0 - hz;
     let c =
         w + (((1.0 - w) - hz) + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
-    match (k as i64) & 3 {
+    match quadrant {
         0 => (s, c),
         1 => (c, -s),
         2 => (-s, -c),
@@ -70,6 +86,27 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn round_small_matches_round() {
+        for x in [
+            0.0,
+            0.49,
+            0.51,
+            -0.51,
+            1.4,
+            -2.6,
+            1e6 + 0.25,
+            -123_456.499_999,
+            4.5e14 + 1.0,
+        ] {
+            assert_eq!(round_small(x), x.round(), "{x}");
+        }
+        // Ties go to even.
+        assert_eq!(round_small(0.5), 0.0);
+        assert_eq!(round_small(1.5), 2.0);
+        assert_eq!(round_small(-2.5), -2.0);
+    }
 
     #[test]
     fn matches_libm_to_a_few_ulp() {
