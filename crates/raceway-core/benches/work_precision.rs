@@ -6,6 +6,9 @@
 //! error of `rms_ms2`, `kurtosis` and `env_bpfo_amp_ms2sq` against a tight
 //! reference (RK4 at 0.25 µs). Two cases: 1200 rpm and 300 rpm, 10 µm,
 //! 1000 N, the other parameters at their MODEL.md defaults.
+//!
+//! Then the cost of the default case against `record_s` (0.25, 0.5, 1,
+//! 2 s; settle 0.1 s), which must grow linearly.
 
 use std::time::Instant;
 
@@ -90,5 +93,26 @@ fn main() {
                 rel(f.env_bpfo_amp_ms2sq, reference.env_bpfo_amp_ms2sq),
             );
         }
+    }
+
+    println!();
+    println!("| record_s | simulated s | median ms | ms per simulated s |");
+    println!("|---|---|---|---|");
+    let params = CaseParams::new(CaseSpec::paper_table1(1200.0)).expect("defaults are valid");
+    for record_s in [0.25, 0.5, 1.0, 2.0] {
+        let mut cfg = SolverConfig::contract_defaults();
+        cfg.record_s = record_s;
+        let mut times = Vec::new();
+        for _ in 0..repeats {
+            let t = Instant::now();
+            ws.simulate(&params, &cfg).expect("case runs");
+            times.push(t.elapsed().as_secs_f64());
+        }
+        let ms = median(times) * 1e3;
+        let simulated = record_s + cfg.settle_s;
+        println!(
+            "| {record_s} | {simulated} | {ms:.1} | {:.1} |",
+            ms / simulated
+        );
     }
 }

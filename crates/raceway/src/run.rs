@@ -398,6 +398,7 @@ fn summary_json(
         },
         "failures": failures,
         "throughput_cases_per_s": total as f64 / wall_s.max(1e-9),
+        "peak_rss_mib": peak_rss_mib(),
         "axes": axes,
         "fixed": fixed,
         "output": {
@@ -407,4 +408,14 @@ fn summary_json(
         },
         "features": features,
     })
+}
+
+/// This process's peak resident memory so far, MiB (Linux: `VmHWM` in
+/// /proc/self/status; None elsewhere), for the summary: an overnight run's
+/// memory is part of its record.
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }

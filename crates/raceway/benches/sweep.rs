@@ -1,0 +1,99 @@
+//! Sweep-level benchmark of the `raceway` binary:
+//! `cargo bench -p raceway --bench sweep` (add `-- --quick` for one repeat
+//! and a 2 000-case memory sweep instead of 20 000).
+//!
+//! Prints, as medians over repeated runs:
+//! - throughput (cases/s) of `sweeps/doe-example.toml` on 1 thread and on
+//!   all threads, and the parallel efficiency (speed-up / threads);
+//! - the peak resident memory (`peak_rss_mib` of summary.json) of a
+//!   200-case and a 20 000-case sweep with short records, which must not
+//!   grow with the case count.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+const BINARY: &str = env!("CARGO_BIN_EXE_raceway");
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn run(sweep: &Path, out: &Path, threads: usize) -> (f64, serde_json::Value) {
+    let _ = std::fs::remove_dir_all(out);
+    let start = Instant::now();
+    let status = Command::new(BINARY)
+        .arg("run")
+        .arg(sweep)
+        .arg("--out")
+        .arg(out)
+        .arg("--threads")
+        .arg(threads.to_string())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .expect("raceway runs");
+    let wall = start.elapsed().as_secs_f64();
+    assert!(
+        status.success(),
+        "raceway run {} failed: {status}",
+        sweep.display()
+    );
+    let summary = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    (wall, serde_json::from_str(&summary).expect("valid JSON"))
+}
+
+fn memory_sweep(dir: &Path, name: &str, speeds: usize, loads: usize, amplitudes: usize) -> PathBuf {
+    let path = dir.join(format!("{name}.toml"));
+    let text = format!(
+        "name = \"{name}\"\n\
+         [grid]\n\
+         speed_rpm = {{ start = 300, stop = 1500, num = {speeds} }}\n\
+         load_n = {{ start = 500, stop = 1500, num = {loads} }}\n\
+         defect_amplitude_um = {{ start = 0, stop = 20, num = {amplitudes} }}\n\
+         [solver]\n\
+         method = \"rk4\"\nstep_s = 1e-6\nsettle_s = 0.005\nrecord_s = 0.01\n\
+         [output]\nspectra = true\nspectra_max_hz = 2000\n"
+    );
+    std::fs::write(&path, text).expect("write sweep");
+    path
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let repeats = if quick { 1 } else { 3 };
+    let all_threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let dir = tempfile::tempdir().expect("temp dir");
+    let doe = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../sweeps/doe-example.toml");
+
+    println!("## Sweep throughput: sweeps/doe-example.toml (36 cases), median of {repeats}\n");
+    println!("| threads | wall s | cases/s |");
+    println!("|---|---|---|");
+    let mut rate = Vec::new();
+    for threads in [1, all_threads] {
+        let walls: Vec<f64> = (0..repeats)
+            .map(|_| run(&doe, &dir.path().join("doe"), threads).0)
+            .collect();
+        let wall = median(walls);
+        rate.push(36.0 / wall);
+        println!("| {threads} | {wall:.2} | {:.2} |", 36.0 / wall);
+    }
+    println!(
+        "\nparallel efficiency on {all_threads} threads: {:.1} %\n",
+        100.0 * rate[1] / rate[0] / all_threads as f64
+    );
+
+    let big = if quick { (20, 10, 10) } else { (50, 20, 20) };
+    println!(
+        "## Peak resident memory (short records: 0.01 s at 20 kHz, spectra on), {all_threads} threads\n"
+    );
+    println!("| cases | wall s | peak RSS MiB |");
+    println!("|---|---|---|");
+    for (name, (s, l, a)) in [("mem-200", (10, 5, 4)), ("mem-big", big)] {
+        let sweep = memory_sweep(dir.path(), name, s, l, a);
+        let (wall, summary) = run(&sweep, &dir.path().join(name), all_threads);
+        let peak = summary["peak_rss_mib"].as_f64().unwrap_or(f64::NAN);
+        println!("| {} | {wall:.1} | {peak:.1} |", s * l * a);
+    }
+}
