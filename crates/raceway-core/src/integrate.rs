@@ -252,13 +252,20 @@ impl Dopri5 {
         self.h
     }
 
-    fn stage_sum(&mut self, coeffs: &[(usize, f64)], h: f64) {
-        for i in 0..self.y.len() {
+    /// stage = y + h Σ_j a_j k_j over the first `N` stages, with the
+    /// coefficient array fixed at compile time so the loop unrolls.
+    #[inline(always)]
+    fn stage_sum<const N: usize>(&mut self, a: [f64; N], h: f64) {
+        let ha: [f64; N] = a.map(|c| h * c);
+        let k: [&[f64]; N] = std::array::from_fn(|j| self.k[j].as_slice());
+        let len = self.y.len();
+        let (stage, y) = (&mut self.stage[..len], &self.y[..len]);
+        for i in 0..len {
             let mut acc = 0.0;
-            for &(j, a) in coeffs {
-                acc += a * self.k[j][i];
+            for j in 0..N {
+                acc += ha[j] * k[j][i];
             }
-            self.stage[i] = self.y[i] + h * acc;
+            stage[i] = y[i] + acc;
         }
     }
 
@@ -287,17 +294,17 @@ impl Dopri5 {
                 });
             }
             let t = self.t;
-            self.stage_sum(&[(0, A21)], h);
+            self.stage_sum([A21], h);
             system.rhs(t + C2 * h, &self.stage, &mut self.k[1]);
-            self.stage_sum(&[(0, A31), (1, A32)], h);
+            self.stage_sum([A31, A32], h);
             system.rhs(t + C3 * h, &self.stage, &mut self.k[2]);
-            self.stage_sum(&[(0, A41), (1, A42), (2, A43)], h);
+            self.stage_sum([A41, A42, A43], h);
             system.rhs(t + C4 * h, &self.stage, &mut self.k[3]);
-            self.stage_sum(&[(0, A51), (1, A52), (2, A53), (3, A54)], h);
+            self.stage_sum([A51, A52, A53, A54], h);
             system.rhs(t + C5 * h, &self.stage, &mut self.k[4]);
-            self.stage_sum(&[(0, A61), (1, A62), (2, A63), (3, A64), (4, A65)], h);
+            self.stage_sum([A61, A62, A63, A64, A65], h);
             system.rhs(t + h, &self.stage, &mut self.k[5]);
-            self.stage_sum(&[(0, A71), (2, A73), (3, A74), (4, A75), (5, A76)], h);
+            self.stage_sum([A71, 0.0, A73, A74, A75, A76], h);
             std::mem::swap(&mut self.stage, &mut self.y_new);
             system.rhs(t + h, &self.y_new, &mut self.k[6]);
             self.stats.rhs_evals += 6;
