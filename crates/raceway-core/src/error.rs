@@ -1,6 +1,30 @@
 //! Structured errors of the solver crate.
 
+use std::fmt;
+
 use thiserror::Error;
+
+/// Displays a quantity with at most 5 significant digits in scientific
+/// notation, trailing zeros trimmed (1.6666666666666669e-6 → 1.6667e-6,
+/// 1.25e-6 → 1.25e-6), for messages.
+#[derive(Clone, Copy, Debug)]
+pub struct Short(pub f64);
+
+impl fmt::Display for Short {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if !self.0.is_finite() || self.0 == 0.0 {
+            return write!(f, "{}", self.0);
+        }
+        let s = format!("{:.4e}", self.0);
+        let (mantissa, exponent) = s.split_once('e').expect("scientific format has an e");
+        let mantissa = if mantissa.contains('.') {
+            mantissa.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            mantissa
+        };
+        write!(f, "{mantissa}e{exponent}")
+    }
+}
 
 /// A parameter outside its physical range.
 #[derive(Clone, Debug, Error, PartialEq)]
@@ -52,9 +76,9 @@ pub enum CaseError {
     },
     /// The fixed step does not divide the internal sample period 1/(q f_sr).
     #[error(
-        "step_s = {step_s:e} s does not divide the internal sample period {sample_period_s:e} s \
-         (1/(oversample × sample_rate_hz)); nearest steps that do: {nearest_below_s:e} s and \
-         {nearest_above_s:e} s"
+        "step_s = {} s does not divide the internal sample period {} s \
+         (1/(oversample × sample_rate_hz)); nearest steps that do: {} s and {} s",
+        Short(*step_s), Short(*sample_period_s), Short(*nearest_below_s), Short(*nearest_above_s)
     )]
     StepDoesNotDivide {
         /// The requested step, s.
@@ -68,10 +92,10 @@ pub enum CaseError {
     },
     /// The fixed step is longer than the internal sample period.
     #[error(
-        "step_s = {step_s:e} s is longer than the internal sample period {sample_period_s:e} s \
+        "step_s = {} s is longer than the internal sample period {} s \
          (1/(oversample × sample_rate_hz)), which it must divide; the largest valid step is \
-         {sample_period_s:e} s, and the explicit-RK stability limit for this bearing is about \
-         {stability_limit_s:e} s"
+         {} s, and the explicit-RK stability limit for this bearing is about {} s",
+        Short(*step_s), Short(*sample_period_s), Short(*sample_period_s), Short(*stability_limit_s)
     )]
     StepExceedsSamplePeriod {
         /// The requested step, s.
@@ -84,7 +108,8 @@ pub enum CaseError {
     /// Newton's method for the static equilibrium did not converge.
     #[error(
         "static equilibrium did not converge after {iterations} Newton iterations \
-         (force residual {residual_n:e} N)"
+         (force residual {} N)",
+        Short(*residual_n)
     )]
     Equilibrium {
         /// Iterations spent.
@@ -94,9 +119,9 @@ pub enum CaseError {
     },
     /// The integration diverged (non-finite or unphysical state).
     #[error(
-        "integration diverged at t = {time_s:.6} s with step {step_s:e} s: {reason}; the \
-         explicit-RK stability limit for this stiffness is about {stability_limit_s:e} s; \
-         {advice}"
+        "integration diverged at t = {time_s:.6} s with step {} s: {reason}; the \
+         explicit-RK stability limit for this stiffness is about {} s; {advice}",
+        Short(*step_s), Short(*stability_limit_s)
     )]
     Diverged {
         /// Simulated time of detection, s.
@@ -115,9 +140,10 @@ pub enum CaseError {
     },
     /// The adaptive integrator could not meet its tolerance.
     #[error(
-        "adaptive step size fell to {step_s:e} s at t = {time_s:.6} s without meeting the \
+        "adaptive step size fell to {} s at t = {time_s:.6} s without meeting the \
          tolerance (a state that is diverging or not finite does this too); loosen rtol or \
-         check the parameters"
+         check the parameters",
+        Short(*step_s)
     )]
     StepSizeUnderflow {
         /// Simulated time, s.

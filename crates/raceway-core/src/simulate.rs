@@ -628,7 +628,9 @@ impl Guard {
             "tighten rtol (the adaptive error control let the state run away)".to_string()
         } else {
             format!(
-                "use a step below it that divides the sample period (e.g. step_s = {suggested:e}) or method = \"adaptive\""
+                "use a step below it that divides the sample period (e.g. step_s = {}) or \
+                 method = \"adaptive\"",
+                crate::error::Short(suggested)
             )
         };
         Err(CaseError::Diverged {
