@@ -160,3 +160,17 @@ pub enum CaseError {
         time_s: f64,
     },
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn short_trims_to_five_significant_digits() {
+        assert_eq!(Short(1.6666666666666669e-6).to_string(), "1.6667e-6");
+        assert_eq!(Short(1.25e-6).to_string(), "1.25e-6");
+        assert_eq!(Short(5e-6).to_string(), "5e-6");
+        assert_eq!(Short(-2.0e3).to_string(), "-2e3");
+        assert_eq!(Short(f64::INFINITY).to_string(), "inf");
+    }
+}
