@@ -14,6 +14,10 @@ fn main() {
             Method::Adaptive { rtol: v }
         };
     }
+    if let Some(r) = std::env::var_os("RECORD_S") {
+        config.record_s = r.to_str().unwrap().parse().unwrap();
+        config.settle_s = config.record_s / 10.0;
+    }
     if let Some(q) = args.get(4) {
         config.oversample = q.parse().unwrap();
     }
