@@ -250,6 +250,57 @@ pub const MAX_BALLS: usize = 64;
 /// Zeroing 64-element buffers costs a quarter of an evaluation, measured.
 const SMALL_BALLS: usize = 16;
 
+/// One evaluation's per-ball scratch on the stack: directions, defect
+/// depths and the contact force components on the ring.
+struct BallFrame<const CAP: usize> {
+    n: usize,
+    cos_t: [f64; CAP],
+    sin_t: [f64; CAP],
+    depth: [f64; CAP],
+    fx: [f64; CAP],
+    fy: [f64; CAP],
+}
+
+impl<const CAP: usize> BallFrame<CAP> {
+    /// Empty scratch for `n` balls.
+    #[inline(always)]
+    fn new(n: usize) -> Self {
+        BallFrame {
+            n,
+            cos_t: [0.0; CAP],
+            sin_t: [0.0; CAP],
+            depth: [0.0; CAP],
+            fx: [0.0; CAP],
+            fy: [0.0; CAP],
+        }
+    }
+
+    /// Fills in the ball directions and defect depths at `t_s`.
+    #[inline(always)]
+    fn fill(&mut self, common: &BearingCommon, t_s: f64) {
+        let n = self.n;
+        common.ball_geometry(
+            t_s,
+            &mut self.cos_t[..n],
+            &mut self.sin_t[..n],
+            &mut self.depth[..n],
+        );
+    }
+
+    /// Sums the ball forces −Σ Q_j (cos θ_j, sin θ_j) on the ring and writes
+    /// the ring's part of the derivative: (ẋ, ẏ, ẍ, ÿ).
+    #[inline(always)]
+    fn finish_ring(&self, common: &BearingCommon, t_s: f64, y: &[f64], dy: &mut [f64]) {
+        let fx = -self.fx[..self.n].iter().sum::<f64>();
+        let fy = -self.fy[..self.n].iter().sum::<f64>();
+        let (ax, ay) = common.ring_accel(t_s, fx, fy, y[2], y[3]);
+        dy[0] = y[2];
+        dy[1] = y[3];
+        dy[2] = ax;
+        dy[3] = ay;
+    }
+}
+
 impl InertialBearing {
     /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force
     /// (else 0). One body serves the integrator and the observer, chosen at
@@ -263,15 +314,9 @@ impl InertialBearing {
         dy: &mut [f64],
     ) -> f64 {
         let c = &self.common;
-        let n = c.n_balls();
-        let mut cos_buf = [0.0; CAP];
-        let mut sin_buf = [0.0; CAP];
-        let mut depth_buf = [0.0; CAP];
-        let mut fx_buf = [0.0; CAP];
-        let mut fy_buf = [0.0; CAP];
-        let (cos_t, sin_t, depth) = (&mut cos_buf[..n], &mut sin_buf[..n], &mut depth_buf[..n]);
-        let (fx_j, fy_j) = (&mut fx_buf[..n], &mut fy_buf[..n]);
-        c.ball_geometry(t_s, cos_t, sin_t, depth);
+        let mut frame = BallFrame::<CAP>::new(c.n_balls());
+        frame.fill(c, t_s);
+        let n = frame.n;
         let (x, yy) = (y[0], y[1]);
         let (u, v) = y[4..4 + 2 * n].split_at(n);
         let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
@@ -281,8 +326,9 @@ impl InertialBearing {
         let mut q_max = 0.0f64;
         // Equal lengths up front, so the indexed loop has no bounds checks
         // and vectorises.
-        let (sin_t, depth, u, v) = (&sin_t[..n], &depth[..n], &u[..n], &v[..n]);
-        let (dv, fx_j, fy_j) = (&mut dv[..n], &mut fx_j[..n], &mut fy_j[..n]);
+        let (cos_t, sin_t, depth) = (&frame.cos_t[..n], &frame.sin_t[..n], &frame.depth[..n]);
+        let (fx_j, fy_j) = (&mut frame.fx[..n], &mut frame.fy[..n]);
+        let (u, v, dv) = (&u[..n], &v[..n], &mut dv[..n]);
         for j in 0..n {
             let (ct, st) = (cos_t[j], sin_t[j]);
             let r = x * ct + yy * st;
@@ -296,13 +342,7 @@ impl InertialBearing {
             }
         }
         du.copy_from_slice(v);
-        let fx = -fx_j.iter().sum::<f64>();
-        let fy = -fy_j.iter().sum::<f64>();
-        let (ax, ay) = c.ring_accel(t_s, fx, fy, y[2], y[3]);
-        dy[0] = y[2];
-        dy[1] = y[3];
-        dy[2] = ax;
-        dy[3] = ay;
+        frame.finish_ring(c, t_s, y, dy);
         q_max
     }
 }
@@ -317,39 +357,24 @@ impl MasslessBearing {
         dy: &mut [f64],
     ) -> f64 {
         let c = &self.common;
-        let n = c.n_balls();
-        let mut cos_buf = [0.0; CAP];
-        let mut sin_buf = [0.0; CAP];
-        let mut depth_buf = [0.0; CAP];
-        let mut fx_buf = [0.0; CAP];
-        let mut fy_buf = [0.0; CAP];
-        let (cos_t, sin_t, depth) = (&mut cos_buf[..n], &mut sin_buf[..n], &mut depth_buf[..n]);
-        let (fx_j, fy_j) = (&mut fx_buf[..n], &mut fy_buf[..n]);
-        c.ball_geometry(t_s, cos_t, sin_t, depth);
+        let mut frame = BallFrame::<CAP>::new(c.n_balls());
+        frame.fill(c, t_s);
+        let n = frame.n;
         let (x, yy) = (y[0], y[1]);
         let (k, g2) = (self.series_k, self.half_clearance_m);
         let mut q_max = 0.0f64;
-        for ((((&ct, &st), &w), fxj), fyj) in cos_t
-            .iter()
-            .zip(sin_t.iter())
-            .zip(depth.iter())
-            .zip(fx_j.iter_mut())
-            .zip(fy_j.iter_mut())
-        {
-            let q = k * pos_pow15(x * ct + yy * st - g2 - w);
-            *fxj = q * ct;
-            *fyj = q * st;
+        let (cos_t, sin_t, depth) = (&frame.cos_t[..n], &frame.sin_t[..n], &frame.depth[..n]);
+        let (fx_j, fy_j) = (&mut frame.fx[..n], &mut frame.fy[..n]);
+        for j in 0..n {
+            let (ct, st) = (cos_t[j], sin_t[j]);
+            let q = k * pos_pow15(x * ct + yy * st - g2 - depth[j]);
+            fx_j[j] = q * ct;
+            fy_j[j] = q * st;
             if TRACK_FORCE {
                 q_max = q_max.max(q);
             }
         }
-        let fx = -fx_j.iter().sum::<f64>();
-        let fy = -fy_j.iter().sum::<f64>();
-        let (ax, ay) = c.ring_accel(t_s, fx, fy, y[2], y[3]);
-        dy[0] = y[2];
-        dy[1] = y[3];
-        dy[2] = ax;
-        dy[3] = ay;
+        frame.finish_ring(c, t_s, y, dy);
         q_max
     }
 }

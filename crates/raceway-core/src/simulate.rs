@@ -403,33 +403,18 @@ impl Workspace {
             period_s,
             internal_len,
         };
+        let job = RecordJob {
+            y0: &y0,
+            config,
+            steps_per_sample,
+            plan: &plan,
+            guard: &guard,
+            balls: spec.balls,
+            n_balls: spec.n_balls,
+        };
         let recording = match spec.balls {
-            BallModel::Inertial => {
-                let model = InertialBearing::new(params);
-                self.record(
-                    &model,
-                    &y0,
-                    config,
-                    steps_per_sample,
-                    &plan,
-                    &guard,
-                    spec.balls,
-                    spec.n_balls,
-                )?
-            }
-            BallModel::Massless => {
-                let model = MasslessBearing::new(params);
-                self.record(
-                    &model,
-                    &y0,
-                    config,
-                    steps_per_sample,
-                    &plan,
-                    &guard,
-                    spec.balls,
-                    spec.n_balls,
-                )?
-            }
+            BallModel::Inertial => self.record(&InertialBearing::new(params), &job)?,
+            BallModel::Massless => self.record(&MasslessBearing::new(params), &job)?,
         };
 
         // Anti-alias and decimate.
@@ -512,18 +497,20 @@ impl Workspace {
         })
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn record<M: OdeSystem + ContactObserver>(
         &mut self,
         model: &M,
-        y0: &[f64],
-        config: &SolverConfig,
-        steps_per_sample: Option<u64>,
-        plan: &RecordPlan,
-        guard: &Guard,
-        balls: BallModel,
-        n_balls: usize,
+        job: &RecordJob<'_>,
     ) -> Result<Recording, CaseError> {
+        let RecordJob {
+            y0,
+            config,
+            steps_per_sample,
+            plan,
+            guard,
+            balls,
+            n_balls,
+        } = *job;
         let mut sink = Sink {
             section: SectionSampler::new(
                 plan.settle_periods as f64 * plan.period_s,
@@ -583,6 +570,18 @@ impl Sink<'_> {
         self.max_contact_force_n = self.max_contact_force_n.max(q_max);
         self.section.record_range([y[0], y[1], y[2], y[3]]);
     }
+}
+
+/// Everything one recording needs besides the model.
+#[derive(Clone, Copy)]
+struct RecordJob<'a> {
+    y0: &'a [f64],
+    config: &'a SolverConfig,
+    steps_per_sample: Option<u64>,
+    plan: &'a RecordPlan,
+    guard: &'a Guard,
+    balls: BallModel,
+    n_balls: usize,
 }
 
 struct RecordPlan {
