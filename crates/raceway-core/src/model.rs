@@ -9,6 +9,7 @@
 //! `[u_1 … u_n]` and `[u̇_1 … u̇_n]`; x, y locate the inner-ring centre, u_j is
 //! ball j's radial displacement outwards from its centred position.
 
+use std::cell::Cell;
 use std::f64::consts::PI;
 
 use crate::defect::Defect;
@@ -46,6 +47,10 @@ pub struct BearingCommon {
     /// c_s, N·s/m.
     inner_damping_ns_per_m: f64,
     defect: Defect,
+    /// The last evaluation time and its (sin, cos) of ω_c t and ω_s t:
+    /// RK4 evaluates twice at t + h/2 and Dormand–Prince twice at t + h, so
+    /// a one-entry cache saves a quarter (a sixth) of the trig.
+    trig_cache: Cell<(f64, [f64; 4])>,
 }
 
 impl BearingCommon {
@@ -71,7 +76,23 @@ impl BearingCommon {
                 s.defect_arc_rad,
                 s.defect_waves,
             ),
+            trig_cache: Cell::new((f64::NAN, [0.0; 4])),
         }
+    }
+
+    /// [sin ω_c t, cos ω_c t, sin ω_s t, cos ω_s t], from the one-entry cache
+    /// when `t_s` repeats.
+    #[inline(always)]
+    fn trig_at(&self, t_s: f64) -> [f64; 4] {
+        let (t_cached, values) = self.trig_cache.get();
+        if t_cached == t_s {
+            return values;
+        }
+        let (sc, cc) = crate::trig::sin_cos(self.cage_speed_rad_s * t_s);
+        let (ss, cs) = crate::trig::sin_cos(self.shaft_speed_rad_s * t_s);
+        let values = [sc, cc, ss, cs];
+        self.trig_cache.set((t_s, values));
+        values
     }
 
     /// Number of balls.
@@ -95,7 +116,7 @@ impl BearingCommon {
         depth_out: &mut [f64],
     ) {
         let angle = self.cage_speed_rad_s * t_s;
-        let (sr, cr) = crate::trig::sin_cos(angle);
+        let [sr, cr, _, _] = self.trig_at(t_s);
         for (((c, s), &c0), &s0) in cos_out
             .iter_mut()
             .zip(sin_out.iter_mut())
@@ -127,7 +148,7 @@ impl BearingCommon {
     /// ring: m_s ẍ = f_x − c_s ẋ + F_u cos ω_s t; m_s ÿ = f_y − c_s ẏ + W + F_u sin ω_s t.
     #[inline]
     fn ring_accel(&self, t_s: f64, fx: f64, fy: f64, vx: f64, vy: f64) -> (f64, f64) {
-        let (su, cu) = crate::trig::sin_cos(self.shaft_speed_rad_s * t_s);
+        let [_, _, su, cu] = self.trig_at(t_s);
         let inv_m = 1.0 / self.shaft_mass_kg;
         let c = self.inner_damping_ns_per_m;
         (
@@ -142,6 +163,7 @@ impl BearingCommon {
     /// changed.
     pub fn set_cage_speed_rad_s(&mut self, cage_speed_rad_s: f64) {
         self.cage_speed_rad_s = cage_speed_rad_s;
+        self.trig_cache.set((f64::NAN, [0.0; 4]));
     }
 }
 
