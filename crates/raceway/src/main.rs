@@ -9,6 +9,7 @@ mod keys;
 mod output;
 mod plan;
 mod run;
+mod sample;
 mod sweep;
 
 use std::num::NonZeroUsize;
@@ -187,6 +188,11 @@ mod tests {
                 "doe-example.toml",
                 include_str!("../../../sweeps/doe-example.toml"),
                 36,
+            ),
+            (
+                "doe-lhs.toml",
+                include_str!("../../../sweeps/doe-lhs.toml"),
+                16,
             ),
         ] {
             let s = Sweep::parse(file, text).unwrap_or_else(|e| panic!("{e}"));

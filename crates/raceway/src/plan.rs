@@ -15,9 +15,10 @@ pub fn json(sweep: &Sweep) -> serde_json::Value {
                 Origin::Default => "default",
                 Origin::Fixed => "fixed",
                 Origin::Axis => "axis",
+                Origin::Sampled => "sampled",
             };
             let value = match sweep.origin[i] {
-                Origin::Axis => serde_json::Value::Null,
+                Origin::Axis | Origin::Sampled => serde_json::Value::Null,
                 _ => sweep.base[i].to_json(),
             };
             (
@@ -42,8 +43,8 @@ pub fn json(sweep: &Sweep) -> serde_json::Value {
             let values = sweep.case_values(id);
             let mut row = serde_json::Map::new();
             row.insert("case_id".into(), json!(id));
-            for a in &sweep.axes {
-                row.insert(KEYS[a.key].name.into(), values[a.key].to_json());
+            for k in sweep.varying_keys() {
+                row.insert(KEYS[k].name.into(), values[k].to_json());
             }
             serde_json::Value::Object(row)
         })
@@ -55,6 +56,7 @@ pub fn json(sweep: &Sweep) -> serde_json::Value {
         "sweep_sha256": sweep.sha256,
         "case_count": sweep.case_count,
         "axes": axes,
+        "sample": sweep.sample.as_ref().map(crate::sample::Sample::to_json),
         "parameters": parameters,
         "output": {
             "spectra": sweep.output.spectra,
@@ -79,11 +81,14 @@ pub fn text(sweep: &Sweep) -> String {
         out.push_str(&format!("  {}\n", sweep.description));
     }
     out.push_str(&format!("  sha256 {}\n", sweep.sha256));
-    let dims: Vec<String> = sweep
+    let mut dims: Vec<String> = sweep
         .axes
         .iter()
         .map(|a| format!("{} ({})", KEYS[a.key].name, a.values.len()))
         .collect();
+    if let Some(s) = &sweep.sample {
+        dims.push(format!("{} sample ({})", s.method.as_str(), s.n));
+    }
     out.push_str(&format!(
         "{} case{}{}\n\nparameters:\n",
         sweep.case_count,
@@ -116,10 +121,51 @@ pub fn text(sweep: &Sweep) -> String {
                 format!("{}{}", sweep.base[i], unit_suffix(k.unit)),
                 "default".to_string(),
             ),
+            Origin::Sampled => {
+                let p = sweep
+                    .sample
+                    .as_ref()
+                    .and_then(|s| s.params.iter().find(|p| p.key == i));
+                (
+                    p.map_or_else(String::new, |p| {
+                        format!(
+                            "{}..{}{}{}",
+                            crate::keys::fmt_real(p.min),
+                            crate::keys::fmt_real(p.max),
+                            unit_suffix(k.unit),
+                            if p.scale == crate::sample::Scale::Log {
+                                " log"
+                            } else {
+                                ""
+                            }
+                        )
+                    }),
+                    format!("sampled, line {}", sweep.line_of(i).unwrap_or(0)),
+                )
+            }
         };
         out.push_str(&format!(
             "  {:width$}  {value:<16}  {origin:<16}  {}\n",
             k.name, k.doc
+        ));
+    }
+    if let Some(s) = &sweep.sample {
+        out.push_str(&format!(
+            "sample: {}, n = {}{}{}\n",
+            s.method.as_str(),
+            s.n,
+            match s.seed {
+                Some(seed) => format!(", seed = {seed}"),
+                None => String::new(),
+            },
+            if sweep.axes.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " (for each of the grid's {} points)",
+                    sweep.case_count / s.n.max(1)
+                )
+            }
         ));
     }
     out.push_str(&format!(
@@ -135,12 +181,13 @@ pub fn text(sweep: &Sweep) -> String {
     ));
     // The case table.
     let mut header = vec!["case_id".to_string()];
-    header.extend(sweep.axes.iter().map(|a| KEYS[a.key].name.to_string()));
+    let varying = sweep.varying_keys();
+    header.extend(varying.iter().map(|&k| KEYS[k].name.to_string()));
     let rows: Vec<Vec<String>> = (0..sweep.case_count)
         .map(|id| {
             let values = sweep.case_values(id);
             let mut row = vec![id.to_string()];
-            row.extend(sweep.axes.iter().map(|a| values[a.key].to_string()));
+            row.extend(varying.iter().map(|&k| values[k].to_string()));
             row
         })
         .collect();

@@ -399,6 +399,7 @@ fn summary_json(
         "failures": failures,
         "throughput_cases_per_s": total as f64 / wall_s.max(1e-9),
         "axes": axes,
+        "sample": sweep.sample.as_ref().map(crate::sample::Sample::to_json),
         "fixed": fixed,
         "output": {
             "spectra": sweep.output.spectra,

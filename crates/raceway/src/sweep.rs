@@ -21,6 +21,7 @@ use sha2::{Digest, Sha256};
 use toml::Spanned;
 
 use crate::keys::{self, KEYS, Kind, Section, Value};
+use crate::sample::Sample;
 
 /// Most values one axis may have.
 pub const MAX_AXIS_LEN: usize = 1_000_000;
@@ -30,7 +31,15 @@ pub const MAX_CASES: usize = 10_000_000;
 const MAX_CASE_PROBLEMS: usize = 5;
 
 /// Top-level keys of a sweep file.
-const TOP_KEYS: &[&str] = &["name", "description", "model", "grid", "solver", "output"];
+const TOP_KEYS: &[&str] = &[
+    "name",
+    "description",
+    "model",
+    "grid",
+    "sample",
+    "solver",
+    "output",
+];
 /// Keys of `[output]`.
 const OUTPUT_KEYS: &[&str] = &["spectra", "spectra_max_hz"];
 /// Keys of a range axis.
@@ -46,6 +55,7 @@ struct WireSweep {
     description: Option<String>,
     model: Option<WireTable>,
     grid: Option<WireTable>,
+    sample: Option<Spanned<WireTable>>,
     solver: Option<WireTable>,
     output: Option<WireOutput>,
 }
@@ -105,6 +115,8 @@ pub enum Origin {
     Fixed,
     /// A grid axis.
     Axis,
+    /// Sampled in `[sample]`.
+    Sampled,
 }
 
 /// One grid axis.
@@ -142,9 +154,11 @@ pub struct Sweep {
     pub origin: Vec<Origin>,
     /// Grid axes in expansion order.
     pub axes: Vec<Axis>,
+    /// `[sample]`, when given (its points vary fastest).
+    pub sample: Option<Sample>,
     /// `[output]`.
     pub output: OutputSettings,
-    /// Number of cases (product of the axis lengths).
+    /// Number of cases (product of the axis lengths, times the sample's n).
     pub case_count: usize,
     /// Byte span of each key in the file, for messages.
     spans: Vec<Option<Range<usize>>>,
@@ -643,6 +657,49 @@ impl Sweep {
         axes.sort_by_key(|(start, _)| *start);
         let axes: Vec<Axis> = axes.into_iter().map(|(_, a)| a).collect();
 
+        // Sampled parameters (design of experiments).
+        let sample = wire.sample.as_ref().and_then(|table| {
+            for k in table.get_ref().keys() {
+                if let Some(i) = keys::index(k.get_ref()) {
+                    mentioned[i] = true;
+                }
+            }
+            match crate::sample::parse(table.get_ref(), Some(table.span())) {
+                Err(list) => {
+                    for (span, msg) in list {
+                        problems.push(span, msg);
+                    }
+                    None
+                }
+                Ok((sample, keys_at)) => {
+                    let mut ok = true;
+                    for (i, span) in keys_at {
+                        if origin[i] != Origin::Default {
+                            ok = false;
+                            let (line, _) =
+                                spans[i].as_ref().map_or((0, 0), |s| lines.at(s.start));
+                            let place = if origin[i] == Origin::Axis {
+                                "a grid axis".to_string()
+                            } else {
+                                format!("fixed in {}", KEYS[i].section.table())
+                            };
+                            problems.push(
+                                Some(span),
+                                format!(
+                                    "`{}` is {place} (line {line}) and also sampled in [sample]; a key is fixed, an axis or sampled",
+                                    KEYS[i].name
+                                ),
+                            );
+                        } else {
+                            origin[i] = Origin::Sampled;
+                            spans[i] = Some(span);
+                        }
+                    }
+                    ok.then_some(sample)
+                }
+            }
+        });
+
         let speed = keys::index("speed_rpm").unwrap_or_default();
         if !mentioned[speed] {
             problems.push(
@@ -701,6 +758,9 @@ impl Sweep {
         for axis in &axes {
             case_count = case_count.saturating_mul(axis.values.len());
         }
+        if let Some(sample) = &sample {
+            case_count = case_count.saturating_mul(sample.n);
+        }
         if case_count > MAX_CASES {
             problems.push(
                 None,
@@ -728,6 +788,7 @@ impl Sweep {
             base,
             origin,
             axes,
+            sample,
             output,
             case_count,
             spans,
@@ -786,6 +847,13 @@ impl Sweep {
     pub fn case_values(&self, id: usize) -> Vec<Value> {
         let mut values = self.base.clone();
         let mut rest = id;
+        if let Some(sample) = &self.sample {
+            let point = rest % sample.n;
+            rest /= sample.n;
+            for (j, p) in sample.params.iter().enumerate() {
+                values[p.key] = Value::Real(sample.value(point, j));
+            }
+        }
         for axis in self.axes.iter().rev() {
             let n = axis.values.len();
             values[axis.key] = axis.values[rest % n].clone();
@@ -799,15 +867,25 @@ impl Sweep {
     pub fn describe_case(&self, id: usize) -> String {
         let values = self.case_values(id);
         let axes: Vec<String> = self
-            .axes
-            .iter()
-            .map(|a| format!("{} = {}", KEYS[a.key].name, values[a.key]))
+            .varying_keys()
+            .into_iter()
+            .map(|k| format!("{} = {}", KEYS[k].name, values[k]))
             .collect();
         if axes.is_empty() {
             format!("case {id}")
         } else {
             format!("case {id} ({})", axes.join(", "))
         }
+    }
+
+    /// The keys that vary between cases: the grid axes in expansion order,
+    /// then the sampled parameters in file order.
+    pub fn varying_keys(&self) -> Vec<usize> {
+        let mut keys: Vec<usize> = self.axes.iter().map(|a| a.key).collect();
+        if let Some(s) = &self.sample {
+            keys.extend(s.params.iter().map(|p| p.key));
+        }
+        keys
     }
 
     /// "file:line:col" of where `key` is set, or "" for a default.
@@ -950,6 +1028,102 @@ mod tests {
         assert_eq!(
             s.axes[0].values,
             (6..=9).map(Value::Count).collect::<Vec<_>>()
+        );
+    }
+
+    const SAMPLED: &str = "name = \"s\"\n[grid]\nspeed_rpm = [600, 1200]\n[sample]\nmethod = \"latin-hypercube\"\nn = 4\nseed = 3\nload_n = { min = 500, max = 2000 }\ndefect_amplitude_um = { min = 1, max = 40, scale = \"log\" }\n";
+
+    #[test]
+    fn sample_cases_are_grid_times_sample_sample_fastest() {
+        let s = parse(SAMPLED).unwrap();
+        assert_eq!(s.case_count, 8);
+        let speed = keys::index("speed_rpm").unwrap();
+        let load = keys::index("load_n").unwrap();
+        let amp = keys::index("defect_amplitude_um").unwrap();
+        assert_eq!(s.origin[load], Origin::Sampled);
+        assert_eq!(s.varying_keys(), vec![speed, load, amp]);
+        let real = |v: &Value| match v {
+            Value::Real(x) => *x,
+            other => panic!("{other:?}"),
+        };
+        let mut strata = std::collections::BTreeSet::new();
+        for id in 0..8 {
+            let v = s.case_values(id);
+            assert_eq!(real(&v[speed]), if id < 4 { 600.0 } else { 1200.0 });
+            // The same sample under each grid point.
+            assert_eq!(v[load], s.case_values(id % 4)[load]);
+            let l = real(&v[load]);
+            let a = real(&v[amp]);
+            assert!(
+                (500.0..2000.0).contains(&l) && (1.0..40.0).contains(&a),
+                "{l} {a}"
+            );
+            if id < 4 {
+                // Latin hypercube in load: one point per quarter of the range.
+                strata.insert(((l - 500.0) / 1500.0 * 4.0) as usize);
+            }
+        }
+        assert_eq!(strata.len(), 4);
+        assert!(
+            s.describe_case(5).contains("load_n = "),
+            "{}",
+            s.describe_case(5)
+        );
+        // Same file, same cases; another seed, other cases.
+        let again = parse(SAMPLED).unwrap();
+        for id in 0..8 {
+            assert_eq!(s.case_values(id), again.case_values(id));
+        }
+        let other = parse(&SAMPLED.replace("seed = 3", "seed = 4")).unwrap();
+        assert_ne!(s.case_values(0), other.case_values(0));
+    }
+
+    #[test]
+    fn sample_without_grid_and_sobol_without_seed() {
+        let s = parse(
+            "name = \"s\"\n[sample]\nmethod = \"sobol\"\nn = 4\nspeed_rpm = { min = 300, max = 1200 }\n",
+        )
+        .unwrap();
+        assert_eq!(s.case_count, 4);
+        let speed = keys::index("speed_rpm").unwrap();
+        let got: Vec<Value> = (0..4).map(|id| s.case_values(id)[speed].clone()).collect();
+        // Sobol dimension 1: 0, 1/2, 3/4, 1/4 of the range.
+        assert_eq!(got, [300.0, 750.0, 975.0, 525.0].map(Value::Real).to_vec());
+    }
+
+    #[test]
+    fn sample_problems_are_explained() {
+        let e = err(
+            "name = \"x\"\n[model]\nspeed_rpm = 600\n[sample]\nmethod = \"random\"\nn = 3\nseed = 1\nspeed_rpm = { min = 1, max = 2 }\n",
+        );
+        assert!(
+            e.to_string()
+                .contains("fixed in [model] (line 3) and also sampled"),
+            "{e}"
+        );
+        assert_eq!(e.problems[0].at, Some((8, 1)), "{e}");
+        let e = err(
+            "name = \"x\"\n[sample]\nmethod = \"random\"\nn = 3\nspeed_rpm = { min = 1, max = 2 }\n",
+        );
+        assert!(e.to_string().contains("needs `seed`"), "{e}");
+        let e = err(
+            "name = \"x\"\n[sample]\nmethod = \"lhs\"\nn = 3\nseed = 1\nspeed_rpm = { min = 1, max = 2, scale = \"log\" }\ndefect_amplitude_um = { min = 0, max = 2, scale = \"log\" }\nmethod_x = 1\n",
+        );
+        let text = e.to_string();
+        assert!(text.contains("`method` must be one of"), "{text}");
+        assert!(text.contains("needs min > 0"), "{text}");
+        assert!(
+            text.contains("unknown key `method_x` in [sample]"),
+            "{text}"
+        );
+        // A sampled value the physics rejects is caught before running.
+        let e = err(
+            "name = \"x\"\n[sample]\nmethod = \"sobol\"\nn = 2\nspeed_rpm = { min = 600, max = 700 }\nball_diameter_mm = { min = 10, max = 80 }\n",
+        );
+        assert!(
+            e.to_string()
+                .contains("case 1 (speed_rpm = 650, ball_diameter_mm = 45)"),
+            "{e}"
         );
     }
 

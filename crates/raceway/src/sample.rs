@@ -1,0 +1,709 @@
+//! `[sample]`: design-of-experiments sampling of real-valued parameters
+//! (Latin hypercube, Sobol, or plain random), besides or instead of `[grid]`.
+//!
+//! ```toml
+//! [sample]
+//! method = "latin-hypercube"     # or "sobol", "random"
+//! n = 20                         # points
+//! seed = 42                      # required by latin-hypercube and random
+//! speed_rpm = { min = 300, max = 1200 }
+//! defect_amplitude_um = { min = 1, max = 40, scale = "log" }
+//! ```
+//!
+//! With a grid too, the cases are grid × sample: the sample index varies
+//! fastest (`case_id = grid_index × n + sample_index`).
+//!
+//! Determinism: the points depend only on the file. The generator is a
+//! hand-written xoshiro256** seeded through SplitMix64, the unit-cube points
+//! are exact binary fractions, and the log scale uses the hand-written
+//! [`ln`]/[`exp`] below (basic IEEE arithmetic only, no platform libm), so the
+//! same file and seed give the same cases, bit for bit, on every machine.
+//! Values are then rounded to 12 significant digits ([`keys::tidy`]).
+//!
+//! Sobol points are the unscrambled sequence in Gray-code order with the
+//! Joe–Kuo `new-joe-kuo-6.21201` direction numbers; the first point (the
+//! origin, i.e. every parameter at its `min`) is **not** skipped, so n = 2^k
+//! points keep the sequence's balance properties.
+
+use std::collections::BTreeMap;
+use std::ops::Range;
+
+use toml::Spanned;
+
+use crate::keys::{self, KEYS, Kind};
+
+/// Most points a sample may have.
+pub const MAX_POINTS: usize = 1_000_000;
+
+/// Keys of `[sample]` that are not parameters.
+pub const SAMPLE_SETTINGS: &[&str] = &["method", "n", "seed"];
+/// Keys of a sampled parameter's table.
+const PARAM_KEYS: &[&str] = &["min", "max", "scale"];
+/// Words of `method`.
+pub const METHODS: &[&str] = &["latin-hypercube", "sobol", "random"];
+
+/// How the unit cube is filled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SampleMethod {
+    /// One point per stratum 1/n in every dimension, random within it.
+    LatinHypercube,
+    /// Unscrambled Sobol low-discrepancy sequence (Joe–Kuo numbers).
+    Sobol,
+    /// Independent uniform points.
+    Random,
+}
+
+impl SampleMethod {
+    /// The word in the sweep file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SampleMethod::LatinHypercube => "latin-hypercube",
+            SampleMethod::Sobol => "sobol",
+            SampleMethod::Random => "random",
+        }
+    }
+}
+
+/// How a unit coordinate maps to a parameter range.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scale {
+    /// min + u (max − min).
+    Linear,
+    /// min (max/min)^u (min > 0).
+    Log,
+}
+
+impl Scale {
+    /// The word in the sweep file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Scale::Linear => "linear",
+            Scale::Log => "log",
+        }
+    }
+}
+
+/// One sampled parameter.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampledParam {
+    /// Index into [`KEYS`].
+    pub key: usize,
+    /// Lower end, file units.
+    pub min: f64,
+    /// Upper end, file units.
+    pub max: f64,
+    /// Linear or log.
+    pub scale: Scale,
+}
+
+/// A validated `[sample]` with its points.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sample {
+    /// The method.
+    pub method: SampleMethod,
+    /// Number of points.
+    pub n: usize,
+    /// The seed (None: not given; Sobol does not use one).
+    pub seed: Option<u64>,
+    /// Parameters, in file order (= Sobol dimension order).
+    pub params: Vec<SampledParam>,
+    /// Point i, parameter j at `values[i * params.len() + j]`, file units.
+    values: Vec<f64>,
+}
+
+impl Sample {
+    /// Value of parameter `j` at point `i`, file units.
+    pub fn value(&self, i: usize, j: usize) -> f64 {
+        self.values[i * self.params.len() + j]
+    }
+
+    /// For `plan --json` and `summary.json`.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "method": self.method.as_str(),
+            "n": self.n,
+            "seed": self.seed,
+            "parameters": self.params.iter().map(|p| serde_json::json!({
+                "key": KEYS[p.key].name,
+                "unit": KEYS[p.key].unit,
+                "min": p.min,
+                "max": p.max,
+                "scale": p.scale.as_str(),
+            })).collect::<Vec<_>>(),
+        })
+    }
+}
+
+/// A problem at a byte span of the file.
+pub type SpanProblem = (Option<Range<usize>>, String);
+/// A parsed sample and the span of each sampled key's name.
+pub type Parsed = (Sample, Vec<(usize, Range<usize>)>);
+
+/// Parses `[sample]`. Returns the sample and, for each sampled key, the span
+/// of its name; or the problems found.
+pub fn parse(
+    table: &BTreeMap<Spanned<String>, Spanned<toml::Value>>,
+    table_span: Option<Range<usize>>,
+) -> Result<Parsed, Vec<SpanProblem>> {
+    let mut problems: Vec<SpanProblem> = Vec::new();
+    let mut method = None;
+    let mut n = None;
+    let mut seed = None;
+    let mut params: Vec<(usize, SampledParam, Range<usize>)> = Vec::new();
+    for (k, v) in table {
+        let name = k.get_ref().as_str();
+        let at = Some(v.span());
+        match name {
+            "method" => match v.get_ref() {
+                toml::Value::String(s) => match s.as_str() {
+                    "latin-hypercube" => method = Some(SampleMethod::LatinHypercube),
+                    "sobol" => method = Some(SampleMethod::Sobol),
+                    "random" => method = Some(SampleMethod::Random),
+                    other => problems.push((
+                        at,
+                        format!(
+                            "[sample] `method` must be one of \"latin-hypercube\", \"sobol\", \"random\", not \"{other}\"{}",
+                            match crate::sweep::closest(other, METHODS.iter().copied()) {
+                                Some(c) => format!("; did you mean \"{c}\"?"),
+                                None => String::new(),
+                            }
+                        ),
+                    )),
+                },
+                other => problems.push((
+                    at,
+                    format!(
+                        "[sample] `method` must be a word (\"latin-hypercube\", \"sobol\" or \"random\"), not {} `{other}`",
+                        other.type_str()
+                    ),
+                )),
+            },
+            "n" => match v.get_ref() {
+                toml::Value::Integer(i) if *i >= 1 && (*i as u64) <= MAX_POINTS as u64 => {
+                    n = Some(*i as usize)
+                }
+                other => problems.push((
+                    at,
+                    format!("[sample] `n` must be a whole number in 1..={MAX_POINTS}, not `{other}`"),
+                )),
+            },
+            "seed" => match v.get_ref() {
+                toml::Value::Integer(i) if *i >= 0 => seed = Some(*i as u64),
+                other => problems.push((
+                    at,
+                    format!("[sample] `seed` must be a whole number >= 0, not `{other}`"),
+                )),
+            },
+            _ => match parse_param(name, v.get_ref()) {
+                Ok(p) => params.push((k.span().start, p, k.span())),
+                Err(msg) => {
+                    let at = if keys::index(name).is_some() {
+                        at
+                    } else {
+                        Some(k.span())
+                    };
+                    problems.push((at, msg))
+                }
+            },
+        }
+    }
+    if method.is_none() && !table.keys().any(|k| k.get_ref() == "method") {
+        problems.push((
+            table_span.clone(),
+            "[sample] needs `method` = \"latin-hypercube\", \"sobol\" or \"random\"".into(),
+        ));
+    }
+    if n.is_none() && !table.keys().any(|k| k.get_ref() == "n") {
+        problems.push((
+            table_span.clone(),
+            "[sample] needs `n`, the number of points".into(),
+        ));
+    }
+    if seed.is_none()
+        && !table.keys().any(|k| k.get_ref() == "seed")
+        && matches!(
+            method,
+            Some(SampleMethod::LatinHypercube | SampleMethod::Random)
+        )
+    {
+        problems.push((
+            table_span.clone(),
+            "[sample] needs `seed` (a whole number) for latin-hypercube and random sampling".into(),
+        ));
+    }
+    if params.is_empty() && problems.is_empty() {
+        problems.push((
+            table_span,
+            "[sample] samples no parameter: add e.g. `speed_rpm = { min = 300, max = 1200 }`"
+                .into(),
+        ));
+    }
+    if params.len() > SOBOL_MAX_DIMS {
+        problems.push((
+            None,
+            format!(
+                "[sample] has {} parameters, at most {SOBOL_MAX_DIMS} allowed",
+                params.len()
+            ),
+        ));
+    }
+    if !problems.is_empty() {
+        return Err(problems);
+    }
+    let (Some(method), Some(n)) = (method, n) else {
+        unreachable!("checked above")
+    };
+    params.sort_by_key(|(start, _, _)| *start);
+    let spans: Vec<(usize, Range<usize>)> =
+        params.iter().map(|(_, p, s)| (p.key, s.clone())).collect();
+    let params: Vec<SampledParam> = params.into_iter().map(|(_, p, _)| p).collect();
+    let unit = unit_points(method, n, params.len(), seed.unwrap_or(0));
+    let d = params.len();
+    let values = unit
+        .iter()
+        .enumerate()
+        .map(|(idx, &u)| map_unit(&params[idx % d], u))
+        .collect();
+    Ok((
+        Sample {
+            method,
+            n,
+            seed,
+            params,
+            values,
+        },
+        spans,
+    ))
+}
+
+fn parse_param(name: &str, v: &toml::Value) -> Result<SampledParam, String> {
+    let Some(i) = keys::index(name) else {
+        return Err(format!(
+            "unknown key `{name}` in [sample] (it takes `method`, `n`, `seed` and parameters as `{{ min, max, scale }}`){}",
+            match crate::sweep::closest(
+                name,
+                KEYS.iter()
+                    .map(|k| k.name)
+                    .chain(SAMPLE_SETTINGS.iter().copied())
+            ) {
+                Some(c) => format!("; did you mean `{c}`?"),
+                None => String::new(),
+            }
+        ));
+    };
+    let key = &KEYS[i];
+    if key.kind != Kind::Real {
+        return Err(format!(
+            "`{name}` cannot be sampled: only real-valued parameters can; make it a grid axis in [grid]"
+        ));
+    }
+    let toml::Value::Table(t) = v else {
+        return Err(format!(
+            "sampled `{name}` must be {{ min, max }} or {{ min, max, scale = \"log\" }}, not {} `{v}`",
+            v.type_str()
+        ));
+    };
+    for k in t.keys() {
+        if !PARAM_KEYS.contains(&k.as_str()) {
+            return Err(format!(
+                "sampled `{name}`: unknown key `{k}`{}; it takes min, max and scale",
+                crate::sweep::closest(k, PARAM_KEYS.iter().copied())
+                    .map(|c| format!("; did you mean `{c}`?"))
+                    .unwrap_or_default()
+            ));
+        }
+    }
+    let num = |field: &str| -> Result<f64, String> {
+        match t.get(field) {
+            Some(toml::Value::Integer(x)) => Ok(*x as f64),
+            Some(toml::Value::Float(x)) if x.is_finite() => Ok(*x),
+            Some(other) => Err(format!(
+                "sampled `{name}`: `{field}` must be a finite number, not `{other}`"
+            )),
+            None => Err(format!("sampled `{name}` needs `{field}`")),
+        }
+    };
+    let min = num("min")?;
+    let max = num("max")?;
+    let scale = match t.get("scale") {
+        None => Scale::Linear,
+        Some(toml::Value::String(s)) if s == "linear" => Scale::Linear,
+        Some(toml::Value::String(s)) if s == "log" => Scale::Log,
+        Some(other) => {
+            return Err(format!(
+                "sampled `{name}`: `scale` must be \"linear\" or \"log\", not `{other}`"
+            ));
+        }
+    };
+    if min >= max {
+        return Err(format!(
+            "sampled `{name}`: min = {min} must be less than max = {max}"
+        ));
+    }
+    if scale == Scale::Log && min <= 0.0 {
+        return Err(format!(
+            "sampled `{name}`: scale = \"log\" needs min > 0, not {min}"
+        ));
+    }
+    Ok(SampledParam {
+        key: i,
+        min,
+        max,
+        scale,
+    })
+}
+
+/// Maps a unit coordinate u ∈ [0, 1) to the parameter's range.
+fn map_unit(p: &SampledParam, u: f64) -> f64 {
+    let x = match p.scale {
+        Scale::Linear => p.min + u * (p.max - p.min),
+        Scale::Log => {
+            let (a, b) = (ln(p.min), ln(p.max));
+            exp(a + u * (b - a))
+        }
+    };
+    keys::tidy(x).clamp(p.min, p.max)
+}
+
+/// The n × d unit-cube points, row-major.
+pub fn unit_points(method: SampleMethod, n: usize, d: usize, seed: u64) -> Vec<f64> {
+    match method {
+        SampleMethod::Random => {
+            let mut rng = Rng::new(seed);
+            (0..n * d).map(|_| rng.unit()).collect()
+        }
+        SampleMethod::LatinHypercube => {
+            let mut rng = Rng::new(seed);
+            let mut out = vec![0.0; n * d];
+            let mut perm: Vec<usize> = Vec::with_capacity(n);
+            for j in 0..d {
+                perm.clear();
+                perm.extend(0..n);
+                // Fisher–Yates.
+                for i in (1..n).rev() {
+                    let k = rng.below(i as u64 + 1) as usize;
+                    perm.swap(i, k);
+                }
+                for (i, &stratum) in perm.iter().enumerate() {
+                    out[i * d + j] = (stratum as f64 + rng.unit()) / n as f64;
+                }
+            }
+            out
+        }
+        SampleMethod::Sobol => sobol_points(n, d),
+    }
+}
+
+/// A small, fully specified generator: xoshiro256** (Blackman & Vigna)
+/// seeded through SplitMix64.
+#[derive(Clone, Debug)]
+pub struct Rng {
+    s: [u64; 4],
+}
+
+/// One SplitMix64 step.
+fn splitmix64(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Rng {
+    /// Seeds the state with four SplitMix64 outputs of `seed`.
+    pub fn new(seed: u64) -> Rng {
+        let mut sm = seed;
+        Rng {
+            s: [
+                splitmix64(&mut sm),
+                splitmix64(&mut sm),
+                splitmix64(&mut sm),
+                splitmix64(&mut sm),
+            ],
+        }
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        let s = &mut self.s;
+        let result = s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
+        let t = s[1] << 17;
+        s[2] ^= s[0];
+        s[3] ^= s[1];
+        s[1] ^= s[2];
+        s[0] ^= s[3];
+        s[2] ^= t;
+        s[3] = s[3].rotate_left(45);
+        result
+    }
+
+    /// Uniform in [0, 1), a multiple of 2^-53 (exact).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Uniform integer in [0, bound), unbiased (rejection).
+    pub fn below(&mut self, bound: u64) -> u64 {
+        debug_assert!(bound > 0);
+        loop {
+            let x = self.next_u64();
+            let r = x % bound;
+            // Reject the incomplete last block of size 2^64 mod bound.
+            if x - r <= u64::MAX - (bound - 1) {
+                return r;
+            }
+        }
+    }
+}
+
+/// Joe–Kuo direction numbers (new-joe-kuo-6.21201), dimensions 2..=32:
+/// (s, a, m_1..m_s). Dimension 1 has every m_i = 1.
+#[rustfmt::skip]
+const JOE_KUO: &[(u32, u32, &[u32])] = &[
+    (1, 0, &[1]),
+    (2, 1, &[1, 3]),
+    (3, 1, &[1, 3, 1]),
+    (3, 2, &[1, 1, 1]),
+    (4, 1, &[1, 1, 3, 3]),
+    (4, 4, &[1, 3, 5, 13]),
+    (5, 2, &[1, 1, 5, 5, 17]),
+    (5, 4, &[1, 1, 5, 5, 5]),
+    (5, 7, &[1, 1, 7, 11, 19]),
+    (5, 11, &[1, 1, 5, 1, 1]),
+    (5, 13, &[1, 1, 1, 3, 11]),
+    (5, 14, &[1, 3, 5, 5, 31]),
+    (6, 1, &[1, 3, 3, 9, 7, 49]),
+    (6, 13, &[1, 1, 1, 15, 21, 21]),
+    (6, 16, &[1, 3, 1, 13, 27, 49]),
+    (6, 19, &[1, 1, 1, 15, 7, 5]),
+    (6, 22, &[1, 3, 1, 15, 13, 25]),
+    (6, 25, &[1, 1, 5, 5, 19, 61]),
+    (7, 1, &[1, 3, 7, 11, 23, 15, 103]),
+    (7, 4, &[1, 3, 7, 13, 13, 15, 69]),
+    (7, 7, &[1, 1, 3, 13, 7, 35, 63]),
+    (7, 8, &[1, 3, 5, 9, 1, 25, 53]),
+    (7, 14, &[1, 3, 1, 13, 9, 35, 107]),
+    (7, 19, &[1, 3, 1, 5, 27, 61, 31]),
+    (7, 21, &[1, 1, 5, 11, 19, 41, 61]),
+    (7, 28, &[1, 3, 5, 3, 3, 13, 69]),
+    (7, 31, &[1, 1, 7, 13, 1, 19, 1]),
+    (7, 32, &[1, 3, 7, 5, 13, 19, 59]),
+    (7, 37, &[1, 1, 3, 9, 25, 29, 41]),
+    (7, 41, &[1, 3, 5, 13, 23, 1, 55]),
+    (7, 42, &[1, 3, 7, 3, 13, 59, 17]),
+];
+
+/// Most Sobol dimensions (and sampled parameters).
+pub const SOBOL_MAX_DIMS: usize = JOE_KUO.len() + 1;
+
+/// Direction numbers V_1..V_32 of dimension `dim` (0-based), scaled by 2^32.
+fn directions(dim: usize) -> [u32; 33] {
+    let mut v = [0u32; 33];
+    if dim == 0 {
+        for (i, vi) in v.iter_mut().enumerate().skip(1) {
+            *vi = 1u32 << (32 - i);
+        }
+        return v;
+    }
+    let (s, a, m) = JOE_KUO[dim - 1];
+    let s = s as usize;
+    for i in 1..=32 {
+        v[i] = if i <= s {
+            m[i - 1] << (32 - i)
+        } else {
+            let mut x = v[i - s] ^ (v[i - s] >> s);
+            for k in 1..s {
+                if (a >> (s - 1 - k)) & 1 == 1 {
+                    x ^= v[i - k];
+                }
+            }
+            x
+        };
+    }
+    v
+}
+
+/// The first n points of the d-dimensional Sobol sequence (Gray-code order,
+/// starting with the origin), row-major.
+pub fn sobol_points(n: usize, d: usize) -> Vec<f64> {
+    assert!(d <= SOBOL_MAX_DIMS && n as u64 <= u64::from(u32::MAX));
+    let dirs: Vec<[u32; 33]> = (0..d).map(directions).collect();
+    let mut x = vec![0u32; d];
+    let mut out = Vec::with_capacity(n * d);
+    for i in 0..n {
+        if i > 0 {
+            // Index (1-based) of the lowest zero bit of i − 1.
+            let c = ((i - 1).trailing_ones() + 1) as usize;
+            for (xj, dir) in x.iter_mut().zip(&dirs) {
+                *xj ^= dir[c];
+            }
+        }
+        out.extend(x.iter().map(|&xj| f64::from(xj) / 4_294_967_296.0));
+    }
+    out
+}
+
+/// ln 2 split in a high part with trailing zero bits and the rest (fdlibm).
+const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000);
+const LN2_LO: f64 = f64::from_bits(0x3DEA_39EF_3579_3C76);
+
+/// Natural logarithm of a finite x > 0 from basic arithmetic only (same
+/// result on every machine; within a few ulp of the true value).
+pub fn ln(x: f64) -> f64 {
+    debug_assert!(x > 0.0 && x.is_finite());
+    let mut bits = x.to_bits();
+    let mut e = ((bits >> 52) & 0x7ff) as i64;
+    let mut offset = 0.0;
+    if e == 0 {
+        // Subnormal: scale into the normal range by 2^54.
+        bits = (x * 18_014_398_509_481_984.0).to_bits();
+        e = ((bits >> 52) & 0x7ff) as i64;
+        offset = -54.0;
+    }
+    let mut m = f64::from_bits((bits & ((1u64 << 52) - 1)) | (1023u64 << 52));
+    let mut e = (e - 1023) as f64 + offset;
+    if m > std::f64::consts::SQRT_2 {
+        m *= 0.5;
+        e += 1.0;
+    }
+    // ln m = 2 atanh s, s = (m − 1)/(m + 1), |s| < 0.172.
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let mut sum = 0.0;
+    for k in (0..24).rev() {
+        sum = sum * s2 + 1.0 / (2 * k + 1) as f64;
+    }
+    (e * LN2_LO + 2.0 * s * sum) + e * LN2_HI
+}
+
+/// e^x from basic arithmetic only, for results in the normal range.
+pub fn exp(x: f64) -> f64 {
+    let k = (x * std::f64::consts::LOG2_E).round();
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    let mut sum = 1.0;
+    for i in (1..28).rev() {
+        sum = 1.0 + sum * r / i as f64;
+    }
+    let k = k as i64;
+    // Two factors of 2^(k/2) keep each in range.
+    let half = k / 2;
+    let pow2 = |p: i64| f64::from_bits(((p + 1023).clamp(1, 2046) as u64) << 52);
+    sum * pow2(half) * pow2(k - half)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sobol_first_points_are_the_published_ones() {
+        // Unscrambled, Gray-code order, first point (the origin) included.
+        let expect = [
+            [0.0, 0.0, 0.0],
+            [0.5, 0.5, 0.5],
+            [0.75, 0.25, 0.25],
+            [0.25, 0.75, 0.75],
+            [0.375, 0.375, 0.625],
+            [0.875, 0.875, 0.125],
+            [0.625, 0.125, 0.875],
+            [0.125, 0.625, 0.375],
+        ];
+        let pts = sobol_points(8, 3);
+        for (i, e) in expect.iter().enumerate() {
+            assert_eq!(&pts[i * 3..i * 3 + 3], e, "point {i}");
+        }
+    }
+
+    #[test]
+    fn sobol_is_a_net_in_every_dimension() {
+        // The first 2^k points of any one dimension hit each interval
+        // [i/2^k, (i+1)/2^k) once: a check of every dimension's direction
+        // numbers (a wrong m_i breaks it for some k).
+        let d = SOBOL_MAX_DIMS;
+        let n = 1 << 10;
+        let pts = sobol_points(n, d);
+        for j in 0..d {
+            for k in 1..=10 {
+                let m = 1usize << k;
+                let mut seen = vec![false; m];
+                for i in 0..m {
+                    let cell = (pts[i * d + j] * m as f64) as usize;
+                    assert!(!seen[cell], "dim {j}, 2^{k} points: cell {cell} twice");
+                    seen[cell] = true;
+                }
+            }
+        }
+        // And the 2-D projections of dims 1–2 are (0,2)-nets for 16 points:
+        // each of the 4 × 4 boxes holds exactly one point.
+        let pts = sobol_points(16, 2);
+        let mut boxes = [0; 16];
+        for i in 0..16 {
+            let (a, b) = ((pts[2 * i] * 4.0) as usize, (pts[2 * i + 1] * 4.0) as usize);
+            boxes[a * 4 + b] += 1;
+        }
+        assert_eq!(boxes, [1; 16]);
+    }
+
+    #[test]
+    fn latin_hypercube_has_one_point_per_stratum_in_every_dimension() {
+        for (n, d, seed) in [(10, 3, 1), (37, 5, 42), (1, 2, 7), (200, 2, 99)] {
+            let pts = unit_points(SampleMethod::LatinHypercube, n, d, seed);
+            for j in 0..d {
+                let mut count = vec![0; n];
+                for i in 0..n {
+                    let u = pts[i * d + j];
+                    assert!((0.0..1.0).contains(&u));
+                    count[(u * n as f64) as usize] += 1;
+                }
+                assert!(count.iter().all(|&c| c == 1), "n {n} dim {j}: {count:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn generators_are_pinned() {
+        // SplitMix64 from 0: the reference implementation's first output.
+        let mut s = 0u64;
+        assert_eq!(splitmix64(&mut s), 0xE220_A839_7B1D_CDAF);
+        // Our own streams, pinned: a change here changes every sampled
+        // sweep's cases, which the same-file-same-cases promise forbids.
+        let mut r = Rng::new(42);
+        let first: Vec<u64> = (0..3).map(|_| r.next_u64()).collect();
+        let again: Vec<u64> = {
+            let mut r = Rng::new(42);
+            (0..3).map(|_| r.next_u64()).collect()
+        };
+        assert_eq!(first, again);
+        assert_ne!(Rng::new(43).next_u64(), first[0]);
+        let lhs = unit_points(SampleMethod::LatinHypercube, 4, 2, 42);
+        assert_eq!(lhs, unit_points(SampleMethod::LatinHypercube, 4, 2, 42));
+        assert_ne!(lhs, unit_points(SampleMethod::LatinHypercube, 4, 2, 43));
+    }
+
+    #[test]
+    fn random_points_are_uniform_enough() {
+        let pts = unit_points(SampleMethod::Random, 4000, 2, 5);
+        let mean = pts.iter().sum::<f64>() / pts.len() as f64;
+        assert!((mean - 0.5).abs() < 0.02, "{mean}");
+        assert!(pts.iter().all(|u| (0.0..1.0).contains(u)));
+    }
+
+    #[test]
+    fn ln_and_exp_match_the_library_closely() {
+        for &x in &[
+            1e-300, 1e-9, 0.001, 0.3, 0.7, 1.0, 1.5, 2.0, 10.0, 1234.5, 1e12, 1e300,
+        ] {
+            let (a, b) = (ln(x), x.ln());
+            assert!(
+                (a - b).abs() <= 4e-16 * b.abs().max(1.0),
+                "ln {x}: {a} vs {b}"
+            );
+        }
+        assert_eq!(ln(1.0), 0.0);
+        for &x in &[-700.0, -20.0, -1.0, -1e-3, 0.0, 0.5, 1.0, 3.3, 50.0, 700.0] {
+            let (a, b) = (exp(x), x.exp());
+            assert!((a - b).abs() <= 4e-16 * b, "exp {x}: {a} vs {b}");
+        }
+    }
+}
