@@ -8,6 +8,8 @@
 mod keys;
 mod output;
 mod plan;
+mod plot;
+mod report;
 mod run;
 mod sample;
 mod sweep;
@@ -59,6 +61,44 @@ enum Command {
         #[arg(long, value_name = "N")]
         threads: Option<NonZeroUsize>,
     },
+    /// Figures of a results folder (written to DIR/plots/): each case's
+    /// spectrum, envelope spectrum and waveform; sweep charts; bifurcation diagram.
+    Plot {
+        /// The results folder of `raceway run`.
+        dir: PathBuf,
+        /// Only this case.
+        #[arg(long, value_name = "ID", conflicts_with = "filter")]
+        case: Option<usize>,
+        /// Only the cases matching KEY=VALUE[,KEY=VALUE...], e.g. 'speed_rpm=1200,defect_amplitude_um=10'.
+        #[arg(long = "where", value_name = "KEY=VALUE,...")]
+        filter: Option<String>,
+        /// Image format.
+        #[arg(long, value_enum, default_value = "png")]
+        format: plot::Format,
+        /// Linear amplitude axes for the spectra [default: logarithmic].
+        #[arg(long)]
+        linear: bool,
+        /// Sweep charts: the parameter on the x axis [default: speed_rpm, or the first varying key].
+        #[arg(long, value_name = "KEY")]
+        x: Option<String>,
+        /// Sweep charts: one line per value of this parameter [default: the next varying key].
+        #[arg(long, value_name = "KEY")]
+        by: Option<String>,
+        /// Sweep charts: the features, comma-separated [default: bpfo_peak_amp_ms2,rms_ms2,env_bpfo_amp_ms2sq,kurtosis].
+        #[arg(long, value_name = "NAMES", value_delimiter = ',')]
+        features: Vec<String>,
+        /// Output folder [default: DIR/plots].
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
+    /// Write DIR/report.html: a self-contained report of a results folder.
+    Report {
+        /// The results folder of `raceway run`.
+        dir: PathBuf,
+        /// Output file [default: DIR/report.html].
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+    },
     /// Validate a sweep and list its cases without running them.
     Plan {
         /// The sweep file; without it, the embedded paper speed sweep.
@@ -102,6 +142,44 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 plan::text(&sweep)
             };
             emit(&text)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plot {
+            dir,
+            case,
+            filter,
+            format,
+            linear,
+            x,
+            by,
+            features,
+            out,
+        } => {
+            let (files, notes) = plot::plot(&plot::PlotOptions {
+                dir,
+                case,
+                filter,
+                format,
+                linear,
+                x,
+                by,
+                features,
+                out,
+            })?;
+            for n in notes {
+                eprintln!("raceway plot: {n}");
+            }
+            let mut text = format!("raceway plot: {} figures:\n", files.len());
+            for f in &files {
+                text.push_str(&format!("  {}\n", f.display()));
+            }
+            emit(&text)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Report { dir, out } => {
+            let out = out.unwrap_or_else(|| dir.join("report.html"));
+            report::write(&dir, &out)?;
+            emit(&format!("raceway report: {}\n", out.display()))?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Run {

@@ -32,6 +32,10 @@ const CASE_ROW_GROUP_ROWS: usize = 4096;
 const SPECTRA_BATCH_ROWS: usize = 65_536;
 /// Rows per row group of `spectra.parquet`.
 const SPECTRA_ROW_GROUP_ROWS: usize = 262_144;
+/// Rows of `waveforms.parquet` / `poincare.parquet` buffered per batch.
+const LONG_BATCH_ROWS: usize = 65_536;
+/// Rows per row group of `waveforms.parquet` / `poincare.parquet`.
+const LONG_ROW_GROUP_ROWS: usize = 262_144;
 
 /// The version and commit this binary was built from.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -198,6 +202,25 @@ pub fn spectra_schema() -> SchemaRef {
     ]))
 }
 
+/// The schema of `waveforms.parquet`: ÿ of each ok case over its record.
+pub fn waveforms_schema() -> SchemaRef {
+    Arc::new(Schema::new(vec![
+        unit_field("case_id", DataType::Int64, false, "1"),
+        unit_field("t_s", DataType::Float64, false, "s"),
+        unit_field("accel_y_ms2", DataType::Float64, false, "m/s^2"),
+    ]))
+}
+
+/// The schema of `poincare.parquet`: the stroboscopic section (inner-ring y
+/// once per BPFO period over the record) of each ok case.
+pub fn poincare_schema() -> SchemaRef {
+    Arc::new(Schema::new(vec![
+        unit_field("case_id", DataType::Int64, false, "1"),
+        unit_field("k", DataType::Int64, false, "1"),
+        unit_field("y_um", DataType::Float64, false, "um"),
+    ]))
+}
+
 /// A streaming Parquet table.
 struct Table {
     schema: SchemaRef,
@@ -275,6 +298,8 @@ pub struct ResultsWriter<'a> {
     sweep: &'a Sweep,
     cases: Table,
     spectra: Option<Table>,
+    waveforms: Option<Table>,
+    poincare: Option<Table>,
     /// Count of cases written.
     pub written: usize,
     /// Count of failed cases written.
@@ -314,10 +339,37 @@ impl<'a> ResultsWriter<'a> {
         } else {
             None
         };
+        let long =
+            |on: bool, name: &str, table: &str, schema: SchemaRef| -> Result<Option<Table>> {
+                if !on {
+                    return Ok(None);
+                }
+                Ok(Some(Table::create(
+                    dir,
+                    name,
+                    schema,
+                    properties(sweep, table, LONG_ROW_GROUP_ROWS)?,
+                    LONG_BATCH_ROWS,
+                )?))
+            };
+        let waveforms = long(
+            sweep.output.waveforms,
+            "waveforms.parquet",
+            "waveforms",
+            waveforms_schema(),
+        )?;
+        let poincare = long(
+            sweep.output.poincare,
+            "poincare.parquet",
+            "poincare",
+            poincare_schema(),
+        )?;
         Ok(ResultsWriter {
             sweep,
             cases,
             spectra,
+            waveforms,
+            poincare,
             written: 0,
             failed: 0,
             failures: Vec::new(),
@@ -392,6 +444,26 @@ impl<'a> ResultsWriter<'a> {
         {
             write_spectrum(table, outcome.id, s)?;
         }
+        if let (Some(table), Ok(r)) = (&mut self.waveforms, &outcome.result)
+            && let Some(sig) = &r.signals
+        {
+            for (k, a) in sig.accel_y_ms2.iter().enumerate() {
+                let c = &mut table.columns;
+                c[0].i64(Some(outcome.id as i64));
+                c[1].f64(Some(sig.start_time_s + k as f64 / sig.sample_rate_hz));
+                c[2].f64(Some(*a));
+                table.end_row()?;
+            }
+        }
+        if let (Some(table), Ok(r)) = (&mut self.poincare, &outcome.result) {
+            for (k, y) in r.section_y_um.iter().enumerate() {
+                let c = &mut table.columns;
+                c[0].i64(Some(outcome.id as i64));
+                c[1].i64(Some(k as i64));
+                c[2].f64(Some(*y));
+                table.end_row()?;
+            }
+        }
         self.written += 1;
         Ok(())
     }
@@ -400,9 +472,13 @@ impl<'a> ResultsWriter<'a> {
     pub fn finish(self) -> Result<FinishedTables> {
         let cases = self.cases.finish()?;
         let spectra = self.spectra.map(Table::finish).transpose()?;
+        let waveforms = self.waveforms.map(Table::finish).transpose()?;
+        let poincare = self.poincare.map(Table::finish).transpose()?;
         Ok(FinishedTables {
             cases,
             spectra,
+            waveforms,
+            poincare,
             failed: self.failed,
             failures: self.failures,
             ranges: self.ranges,
@@ -429,6 +505,10 @@ pub struct FinishedTables {
     pub cases: PendingFile,
     /// `spectra.parquet`, when asked for.
     pub spectra: Option<PendingFile>,
+    /// `waveforms.parquet`, when asked for.
+    pub waveforms: Option<PendingFile>,
+    /// `poincare.parquet`, when asked for.
+    pub poincare: Option<PendingFile>,
     /// Count of failed cases.
     pub failed: usize,
     /// case_id and message of each failure.

@@ -303,9 +303,15 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     drop(f);
 
     let mut files = vec![tables.cases.commit()?];
-    match tables.spectra {
-        Some(s) => files.push(s.commit()?),
-        None => remove_stale(&dir.join("spectra.parquet"))?,
+    for (table, name) in [
+        (tables.spectra, "spectra.parquet"),
+        (tables.waveforms, "waveforms.parquet"),
+        (tables.poincare, "poincare.parquet"),
+    ] {
+        match table {
+            Some(s) => files.push(s.commit()?),
+            None => remove_stale(&dir.join(name))?,
+        }
     }
     files.push(summary_file.commit()?);
     Ok(RunReport {
@@ -321,7 +327,7 @@ fn remove_stale(path: &Path) -> Result<()> {
     match std::fs::remove_file(path) {
         Ok(()) => {
             eprintln!(
-                "raceway: removed {} from an earlier run (this sweep has spectra = false)",
+                "raceway: removed {} from an earlier run (this sweep does not write it)",
                 path.display()
             );
             Ok(())
@@ -380,6 +386,12 @@ fn summary_json(
     if sweep.output.spectra {
         files.push("spectra.parquet");
     }
+    if sweep.output.waveforms {
+        files.push("waveforms.parquet");
+    }
+    if sweep.output.poincare {
+        files.push("poincare.parquet");
+    }
     files.push("summary.json");
     json!({
         "name": sweep.name,
@@ -404,6 +416,8 @@ fn summary_json(
         "output": {
             "spectra": sweep.output.spectra,
             "spectra_max_hz": sweep.output.spectra_max_hz,
+            "waveforms": sweep.output.waveforms,
+            "poincare": sweep.output.poincare,
             "files": files,
         },
         "features": features,

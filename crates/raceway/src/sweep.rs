@@ -41,7 +41,7 @@ const TOP_KEYS: &[&str] = &[
     "output",
 ];
 /// Keys of `[output]`.
-const OUTPUT_KEYS: &[&str] = &["spectra", "spectra_max_hz"];
+const OUTPUT_KEYS: &[&str] = &["spectra", "spectra_max_hz", "waveforms", "poincare"];
 /// Keys of a range axis.
 const RANGE_KEYS: &[&str] = &["start", "stop", "num", "step"];
 
@@ -65,6 +65,8 @@ struct WireSweep {
 struct WireOutput {
     spectra: Option<bool>,
     spectra_max_hz: Option<Spanned<f64>>,
+    waveforms: Option<bool>,
+    poincare: Option<bool>,
 }
 
 /// One problem in a sweep file.
@@ -135,6 +137,10 @@ pub struct OutputSettings {
     pub spectra: bool,
     /// Highest frequency written to `spectra.parquet`, Hz (None: all bins).
     pub spectra_max_hz: Option<f64>,
+    /// Write `waveforms.parquet` (ÿ of every ok case).
+    pub waveforms: bool,
+    /// Write `poincare.parquet` (the stroboscopic section of every ok case).
+    pub poincare: bool,
 }
 
 /// A validated sweep.
@@ -729,6 +735,8 @@ impl Sweep {
             None => OutputSettings {
                 spectra: false,
                 spectra_max_hz: None,
+                waveforms: false,
+                poincare: false,
             },
             Some(out) => {
                 let spectra = out.spectra.unwrap_or(false);
@@ -750,6 +758,8 @@ impl Sweep {
                 OutputSettings {
                     spectra,
                     spectra_max_hz: out.spectra_max_hz.map(|s| s.into_inner()),
+                    waveforms: out.waveforms.unwrap_or(false),
+                    poincare: out.poincare.unwrap_or(false),
                 }
             }
         };
@@ -896,7 +906,8 @@ impl Sweep {
     /// Builds and validates case `id`.
     pub fn case(&self, id: usize) -> Result<Case, CaseProblem> {
         let values = self.case_values(id);
-        let (spec, config) = keys::assemble(&values, self.output.spectra);
+        let (spec, mut config) = keys::assemble(&values, self.output.spectra);
+        config.keep_signals = self.output.waveforms;
         let problem = |key: Option<usize>, detail: String| CaseProblem {
             span: key.and_then(|i| self.key_at(i)),
             case: self.describe_case(id),

@@ -1,0 +1,407 @@
+//! `raceway report`: a self-contained `report.html` of a results folder.
+//!
+//! One file, no network: the figures are PNGs (rendered with the embedded
+//! font) inlined as `data:` URIs, and the table is sorted by a few lines of
+//! inline JavaScript. Sections: the sweep's summary, a sortable table of the
+//! cases with their key features (each case id links to the case's
+//! figures), the sweep charts and bifurcation diagram, and each case's
+//! amplitude spectrum, squared-envelope spectrum and waveform excerpt.
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+use crate::plot::{self, FIGURE_SIZE, Results};
+
+/// Cases whose figures are inlined (the table lists every case).
+pub const MAX_CASE_FIGURES: usize = 200;
+
+/// Features shown in the table.
+const TABLE_FEATURES: &[&str] = &[
+    "response_period",
+    "bpfo_peak_hz",
+    "bpfo_peak_amp_ms2",
+    "rms_ms2",
+    "kurtosis",
+    "crest_factor",
+    "env_bpfo_amp_ms2sq",
+    "poincare_spread_um",
+    "max_contact_force_n",
+];
+
+/// Escapes text for HTML.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Standard base64 with padding.
+pub fn base64(bytes: &[u8]) -> String {
+    const A: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for chunk in bytes.chunks(3) {
+        let b = [
+            chunk[0],
+            chunk.get(1).copied().unwrap_or(0),
+            chunk.get(2).copied().unwrap_or(0),
+        ];
+        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
+        out.push(A[(n >> 18) as usize & 63] as char);
+        out.push(A[(n >> 12) as usize & 63] as char);
+        out.push(if chunk.len() > 1 {
+            A[(n >> 6) as usize & 63] as char
+        } else {
+            '='
+        });
+        out.push(if chunk.len() > 2 {
+            A[n as usize & 63] as char
+        } else {
+            '='
+        });
+    }
+    out
+}
+
+fn img(fig: &plot::Figure, alt: &str) -> Result<String> {
+    let png = plot::render_png(fig, FIGURE_SIZE)?;
+    Ok(format!(
+        "<img width=\"{}\" height=\"{}\" alt=\"{}\" src=\"data:image/png;base64,{}\">\n",
+        FIGURE_SIZE.0,
+        FIGURE_SIZE.1,
+        esc(alt),
+        base64(&png)
+    ))
+}
+
+/// 4 significant digits for the table.
+fn short(x: f64) -> String {
+    if !x.is_finite() {
+        return "NaN".into();
+    }
+    let a = x.abs();
+    if a != 0.0 && !(1e-3..1e6).contains(&a) {
+        format!("{x:.3e}")
+    } else {
+        let digits = if a == 0.0 {
+            0
+        } else {
+            (3 - a.log10().floor() as i32).max(0) as usize
+        };
+        format!("{x:.digits$}")
+    }
+}
+
+const STYLE: &str = "body{font-family:sans-serif;margin:1.5em 2em;color:#222;background:#fff}\
+h1{margin-bottom:0.2em}table{border-collapse:collapse;font-size:13px}\
+th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}\
+th{background:#eef2f7;cursor:pointer;position:sticky;top:0}\
+th[data-order=asc]::after{content:' \\25B2'}th[data-order=desc]::after{content:' \\25BC'}\
+td.text{text-align:left}tr.failed{background:#fdecec}\
+dl{display:grid;grid-template-columns:max-content auto;gap:2px 14px}dt{font-weight:bold}dd{margin:0}\
+img{max-width:100%;height:auto;border:1px solid #ddd;margin:4px 0}\
+section.case{border-top:2px solid #ccd;margin-top:1.5em}.note{color:#666}";
+
+const SCRIPT: &str = r#"
+document.querySelectorAll('table.sortable').forEach(function (table) {
+  table.querySelectorAll('th').forEach(function (th, i) {
+    th.addEventListener('click', function () {
+      var body = table.tBodies[0];
+      var rows = Array.prototype.slice.call(body.rows);
+      var asc = th.dataset.order !== 'asc';
+      table.querySelectorAll('th').forEach(function (h) { delete h.dataset.order; });
+      th.dataset.order = asc ? 'asc' : 'desc';
+      var num = th.dataset.type === 'num';
+      var key = function (r) { var c = r.cells[i]; return c.dataset.v !== undefined ? c.dataset.v : c.textContent; };
+      rows.sort(function (a, b) {
+        var x = key(a), y = key(b), c;
+        if (num) {
+          var fx = parseFloat(x), fy = parseFloat(y);
+          if (isNaN(fx) && isNaN(fy)) c = 0; else if (isNaN(fx)) c = 1; else if (isNaN(fy)) c = -1; else c = fx - fy;
+          if (isNaN(fx) || isNaN(fy)) return c;
+        } else {
+          c = x.localeCompare(y);
+        }
+        return asc ? c : -c;
+      });
+      rows.forEach(function (r) { body.appendChild(r); });
+    });
+  });
+});
+"#;
+
+/// The report's HTML.
+pub fn html(dir: &Path) -> Result<String> {
+    let results = Results::read(dir)?;
+    let spectra = plot::read_spectra(dir)?;
+    let waveforms = plot::read_waveforms(dir)?;
+    let sections = plot::read_sections(dir)?;
+    let s = &results.summary;
+    let name = s["name"]
+        .as_str()
+        .map(String::from)
+        .unwrap_or_else(|| dir.display().to_string());
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>raceway report: {}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n<h1>raceway report: {}</h1>\n",
+        esc(&name),
+        esc(&name)
+    );
+    if let Some(d) = s["description"].as_str().filter(|d| !d.is_empty()) {
+        let _ = writeln!(h, "<p>{}</p>", esc(d));
+    }
+
+    // Summary.
+    let total = results.len();
+    let ok = (0..total).filter(|&r| results.ok(r)).count();
+    h.push_str("<h2 id=\"summary\">Summary</h2>\n<dl>\n");
+    let mut dd = |k: &str, v: String| {
+        let _ = writeln!(h, "<dt>{}</dt><dd>{}</dd>", esc(k), esc(&v));
+    };
+    dd("cases", format!("{total} ({ok} ok, {} failed)", total - ok));
+    for (k, label) in [
+        ("sweep_file", "sweep file"),
+        ("sweep_sha256", "sweep sha256"),
+        ("raceway_version", "raceway version"),
+        ("git_commit", "git commit"),
+        ("started_at", "started at"),
+    ] {
+        if let Some(v) = s[k].as_str() {
+            dd(label, v.to_string());
+        }
+    }
+    if let Some(w) = s["wall_s"].as_f64() {
+        dd("wall time", format!("{w:.2} s on {} threads", s["threads"]));
+    }
+    if let Some(axes) = s["axes"].as_array() {
+        for a in axes {
+            let vals: Vec<String> = a["values"]
+                .as_array()
+                .map(|v| v.iter().map(|x| x.to_string()).collect())
+                .unwrap_or_default();
+            dd(
+                &format!("axis {}", a["key"].as_str().unwrap_or("?")),
+                format!(
+                    "{} {} ({} values)",
+                    vals.join(", "),
+                    plot::pretty_unit(a["unit"].as_str().unwrap_or("")),
+                    vals.len()
+                ),
+            );
+        }
+    }
+    if s["sample"].is_object() {
+        let sm = &s["sample"];
+        let params: Vec<String> = sm["parameters"]
+            .as_array()
+            .map(|ps| {
+                ps.iter()
+                    .map(|p| {
+                        format!(
+                            "{} in [{}, {}] {} ({})",
+                            p["key"].as_str().unwrap_or("?"),
+                            p["min"],
+                            p["max"],
+                            plot::pretty_unit(p["unit"].as_str().unwrap_or("")),
+                            p["scale"].as_str().unwrap_or("linear")
+                        )
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        dd(
+            "sample",
+            format!(
+                "{}, n = {}, seed = {}: {}",
+                sm["method"].as_str().unwrap_or("?"),
+                sm["n"],
+                sm["seed"],
+                params.join("; ")
+            ),
+        );
+    }
+    if let Some(fixed) = s["fixed"].as_object()
+        && !fixed.is_empty()
+    {
+        dd(
+            "fixed",
+            fixed
+                .iter()
+                .map(|(k, v)| format!("{k} = {v}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+        );
+    }
+    h.push_str("</dl>\n");
+    if let Some(failures) = s["failures"].as_array()
+        && !failures.is_empty()
+    {
+        h.push_str("<h3>Failures</h3>\n<ul>\n");
+        for f in failures {
+            let _ = writeln!(
+                h,
+                "<li>case {}: {}</li>",
+                f["case_id"],
+                esc(f["error"].as_str().unwrap_or(""))
+            );
+        }
+        h.push_str("</ul>\n");
+    }
+
+    // The case table.
+    let _ = writeln!(
+        h,
+        "<h2 id=\"cases-title\">Cases</h2>\n<p class=\"note\">Click a column to sort; a case id opens its figures. response_period: 1–8 when the stroboscopic section repeats, 0 when not periodic.</p>"
+    );
+    h.push_str("<table id=\"cases\" class=\"sortable\">\n<thead><tr><th data-type=\"num\">case_id</th><th>status</th>");
+    for k in &results.varying {
+        let _ = write!(h, "<th data-type=\"num\">{}</th>", esc(&results.label(k)));
+    }
+    let features: Vec<&str> = TABLE_FEATURES
+        .iter()
+        .copied()
+        .filter(|f| results.columns.contains_key(*f))
+        .collect();
+    for f in &features {
+        let _ = write!(h, "<th data-type=\"num\">{}</th>", esc(&results.label(f)));
+    }
+    h.push_str("</tr></thead>\n<tbody>\n");
+    let with_figures = |row: usize| row < MAX_CASE_FIGURES && results.ok(row);
+    for row in 0..total {
+        let id = results.ids[row];
+        let status = results.text("status", row);
+        let _ = write!(
+            h,
+            "<tr data-case-id=\"{id}\"{}><td data-v=\"{id}\">",
+            if results.ok(row) {
+                ""
+            } else {
+                " class=\"failed\""
+            }
+        );
+        if with_figures(row) {
+            let _ = write!(h, "<a href=\"#case-{id}\">{id}</a>");
+        } else {
+            let _ = write!(h, "{id}");
+        }
+        let _ = write!(h, "</td><td class=\"text\">{}</td>", esc(&status));
+        for k in results
+            .varying
+            .iter()
+            .map(String::as_str)
+            .chain(features.iter().copied())
+        {
+            match results.num(k, row) {
+                Some(x) => {
+                    let _ = write!(h, "<td data-v=\"{x:e}\">{}</td>", short(x));
+                }
+                None => {
+                    let _ = write!(h, "<td class=\"text\">{}</td>", esc(&results.text(k, row)));
+                }
+            }
+        }
+        h.push_str("</tr>\n");
+    }
+    h.push_str("</tbody>\n</table>\n");
+
+    // Sweep charts.
+    if let Some(layout) = plot::SweepLayout::choose(&results, None, None)? {
+        h.push_str("<h2 id=\"sweep\">Sweep charts</h2>\n");
+        for f in plot::DEFAULT_FEATURES {
+            let fig = plot::sweep_figure(&results, &layout, f)?;
+            h.push_str(&img(&fig, &fig.title)?);
+        }
+        match &sections {
+            Some(sec) => {
+                h.push_str("<h2 id=\"bifurcation\">Bifurcation diagram</h2>\n<p class=\"note\">Inner-ring y once per BPFO period over the record: one dot per case for a period-1 response, p dots for period p, a smear when not periodic.</p>\n");
+                let fig = plot::bifurcation_figure(&results, &layout, sec);
+                h.push_str(&img(&fig, &fig.title)?);
+            }
+            None => h.push_str(
+                "<p class=\"note\">No bifurcation diagram: the run had output.poincare = false.</p>\n",
+            ),
+        }
+    }
+
+    // Each case's figures.
+    h.push_str("<h2 id=\"case-figures\">Case figures</h2>\n");
+    if spectra.is_none() {
+        h.push_str("<p class=\"note\">No spectra: the run had output.spectra = false.</p>\n");
+    }
+    if total > MAX_CASE_FIGURES {
+        let _ = writeln!(
+            h,
+            "<p class=\"note\">Figures of the first {MAX_CASE_FIGURES} cases; use <code>raceway plot DIR --case ID</code> for the others.</p>"
+        );
+    }
+    for row in (0..total).filter(|&r| with_figures(r)) {
+        let id = results.ids[row];
+        let _ = writeln!(
+            h,
+            "<section class=\"case\" id=\"case-{id}\">\n<h3>case {id}: {}</h3>\n<p><a href=\"#cases-title\">back to the table</a></p>",
+            esc(&results.describe(row))
+        );
+        if let Some(sp) = spectra.as_ref().and_then(|m| m.get(&id)) {
+            let fig = plot::spectrum_figure(&results, row, sp, true);
+            h.push_str(&img(&fig, &fig.title)?);
+            let fig = plot::envelope_figure(&results, row, sp, true);
+            h.push_str(&img(&fig, &fig.title)?);
+        }
+        if let Some((t, a)) = waveforms.as_ref().and_then(|m| m.get(&id)) {
+            let fig = plot::waveform_figure(&results, row, t, a);
+            h.push_str(&img(&fig, &fig.title)?);
+        }
+        h.push_str("</section>\n");
+    }
+    let _ = write!(h, "<script>{SCRIPT}</script>\n</body>\n</html>\n");
+    Ok(h)
+}
+
+/// Writes the report of `dir` to `out` (atomically).
+pub fn write(dir: &Path, out: &Path) -> Result<()> {
+    let text = html(dir)?;
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let name = out
+        .file_name()
+        .and_then(|n| n.to_str())
+        .context("the report's file name")?;
+    let (pending, mut f) = crate::output::PendingFile::create(parent, name)?;
+    f.write_all(text.as_bytes())
+        .and_then(|()| f.sync_all())
+        .with_context(|| format!("writing {}", out.display()))?;
+    drop(f);
+    pending.commit()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn base64_matches_rfc4648_vectors() {
+        for (input, expect) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
+            assert_eq!(base64(input.as_bytes()), expect);
+        }
+    }
+
+    #[test]
+    fn html_is_escaped() {
+        assert_eq!(esc("a<b & \"c\">"), "a&lt;b &amp; &quot;c&quot;&gt;");
+    }
+}
