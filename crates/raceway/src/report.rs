@@ -77,12 +77,26 @@ fn img(fig: &plot::Figure, alt: &str) -> Result<String> {
     ))
 }
 
+/// A JSON scalar as a person writes it ("600", not "600.0").
+fn json_text(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::Number(n) => n
+            .as_f64()
+            .map_or_else(|| n.to_string(), crate::keys::fmt_real),
+        serde_json::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
 /// 4 significant digits for the table.
 fn short(x: f64) -> String {
     if !x.is_finite() {
         return "NaN".into();
     }
     let a = x.abs();
+    if x.fract() == 0.0 && a < 1e6 {
+        return format!("{x:.0}");
+    }
     if a != 0.0 && !(1e-3..1e6).contains(&a) {
         format!("{x:.3e}")
     } else {
@@ -181,7 +195,7 @@ pub fn html(dir: &Path) -> Result<String> {
         for a in axes {
             let vals: Vec<String> = a["values"]
                 .as_array()
-                .map(|v| v.iter().map(|x| x.to_string()).collect())
+                .map(|v| v.iter().map(json_text).collect())
                 .unwrap_or_default();
             dd(
                 &format!("axis {}", a["key"].as_str().unwrap_or("?")),
@@ -204,8 +218,8 @@ pub fn html(dir: &Path) -> Result<String> {
                         format!(
                             "{} in [{}, {}] {} ({})",
                             p["key"].as_str().unwrap_or("?"),
-                            p["min"],
-                            p["max"],
+                            json_text(&p["min"]),
+                            json_text(&p["max"]),
                             plot::pretty_unit(p["unit"].as_str().unwrap_or("")),
                             p["scale"].as_str().unwrap_or("linear")
                         )
@@ -231,7 +245,7 @@ pub fn html(dir: &Path) -> Result<String> {
             "fixed",
             fixed
                 .iter()
-                .map(|(k, v)| format!("{k} = {v}"))
+                .map(|(k, v)| format!("{k} = {}", json_text(v)))
                 .collect::<Vec<_>>()
                 .join(", "),
         );
