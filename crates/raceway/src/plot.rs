@@ -928,12 +928,12 @@ impl SweepLayout {
         };
         let by = match by {
             Some(b) => Some(b.to_string()),
+            // A grid axis: a sampled key has a value per case, not lines.
             None => results
                 .varying
                 .iter()
                 .filter(|k| **k != x)
                 .find(|k| !results.sampled.contains(k))
-                .or_else(|| results.varying.iter().find(|k| **k != x))
                 .cloned(),
         };
         Ok(Some(SweepLayout { x, by }))
@@ -1113,13 +1113,18 @@ fn save(
     format: Format,
     files: &mut Vec<PathBuf>,
 ) -> Result<()> {
-    let path = dir.join(format!("{name}.{}", format.ext()));
-    match format {
-        Format::Png => std::fs::write(&path, render_png(fig, FIGURE_SIZE)?),
-        Format::Svg => std::fs::write(&path, render_svg(fig, FIGURE_SIZE)?),
-    }
-    .with_context(|| format!("writing {}", path.display()))?;
-    files.push(path);
+    use std::io::Write;
+    let file_name = format!("{name}.{}", format.ext());
+    let bytes = match format {
+        Format::Png => render_png(fig, FIGURE_SIZE)?,
+        Format::Svg => render_svg(fig, FIGURE_SIZE)?.into_bytes(),
+    };
+    // Written under a temporary name and renamed, like the results.
+    let (pending, mut f) = crate::output::PendingFile::create(dir, &file_name)?;
+    f.write_all(&bytes)
+        .with_context(|| format!("writing {}", dir.join(&file_name).display()))?;
+    drop(f);
+    files.push(pending.commit()?);
     Ok(())
 }
 
@@ -1210,4 +1215,76 @@ pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
         }
     }
     Ok((files, notes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn figure(title: &str, points: Vec<(f64, f64)>) -> Figure {
+        Figure {
+            title: title.into(),
+            x_label: "frequency (Hz)".into(),
+            y_label: "amplitude (m/s²)".into(),
+            x_log: false,
+            y_log: true,
+            x_range: None,
+            series: vec![Series {
+                label: Some("a line".into()),
+                points,
+                style: Style::Line,
+            }],
+            markers: vec![Marker {
+                x: 2.0,
+                label: "BPFO".into(),
+                kind: 0,
+            }],
+        }
+    }
+
+    fn rgb(fig: &Figure) -> Vec<u8> {
+        let mut buf = vec![0u8; 400 * 300 * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (400, 300)).into_drawing_area();
+            draw(&root, fig).unwrap();
+        }
+        buf
+    }
+
+    #[test]
+    fn text_is_drawn_with_the_embedded_font() {
+        let pts = vec![(1.0, 1e-3), (2.0, 1.0), (3.0, 1e-2)];
+        let with = rgb(&figure("A title with text", pts.clone()));
+        let without = rgb(&figure("", pts));
+        let differ = with
+            .chunks(3)
+            .zip(without.chunks(3))
+            .filter(|(a, b)| a != b)
+            .count();
+        // The title alone inks a few hundred pixels.
+        assert!(differ > 200, "{differ} pixels differ");
+    }
+
+    #[test]
+    fn empty_and_degenerate_data_still_render() {
+        for pts in [vec![], vec![(1.0, 5.0)], vec![(1.0, f64::NAN), (2.0, -1.0)]] {
+            let png = render_png(&figure("t", pts), (300, 200)).unwrap();
+            assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+            let svg = render_svg(&figure("t", vec![(1.0, 1.0), (2.0, 3.0)]), (300, 200)).unwrap();
+            assert!(svg.contains("<svg") && svg.contains("frequency (Hz)"));
+        }
+    }
+
+    #[test]
+    fn log_axes_only_when_values_span_decades() {
+        assert!(spans_decades([0.01, 1.0, 5.0].into_iter()));
+        assert!(!spans_decades([3.0, 30.0, 200.0].into_iter()));
+        assert!(
+            !spans_decades([0.0, 1e-3, 10.0].into_iter()),
+            "zero cannot be on a log axis"
+        );
+        assert_eq!(pow10_label(-3.0), "10⁻³");
+        assert_eq!(pow10_label(2.0), "10²");
+        assert_eq!(pretty_unit("m/s^2"), "m/s²");
+    }
 }
