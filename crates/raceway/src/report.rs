@@ -15,8 +15,9 @@ use anyhow::{Context, Result};
 
 use crate::plot::{self, FIGURE_SIZE, Results};
 
-/// Cases whose figures are inlined (the table lists every case).
-pub const MAX_CASE_FIGURES: usize = 200;
+/// Cases whose figures are inlined (the table lists every case): about
+/// 0.3 MB of PNG per case keeps the file under ~30 MB.
+pub const MAX_CASE_FIGURES: usize = 100;
 
 /// Features shown in the table.
 const TABLE_FEATURES: &[&str] = &[
