@@ -1090,6 +1090,26 @@ mod tests {
     }
 
     #[test]
+    fn shipped_latin_hypercube_gives_pinned_cases() {
+        // The same file gives these values on every machine (PRNG,
+        // permutations, log mapping and rounding are all raceway's own): a
+        // change here changes the cases of every sampled sweep.
+        let s = parse(include_str!("../../../sweeps/doe-lhs.toml")).unwrap();
+        let keys = ["speed_rpm", "defect_amplitude_um", "load_n"].map(|k| keys::index(k).unwrap());
+        let expect = [
+            [310.682229598, 11.921563066, 1400.78476706],
+            [752.410488872, 3.42994831438, 598.446863697],
+            [955.465907847, 1.22710843068, 1930.82328032],
+        ];
+        for (id, row) in expect.iter().enumerate() {
+            let v = s.case_values(id);
+            for (k, x) in keys.iter().zip(row) {
+                assert_eq!(v[*k], Value::Real(*x), "case {id} {}", KEYS[*k].name);
+            }
+        }
+    }
+
+    #[test]
     fn sample_without_grid_and_sobol_without_seed() {
         let s = parse(
             "name = \"s\"\n[sample]\nmethod = \"sobol\"\nn = 4\nspeed_rpm = { min = 300, max = 1200 }\n",
