@@ -1,13 +1,15 @@
 """Checks of report.html as headless Chromium rendered it (stdlib only).
 
-usage: check_report.py RESULTS_DIR SCREENSHOT.png DOM.html WIDTH HEIGHT
+usage: check_report.py RESULTS_DIR SCREENSHOT.png DOM.html SORTED_DOM.html WIDTH HEIGHT
 
 - the screenshot is a PNG of the window's size and is not blank (enough
   non-white pixels, enough luminance variation);
 - the DOM Chromium built has the cases table with one row per case of
   cases listed in summary.json (case_id 0..n-1, each once), each linking to
   its figures, and the inlined figures decoded (naturalWidth is not
-  available in a DOM dump, so the data URIs are checked to be PNGs).
+  available in a DOM dump, so the data URIs are checked to be PNGs);
+- the DOM of report.html?sort=rms_ms2 has the rows in increasing rms_ms2
+  (the table's sorting script ran in the browser).
 Exits non-zero with a message on any failure.
 """
 
@@ -74,7 +76,7 @@ def read_png(path):
 
 
 def main():
-    results, shot, dom_path, width, height = sys.argv[1:6]
+    results, shot, dom_path, sorted_path, width, height = sys.argv[1:7]
     width, height = int(width), int(height)
     summary = json.load(open(f"{results}/summary.json"))
     n = summary["cases"]["total"]
@@ -113,6 +115,28 @@ def main():
         if bad in dom:
             fail(f"the report refers to the network ({bad})")
     print(f"report-check: table lists all {n} cases; {len(images)} inlined figures")
+
+    sorted_dom = open(sorted_path, encoding="utf-8").read()
+    table = sorted_dom.split('id="cases"', 1)[1].split("</table>", 1)[0]
+    head = table.split("</thead>", 1)[0]
+    keys = re.findall(r'<th[^>]*data-key="([^"]+)"', head)
+    if "rms_ms2" not in keys:
+        fail(f"no rms_ms2 column in the table header: {keys}")
+    col = keys.index("rms_ms2")
+    if 'data-key="rms_ms2" data-order="asc"' not in head and 'data-order="asc" data-key="rms_ms2"' not in head \
+            and not re.search(r'<th[^>]*data-key="rms_ms2"[^>]*data-order="asc"', head):
+        fail("the rms_ms2 header is not marked sorted ascending: the sorting script did not run")
+    body = table.split("<tbody>", 1)[1]
+    values = []
+    for row in re.findall(r"<tr data-case-id=\"\d+\"[^>]*>(.*?)</tr>", body, re.S):
+        cells = re.findall(r"<td([^>]*)>", row)
+        m = re.search(r'data-v="([^"]+)"', cells[col])
+        values.append(float(m.group(1)) if m else float("nan"))
+    if len(values) != n:
+        fail(f"the sorted table has {len(values)} rows, expected {n}")
+    if values != sorted(values):
+        fail(f"report.html?sort=rms_ms2 rows are not in increasing rms_ms2: {values}")
+    print(f"report-check: ?sort=rms_ms2 orders the {n} rows by rms_ms2")
 
 
 main()

@@ -146,6 +146,14 @@ document.querySelectorAll('table.sortable').forEach(function (table) {
     });
   });
 });
+// report.html?sort=COLUMN opens the table sorted by that column.
+var sortBy = /[?&]sort=([^&]+)/.exec(location.search);
+if (sortBy) {
+  var col = decodeURIComponent(sortBy[1]);
+  document.querySelectorAll('table.sortable th').forEach(function (th) {
+    if (th.dataset.key === col) th.click();
+  });
+}
 "#;
 
 /// The report's HTML.
@@ -270,11 +278,16 @@ pub fn html(dir: &Path) -> Result<String> {
     // The case table.
     let _ = writeln!(
         h,
-        "<h2 id=\"cases-title\">Cases</h2>\n<p class=\"note\">Click a column to sort; a case id opens its figures. response_period: 1–8 when the stroboscopic section repeats, 0 when not periodic.</p>"
+        "<h2 id=\"cases-title\">Cases</h2>\n<p class=\"note\">Click a column to sort (or open report.html?sort=COLUMN); a case id opens its figures. response_period: 1–8 when the stroboscopic section repeats, 0 when not periodic.</p>"
     );
-    h.push_str("<table id=\"cases\" class=\"sortable\">\n<thead><tr><th data-type=\"num\">case_id</th><th>status</th>");
+    h.push_str("<table id=\"cases\" class=\"sortable\">\n<thead><tr><th data-type=\"num\" data-key=\"case_id\">case_id</th><th data-key=\"status\">status</th>");
     for k in &results.varying {
-        let _ = write!(h, "<th data-type=\"num\">{}</th>", esc(&results.label(k)));
+        let _ = write!(
+            h,
+            "<th data-type=\"num\" data-key=\"{}\">{}</th>",
+            esc(k),
+            esc(&results.label(k))
+        );
     }
     let features: Vec<&str> = TABLE_FEATURES
         .iter()
@@ -282,7 +295,12 @@ pub fn html(dir: &Path) -> Result<String> {
         .filter(|f| results.columns.contains_key(*f))
         .collect();
     for f in &features {
-        let _ = write!(h, "<th data-type=\"num\">{}</th>", esc(&results.label(f)));
+        let _ = write!(
+            h,
+            "<th data-type=\"num\" data-key=\"{}\">{}</th>",
+            esc(f),
+            esc(&results.label(f))
+        );
     }
     h.push_str("</tr></thead>\n<tbody>\n");
     let with_figures = |row: usize| row < MAX_CASE_FIGURES && results.ok(row);
