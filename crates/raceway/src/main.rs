@@ -4,6 +4,8 @@
 //! parallel and writes `cases.parquet`, `spectra.parquet` and `summary.json`
 //! to `results/<name>/`; with no file it runs the paper's speed sweep, which
 //! is compiled in. `raceway plan SWEEP.toml` lists the cases without running.
+//! `raceway plot DIR` draws a results folder's figures and `raceway report
+//! DIR` writes its self-contained report.html.
 
 mod keys;
 mod output;
