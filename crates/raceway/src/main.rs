@@ -5,9 +5,11 @@
 //! to `results/<name>/`; with no file it runs the paper's speed sweep, which
 //! is compiled in. `raceway plan SWEEP.toml` lists the cases without running.
 
+mod diff;
 mod keys;
 mod output;
 mod plan;
+mod results;
 mod run;
 mod sweep;
 
@@ -58,6 +60,9 @@ enum Command {
         #[arg(long, value_name = "N")]
         threads: Option<NonZeroUsize>,
     },
+    /// Compare two results folders case by case (matched by parameters);
+    /// exit 0 same within tolerance, 1 different, 2 not comparable.
+    Diff(diff::DiffArgs),
     /// Validate a sweep and list its cases without running them.
     Plan {
         /// The sweep file; without it, the embedded paper speed sweep.
@@ -93,6 +98,7 @@ fn emit(text: &str) -> Result<()> {
 
 fn dispatch(cli: Cli) -> Result<ExitCode> {
     match cli.command {
+        Command::Diff(args) => diff::command(&args),
         Command::Plan { sweep, json } => {
             let sweep = load(sweep.as_ref())?;
             let text = if json {

@@ -1,0 +1,131 @@
+//! End-to-end tests of `raceway diff`: two runs of one sweep agree; a moved
+//! value, a changed status, and appeared/vanished cases are reported with
+//! exit 1; unreadable inputs give exit 2 with the file named.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Arc;
+
+use arrow::array::{Array, ArrayRef, AsArray, Float64Array, RecordBatch};
+use arrow::datatypes::Float64Type;
+use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+
+const SWEEP: &str = "name = \"d\"\n[model]\nload_n = 1000\n[grid]\nspeed_rpm = [600, 1200]\ndefect_amplitude_um = [0, 10]\n\
+[solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\nrecord_s = 0.05\nsample_rate_hz = 5000\noversample = 4\n";
+
+fn raceway(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_raceway"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("running raceway")
+}
+
+fn run_sweep(dir: &Path, text: &str, out: &str) -> PathBuf {
+    std::fs::write(dir.join(format!("{out}.toml")), text).unwrap();
+    let o = raceway(dir, &["run", &format!("{out}.toml"), "--out", out]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    dir.join(out)
+}
+
+fn read(path: &Path) -> RecordBatch {
+    let b = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap()).unwrap();
+    let schema = b.schema().clone();
+    let batches: Vec<RecordBatch> = b.build().unwrap().map(Result::unwrap).collect();
+    arrow::compute::concat_batches(&schema, &batches).unwrap()
+}
+
+fn write(path: &Path, batch: &RecordBatch) {
+    let mut w = ArrowWriter::try_new(File::create(path).unwrap(), batch.schema(), None).unwrap();
+    w.write(batch).unwrap();
+    w.close().unwrap();
+}
+
+/// A copy of `batch` with `column` of row `row` multiplied by `factor`.
+fn scaled(batch: &RecordBatch, column: &str, row: usize, factor: f64) -> RecordBatch {
+    let idx = batch.schema().index_of(column).unwrap();
+    let mut cols: Vec<ArrayRef> = batch.columns().to_vec();
+    let old = cols[idx].as_primitive::<Float64Type>();
+    let new: Float64Array = (0..old.len())
+        .map(|i| {
+            old.is_valid(i)
+                .then(|| old.value(i) * if i == row { factor } else { 1.0 })
+        })
+        .collect();
+    cols[idx] = Arc::new(new);
+    RecordBatch::try_new(batch.schema(), cols).unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn diff_reports_moves_tolerances_and_membership() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let a = run_sweep(dir, SWEEP, "a");
+    let b = run_sweep(dir, SWEEP, "b");
+    let o = raceway(dir, &["diff", "a", "b"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(text(&o).contains("4 matched"), "{}", text(&o));
+
+    // Move one kurtosis by 1e-6 relative: out of the default tolerance,
+    // within a per-column one.
+    let batch = read(&b.join("cases.parquet"));
+    write(
+        &b.join("cases.parquet"),
+        &scaled(&batch, "kurtosis", 3, 1.0 + 1e-6),
+    );
+    let o = raceway(dir, &["diff", "a", "b"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("1 value(s) moved"), "{t}");
+    assert!(t.contains("kurtosis"), "{t}");
+    assert!(t.contains("speed_rpm=1200 defect_amplitude_um=10"), "{t}");
+    let o = raceway(dir, &["diff", "a", "b", "--column", "kurtosis=1e-5"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let o = raceway(dir, &["diff", "a", "b", "--json"]);
+    assert_eq!(o.status.code(), Some(1));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["moved"][0]["column"], "kurtosis");
+    assert_eq!(j["same"], false);
+
+    // A grid with one more speed and one fewer: matched by parameters, not
+    // by case_id (1200 rpm moves from id 2..3 to id 0..1).
+    let c = run_sweep(dir, &SWEEP.replace("[600, 1200]", "[1200, 1800]"), "c");
+    let o = raceway(dir, &["diff", "a", "c", "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["matched"], 2);
+    assert_eq!(j["moved"].as_array().unwrap().len(), 0, "{j}");
+    assert_eq!(j["appeared"].as_array().unwrap().len(), 2);
+    assert!(j["vanished"][0].as_str().unwrap().contains("speed_rpm=600"));
+    drop(c);
+
+    // Unreadable inputs: exit 2, the file named.
+    std::fs::write(dir.join("junk.parquet"), b"not parquet").unwrap();
+    let o = raceway(dir, &["diff", "a", "junk.parquet"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("junk.parquet"), "{}", text(&o));
+    let bytes = std::fs::read(a.join("cases.parquet")).unwrap();
+    std::fs::write(dir.join("cut.parquet"), &bytes[..bytes.len() / 2]).unwrap();
+    let o = raceway(dir, &["diff", "cut.parquet", "a"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("cut.parquet"), "{}", text(&o));
+    let foreign = batch.project(&[0, 1]).unwrap();
+    write(&dir.join("foreign.parquet"), &foreign);
+    let o = raceway(dir, &["diff", "a", "foreign.parquet"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).contains("not a raceway cases table"),
+        "{}",
+        text(&o)
+    );
+}
