@@ -96,6 +96,9 @@ pub fn close(a: Option<f64>, b: Option<f64>, rtol: f64, atol: f64) -> bool {
             if a == b {
                 return true;
             }
+            if a.is_infinite() || b.is_infinite() {
+                return false;
+            }
             (a - b).abs() <= atol + rtol * a.abs().max(b.abs())
         }
         _ => false,

@@ -7,10 +7,13 @@
 
 mod diff;
 mod keys;
+mod merge;
 mod output;
 mod plan;
 mod results;
+mod resume;
 mod run;
+mod shard;
 mod sweep;
 
 use std::num::NonZeroUsize;
@@ -39,7 +42,8 @@ const EXIT_ERROR: u8 = 2;
     version,
     about = "Parameter sweeps of a ball bearing with a distributed outer-race defect",
     after_help = "Exit status: 0 all cases ok; 1 the sweep ran but some cases failed \
-                  (results written, failures recorded); 2 invalid sweep file or I/O error."
+                  (results written, failures recorded); 2 invalid sweep file or I/O error; \
+                  130/143 stopped by SIGINT/SIGTERM (finished cases committed: run again to resume)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -59,7 +63,23 @@ enum Command {
         /// Worker threads [default: all cores]
         #[arg(long, value_name = "N")]
         threads: Option<NonZeroUsize>,
+        /// Resume the partial run in the results folder (an error if there
+        /// is none); running the same command again also resumes.
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
+        /// Start over: delete the results (finished or partial) in the folder.
+        #[arg(long)]
+        force: bool,
+        /// Run only shard K of N (counting from 0), or `auto` from Slurm
+        /// array or Kubernetes Indexed Job variables.
+        #[arg(long, value_name = "K/N|auto")]
+        shard: Option<String>,
+        /// Number of shards for `--shard auto` on Kubernetes (the Job's completions).
+        #[arg(long, value_name = "N", requires = "shard")]
+        shards: Option<usize>,
     },
+    /// Merge the results folders of the shards of one sweep into one.
+    Merge(merge::MergeArgs),
     /// Compare two results folders case by case (matched by parameters);
     /// exit 0 same within tolerance, 1 different, 2 not comparable.
     Diff(diff::DiffArgs),
@@ -75,6 +95,11 @@ enum Command {
 
 /// Reads and validates the sweep (the embedded one when `path` is None).
 fn load(path: Option<&PathBuf>) -> Result<Sweep> {
+    Ok(load_with_text(path)?.0)
+}
+
+/// The sweep and its file's text.
+fn load_with_text(path: Option<&PathBuf>) -> Result<(Sweep, String)> {
     let (label, text) = match path {
         Some(p) => (
             p.display().to_string(),
@@ -83,7 +108,8 @@ fn load(path: Option<&PathBuf>) -> Result<Sweep> {
         ),
         None => (EMBEDDED_NAME.to_string(), EMBEDDED_SWEEP.to_string()),
     };
-    Ok(Sweep::parse(&label, &text)?)
+    let sweep = Sweep::parse(&label, &text)?;
+    Ok((sweep, text))
 }
 
 /// Writes to stdout; a closed pipe (`raceway plan x | head`) is not an error.
@@ -109,13 +135,32 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             emit(&text)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Merge(args) => merge::command(&args),
         Command::Run {
-            sweep,
+            sweep: sweep_path,
             out,
             threads,
+            resume,
+            force,
+            shard,
+            shards,
         } => {
-            let sweep = load(sweep.as_ref())?;
-            let out_dir = out.unwrap_or_else(|| PathBuf::from("results").join(&sweep.name));
+            let (sweep, sweep_text) = load_with_text(sweep_path.as_ref())?;
+            let shard = shard
+                .map(|s| shard::parse(&s, shards, &|k| std::env::var(k).ok()))
+                .transpose()?;
+            let out_given = out.is_some();
+            let out_dir = out.unwrap_or_else(|| match shard {
+                Some(s) => PathBuf::from("results")
+                    .join(&sweep.name)
+                    .join(format!("shard-{}-of-{}", s.index, s.count)),
+                None => PathBuf::from("results").join(&sweep.name),
+            });
+            let mode = match (resume, force) {
+                (true, _) => resume::Mode::Resume,
+                (_, true) => resume::Mode::Force,
+                _ => resume::Mode::Default,
+            };
             let threads = threads
                 .map(NonZeroUsize::get)
                 .or_else(|| {
@@ -124,7 +169,35 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                         .map(NonZeroUsize::get)
                 })
                 .unwrap_or(1);
-            let report = run::run(&sweep, &run::RunOptions { out_dir, threads })?;
+            let report = run::run(
+                &sweep,
+                &run::RunOptions {
+                    out_dir: out_dir.clone(),
+                    threads,
+                    sweep_text,
+                    mode,
+                    shard,
+                },
+            )?;
+            if let Some((signal, committed)) = report.interrupted {
+                let mut again = String::from("raceway run");
+                if let Some(p) = &sweep_path {
+                    again.push_str(&format!(" {}", p.display()));
+                }
+                if out_given {
+                    again.push_str(&format!(" --out {}", out_dir.display()));
+                }
+                if let Some(s) = shard {
+                    again.push_str(&format!(" --shard {s}"));
+                }
+                eprintln!(
+                    "raceway: stopped by signal {signal}: {committed} of {} cases are committed in {}; \
+                     resume with:\n  {again} --resume",
+                    report.total,
+                    out_dir.display()
+                );
+                return Ok(ExitCode::from(128 + signal as u8));
+            }
             let ok = report.total - report.failed;
             let mut text = format!(
                 "raceway: {} cases ({ok} ok, {} failed) in {:.2} s; results:\n",

@@ -101,7 +101,8 @@ fn unit_field(name: &str, data_type: DataType, nullable: bool, unit: &str) -> Fi
     }
 }
 
-fn properties(sweep: &Sweep, table: &str, row_group_rows: usize) -> Result<WriterProperties> {
+/// Writer properties of a raceway table (zstd, row groups, metadata).
+pub fn properties(sweep: &Sweep, table: &str, row_group_rows: usize) -> Result<WriterProperties> {
     let kv = |k: &str, v: &str| KeyValue::new(format!("raceway.{k}"), v.to_string());
     Ok(WriterProperties::builder()
         .set_compression(Compression::ZSTD(ZstdLevel::try_new(3)?))
@@ -283,6 +284,8 @@ pub struct ResultsWriter<'a> {
     pub failures: Vec<(usize, String)>,
     /// Per-feature range over ok cases, [`FEATURE_COLUMNS`] order.
     pub ranges: Vec<Option<FeatureRange>>,
+    /// The case ids written, in order.
+    pub ids: Vec<usize>,
 }
 
 impl std::fmt::Debug for ResultsWriter<'_> {
@@ -294,11 +297,16 @@ impl std::fmt::Debug for ResultsWriter<'_> {
 }
 
 impl<'a> ResultsWriter<'a> {
-    /// Opens the temporary files in `dir`.
-    pub fn create(sweep: &'a Sweep, dir: &Path) -> Result<ResultsWriter<'a>> {
+    /// Opens temporaries for `dir/cases_name` and `dir/spectra_name`.
+    pub fn create_named(
+        sweep: &'a Sweep,
+        dir: &Path,
+        cases_name: &str,
+        spectra_name: &str,
+    ) -> Result<ResultsWriter<'a>> {
         let cases = Table::create(
             dir,
-            "cases.parquet",
+            cases_name,
             cases_schema(),
             properties(sweep, "cases", CASE_ROW_GROUP_ROWS)?,
             CASE_BATCH_ROWS,
@@ -306,7 +314,7 @@ impl<'a> ResultsWriter<'a> {
         let spectra = if sweep.output.spectra {
             Some(Table::create(
                 dir,
-                "spectra.parquet",
+                spectra_name,
                 spectra_schema(),
                 properties(sweep, "spectra", SPECTRA_ROW_GROUP_ROWS)?,
                 SPECTRA_BATCH_ROWS,
@@ -322,12 +330,13 @@ impl<'a> ResultsWriter<'a> {
             failed: 0,
             failures: Vec::new(),
             ranges: vec![None; FEATURE_COLUMNS.len()],
+            ids: Vec::new(),
         })
     }
 
-    /// Appends one case (the next in `case_id` order).
+    /// Appends one case (callers keep `case_id` order).
     pub fn push(&mut self, outcome: &Outcome) -> Result<()> {
-        debug_assert_eq!(outcome.id, self.written);
+        self.ids.push(outcome.id);
         let values = self.sweep.case_values(outcome.id);
         let mut cols = self.cases.columns.iter_mut();
         let mut next = || {
@@ -406,6 +415,7 @@ impl<'a> ResultsWriter<'a> {
             failed: self.failed,
             failures: self.failures,
             ranges: self.ranges,
+            ids: self.ids,
         })
     }
 }
@@ -435,6 +445,8 @@ pub struct FinishedTables {
     pub failures: Vec<(usize, String)>,
     /// Per-feature range over ok cases.
     pub ranges: Vec<Option<FeatureRange>>,
+    /// The case ids written, in order.
+    pub ids: Vec<usize>,
 }
 
 /// Keeps the bins of `s` at or below `max_hz`.

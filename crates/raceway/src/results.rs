@@ -50,8 +50,6 @@ impl Col {
 /// A Parquet file read whole: its batch and raceway key-value metadata.
 #[derive(Debug)]
 pub struct ParquetFile {
-    /// The file.
-    pub path: PathBuf,
     /// All rows.
     pub batch: RecordBatch,
     /// Key-value metadata (`raceway.sweep_sha256`, ...).
@@ -83,11 +81,7 @@ pub fn read_parquet(path: &Path) -> Result<ParquetFile> {
     }
     let batch = arrow::compute::concat_batches(&schema, &batches)
         .with_context(|| format!("{}: inconsistent batches", path.display()))?;
-    Ok(ParquetFile {
-        path: path.to_path_buf(),
-        batch,
-        kv,
-    })
+    Ok(ParquetFile { batch, kv })
 }
 
 /// Checks that `batch` has every column of `want` with its type.

@@ -15,10 +15,10 @@
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
-use std::sync::{Condvar, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, Result};
@@ -27,7 +27,8 @@ use raceway_core::FEATURE_COLUMNS;
 use raceway_core::simulate::Workspace;
 
 use crate::keys::KEYS;
-use crate::output::{self, Outcome, ResultsWriter};
+use crate::output::{self, Outcome};
+use crate::resume;
 use crate::sweep::Sweep;
 
 /// How often the plain (non-terminal) progress log prints a line.
@@ -45,6 +46,12 @@ pub struct RunOptions {
     pub out_dir: PathBuf,
     /// Worker threads.
     pub threads: usize,
+    /// The sweep file's text (recorded in the manifest).
+    pub sweep_text: String,
+    /// What to do with an existing results folder.
+    pub mode: resume::Mode,
+    /// Run only this shard.
+    pub shard: Option<crate::shard::Shard>,
 }
 
 /// What a run did.
@@ -58,6 +65,8 @@ pub struct RunReport {
     pub wall_s: f64,
     /// Files written.
     pub files: Vec<PathBuf>,
+    /// Stopped by this signal, with this many cases committed.
+    pub interrupted: Option<(i32, usize)>,
 }
 
 /// Runs one case on this thread's workspace. A panic in the solver fails
@@ -194,23 +203,52 @@ impl Schedule {
     }
 }
 
-/// Runs every case of `sweep` and writes the results folder.
+/// Registers SIGINT and SIGTERM: the first sets the returned flag (and
+/// records which signal came); a second one exits at once (128 + signal).
+fn signals() -> Result<(Arc<AtomicBool>, Arc<AtomicUsize>)> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let stop = Arc::new(AtomicBool::new(false));
+    let which = Arc::new(AtomicUsize::new(0));
+    for sig in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, Arc::clone(&stop))
+            .context("installing the signal handlers")?;
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("installing the signal handlers")?;
+        signal_hook::flag::register_usize(sig, Arc::clone(&which), sig as usize)
+            .context("installing the signal handlers")?;
+    }
+    Ok((stop, which))
+}
+
+/// Runs the cases of `sweep` that its results folder does not hold yet
+/// (every case, or one shard's), committing them in parts, and assembles the
+/// results folder when all are done.
 pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     let dir = &opts.out_dir;
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("creating results folder {}", dir.display()))?;
+    let all: Vec<usize> = match opts.shard {
+        Some(s) => crate::shard::ids(sweep, s),
+        None => (0..sweep.case_count).collect(),
+    };
+    let session = resume::Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
     let started_at = SystemTime::now();
     let start = Instant::now();
-    let total = sweep.case_count;
+    let todo = &session.todo;
+    let total = todo.len();
     let threads = opts.threads.max(1).min(total.max(1));
+    let shard_note = opts
+        .shard
+        .map(|s| format!(", shard {s}"))
+        .unwrap_or_default();
     eprintln!(
-        "raceway: sweep {} ({}): {total} cases on {threads} threads -> {}",
+        "raceway: sweep {} ({}{shard_note}): {total} cases to run ({} already committed) on {threads} threads -> {}",
         sweep.name,
         sweep.file,
+        session.committed,
         dir.display()
     );
 
-    let mut writer = ResultsWriter::create(sweep, dir)?;
+    let (stop, which) = signals()?;
+    let mut writer = session.part_writer(sweep);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("raceway-case-{i}"))
@@ -225,9 +263,10 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     };
     let mut progress = Progress::new(total);
 
-    let write_result: Result<()> = std::thread::scope(|scope| {
+    let write_result: Result<usize> = std::thread::scope(|scope| {
         let (tx, rx) = mpsc::channel::<Outcome>();
         let schedule = &schedule;
+        let stop = &stop;
         scope.spawn(move || {
             pool.scope(|s| {
                 for _ in 0..threads {
@@ -235,11 +274,14 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
                     s.spawn(move |_| {
                         let mut ws = Workspace::new();
                         loop {
-                            let id = schedule.next.fetch_add(1, Ordering::Relaxed);
-                            if id >= total || !schedule.wait_for_window(id) {
+                            let idx = schedule.next.fetch_add(1, Ordering::Relaxed);
+                            if idx >= total
+                                || stop.load(Ordering::Relaxed)
+                                || !schedule.wait_for_window(idx)
+                            {
                                 break;
                             }
-                            if tx.send(run_case(sweep, id, &mut ws)).is_err() {
+                            if tx.send(run_case(sweep, todo[idx], &mut ws)).is_err() {
                                 break;
                             }
                         }
@@ -250,9 +292,10 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         });
 
         let mut pending: BTreeMap<usize, Outcome> = BTreeMap::new();
+        let mut written = 0usize;
         let mut done = 0usize;
         let mut failed_seen = 0usize;
-        let result = (|| -> Result<()> {
+        let result = (|| -> Result<usize> {
             loop {
                 match rx.recv_timeout(Duration::from_secs(1)) {
                     Ok(outcome) => {
@@ -261,27 +304,38 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
                             failed_seen += 1;
                         }
                         pending.insert(outcome.id, outcome);
-                        let before = writer.written;
-                        while let Some(o) = pending.remove(&writer.written) {
+                        let before = written;
+                        while written < total
+                            && let Some(o) = pending.remove(&todo[written])
+                        {
                             writer.push(&o)?;
+                            written += 1;
                         }
-                        if writer.written != before {
-                            schedule.set_written(writer.written);
+                        if written != before {
+                            schedule.set_written(written);
                         }
+                        writer.tick()?;
                         progress.update(done, failed_seen, done == total);
                     }
                     Err(mpsc::RecvTimeoutError::Timeout) => {
+                        writer.tick()?;
                         progress.update(done, failed_seen, false);
                     }
                     Err(mpsc::RecvTimeoutError::Disconnected) => break,
                 }
             }
+            // Stopped by a signal: keep the cases that finished out of order
+            // too (ascending, so each part stays in case_id order).
+            for o in std::mem::take(&mut pending).into_values() {
+                writer.push(&o)?;
+                written += 1;
+            }
+            writer.commit()?;
             anyhow::ensure!(
-                writer.written == total,
-                "internal error: {} of {total} cases were written",
-                writer.written
+                written == total || stop.load(Ordering::Relaxed),
+                "internal error: {written} of {total} cases were written"
             );
-            Ok(())
+            Ok(written)
         })();
         if result.is_err() {
             schedule.abort();
@@ -290,48 +344,48 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         result
     });
     progress.finish();
-    write_result?;
+    let written = write_result?;
+    let committed = session.committed + written;
 
-    let tables = writer.finish()?;
-    let wall_s = start.elapsed().as_secs_f64();
-    let summary = summary_json(sweep, started_at, wall_s, threads, &tables);
-    let (summary_file, mut f) = output::PendingFile::create(dir, "summary.json")?;
-    serde_json::to_writer_pretty(&mut f, &summary).context("writing summary.json")?;
-    use std::io::Write;
-    writeln!(f).context("writing summary.json")?;
-    f.sync_all().context("writing summary.json")?;
-    drop(f);
-
-    let mut files = vec![tables.cases.commit()?];
-    match tables.spectra {
-        Some(s) => files.push(s.commit()?),
-        None => remove_stale(&dir.join("spectra.parquet"))?,
+    if stop.load(Ordering::Relaxed) && written < total {
+        return Ok(RunReport {
+            total: session.all.len(),
+            failed: 0,
+            wall_s: start.elapsed().as_secs_f64(),
+            files: Vec::new(),
+            interrupted: Some((which.load(Ordering::Relaxed) as i32, committed)),
+        });
     }
-    files.push(summary_file.commit()?);
+
+    let mut sources = session.parts.clone();
+    sources.extend(writer.committed.iter().cloned());
+    let resumed = session.committed;
+    let shard = opts.shard;
+    let assembled = resume::assemble(sweep, dir, &sources, &session.all, &|tables| {
+        let wall_s = start.elapsed().as_secs_f64();
+        let mut s = summary_json(sweep, started_at, wall_s, threads, tables);
+        resume::adjust_summary(&mut s, session.all.len(), tables.failed, wall_s, shard);
+        if let Some(o) = s.as_object_mut() {
+            o.insert("resumed_cases".into(), resumed.into());
+        }
+        s
+    })?;
+    let mut manifest = session.manifest.clone();
+    manifest.state = "complete".into();
+    manifest.write(dir)?;
+    let parts = dir.join(resume::PARTS);
+    std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
     Ok(RunReport {
-        total,
-        failed: tables.failed,
-        wall_s,
-        files,
+        total: assembled.total,
+        failed: assembled.failed,
+        wall_s: start.elapsed().as_secs_f64(),
+        files: assembled.files,
+        interrupted: None,
     })
 }
 
-/// Removes a file left by an earlier run that this run does not produce.
-fn remove_stale(path: &Path) -> Result<()> {
-    match std::fs::remove_file(path) {
-        Ok(()) => {
-            eprintln!(
-                "raceway: removed {} from an earlier run (this sweep has spectra = false)",
-                path.display()
-            );
-            Ok(())
-        }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(e) => Err(e).with_context(|| format!("removing stale {}", path.display())),
-    }
-}
-
-fn summary_json(
+/// The summary of a run (before shard and resume adjustments).
+pub fn summary_json(
     sweep: &Sweep,
     started_at: SystemTime,
     wall_s: f64,

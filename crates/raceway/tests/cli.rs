@@ -130,8 +130,13 @@ fn grid_sweep_rows_order_parameters_units_and_summary() {
     let dir = tmp.path().join("results/grid-test");
     assert_eq!(
         files_in(&dir),
-        ["cases.parquet", "spectra.parquet", "summary.json"],
-        "no temporary files may remain"
+        [
+            "cases.parquet",
+            "manifest.json",
+            "spectra.parquet",
+            "summary.json"
+        ],
+        "no temporary files or parts may remain"
     );
 
     let cases = Table::read(&dir.join("cases.parquet"));
@@ -331,7 +336,10 @@ fn a_diverging_case_fails_alone_and_the_exit_code_says_so() {
             .contains("diverged")
     );
     // No spectra asked for: no spectra file.
-    assert_eq!(files_in(&dir), ["cases.parquet", "summary.json"]);
+    assert_eq!(
+        files_in(&dir),
+        ["cases.parquet", "manifest.json", "summary.json"]
+    );
 }
 
 /// Runs an invalid sweep: exit status 2, the message on stderr, nothing
@@ -443,11 +451,20 @@ fn a_rerun_without_spectra_removes_the_old_spectra_file() {
     );
     let no_spectra = format!("{GRID}{FAST}").replace("spectra = true\nspectra_max_hz = 400\n", "");
     write(tmp.path(), "grid.toml", &no_spectra);
+    // A finished run is never overwritten silently...
     let out = raceway(tmp.path(), &["run", "grid.toml", "--out", "r"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("holds a finished run"),
+        "{}",
+        stderr(&out)
+    );
+    // ...only with --force.
+    let out = raceway(tmp.path(), &["run", "grid.toml", "--out", "r", "--force"]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(
         files_in(&tmp.path().join("r")),
-        ["cases.parquet", "summary.json"]
+        ["cases.parquet", "manifest.json", "summary.json"]
     );
 }
 

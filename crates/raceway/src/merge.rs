@@ -1,0 +1,222 @@
+//! `raceway merge DIR... --out DIR`: one results folder from the finished
+//! folders of a sweep's shards.
+//!
+//! Checks: every folder is a finished raceway run (a complete manifest)
+//! of the same sweep file (sha256) by the same raceway (version and git
+//! commit), and the folders together hold every case of the sweep exactly
+//! once (missing and duplicated case_ids are named). The merged folder is
+//! assembled like a single run's (rows in case_id order, values copied), with
+//! a summary whose counts and wall time add up the shards'.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::SystemTime;
+
+use anyhow::{Context, Result, bail};
+
+use crate::results;
+use crate::resume::{self, Manifest, Source};
+use crate::sweep::Sweep;
+
+/// `raceway merge` arguments.
+#[derive(Debug, clap::Args)]
+#[command(
+    after_help = "Exit status: 0 merged, all cases ok; 1 merged, some cases failed; \
+                        2 the folders cannot be merged (the reason is printed)."
+)]
+pub struct MergeArgs {
+    /// The shards' results folders.
+    #[arg(required = true, value_name = "DIR")]
+    pub dirs: Vec<PathBuf>,
+    /// The merged results folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Replace a finished results folder at --out.
+    #[arg(long)]
+    pub force: bool,
+}
+
+struct Input {
+    dir: PathBuf,
+    manifest: Manifest,
+    summary: serde_json::Value,
+    source: Source,
+}
+
+fn read_input(dir: &Path, spectra: Option<bool>) -> Result<Input> {
+    let manifest = Manifest::read(dir)?.with_context(|| {
+        format!(
+            "{} is not a raceway results folder (no {})",
+            dir.display(),
+            resume::MANIFEST
+        )
+    })?;
+    if manifest.state != "complete" {
+        bail!(
+            "{} holds an unfinished run ({}): finish it first with `raceway run ... --resume` on that folder",
+            dir.display(),
+            manifest
+                .shard
+                .map_or("the whole sweep".into(), |s| format!("shard {s}"))
+        );
+    }
+    let summary_path = dir.join("summary.json");
+    let summary: serde_json::Value = std::fs::read_to_string(&summary_path)
+        .with_context(|| format!("reading {}", summary_path.display()))
+        .and_then(|t| {
+            serde_json::from_str(&t)
+                .with_context(|| format!("{}: not JSON", summary_path.display()))
+        })?;
+    let cases_path = dir.join("cases.parquet");
+    let cases = results::read_cases(&cases_path)?;
+    if let Some(sha) = cases.file.kv.get("raceway.sweep_sha256")
+        && sha != &manifest.sweep_sha256
+    {
+        bail!(
+            "{}: written for sweep sha256 {sha}, but the folder's manifest says {}",
+            cases_path.display(),
+            manifest.sweep_sha256
+        );
+    }
+    let spectra_path = dir.join("spectra.parquet");
+    Ok(Input {
+        dir: dir.to_path_buf(),
+        source: Source {
+            cases: cases_path,
+            spectra: spectra.unwrap_or(true).then_some(spectra_path),
+            ids: cases.ids,
+        },
+        manifest,
+        summary,
+    })
+}
+
+/// Merges the folders; returns the exit code.
+pub fn command(args: &MergeArgs) -> Result<ExitCode> {
+    let started_at = SystemTime::now();
+    let first = args.dirs[0].as_path();
+    let m0 = Manifest::read(first)?.with_context(|| {
+        format!(
+            "{} is not a raceway results folder (no {})",
+            first.display(),
+            resume::MANIFEST
+        )
+    })?;
+    let sweep = Sweep::parse(&m0.sweep_file, &m0.sweep_text)
+        .with_context(|| format!("{}: the sweep recorded in its manifest", first.display()))?;
+    if sweep.sha256 != m0.sweep_sha256 {
+        bail!(
+            "{}: the manifest's sweep text does not match its sha256",
+            first.display()
+        );
+    }
+    let mut inputs = Vec::new();
+    for dir in &args.dirs {
+        let input = read_input(dir, Some(sweep.output.spectra))?;
+        let diffs = input.manifest.differences(&Manifest {
+            shard: input.manifest.shard,
+            ..m0.clone()
+        });
+        if !diffs.is_empty() {
+            bail!(
+                "{} and {} are not shards of one run:\n  - {}",
+                first.display(),
+                dir.display(),
+                diffs.join("\n  - ")
+            );
+        }
+        inputs.push(input);
+    }
+    let out = &args.out;
+    for i in &inputs {
+        if same_dir(&i.dir, out) {
+            bail!("--out {} is one of the folders being merged", out.display());
+        }
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let existing =
+        Manifest::read(out).ok().flatten().is_some() || out.join("cases.parquet").exists();
+    if existing && !args.force {
+        bail!(
+            "{} already holds results; raceway does not overwrite them: use --force, or another --out",
+            out.display()
+        );
+    }
+    if args.force {
+        for f in [
+            resume::MANIFEST,
+            "cases.parquet",
+            "spectra.parquet",
+            "summary.json",
+        ] {
+            let p = out.join(f);
+            if p.exists() {
+                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
+            }
+        }
+    }
+
+    let sources: Vec<Source> = inputs.iter().map(|i| i.source.clone()).collect();
+    let all: Vec<usize> = (0..sweep.case_count).collect();
+    let wall: f64 = inputs
+        .iter()
+        .filter_map(|i| i.summary["wall_s"].as_f64())
+        .sum();
+    let threads: u64 = inputs
+        .iter()
+        .filter_map(|i| i.summary["threads"].as_u64())
+        .sum();
+    let shards: Vec<serde_json::Value> = inputs
+        .iter()
+        .map(|i| {
+            serde_json::json!({
+                "dir": i.dir.display().to_string(),
+                "shard": i.summary["shard"],
+                "cases": i.summary["cases"],
+                "wall_s": i.summary["wall_s"],
+                "threads": i.summary["threads"],
+                "started_at": i.summary["started_at"],
+            })
+        })
+        .collect();
+    let assembled = resume::assemble(&sweep, out, &sources, &all, &|tables| {
+        let mut s = crate::run::summary_json(&sweep, started_at, wall, threads as usize, tables);
+        resume::adjust_summary(&mut s, sweep.case_count, tables.failed, wall, None);
+        if let Some(o) = s.as_object_mut() {
+            o.insert("merged_from".into(), shards.clone().into());
+            o.insert(
+                "wall_s_note".into(),
+                "sum of the shards' wall times (machine time, not elapsed time)".into(),
+            );
+        }
+        s
+    })?;
+    let mut manifest = Manifest::new(&sweep, &m0.sweep_text, None, sweep.case_count);
+    manifest.raceway_version = m0.raceway_version.clone();
+    manifest.git_commit = m0.git_commit.clone();
+    manifest.state = "complete".into();
+    manifest.write(out)?;
+    let mut text = format!(
+        "raceway merge: {} shards, {} cases ({} ok, {} failed); results:\n",
+        inputs.len(),
+        assembled.total,
+        assembled.total - assembled.failed,
+        assembled.failed
+    );
+    for f in &assembled.files {
+        text.push_str(&format!("  {}\n", f.display()));
+    }
+    crate::emit(&text)?;
+    Ok(if assembled.failed > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn same_dir(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
+}
