@@ -246,6 +246,14 @@ impl Session {
             return Session::start(dir, now, all);
         }
         let resume_hint = "use --force to start over in it (the finished results are deleted), or --out DIR for another folder";
+        if let Some(m) = &old
+            && m.state == "complete"
+            && parts_dir.exists()
+        {
+            // Killed after completing, before the parts were removed.
+            std::fs::remove_dir_all(&parts_dir)
+                .with_context(|| format!("removing {}", parts_dir.display()))?;
+        }
         match old {
             Some(m) if m.state == "complete" => bail!(
                 "{} holds a finished run of sweep {} ({} cases); raceway does not overwrite it: {resume_hint}",

@@ -1,0 +1,290 @@
+//! Resume: SIGKILL at random points, SIGINT/SIGTERM, refusals, a full disk.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::*;
+
+fn clean_run(dir: &Path) -> Duration {
+    write(dir, "k.toml", SWEEP);
+    let t = Instant::now();
+    let o = raceway(dir, &["run", "k.toml", "--out", "clean"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    t.elapsed()
+}
+
+fn committed_parts(dir: &Path) -> usize {
+    std::fs::read_dir(dir.join("parts"))
+        .map(|r| {
+            r.filter(|e| {
+                e.as_ref()
+                    .is_ok_and(|e| e.file_name().to_string_lossy().ends_with(".cases.parquet"))
+            })
+            .count()
+        })
+        .unwrap_or(0)
+}
+
+#[test]
+fn sigkill_at_random_points_then_resume_gives_the_clean_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let t_clean = clean_run(dir).max(Duration::from_millis(30));
+    let mut rng = Rng::from_time();
+    eprintln!("seed {}", rng.0);
+    let mut kills = 0;
+    let mut finished = false;
+    for attempt in 0..40 {
+        let mut child = Command::new(bin())
+            .args(["run", "k.toml", "--out", "r", "--threads", "2"])
+            .env("RACEWAY_PART_CASES", "3")
+            .current_dir(dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Anywhere in the first third of a clean run's time: during start-up,
+        // mid-case, mid-part-write, during the final assembly.
+        let delay = t_clean.mul_f64(rng.unit() / 3.0);
+        std::thread::sleep(delay);
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap(); // SIGKILL
+            kills += 1;
+        }
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        eprintln!(
+            "attempt {attempt}: delay {delay:?}, status {:?}",
+            out.status
+        );
+        // Done, or killed after it had finished (then the next attempt finds
+        // the finished run and refuses to overwrite it).
+        if out.status.success() || (kills > 0 && err.contains("holds a finished run")) {
+            finished = true;
+            break;
+        }
+        assert!(
+            out.status.code().is_none(),
+            "a run either finishes or is killed, never errors: {err}"
+        );
+    }
+    if !finished {
+        let o = raceway(dir, &["run", "k.toml", "--out", "r", "--resume"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    assert!(kills >= 2, "only {kills} kill(s) hit a running process");
+    assert_same_results(&dir.join("clean"), &dir.join("r"));
+    assert_eq!(
+        files_in(&dir.join("r")),
+        [
+            "cases.parquet",
+            "manifest.json",
+            "spectra.parquet",
+            "summary.json"
+        ]
+    );
+    // The finished run is not overwritten by the same command.
+    let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("holds a finished run"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+fn signal_stops_and_commits(signal: &str, code: i32) {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    clean_run(dir);
+    // One case per part, 1 thread: the run is long enough to be signalled
+    // after its first commit.
+    let child = Command::new(bin())
+        .args(["run", "k.toml", "--out", "r", "--threads", "1"])
+        .env("RACEWAY_PART_CASES", "1")
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut polls = 0;
+    while committed_parts(&dir.join("r")) == 0 {
+        polls += 1;
+        assert!(polls < 60_000, "no part was ever committed");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let st = Command::new("kill")
+        .args([&format!("-{signal}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(code), "{err}");
+    assert!(err.contains("stopped by signal"), "{err}");
+    assert!(err.contains("raceway run k.toml --out r --resume"), "{err}");
+    let parts = committed_parts(&dir.join("r"));
+    assert!(parts >= 1 && parts < 60, "{parts} parts");
+    assert!(!dir.join("r/cases.parquet").exists());
+    let o = raceway(dir, &["run", "k.toml", "--out", "r", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("found a partial run"), "{}", stderr(&o));
+    assert_same_results(&dir.join("clean"), &dir.join("r"));
+}
+
+#[test]
+fn sigterm_stops_commits_and_says_how_to_resume() {
+    signal_stops_and_commits("TERM", 143);
+}
+
+#[test]
+fn sigint_stops_commits_and_says_how_to_resume() {
+    signal_stops_and_commits("INT", 130);
+}
+
+/// A partial run made by failing the second part's commit (the injected
+/// fault is a full disk's error).
+fn partial_run(dir: &Path) {
+    let o = raceway_env(
+        dir,
+        &["run", "k.toml", "--out", "r"],
+        &[
+            ("RACEWAY_PART_CASES", "4"),
+            ("RACEWAY_FAIL_COMMIT_AFTER", "1"),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("No space left on device"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(committed_parts(&dir.join("r")), 1);
+}
+
+#[test]
+fn resume_refuses_a_changed_sweep_or_version_and_force_starts_over() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    clean_run(dir);
+    let o = raceway(dir, &["run", "k.toml", "--out", "nothing", "--resume"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no partial run"), "{}", stderr(&o));
+
+    partial_run(dir);
+    write(
+        dir,
+        "k.toml",
+        &SWEEP.replace("load_n = 1000", "load_n = 1100"),
+    );
+    let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("the sweep file changed"),
+        "{}",
+        stderr(&o)
+    );
+    write(dir, "k.toml", SWEEP);
+
+    let manifest = dir.join("r/manifest.json");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let mut m: serde_json::Value = serde_json::from_str(&text).unwrap();
+    m["raceway_version"] = "0.0.1".into();
+    std::fs::write(&manifest, m.to_string()).unwrap();
+    let o = raceway(dir, &["run", "k.toml", "--out", "r", "--resume"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("raceway version 0.0.1 started the run"),
+        "{}",
+        stderr(&o)
+    );
+    let o = raceway(dir, &["run", "k.toml", "--out", "r", "--shard", "0/2"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("this is shard 0/2"), "{}", stderr(&o));
+    std::fs::write(&manifest, text).unwrap();
+
+    // The same command resumes (and says so); the result is the clean run's.
+    let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("found a partial run in r: 4 of 60 cases committed"),
+        "{}",
+        stderr(&o)
+    );
+    assert_same_results(&dir.join("clean"), &dir.join("r"));
+
+    // --force starts over a finished run.
+    let o = raceway(dir, &["run", "k.toml", "--out", "r", "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("0 already committed"), "{}", stderr(&o));
+    assert_same_results(&dir.join("clean"), &dir.join("r"));
+}
+
+/// A size-limited tmpfs, unmounted on drop.
+struct Tmpfs(std::path::PathBuf);
+
+impl Tmpfs {
+    fn mount(at: &Path, size: &str) -> Tmpfs {
+        std::fs::create_dir_all(at).unwrap();
+        let out = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(at)
+            .output()
+            .expect("running mount");
+        assert!(
+            out.status.success(),
+            "this test needs to mount a size-limited tmpfs (run as root): {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        Tmpfs(at.to_path_buf())
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn a_full_disk_fails_clearly_and_keeps_the_committed_parts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    clean_run(dir);
+    let disk = Tmpfs::mount(&dir.join("disk"), "96k");
+    let o = raceway_env(
+        dir,
+        &["run", "k.toml", "--out", "disk/r"],
+        &[("RACEWAY_PART_CASES", "3")],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(err.contains("committing finished cases"), "{err}");
+    assert!(err.contains("committed parts are kept"), "{err}");
+    let parts = committed_parts(&dir.join("disk/r"));
+    assert!(parts >= 1, "no part survived");
+    // No temporaries are left behind.
+    for f in files_in(&dir.join("disk/r/parts")) {
+        assert!(!f.starts_with('.'), "temporary left: {f}");
+    }
+    // Moved to a disk with room, the partial run resumes to the clean result.
+    let copy = Command::new("cp")
+        .args(["-r", "disk/r", "r"])
+        .current_dir(dir)
+        .status()
+        .unwrap();
+    assert!(copy.success());
+    drop(disk);
+    let o = raceway(dir, &["run", "k.toml", "--out", "r", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(&format!("{} of 60 cases committed", 3 * parts)),
+        "{}",
+        stderr(&o)
+    );
+    assert_same_results(&dir.join("clean"), &dir.join("r"));
+}
