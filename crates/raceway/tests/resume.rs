@@ -127,7 +127,7 @@ fn signal_stops_and_commits(signal: &str, code: i32) {
     assert!(err.contains("stopped by signal"), "{err}");
     assert!(err.contains("raceway run k.toml --out r --resume"), "{err}");
     let parts = committed_parts(&dir.join("r"));
-    assert!(parts >= 1 && parts < 60, "{parts} parts");
+    assert!((1..60).contains(&parts), "{parts} parts");
     assert!(!dir.join("r/cases.parquet").exists());
     let o = raceway(dir, &["run", "k.toml", "--out", "r", "--resume"]);
     assert!(o.status.success(), "{}", stderr(&o));
