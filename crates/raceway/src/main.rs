@@ -6,6 +6,8 @@
 //! is compiled in. `raceway plan SWEEP.toml` lists the cases without running.
 
 mod diff;
+#[cfg(test)]
+mod fuzz_tests;
 mod keys;
 mod merge;
 mod output;

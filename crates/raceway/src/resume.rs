@@ -183,6 +183,8 @@ pub struct Session {
     pub todo: Vec<usize>,
     /// Every case id of the run, ascending.
     pub all: Vec<usize>,
+    /// The folder already holds this run, finished.
+    pub finished: bool,
 }
 
 /// One source of committed cases: a cases file, its spectra file, its ids.
@@ -255,11 +257,30 @@ impl Session {
                 .with_context(|| format!("removing {}", parts_dir.display()))?;
         }
         match old {
+            Some(m) if m.state == "complete" && m.differences(&now).is_empty() => {
+                eprintln!(
+                    "raceway: {} already holds the finished run of this sweep ({} cases); nothing to do \
+                     (it is not overwritten; --force runs it again)",
+                    dir.display(),
+                    m.cases
+                );
+                Ok(Session {
+                    dir: dir.to_path_buf(),
+                    manifest: m,
+                    parts: Vec::new(),
+                    committed: 0,
+                    todo: Vec::new(),
+                    all,
+                    finished: true,
+                })
+            }
             Some(m) if m.state == "complete" => bail!(
-                "{} holds a finished run of sweep {} ({} cases); raceway does not overwrite it: {resume_hint}",
+                "{} holds a finished run of sweep {} ({} cases) that differs from this one:\n  - {}\n\
+                 raceway does not overwrite it: {resume_hint}",
                 dir.display(),
                 m.sweep_name,
-                m.cases
+                m.cases,
+                m.differences(&now).join("\n  - ")
             ),
             None if finished_files => bail!(
                 "{} holds the results of an earlier run; raceway does not overwrite them: {resume_hint}",
@@ -287,6 +308,7 @@ impl Session {
                     committed: 0,
                     todo: Vec::new(),
                     all,
+                    finished: false,
                 };
                 s.scan(sweep.output.spectra)?;
                 eprintln!(
@@ -312,6 +334,7 @@ impl Session {
             committed: 0,
             todo: all.clone(),
             all,
+            finished: false,
         })
     }
 
@@ -524,6 +547,29 @@ fn fault_injection() -> Option<String> {
     let n = COMMITS.fetch_add(1, Ordering::Relaxed);
     (n >= limit).then(|| {
         "No space left on device (os error 28) [injected by RACEWAY_FAIL_COMMIT_AFTER]".into()
+    })
+}
+
+/// The report of a run found finished: its files and failure count.
+pub fn finished_report(dir: &Path, total: usize) -> Result<crate::run::RunReport> {
+    let summary_path = dir.join("summary.json");
+    let summary: serde_json::Value = std::fs::read_to_string(&summary_path)
+        .with_context(|| format!("reading {}", summary_path.display()))
+        .and_then(|t| {
+            serde_json::from_str(&t)
+                .with_context(|| format!("{}: not JSON", summary_path.display()))
+        })?;
+    let files = FINAL_FILES
+        .iter()
+        .map(|f| dir.join(f))
+        .filter(|p| p.exists())
+        .collect();
+    Ok(crate::run::RunReport {
+        total,
+        failed: summary["cases"]["failed"].as_u64().unwrap_or(0) as usize,
+        wall_s: 0.0,
+        files,
+        interrupted: None,
     })
 }
 

@@ -230,6 +230,9 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         None => (0..sweep.case_count).collect(),
     };
     let session = resume::Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
+    if session.finished {
+        return resume::finished_report(dir, session.all.len());
+    }
     let started_at = SystemTime::now();
     let start = Instant::now();
     let todo = &session.todo;

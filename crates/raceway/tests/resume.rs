@@ -60,9 +60,9 @@ fn sigkill_at_random_points_then_resume_gives_the_clean_run() {
             "attempt {attempt}: delay {delay:?}, status {:?}",
             out.status
         );
-        // Done, or killed after it had finished (then the next attempt finds
-        // the finished run and refuses to overwrite it).
-        if out.status.success() || (kills > 0 && err.contains("holds a finished run")) {
+        // Done (or killed just after it had finished: this attempt then
+        // found the finished run and did nothing).
+        if out.status.success() {
             finished = true;
             break;
         }
@@ -86,14 +86,17 @@ fn sigkill_at_random_points_then_resume_gives_the_clean_run() {
             "summary.json"
         ]
     );
-    // The finished run is not overwritten by the same command.
+    // The same command again does nothing (and overwrites nothing).
+    let cases = dir.join("r/cases.parquet");
+    let before = std::fs::metadata(&cases).unwrap().modified().unwrap();
     let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("holds a finished run"),
-        "{}",
-        stderr(&o)
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).contains("nothing to do"), "{}", stderr(&o));
+    assert_eq!(
+        before,
+        std::fs::metadata(&cases).unwrap().modified().unwrap()
     );
+    assert_same_results(&dir.join("clean"), &dir.join("r"));
 }
 
 fn signal_stops_and_commits(signal: &str, code: i32) {
