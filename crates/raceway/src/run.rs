@@ -281,6 +281,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
                             if idx >= total
                                 || stop.load(Ordering::Relaxed)
                                 || !schedule.wait_for_window(idx)
+                                || stop.load(Ordering::Relaxed)
                             {
                                 break;
                             }
