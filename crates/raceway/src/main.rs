@@ -59,7 +59,8 @@ enum Command {
         /// The sweep file; without it, the embedded paper speed sweep
         /// (sweeps/paper-speed.toml) runs.
         sweep: Option<PathBuf>,
-        /// Results folder [default: results/<name>]
+        /// Results folder [default: results/<name>, or
+        /// results/<name>/shard-K-of-N with --shard]
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
         /// Worker threads [default: all cores]
