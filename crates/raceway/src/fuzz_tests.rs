@@ -42,12 +42,11 @@ fn check_parse(text: &str) -> Result<(), TestCaseError> {
             shown
         );
         for p in &e.problems {
-            let names_key = KEYS.iter().any(|k| p.message.contains(k.name))
-                || [
-                    "[model]", "[grid]", "[solver]", "[output]", "name", "spectra", "case",
-                ]
+            // Without a line and column, the problem must name its key
+            // (today only a missing `speed_rpm` has no position).
+            let names_key = KEYS
                 .iter()
-                .any(|w| p.message.contains(w));
+                .any(|k| p.message.contains(&format!("`{}`", k.name)));
             prop_assert!(
                 p.at.is_some() || names_key,
                 "a problem with no place: {:?}\nin:\n{}",
