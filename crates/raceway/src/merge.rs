@@ -133,6 +133,12 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
             bail!("--out {} is one of the folders being merged", out.display());
         }
     }
+    let mut have: Vec<i64> = inputs
+        .iter()
+        .flat_map(|i| i.source.ids.iter().copied())
+        .collect();
+    have.sort_unstable();
+    resume::check_coverage(&have, &(0..sweep.case_count).collect::<Vec<_>>())?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let existing =
         Manifest::read(out).ok().flatten().is_some() || out.join("cases.parquet").exists();

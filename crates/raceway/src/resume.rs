@@ -691,27 +691,9 @@ pub struct Assembled {
     pub failed: usize,
 }
 
-/// Writes `dir/cases.parquet`, `spectra.parquet` and `summary.json` from the
-/// sources, which together must hold each id of `expected` exactly once.
-/// `summary` builds the summary from the final tables.
-pub fn assemble(
-    sweep: &Sweep,
-    dir: &Path,
-    sources: &[Source],
-    expected: &[usize],
-    summary: &dyn Fn(&FinishedTables) -> serde_json::Value,
-) -> Result<Assembled> {
-    // Every cases row, then their order by case_id.
-    let mut tables = Vec::with_capacity(sources.len());
-    for s in sources {
-        tables.push(results::read_cases(&s.cases)?);
-    }
-    let mut order: Vec<(i64, usize, usize)> = Vec::new();
-    for (si, t) in tables.iter().enumerate() {
-        order.extend(t.ids.iter().enumerate().map(|(r, &id)| (id, si, r)));
-    }
-    order.sort_unstable();
-    let have: Vec<i64> = order.iter().map(|o| o.0).collect();
+/// Checks that `have` (sorted case ids) holds each id of `expected` exactly
+/// once; the error names missing, duplicated and foreign case_ids.
+pub fn check_coverage(have: &[i64], expected: &[usize]) -> Result<()> {
     let mut dup: Vec<i64> = have
         .windows(2)
         .filter(|w| w[0] == w[1])
@@ -750,6 +732,32 @@ pub fn assemble(
             problems.join("\n  - ")
         );
     }
+
+    Ok(())
+}
+
+/// Writes `dir/cases.parquet`, `spectra.parquet` and `summary.json` from the
+/// sources, which together must hold each id of `expected` exactly once.
+/// `summary` builds the summary from the final tables.
+pub fn assemble(
+    sweep: &Sweep,
+    dir: &Path,
+    sources: &[Source],
+    expected: &[usize],
+    summary: &dyn Fn(&FinishedTables) -> serde_json::Value,
+) -> Result<Assembled> {
+    // Every cases row, then their order by case_id.
+    let mut tables = Vec::with_capacity(sources.len());
+    for s in sources {
+        tables.push(results::read_cases(&s.cases)?);
+    }
+    let mut order: Vec<(i64, usize, usize)> = Vec::new();
+    for (si, t) in tables.iter().enumerate() {
+        order.extend(t.ids.iter().enumerate().map(|(r, &id)| (id, si, r)));
+    }
+    order.sort_unstable();
+    let have: Vec<i64> = order.iter().map(|o| o.0).collect();
+    check_coverage(&have, expected)?;
 
     let schema = output::cases_schema();
     let indices: Vec<(usize, usize)> = order.iter().map(|o| (o.1, o.2)).collect();
@@ -946,6 +954,17 @@ pub fn adjust_summary(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn coverage_names_missing_duplicated_and_foreign_ids() {
+        assert!(check_coverage(&[0, 1, 2], &[0, 1, 2]).is_ok());
+        let e = check_coverage(&[0, 2, 2, 3, 9], &[0, 1, 2, 3, 4])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("2 case(s) missing: case_id 1, 4"), "{e}");
+        assert!(e.contains("1 case(s) duplicated: case_id 2"), "{e}");
+        assert!(e.contains("1 case(s) not in the sweep: case_id 9"), "{e}");
+    }
 
     #[test]
     fn id_ranges_are_compact() {

@@ -373,6 +373,13 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
             o.insert("resumed_cases".into(), resumed.into());
         }
         s
+    })
+    .with_context(|| {
+        format!(
+            "assembling the final results in {} (the committed parts are kept: \
+             fix the cause, e.g. free disk space, and run the same command again)",
+            dir.display()
+        )
     })?;
     let mut manifest = session.manifest.clone();
     manifest.state = "complete".into();

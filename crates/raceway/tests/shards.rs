@@ -66,6 +66,7 @@ fn shards_merge_to_the_single_machine_run() {
         stderr(&o)
     );
     assert!(stderr(&o).contains(&first), "{}", stderr(&o));
+    assert!(!dir.join("m").exists(), "a refused merge writes nothing");
     // A shard given twice: duplicated case_ids.
     let o = raceway(
         dir,
