@@ -97,6 +97,25 @@ fn diff_reports_moves_tolerances_and_membership() {
     assert_eq!(j["moved"][0]["column"], "kurtosis");
     assert_eq!(j["same"], false);
 
+    // A status change is reported exactly, whatever the tolerances.
+    let batch_a = read(&a.join("cases.parquet"));
+    let idx = batch_a.schema().index_of("status").unwrap();
+    let mut cols: Vec<ArrayRef> = batch_a.columns().to_vec();
+    let status: arrow::array::StringArray = (0..batch_a.num_rows())
+        .map(|i| Some(if i == 1 { "failed" } else { "ok" }))
+        .collect();
+    cols[idx] = Arc::new(status);
+    write(
+        &b.join("cases.parquet"),
+        &RecordBatch::try_new(batch_a.schema(), cols).unwrap(),
+    );
+    let o = raceway(dir, &["diff", "a", "b", "--rtol", "1", "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["moved"][0]["column"], "status", "{j}");
+    assert_eq!(j["moved"][0]["baseline"], "ok");
+    assert_eq!(j["moved"][0]["new"], "failed");
+
     // A grid with one more speed and one fewer: matched by parameters, not
     // by case_id (1200 rpm moves from id 2..3 to id 0..1).
     let c = run_sweep(dir, &SWEEP.replace("[600, 1200]", "[1200, 1800]"), "c");
