@@ -105,7 +105,8 @@ fn unit_field(name: &str, data_type: DataType, nullable: bool, unit: &str) -> Fi
     }
 }
 
-fn properties(sweep: &Sweep, table: &str, row_group_rows: usize) -> Result<WriterProperties> {
+/// Writer properties of a raceway table (zstd, row groups, metadata).
+pub fn properties(sweep: &Sweep, table: &str, row_group_rows: usize) -> Result<WriterProperties> {
     let kv = |k: &str, v: &str| KeyValue::new(format!("raceway.{k}"), v.to_string());
     Ok(WriterProperties::builder()
         .set_compression(Compression::ZSTD(ZstdLevel::try_new(3)?))
@@ -308,6 +309,8 @@ pub struct ResultsWriter<'a> {
     pub failures: Vec<(usize, String)>,
     /// Per-feature range over ok cases, [`FEATURE_COLUMNS`] order.
     pub ranges: Vec<Option<FeatureRange>>,
+    /// The case ids written, in order.
+    pub ids: Vec<usize>,
 }
 
 impl std::fmt::Debug for ResultsWriter<'_> {
@@ -318,12 +321,92 @@ impl std::fmt::Debug for ResultsWriter<'_> {
     }
 }
 
+/// The long tables keyed by `case_id` that a results folder may hold
+/// beside `cases.parquet`; each is written, committed in parts, assembled
+/// and merged the same way.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LongTable {
+    /// `spectra.parquet`.
+    Spectra,
+    /// `waveforms.parquet`.
+    Waveforms,
+    /// `poincare.parquet`.
+    Poincare,
+}
+
+impl LongTable {
+    /// Every long table.
+    pub const ALL: [LongTable; 3] = [
+        LongTable::Spectra,
+        LongTable::Waveforms,
+        LongTable::Poincare,
+    ];
+
+    /// The table's name ("spectra", …), also its part-file infix.
+    pub fn name(self) -> &'static str {
+        match self {
+            LongTable::Spectra => "spectra",
+            LongTable::Waveforms => "waveforms",
+            LongTable::Poincare => "poincare",
+        }
+    }
+
+    /// The final file name ("spectra.parquet", …).
+    pub fn file(self) -> &'static str {
+        match self {
+            LongTable::Spectra => "spectra.parquet",
+            LongTable::Waveforms => "waveforms.parquet",
+            LongTable::Poincare => "poincare.parquet",
+        }
+    }
+
+    /// Its Arrow schema.
+    pub fn schema(self) -> SchemaRef {
+        match self {
+            LongTable::Spectra => spectra_schema(),
+            LongTable::Waveforms => waveforms_schema(),
+            LongTable::Poincare => poincare_schema(),
+        }
+    }
+
+    /// Whether `sweep` writes it.
+    pub fn enabled(self, sweep: &Sweep) -> bool {
+        match self {
+            LongTable::Spectra => sweep.output.spectra,
+            LongTable::Waveforms => sweep.output.waveforms,
+            LongTable::Poincare => sweep.output.poincare,
+        }
+    }
+
+    /// Position in [`LongTable::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl FinishedTables {
+    /// Takes the pending file of one long table, if it was written.
+    pub fn take(&mut self, table: LongTable) -> Option<PendingFile> {
+        match table {
+            LongTable::Spectra => self.spectra.take(),
+            LongTable::Waveforms => self.waveforms.take(),
+            LongTable::Poincare => self.poincare.take(),
+        }
+    }
+}
+
 impl<'a> ResultsWriter<'a> {
-    /// Opens the temporary files in `dir`.
-    pub fn create(sweep: &'a Sweep, dir: &Path) -> Result<ResultsWriter<'a>> {
+    /// Opens temporaries for `dir/cases_name` and, for each long table the
+    /// sweep writes, `dir/long_name(table)`.
+    pub fn create_named(
+        sweep: &'a Sweep,
+        dir: &Path,
+        cases_name: &str,
+        long_name: &dyn Fn(LongTable) -> String,
+    ) -> Result<ResultsWriter<'a>> {
         let cases = Table::create(
             dir,
-            "cases.parquet",
+            cases_name,
             cases_schema(),
             properties(sweep, "cases", CASE_ROW_GROUP_ROWS)?,
             CASE_BATCH_ROWS,
@@ -331,7 +414,7 @@ impl<'a> ResultsWriter<'a> {
         let spectra = if sweep.output.spectra {
             Some(Table::create(
                 dir,
-                "spectra.parquet",
+                &long_name(LongTable::Spectra),
                 spectra_schema(),
                 properties(sweep, "spectra", SPECTRA_ROW_GROUP_ROWS)?,
                 SPECTRA_BATCH_ROWS,
@@ -354,13 +437,13 @@ impl<'a> ResultsWriter<'a> {
             };
         let waveforms = long(
             sweep.output.waveforms,
-            "waveforms.parquet",
+            &long_name(LongTable::Waveforms),
             "waveforms",
             waveforms_schema(),
         )?;
         let poincare = long(
             sweep.output.poincare,
-            "poincare.parquet",
+            &long_name(LongTable::Poincare),
             "poincare",
             poincare_schema(),
         )?;
@@ -374,12 +457,13 @@ impl<'a> ResultsWriter<'a> {
             failed: 0,
             failures: Vec::new(),
             ranges: vec![None; FEATURE_COLUMNS.len()],
+            ids: Vec::new(),
         })
     }
 
-    /// Appends one case (the next in `case_id` order).
+    /// Appends one case (callers keep `case_id` order).
     pub fn push(&mut self, outcome: &Outcome) -> Result<()> {
-        debug_assert_eq!(outcome.id, self.written);
+        self.ids.push(outcome.id);
         let values = self.sweep.case_values(outcome.id);
         let mut cols = self.cases.columns.iter_mut();
         let mut next = || {
@@ -482,6 +566,7 @@ impl<'a> ResultsWriter<'a> {
             failed: self.failed,
             failures: self.failures,
             ranges: self.ranges,
+            ids: self.ids,
         })
     }
 }
@@ -515,6 +600,8 @@ pub struct FinishedTables {
     pub failures: Vec<(usize, String)>,
     /// Per-feature range over ok cases.
     pub ranges: Vec<Option<FeatureRange>>,
+    /// The case ids written, in order.
+    pub ids: Vec<usize>,
 }
 
 /// Keeps the bins of `s` at or below `max_hz`.
