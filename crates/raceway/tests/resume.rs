@@ -291,3 +291,50 @@ fn a_full_disk_fails_clearly_and_keeps_the_committed_parts() {
     );
     assert_same_results(&dir.join("clean"), &dir.join("r"));
 }
+
+/// The long tables of issue 6 (waveforms, Poincaré points) go through the
+/// same parts as spectra: an interrupted run resumes to the clean result,
+/// and shards merge to it.
+#[test]
+fn waveforms_and_poincare_points_survive_resume_and_merge() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let sweep = SWEEP.replace(
+        "[output]\n",
+        "[output]\nwaveforms = true\npoincare = true\n",
+    );
+    write(dir, "w.toml", &sweep);
+    let o = raceway(dir, &["run", "w.toml", "--out", "clean"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Interrupted after the first part, then resumed.
+    let o = raceway_env(
+        dir,
+        &["run", "w.toml", "--out", "r"],
+        &[
+            ("RACEWAY_PART_CASES", "4"),
+            ("RACEWAY_FAIL_COMMIT_AFTER", "1"),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let o = raceway(dir, &["run", "w.toml", "--out", "r"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Two shards, merged.
+    for k in ["0/2", "1/2"] {
+        let out = format!("s{}", &k[..1]);
+        let o = raceway(dir, &["run", "w.toml", "--out", &out, "--shard", k]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let o = raceway(dir, &["merge", "s0", "s1", "--out", "m"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for other in ["r", "m"] {
+        assert_same_results(&dir.join("clean"), &dir.join(other));
+        for table in ["waveforms.parquet", "poincare.parquet"] {
+            let (a, b) = (
+                read(&dir.join("clean").join(table)),
+                read(&dir.join(other).join(table)),
+            );
+            assert!(a.num_rows() > 0, "{table} is empty");
+            assert_eq!(a, b, "{other}/{table} differs from the clean run");
+        }
+    }
+}
