@@ -61,13 +61,7 @@ fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
                 .map_or("the whole sweep".into(), |s| format!("shard {s}"))
         );
     }
-    let summary_path = dir.join("summary.json");
-    let summary: serde_json::Value = std::fs::read_to_string(&summary_path)
-        .with_context(|| format!("reading {}", summary_path.display()))
-        .and_then(|t| {
-            serde_json::from_str(&t)
-                .with_context(|| format!("{}: not JSON", summary_path.display()))
-        })?;
+    let summary = results::read_summary(dir)?;
     let cases_path = dir.join("cases.parquet");
     let cases = results::read_cases(&cases_path)?;
     if let Some(sha) = cases.file.kv.get("raceway.sweep_sha256")

@@ -567,13 +567,7 @@ fn fault_injection() -> Option<String> {
 
 /// The report of a run found finished: its files and failure count.
 pub fn finished_report(dir: &Path, total: usize) -> Result<crate::run::RunReport> {
-    let summary_path = dir.join("summary.json");
-    let summary: serde_json::Value = std::fs::read_to_string(&summary_path)
-        .with_context(|| format!("reading {}", summary_path.display()))
-        .and_then(|t| {
-            serde_json::from_str(&t)
-                .with_context(|| format!("{}: not JSON", summary_path.display()))
-        })?;
+    let summary = results::read_summary(dir)?;
     let files = FINAL_FILES
         .iter()
         .map(|f| dir.join(f))
