@@ -5,6 +5,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use raceway_core::batch::{InertialBatch, LANES};
 use raceway_core::equilibrium;
 use raceway_core::features::spectral_features;
 use raceway_core::integrate::Rk4;
@@ -43,10 +44,62 @@ fn rhs(c: &mut Criterion) {
     c.bench_function("rhs/massless_7_balls", |b| {
         b.iter(|| massless.rhs(black_box(1.3e-4), black_box(&ym), black_box(&mut dym)))
     });
+    // A new time at every call, so the per-call trig (cached for a
+    // repeated time, as RK4's two mid-step stages are) is paid each time.
+    let mut t_s = 0.0;
+    c.bench_function("rhs/inertial_7_balls_new_time", |b| {
+        b.iter(|| {
+            t_s += 1.1e-7;
+            inertial.rhs(black_box(t_s), black_box(&y), black_box(&mut dy))
+        })
+    });
+    // Four cases in the lanes of one batch (speed, load, defect differ):
+    // the figure is per batch call; divide by LANES for the cost per case.
+    let lane_params: Vec<CaseParams> = [
+        (1200.0, 1000.0),
+        (300.0, 500.0),
+        (900.0, 2000.0),
+        (600.0, 1500.0),
+    ]
+    .iter()
+    .map(|&(rpm, load_n)| {
+        let mut spec = CaseSpec::paper_table1(rpm);
+        spec.load_n = load_n;
+        CaseParams::new(spec).unwrap()
+    })
+    .collect();
+    let batch = InertialBatch::<LANES>::new(std::array::from_fn(|l| {
+        InertialBearing::new(&lane_params[l])
+    }))
+    .unwrap();
+    let mut yb = vec![0.0; batch.dim()];
+    for (l, p) in lane_params.iter().enumerate() {
+        let y0 = equilibrium::solve(p)
+            .unwrap()
+            .initial_state(BallModel::Inertial);
+        batch.insert_lane(&mut yb, l, &y0);
+    }
+    let mut dyb = vec![0.0; batch.dim()];
+    c.bench_function("rhs/batch_of_4_inertial_7_balls_new_time", |b| {
+        b.iter(|| {
+            t_s += 1.1e-7;
+            batch.rhs(black_box(t_s), black_box(&yb), black_box(&mut dyb))
+        })
+    });
+    let mut rkb = Rk4::new(batch.dim());
+    c.bench_function("rk4_step/batch_of_4_inertial_7_balls", |b| {
+        b.iter(|| {
+            t_s += 1e-6;
+            rkb.step(&batch, black_box(t_s), black_box(&mut yb), 1e-6)
+        })
+    });
     let mut rk = Rk4::new(y.len());
     let mut state = y.clone();
     c.bench_function("rk4_step/inertial_7_balls", |b| {
-        b.iter(|| rk.step(&inertial, black_box(1.3e-4), black_box(&mut state), 1e-6))
+        b.iter(|| {
+            t_s += 1e-6;
+            rk.step(&inertial, black_box(t_s), black_box(&mut state), 1e-6)
+        })
     });
 }
 

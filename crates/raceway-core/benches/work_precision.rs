@@ -9,10 +9,20 @@
 //!
 //! Then the cost of the default case against `record_s` (0.25, 0.5, 1,
 //! 2 s; settle 0.1 s), which must grow linearly.
+//!
+//! Then the cost per case of fixed-step cases run four at a time
+//! (`Workspace::simulate_batch`, one case per SIMD lane: 1200, 300, 900 and
+//! 600 rpm), with the widest instructions the CPU has and with the x86-64
+//! baseline, against the same four run one by one. Batched results are
+//! bitwise the one-by-one results, so the error columns above hold.
+//!
+//! Arguments: `--quick` (one repeat), `batch` (only the batch table).
 
 use std::time::Instant;
 
-use raceway_core::{CaseParams, CaseSpec, Features, Method, SolverConfig, simulate::Workspace};
+use raceway_core::{
+    CaseParams, CaseSpec, Features, Method, Simd, SolverConfig, simulate::Workspace,
+};
 
 const REPEATS: usize = 3;
 
@@ -58,17 +68,71 @@ fn main() {
         Method::Adaptive { rtol: 1e-8 },
     ];
     let mut ws = Workspace::new();
+    if !std::env::args().any(|a| a == "batch") {
+        tables(&mut ws, &methods, repeats);
+    }
+    batch_table(repeats);
+}
+
+/// Cost per case of four fixed-step cases run as one batch.
+fn batch_table(repeats: usize) {
+    let cases: Vec<CaseParams> = [1200.0, 300.0, 900.0, 600.0]
+        .iter()
+        .map(|&rpm| CaseParams::new(CaseSpec::paper_table1(rpm)).expect("defaults are valid"))
+        .collect();
+    let refs: Vec<&CaseParams> = cases.iter().collect();
+    println!();
+    println!(
+        "| RK4 step | one by one, ms per case | batch of 4 (best SIMD), ms per case | batch of 4 (baseline), ms per case | speed-up (best) |"
+    );
+    println!("|---|---|---|---|---|");
+    for step_s in [1e-6, 1.25e-6, 2.5e-6] {
+        let mut cfg = SolverConfig::contract_defaults();
+        cfg.method = Method::Rk4 { step_s };
+        let mut time = |f: &mut dyn FnMut()| {
+            let mut times = Vec::new();
+            for _ in 0..repeats {
+                let t = Instant::now();
+                f();
+                times.push(t.elapsed().as_secs_f64() / refs.len() as f64);
+            }
+            median(times) * 1e3
+        };
+        let mut ws = Workspace::new();
+        let alone = time(&mut || {
+            for p in &refs {
+                ws.simulate(p, &cfg).expect("case runs");
+            }
+        });
+        let mut best = Workspace::new();
+        let batched = time(&mut || {
+            best.simulate_batch(&refs, &cfg);
+        });
+        let mut base = Workspace::new();
+        base.set_simd(Simd::Baseline);
+        let baseline = time(&mut || {
+            base.simulate_batch(&refs, &cfg);
+        });
+        println!(
+            "| {:.2} µs | {alone:.1} | {batched:.1} | {baseline:.1} | {:.2}× |",
+            step_s * 1e6,
+            alone / batched
+        );
+    }
+}
+
+fn tables(ws: &mut Workspace, methods: &[Method], repeats: usize) {
     println!(
         "| case | method | setting | median ms | rhs evals | rel err rms | rel err kurtosis | rel err env_bpfo |"
     );
     println!("|---|---|---|---|---|---|---|---|");
     for rpm in [1200.0, 300.0] {
         let params = CaseParams::new(CaseSpec::paper_table1(rpm)).expect("defaults are valid");
-        let (reference, _, _) = run(&mut ws, &params, Method::Rk4 { step_s: 0.25e-6 }, 1);
-        for method in methods {
+        let (reference, _, _) = run(ws, &params, Method::Rk4 { step_s: 0.25e-6 }, 1);
+        for &method in methods {
             let (f, secs, evals) =
                 match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    run(&mut ws, &params, method, repeats)
+                    run(ws, &params, method, repeats)
                 })) {
                     Ok(r) => r,
                     Err(_) => {

@@ -1,7 +1,10 @@
 //! Evaluates the right-hand side in a loop, for profilers:
-//! `cargo build --release -p raceway-core --example rhs_loop && valgrind --tool=callgrind target/release/examples/rhs_loop`.
+//! `cargo build --release -p raceway-core --example rhs_loop && valgrind --tool=callgrind target/release/examples/rhs_loop [N] [batch]`.
+//! With `batch`, each call evaluates a batch of LANES cases (the figure
+//! printed is per case).
 use std::hint::black_box;
 
+use raceway_core::batch::{InertialBatch, LANES};
 use raceway_core::equilibrium;
 use raceway_core::model::InertialBearing;
 use raceway_core::ode::OdeSystem;
@@ -11,19 +14,43 @@ fn main() {
     let n: usize = std::env::args()
         .nth(1)
         .map_or(1_000_000, |s| s.parse().unwrap());
+    let batched = std::env::args().nth(2).as_deref() == Some("batch");
     let params = CaseParams::new(CaseSpec::paper_table1(1200.0)).unwrap();
     let eq = equilibrium::solve(&params).unwrap();
-    let model = InertialBearing::new(&params);
     let y = eq.initial_state(BallModel::Inertial);
-    let mut dy = vec![0.0; y.len()];
     let t0 = std::time::Instant::now();
-    for i in 0..n {
-        model.rhs(
-            black_box(i as f64 * 1e-6),
-            black_box(&y),
-            black_box(&mut dy),
-        );
-    }
+    let (per_case, last) = if batched {
+        let batch =
+            InertialBatch::<LANES>::new(std::array::from_fn(|_| InertialBearing::new(&params)))
+                .unwrap();
+        let mut yb = vec![0.0; batch.dim()];
+        for l in 0..LANES {
+            batch.insert_lane(&mut yb, l, &y);
+        }
+        let mut dyb = vec![0.0; batch.dim()];
+        for i in 0..n / LANES {
+            batch.rhs(
+                black_box(i as f64 * 1e-6),
+                black_box(&yb),
+                black_box(&mut dyb),
+            );
+        }
+        (n / LANES * LANES, dyb[3 * LANES])
+    } else {
+        let model = InertialBearing::new(&params);
+        let mut dy = vec![0.0; y.len()];
+        for i in 0..n {
+            model.rhs(
+                black_box(i as f64 * 1e-6),
+                black_box(&y),
+                black_box(&mut dy),
+            );
+        }
+        (n, dy[3])
+    };
     let dt = t0.elapsed().as_secs_f64();
-    println!("{:.1} ns per rhs ({})", dt / n as f64 * 1e9, dy[3]);
+    println!(
+        "{:.1} ns per case-rhs over {per_case} ({last})",
+        dt / per_case as f64 * 1e9
+    );
 }

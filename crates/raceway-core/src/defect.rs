@@ -11,14 +11,11 @@ use crate::params::DefectProfile;
 /// are 0 outside the arc. Positive w is material removed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Defect {
-    profile: DefectProfile,
-    amplitude_m: f64,
-    arc_rad: f64,
+    pub(crate) profile: DefectProfile,
+    pub(crate) amplitude_m: f64,
+    pub(crate) arc_rad: f64,
     /// 2π n_w / θ_arc, rad⁻¹ (sine profile).
-    wavenumber_per_rad: f64,
-    /// cos(θ_arc/2): a ball at angle α from the centre is inside the arc
-    /// (for θ_arc < π) iff cos α ≥ this.
-    cos_half_arc: f64,
+    pub(crate) wavenumber_per_rad: f64,
 }
 
 impl Defect {
@@ -30,7 +27,6 @@ impl Defect {
             amplitude_m,
             arc_rad,
             wavenumber_per_rad: 2.0 * PI * waves / arc_rad,
-            cos_half_arc: (0.5 * arc_rad).cos(),
         }
     }
 
@@ -39,20 +35,12 @@ impl Defect {
         self.amplitude_m == 0.0
     }
 
-    /// w at an angle α from the defect centre, given as cos α and a way to
-    /// compute α itself (any representative; it is wrapped here), m.
-    ///
-    /// The cheap test cos α ≥ cos(θ_arc/2) skips everything for balls
-    /// outside the arc (θ_arc ≤ 2π/3 < π, so the test is exact); inside it
-    /// α is wrapped to (−π, π], φ = α + θ_arc/2, and the sine is the fast
-    /// kernel of the hot loop.
+    /// w at an angle α from the defect centre (any representative; it is
+    /// wrapped here), m: α is wrapped to (−π, π], φ = α + θ_arc/2, and the
+    /// sine is the fast kernel of the hot loop.
     #[inline]
-    pub fn depth_at(&self, cos_alpha: f64, alpha_rad: impl FnOnce() -> f64) -> f64 {
-        if cos_alpha < self.cos_half_arc {
-            return 0.0;
-        }
-        let a = alpha_rad();
-        let a = a - TAU * crate::trig::round_small(a / TAU);
+    pub fn depth_at(&self, alpha_rad: f64) -> f64 {
+        let a = alpha_rad - TAU * crate::trig::round_small(alpha_rad / TAU);
         let phi = a + 0.5 * self.arc_rad;
         if !(0.0..self.arc_rad).contains(&phi) {
             return 0.0;
@@ -91,7 +79,7 @@ mod tests {
             for i in 0..20_000 {
                 let theta = -7.0 + 14.0 * i as f64 / 20_000.0;
                 let alpha = theta - center;
-                let fast = d.depth_at(alpha.cos(), || alpha + 6.0 * TAU);
+                let fast = d.depth_at(alpha + 6.0 * TAU);
                 let slow = d.depth_at_angle(theta, center);
                 assert!(
                     (fast - slow).abs() < 1e-15,
@@ -108,9 +96,9 @@ mod tests {
         // A quarter wave into the arc the depth is R_a.
         let quarter = arc / 32.0;
         let a = -0.5 * arc + quarter;
-        assert!((d.depth_at(a.cos(), || a) - 10e-6).abs() < 1e-12);
+        assert!((d.depth_at(a) - 10e-6).abs() < 1e-12);
         // Just outside the arc it is zero.
         let out = 0.5 * arc + 1e-6;
-        assert_eq!(d.depth_at(out.cos(), || out), 0.0);
+        assert_eq!(d.depth_at(out), 0.0);
     }
 }

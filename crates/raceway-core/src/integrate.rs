@@ -48,8 +48,30 @@ impl Rk4 {
     }
 
     /// One step of size `step_s` from (t_s, y), updating `y` in place.
-    #[inline]
+    #[inline(always)]
     pub fn step<S: OdeSystem + ?Sized>(
+        &mut self,
+        system: &S,
+        t_s: f64,
+        y: &mut [f64],
+        step_s: f64,
+    ) {
+        system.rhs(t_s, y, &mut self.k1);
+        self.stats.rhs_evals += 1;
+        self.step_from_derivative(system, t_s, y, step_s);
+    }
+
+    /// Where the caller may put f(t_s, y) before [`Rk4::step_from_derivative`]
+    /// (k1), when it has evaluated it anyway (an observer at a sample time).
+    pub fn derivative_mut(&mut self) -> &mut [f64] {
+        &mut self.k1
+    }
+
+    /// One step from (t_s, y) whose k1 = f(t_s, y) is already in
+    /// [`Rk4::derivative_mut`]: three evaluations instead of four, and the
+    /// same arithmetic as [`Rk4::step`].
+    #[inline(always)]
+    pub fn step_from_derivative<S: OdeSystem + ?Sized>(
         &mut self,
         system: &S,
         t_s: f64,
@@ -58,7 +80,6 @@ impl Rk4 {
     ) {
         let h = step_s;
         let half = 0.5 * h;
-        system.rhs(t_s, y, &mut self.k1);
         for ((s, &yi), &k) in self.stage.iter_mut().zip(y.iter()).zip(&self.k1) {
             *s = yi + half * k;
         }
@@ -82,7 +103,7 @@ impl Rk4 {
             *yi += sixth * (a + 2.0 * (b + c) + d);
         }
         self.stats.steps += 1;
-        self.stats.rhs_evals += 4;
+        self.stats.rhs_evals += 3;
     }
 
     /// `n_steps` steps of `step_s` from `t0_s`; step i starts at t0 + i·h

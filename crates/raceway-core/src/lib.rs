@@ -9,6 +9,7 @@
 //! Entry point: [`simulate`] (one case), with [`CaseParams`] (validated
 //! physics, built from a [`CaseSpec`]) and [`SolverConfig`].
 
+pub mod batch;
 pub mod defect;
 pub mod equilibrium;
 pub mod error;
@@ -29,6 +30,6 @@ pub use error::{CaseError, ParamError};
 pub use features::{FEATURE_COLUMNS, Features};
 pub use params::{BallModel, CaseParams, CaseSpec, DefectProfile};
 pub use simulate::{
-    CaseResult, EquilibriumSummary, Method, RecordedSignals, SolverConfig, SolverStats,
+    CaseResult, EquilibriumSummary, Method, RecordedSignals, Simd, SolverConfig, SolverStats,
     SpectrumOutput, simulate,
 };

@@ -27,30 +27,28 @@ pub const Y_ACCEL: usize = 3;
 pub struct BearingCommon {
     /// cos(θ_d + 2π(j−1)/n_b): ball j's direction at t = 0 (structure of
     /// arrays, so that the per-ball passes vectorise).
-    ball_cos0: Vec<f64>,
+    pub(crate) ball_cos0: Vec<f64>,
     /// sin(θ_d + 2π(j−1)/n_b).
-    ball_sin0: Vec<f64>,
+    pub(crate) ball_sin0: Vec<f64>,
     /// 2π(j−1)/n_b, rad: ball j's angle from the defect centre at t = 0.
-    ball_offset_rad: Vec<f64>,
-    /// (cos θ_d, sin θ_d).
-    defect_center: (f64, f64),
+    pub(crate) ball_offset_rad: Vec<f64>,
     /// ω_c, rad/s: the rate of every ball angle.
-    cage_speed_rad_s: f64,
+    pub(crate) cage_speed_rad_s: f64,
     /// ω_s, rad/s.
-    shaft_speed_rad_s: f64,
+    pub(crate) shaft_speed_rad_s: f64,
     /// F_u = M e ω_s², N.
-    unbalance_force_n: f64,
+    pub(crate) unbalance_force_n: f64,
     /// W, N (along +y).
-    load_n: f64,
+    pub(crate) load_n: f64,
     /// m_s, kg.
-    shaft_mass_kg: f64,
+    pub(crate) shaft_mass_kg: f64,
     /// c_s, N·s/m.
-    inner_damping_ns_per_m: f64,
-    defect: Defect,
+    pub(crate) inner_damping_ns_per_m: f64,
+    pub(crate) defect: Defect,
     /// The last evaluation time and its (sin, cos) of ω_c t and ω_s t:
     /// RK4 evaluates twice at t + h/2 and Dormand–Prince twice at t + h, so
     /// a one-entry cache saves a quarter (a sixth) of the trig.
-    trig_cache: Cell<(f64, [f64; 4])>,
+    pub(crate) trig_cache: Cell<(f64, [f64; 4])>,
 }
 
 impl BearingCommon {
@@ -63,7 +61,6 @@ impl BearingCommon {
             ball_cos0: (0..n).map(|j| theta0(j).cos()).collect(),
             ball_sin0: (0..n).map(|j| theta0(j).sin()).collect(),
             ball_offset_rad,
-            defect_center: (s.defect_center_rad.cos(), s.defect_center_rad.sin()),
             cage_speed_rad_s: params.kinematics().cage_speed_rad_s,
             shaft_speed_rad_s: params.kinematics().shaft_speed_rad_s,
             unbalance_force_n: params.unbalance_force_n(),
@@ -115,7 +112,6 @@ impl BearingCommon {
         sin_out: &mut [f64],
         depth_out: &mut [f64],
     ) {
-        let angle = self.cage_speed_rad_s * t_s;
         let [sr, cr, _, _] = self.trig_at(t_s);
         for (((c, s), &c0), &s0) in cos_out
             .iter_mut()
@@ -127,21 +123,28 @@ impl BearingCommon {
             *s = s0 * cr + c0 * sr;
         }
         depth_out.fill(0.0);
-        if self.defect.is_healthy() {
-            return;
+        if let Some((j, w)) = self.defect_depth(t_s) {
+            depth_out[j] = w;
         }
-        // The arc is no wider than the ball spacing (validated), so at most
-        // one ball is inside it: the one whose angle from the defect centre,
-        // α_j = 2π j/n_b + ω_c t, is nearest 0.
+    }
+
+    /// The one ball that can be inside the defect arc at `t_s` and its
+    /// depth w(θ_j), m; `None` for a healthy raceway.
+    ///
+    /// The arc is no wider than the ball spacing (validated), so at most
+    /// one ball is inside it: the one whose angle from the defect centre,
+    /// α_j = 2π j/n_b + ω_c t, is nearest 0.
+    #[inline(always)]
+    pub(crate) fn defect_depth(&self, t_s: f64) -> Option<(usize, f64)> {
+        if self.defect.is_healthy() {
+            return None;
+        }
+        let angle = self.cage_speed_rad_s * t_s;
         let n = self.ball_offset_rad.len();
         let spacing = std::f64::consts::TAU / n as f64;
         let j = (crate::trig::round_small(-angle / spacing) as i64).rem_euclid(n as i64) as usize;
-        let (cd, sd) = self.defect_center;
-        let (c, s) = (cos_out[j], sin_out[j]);
-        // cos(θ_j − θ_d) by the dot product with the defect centre.
-        depth_out[j] = self
-            .defect
-            .depth_at(c * cd + s * sd, || self.ball_offset_rad[j] + angle);
+        let w = self.defect.depth_at(self.ball_offset_rad[j] + angle);
+        Some((j, w))
     }
 
     /// Inner-ring accelerations from the summed contact force (fx, fy) on the
@@ -170,7 +173,7 @@ impl BearingCommon {
 /// ⟨δ⟩^{3/2}: δ√δ for δ > 0, else 0. Branch-free: contacts open and close
 /// unpredictably, and a mispredicted branch costs more than the sqrt.
 #[inline(always)]
-fn pos_pow15(delta_m: f64) -> f64 {
+pub(crate) fn pos_pow15(delta_m: f64) -> f64 {
     let d = delta_m.max(0.0);
     d * d.sqrt()
 }
@@ -181,13 +184,13 @@ fn pos_pow15(delta_m: f64) -> f64 {
 /// m_b ü_j = K_i⟨δ_i⟩^{3/2} − K_o⟨δ_o⟩^{3/2} + m_b (D_p/2) ω_c² − c_b u̇_j.
 #[derive(Clone, Debug)]
 pub struct InertialBearing {
-    common: BearingCommon,
-    inner_k: f64,
-    outer_k: f64,
-    quarter_clearance_m: f64,
-    ball_mass_kg: f64,
-    ball_damping_ns_per_m: f64,
-    centrifugal_force_n: f64,
+    pub(crate) common: BearingCommon,
+    pub(crate) inner_k: f64,
+    pub(crate) outer_k: f64,
+    pub(crate) quarter_clearance_m: f64,
+    pub(crate) ball_mass_kg: f64,
+    pub(crate) ball_damping_ns_per_m: f64,
+    pub(crate) centrifugal_force_n: f64,
 }
 
 /// The 2-DOF model with massless balls: δ_j = r_j − G_r/2 − w(θ_j),
@@ -270,7 +273,7 @@ pub const MAX_BALLS: usize = 64;
 /// Stack-buffer capacity of the common path: bearings of up to 16 balls
 /// (nearly all deep-groove sizes) use 16-element buffers, larger ones 64.
 /// Zeroing 64-element buffers costs a quarter of an evaluation, measured.
-const SMALL_BALLS: usize = 16;
+pub(crate) const SMALL_BALLS: usize = 16;
 
 /// One evaluation's per-ball scratch on the stack: directions, defect
 /// depths and the contact force components on the ring.

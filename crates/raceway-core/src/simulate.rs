@@ -8,6 +8,7 @@
 use realfft::RealFftPlanner;
 use rustfft::FftPlanner;
 
+use crate::batch::{InertialBatch, LANES};
 use crate::equilibrium::{self, Equilibrium};
 use crate::error::CaseError;
 use crate::features::{Features, spectral_features, time_stats};
@@ -252,6 +253,18 @@ pub struct Workspace {
     internal_x: Vec<f64>,
     recorded_y: Vec<f64>,
     recorded_x: Vec<f64>,
+    /// Internal buffers (ÿ, ẍ) of each lane of a batch.
+    lane_buffers: Vec<(Vec<f64>, Vec<f64>)>,
+    simd: Simd,
+}
+
+/// Which instructions batched cases may use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Simd {
+    /// The widest this CPU has (AVX2 on x86-64 when present).
+    Best,
+    /// The build's baseline only (SSE2 on x86-64), for comparisons.
+    Baseline,
 }
 
 impl std::fmt::Debug for Workspace {
@@ -345,6 +358,53 @@ fn steps_per_period(step_s: f64, period_s: f64, stability_limit_s: f64) -> Resul
     })
 }
 
+/// What a case needs before integration: the equilibrium (its start), the
+/// step check, the divergence guard and the recording plan.
+struct Prepared {
+    eq: Equilibrium,
+    y0: Vec<f64>,
+    steps_per_sample: Option<u64>,
+    guard: Guard,
+    plan: RecordPlan,
+}
+
+/// Validates the settings, solves the static equilibrium and plans the
+/// recording; a non-dividing step is rejected before any integration.
+fn prepare(params: &CaseParams, config: &SolverConfig) -> Result<Prepared, CaseError> {
+    config.validate()?;
+    let period_s = config.internal_period_s();
+    // The equilibrium is cheap (microseconds) and gives the stability
+    // estimate.
+    let eq = equilibrium::solve(params)?;
+    let stability_limit_s = stability_limit_s(params, &eq);
+    let steps_per_sample = match config.method {
+        Method::Rk4 { step_s } => Some(steps_per_period(step_s, period_s, stability_limit_s)?),
+        Method::Adaptive { .. } => None,
+    };
+    let y0 = eq.initial_state(params.spec().balls);
+    let internal_len = config.record_len() * config.oversample;
+    let settle_periods = (config.settle_s / period_s - 1e-9).ceil().max(0.0) as u64;
+    let guard = Guard {
+        adaptive: matches!(config.method, Method::Adaptive { .. }),
+        bound_m: displacement_bound_m(params),
+        stability_limit_s,
+        period_s,
+    };
+    let plan = RecordPlan {
+        section_period_s: 1.0 / params.kinematics().bpfo_hz,
+        settle_periods,
+        period_s,
+        internal_len,
+    };
+    Ok(Prepared {
+        eq,
+        y0,
+        steps_per_sample,
+        guard,
+        plan,
+    })
+}
+
 impl Default for Workspace {
     fn default() -> Self {
         Workspace::new()
@@ -363,7 +423,15 @@ impl Workspace {
             internal_x: Vec::new(),
             recorded_y: Vec::new(),
             recorded_x: Vec::new(),
+            lane_buffers: Vec::new(),
+            simd: Simd::Best,
         }
+    }
+
+    /// Restricts the instructions batched cases may use (the default is
+    /// [`Simd::Best`]); results are the same either way.
+    pub fn set_simd(&mut self, simd: Simd) {
+        self.simd = simd;
     }
 
     /// Runs one case (see the module docs), reusing plans and buffers.
@@ -372,51 +440,168 @@ impl Workspace {
         params: &CaseParams,
         config: &SolverConfig,
     ) -> Result<CaseResult, CaseError> {
-        config.validate()?;
-        let period_s = config.internal_period_s();
-        // The equilibrium is cheap (microseconds) and gives the stability
-        // estimate; a non-dividing step is rejected before any integration.
-        let eq = equilibrium::solve(params)?;
-        let stability_limit_s = stability_limit_s(params, &eq);
-        let steps_per_sample = match config.method {
-            Method::Rk4 { step_s } => Some(steps_per_period(step_s, period_s, stability_limit_s)?),
-            Method::Adaptive { .. } => None,
-        };
-        let spec = params.spec();
-        let y0 = eq.initial_state(spec.balls);
-        let n = config.record_len();
-        let q = config.oversample;
-        let internal_len = n * q;
+        let prepared = prepare(params, config)?;
+        let internal_len = prepared.plan.internal_len;
         self.internal_y.resize(internal_len, 0.0);
         self.internal_x.resize(internal_len, 0.0);
+        let recording = self.record_one(params, config, &prepared)?;
+        Ok(self.finish(params, config, &prepared, recording))
+    }
 
-        let settle_periods = (config.settle_s / period_s - 1e-9).ceil().max(0.0) as u64;
-        let guard = Guard {
-            adaptive: matches!(config.method, Method::Adaptive { .. }),
-            bound_m: displacement_bound_m(params),
-            stability_limit_s,
-            period_s,
-        };
-        let plan = RecordPlan {
-            section_period_s: 1.0 / params.kinematics().bpfo_hz,
-            settle_periods,
-            period_s,
-            internal_len,
-        };
+    /// Runs several cases with one solver configuration and returns their
+    /// results in order: each exactly as [`Workspace::simulate`] would
+    /// (bitwise the same features), but fixed-step cases of the inertial
+    /// model with the same ball count go through the integrator
+    /// [`LANES`] at a time, one per SIMD lane ([`crate::batch`]), which is
+    /// several times cheaper per case. Whatever cannot be batched (the
+    /// adaptive method, massless balls, a short group) runs one by one.
+    pub fn simulate_batch(
+        &mut self,
+        cases: &[&CaseParams],
+        config: &SolverConfig,
+    ) -> Vec<Result<CaseResult, CaseError>> {
+        let mut out: Vec<Option<Result<CaseResult, CaseError>>> = vec![None; cases.len()];
+        let mut prepared: Vec<Option<Prepared>> = Vec::with_capacity(cases.len());
+        for (slot, params) in out.iter_mut().zip(cases) {
+            match prepare(params, config) {
+                Ok(p) => prepared.push(Some(p)),
+                Err(e) => {
+                    *slot = Some(Err(e));
+                    prepared.push(None);
+                }
+            }
+        }
+        // Batchable cases, grouped by ball count, in case order.
+        let mut groups: Vec<(usize, Vec<usize>)> = Vec::new();
+        let mut single: Vec<usize> = Vec::new();
+        for (i, p) in prepared.iter().enumerate() {
+            let Some(p) = p else { continue };
+            let spec = cases[i].spec();
+            let batchable = p.steps_per_sample.is_some()
+                && spec.balls == BallModel::Inertial
+                && spec.n_balls <= crate::model::SMALL_BALLS;
+            if !batchable {
+                single.push(i);
+                continue;
+            }
+            match groups.iter_mut().find(|(n, _)| *n == spec.n_balls) {
+                Some((_, ids)) => ids.push(i),
+                None => groups.push((spec.n_balls, vec![i])),
+            }
+        }
+        for (_, ids) in groups {
+            let mut chunks = ids.chunks_exact(LANES);
+            for chunk in &mut chunks {
+                let lanes: [usize; LANES] = std::array::from_fn(|l| chunk[l]);
+                let params: [&CaseParams; LANES] = std::array::from_fn(|l| cases[lanes[l]]);
+                let preps: [&Prepared; LANES] =
+                    std::array::from_fn(|l| prepared[lanes[l]].as_ref().expect("prepared"));
+                let results = self.record_batch(params, config, preps);
+                for (l, result) in results.into_iter().enumerate() {
+                    out[lanes[l]] = Some(result);
+                }
+            }
+            single.extend_from_slice(chunks.remainder());
+        }
+        for i in single {
+            let p = prepared[i].as_ref().expect("prepared");
+            let internal_len = p.plan.internal_len;
+            self.internal_y.resize(internal_len, 0.0);
+            self.internal_x.resize(internal_len, 0.0);
+            out[i] = Some(
+                self.record_one(cases[i], config, p)
+                    .map(|r| self.finish(cases[i], config, p, r)),
+            );
+        }
+        out.into_iter()
+            .map(|r| r.expect("every case has a result"))
+            .collect()
+    }
+
+    /// Records one case into `internal_y`, `internal_x`.
+    fn record_one(
+        &mut self,
+        params: &CaseParams,
+        config: &SolverConfig,
+        prepared: &Prepared,
+    ) -> Result<Recording, CaseError> {
+        let spec = params.spec();
         let job = RecordJob {
-            y0: &y0,
+            y0: &prepared.y0,
             config,
-            steps_per_sample,
-            plan: &plan,
-            guard: &guard,
+            steps_per_sample: prepared.steps_per_sample,
+            plan: &prepared.plan,
+            guard: &prepared.guard,
             balls: spec.balls,
             n_balls: spec.n_balls,
         };
-        let recording = match spec.balls {
-            BallModel::Inertial => self.record(&InertialBearing::new(params), &job)?,
-            BallModel::Massless => self.record(&MasslessBearing::new(params), &job)?,
-        };
+        match spec.balls {
+            BallModel::Inertial => self.record(&InertialBearing::new(params), &job),
+            BallModel::Massless => self.record(&MasslessBearing::new(params), &job),
+        }
+    }
 
+    /// Records [`LANES`] fixed-step inertial cases of one ball count
+    /// together, then finishes each.
+    fn record_batch(
+        &mut self,
+        params: [&CaseParams; LANES],
+        config: &SolverConfig,
+        preps: [&Prepared; LANES],
+    ) -> [Result<CaseResult, CaseError>; LANES] {
+        let internal_len = preps[0].plan.internal_len;
+        self.lane_buffers
+            .resize_with(LANES, || (Vec::new(), Vec::new()));
+        for (by, bx) in &mut self.lane_buffers {
+            by.resize(internal_len, 0.0);
+            bx.resize(internal_len, 0.0);
+        }
+        let batch =
+            InertialBatch::<LANES>::new(std::array::from_fn(|l| InertialBearing::new(params[l])))
+                .expect("one ball count, within the stack buffers");
+        let steps_per_sample = preps[0].steps_per_sample.expect("fixed step");
+        let recordings = {
+            let mut sinks: Vec<Sink<'_>> = self
+                .lane_buffers
+                .iter_mut()
+                .zip(preps)
+                .map(|((by, bx), p)| Sink::new(&p.plan, by, bx, batch.lane_dim()))
+                .collect();
+            let stats =
+                record_rk4_batch_dispatch(self.simd, &batch, preps, steps_per_sample, &mut sinks);
+            let mut sinks = sinks.into_iter();
+            stats.map(|st| {
+                let sink = sinks.next().expect("one sink per lane");
+                st.map(|st| sink.into_recording(st))
+            })
+        };
+        let mut results = recordings.into_iter().enumerate().map(|(l, rec)| {
+            rec.map(|rec| {
+                std::mem::swap(&mut self.internal_y, &mut self.lane_buffers[l].0);
+                std::mem::swap(&mut self.internal_x, &mut self.lane_buffers[l].1);
+                let r = self.finish(params[l], config, preps[l], rec);
+                std::mem::swap(&mut self.internal_y, &mut self.lane_buffers[l].0);
+                std::mem::swap(&mut self.internal_x, &mut self.lane_buffers[l].1);
+                r
+            })
+        });
+        std::array::from_fn(|_| results.next().expect("one result per lane"))
+    }
+
+    /// Anti-aliases and decimates the recording in `internal_y`,
+    /// `internal_x`, and extracts the features.
+    fn finish(
+        &mut self,
+        params: &CaseParams,
+        config: &SolverConfig,
+        prepared: &Prepared,
+        recording: Recording,
+    ) -> CaseResult {
+        let eq = &prepared.eq;
+        let n = config.record_len();
+        let q = config.oversample;
+        let settle_periods = prepared.plan.settle_periods;
+        let period_s = prepared.plan.period_s;
         // Anti-alias and decimate.
         if self
             .decimator
@@ -482,7 +667,7 @@ impl Workspace {
             accel_x_ms2: self.recorded_x.clone(),
             accel_y_ms2: self.recorded_y.clone(),
         });
-        Ok(CaseResult {
+        CaseResult {
             features,
             stats: recording.stats,
             equilibrium: EquilibriumSummary {
@@ -494,7 +679,7 @@ impl Workspace {
             section_y_um: recording.section_y_um,
             signals,
             spectrum,
-        })
+        }
     }
 
     fn record<M: OdeSystem + ContactObserver>(
@@ -511,17 +696,12 @@ impl Workspace {
             balls,
             n_balls,
         } = *job;
-        let mut sink = Sink {
-            section: SectionSampler::new(
-                plan.settle_periods as f64 * plan.period_s,
-                plan.section_period_s,
-            ),
-            internal_y: &mut self.internal_y,
-            internal_x: &mut self.internal_x,
-            dy: vec![0.0; model.dim()],
-            max_contact_force_n: 0.0,
-            observations: 0,
-        };
+        let mut sink = Sink::new(
+            plan,
+            &mut self.internal_y,
+            &mut self.internal_x,
+            model.dim(),
+        );
         let stats = match (config.method, steps_per_sample) {
             (Method::Rk4 { .. }, Some(m)) => record_rk4(model, y0, m, plan, guard, &mut sink)?,
             (Method::Adaptive { rtol }, _) => {
@@ -533,19 +713,7 @@ impl Workspace {
             }
             (Method::Rk4 { .. }, None) => unreachable!("RK4 steps are checked before recording"),
         };
-        let stats = SolverStats {
-            steps: stats.steps,
-            rejected_steps: stats.rejected_steps,
-            rhs_evals: stats.rhs_evals + sink.observations,
-        };
-        let periodicity = sink.section.periodicity();
-        let section_y_um = sink.section.points().iter().map(|p| p[1] * 1e6).collect();
-        Ok(Recording {
-            stats,
-            periodicity,
-            section_y_um,
-            max_contact_force_n: sink.max_contact_force_n,
-        })
+        Ok(sink.into_recording(stats))
     }
 }
 
@@ -559,16 +727,67 @@ struct Sink<'a> {
     observations: u64,
 }
 
-impl Sink<'_> {
+impl<'a> Sink<'a> {
+    /// An empty sink for `plan` writing into the internal buffers.
+    fn new(
+        plan: &RecordPlan,
+        internal_y: &'a mut [f64],
+        internal_x: &'a mut [f64],
+        dim: usize,
+    ) -> Sink<'a> {
+        Sink {
+            section: SectionSampler::new(
+                plan.settle_periods as f64 * plan.period_s,
+                plan.section_period_s,
+            ),
+            internal_y,
+            internal_x,
+            dy: vec![0.0; dim],
+            max_contact_force_n: 0.0,
+            observations: 0,
+        }
+    }
+
     /// Records sample `i` at (t, y): ÿ and ẍ from the equations of motion.
     #[inline]
     fn observe<M: ContactObserver>(&mut self, model: &M, i: usize, t_s: f64, y: &[f64]) {
         let q_max = model.rhs_and_max_contact_force_n(t_s, y, &mut self.dy);
+        let (ax, ay) = (self.dy[X_ACCEL], self.dy[Y_ACCEL]);
+        self.record_observation(i, ax, ay, q_max, [y[0], y[1], y[2], y[3]]);
+    }
+
+    /// Records sample `i` from an evaluation already made: the ring's ẍ, ÿ,
+    /// the largest contact force and the ring state (x, y, ẋ, ẏ).
+    #[inline]
+    fn record_observation(
+        &mut self,
+        i: usize,
+        accel_x_ms2: f64,
+        accel_y_ms2: f64,
+        q_max: f64,
+        ring: [f64; 4],
+    ) {
         self.observations += 1;
-        self.internal_y[i] = self.dy[Y_ACCEL];
-        self.internal_x[i] = self.dy[X_ACCEL];
+        self.internal_y[i] = accel_y_ms2;
+        self.internal_x[i] = accel_x_ms2;
         self.max_contact_force_n = self.max_contact_force_n.max(q_max);
-        self.section.record_range([y[0], y[1], y[2], y[3]]);
+        self.section.record_range(ring);
+    }
+
+    /// The recording, with the integrator's statistics.
+    fn into_recording(self, stats: crate::integrate::IntegratorStats) -> Recording {
+        let periodicity = self.section.periodicity();
+        let section_y_um = self.section.points().iter().map(|p| p[1] * 1e6).collect();
+        Recording {
+            stats: SolverStats {
+                steps: stats.steps,
+                rejected_steps: stats.rejected_steps,
+                rhs_evals: stats.rhs_evals + self.observations,
+            },
+            periodicity,
+            section_y_um,
+            max_contact_force_n: self.max_contact_force_n,
+        }
     }
 }
 
@@ -654,6 +873,8 @@ fn record_rk4<M: OdeSystem + ContactObserver>(
     // The exact step that divides the period.
     let h = plan.period_s / steps_per_sample as f64;
     let mut rk = Rk4::new(model.dim());
+    // Partial steps to section times, from a copy of the state.
+    let mut partial = Rk4::new(model.dim());
     let mut y = y0.to_vec();
     let total = plan.settle_periods + plan.internal_len as u64;
     let record_end_s = (total - 1) as f64 * plan.period_s;
@@ -661,8 +882,14 @@ fn record_rk4<M: OdeSystem + ContactObserver>(
     for p in 0..total {
         let t = p as f64 * plan.period_s;
         guard.check(model, t, &y, h)?;
-        if p >= plan.settle_periods {
-            sink.observe(model, (p - plan.settle_periods) as usize, t, &y);
+        // A sample's evaluation f(t, y) is the next step's k1.
+        let observed = p >= plan.settle_periods;
+        if observed {
+            let q_max = model.rhs_and_max_contact_force_n(t, &y, rk.derivative_mut());
+            let k1 = rk.derivative_mut();
+            let (ax, ay) = (k1[X_ACCEL], k1[Y_ACCEL]);
+            let i = (p - plan.settle_periods) as usize;
+            sink.record_observation(i, ax, ay, q_max, [y[0], y[1], y[2], y[3]]);
         }
         if p + 1 == total {
             // A section time on the very last sample.
@@ -672,31 +899,182 @@ fn record_rk4<M: OdeSystem + ContactObserver>(
             }
             break;
         }
-        let period_end_s = t + plan.period_s;
-        if sink.section.next_time_s() >= period_end_s - 1e-9 * h {
-            rk.advance(model, t, &mut y, h, steps_per_sample);
-            continue;
-        }
-        // A section time falls in this period: step by step, and take a
-        // partial step from the grid point before it.
+        let section_here = sink.section.next_time_s() < t + plan.period_s - 1e-9 * h;
         for j in 0..steps_per_sample {
             let t_j = t + j as f64 * h;
-            loop {
-                let t_k = sink.section.next_time_s();
-                if t_k >= t_j + h - 1e-9 * h || t_k > record_end_s {
-                    break;
+            // Section times in this step: a partial step from its start.
+            if section_here {
+                loop {
+                    let t_k = sink.section.next_time_s();
+                    if t_k >= t_j + h - 1e-9 * h || t_k > record_end_s {
+                        break;
+                    }
+                    section_state.copy_from_slice(&y);
+                    if t_k - t_j > 1e-9 * h {
+                        partial.step(model, t_j, &mut section_state, t_k - t_j);
+                    }
+                    let s = &section_state;
+                    sink.section.push_point([s[0], s[1], s[2], s[3]]);
                 }
-                section_state.copy_from_slice(&y);
-                if t_k - t_j > 1e-9 * h {
-                    rk.step(model, t_j, &mut section_state, t_k - t_j);
-                }
-                let s = &section_state;
-                sink.section.push_point([s[0], s[1], s[2], s[3]]);
             }
-            rk.step(model, t_j, &mut y, h);
+            if j == 0 && observed {
+                rk.step_from_derivative(model, t_j, &mut y, h);
+            } else {
+                rk.step(model, t_j, &mut y, h);
+            }
         }
     }
-    Ok(rk.stats)
+    Ok(add_stats(rk.stats, partial.stats))
+}
+
+fn add_stats(
+    a: crate::integrate::IntegratorStats,
+    b: crate::integrate::IntegratorStats,
+) -> crate::integrate::IntegratorStats {
+    crate::integrate::IntegratorStats {
+        steps: a.steps + b.steps,
+        rejected_steps: a.rejected_steps + b.rejected_steps,
+        rhs_evals: a.rhs_evals + b.rhs_evals,
+    }
+}
+
+/// [`record_rk4`] for [`LANES`] cases at once: the same loop, lane by lane
+/// where the lanes differ (the guard, the samples, the section times) and
+/// batched where they do not (the steps). Each lane's result is bitwise
+/// what [`record_rk4`] gives for its case alone. A lane that fails is
+/// reset to its start (so that it stays finite) and ignored from then on.
+#[inline(always)]
+fn record_rk4_batch(
+    batch: &InertialBatch<LANES>,
+    preps: [&Prepared; LANES],
+    steps_per_sample: u64,
+    sinks: &mut [Sink<'_>],
+) -> [Result<crate::integrate::IntegratorStats, CaseError>; LANES] {
+    let plan = &preps[0].plan;
+    let h = plan.period_s / steps_per_sample as f64;
+    let d = batch.lane_dim();
+    let mut rk = Rk4::new(batch.dim());
+    let mut partial: [Rk4; LANES] = std::array::from_fn(|_| Rk4::new(d));
+    let mut y = vec![0.0; batch.dim()];
+    for (l, p) in preps.iter().enumerate() {
+        batch.insert_lane(&mut y, l, &p.y0);
+    }
+    let mut failed: [Option<CaseError>; LANES] = std::array::from_fn(|_| None);
+    let bound_m: [f64; LANES] = std::array::from_fn(|l| preps[l].guard.bound_m);
+    let mut lane_state = vec![0.0; d];
+    let mut section_state = vec![0.0; d];
+    let total = plan.settle_periods + plan.internal_len as u64;
+    let record_end_s = (total - 1) as f64 * plan.period_s;
+    for p in 0..total {
+        let t = p as f64 * plan.period_s;
+        let suspect = batch.lanes_beyond(&y, bound_m);
+        for l in 0..LANES {
+            if failed[l].is_some() || !suspect[l] {
+                continue;
+            }
+            batch.extract_lane(&y, l, &mut lane_state);
+            if let Err(e) = preps[l].guard.check(batch.lane(l), t, &lane_state, h) {
+                failed[l] = Some(e);
+                batch.insert_lane(&mut y, l, &preps[l].y0);
+            }
+        }
+        if failed.iter().all(Option::is_some) {
+            break;
+        }
+        let observed = p >= plan.settle_periods;
+        if observed {
+            let q_max = batch.rhs_and_max_contact_force_n(t, &y, rk.derivative_mut());
+            let i = (p - plan.settle_periods) as usize;
+            let k1 = rk.derivative_mut();
+            for (l, sink) in sinks.iter_mut().enumerate() {
+                let at = |c: usize| y[c * LANES + l];
+                sink.record_observation(
+                    i,
+                    k1[X_ACCEL * LANES + l],
+                    k1[Y_ACCEL * LANES + l],
+                    q_max[l],
+                    [at(0), at(1), at(2), at(3)],
+                );
+            }
+        }
+        if p + 1 == total {
+            for (l, sink) in sinks.iter_mut().enumerate() {
+                let t_k = sink.section.next_time_s();
+                if (t_k - t).abs() <= 1e-9 * h {
+                    let at = |c: usize| y[c * LANES + l];
+                    sink.section.push_point([at(0), at(1), at(2), at(3)]);
+                }
+            }
+            break;
+        }
+        let section_here: [bool; LANES] = std::array::from_fn(|l| {
+            failed[l].is_none() && sinks[l].section.next_time_s() < t + plan.period_s - 1e-9 * h
+        });
+        let any_section = section_here.iter().any(|&b| b);
+        for j in 0..steps_per_sample {
+            let t_j = t + j as f64 * h;
+            if any_section {
+                for l in (0..LANES).filter(|&l| section_here[l]) {
+                    loop {
+                        let t_k = sinks[l].section.next_time_s();
+                        if t_k >= t_j + h - 1e-9 * h || t_k > record_end_s {
+                            break;
+                        }
+                        batch.extract_lane(&y, l, &mut section_state);
+                        if t_k - t_j > 1e-9 * h {
+                            partial[l].step(batch.lane(l), t_j, &mut section_state, t_k - t_j);
+                        }
+                        let s = &section_state;
+                        sinks[l].section.push_point([s[0], s[1], s[2], s[3]]);
+                    }
+                }
+            }
+            if j == 0 && observed {
+                rk.step_from_derivative(batch, t_j, &mut y, h);
+            } else {
+                rk.step(batch, t_j, &mut y, h);
+            }
+        }
+    }
+    let mut failed = failed.into_iter();
+    std::array::from_fn(|l| match failed.next().expect("one per lane") {
+        Some(e) => Err(e),
+        None => Ok(add_stats(rk.stats, partial[l].stats)),
+    })
+}
+
+/// [`record_rk4_batch`] compiled for AVX2 (four lanes in one register).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn record_rk4_batch_avx2(
+    batch: &InertialBatch<LANES>,
+    preps: [&Prepared; LANES],
+    steps_per_sample: u64,
+    sinks: &mut [Sink<'_>],
+) -> [Result<crate::integrate::IntegratorStats, CaseError>; LANES] {
+    record_rk4_batch(batch, preps, steps_per_sample, sinks)
+}
+
+/// [`record_rk4_batch`] with AVX2 where the CPU has it (detected at run
+/// time; the build targets the x86-64 baseline) and `simd` allows it, else
+/// the baseline code. Both do the same IEEE operations (no FMA
+/// contraction), so the results do not depend on which runs.
+fn record_rk4_batch_dispatch(
+    simd: Simd,
+    batch: &InertialBatch<LANES>,
+    preps: [&Prepared; LANES],
+    steps_per_sample: u64,
+    sinks: &mut [Sink<'_>],
+) -> [Result<crate::integrate::IntegratorStats, CaseError>; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    if simd == Simd::Best && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: `record_rk4_batch_avx2` only requires AVX2, which the
+        // CPU was just found to support.
+        #[allow(unsafe_code)]
+        return unsafe { record_rk4_batch_avx2(batch, preps, steps_per_sample, sinks) };
+    }
+    let _ = simd;
+    record_rk4_batch(batch, preps, steps_per_sample, sinks)
 }
 
 fn record_adaptive<M: OdeSystem + ContactObserver>(
@@ -750,4 +1128,140 @@ fn record_adaptive<M: OdeSystem + ContactObserver>(
         }
     }
     Ok(solver.stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::{CaseSpec, DefectProfile};
+
+    fn case(rpm: f64, amp_um: f64, load_n: f64) -> CaseParams {
+        let mut spec = CaseSpec::paper_table1(rpm);
+        spec.defect_amplitude_m = amp_um * 1e-6;
+        spec.load_n = load_n;
+        CaseParams::new(spec).unwrap()
+    }
+
+    /// Panics naming the first difference between two results.
+    fn assert_same(
+        a: &Result<CaseResult, CaseError>,
+        b: &Result<CaseResult, CaseError>,
+        what: &str,
+    ) {
+        match (a, b) {
+            (Ok(a), Ok(b)) => {
+                for ((name, _), (x, y)) in crate::FEATURE_COLUMNS
+                    .iter()
+                    .zip(a.features.values().into_iter().zip(b.features.values()))
+                {
+                    assert!(x.to_bits() == y.to_bits(), "{what}: {name} {x:e} vs {y:e}");
+                }
+                assert_eq!(a.stats, b.stats, "{what}: stats");
+                assert_eq!(a.section_y_um, b.section_y_um, "{what}: section");
+                assert_eq!(a.equilibrium, b.equilibrium, "{what}: equilibrium");
+                assert!(a.signals == b.signals, "{what}: signals differ");
+                assert!(a.spectrum == b.spectrum, "{what}: spectra differ");
+            }
+            (Err(a), Err(b)) => assert_eq!(a, b, "{what}"),
+            (a, b) => panic!(
+                "{what}: {:?} vs {:?}",
+                a.as_ref().map(|_| "ok"),
+                b.as_ref().map(|_| "ok")
+            ),
+        }
+    }
+
+    fn short_config() -> SolverConfig {
+        SolverConfig {
+            method: Method::Rk4 { step_s: 2.5e-6 },
+            settle_s: 0.01,
+            record_s: 0.05,
+            keep_signals: true,
+            keep_spectrum: true,
+            ..SolverConfig::contract_defaults()
+        }
+    }
+
+    /// Batched cases are bitwise the cases run alone, on both instruction
+    /// sets, for lanes that differ in speed, defect, load and profile, with
+    /// a short tail, a massless case and a case that cannot start.
+    #[test]
+    fn a_batch_is_bitwise_its_cases_run_alone() {
+        let mut flat = CaseSpec::paper_table1(700.0);
+        flat.defect_profile = DefectProfile::Flat;
+        flat.defect_amplitude_m = 20e-6;
+        let mut massless = CaseSpec::paper_table1(900.0);
+        massless.balls = BallModel::Massless;
+        let mut nine = CaseSpec::paper_table1(1100.0);
+        nine.n_balls = 9;
+        let cases = [
+            case(1200.0, 10.0, 1000.0),
+            case(300.0, 0.0, 500.0),
+            CaseParams::new(flat).unwrap(),
+            CaseParams::new(massless).unwrap(),
+            case(900.0, 40.0, 2000.0),
+            CaseParams::new(nine).unwrap(),
+            case(2500.0, 5.0, 1500.0),
+            case(600.0, 10.0, 800.0),
+        ];
+        let refs: Vec<&CaseParams> = cases.iter().collect();
+        let config = short_config();
+        let alone: Vec<_> = cases.iter().map(|p| simulate(p, &config)).collect();
+        for simd in [Simd::Best, Simd::Baseline] {
+            let mut ws = Workspace::new();
+            ws.set_simd(simd);
+            let batched = ws.simulate_batch(&refs, &config);
+            for (i, (a, b)) in alone.iter().zip(&batched).enumerate() {
+                assert_same(a, b, &format!("case {i} with {simd:?}"));
+            }
+        }
+        // Samples reuse k1: one evaluation per sample and three per
+        // observed step, four per other step.
+        let stats = alone[0].as_ref().unwrap().stats;
+        let samples = (config.record_len() * config.oversample) as u64;
+        let settle = (config.settle_s / config.internal_period_s()).round() as u64;
+        let steps = 2 * (settle + samples - 1);
+        assert!(
+            stats.steps >= steps && stats.steps <= steps + 60,
+            "{stats:?}"
+        );
+        assert_eq!(
+            stats.rhs_evals,
+            4 * stats.steps - (samples - 1) + samples,
+            "{stats:?}"
+        );
+    }
+
+    /// One lane that diverges fails alone, with the error its case gets
+    /// alone; the other lanes are unaffected.
+    #[test]
+    fn a_diverging_lane_fails_alone() {
+        // 25 µs (q = 2) is beyond RK4's stability limit at 60 kN (14 µs)
+        // but not at 1 kN (27 µs).
+        let config = SolverConfig {
+            method: Method::Rk4 { step_s: 25e-6 },
+            oversample: 2,
+            ..short_config()
+        };
+        let cases = [
+            case(1200.0, 10.0, 1000.0),
+            case(1200.0, 10.0, 60_000.0),
+            case(300.0, 10.0, 200.0),
+            case(600.0, 10.0, 500.0),
+        ];
+        let alone: Vec<_> = cases.iter().map(|p| simulate(p, &config)).collect();
+        let refs: Vec<&CaseParams> = cases.iter().collect();
+        let batched = Workspace::new().simulate_batch(&refs, &config);
+        let outcome: Vec<_> = alone.iter().map(|r| r.as_ref().err()).collect();
+        assert!(
+            alone
+                .iter()
+                .any(|r| matches!(r, Err(CaseError::Diverged { .. }))),
+            "{outcome:?}"
+        );
+        assert!(alone.iter().any(|r| r.is_ok()), "{outcome:?}");
+        for (i, (a, b)) in alone.iter().zip(&batched).enumerate() {
+            assert_same(a, b, &format!("case {i}"));
+        }
+    }
 }

@@ -83,6 +83,50 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
+/// (sin x, cos x) of each lane, with exactly the arithmetic of [`sin_cos`]
+/// (so each lane's result is bitwise that of the scalar call) but with the
+/// quadrant chosen by selects instead of a `match`, so that the lanes
+/// vectorise. Lanes outside the fast range, or NaN, send the whole call to
+/// the scalar path.
+#[inline(always)]
+pub fn sin_cos_lanes<const L: usize>(x: [f64; L]) -> ([f64; L], [f64; L]) {
+    let mut out_s = [0.0; L];
+    let mut out_c = [0.0; L];
+    if x.iter().any(|v| v.is_nan() || v.abs() >= FAST_LIMIT) {
+        for ((s, c), &v) in out_s.iter_mut().zip(&mut out_c).zip(&x) {
+            (*s, *c) = sin_cos(v);
+        }
+        return (out_s, out_c);
+    }
+    for ((os, oc), &x) in out_s.iter_mut().zip(&mut out_c).zip(&x) {
+        let shifted = x * INV_PIO2 + ROUNDING_MAGIC;
+        let k = shifted - ROUNDING_MAGIC;
+        // k mod 4 as a float: with k = 4m + q, (k − 1.5)/4 = m + (q − 1.5)/4
+        // rounds to m (no ties), so q = k − 4m exactly; the same quadrant
+        // as the scalar path's low mantissa bits, without 64-bit integer
+        // compares (which SSE2 lacks).
+        let quadrant = k - 4.0 * round_small((k - 1.5) * 0.25);
+        let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_2T;
+        let z = r * r;
+        let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
+        let hz = 0.5 * z;
+        let w = 1.0 - hz;
+        let c = w
+            + (((1.0 - w) - hz)
+                + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
+        // Quadrants 0..3 give (s, c), (c, −s), (−s, −c), (−c, s).
+        let odd = (quadrant == 1.0) | (quadrant == 3.0);
+        let (a, b) = if odd { (c, s) } else { (s, c) };
+        *os = if quadrant >= 2.0 { -a } else { a };
+        *oc = if (quadrant == 1.0) | (quadrant == 2.0) {
+            -b
+        } else {
+            b
+        };
+    }
+    (out_s, out_c)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -137,5 +181,26 @@ mod tests {
                 (c - c0).abs() <= 4e-16 * (1.0 + x.abs() * 1e-11) || (c.is_nan() && c0.is_nan())
             );
         }
+    }
+
+    #[test]
+    fn lanes_are_bitwise_the_scalar_call() {
+        let mut x = -3000.0f64;
+        while x < 3000.0 {
+            let lanes = [x, x + 0.37, -x * 0.5 + 1e-3, x * 1.0001];
+            let (s, c) = sin_cos_lanes(lanes);
+            for l in 0..4 {
+                let (s0, c0) = sin_cos(lanes[l]);
+                assert_eq!(s[l].to_bits(), s0.to_bits(), "sin {}", lanes[l]);
+                assert_eq!(c[l].to_bits(), c0.to_bits(), "cos {}", lanes[l]);
+            }
+            x += 0.123_457;
+        }
+        // One lane out of the fast range sends all to the scalar path.
+        let (s, c) = sin_cos_lanes([1.0, 2e5, f64::NAN, -4.0]);
+        assert_eq!((s[0], c[0]), sin_cos(1.0));
+        assert_eq!((s[1], c[1]), 2e5f64.sin_cos());
+        assert!(s[2].is_nan() && c[2].is_nan());
+        assert_eq!((s[3], c[3]), sin_cos(-4.0));
     }
 }

@@ -1,0 +1,492 @@
+//! Several cases of one shape integrated together, one case per SIMD lane.
+//!
+//! [`InertialBatch`] is L copies of the inertial model (MODEL.md §5), each
+//! with its own parameters (speed, load, defect, masses, …) but the same
+//! ball count, as one [`OdeSystem`] of dimension L·(4 + 2n_b). Its state is
+//! lane-minor: component i of lane l is `y[i·L + l]`, so that every pass
+//! (ball angles, contacts, the ring, the integrator's vector updates) works
+//! on L neighbouring values and the compiler turns it into SIMD.
+//!
+//! Invariant: each lane does exactly the arithmetic of the scalar
+//! [`InertialBearing`] on that case (same operations in the same order), so
+//! a batched case is bitwise the case run alone. The integrators know
+//! nothing of this: the generic [`crate::integrate::Rk4`] steps the batch as
+//! one system.
+
+use std::cell::Cell;
+
+use crate::model::{InertialBearing, SMALL_BALLS, pos_pow15};
+use crate::ode::OdeSystem;
+
+/// Cases per batch: four lanes fill an AVX2 register (two SSE2 registers).
+pub const LANES: usize = 4;
+
+/// L inertial bearings of the same ball count as one system.
+#[derive(Clone, Debug)]
+pub struct InertialBatch<const L: usize> {
+    lanes: [InertialBearing; L],
+    n_balls: usize,
+    /// cos, sin of each ball's direction at t = 0, per ball per lane.
+    ball_cos0: [[f64; L]; SMALL_BALLS],
+    ball_sin0: [[f64; L]; SMALL_BALLS],
+    /// j as a float, in every lane, per ball.
+    ball_index: [[f64; L]; SMALL_BALLS],
+    /// R_a per lane, m (0: healthy).
+    defect_amplitude_m: [f64; L],
+    defect_arc_rad: [f64; L],
+    defect_wavenumber_per_rad: [f64; L],
+    /// θ_arc/2 per lane, rad.
+    defect_half_arc_rad: [f64; L],
+    /// True where the profile is flat (else sine).
+    defect_flat: [bool; L],
+    cage_speed_rad_s: [f64; L],
+    shaft_speed_rad_s: [f64; L],
+    unbalance_force_n: [f64; L],
+    load_n: [f64; L],
+    shaft_mass_kg: [f64; L],
+    inner_damping_ns_per_m: [f64; L],
+    inner_k: [f64; L],
+    outer_k: [f64; L],
+    quarter_clearance_m: [f64; L],
+    ball_mass_kg: [f64; L],
+    ball_damping_ns_per_m: [f64; L],
+    centrifugal_force_n: [f64; L],
+    /// The last evaluation time and [sin ω_c t, cos ω_c t, sin ω_s t, cos ω_s t]
+    /// per lane (all lanes share the time).
+    trig_cache: Cell<(f64, [[f64; L]; 4])>,
+}
+
+impl<const L: usize> InertialBatch<L> {
+    /// The batch of `lanes`, or `None` when they cannot share one: different
+    /// ball counts, or more balls than the stack buffers hold.
+    pub fn new(lanes: [InertialBearing; L]) -> Option<InertialBatch<L>> {
+        let n_balls = lanes[0].common.n_balls();
+        if n_balls > SMALL_BALLS || lanes.iter().any(|m| m.common.n_balls() != n_balls) {
+            return None;
+        }
+        let per_lane = |f: &dyn Fn(&InertialBearing) -> f64| -> [f64; L] {
+            std::array::from_fn(|l| f(&lanes[l]))
+        };
+        let mut ball_cos0 = [[0.0; L]; SMALL_BALLS];
+        let mut ball_sin0 = [[0.0; L]; SMALL_BALLS];
+        for j in 0..n_balls {
+            for l in 0..L {
+                ball_cos0[j][l] = lanes[l].common.ball_cos0[j];
+                ball_sin0[j][l] = lanes[l].common.ball_sin0[j];
+            }
+        }
+        let mut ball_index = [[0.0; L]; SMALL_BALLS];
+        for (j, index) in ball_index.iter_mut().enumerate().take(n_balls) {
+            *index = [j as f64; L];
+        }
+        Some(InertialBatch {
+            n_balls,
+            ball_cos0,
+            ball_sin0,
+            ball_index,
+            defect_amplitude_m: per_lane(&|m| m.common.defect.amplitude_m),
+            defect_arc_rad: per_lane(&|m| m.common.defect.arc_rad),
+            defect_wavenumber_per_rad: per_lane(&|m| m.common.defect.wavenumber_per_rad),
+            defect_half_arc_rad: per_lane(&|m| 0.5 * m.common.defect.arc_rad),
+            defect_flat: std::array::from_fn(|l| {
+                lanes[l].common.defect.profile == crate::params::DefectProfile::Flat
+            }),
+            cage_speed_rad_s: per_lane(&|m| m.common.cage_speed_rad_s),
+            shaft_speed_rad_s: per_lane(&|m| m.common.shaft_speed_rad_s),
+            unbalance_force_n: per_lane(&|m| m.common.unbalance_force_n),
+            load_n: per_lane(&|m| m.common.load_n),
+            shaft_mass_kg: per_lane(&|m| m.common.shaft_mass_kg),
+            inner_damping_ns_per_m: per_lane(&|m| m.common.inner_damping_ns_per_m),
+            inner_k: per_lane(&|m| m.inner_k),
+            outer_k: per_lane(&|m| m.outer_k),
+            quarter_clearance_m: per_lane(&|m| m.quarter_clearance_m),
+            ball_mass_kg: per_lane(&|m| m.ball_mass_kg),
+            ball_damping_ns_per_m: per_lane(&|m| m.ball_damping_ns_per_m),
+            centrifugal_force_n: per_lane(&|m| m.centrifugal_force_n),
+            trig_cache: Cell::new((f64::NAN, [[0.0; L]; 4])),
+            lanes,
+        })
+    }
+
+    /// Lane `l`'s own (scalar) model.
+    pub fn lane(&self, l: usize) -> &InertialBearing {
+        &self.lanes[l]
+    }
+
+    /// Dimension of one lane's state, 4 + 2n_b.
+    pub fn lane_dim(&self) -> usize {
+        4 + 2 * self.n_balls
+    }
+
+    /// Copies lane `l` of the batch state `y` into `out` (length [`Self::lane_dim`]).
+    pub fn extract_lane(&self, y: &[f64], l: usize, out: &mut [f64]) {
+        for (o, chunk) in out.iter_mut().zip(y.chunks_exact(L)) {
+            *o = chunk[l];
+        }
+    }
+
+    /// Writes `state` (one lane's) into lane `l` of the batch state `y`.
+    pub fn insert_lane(&self, y: &mut [f64], l: usize, state: &[f64]) {
+        for (chunk, &s) in y.chunks_exact_mut(L).zip(state) {
+            chunk[l] = s;
+        }
+    }
+
+    /// [sin ω_c t, cos ω_c t, sin ω_s t, cos ω_s t] per lane, from the
+    /// one-entry cache when `t_s` repeats.
+    #[inline(always)]
+    fn trig_at(&self, t_s: f64) -> [[f64; L]; 4] {
+        let (t_cached, values) = self.trig_cache.get();
+        if t_cached == t_s {
+            return values;
+        }
+        let (sc, cc) =
+            crate::trig::sin_cos_lanes(std::array::from_fn(|l| self.cage_speed_rad_s[l] * t_s));
+        let (ss, cs) =
+            crate::trig::sin_cos_lanes(std::array::from_fn(|l| self.shaft_speed_rad_s[l] * t_s));
+        let values = [sc, cc, ss, cs];
+        self.trig_cache.set((t_s, values));
+        values
+    }
+
+    /// Per lane: the index (as a float) of the one ball that can be inside
+    /// the defect arc at `t_s`, and its depth w, m (0 outside the arc or on
+    /// a healthy raceway). The arithmetic of
+    /// [`crate::model::BearingCommon::defect_depth`] and
+    /// [`crate::defect::Defect::depth_at`], lane by lane, with the integer
+    /// remainder done exactly in floats and the branches turned into selects.
+    #[inline(always)]
+    fn defect_depths(&self, t_s: f64) -> ([f64; L], [f64; L]) {
+        use std::f64::consts::TAU;
+        let n = V::splat(self.n_balls as f64);
+        let spacing = V::splat(TAU / self.n_balls as f64);
+        let angle = V(self.cage_speed_rad_s) * V::splat(t_s);
+        let j = (-angle).div(spacing).round_small();
+        // j mod n: with j = n m + r, (j − (n − 1)/2)/n rounds to m.
+        let half_n = V::splat((self.n_balls as f64 - 1.0) * 0.5);
+        let ball = j - n * (j - half_n).div(n).round_small();
+        let a = V::splat(TAU) * ball;
+        let a = a.div(n) + angle;
+        let a = a - V::splat(TAU) * a.div(V::splat(TAU)).round_small();
+        let phi = a + V(self.defect_half_arc_rad);
+        let mut inside = [false; L];
+        let mut any = false;
+        for (l, inside) in inside.iter_mut().enumerate() {
+            *inside = self.defect_amplitude_m[l] != 0.0
+                && phi.0[l] >= 0.0
+                && phi.0[l] < self.defect_arc_rad[l];
+            any |= *inside;
+        }
+        let mut depth = [0.0; L];
+        if !any {
+            return (ball.0, depth);
+        }
+        let (wave_sin, _) =
+            crate::trig::sin_cos_lanes::<L>((V(self.defect_wavenumber_per_rad) * phi).0);
+        for (l, d) in depth.iter_mut().enumerate() {
+            if inside[l] {
+                *d = if self.defect_flat[l] {
+                    self.defect_amplitude_m[l]
+                } else {
+                    self.defect_amplitude_m[l] * wave_sin[l]
+                };
+            }
+        }
+        (ball.0, depth)
+    }
+
+    /// f(t, y) of every lane into `dy`; with `TRACK_FORCE` also each lane's
+    /// largest contact force (else zeros). The equations are those of
+    /// [`InertialBearing`], lane by lane:
+    /// δ_i = r_j − u_j − G_r/4, δ_o = u_j − G_r/4 − w(θ_j),
+    /// m_b ü_j = K_i⟨δ_i⟩^{3/2} − K_o⟨δ_o⟩^{3/2} + F_c − c_b u̇_j,
+    /// m_s ẍ = −Σ Q_i,j cos θ_j − c_s ẋ + F_u cos ω_s t,
+    /// m_s ÿ = −Σ Q_i,j sin θ_j − c_s ẏ + W + F_u sin ω_s t.
+    #[inline(always)]
+    fn evaluate<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> [f64; L] {
+        let n = self.n_balls;
+        let (y, _) = y.as_chunks::<L>();
+        let (dy, _) = dy.as_chunks_mut::<L>();
+        let [sr, cr, su, cu] = self.trig_at(t_s);
+        // Per lane, the one ball that can be inside the defect arc and its
+        // depth (0 when it is outside or the raceway is healthy).
+        let (defect_ball, defect_depth) = self.defect_depths(t_s);
+        let (x, yy) = (y[0], y[1]);
+        let (u, v) = y[4..4 + 2 * n].split_at(n);
+        let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
+        let inv_mb: [f64; L] = std::array::from_fn(|l| 1.0 / self.ball_mass_kg[l]);
+        let (ki, ko, g4) = (self.inner_k, self.outer_k, self.quarter_clearance_m);
+        let (fc, cb) = (self.centrifugal_force_n, self.ball_damping_ns_per_m);
+        // −0.0 is the identity of IEEE addition, as in the scalar `sum`.
+        let fx = [-0.0f64; L];
+        let fy = [-0.0f64; L];
+        let q_max = [0.0f64; L];
+        let (x, yy) = (V(x), V(yy));
+        let (cr, sr) = (V(cr), V(sr));
+        let (ki, ko, g4, fc, cb, inv_mb) = (V(ki), V(ko), V(g4), V(fc), V(cb), V(inv_mb));
+        let (mut fxv, mut fyv, mut q_maxv) = (V(fx), V(fy), V(q_max));
+        for ((((((c0, s0), ball), uj), vj), duj), dvj) in self.ball_cos0[..n]
+            .iter()
+            .zip(&self.ball_sin0[..n])
+            .zip(&self.ball_index[..n])
+            .zip(u)
+            .zip(v)
+            .zip(du.iter_mut())
+            .zip(dv.iter_mut())
+        {
+            *duj = *vj;
+            let (c0, s0, uj, vj) = (V(*c0), V(*s0), V(*uj), V(*vj));
+            let w = V(defect_depth).where_equal(V(defect_ball), V(*ball));
+            let ct = c0 * cr - s0 * sr;
+            let st = s0 * cr + c0 * sr;
+            let r = x * ct + yy * st;
+            let qi = ki * (r - uj - g4).pos_pow15();
+            let qo = ko * (uj - g4 - w).pos_pow15();
+            *dvj = ((qi - qo + fc - cb * vj) * inv_mb).0;
+            fxv = fxv + qi * ct;
+            fyv = fyv + qi * st;
+            if TRACK_FORCE {
+                q_maxv = q_maxv.max(qi).max(qo);
+            }
+        }
+        let (fx, fy, q_max) = (fxv.0, fyv.0, q_maxv.0);
+        let (vx, vy) = (V(y[2]), V(y[3]));
+        let inv_m = V::splat(1.0).div(V(self.shaft_mass_kg));
+        let c = V(self.inner_damping_ns_per_m);
+        let fu = V(self.unbalance_force_n);
+        dy[0] = vx.0;
+        dy[1] = vy.0;
+        dy[2] = ((-V(fx) - c * vx + fu * V(cu)) * inv_m).0;
+        dy[3] = ((-V(fy) - c * vy + V(self.load_n) + fu * V(su)) * inv_m).0;
+        q_max
+    }
+
+    /// Lanes whose state may fail the divergence guard: a non-finite
+    /// component, or a displacement (ring or ball) beyond the lane's
+    /// `bound_m`. A cheap filter before the exact per-lane check.
+    #[inline(always)]
+    pub fn lanes_beyond(&self, y: &[f64], bound_m: [f64; L]) -> [bool; L] {
+        let n = self.n_balls;
+        let (y, _) = y.as_chunks::<L>();
+        // x·0 is 0 for finite x and NaN for ±∞ and NaN.
+        let mut poison = V::splat(0.0);
+        for c in y {
+            poison = poison + V(*c) * V::splat(0.0);
+        }
+        let mut largest = V::splat(0.0);
+        for c in y[..2].iter().chain(&y[4..4 + n]) {
+            largest = largest.max(V(*c).abs());
+        }
+        std::array::from_fn(|l| poison.0[l] != 0.0 || largest.0[l] > bound_m[l])
+    }
+
+    /// f(t, y) of every lane into `dy`, and each lane's largest Hertz
+    /// contact force over all balls and both races, N.
+    #[inline(always)]
+    pub fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> [f64; L] {
+        self.evaluate::<true>(t_s, y, dy)
+    }
+}
+
+impl<const L: usize> OdeSystem for InertialBatch<L> {
+    fn dim(&self) -> usize {
+        L * self.lane_dim()
+    }
+
+    #[inline(always)]
+    fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
+        self.evaluate::<false>(t_s, y, dy);
+    }
+}
+
+/// L lanes of f64 with element-wise IEEE arithmetic: each operation is one
+/// short loop, which the compiler turns into SIMD instructions.
+#[derive(Clone, Copy, Debug)]
+struct V<const L: usize>([f64; L]);
+
+macro_rules! lane_op {
+    ($trait:ident, $method:ident, $op:tt) => {
+        impl<const L: usize> std::ops::$trait for V<L> {
+            type Output = V<L>;
+            #[inline(always)]
+            fn $method(self, other: V<L>) -> V<L> {
+                let mut out = [0.0; L];
+                for ((o, a), b) in out.iter_mut().zip(&self.0).zip(&other.0) {
+                    *o = a $op b;
+                }
+                V(out)
+            }
+        }
+    };
+}
+lane_op!(Add, add, +);
+lane_op!(Sub, sub, -);
+lane_op!(Mul, mul, *);
+
+impl<const L: usize> std::ops::Neg for V<L> {
+    type Output = V<L>;
+    /// IEEE negation (a sign flip, as the scalar `-x`).
+    #[inline(always)]
+    fn neg(self) -> V<L> {
+        let mut out = self.0;
+        for o in &mut out {
+            *o = -*o;
+        }
+        V(out)
+    }
+}
+
+impl<const L: usize> V<L> {
+    /// `x` in every lane.
+    #[inline(always)]
+    fn splat(x: f64) -> V<L> {
+        V([x; L])
+    }
+
+    /// Element-wise division.
+    #[inline(always)]
+    fn div(self, other: V<L>) -> V<L> {
+        let mut out = [0.0; L];
+        for ((o, a), b) in out.iter_mut().zip(&self.0).zip(&other.0) {
+            *o = a / b;
+        }
+        V(out)
+    }
+
+    /// Element-wise [`crate::trig::round_small`].
+    #[inline(always)]
+    fn round_small(self) -> V<L> {
+        let mut out = self.0;
+        for o in &mut out {
+            *o = crate::trig::round_small(*o);
+        }
+        V(out)
+    }
+
+    /// `self` where `a == b`, else 0, element-wise.
+    #[inline(always)]
+    fn where_equal(self, a: V<L>, b: V<L>) -> V<L> {
+        let mut out = [0.0; L];
+        for (((o, &v), &a), &b) in out.iter_mut().zip(&self.0).zip(&a.0).zip(&b.0) {
+            *o = if a == b { v } else { 0.0 };
+        }
+        V(out)
+    }
+
+    /// Element-wise |x|.
+    #[inline(always)]
+    fn abs(self) -> V<L> {
+        let mut out = self.0;
+        for o in &mut out {
+            *o = o.abs();
+        }
+        V(out)
+    }
+
+    /// Element-wise [`f64::max`].
+    #[inline(always)]
+    fn max(self, other: V<L>) -> V<L> {
+        let mut out = [0.0; L];
+        for ((o, a), b) in out.iter_mut().zip(&self.0).zip(&other.0) {
+            *o = a.max(*b);
+        }
+        V(out)
+    }
+
+    /// Element-wise ⟨δ⟩^{3/2}, as [`pos_pow15`].
+    #[inline(always)]
+    fn pos_pow15(self) -> V<L> {
+        let mut out = [0.0; L];
+        for (o, &d) in out.iter_mut().zip(&self.0) {
+            *o = pos_pow15(d);
+        }
+        V(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ContactObserver;
+    use crate::params::{CaseParams, CaseSpec, DefectProfile};
+
+    fn lane_params() -> [CaseParams; LANES] {
+        let mk = |rpm: f64, amp_um: f64, load_n: f64, profile: DefectProfile, e_um: f64| {
+            let mut spec = CaseSpec::paper_table1(rpm);
+            spec.defect_amplitude_m = amp_um * 1e-6;
+            spec.load_n = load_n;
+            spec.defect_profile = profile;
+            spec.unbalance_eccentricity_m = e_um * 1e-6;
+            CaseParams::new(spec).unwrap()
+        };
+        [
+            mk(1200.0, 10.0, 1000.0, DefectProfile::Sine, 10.0),
+            mk(300.0, 0.0, 500.0, DefectProfile::Sine, 0.0),
+            mk(900.0, 30.0, 2000.0, DefectProfile::Flat, 5.0),
+            mk(5000.0, 5.0, 100.0, DefectProfile::Sine, 40.0),
+        ]
+    }
+
+    #[test]
+    fn each_lane_is_bitwise_the_scalar_model() {
+        let params = lane_params();
+        let batch =
+            InertialBatch::<LANES>::new(std::array::from_fn(|l| InertialBearing::new(&params[l])))
+                .unwrap();
+        let d = batch.lane_dim();
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rand = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut y = vec![0.0; batch.dim()];
+        let mut dy = vec![0.0; batch.dim()];
+        let mut lane_y = vec![0.0; d];
+        let mut lane_dy = vec![0.0; d];
+        let mut from_batch = vec![0.0; d];
+        for _ in 0..3000 {
+            let t = rand() * 2.0;
+            for v in &mut y {
+                *v = (rand() - 0.5) * 6e-5;
+            }
+            let q_max = batch.rhs_and_max_contact_force_n(t, &y, &mut dy);
+            for (l, &q) in q_max.iter().enumerate() {
+                batch.extract_lane(&y, l, &mut lane_y);
+                let q0 = batch
+                    .lane(l)
+                    .rhs_and_max_contact_force_n(t, &lane_y, &mut lane_dy);
+                batch.extract_lane(&dy, l, &mut from_batch);
+                for (i, (a, b)) in from_batch.iter().zip(&lane_dy).enumerate() {
+                    assert_eq!(a.to_bits(), b.to_bits(), "lane {l} component {i} at t={t}");
+                }
+                assert_eq!(q, q0);
+            }
+        }
+    }
+
+    #[test]
+    fn lanes_round_trip_and_shapes_must_match() {
+        let params = lane_params();
+        let batch =
+            InertialBatch::<LANES>::new(std::array::from_fn(|l| InertialBearing::new(&params[l])))
+                .unwrap();
+        let d = batch.lane_dim();
+        let mut y = vec![0.0; batch.dim()];
+        let state: Vec<f64> = (0..d).map(|i| i as f64).collect();
+        batch.insert_lane(&mut y, 2, &state);
+        assert_eq!(y[2], 0.0);
+        assert_eq!(y[LANES + 2], 1.0);
+        let mut back = vec![0.0; d];
+        batch.extract_lane(&y, 2, &mut back);
+        assert_eq!(back, state);
+
+        let mut spec = CaseSpec::paper_table1(600.0);
+        spec.n_balls = 9;
+        let nine = CaseParams::new(spec).unwrap();
+        let mixed =
+            std::array::from_fn(|l| InertialBearing::new(if l == 1 { &nine } else { &params[l] }));
+        assert!(InertialBatch::<LANES>::new(mixed).is_none());
+    }
+}
