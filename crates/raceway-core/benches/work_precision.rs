@@ -89,7 +89,7 @@ fn batch_table(repeats: usize) {
     for step_s in [1e-6, 1.25e-6, 2.5e-6] {
         let mut cfg = SolverConfig::contract_defaults();
         cfg.method = Method::Rk4 { step_s };
-        let mut time = |f: &mut dyn FnMut()| {
+        let time = |f: &mut dyn FnMut()| {
             let mut times = Vec::new();
             for _ in 0..repeats {
                 let t = Instant::now();
