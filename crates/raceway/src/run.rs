@@ -2,8 +2,10 @@
 //! disk in `case_id` order.
 //!
 //! Scheduling: each worker (one per pool thread, each with its own solver
-//! [`Workspace`] so FFT plans are reused) takes the next case id from a shared
-//! counter, so cases start in id order and a worker that finishes early starts
+//! [`Workspace`] so FFT plans are reused) takes the next [`LANES`] case ids
+//! from a shared counter (fewer near the end, see [`batch_size`]) and runs
+//! them as one batch (fixed-step cases share SIMD lanes), so cases start in
+//! id order and a worker that finishes early starts
 //! the next case at once: there is no chunk barrier, and uneven case lengths
 //! do not idle cores. Finished cases go through a channel to the writer (the
 //! calling thread), which keeps a reorder buffer and appends rows in `case_id`
@@ -24,6 +26,7 @@ use std::time::{Duration, Instant, SystemTime};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use raceway_core::FEATURE_COLUMNS;
+use raceway_core::batch::LANES;
 use raceway_core::simulate::Workspace;
 
 use crate::keys::KEYS;
@@ -86,11 +89,7 @@ fn run_case(sweep: &Sweep, id: usize, ws: &mut Workspace) -> Outcome {
                 Ok(Err(e)) => Err(e.to_string()),
                 Err(panic) => {
                     *ws = Workspace::new();
-                    let what = panic
-                        .downcast_ref::<&str>()
-                        .map(|s| s.to_string())
-                        .or_else(|| panic.downcast_ref::<String>().cloned())
-                        .unwrap_or_else(|| "unknown panic".into());
+                    let what = panic_text(&*panic);
                     Err(format!("internal error: the solver panicked: {what}"))
                 }
             }
@@ -100,6 +99,101 @@ fn run_case(sweep: &Sweep, id: usize, ws: &mut Workspace) -> Outcome {
         id,
         wall_s: start.elapsed().as_secs_f64(),
         result,
+    }
+}
+
+/// Runs consecutive cases on this thread's workspace. Cases with the same
+/// solver settings go through [`Workspace::simulate_batch`], which runs
+/// fixed-step cases several at a time in SIMD lanes (bitwise the results of
+/// running them one by one); each case's `wall_s` is then an equal share of
+/// the batch's wall time. A panic fails the cases of the batch, not the
+/// sweep.
+fn run_batch(sweep: &Sweep, ids: &[usize], ws: &mut Workspace) -> Vec<Outcome> {
+    if ids.len() == 1 {
+        return vec![run_case(sweep, ids[0], ws)];
+    }
+    let start = Instant::now();
+    let mut outcomes: Vec<Option<Outcome>> = ids.iter().map(|_| None).collect();
+    let mut ready: Vec<(usize, raceway_core::CaseParams)> = Vec::new();
+    let mut config: Option<raceway_core::SolverConfig> = None;
+    for (slot, &id) in ids.iter().enumerate() {
+        match sweep.case(id) {
+            Err(problem) => {
+                outcomes[slot] = Some(Outcome {
+                    id,
+                    wall_s: 0.0,
+                    result: Err(problem.to_string()),
+                })
+            }
+            Ok(case) => {
+                if config.as_ref().is_some_and(|c| *c != case.config) {
+                    // Settings differ within the batch: one by one.
+                    return ids.iter().map(|&id| run_case(sweep, id, ws)).collect();
+                }
+                config = Some(case.config);
+                ready.push((slot, case.params));
+            }
+        }
+    }
+    if let Some(config) = config {
+        let params: Vec<&raceway_core::CaseParams> = ready.iter().map(|(_, p)| p).collect();
+        let results = catch_unwind(AssertUnwindSafe(|| ws.simulate_batch(&params, &config)));
+        let share_s = start.elapsed().as_secs_f64() / ready.len() as f64;
+        match results {
+            Ok(results) => {
+                for ((slot, _), result) in ready.iter().zip(results) {
+                    let result = match result {
+                        Ok(mut r) => {
+                            if let Some(s) = &mut r.spectrum {
+                                output::truncate_spectrum(s, sweep.output.spectra_max_hz);
+                            }
+                            Ok(r)
+                        }
+                        Err(e) => Err(e.to_string()),
+                    };
+                    outcomes[*slot] = Some(Outcome {
+                        id: ids[*slot],
+                        wall_s: share_s,
+                        result,
+                    });
+                }
+            }
+            Err(panic) => {
+                *ws = Workspace::new();
+                let what = panic_text(&*panic);
+                for (slot, _) in &ready {
+                    outcomes[*slot] = Some(Outcome {
+                        id: ids[*slot],
+                        wall_s: share_s,
+                        result: Err(format!("internal error: the solver panicked: {what}")),
+                    });
+                }
+            }
+        }
+    }
+    outcomes
+        .into_iter()
+        .map(|o| o.expect("every case has an outcome"))
+        .collect()
+}
+
+fn panic_text(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
+/// How many cases a worker takes when `next` is the first not yet taken:
+/// a full batch while there is plenty left, then smaller ones, so that the
+/// last cases spread over all threads instead of queueing behind one.
+fn batch_size(next: usize, total: usize, threads: usize) -> usize {
+    let remaining = total - next;
+    if remaining >= LANES * threads {
+        LANES
+    } else {
+        remaining.div_ceil(threads).clamp(1, LANES)
     }
 }
 
@@ -277,15 +371,24 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
                     s.spawn(move |_| {
                         let mut ws = Workspace::new();
                         loop {
-                            let idx = schedule.next.fetch_add(1, Ordering::Relaxed);
-                            if idx >= total
-                                || stop.load(Ordering::Relaxed)
-                                || !schedule.wait_for_window(idx)
+                            let Ok(idx) = schedule.next.fetch_update(
+                                Ordering::Relaxed,
+                                Ordering::Relaxed,
+                                |next| {
+                                    (next < total).then(|| next + batch_size(next, total, threads))
+                                },
+                            ) else {
+                                break;
+                            };
+                            let end = idx + batch_size(idx, total, threads);
+                            if stop.load(Ordering::Relaxed)
+                                || !schedule.wait_for_window(end - 1)
                                 || stop.load(Ordering::Relaxed)
                             {
                                 break;
                             }
-                            if tx.send(run_case(sweep, todo[idx], &mut ws)).is_err() {
+                            let outcomes = run_batch(sweep, &todo[idx..end], &mut ws);
+                            if outcomes.into_iter().any(|o| tx.send(o).is_err()) {
                                 break;
                             }
                         }
