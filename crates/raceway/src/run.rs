@@ -370,16 +370,16 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
                     let tx = tx.clone();
                     s.spawn(move |_| {
                         let mut ws = Workspace::new();
-                        loop {
-                            let Ok(idx) = schedule.next.fetch_update(
+                        let take = || {
+                            schedule.next.fetch_update(
                                 Ordering::Relaxed,
                                 Ordering::Relaxed,
                                 |next| {
                                     (next < total).then(|| next + batch_size(next, total, threads))
                                 },
-                            ) else {
-                                break;
-                            };
+                            )
+                        };
+                        while let Ok(idx) = take() {
                             let end = idx + batch_size(idx, total, threads);
                             if stop.load(Ordering::Relaxed)
                                 || !schedule.wait_for_window(end - 1)
