@@ -596,3 +596,37 @@ fn peak_rss_mib() -> Option<f64> {
     let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib / 1024.0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Taking batches from 0 covers every id exactly once, full batches
+    /// while plenty is left, and the tail is split over the threads.
+    #[test]
+    fn batches_cover_the_ids_and_shrink_at_the_end() {
+        for (total, threads) in [(1, 2), (7, 2), (36, 2), (37, 3), (1000, 8), (5, 16)] {
+            let mut next = 0;
+            let mut sizes = Vec::new();
+            while next < total {
+                let take = batch_size(next, total, threads);
+                assert!((1..=LANES).contains(&take));
+                sizes.push(take);
+                next += take;
+            }
+            assert_eq!(next, total, "{total} cases on {threads} threads: {sizes:?}");
+            if total >= 2 * LANES * threads {
+                assert_eq!(sizes[0], LANES);
+            }
+        }
+        // 36 cases on 2 threads: eight full batches, then 2 + 1 + 1.
+        let mut next = 0;
+        let mut sizes = Vec::new();
+        while next < 36 {
+            let take = batch_size(next, 36, 2);
+            sizes.push(take);
+            next += take;
+        }
+        assert_eq!(sizes, [4, 4, 4, 4, 4, 4, 4, 4, 2, 1, 1]);
+    }
+}
