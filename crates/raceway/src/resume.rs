@@ -766,30 +766,58 @@ pub fn assemble(
     expected: &[usize],
     summary: &dyn Fn(&FinishedTables) -> serde_json::Value,
 ) -> Result<Assembled> {
-    // Every cases row, then their order by case_id.
-    let mut tables = Vec::with_capacity(sources.len());
-    for s in sources {
-        tables.push(results::read_cases(&s.cases)?);
-    }
-    let mut order: Vec<(i64, usize, usize)> = Vec::new();
-    for (si, t) in tables.iter().enumerate() {
-        order.extend(t.ids.iter().enumerate().map(|(r, &id)| (id, si, r)));
-    }
-    order.sort_unstable();
-    let have: Vec<i64> = order.iter().map(|o| o.0).collect();
-    check_coverage(&have, expected)?;
-
+    // Every cases row, then their order by case_id. A long run has
+    // thousands of small parts: their rows are gathered into batches of at
+    // least MERGED_ROWS as they are read, so that memory holds the rows
+    // once and not thousands of files' schemas and buffers.
+    const MERGED_ROWS: usize = 8192;
     let schema = output::cases_schema();
-    let indices: Vec<(usize, usize)> = order.iter().map(|o| (o.1, o.2)).collect();
-    let mut columns = Vec::with_capacity(schema.fields().len());
-    for f in schema.fields() {
-        let arrays: Vec<&dyn Array> = tables
+    let mut merged: Vec<RecordBatch> = Vec::new();
+    let mut pending: Vec<RecordBatch> = Vec::new();
+    let mut pending_rows = 0usize;
+    // (case_id, source, merged batch, row in it)
+    let mut rows: Vec<(i64, usize, usize, usize)> = Vec::new();
+    for (si, s) in sources.iter().enumerate() {
+        let t = results::read_cases(&s.cases)?;
+        let columns = schema
+            .fields()
             .iter()
-            .map(|t| t.file.batch.column_by_name(f.name()).map(|c| c.as_ref()))
-            .collect::<Option<_>>()
+            .map(|f| t.file.batch.column_by_name(f.name()).cloned())
+            .collect::<Option<Vec<_>>>()
             .context("internal error: a checked column vanished")?;
+        let part = RecordBatch::try_new(schema.clone(), columns)
+            .with_context(|| format!("{}: columns of the wrong type", s.cases.display()))?;
+        let m = merged.len();
+        rows.extend(
+            t.ids
+                .iter()
+                .enumerate()
+                .map(|(r, &id)| (id, si, m, pending_rows + r)),
+        );
+        pending_rows += part.num_rows();
+        pending.push(part);
+        if pending_rows >= MERGED_ROWS {
+            merged.push(arrow::compute::concat_batches(&schema, &pending)?);
+            pending.clear();
+            pending_rows = 0;
+        }
+    }
+    if !pending.is_empty() {
+        merged.push(arrow::compute::concat_batches(&schema, &pending)?);
+        pending.clear();
+    }
+    rows.sort_unstable();
+    let have: Vec<i64> = rows.iter().map(|o| o.0).collect();
+    check_coverage(&have, expected)?;
+    let order: Vec<(i64, usize, usize)> = rows.iter().map(|o| (o.0, o.1, o.3)).collect();
+    let indices: Vec<(usize, usize)> = rows.iter().map(|o| (o.2, o.3)).collect();
+    drop(rows);
+    let mut columns = Vec::with_capacity(schema.fields().len());
+    for (c, _) in schema.fields().iter().enumerate() {
+        let arrays: Vec<&dyn Array> = merged.iter().map(|b| b.column(c).as_ref()).collect();
         columns.push(arrow::compute::interleave(&arrays, &indices)?);
     }
+    drop(merged);
     let batch =
         RecordBatch::try_new(schema.clone(), columns).context("assembling cases.parquet")?;
     let (cases_file, f) = PendingFile::create(dir, "cases.parquet")?;
@@ -804,7 +832,6 @@ pub fn assemble(
     for t in LongTable::ALL.into_iter().filter(|t| t.enabled(sweep)) {
         long_files[t.index()] = Some(write_long(sweep, dir, sources, &order, t)?);
     }
-    drop(tables);
 
     let stats = stats_of(&batch);
     let [spectra_file, waveforms_file, poincare_file] = long_files;
