@@ -838,14 +838,16 @@ impl Sweep {
                 })
                 .collect();
             if failed_cases > shown {
-                list.push(Problem {
-                    at: None,
-                    message: format!(
-                        "... and {} more invalid cases ({failed_cases} of {} in all)",
-                        failed_cases - shown,
-                        sweep.case_count
-                    ),
-                });
+                // The count of the cases not listed goes with the last
+                // listed problem, so that every problem keeps its place.
+                let more = format!(
+                    "; ... and {} more invalid cases ({failed_cases} of {} in all)",
+                    failed_cases - shown,
+                    sweep.case_count
+                );
+                if let Some(last) = list.last_mut() {
+                    last.message.push_str(&more);
+                }
             }
             return Err(fail(list));
         }
@@ -908,10 +910,18 @@ impl Sweep {
         let values = self.case_values(id);
         let (spec, mut config) = keys::assemble(&values, self.output.spectra);
         config.keep_signals = self.output.waveforms;
+        // A problem with a key the file does not set has no place in the
+        // file: it names the key and says its default applies.
         let problem = |key: Option<usize>, detail: String| CaseProblem {
             span: key.and_then(|i| self.key_at(i)),
             case: self.describe_case(id),
-            detail,
+            detail: match key {
+                Some(i) if self.key_at(i).is_none() => format!(
+                    "{detail} (`{}` is not set in the file: its default applies)",
+                    KEYS[i].name
+                ),
+                _ => detail,
+            },
         };
         match CaseParams::new(spec) {
             // The core's own checks of the solver settings for this case
