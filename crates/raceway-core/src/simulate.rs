@@ -452,7 +452,8 @@ impl Workspace {
     /// results in order: each exactly as [`Workspace::simulate`] would
     /// (bitwise the same features), but fixed-step cases of the inertial
     /// model with the same ball count go through the integrator
-    /// [`LANES`] at a time, one per SIMD lane ([`crate::batch`]), which is
+    /// [`LANES`] (or, for a remainder, two) at a time, one per SIMD lane
+    /// ([`crate::batch`]), which is
     /// several times cheaper per case. Whatever cannot be batched (the
     /// adaptive method, massless balls, a short group) runs one by one.
     pub fn simulate_batch(
@@ -492,16 +493,29 @@ impl Workspace {
         for (_, ids) in groups {
             let mut chunks = ids.chunks_exact(LANES);
             for chunk in &mut chunks {
-                let lanes: [usize; LANES] = std::array::from_fn(|l| chunk[l]);
-                let params: [&CaseParams; LANES] = std::array::from_fn(|l| cases[lanes[l]]);
-                let preps: [&Prepared; LANES] =
-                    std::array::from_fn(|l| prepared[lanes[l]].as_ref().expect("prepared"));
-                let results = self.record_batch(params, config, preps);
-                for (l, result) in results.into_iter().enumerate() {
-                    out[lanes[l]] = Some(result);
+                let results = self.record_batch::<LANES>(
+                    std::array::from_fn(|l| cases[chunk[l]]),
+                    config,
+                    std::array::from_fn(|l| prepared[chunk[l]].as_ref().expect("prepared")),
+                );
+                for (&i, result) in chunk.iter().zip(results) {
+                    out[i] = Some(result);
                 }
             }
-            single.extend_from_slice(chunks.remainder());
+            // A remainder of two or three: two lanes (half a register, still
+            // cheaper per case than one at a time), then at most one alone.
+            let mut pairs = chunks.remainder().chunks_exact(2);
+            for pair in &mut pairs {
+                let results = self.record_batch::<2>(
+                    std::array::from_fn(|l| cases[pair[l]]),
+                    config,
+                    std::array::from_fn(|l| prepared[pair[l]].as_ref().expect("prepared")),
+                );
+                for (&i, result) in pair.iter().zip(results) {
+                    out[i] = Some(result);
+                }
+            }
+            single.extend_from_slice(pairs.remainder());
         }
         for i in single {
             let p = prepared[i].as_ref().expect("prepared");
@@ -541,23 +555,23 @@ impl Workspace {
         }
     }
 
-    /// Records [`LANES`] fixed-step inertial cases of one ball count
+    /// Records L fixed-step inertial cases of one ball count
     /// together, then finishes each.
-    fn record_batch(
+    fn record_batch<const L: usize>(
         &mut self,
-        params: [&CaseParams; LANES],
+        params: [&CaseParams; L],
         config: &SolverConfig,
-        preps: [&Prepared; LANES],
-    ) -> [Result<CaseResult, CaseError>; LANES] {
+        preps: [&Prepared; L],
+    ) -> [Result<CaseResult, CaseError>; L] {
         let internal_len = preps[0].plan.internal_len;
         self.lane_buffers
-            .resize_with(LANES, || (Vec::new(), Vec::new()));
+            .resize_with(L, || (Vec::new(), Vec::new()));
         for (by, bx) in &mut self.lane_buffers {
             by.resize(internal_len, 0.0);
             bx.resize(internal_len, 0.0);
         }
         let batch =
-            InertialBatch::<LANES>::new(std::array::from_fn(|l| InertialBearing::new(params[l])))
+            InertialBatch::<L>::new(std::array::from_fn(|l| InertialBearing::new(params[l])))
                 .expect("one ball count, within the stack buffers");
         let steps_per_sample = preps[0].steps_per_sample.expect("fixed step");
         let recordings = {
@@ -938,29 +952,29 @@ fn add_stats(
     }
 }
 
-/// [`record_rk4`] for [`LANES`] cases at once: the same loop, lane by lane
+/// [`record_rk4`] for L cases at once: the same loop, lane by lane
 /// where the lanes differ (the guard, the samples, the section times) and
 /// batched where they do not (the steps). Each lane's result is bitwise
 /// what [`record_rk4`] gives for its case alone. A lane that fails is
 /// reset to its start (so that it stays finite) and ignored from then on.
 #[inline(always)]
-fn record_rk4_batch(
-    batch: &InertialBatch<LANES>,
-    preps: [&Prepared; LANES],
+fn record_rk4_batch<const L: usize>(
+    batch: &InertialBatch<L>,
+    preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
-) -> [Result<crate::integrate::IntegratorStats, CaseError>; LANES] {
+) -> [Result<crate::integrate::IntegratorStats, CaseError>; L] {
     let plan = &preps[0].plan;
     let h = plan.period_s / steps_per_sample as f64;
     let d = batch.lane_dim();
     let mut rk = Rk4::new(batch.dim());
-    let mut partial: [Rk4; LANES] = std::array::from_fn(|_| Rk4::new(d));
+    let mut partial: [Rk4; L] = std::array::from_fn(|_| Rk4::new(d));
     let mut y = vec![0.0; batch.dim()];
     for (l, p) in preps.iter().enumerate() {
         batch.insert_lane(&mut y, l, &p.y0);
     }
-    let mut failed: [Option<CaseError>; LANES] = std::array::from_fn(|_| None);
-    let bound_m: [f64; LANES] = std::array::from_fn(|l| preps[l].guard.bound_m);
+    let mut failed: [Option<CaseError>; L] = std::array::from_fn(|_| None);
+    let bound_m: [f64; L] = std::array::from_fn(|l| preps[l].guard.bound_m);
     let mut lane_state = vec![0.0; d];
     let mut section_state = vec![0.0; d];
     let total = plan.settle_periods + plan.internal_len as u64;
@@ -968,7 +982,7 @@ fn record_rk4_batch(
     for p in 0..total {
         let t = p as f64 * plan.period_s;
         let suspect = batch.lanes_beyond(&y, bound_m);
-        for l in 0..LANES {
+        for l in 0..L {
             if failed[l].is_some() || !suspect[l] {
                 continue;
             }
@@ -987,11 +1001,11 @@ fn record_rk4_batch(
             let i = (p - plan.settle_periods) as usize;
             let k1 = rk.derivative_mut();
             for (l, sink) in sinks.iter_mut().enumerate() {
-                let at = |c: usize| y[c * LANES + l];
+                let at = |c: usize| y[c * L + l];
                 sink.record_observation(
                     i,
-                    k1[X_ACCEL * LANES + l],
-                    k1[Y_ACCEL * LANES + l],
+                    k1[X_ACCEL * L + l],
+                    k1[Y_ACCEL * L + l],
                     q_max[l],
                     [at(0), at(1), at(2), at(3)],
                 );
@@ -1001,20 +1015,20 @@ fn record_rk4_batch(
             for (l, sink) in sinks.iter_mut().enumerate() {
                 let t_k = sink.section.next_time_s();
                 if (t_k - t).abs() <= 1e-9 * h {
-                    let at = |c: usize| y[c * LANES + l];
+                    let at = |c: usize| y[c * L + l];
                     sink.section.push_point([at(0), at(1), at(2), at(3)]);
                 }
             }
             break;
         }
-        let section_here: [bool; LANES] = std::array::from_fn(|l| {
+        let section_here: [bool; L] = std::array::from_fn(|l| {
             failed[l].is_none() && sinks[l].section.next_time_s() < t + plan.period_s - 1e-9 * h
         });
         let any_section = section_here.iter().any(|&b| b);
         for j in 0..steps_per_sample {
             let t_j = t + j as f64 * h;
             if any_section {
-                for l in (0..LANES).filter(|&l| section_here[l]) {
+                for l in (0..L).filter(|&l| section_here[l]) {
                     loop {
                         let t_k = sinks[l].section.next_time_s();
                         if t_k >= t_j + h - 1e-9 * h || t_k > record_end_s {
@@ -1043,15 +1057,15 @@ fn record_rk4_batch(
     })
 }
 
-/// [`record_rk4_batch`] compiled for AVX2 (four lanes in one register).
+/// [`record_rk4_batch`] compiled for AVX2 (four lanes fill a register).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn record_rk4_batch_avx2(
-    batch: &InertialBatch<LANES>,
-    preps: [&Prepared; LANES],
+fn record_rk4_batch_avx2<const L: usize>(
+    batch: &InertialBatch<L>,
+    preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
-) -> [Result<crate::integrate::IntegratorStats, CaseError>; LANES] {
+) -> [Result<crate::integrate::IntegratorStats, CaseError>; L] {
     record_rk4_batch(batch, preps, steps_per_sample, sinks)
 }
 
@@ -1059,13 +1073,13 @@ fn record_rk4_batch_avx2(
 /// time; the build targets the x86-64 baseline) and `simd` allows it, else
 /// the baseline code. Both do the same IEEE operations (no FMA
 /// contraction), so the results do not depend on which runs.
-fn record_rk4_batch_dispatch(
+fn record_rk4_batch_dispatch<const L: usize>(
     simd: Simd,
-    batch: &InertialBatch<LANES>,
-    preps: [&Prepared; LANES],
+    batch: &InertialBatch<L>,
+    preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
-) -> [Result<crate::integrate::IntegratorStats, CaseError>; LANES] {
+) -> [Result<crate::integrate::IntegratorStats, CaseError>; L] {
     #[cfg(target_arch = "x86_64")]
     if simd == Simd::Best && std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: `record_rk4_batch_avx2` only requires AVX2, which the

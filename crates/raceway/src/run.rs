@@ -185,16 +185,26 @@ fn panic_text(panic: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "unknown panic".into())
 }
 
-/// How many cases a worker takes when `next` is the first not yet taken:
-/// a full batch while there is plenty left, then smaller ones, so that the
-/// last cases spread over all threads instead of queueing behind one.
-fn batch_size(next: usize, total: usize, threads: usize) -> usize {
-    let remaining = total - next;
-    if remaining >= LANES * threads {
-        LANES
-    } else {
-        remaining.div_ceil(threads).clamp(1, LANES)
+/// The batches of a run of `total` cases on `threads` threads, as
+/// (start, end) positions in the to-do list: full batches of [`LANES`],
+/// then the tail (what is left of a whole round of `LANES × threads`) split
+/// into one near-equal batch per thread, so that the last cases spread
+/// over every thread instead of leaving one to finish alone.
+fn batches(total: usize, threads: usize) -> Vec<(usize, usize)> {
+    let round = LANES * threads.max(1);
+    let tail = total % round;
+    let full = total - tail;
+    let mut out: Vec<(usize, usize)> = (0..full / LANES)
+        .map(|b| (b * LANES, (b + 1) * LANES))
+        .collect();
+    let parts = threads.max(1).min(tail);
+    let mut start = full;
+    for p in 0..parts {
+        let size = tail / parts + usize::from(p < tail % parts);
+        out.push((start, start + size));
+        start += size;
     }
+    out
 }
 
 /// Progress display: a bar on a terminal, periodic lines otherwise.
@@ -264,6 +274,9 @@ impl Progress {
 
 /// Shared scheduling state of the workers and the writer.
 struct Schedule {
+    /// (start, end) positions in the to-do list, in the order handed out.
+    batches: Vec<(usize, usize)>,
+    /// The next batch to hand out.
     next: AtomicUsize,
     abort: AtomicBool,
     written: Mutex<usize>,
@@ -352,6 +365,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         .build()
         .context("starting the worker threads")?;
     let schedule = Schedule {
+        batches: batches(total, threads),
         next: AtomicUsize::new(0),
         abort: AtomicBool::new(false),
         written: Mutex::new(0),
@@ -370,17 +384,11 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
                     let tx = tx.clone();
                     s.spawn(move |_| {
                         let mut ws = Workspace::new();
-                        let take = || {
-                            schedule.next.fetch_update(
-                                Ordering::Relaxed,
-                                Ordering::Relaxed,
-                                |next| {
-                                    (next < total).then(|| next + batch_size(next, total, threads))
-                                },
-                            )
-                        };
-                        while let Ok(idx) = take() {
-                            let end = idx + batch_size(idx, total, threads);
+                        loop {
+                            let b = schedule.next.fetch_add(1, Ordering::Relaxed);
+                            let Some(&(idx, end)) = schedule.batches.get(b) else {
+                                break;
+                            };
                             if stop.load(Ordering::Relaxed)
                                 || !schedule.wait_for_window(end - 1)
                                 || stop.load(Ordering::Relaxed)
@@ -601,32 +609,39 @@ fn peak_rss_mib() -> Option<f64> {
 mod tests {
     use super::*;
 
-    /// Taking batches from 0 covers every id exactly once, full batches
-    /// while plenty is left, and the tail is split over the threads.
+    /// The batches cover every position exactly once, in order; all but
+    /// the tail are full; the tail has one batch per thread (or per case).
     #[test]
-    fn batches_cover_the_ids_and_shrink_at_the_end() {
-        for (total, threads) in [(1, 2), (7, 2), (36, 2), (37, 3), (1000, 8), (5, 16)] {
+    fn batches_cover_the_ids_and_split_the_tail_over_the_threads() {
+        for (total, threads) in [
+            (0, 2),
+            (1, 2),
+            (7, 2),
+            (36, 2),
+            (37, 3),
+            (1000, 8),
+            (5, 16),
+            (36, 1),
+        ] {
+            let b = batches(total, threads);
             let mut next = 0;
-            let mut sizes = Vec::new();
-            while next < total {
-                let take = batch_size(next, total, threads);
-                assert!((1..=LANES).contains(&take));
-                sizes.push(take);
-                next += take;
+            for &(start, end) in &b {
+                assert_eq!(start, next, "{total} on {threads}: {b:?}");
+                assert!(end > start && end - start <= LANES, "{b:?}");
+                next = end;
             }
-            assert_eq!(next, total, "{total} cases on {threads} threads: {sizes:?}");
-            if total >= 2 * LANES * threads {
-                assert_eq!(sizes[0], LANES);
-            }
+            assert_eq!(next, total);
+            let tail = total % (LANES * threads);
+            let full = b
+                .iter()
+                .filter(|(s, e)| e - s == LANES && *e <= total - tail)
+                .count();
+            assert_eq!(full, (total - tail) / LANES);
+            assert_eq!(b.len() - full, threads.min(tail));
         }
-        // 36 cases on 2 threads: eight full batches, then 2 + 1 + 1.
-        let mut next = 0;
-        let mut sizes = Vec::new();
-        while next < 36 {
-            let take = batch_size(next, 36, 2);
-            sizes.push(take);
-            next += take;
-        }
-        assert_eq!(sizes, [4, 4, 4, 4, 4, 4, 4, 4, 2, 1, 1]);
+        let sizes: Vec<usize> = batches(36, 2).iter().map(|(s, e)| e - s).collect();
+        assert_eq!(sizes, [4, 4, 4, 4, 4, 4, 4, 4, 2, 2]);
+        let sizes: Vec<usize> = batches(41, 3).iter().map(|(s, e)| e - s).collect();
+        assert_eq!(sizes, [4, 4, 4, 4, 4, 4, 4, 4, 4, 2, 2, 1]);
     }
 }
