@@ -6,8 +6,8 @@
 //! - throughput (cases/s) of `sweeps/doe-example.toml` on 1 thread and on
 //!   all threads, and the parallel efficiency (speed-up / threads);
 //! - the peak resident memory (`peak_rss_mib` of summary.json) of a
-//!   200-case and a 20 000-case sweep with short records, which must not
-//!   grow with the case count.
+//!   200-, a 20 000- and a 40 000-case sweep with short records, which must
+//!   not grow with the case count.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -84,13 +84,24 @@ fn main() {
         100.0 * rate[1] / rate[0] / all_threads as f64
     );
 
-    let big = if quick { (20, 10, 10) } else { (50, 20, 20) };
+    // Full: 200, 20 000 and 40 000 cases (the last shows the plateau:
+    // the final spectra file buffers one row group of at most 262 144 rows,
+    // which 20 000 cases of 21 bins already fill).
+    let sizes: Vec<(&str, (usize, usize, usize))> = if quick {
+        vec![("mem-200", (10, 5, 4)), ("mem-big", (20, 10, 10))]
+    } else {
+        vec![
+            ("mem-200", (10, 5, 4)),
+            ("mem-big", (50, 20, 20)),
+            ("mem-bigger", (100, 20, 20)),
+        ]
+    };
     println!(
         "## Peak resident memory (short records: 0.01 s at 20 kHz, spectra on), {all_threads} threads\n"
     );
     println!("| cases | wall s | peak RSS MiB |");
     println!("|---|---|---|");
-    for (name, (s, l, a)) in [("mem-200", (10, 5, 4)), ("mem-big", big)] {
+    for (name, (s, l, a)) in sizes {
         let sweep = memory_sweep(dir.path(), name, s, l, a);
         let (wall, summary) = run(&sweep, &dir.path().join(name), all_threads);
         let peak = summary["peak_rss_mib"].as_f64().unwrap_or(f64::NAN);

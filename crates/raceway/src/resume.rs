@@ -766,63 +766,80 @@ pub fn assemble(
     expected: &[usize],
     summary: &dyn Fn(&FinishedTables) -> serde_json::Value,
 ) -> Result<Assembled> {
-    // Every cases row, then their order by case_id. A long run has
-    // thousands of small parts: their rows are gathered into batches of at
-    // least MERGED_ROWS as they are read, so that memory holds the rows
-    // once and not thousands of files' schemas and buffers.
-    const MERGED_ROWS: usize = 8192;
+    // Every case in case_id order, streamed: a source (a part or a shard)
+    // is read when its first case comes and dropped once its last is
+    // written, and rows go to the file a chunk at a time, so memory holds
+    // a few sources and one chunk however many cases the sweep has. (A
+    // long run commits thousands of small parts; holding all of them, or
+    // the whole table, made the peak grow with the case count.)
+    const CHUNK_ROWS: usize = 2048;
+    const MAX_OPEN: usize = 64;
+    let mut order: Vec<(i64, usize, usize)> = sources
+        .iter()
+        .enumerate()
+        .flat_map(|(si, s)| s.ids.iter().enumerate().map(move |(r, &id)| (id, si, r)))
+        .collect();
+    order.sort_unstable();
+    {
+        let have: Vec<i64> = order.iter().map(|o| o.0).collect();
+        check_coverage(&have, expected)?;
+    }
     let schema = output::cases_schema();
-    let mut merged: Vec<RecordBatch> = Vec::new();
-    let mut pending: Vec<RecordBatch> = Vec::new();
-    let mut pending_rows = 0usize;
-    // (case_id, source, merged batch, row in it)
-    let mut rows: Vec<(i64, usize, usize, usize)> = Vec::new();
-    for (si, s) in sources.iter().enumerate() {
-        let t = results::read_cases(&s.cases)?;
-        let columns = schema
-            .fields()
-            .iter()
-            .map(|f| t.file.batch.column_by_name(f.name()).cloned())
-            .collect::<Option<Vec<_>>>()
-            .context("internal error: a checked column vanished")?;
-        let part = RecordBatch::try_new(schema.clone(), columns)
-            .with_context(|| format!("{}: columns of the wrong type", s.cases.display()))?;
-        let m = merged.len();
-        rows.extend(
-            t.ids
+    let (cases_file, f) = PendingFile::create(dir, "cases.parquet")?;
+    let mut w = ArrowWriter::try_new(
+        f,
+        schema.clone(),
+        Some(output::properties(sweep, "cases", 4096)?),
+    )?;
+    let last: Vec<Option<i64>> = sources
+        .iter()
+        .map(|s| s.ids.iter().max().copied())
+        .collect();
+    let mut open: BTreeMap<usize, RecordBatch> = BTreeMap::new();
+    let mut chunk: Vec<(usize, usize)> = Vec::with_capacity(CHUNK_ROWS);
+    let mut stats: Stats = (0, Vec::new(), vec![None; FEATURE_COLUMNS.len()]);
+    for (k, &(id, si, r)) in order.iter().enumerate() {
+        if let std::collections::btree_map::Entry::Vacant(e) = open.entry(si) {
+            let path = &sources[si].cases;
+            let t = results::read_cases(path)?;
+            if t.ids != sources[si].ids {
+                bail!(
+                    "{}: its case ids changed while the results were assembled",
+                    path.display()
+                );
+            }
+            let columns = schema
+                .fields()
                 .iter()
-                .enumerate()
-                .map(|(r, &id)| (id, si, m, pending_rows + r)),
-        );
-        pending_rows += part.num_rows();
-        pending.push(part);
-        if pending_rows >= MERGED_ROWS {
-            merged.push(arrow::compute::concat_batches(&schema, &pending)?);
-            pending.clear();
-            pending_rows = 0;
+                .map(|f| t.file.batch.column_by_name(f.name()).cloned())
+                .collect::<Option<Vec<_>>>()
+                .context("internal error: a checked column vanished")?;
+            e.insert(
+                RecordBatch::try_new(schema.clone(), columns)
+                    .with_context(|| format!("{}: columns of the wrong type", path.display()))?,
+            );
+        }
+        chunk.push((si, r));
+        if chunk.len() >= CHUNK_ROWS || open.len() >= MAX_OPEN || k + 1 == order.len() {
+            let keys: Vec<usize> = open.keys().copied().collect();
+            let indices: Vec<(usize, usize)> = chunk
+                .iter()
+                .map(|&(si, r)| (keys.binary_search(&si).expect("open source"), r))
+                .collect();
+            let mut columns = Vec::with_capacity(schema.fields().len());
+            for c in 0..schema.fields().len() {
+                let arrays: Vec<&dyn Array> = open.values().map(|b| b.column(c).as_ref()).collect();
+                columns.push(arrow::compute::interleave(&arrays, &indices)?);
+            }
+            let rows = RecordBatch::try_new(schema.clone(), columns)
+                .context("assembling cases.parquet")?;
+            w.write(&rows).context("writing cases.parquet")?;
+            merge_stats(&mut stats, stats_of(&rows));
+            chunk.clear();
+            // Every case up to `id` is written: sources that end there are done.
+            open.retain(|&si, _| last[si].is_some_and(|l| l > id));
         }
     }
-    if !pending.is_empty() {
-        merged.push(arrow::compute::concat_batches(&schema, &pending)?);
-        pending.clear();
-    }
-    rows.sort_unstable();
-    let have: Vec<i64> = rows.iter().map(|o| o.0).collect();
-    check_coverage(&have, expected)?;
-    let order: Vec<(i64, usize, usize)> = rows.iter().map(|o| (o.0, o.1, o.3)).collect();
-    let indices: Vec<(usize, usize)> = rows.iter().map(|o| (o.2, o.3)).collect();
-    drop(rows);
-    let mut columns = Vec::with_capacity(schema.fields().len());
-    for (c, _) in schema.fields().iter().enumerate() {
-        let arrays: Vec<&dyn Array> = merged.iter().map(|b| b.column(c).as_ref()).collect();
-        columns.push(arrow::compute::interleave(&arrays, &indices)?);
-    }
-    drop(merged);
-    let batch =
-        RecordBatch::try_new(schema.clone(), columns).context("assembling cases.parquet")?;
-    let (cases_file, f) = PendingFile::create(dir, "cases.parquet")?;
-    let mut w = ArrowWriter::try_new(f, schema, Some(output::properties(sweep, "cases", 4096)?))?;
-    w.write(&batch).context("writing cases.parquet")?;
     w.into_inner()
         .context("writing cases.parquet")?
         .sync_all()
@@ -833,7 +850,6 @@ pub fn assemble(
         long_files[t.index()] = Some(write_long(sweep, dir, sources, &order, t)?);
     }
 
-    let stats = stats_of(&batch);
     let [spectra_file, waveforms_file, poincare_file] = long_files;
     let mut finished = FinishedTables {
         cases: cases_file,
@@ -864,7 +880,7 @@ pub fn assemble(
     sync_dir(dir)?;
     Ok(Assembled {
         files,
-        total: batch.num_rows(),
+        total: order.len(),
         failed: finished.failed,
     })
 }
@@ -934,6 +950,21 @@ fn write_long(
 }
 
 type Stats = (usize, Vec<(usize, String)>, Vec<Option<FeatureRange>>);
+
+/// Adds the failures and feature ranges of `more` (later cases) to `into`.
+fn merge_stats(into: &mut Stats, more: Stats) {
+    into.0 += more.0;
+    into.1.extend(more.1);
+    for (a, b) in into.2.iter_mut().zip(more.2) {
+        *a = match (a.take(), b) {
+            (Some(x), Some(y)) => Some(FeatureRange {
+                min: x.min.min(y.min),
+                max: x.max.max(y.max),
+            }),
+            (x, y) => x.or(y),
+        };
+    }
+}
 
 /// Failures and feature ranges of a cases batch.
 fn stats_of(batch: &RecordBatch) -> Stats {
