@@ -171,10 +171,12 @@ impl BearingCommon {
 }
 
 /// ⟨δ⟩^{3/2}: δ√δ for δ > 0, else 0. Branch-free: contacts open and close
-/// unpredictably, and a mispredicted branch costs more than the sqrt.
+/// unpredictably, and a mispredicted branch costs more than the sqrt. The
+/// select `δ > 0 ? δ : 0` is one `maxpd` (NaN gives 0, as `f64::max` does,
+/// and so does −0, whose square-root product is +0 either way).
 #[inline(always)]
 pub(crate) fn pos_pow15(delta_m: f64) -> f64 {
-    let d = delta_m.max(0.0);
+    let d = if delta_m > 0.0 { delta_m } else { 0.0 };
     d * d.sqrt()
 }
 
