@@ -83,9 +83,9 @@ fn batch_table(repeats: usize) {
     let refs: Vec<&CaseParams> = cases.iter().collect();
     println!();
     println!(
-        "| RK4 step | one by one, ms per case | batch of 4 (best SIMD), ms per case | batch of 4 (baseline), ms per case | speed-up (best) |"
+        "| RK4 step | rhs evals per case | one by one, ms per case | batch of 4 (best SIMD), ms per case | batch of 4 (baseline), ms per case | speed-up (best) | ns per case-evaluation, one by one / batched (best) |"
     );
-    println!("|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|");
     for step_s in [1e-6, 1.25e-6, 2.5e-6] {
         let mut cfg = SolverConfig::contract_defaults();
         cfg.method = Method::Rk4 { step_s };
@@ -105,18 +105,25 @@ fn batch_table(repeats: usize) {
             }
         });
         let mut best = Workspace::new();
+        let mut evals = 0;
         let batched = time(&mut || {
-            best.simulate_batch(&refs, &cfg);
+            let r = best.simulate_batch(&refs, &cfg);
+            evals = r[0].as_ref().expect("case runs").stats.rhs_evals;
         });
         let mut base = Workspace::new();
         base.set_simd(Simd::Baseline);
         let baseline = time(&mut || {
             base.simulate_batch(&refs, &cfg);
         });
+        // Everything a case costs (integrator, sampling, features) per
+        // right-hand-side evaluation.
+        let ns = |ms: f64| ms * 1e6 / evals as f64;
         println!(
-            "| {:.2} µs | {alone:.1} | {batched:.1} | {baseline:.1} | {:.2}× |",
+            "| {:.2} µs | {evals} | {alone:.1} | {batched:.1} | {baseline:.1} | {:.2}× | {:.1} / {:.1} |",
             step_s * 1e6,
-            alone / batched
+            alone / batched,
+            ns(alone),
+            ns(batched)
         );
     }
 }
