@@ -9,9 +9,12 @@ lint:
     cargo fmt --all -- --check
     cargo clippy --workspace --all-targets --release -- -D warnings
 
-# Criterion benchmarks of the solver.
+# Every benchmark of BENCHMARKS.md: the solver's hot paths (criterion), the
+# work-precision and batch tables, and the sweep throughput and memory.
 bench:
-    cargo bench -p raceway-core
+    cargo bench -p raceway-core --bench core
+    cargo bench -p raceway-core --bench work_precision
+    cargo bench -p raceway --bench sweep
 
 # Run a sweep file, e.g. `just run sweeps/paper-speed.toml`.
 run SWEEP="":
