@@ -434,13 +434,7 @@ mod tests {
             InertialBatch::<LANES>::new(std::array::from_fn(|l| InertialBearing::new(&params[l])))
                 .unwrap();
         let d = batch.lane_dim();
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rand = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rand = crate::test_util::uniform(0x9e37_79b9_7f4a_7c15u64);
         let mut y = vec![0.0; batch.dim()];
         let mut dy = vec![0.0; batch.dim()];
         let mut lane_y = vec![0.0; d];

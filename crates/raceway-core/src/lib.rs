@@ -24,6 +24,8 @@ pub mod poincare;
 pub mod sampling;
 pub mod simulate;
 pub mod spectrum;
+#[cfg(test)]
+mod test_util;
 mod trig;
 
 pub use error::{CaseError, ParamError};

@@ -548,14 +548,7 @@ mod tests {
 
     #[test]
     fn rhs_matches_the_literal_equations() {
-        // A cheap deterministic pseudo-random sequence.
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut rand = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rand = crate::test_util::uniform(0x2545_f491_4f6c_dd1du64);
         for (n, balls, profile, center_deg, alpha) in [
             (7, BallModel::Inertial, DefectProfile::Sine, 90.0, 0.0),
             (7, BallModel::Massless, DefectProfile::Sine, 30.0, 0.0),
