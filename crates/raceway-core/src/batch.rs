@@ -310,11 +310,7 @@ macro_rules! lane_op {
             type Output = V<L>;
             #[inline(always)]
             fn $method(self, other: V<L>) -> V<L> {
-                let mut out = [0.0; L];
-                for ((o, a), b) in out.iter_mut().zip(&self.0).zip(&other.0) {
-                    *o = a $op b;
-                }
-                V(out)
+                self.zip_with(other, |a, b| a $op b)
             }
         }
     };
@@ -328,11 +324,7 @@ impl<const L: usize> std::ops::Neg for V<L> {
     /// IEEE negation (a sign flip, as the scalar `-x`).
     #[inline(always)]
     fn neg(self) -> V<L> {
-        let mut out = self.0;
-        for o in &mut out {
-            *o = -*o;
-        }
-        V(out)
+        self.map(|x| -x)
     }
 }
 
@@ -343,64 +335,61 @@ impl<const L: usize> V<L> {
         V([x; L])
     }
 
+    /// `f` of each lane: one short loop, which the compiler vectorises.
+    #[inline(always)]
+    fn map(self, f: impl Fn(f64) -> f64) -> V<L> {
+        let mut out = self.0;
+        for o in &mut out {
+            *o = f(*o);
+        }
+        V(out)
+    }
+
+    /// `f` of each pair of lanes.
+    #[inline(always)]
+    fn zip_with(self, other: V<L>, f: impl Fn(f64, f64) -> f64) -> V<L> {
+        let mut out = self.0;
+        for (o, &b) in out.iter_mut().zip(&other.0) {
+            *o = f(*o, b);
+        }
+        V(out)
+    }
+
     /// Element-wise division.
     #[inline(always)]
     fn div(self, other: V<L>) -> V<L> {
-        let mut out = [0.0; L];
-        for ((o, a), b) in out.iter_mut().zip(&self.0).zip(&other.0) {
-            *o = a / b;
-        }
-        V(out)
+        self.zip_with(other, |a, b| a / b)
     }
 
     /// Element-wise [`crate::trig::round_small`].
     #[inline(always)]
     fn round_small(self) -> V<L> {
-        let mut out = self.0;
-        for o in &mut out {
-            *o = crate::trig::round_small(*o);
-        }
-        V(out)
+        self.map(crate::trig::round_small)
     }
 
     /// `self` where `a == b`, else 0, element-wise.
     #[inline(always)]
     fn where_equal(self, a: V<L>, b: V<L>) -> V<L> {
-        let mut out = [0.0; L];
-        for (((o, &v), &a), &b) in out.iter_mut().zip(&self.0).zip(&a.0).zip(&b.0) {
-            *o = if a == b { v } else { 0.0 };
-        }
-        V(out)
+        let equal = a.zip_with(b, |a, b| if a == b { 1.0 } else { 0.0 });
+        self.zip_with(equal, |v, e| if e == 1.0 { v } else { 0.0 })
     }
 
     /// Element-wise |x|.
     #[inline(always)]
     fn abs(self) -> V<L> {
-        let mut out = self.0;
-        for o in &mut out {
-            *o = o.abs();
-        }
-        V(out)
+        self.map(f64::abs)
     }
 
     /// Element-wise [`f64::max`].
     #[inline(always)]
     fn max(self, other: V<L>) -> V<L> {
-        let mut out = [0.0; L];
-        for ((o, a), b) in out.iter_mut().zip(&self.0).zip(&other.0) {
-            *o = a.max(*b);
-        }
-        V(out)
+        self.zip_with(other, f64::max)
     }
 
     /// Element-wise ⟨δ⟩^{3/2}, as [`pos_pow15`].
     #[inline(always)]
     fn pos_pow15(self) -> V<L> {
-        let mut out = [0.0; L];
-        for (o, &d) in out.iter_mut().zip(&self.0) {
-            *o = pos_pow15(d);
-        }
-        V(out)
+        self.map(pos_pow15)
     }
 }
 
