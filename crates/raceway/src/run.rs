@@ -2,12 +2,13 @@
 //! disk in `case_id` order.
 //!
 //! Scheduling: each worker (one per pool thread, each with its own solver
-//! [`Workspace`] so FFT plans are reused) takes the next [`LANES`] case ids
-//! from a shared counter (fewer near the end, see [`batch_size`]) and runs
-//! them as one batch (fixed-step cases share SIMD lanes), so cases start in
-//! id order and a worker that finishes early starts
-//! the next case at once: there is no chunk barrier, and uneven case lengths
-//! do not idle cores. Finished cases go through a channel to the writer (the
+//! [`Workspace`] so FFT plans are reused) takes the next batch of the
+//! schedule (see [`batches`]: [`LANES`] consecutive cases, fewer in the
+//! tail) from a shared counter and runs it with
+//! [`Workspace::simulate_batch`] (fixed-step cases share SIMD lanes), so
+//! cases start in id order and a worker that finishes early starts the next
+//! batch at once: there is no barrier, and uneven case lengths do not idle
+//! cores. Finished cases go through a channel to the writer (the
 //! calling thread), which keeps a reorder buffer and appends rows in `case_id`
 //! order. A worker does not start a case more than [`reorder_window`] ids
 //! ahead of the oldest unwritten one, which bounds the buffer (memory stays
