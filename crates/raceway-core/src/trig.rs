@@ -64,18 +64,9 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     if x.is_nan() || x.abs() >= FAST_LIMIT {
         return x.sin_cos();
     }
-    let shifted = x * INV_PIO2 + ROUNDING_MAGIC;
-    let k = shifted - ROUNDING_MAGIC;
+    let Reduced { shifted, s, c, .. } = reduce(x);
     // k mod 4 from the low mantissa bits (two's complement-like for k < 0).
-    let quadrant = shifted.to_bits() & 3;
-    let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_2T;
-    let z = r * r;
-    let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
-    let hz = 0.5 * z;
-    let w = 1.0 - hz;
-    let c =
-        w + (((1.0 - w) - hz) + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
-    match quadrant {
+    match shifted.to_bits() & 3 {
         0 => (s, c),
         1 => (c, -s),
         2 => (-s, -c),
@@ -83,11 +74,10 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
-/// (sin x, cos x) of each lane, with exactly the arithmetic of [`sin_cos`]
-/// (so each lane's result is bitwise that of the scalar call) but with the
-/// quadrant chosen by selects instead of a `match`, so that the lanes
-/// vectorise. Lanes outside the fast range, or NaN, send the whole call to
-/// the scalar path.
+/// (sin x, cos x) of each lane, bitwise the scalar [`sin_cos`] of each:
+/// the same reduction and kernels, with the quadrant chosen by selects
+/// instead of a `match`, so that the lanes vectorise. Lanes outside the
+/// fast range, or NaN, send the whole call to the scalar path.
 #[inline(always)]
 pub fn sin_cos_lanes<const L: usize>(x: [f64; L]) -> ([f64; L], [f64; L]) {
     let mut out_s = [0.0; L];
@@ -99,21 +89,12 @@ pub fn sin_cos_lanes<const L: usize>(x: [f64; L]) -> ([f64; L], [f64; L]) {
         return (out_s, out_c);
     }
     for ((os, oc), &x) in out_s.iter_mut().zip(&mut out_c).zip(&x) {
-        let shifted = x * INV_PIO2 + ROUNDING_MAGIC;
-        let k = shifted - ROUNDING_MAGIC;
+        let Reduced { k, s, c, .. } = reduce(x);
         // k mod 4 as a float: with k = 4m + q, (k − 1.5)/4 = m + (q − 1.5)/4
         // rounds to m (no ties), so q = k − 4m exactly; the same quadrant
         // as the scalar path's low mantissa bits, without 64-bit integer
         // compares (which SSE2 lacks).
         let quadrant = k - 4.0 * round_small((k - 1.5) * 0.25);
-        let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_2T;
-        let z = r * r;
-        let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
-        let hz = 0.5 * z;
-        let w = 1.0 - hz;
-        let c = w
-            + (((1.0 - w) - hz)
-                + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
         // Quadrants 0..3 give (s, c), (c, −s), (−s, −c), (−c, s).
         let odd = (quadrant == 1.0) | (quadrant == 3.0);
         let (a, b) = if odd { (c, s) } else { (s, c) };
@@ -125,6 +106,33 @@ pub fn sin_cos_lanes<const L: usize>(x: [f64; L]) -> ([f64; L], [f64; L]) {
         };
     }
     (out_s, out_c)
+}
+
+/// x reduced by π/2 and the kernels on the remainder.
+struct Reduced {
+    /// x·(2/π) plus [`ROUNDING_MAGIC`]: k in its low mantissa bits.
+    shifted: f64,
+    /// k = round(x·2/π).
+    k: f64,
+    /// sin and cos of r = x − k·π/2.
+    s: f64,
+    c: f64,
+}
+
+/// Cody–Waite reduction by π/2 in three parts and the fdlibm kernels on
+/// [−π/4, π/4], for |x| < [`FAST_LIMIT`]; branch-free.
+#[inline(always)]
+fn reduce(x: f64) -> Reduced {
+    let shifted = x * INV_PIO2 + ROUNDING_MAGIC;
+    let k = shifted - ROUNDING_MAGIC;
+    let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_2T;
+    let z = r * r;
+    let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
+    let hz = 0.5 * z;
+    let w = 1.0 - hz;
+    let c =
+        w + (((1.0 - w) - hz) + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
+    Reduced { shifted, k, s, c }
 }
 
 #[cfg(test)]
