@@ -217,14 +217,12 @@ impl<const L: usize> InertialBatch<L> {
         let inv_mb: [f64; L] = std::array::from_fn(|l| 1.0 / self.ball_mass_kg[l]);
         let (ki, ko, g4) = (self.inner_k, self.outer_k, self.quarter_clearance_m);
         let (fc, cb) = (self.centrifugal_force_n, self.ball_damping_ns_per_m);
-        // −0.0 is the identity of IEEE addition, as in the scalar `sum`.
-        let fx = [-0.0f64; L];
-        let fy = [-0.0f64; L];
-        let q_max = [0.0f64; L];
         let (x, yy) = (V(x), V(yy));
         let (cr, sr) = (V(cr), V(sr));
         let (ki, ko, g4, fc, cb, inv_mb) = (V(ki), V(ko), V(g4), V(fc), V(cb), V(inv_mb));
-        let (mut fxv, mut fyv, mut q_maxv) = (V(fx), V(fy), V(q_max));
+        // −0.0 is the identity of IEEE addition, as in the scalar `sum`.
+        let (mut fxv, mut fyv) = (V::splat(-0.0), V::splat(-0.0));
+        let mut q_maxv = V::splat(0.0);
         for ((((((c0, s0), ball), uj), vj), duj), dvj) in self.ball_cos0[..n]
             .iter()
             .zip(&self.ball_sin0[..n])
@@ -249,16 +247,15 @@ impl<const L: usize> InertialBatch<L> {
                 q_maxv = q_maxv.max(qi).max(qo);
             }
         }
-        let (fx, fy, q_max) = (fxv.0, fyv.0, q_maxv.0);
         let (vx, vy) = (V(y[2]), V(y[3]));
         let inv_m = V::splat(1.0).div(V(self.shaft_mass_kg));
         let c = V(self.inner_damping_ns_per_m);
         let fu = V(self.unbalance_force_n);
         dy[0] = vx.0;
         dy[1] = vy.0;
-        dy[2] = ((-V(fx) - c * vx + fu * V(cu)) * inv_m).0;
-        dy[3] = ((-V(fy) - c * vy + V(self.load_n) + fu * V(su)) * inv_m).0;
-        q_max
+        dy[2] = ((-fxv - c * vx + fu * V(cu)) * inv_m).0;
+        dy[3] = ((-fyv - c * vy + V(self.load_n) + fu * V(su)) * inv_m).0;
+        q_maxv.0
     }
 
     /// Lanes whose state may fail the divergence guard: a non-finite

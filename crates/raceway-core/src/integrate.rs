@@ -21,6 +21,18 @@ pub struct IntegratorStats {
     pub rhs_evals: u64,
 }
 
+impl std::ops::Add for IntegratorStats {
+    type Output = IntegratorStats;
+    /// The work of two integrations together.
+    fn add(self, other: IntegratorStats) -> IntegratorStats {
+        IntegratorStats {
+            steps: self.steps + other.steps,
+            rejected_steps: self.rejected_steps + other.rejected_steps,
+            rhs_evals: self.rhs_evals + other.rhs_evals,
+        }
+    }
+}
+
 /// Workspace of the classical RK4 method:
 /// y_{n+1} = y_n + h/6 (k1 + 2k2 + 2k3 + k4).
 #[derive(Clone, Debug)]

@@ -441,9 +441,6 @@ impl Workspace {
         config: &SolverConfig,
     ) -> Result<CaseResult, CaseError> {
         let prepared = prepare(params, config)?;
-        let internal_len = prepared.plan.internal_len;
-        self.internal_y.resize(internal_len, 0.0);
-        self.internal_x.resize(internal_len, 0.0);
         let recording = self.record_one(params, config, &prepared)?;
         Ok(self.finish(params, config, &prepared, recording))
     }
@@ -493,35 +490,18 @@ impl Workspace {
         for (_, ids) in groups {
             let mut chunks = ids.chunks_exact(LANES);
             for chunk in &mut chunks {
-                let results = self.record_batch::<LANES>(
-                    std::array::from_fn(|l| cases[chunk[l]]),
-                    config,
-                    std::array::from_fn(|l| prepared[chunk[l]].as_ref().expect("prepared")),
-                );
-                for (&i, result) in chunk.iter().zip(results) {
-                    out[i] = Some(result);
-                }
+                self.record_lanes::<LANES>(chunk, cases, config, &prepared, &mut out);
             }
             // A remainder of two or three: two lanes (half a register, still
             // cheaper per case than one at a time), then at most one alone.
             let mut pairs = chunks.remainder().chunks_exact(2);
             for pair in &mut pairs {
-                let results = self.record_batch::<2>(
-                    std::array::from_fn(|l| cases[pair[l]]),
-                    config,
-                    std::array::from_fn(|l| prepared[pair[l]].as_ref().expect("prepared")),
-                );
-                for (&i, result) in pair.iter().zip(results) {
-                    out[i] = Some(result);
-                }
+                self.record_lanes::<2>(pair, cases, config, &prepared, &mut out);
             }
             single.extend_from_slice(pairs.remainder());
         }
         for i in single {
             let p = prepared[i].as_ref().expect("prepared");
-            let internal_len = p.plan.internal_len;
-            self.internal_y.resize(internal_len, 0.0);
-            self.internal_x.resize(internal_len, 0.0);
             out[i] = Some(
                 self.record_one(cases[i], config, p)
                     .map(|r| self.finish(cases[i], config, p, r)),
@@ -532,6 +512,26 @@ impl Workspace {
             .collect()
     }
 
+    /// [`Workspace::record_batch`] of the L cases `ids` (indices into
+    /// `cases` and `prepared`), their results into `out`.
+    fn record_lanes<const L: usize>(
+        &mut self,
+        ids: &[usize],
+        cases: &[&CaseParams],
+        config: &SolverConfig,
+        prepared: &[Option<Prepared>],
+        out: &mut [Option<Result<CaseResult, CaseError>>],
+    ) {
+        let results = self.record_batch::<L>(
+            std::array::from_fn(|l| cases[ids[l]]),
+            config,
+            std::array::from_fn(|l| prepared[ids[l]].as_ref().expect("prepared")),
+        );
+        for (&i, result) in ids.iter().zip(results) {
+            out[i] = Some(result);
+        }
+    }
+
     /// Records one case into `internal_y`, `internal_x`.
     fn record_one(
         &mut self,
@@ -539,6 +539,9 @@ impl Workspace {
         config: &SolverConfig,
         prepared: &Prepared,
     ) -> Result<Recording, CaseError> {
+        let internal_len = prepared.plan.internal_len;
+        self.internal_y.resize(internal_len, 0.0);
+        self.internal_x.resize(internal_len, 0.0);
         let spec = params.spec();
         let job = RecordJob {
             y0: &prepared.y0,
@@ -788,6 +791,45 @@ impl<'a> Sink<'a> {
         self.section.record_range(ring);
     }
 
+    /// Adds the Poincaré section points whose times fall in the RK4 step
+    /// `step` (and inside the record), each from a partial step of
+    /// `partial` from the step's start state, which `start` writes into
+    /// `state`.
+    fn section_points_in_step<S: OdeSystem + ?Sized>(
+        &mut self,
+        system: &S,
+        partial: &mut Rk4,
+        step: StepWindow,
+        state: &mut [f64],
+        start: impl Fn(&mut [f64]),
+    ) {
+        let StepWindow {
+            t_j,
+            h,
+            record_end_s,
+        } = step;
+        loop {
+            let t_k = self.section.next_time_s();
+            if t_k >= t_j + h - 1e-9 * h || t_k > record_end_s {
+                break;
+            }
+            start(state);
+            if t_k - t_j > 1e-9 * h {
+                partial.step(system, t_j, state, t_k - t_j);
+            }
+            self.section
+                .push_point([state[0], state[1], state[2], state[3]]);
+        }
+    }
+
+    /// Adds a section point at the very last sample time `t_s` when one
+    /// is due there; `ring` is (x, y, ẋ, ẏ) at that time.
+    fn section_point_at_end(&mut self, t_s: f64, h: f64, ring: [f64; 4]) {
+        if (self.section.next_time_s() - t_s).abs() <= 1e-9 * h {
+            self.section.push_point(ring);
+        }
+    }
+
     /// The recording, with the integrator's statistics.
     fn into_recording(self, stats: crate::integrate::IntegratorStats) -> Recording {
         let periodicity = self.section.periodicity();
@@ -803,6 +845,15 @@ impl<'a> Sink<'a> {
             max_contact_force_n: self.max_contact_force_n,
         }
     }
+}
+
+/// One RK4 step of the recording: it starts at `t_j` and is `h` long; the
+/// record ends at `record_end_s`.
+#[derive(Clone, Copy)]
+struct StepWindow {
+    t_j: f64,
+    h: f64,
+    record_end_s: f64,
 }
 
 /// Everything one recording needs besides the model.
@@ -906,30 +957,21 @@ fn record_rk4<M: OdeSystem + ContactObserver>(
             sink.record_observation(i, ax, ay, q_max, [y[0], y[1], y[2], y[3]]);
         }
         if p + 1 == total {
-            // A section time on the very last sample.
-            let t_k = sink.section.next_time_s();
-            if (t_k - t).abs() <= 1e-9 * h {
-                sink.section.push_point([y[0], y[1], y[2], y[3]]);
-            }
+            sink.section_point_at_end(t, h, [y[0], y[1], y[2], y[3]]);
             break;
         }
         let section_here = sink.section.next_time_s() < t + plan.period_s - 1e-9 * h;
         for j in 0..steps_per_sample {
             let t_j = t + j as f64 * h;
-            // Section times in this step: a partial step from its start.
             if section_here {
-                loop {
-                    let t_k = sink.section.next_time_s();
-                    if t_k >= t_j + h - 1e-9 * h || t_k > record_end_s {
-                        break;
-                    }
-                    section_state.copy_from_slice(&y);
-                    if t_k - t_j > 1e-9 * h {
-                        partial.step(model, t_j, &mut section_state, t_k - t_j);
-                    }
-                    let s = &section_state;
-                    sink.section.push_point([s[0], s[1], s[2], s[3]]);
-                }
+                let step = StepWindow {
+                    t_j,
+                    h,
+                    record_end_s,
+                };
+                sink.section_points_in_step(model, &mut partial, step, &mut section_state, |s| {
+                    s.copy_from_slice(&y)
+                });
             }
             if j == 0 && observed {
                 rk.step_from_derivative(model, t_j, &mut y, h);
@@ -938,18 +980,7 @@ fn record_rk4<M: OdeSystem + ContactObserver>(
             }
         }
     }
-    Ok(add_stats(rk.stats, partial.stats))
-}
-
-fn add_stats(
-    a: crate::integrate::IntegratorStats,
-    b: crate::integrate::IntegratorStats,
-) -> crate::integrate::IntegratorStats {
-    crate::integrate::IntegratorStats {
-        steps: a.steps + b.steps,
-        rejected_steps: a.rejected_steps + b.rejected_steps,
-        rhs_evals: a.rhs_evals + b.rhs_evals,
-    }
+    Ok(rk.stats + partial.stats)
 }
 
 /// [`record_rk4`] for L cases at once: the same loop, lane by lane
@@ -1013,35 +1044,29 @@ fn record_rk4_batch<const L: usize>(
         }
         if p + 1 == total {
             for (l, sink) in sinks.iter_mut().enumerate() {
-                let t_k = sink.section.next_time_s();
-                if (t_k - t).abs() <= 1e-9 * h {
-                    let at = |c: usize| y[c * L + l];
-                    sink.section.push_point([at(0), at(1), at(2), at(3)]);
-                }
+                let at = |c: usize| y[c * L + l];
+                sink.section_point_at_end(t, h, [at(0), at(1), at(2), at(3)]);
             }
             break;
         }
         let section_here: [bool; L] = std::array::from_fn(|l| {
             failed[l].is_none() && sinks[l].section.next_time_s() < t + plan.period_s - 1e-9 * h
         });
-        let any_section = section_here.iter().any(|&b| b);
         for j in 0..steps_per_sample {
             let t_j = t + j as f64 * h;
-            if any_section {
-                for l in (0..L).filter(|&l| section_here[l]) {
-                    loop {
-                        let t_k = sinks[l].section.next_time_s();
-                        if t_k >= t_j + h - 1e-9 * h || t_k > record_end_s {
-                            break;
-                        }
-                        batch.extract_lane(&y, l, &mut section_state);
-                        if t_k - t_j > 1e-9 * h {
-                            partial[l].step(batch.lane(l), t_j, &mut section_state, t_k - t_j);
-                        }
-                        let s = &section_state;
-                        sinks[l].section.push_point([s[0], s[1], s[2], s[3]]);
-                    }
-                }
+            for l in (0..L).filter(|&l| section_here[l]) {
+                let step = StepWindow {
+                    t_j,
+                    h,
+                    record_end_s,
+                };
+                sinks[l].section_points_in_step(
+                    batch.lane(l),
+                    &mut partial[l],
+                    step,
+                    &mut section_state,
+                    |s| batch.extract_lane(&y, l, s),
+                );
             }
             if j == 0 && observed {
                 rk.step_from_derivative(batch, t_j, &mut y, h);
@@ -1053,7 +1078,7 @@ fn record_rk4_batch<const L: usize>(
     let mut failed = failed.into_iter();
     std::array::from_fn(|l| match failed.next().expect("one per lane") {
         Some(e) => Err(e),
-        None => Ok(add_stats(rk.stats, partial[l].stats)),
+        None => Ok(rk.stats + partial[l].stats),
     })
 }
 
