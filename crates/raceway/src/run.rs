@@ -73,103 +73,69 @@ pub struct RunReport {
     pub interrupted: Option<(i32, usize)>,
 }
 
-/// Runs one case on this thread's workspace. A panic in the solver fails
-/// the case (and gets a fresh workspace) instead of the sweep.
-fn run_case(sweep: &Sweep, id: usize, ws: &mut Workspace) -> Outcome {
-    let start = Instant::now();
-    let result = match sweep.case(id) {
-        Err(problem) => Err(problem.to_string()),
-        Ok(case) => {
-            match catch_unwind(AssertUnwindSafe(|| ws.simulate(&case.params, &case.config))) {
-                Ok(Ok(mut r)) => {
-                    if let Some(s) = &mut r.spectrum {
-                        output::truncate_spectrum(s, sweep.output.spectra_max_hz);
-                    }
-                    Ok(r)
-                }
-                Ok(Err(e)) => Err(e.to_string()),
-                Err(panic) => {
-                    *ws = Workspace::new();
-                    let what = panic_text(&*panic);
-                    Err(format!("internal error: the solver panicked: {what}"))
-                }
-            }
-        }
-    };
-    Outcome {
-        id,
-        wall_s: start.elapsed().as_secs_f64(),
-        result,
-    }
-}
-
-/// Runs consecutive cases on this thread's workspace. Cases with the same
-/// solver settings go through [`Workspace::simulate_batch`], which runs
-/// fixed-step cases several at a time in SIMD lanes (bitwise the results of
-/// running them one by one); each case's `wall_s` is then an equal share of
-/// the batch's wall time. A panic fails the cases of the batch, not the
-/// sweep.
+/// Runs consecutive cases on this thread's workspace: the cases with the
+/// same solver settings (all of them, unless a solver key is an axis) go
+/// through [`Workspace::simulate_batch`], which runs fixed-step cases
+/// several at a time in SIMD lanes (bitwise the results of running them one
+/// by one); each case's `wall_s` is then an equal share of its group's wall
+/// time. A panic in the solver fails the cases of its group (and gets a
+/// fresh workspace) instead of the sweep.
 fn run_batch(sweep: &Sweep, ids: &[usize], ws: &mut Workspace) -> Vec<Outcome> {
-    if ids.len() == 1 {
-        return vec![run_case(sweep, ids[0], ws)];
-    }
-    let start = Instant::now();
     let mut outcomes: Vec<Option<Outcome>> = ids.iter().map(|_| None).collect();
-    let mut ready: Vec<(usize, raceway_core::CaseParams)> = Vec::new();
-    let mut config: Option<raceway_core::SolverConfig> = None;
+    let mut groups: Vec<(
+        raceway_core::SolverConfig,
+        Vec<(usize, raceway_core::CaseParams)>,
+    )> = Vec::new();
     for (slot, &id) in ids.iter().enumerate() {
+        let start = Instant::now();
         match sweep.case(id) {
             Err(problem) => {
                 outcomes[slot] = Some(Outcome {
                     id,
-                    wall_s: 0.0,
+                    wall_s: start.elapsed().as_secs_f64(),
                     result: Err(problem.to_string()),
                 })
             }
-            Ok(case) => {
-                if config.as_ref().is_some_and(|c| *c != case.config) {
-                    // Settings differ within the batch: one by one.
-                    return ids.iter().map(|&id| run_case(sweep, id, ws)).collect();
-                }
-                config = Some(case.config);
-                ready.push((slot, case.params));
-            }
+            Ok(case) => match groups.iter_mut().find(|(c, _)| *c == case.config) {
+                Some((_, group)) => group.push((slot, case.params)),
+                None => groups.push((case.config, vec![(slot, case.params)])),
+            },
         }
     }
-    if let Some(config) = config {
-        let params: Vec<&raceway_core::CaseParams> = ready.iter().map(|(_, p)| p).collect();
+    for (config, group) in groups {
+        let start = Instant::now();
+        let params: Vec<&raceway_core::CaseParams> = group.iter().map(|(_, p)| p).collect();
         let results = catch_unwind(AssertUnwindSafe(|| ws.simulate_batch(&params, &config)));
-        let share_s = start.elapsed().as_secs_f64() / ready.len() as f64;
-        match results {
-            Ok(results) => {
-                for ((slot, _), result) in ready.iter().zip(results) {
-                    let result = match result {
-                        Ok(mut r) => {
+        let share_s = start.elapsed().as_secs_f64() / group.len() as f64;
+        let results: Vec<Result<raceway_core::CaseResult, String>> = match results {
+            Ok(results) => results
+                .into_iter()
+                .map(|result| {
+                    result
+                        .map(|mut r| {
                             if let Some(s) = &mut r.spectrum {
                                 output::truncate_spectrum(s, sweep.output.spectra_max_hz);
                             }
-                            Ok(r)
-                        }
-                        Err(e) => Err(e.to_string()),
-                    };
-                    outcomes[*slot] = Some(Outcome {
-                        id: ids[*slot],
-                        wall_s: share_s,
-                        result,
-                    });
-                }
-            }
+                            r
+                        })
+                        .map_err(|e| e.to_string())
+                })
+                .collect(),
             Err(panic) => {
                 *ws = Workspace::new();
                 let what = panic_text(&*panic);
-                for (slot, _) in &ready {
-                    outcomes[*slot] = Some(Outcome {
-                        id: ids[*slot],
-                        wall_s: share_s,
-                        result: Err(format!("internal error: the solver panicked: {what}")),
-                    });
-                }
+                group
+                    .iter()
+                    .map(|_| Err(format!("internal error: the solver panicked: {what}")))
+                    .collect()
             }
+        };
+        for ((slot, _), result) in group.iter().zip(results) {
+            outcomes[*slot] = Some(Outcome {
+                id: ids[*slot],
+                wall_s: share_s,
+                result,
+            });
         }
     }
     outcomes
