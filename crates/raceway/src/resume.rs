@@ -791,6 +791,7 @@ pub fn assemble(
         schema.clone(),
         Some(output::properties(sweep, "cases", 4096)?),
     )?;
+    // Each source's last case id: it is closed once that is written.
     let last: Vec<Option<i64>> = sources
         .iter()
         .map(|s| s.ids.iter().max().copied())
@@ -847,7 +848,7 @@ pub fn assemble(
 
     let mut long_files: [Option<PendingFile>; 3] = [None, None, None];
     for t in LongTable::ALL.into_iter().filter(|t| t.enabled(sweep)) {
-        long_files[t.index()] = Some(write_long(sweep, dir, sources, &order, t)?);
+        long_files[t.index()] = Some(write_long(sweep, dir, sources, &order, &last, t)?);
     }
 
     let [spectra_file, waveforms_file, poincare_file] = long_files;
@@ -891,6 +892,7 @@ fn write_long(
     dir: &Path,
     sources: &[Source],
     order: &[(i64, usize, usize)],
+    last: &[Option<i64>],
     table: LongTable,
 ) -> Result<PendingFile> {
     let schema = table.schema();
@@ -900,11 +902,8 @@ fn write_long(
         schema.clone(),
         Some(output::properties(sweep, table.name(), 262_144)?),
     )?;
-    // Each source is opened when its first case comes and closed after its last.
-    let last: Vec<Option<i64>> = sources
-        .iter()
-        .map(|s| s.ids.iter().max().copied())
-        .collect();
+    // Each source is opened when its first case comes and closed after its
+    // last (`last[source]`).
     let mut open: BTreeMap<usize, SpectraStream> = BTreeMap::new();
     let mut buf: Vec<RecordBatch> = Vec::new();
     let mut buf_rows = 0;
