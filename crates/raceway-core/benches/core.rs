@@ -5,13 +5,13 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use raceway_core::batch::{InertialBatch, LANES};
-use raceway_core::equilibrium;
-use raceway_core::features::spectral_features;
-use raceway_core::integrate::Rk4;
+use raceway_core::model::batch::{InertialBatch, LANES};
+use raceway_core::model::equilibrium;
 use raceway_core::model::{InertialBearing, MasslessBearing};
-use raceway_core::ode::OdeSystem;
-use raceway_core::spectrum::SpectrumPlan;
+use raceway_core::signal::features::spectral_features;
+use raceway_core::signal::spectrum::SpectrumPlan;
+use raceway_core::solve::integrate::Rk4;
+use raceway_core::solve::ode::OdeSystem;
 use raceway_core::{BallModel, CaseParams, CaseSpec, SolverConfig, simulate};
 use realfft::RealFftPlanner;
 use rustfft::FftPlanner;

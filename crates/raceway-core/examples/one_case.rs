@@ -36,7 +36,7 @@ fn main() {
             }
             let sp = r.spectrum.as_ref().unwrap();
             let n = 2 * (sp.amp_ms2.len() - 1);
-            let third = raceway_core::spectrum::find_peak(
+            let third = raceway_core::signal::spectrum::find_peak(
                 &sp.amp_ms2,
                 n,
                 config.sample_rate_hz,

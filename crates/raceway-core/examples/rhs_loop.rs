@@ -4,10 +4,10 @@
 //! printed is per case).
 use std::hint::black_box;
 
-use raceway_core::batch::{InertialBatch, LANES};
-use raceway_core::equilibrium;
 use raceway_core::model::InertialBearing;
-use raceway_core::ode::OdeSystem;
+use raceway_core::model::batch::{InertialBatch, LANES};
+use raceway_core::model::equilibrium;
+use raceway_core::solve::ode::OdeSystem;
 use raceway_core::{BallModel, CaseParams, CaseSpec};
 
 fn main() {

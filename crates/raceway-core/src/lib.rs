@@ -6,32 +6,32 @@
 //! contract it implements is `shared/MODEL.md` of the project; each module
 //! cites the section it implements.
 //!
-//! Entry point: [`simulate`] (one case), with [`CaseParams`] (validated
-//! physics, built from a [`CaseSpec`]) and [`SolverConfig`].
+//! Entry point: [`simulate`] (one case) or [`Workspace::simulate_batch`]
+//! (cases in SIMD lanes), with [`CaseParams`] (validated physics, built from
+//! a [`CaseSpec`]) and [`SolverConfig`].
+//!
+//! Folders by stage, imports one way (`simulate` → `model`, `solve`,
+//! `signal`; `model` → `solve::ode`; `signal` → `model::kinematics`):
+//! - [`model`]: the bearing (parameters, contacts, defect, equations of
+//!   motion, equilibrium);
+//! - [`solve`]: the ODE trait and integrators, knowing nothing of bearings;
+//! - [`signal`]: sampling, spectra, features, Poincaré section;
+//! - [`simulate`]: one case end to end, and batches of cases.
 
-pub mod batch;
-pub mod defect;
-pub mod equilibrium;
 pub mod error;
-pub mod features;
-pub mod hertz;
-pub mod integrate;
-pub mod kinematics;
 pub mod model;
-pub mod ode;
-pub mod params;
-pub mod poincare;
-pub mod sampling;
+pub mod signal;
 pub mod simulate;
-pub mod spectrum;
+pub mod solve;
 #[cfg(test)]
 mod test_util;
 mod trig;
 
 pub use error::{CaseError, ParamError};
-pub use features::{FEATURE_COLUMNS, Features};
-pub use params::{BallModel, CaseParams, CaseSpec, DefectProfile};
+pub use model::batch::LANES;
+pub use model::params::{BallModel, CaseParams, CaseSpec, DefectProfile};
+pub use signal::features::{FEATURE_COLUMNS, Features};
 pub use simulate::{
     CaseResult, EquilibriumSummary, Method, RecordedSignals, Simd, SolverConfig, SolverStats,
-    SpectrumOutput, simulate,
+    SpectrumOutput, Workspace, simulate,
 };

@@ -1,11 +1,11 @@
 //! Physics validation of the solver against analytic results and the
 //! contract's reference figures (MODEL.md §5–8). Each test can fail.
 
-use raceway_core::equilibrium;
-use raceway_core::integrate::{Dopri5, Rk4, Tolerances};
+use raceway_core::model::equilibrium;
 use raceway_core::model::{InertialBearing, state_scales};
-use raceway_core::ode::OdeSystem;
-use raceway_core::spectrum::find_peak;
+use raceway_core::signal::spectrum::find_peak;
+use raceway_core::solve::integrate::{Dopri5, Rk4, Tolerances};
+use raceway_core::solve::ode::OdeSystem;
 use raceway_core::{BallModel, CaseError, CaseParams, CaseSpec, Method, SolverConfig, simulate};
 
 fn rel(a: f64, b: f64) -> f64 {

@@ -27,7 +27,7 @@ use std::time::{Duration, Instant, SystemTime};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use raceway_core::FEATURE_COLUMNS;
-use raceway_core::batch::LANES;
+use raceway_core::model::batch::LANES;
 use raceway_core::simulate::Workspace;
 
 use crate::keys::KEYS;

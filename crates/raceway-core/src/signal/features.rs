@@ -1,7 +1,7 @@
 //! The features of one case (MODEL.md §7): the columns of the results table.
 
-use crate::kinematics::Kinematics;
-use crate::spectrum::{SpectrumPlan, find_peak};
+use crate::model::kinematics::Kinematics;
+use crate::signal::spectrum::{SpectrumPlan, find_peak};
 
 /// Every feature of one case. Units are in the names.
 #[derive(Clone, Debug, PartialEq)]
@@ -43,7 +43,7 @@ pub struct Features {
     /// Largest squared-envelope line within ±2 % of BPFO, (m/s²)².
     pub env_bpfo_amp_ms2sq: f64,
     /// Period of the response in BPFO periods (1..=8), 0 when the
-    /// stroboscopic section does not repeat (see [`crate::poincare`]).
+    /// stroboscopic section does not repeat (see [`crate::signal::poincare`]).
     pub response_period: f64,
     /// Spread of the section's y values, µm.
     pub poincare_spread_um: f64,

@@ -8,19 +8,19 @@
 use realfft::RealFftPlanner;
 use rustfft::FftPlanner;
 
-use crate::batch::{InertialBatch, LANES};
-use crate::equilibrium::{self, Equilibrium};
 use crate::error::CaseError;
-use crate::features::{Features, spectral_features, time_stats};
-use crate::integrate::{AdaptiveError, Dopri5, Rk4, Tolerances};
-use crate::model::{
+use crate::model::batch::{InertialBatch, LANES};
+use crate::model::bearing::{
     ContactObserver, InertialBearing, MasslessBearing, X_ACCEL, Y_ACCEL, state_scales,
 };
-use crate::ode::OdeSystem;
-use crate::params::{BallModel, CaseParams};
-use crate::poincare::{Periodicity, SectionSampler};
-use crate::sampling::Decimator;
-use crate::spectrum::SpectrumPlan;
+use crate::model::equilibrium::{self, Equilibrium};
+use crate::model::params::{BallModel, CaseParams};
+use crate::signal::features::{Features, spectral_features, time_stats};
+use crate::signal::poincare::{Periodicity, SectionSampler};
+use crate::signal::sampling::Decimator;
+use crate::signal::spectrum::SpectrumPlan;
+use crate::solve::integrate::{AdaptiveError, Dopri5, Rk4, Tolerances};
+use crate::solve::ode::OdeSystem;
 
 /// The integration method and its accuracy setting.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -32,7 +32,7 @@ pub enum Method {
     },
     /// Dormand–Prince 5(4) with dense output. The absolute tolerance of each
     /// state component is rtol × its scale (1 µm for displacements, 1 mm/s
-    /// for velocities; see [`crate::model::state_scales`]).
+    /// for velocities; see [`crate::model::bearing::state_scales`]).
     Adaptive {
         /// Relative tolerance.
         rtol: f64,
@@ -450,7 +450,7 @@ impl Workspace {
     /// (bitwise the same features), but fixed-step cases of the inertial
     /// model with the same ball count go through the integrator
     /// [`LANES`] (or, for a remainder, two) at a time, one per SIMD lane
-    /// ([`crate::batch`]), which is
+    /// ([`crate::model::batch`]), which is
     /// several times cheaper per case. Whatever cannot be batched (the
     /// adaptive method, massless balls, a short group) runs one by one.
     pub fn simulate_batch(
@@ -477,7 +477,7 @@ impl Workspace {
             let spec = cases[i].spec();
             let batchable = p.steps_per_sample.is_some()
                 && spec.balls == BallModel::Inertial
-                && spec.n_balls <= crate::model::SMALL_BALLS;
+                && spec.n_balls <= crate::model::bearing::SMALL_BALLS;
             if !batchable {
                 single.push(i);
                 continue;
@@ -831,7 +831,7 @@ impl<'a> Sink<'a> {
     }
 
     /// The recording, with the integrator's statistics.
-    fn into_recording(self, stats: crate::integrate::IntegratorStats) -> Recording {
+    fn into_recording(self, stats: crate::solve::integrate::IntegratorStats) -> Recording {
         let periodicity = self.section.periodicity();
         let section_y_um = self.section.points().iter().map(|p| p[1] * 1e6).collect();
         Recording {
@@ -934,7 +934,7 @@ fn record_rk4<M: OdeSystem + ContactObserver>(
     plan: &RecordPlan,
     guard: &Guard,
     sink: &mut Sink<'_>,
-) -> Result<crate::integrate::IntegratorStats, CaseError> {
+) -> Result<crate::solve::integrate::IntegratorStats, CaseError> {
     // The exact step that divides the period.
     let h = plan.period_s / steps_per_sample as f64;
     let mut rk = Rk4::new(model.dim());
@@ -994,7 +994,7 @@ fn record_rk4_batch<const L: usize>(
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
-) -> [Result<crate::integrate::IntegratorStats, CaseError>; L] {
+) -> [Result<crate::solve::integrate::IntegratorStats, CaseError>; L] {
     let plan = &preps[0].plan;
     let h = plan.period_s / steps_per_sample as f64;
     let d = batch.lane_dim();
@@ -1090,7 +1090,7 @@ fn record_rk4_batch_avx2<const L: usize>(
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
-) -> [Result<crate::integrate::IntegratorStats, CaseError>; L] {
+) -> [Result<crate::solve::integrate::IntegratorStats, CaseError>; L] {
     record_rk4_batch(batch, preps, steps_per_sample, sinks)
 }
 
@@ -1104,7 +1104,7 @@ fn record_rk4_batch_dispatch<const L: usize>(
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
-) -> [Result<crate::integrate::IntegratorStats, CaseError>; L] {
+) -> [Result<crate::solve::integrate::IntegratorStats, CaseError>; L] {
     #[cfg(target_arch = "x86_64")]
     if simd == Simd::Best && std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: `record_rk4_batch_avx2` only requires AVX2, which the
@@ -1123,7 +1123,7 @@ fn record_adaptive<M: OdeSystem + ContactObserver>(
     plan: &RecordPlan,
     guard: &Guard,
     sink: &mut Sink<'_>,
-) -> Result<crate::integrate::IntegratorStats, CaseError> {
+) -> Result<crate::solve::integrate::IntegratorStats, CaseError> {
     const H0_S: f64 = 1e-7;
     // Cap the step so that no defect wave (≥ ~0.1 ms at the speeds of
     // interest) can be stepped over unseen.
@@ -1172,7 +1172,7 @@ fn record_adaptive<M: OdeSystem + ContactObserver>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::{CaseSpec, DefectProfile};
+    use crate::model::params::{CaseSpec, DefectProfile};
 
     fn case(rpm: f64, amp_um: f64, load_n: f64) -> CaseParams {
         let mut spec = CaseSpec::paper_table1(rpm);

@@ -2,7 +2,7 @@
 
 use std::f64::consts::{PI, TAU};
 
-use crate::params::DefectProfile;
+use crate::model::params::DefectProfile;
 
 /// The removed-material profile w(θ) of the outer raceway, m.
 ///

@@ -8,8 +8,8 @@
 use std::f64::consts::PI;
 
 use crate::error::ParamError;
-use crate::hertz::HertzConstants;
-use crate::kinematics::Kinematics;
+use crate::model::hertz::HertzConstants;
+use crate::model::kinematics::Kinematics;
 
 /// Shape of the material removed from the outer raceway (MODEL.md §4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -190,7 +190,7 @@ impl CaseParams {
                 requirement: "at least 3 balls".into(),
             });
         }
-        if s.n_balls > crate::model::MAX_BALLS {
+        if s.n_balls > crate::model::bearing::MAX_BALLS {
             return Err(ParamError::OutOfRange {
                 field: "n_balls",
                 value: s.n_balls as f64,

@@ -12,9 +12,9 @@
 use std::cell::Cell;
 use std::f64::consts::PI;
 
-use crate::defect::Defect;
-use crate::ode::OdeSystem;
-use crate::params::{BallModel, CaseParams};
+use crate::model::defect::Defect;
+use crate::model::params::{BallModel, CaseParams};
+use crate::solve::ode::OdeSystem;
 
 /// Index of ẍ in the state derivative (and of ẋ in the state).
 pub const X_ACCEL: usize = 2;
@@ -499,7 +499,7 @@ pub fn state_scales(balls: BallModel, n_balls: usize) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::{CaseSpec, DefectProfile};
+    use crate::model::params::{CaseSpec, DefectProfile};
 
     /// MODEL.md §5 written out literally, one ball at a time.
     fn literal_rhs(p: &CaseParams, t: f64, y: &[f64]) -> Vec<f64> {

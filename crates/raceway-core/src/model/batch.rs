@@ -10,13 +10,13 @@
 //! Invariant: each lane does exactly the arithmetic of the scalar
 //! [`InertialBearing`] on that case (same operations in the same order), so
 //! a batched case is bitwise the case run alone. The integrators know
-//! nothing of this: the generic [`crate::integrate::Rk4`] steps the batch as
+//! nothing of this: the generic [`crate::solve::integrate::Rk4`] steps the batch as
 //! one system.
 
 use std::cell::Cell;
 
-use crate::model::{InertialBearing, SMALL_BALLS, pos_pow15};
-use crate::ode::OdeSystem;
+use crate::model::bearing::{InertialBearing, SMALL_BALLS, pos_pow15};
+use crate::solve::ode::OdeSystem;
 
 /// Cases per batch: four lanes fill an AVX2 register (two SSE2 registers).
 pub const LANES: usize = 4;
@@ -89,7 +89,7 @@ impl<const L: usize> InertialBatch<L> {
             defect_wavenumber_per_rad: per_lane(&|m| m.common.defect.wavenumber_per_rad),
             defect_half_arc_rad: per_lane(&|m| 0.5 * m.common.defect.arc_rad),
             defect_flat: std::array::from_fn(|l| {
-                lanes[l].common.defect.profile == crate::params::DefectProfile::Flat
+                lanes[l].common.defect.profile == crate::model::params::DefectProfile::Flat
             }),
             cage_speed_rad_s: per_lane(&|m| m.common.cage_speed_rad_s),
             shaft_speed_rad_s: per_lane(&|m| m.common.shaft_speed_rad_s),
@@ -152,8 +152,8 @@ impl<const L: usize> InertialBatch<L> {
     /// Per lane: the index (as a float) of the one ball that can be inside
     /// the defect arc at `t_s`, and its depth w, m (0 outside the arc or on
     /// a healthy raceway). The arithmetic of
-    /// [`crate::model::BearingCommon::defect_depth`] and
-    /// [`crate::defect::Defect::depth_at`], lane by lane, with the integer
+    /// [`crate::model::bearing::BearingCommon::defect_depth`] and
+    /// [`crate::model::defect::Defect::depth_at`], lane by lane, with the integer
     /// remainder done exactly in floats and the branches turned into selects.
     #[inline(always)]
     fn defect_depths(&self, t_s: f64) -> ([f64; L], [f64; L]) {
@@ -393,8 +393,8 @@ impl<const L: usize> V<L> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::ContactObserver;
-    use crate::params::{CaseParams, CaseSpec, DefectProfile};
+    use crate::model::bearing::ContactObserver;
+    use crate::model::params::{CaseParams, CaseSpec, DefectProfile};
 
     fn lane_params() -> [CaseParams; LANES] {
         let mk = |rpm: f64, amp_um: f64, load_n: f64, profile: DefectProfile, e_um: f64| {

@@ -8,7 +8,7 @@
 //!
 //! Both count their work in [`IntegratorStats`]. Neither allocates per step.
 
-use crate::ode::OdeSystem;
+use crate::solve::ode::OdeSystem;
 
 /// Work counters of an integration.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

@@ -16,7 +16,7 @@ use std::f64::consts::PI;
 use nalgebra::{Matrix2, Vector2};
 
 use crate::error::CaseError;
-use crate::params::{BallModel, CaseParams};
+use crate::model::params::{BallModel, CaseParams};
 
 /// The equilibrium state and the ball loads there.
 #[derive(Clone, Debug, PartialEq)]
@@ -297,9 +297,9 @@ pub fn solve(params: &CaseParams) -> Result<Equilibrium, CaseError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{InertialBearing, MasslessBearing};
-    use crate::ode::OdeSystem;
-    use crate::params::CaseSpec;
+    use crate::model::bearing::{InertialBearing, MasslessBearing};
+    use crate::model::params::CaseSpec;
+    use crate::solve::ode::OdeSystem;
 
     fn healthy(rpm: f64) -> CaseSpec {
         let mut s = CaseSpec::paper_table1(rpm);

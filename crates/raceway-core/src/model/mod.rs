@@ -1,0 +1,24 @@
+//! The bearing: parameters, kinematics, Hertz contacts, the defect, the
+//! equations of motion (one case, and L cases in SIMD lanes) and the static
+//! equilibrium that starts every case (MODEL.md §1–5).
+//!
+//! Owns the physics. May import: [`crate::solve::ode`] (the `OdeSystem`
+//! trait it implements), [`crate::error`], the private `trig` kernels.
+//! Knows nothing of integrators, sampling or spectra.
+//!
+//! Inside, imports run one way: `kinematics`, `hertz`, `defect` are leaves;
+//! `params` validates a spec with them; `bearing` and `equilibrium` read
+//! `params`; `batch` is `bearing` in lanes.
+
+pub mod batch;
+pub mod bearing;
+pub mod defect;
+pub mod equilibrium;
+pub mod hertz;
+pub mod kinematics;
+pub mod params;
+
+pub use bearing::{
+    BearingCommon, ContactObserver, InertialBearing, MAX_BALLS, MasslessBearing, X_ACCEL, Y_ACCEL,
+    state_scales,
+};
