@@ -29,7 +29,8 @@ mod trig;
 
 pub use error::{CaseError, ParamError};
 pub use model::batch::LANES;
-pub use model::params::{BallModel, CaseParams, CaseSpec, DefectProfile};
+pub use model::defect::DefectProfile;
+pub use model::params::{BallModel, CaseParams, CaseSpec, MAX_BALLS};
 pub use signal::features::{FEATURE_COLUMNS, Features};
 pub use simulate::{
     CaseResult, EquilibriumSummary, Method, RecordedSignals, Simd, SolverConfig, SolverStats,

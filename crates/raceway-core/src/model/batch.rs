@@ -89,7 +89,7 @@ impl<const L: usize> InertialBatch<L> {
             defect_wavenumber_per_rad: per_lane(&|m| m.common.defect.wavenumber_per_rad),
             defect_half_arc_rad: per_lane(&|m| 0.5 * m.common.defect.arc_rad),
             defect_flat: std::array::from_fn(|l| {
-                lanes[l].common.defect.profile == crate::model::params::DefectProfile::Flat
+                lanes[l].common.defect.profile == crate::model::defect::DefectProfile::Flat
             }),
             cage_speed_rad_s: per_lane(&|m| m.common.cage_speed_rad_s),
             shaft_speed_rad_s: per_lane(&|m| m.common.shaft_speed_rad_s),
@@ -394,7 +394,8 @@ impl<const L: usize> V<L> {
 mod tests {
     use super::*;
     use crate::model::bearing::ContactObserver;
-    use crate::model::params::{CaseParams, CaseSpec, DefectProfile};
+    use crate::model::defect::DefectProfile;
+    use crate::model::params::{CaseParams, CaseSpec};
 
     fn lane_params() -> [CaseParams; LANES] {
         let mk = |rpm: f64, amp_um: f64, load_n: f64, profile: DefectProfile, e_um: f64| {

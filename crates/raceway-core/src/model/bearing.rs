@@ -13,7 +13,7 @@ use std::cell::Cell;
 use std::f64::consts::PI;
 
 use crate::model::defect::Defect;
-use crate::model::params::{BallModel, CaseParams};
+use crate::model::params::{BallModel, CaseParams, MAX_BALLS};
 use crate::solve::ode::OdeSystem;
 
 /// Index of ẍ in the state derivative (and of ẋ in the state).
@@ -269,9 +269,6 @@ impl MasslessBearing {
     }
 }
 
-/// Largest ball count (the parameters are validated against it).
-pub const MAX_BALLS: usize = 64;
-
 /// Stack-buffer capacity of the common path: bearings of up to 16 balls
 /// (nearly all deep-groove sizes) use 16-element buffers, larger ones 64.
 /// Zeroing 64-element buffers costs a quarter of an evaluation, measured.
@@ -499,7 +496,8 @@ pub fn state_scales(balls: BallModel, n_balls: usize) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::params::{CaseSpec, DefectProfile};
+    use crate::model::defect::DefectProfile;
+    use crate::model::params::CaseSpec;
 
     /// MODEL.md §5 written out literally, one ball at a time.
     fn literal_rhs(p: &CaseParams, t: f64, y: &[f64]) -> Vec<f64> {

@@ -1,8 +1,34 @@
-//! The distributed outer-race defect (MODEL.md §4).
+//! The distributed outer-race defect (MODEL.md §4): its profile names and
+//! the profile w(θ). A leaf: imports nothing of the model.
 
 use std::f64::consts::{PI, TAU};
 
-use crate::model::params::DefectProfile;
+/// Shape of the material removed from the outer raceway (MODEL.md §4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum DefectProfile {
+    /// w(θ) = R_a sin(2π n_w φ / θ_arc) inside the arc (the paper's profile).
+    Sine,
+    /// A flat-bottomed spall: w = R_a inside the arc.
+    Flat,
+}
+
+impl DefectProfile {
+    /// Every profile, in documentation order.
+    pub const ALL: [DefectProfile; 2] = [DefectProfile::Sine, DefectProfile::Flat];
+
+    /// The profile spelled `name` (as in [`DefectProfile::as_str`]).
+    pub fn from_name(name: &str) -> Option<DefectProfile> {
+        DefectProfile::ALL.into_iter().find(|p| p.as_str() == name)
+    }
+
+    /// The spelling used in sweep files and output columns.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            DefectProfile::Sine => "sine",
+            DefectProfile::Flat => "flat",
+        }
+    }
+}
 
 /// The removed-material profile w(θ) of the outer raceway, m.
 ///

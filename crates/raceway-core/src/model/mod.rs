@@ -19,6 +19,6 @@ pub mod kinematics;
 pub mod params;
 
 pub use bearing::{
-    BearingCommon, ContactObserver, InertialBearing, MAX_BALLS, MasslessBearing, X_ACCEL, Y_ACCEL,
+    BearingCommon, ContactObserver, InertialBearing, MasslessBearing, X_ACCEL, Y_ACCEL,
     state_scales,
 };

@@ -8,35 +8,12 @@
 use std::f64::consts::PI;
 
 use crate::error::ParamError;
+use crate::model::defect::DefectProfile;
 use crate::model::hertz::HertzConstants;
 use crate::model::kinematics::Kinematics;
 
-/// Shape of the material removed from the outer raceway (MODEL.md §4).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum DefectProfile {
-    /// w(θ) = R_a sin(2π n_w φ / θ_arc) inside the arc (the paper's profile).
-    Sine,
-    /// A flat-bottomed spall: w = R_a inside the arc.
-    Flat,
-}
-
-impl DefectProfile {
-    /// Every profile, in documentation order.
-    pub const ALL: [DefectProfile; 2] = [DefectProfile::Sine, DefectProfile::Flat];
-
-    /// The profile spelled `name` (as in [`DefectProfile::as_str`]).
-    pub fn from_name(name: &str) -> Option<DefectProfile> {
-        DefectProfile::ALL.into_iter().find(|p| p.as_str() == name)
-    }
-
-    /// The spelling used in sweep files and output columns.
-    pub const fn as_str(self) -> &'static str {
-        match self {
-            DefectProfile::Sine => "sine",
-            DefectProfile::Flat => "flat",
-        }
-    }
-}
+/// Largest ball count (the parameters are validated against it).
+pub const MAX_BALLS: usize = 64;
 
 /// How the balls enter the equations of motion (MODEL.md §5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -190,7 +167,7 @@ impl CaseParams {
                 requirement: "at least 3 balls".into(),
             });
         }
-        if s.n_balls > crate::model::bearing::MAX_BALLS {
+        if s.n_balls > MAX_BALLS {
             return Err(ParamError::OutOfRange {
                 field: "n_balls",
                 value: s.n_balls as f64,

@@ -1172,7 +1172,8 @@ fn record_adaptive<M: OdeSystem + ContactObserver>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::params::{CaseSpec, DefectProfile};
+    use crate::model::defect::DefectProfile;
+    use crate::model::params::CaseSpec;
 
     fn case(rpm: f64, amp_um: f64, load_n: f64) -> CaseParams {
         let mut spec = CaseSpec::paper_table1(rpm);
