@@ -7,12 +7,14 @@
 //! Knows nothing of integrators, sampling or spectra.
 //!
 //! Inside, imports run one way: `kinematics`, `hertz`, `defect` are leaves;
+//! `defect_path` tabulates a `defect`'s ball-centre path;
 //! `params` validates a spec with them; `bearing` and `equilibrium` read
 //! `params`; `batch` is `bearing` in lanes.
 
 pub mod batch;
 pub mod bearing;
 pub mod defect;
+pub mod defect_path;
 pub mod equilibrium;
 pub mod hertz;
 pub mod kinematics;
