@@ -449,7 +449,7 @@ pub fn command(args: &DiffArgs) -> Result<std::process::ExitCode> {
     } else {
         text(&report)
     };
-    crate::emit(&out)?;
+    crate::cli::emit(&out)?;
     Ok(if report.same() {
         std::process::ExitCode::SUCCESS
     } else {

@@ -214,7 +214,7 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
     for f in &assembled.files {
         text.push_str(&format!("  {}\n", f.display()));
     }
-    crate::emit(&text)?;
+    crate::cli::emit(&text)?;
     Ok(if assembled.failed > 0 {
         ExitCode::from(1)
     } else {

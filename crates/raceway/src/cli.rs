@@ -1,0 +1,352 @@
+//! The command line: argument parsing, dispatch to the library, and what
+//! each command prints and exits with.
+//!
+//! `raceway run [SWEEP.toml]` validates a sweep file, runs its cases in
+//! parallel and writes `cases.parquet`, `spectra.parquet` and `summary.json`
+//! to `results/<name>/`; with no file it runs the paper's speed sweep, which
+//! is compiled in. `raceway plan SWEEP.toml` lists the cases without running.
+//! `raceway plot DIR` draws a results folder's figures and `raceway report
+//! DIR` writes its self-contained report.html.
+
+use std::num::NonZeroUsize;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+
+use crate::sweep::Sweep;
+use crate::{diff, merge, plan, plot, report, resume, run, shard};
+
+/// `sweeps/paper-speed.toml`, compiled in so that a fresh clone runs with no
+/// files: the paper's Table 2 (MODEL.md §8).
+const EMBEDDED_SWEEP: &str = include_str!("../../../sweeps/paper-speed.toml");
+/// How the embedded sweep is named in messages and summaries.
+const EMBEDDED_NAME: &str = "paper-speed.toml (embedded)";
+
+/// Exit status when every case ran but some failed (results are written).
+const EXIT_CASES_FAILED: u8 = 1;
+/// Exit status for an invalid sweep file or an I/O error (nothing written).
+const EXIT_ERROR: u8 = 2;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "raceway",
+    version,
+    about = "Parameter sweeps of a ball bearing with a distributed outer-race defect",
+    after_help = "Exit status: 0 all cases ok; 1 the sweep ran but some cases failed \
+                  (results written, failures recorded); 2 invalid sweep file or I/O error; \
+                  130/143 stopped by SIGINT/SIGTERM (finished cases committed: run again to resume)."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run a sweep and write results/<name>/ (cases.parquet, spectra.parquet, summary.json).
+    Run {
+        /// The sweep file; without it, the embedded paper speed sweep
+        /// (sweeps/paper-speed.toml) runs.
+        sweep: Option<PathBuf>,
+        /// Results folder [default: results/<name>, or
+        /// results/<name>/shard-K-of-N with --shard]
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Worker threads [default: all cores]
+        #[arg(long, value_name = "N")]
+        threads: Option<NonZeroUsize>,
+        /// Resume the partial run in the results folder (an error if there
+        /// is none); running the same command again also resumes.
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
+        /// Start over: delete the results (finished or partial) in the folder.
+        #[arg(long)]
+        force: bool,
+        /// Run only shard K of N (counting from 0), or `auto` from Slurm
+        /// array or Kubernetes Indexed Job variables.
+        #[arg(long, value_name = "K/N|auto")]
+        shard: Option<String>,
+        /// Number of shards for `--shard auto` on Kubernetes (the Job's completions).
+        #[arg(long, value_name = "N", requires = "shard")]
+        shards: Option<usize>,
+    },
+    /// Figures of a results folder (written to DIR/plots/): each case's
+    /// spectrum, envelope spectrum and waveform; sweep charts; bifurcation diagram.
+    Plot {
+        /// The results folder of `raceway run`.
+        dir: PathBuf,
+        /// Only this case.
+        #[arg(long, value_name = "ID", conflicts_with = "filter")]
+        case: Option<usize>,
+        /// Only the cases matching KEY=VALUE[,KEY=VALUE...], e.g. 'speed_rpm=1200,defect_amplitude_um=10'.
+        #[arg(long = "where", value_name = "KEY=VALUE,...")]
+        filter: Option<String>,
+        /// Image format.
+        #[arg(long, value_enum, default_value = "png")]
+        format: plot::Format,
+        /// Linear amplitude axes for the spectra [default: logarithmic].
+        #[arg(long)]
+        linear: bool,
+        /// Sweep charts: the parameter on the x axis [default: speed_rpm, or the first varying key].
+        #[arg(long, value_name = "KEY")]
+        x: Option<String>,
+        /// Sweep charts: one line per value of this parameter [default: the next varying key].
+        #[arg(long, value_name = "KEY")]
+        by: Option<String>,
+        /// Sweep charts: the features, comma-separated [default: bpfo_peak_amp_ms2,rms_ms2,env_bpfo_amp_ms2sq,kurtosis].
+        #[arg(long, value_name = "NAMES", value_delimiter = ',')]
+        features: Vec<String>,
+        /// Output folder [default: DIR/plots].
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
+    /// Write DIR/report.html: a self-contained report of a results folder.
+    Report {
+        /// The results folder of `raceway run`.
+        dir: PathBuf,
+        /// Output file [default: DIR/report.html].
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+    },
+    /// Merge the results folders of the shards of one sweep into one.
+    Merge(merge::MergeArgs),
+    /// Compare two results folders case by case (matched by parameters);
+    /// exit 0 same within tolerance, 1 different, 2 not comparable.
+    Diff(diff::DiffArgs),
+    /// Validate a sweep and list its cases without running them.
+    Plan {
+        /// The sweep file; without it, the embedded paper speed sweep.
+        sweep: Option<PathBuf>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Reads and validates the sweep (the embedded one when `path` is None).
+fn load(path: Option<&PathBuf>) -> Result<Sweep> {
+    Ok(load_with_text(path)?.0)
+}
+
+/// The sweep and its file's text.
+fn load_with_text(path: Option<&PathBuf>) -> Result<(Sweep, String)> {
+    let (label, text) = match path {
+        Some(p) => (
+            p.display().to_string(),
+            std::fs::read_to_string(p)
+                .with_context(|| format!("reading sweep file {}", p.display()))?,
+        ),
+        None => (EMBEDDED_NAME.to_string(), EMBEDDED_SWEEP.to_string()),
+    };
+    let sweep = Sweep::parse(&label, &text)?;
+    Ok((sweep, text))
+}
+
+/// Writes to stdout; a closed pipe (`raceway plan x | head`) is not an error.
+pub fn emit(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e).context("writing to stdout"),
+        _ => Ok(()),
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Diff(args) => diff::command(&args),
+        Command::Plan { sweep, json } => {
+            let sweep = load(sweep.as_ref())?;
+            let text = if json {
+                format!("{}\n", serde_json::to_string_pretty(&plan::json(&sweep))?)
+            } else {
+                plan::text(&sweep)
+            };
+            emit(&text)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plot {
+            dir,
+            case,
+            filter,
+            format,
+            linear,
+            x,
+            by,
+            features,
+            out,
+        } => {
+            let (files, notes) = plot::plot(&plot::PlotOptions {
+                dir,
+                case,
+                filter,
+                format,
+                linear,
+                x,
+                by,
+                features,
+                out,
+            })?;
+            for n in notes {
+                eprintln!("raceway plot: {n}");
+            }
+            let mut text = format!("raceway plot: {} figures:\n", files.len());
+            for f in &files {
+                text.push_str(&format!("  {}\n", f.display()));
+            }
+            emit(&text)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Report { dir, out } => {
+            let out = out.unwrap_or_else(|| dir.join("report.html"));
+            report::write(&dir, &out)?;
+            emit(&format!("raceway report: {}\n", out.display()))?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Merge(args) => merge::command(&args),
+        Command::Run {
+            sweep: sweep_path,
+            out,
+            threads,
+            resume,
+            force,
+            shard,
+            shards,
+        } => {
+            let (sweep, sweep_text) = load_with_text(sweep_path.as_ref())?;
+            let shard = shard
+                .map(|s| shard::parse(&s, shards, &|k| std::env::var(k).ok()))
+                .transpose()?;
+            let out_given = out.is_some();
+            let out_dir = out.unwrap_or_else(|| match shard {
+                Some(s) => PathBuf::from("results")
+                    .join(&sweep.name)
+                    .join(format!("shard-{}-of-{}", s.index, s.count)),
+                None => PathBuf::from("results").join(&sweep.name),
+            });
+            let mode = match (resume, force) {
+                (true, _) => resume::Mode::Resume,
+                (_, true) => resume::Mode::Force,
+                _ => resume::Mode::Default,
+            };
+            let threads = threads
+                .map(NonZeroUsize::get)
+                .or_else(|| {
+                    std::thread::available_parallelism()
+                        .ok()
+                        .map(NonZeroUsize::get)
+                })
+                .unwrap_or(1);
+            let report = run::run(
+                &sweep,
+                &run::RunOptions {
+                    out_dir: out_dir.clone(),
+                    threads,
+                    sweep_text,
+                    mode,
+                    shard,
+                },
+            )?;
+            if let Some((signal, committed)) = report.interrupted {
+                let mut again = String::from("raceway run");
+                if let Some(p) = &sweep_path {
+                    again.push_str(&format!(" {}", p.display()));
+                }
+                if out_given {
+                    again.push_str(&format!(" --out {}", out_dir.display()));
+                }
+                if let Some(s) = shard {
+                    again.push_str(&format!(" --shard {s}"));
+                }
+                eprintln!(
+                    "raceway: stopped by signal {signal}: {committed} of {} cases are committed in {}; \
+                     resume with:\n  {again} --resume",
+                    report.total,
+                    out_dir.display()
+                );
+                return Ok(ExitCode::from(128 + signal as u8));
+            }
+            let ok = report.total - report.failed;
+            let mut text = format!(
+                "raceway: {} cases ({ok} ok, {} failed) in {:.2} s; results:\n",
+                report.total, report.failed, report.wall_s
+            );
+            for f in &report.files {
+                text.push_str(&format!("  {}\n", f.display()));
+            }
+            emit(&text)?;
+            if report.failed > 0 {
+                eprintln!(
+                    "raceway: {} case(s) failed; see status/error in cases.parquet and failures in summary.json",
+                    report.failed
+                );
+                Ok(ExitCode::from(EXIT_CASES_FAILED))
+            } else {
+                Ok(ExitCode::SUCCESS)
+            }
+        }
+    }
+}
+
+/// Parses the command line, runs the command and returns its exit status
+/// (errors are printed to stderr and exit with 2).
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(EXIT_ERROR)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn cli_is_well_formed() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn embedded_sweep_is_the_paper_speed_series() {
+        let s = Sweep::parse(EMBEDDED_NAME, EMBEDDED_SWEEP).unwrap();
+        assert_eq!(s.name, "paper-speed");
+        assert_eq!(s.case_count, 4);
+        assert_eq!(
+            s.axes[0].values,
+            [300.0, 600.0, 900.0, 1200.0]
+                .map(crate::keys::Value::Real)
+                .to_vec()
+        );
+    }
+
+    #[test]
+    fn shipped_sweeps_are_valid() {
+        for (file, text, cases) in [
+            (
+                "paper-defect.toml",
+                include_str!("../../../sweeps/paper-defect.toml"),
+                4,
+            ),
+            (
+                "doe-example.toml",
+                include_str!("../../../sweeps/doe-example.toml"),
+                36,
+            ),
+            (
+                "doe-lhs.toml",
+                include_str!("../../../sweeps/doe-lhs.toml"),
+                16,
+            ),
+        ] {
+            let s = Sweep::parse(file, text).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(s.case_count, cases, "{file}");
+        }
+    }
+}
