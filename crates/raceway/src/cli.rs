@@ -16,7 +16,10 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use crate::sweep::Sweep;
-use crate::{diff, merge, plan, plot, report, resume, run, shard};
+use crate::analysis::{diff, plot, report};
+use crate::run::{self, shard};
+use crate::store::{merge, resume};
+use crate::sweep::plan;
 
 /// `sweeps/paper-speed.toml`, compiled in so that a fresh clone runs with no
 /// files: the paper's Table 2 (MODEL.md §8).
@@ -321,7 +324,7 @@ mod tests {
         assert_eq!(
             s.axes[0].values,
             [300.0, 600.0, 900.0, 1200.0]
-                .map(crate::keys::Value::Real)
+                .map(crate::sweep::keys::Value::Real)
                 .to_vec()
         );
     }

@@ -11,7 +11,7 @@ use arrow::datatypes::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use proptest::prelude::*;
 
-use crate::keys::KEYS;
+use crate::sweep::keys::KEYS;
 use crate::sweep::Sweep;
 
 const SEEDS: [&str; 5] = [
@@ -139,12 +139,12 @@ fn apply(text: &str, e: &Edit) -> String {
 fn check_cases_bytes(dir: &Path, bytes: &[u8]) -> Result<(), TestCaseError> {
     let path = dir.join("input.parquet");
     std::fs::write(&path, bytes).map_err(|e| TestCaseError::fail(e.to_string()))?;
-    let read = std::panic::catch_unwind(|| crate::results::read_cases(&path).map(|_| ()));
+    let read = std::panic::catch_unwind(|| crate::store::results::read_cases(&path).map(|_| ()));
     let diffed = std::panic::catch_unwind(|| {
-        crate::diff::diff(
+        crate::analysis::diff::diff(
             &path,
             &path,
-            crate::diff::Tolerances::new(0.0, 0.0, &[]).unwrap(),
+            crate::analysis::diff::Tolerances::new(0.0, 0.0, &[]).unwrap(),
         )
         .map(|_| ())
     });
@@ -256,7 +256,7 @@ proptest! {
         let dir = tempfile::tempdir().map_err(|e| TestCaseError::fail(e.to_string()))?;
         let path = dir.path().join("input.parquet");
         std::fs::write(&path, &bytes).map_err(|e| TestCaseError::fail(e.to_string()))?;
-        let e = crate::results::read_cases(&path).unwrap_err();
+        let e = crate::store::results::read_cases(&path).unwrap_err();
         let msg = format!("{e:#}");
         prop_assert!(msg.contains("input.parquet") && msg.contains("not a raceway cases table"), "{}", msg);
         check_cases_bytes(dir.path(), &bytes)?;

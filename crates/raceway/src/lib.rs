@@ -7,19 +7,10 @@
 //! `raceway plot DIR` draws a results folder's figures and `raceway report
 //! DIR` writes its self-contained report.html.
 
+pub mod analysis;
 pub mod cli;
-pub mod diff;
 #[cfg(test)]
 mod fuzz_tests;
-pub mod keys;
-pub mod merge;
-pub mod output;
-pub mod plan;
-pub mod plot;
-pub mod report;
-pub mod results;
-pub mod resume;
 pub mod run;
-pub mod sample;
-pub mod shard;
+pub mod store;
 pub mod sweep;

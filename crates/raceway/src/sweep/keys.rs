@@ -411,7 +411,7 @@ mod tests {
 
     #[test]
     fn every_key_is_documented_in_the_sweeps_readme() {
-        let readme = include_str!("../../../sweeps/README.md");
+        let readme = include_str!("../../../../sweeps/README.md");
         for k in KEYS {
             assert!(
                 readme.contains(&format!("`{}`", k.name)),

@@ -22,7 +22,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use crate::keys::{self, KEYS};
+use crate::sweep::keys::{self, KEYS};
 
 /// Width and height of every figure, px.
 pub const FIGURE_SIZE: (u32, u32) = (1000, 600);
@@ -35,7 +35,7 @@ pub const DEFAULT_FEATURES: &[&str] = &[
 ];
 /// Font family the embedded font is registered under.
 const FONT: &str = "sans-serif";
-static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
 fn register_font() {
@@ -1120,7 +1120,7 @@ fn save(
         Format::Svg => render_svg(fig, FIGURE_SIZE)?.into_bytes(),
     };
     // Written under a temporary name and renamed, like the results.
-    let (pending, mut f) = crate::output::PendingFile::create(dir, &file_name)?;
+    let (pending, mut f) = crate::store::output::PendingFile::create(dir, &file_name)?;
     f.write_all(&bytes)
         .with_context(|| format!("writing {}", dir.join(&file_name).display()))?;
     drop(f);

@@ -13,7 +13,7 @@ use arrow::array::{Array, AsArray, RecordBatch};
 use arrow::datatypes::{DataType, Float64Type, Int64Type, SchemaRef};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
-use crate::output;
+use crate::store::output;
 
 /// One column of a cases table, as plain vectors.
 #[derive(Clone, Debug, PartialEq)]
@@ -40,7 +40,7 @@ impl Col {
     /// words as written, reals in shortest round-trip form.
     pub fn text(&self, i: usize) -> String {
         match self {
-            Col::F64(v) => v[i].map_or("-".into(), crate::keys::fmt_real),
+            Col::F64(v) => v[i].map_or("-".into(), crate::sweep::keys::fmt_real),
             Col::I64(v) => v[i].map_or("-".into(), |x| x.to_string()),
             Col::Str(v) => v[i].clone().unwrap_or_else(|| "-".into()),
         }

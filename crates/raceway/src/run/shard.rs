@@ -13,7 +13,7 @@ use std::collections::BinaryHeap;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::keys::{self, Value};
+use crate::sweep::keys::{self, Value};
 use crate::sweep::Sweep;
 
 /// Shard `index` of `count` (counting from 0).

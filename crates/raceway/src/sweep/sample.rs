@@ -30,7 +30,7 @@ use std::ops::Range;
 
 use toml::Spanned;
 
-use crate::keys::{self, KEYS, Kind};
+use crate::sweep::keys::{self, KEYS, Kind};
 
 /// Most points a sample may have.
 pub const MAX_POINTS: usize = 1_000_000;

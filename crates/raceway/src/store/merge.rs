@@ -14,9 +14,9 @@ use std::time::SystemTime;
 
 use anyhow::{Context, Result, bail};
 
-use crate::output::LongTable;
-use crate::results;
-use crate::resume::{self, Manifest, Source};
+use crate::store::output::LongTable;
+use crate::store::results;
+use crate::store::resume::{self, Manifest, Source};
 use crate::sweep::Sweep;
 
 /// `raceway merge` arguments.

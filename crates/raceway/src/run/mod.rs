@@ -15,6 +15,8 @@
 //! flat however many cases the sweep has); it waits only in the rare case
 //! where one case runs for longer than that many others together.
 
+pub mod shard;
+
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -30,9 +32,9 @@ use raceway_core::FEATURE_COLUMNS;
 use raceway_core::batch::LANES;
 use raceway_core::simulate::Workspace;
 
-use crate::keys::KEYS;
-use crate::output::{self, Outcome};
-use crate::resume;
+use crate::sweep::keys::KEYS;
+use crate::store::output::{self, Outcome};
+use crate::store::resume;
 use crate::sweep::Sweep;
 
 /// How often the plain (non-terminal) progress log prints a line.
@@ -55,7 +57,7 @@ pub struct RunOptions {
     /// What to do with an existing results folder.
     pub mode: resume::Mode,
     /// Run only this shard.
-    pub shard: Option<crate::shard::Shard>,
+    pub shard: Option<crate::run::shard::Shard>,
 }
 
 /// What a run did.
@@ -300,7 +302,7 @@ fn signals() -> Result<(Arc<AtomicBool>, Arc<AtomicUsize>)> {
 pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     let dir = &opts.out_dir;
     let all: Vec<usize> = match opts.shard {
-        Some(s) => crate::shard::ids(sweep, s),
+        Some(s) => crate::run::shard::ids(sweep, s),
         None => (0..sweep.case_count).collect(),
     };
     let session = resume::Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
@@ -549,7 +551,7 @@ pub fn summary_json(
         "throughput_cases_per_s": total as f64 / wall_s.max(1e-9),
         "peak_rss_mib": peak_rss_mib(),
         "axes": axes,
-        "sample": sweep.sample.as_ref().map(crate::sample::Sample::to_json),
+        "sample": sweep.sample.as_ref().map(crate::sweep::sample::Sample::to_json),
         "fixed": fixed,
         "output": {
             "spectra": sweep.output.spectra,

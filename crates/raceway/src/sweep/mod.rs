@@ -11,6 +11,10 @@
 //! Cases are computed on demand from their id, so a sweep of any size takes
 //! the same memory.
 
+pub mod keys;
+pub mod plan;
+pub mod sample;
+
 use std::collections::BTreeMap;
 use std::fmt;
 use std::ops::Range;
@@ -20,8 +24,8 @@ use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use toml::Spanned;
 
-use crate::keys::{self, KEYS, Kind, Section, Value};
-use crate::sample::Sample;
+use crate::sweep::keys::{KEYS, Kind, Section, Value};
+use crate::sweep::sample::Sample;
 
 /// Most values one axis may have.
 pub const MAX_AXIS_LEN: usize = 1_000_000;
@@ -670,7 +674,7 @@ impl Sweep {
                     mentioned[i] = true;
                 }
             }
-            match crate::sample::parse(table.get_ref(), Some(table.span())) {
+            match crate::sweep::sample::parse(table.get_ref(), Some(table.span())) {
                 Err(list) => {
                     for (span, msg) in list {
                         problems.push(span, msg);
@@ -1104,7 +1108,7 @@ mod tests {
         // The same file gives these values on every machine (PRNG,
         // permutations, log mapping and rounding are all raceway's own): a
         // change here changes the cases of every sampled sweep.
-        let s = parse(include_str!("../../../sweeps/doe-lhs.toml")).unwrap();
+        let s = parse(include_str!("../../../../sweeps/doe-lhs.toml")).unwrap();
         let keys = ["speed_rpm", "defect_amplitude_um", "load_n"].map(|k| keys::index(k).unwrap());
         let expect = [
             [310.682229598, 11.921563066, 1400.78476706],

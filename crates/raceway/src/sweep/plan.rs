@@ -2,7 +2,7 @@
 
 use serde_json::json;
 
-use crate::keys::{KEYS, Value};
+use crate::sweep::keys::{KEYS, Value};
 use crate::sweep::{Origin, Sweep};
 
 /// The plan as JSON (for machines).
@@ -56,7 +56,7 @@ pub fn json(sweep: &Sweep) -> serde_json::Value {
         "sweep_sha256": sweep.sha256,
         "case_count": sweep.case_count,
         "axes": axes,
-        "sample": sweep.sample.as_ref().map(crate::sample::Sample::to_json),
+        "sample": sweep.sample.as_ref().map(crate::sweep::sample::Sample::to_json),
         "parameters": parameters,
         "output": {
             "spectra": sweep.output.spectra,
@@ -130,10 +130,10 @@ pub fn text(sweep: &Sweep) -> String {
                     p.map_or_else(String::new, |p| {
                         format!(
                             "{}..{}{}{}",
-                            crate::keys::fmt_real(p.min),
-                            crate::keys::fmt_real(p.max),
+                            crate::sweep::keys::fmt_real(p.min),
+                            crate::sweep::keys::fmt_real(p.max),
                             unit_suffix(k.unit),
-                            if p.scale == crate::sample::Scale::Log {
+                            if p.scale == crate::sweep::sample::Scale::Log {
                                 " log"
                             } else {
                                 ""

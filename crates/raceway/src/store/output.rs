@@ -21,7 +21,7 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use raceway_core::{CaseResult, FEATURE_COLUMNS, SpectrumOutput};
 
-use crate::keys::{KEYS, Kind, Value};
+use crate::sweep::keys::{KEYS, Kind, Value};
 use crate::sweep::Sweep;
 
 /// Rows of `cases.parquet` buffered before they are handed to the writer.

@@ -26,11 +26,11 @@ use parquet::arrow::arrow_reader::{ParquetRecordBatchReader, ParquetRecordBatchR
 use raceway_core::FEATURE_COLUMNS;
 use serde::{Deserialize, Serialize};
 
-use crate::output::{
+use crate::store::output::{
     self, FeatureRange, FinishedTables, LongTable, Outcome, PendingFile, ResultsWriter,
 };
-use crate::results::{self, Col};
-use crate::shard::Shard;
+use crate::store::results::{self, Col};
+use crate::run::shard::Shard;
 use crate::sweep::Sweep;
 
 /// The manifest's file name.

@@ -13,7 +13,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use crate::plot::{self, FIGURE_SIZE, Results};
+use crate::analysis::plot::{self, FIGURE_SIZE, Results};
 
 /// Cases whose figures are inlined (the table lists every case): about
 /// 0.3 MB of PNG per case keeps the file under ~30 MB.
@@ -83,7 +83,7 @@ fn json_text(v: &serde_json::Value) -> String {
     match v {
         serde_json::Value::Number(n) => n
             .as_f64()
-            .map_or_else(|| n.to_string(), crate::keys::fmt_real),
+            .map_or_else(|| n.to_string(), crate::sweep::keys::fmt_real),
         serde_json::Value::String(s) => s.clone(),
         other => other.to_string(),
     }
@@ -405,7 +405,7 @@ pub fn write(dir: &Path, out: &Path) -> Result<()> {
         .file_name()
         .and_then(|n| n.to_str())
         .context("the report's file name")?;
-    let (pending, mut f) = crate::output::PendingFile::create(parent, name)?;
+    let (pending, mut f) = crate::store::output::PendingFile::create(parent, name)?;
     f.write_all(text.as_bytes())
         .and_then(|()| f.sync_all())
         .with_context(|| format!("writing {}", out.display()))?;

@@ -1,0 +1,5 @@
+//! What is read from a results folder.
+
+pub mod diff;
+pub mod plot;
+pub mod report;

@@ -1,0 +1,6 @@
+//! The results folder on disk.
+
+pub mod merge;
+pub mod output;
+pub mod results;
+pub mod resume;
