@@ -14,3 +14,4 @@ mod fuzz_tests;
 pub mod run;
 pub mod store;
 pub mod sweep;
+pub mod text;

@@ -59,7 +59,7 @@ impl Tolerances {
                 bail!("--column {c}: expected COL=RTOL, e.g. kurtosis=1e-6");
             };
             if !known.contains(&name) {
-                let hint = crate::sweep::closest(name, known.iter().copied())
+                let hint = crate::text::closest(name, known.iter().copied())
                     .map(|s| format!("; did you mean `{s}`?"))
                     .unwrap_or_default();
                 bail!("--column {c}: `{name}` is not a compared column{hint}");

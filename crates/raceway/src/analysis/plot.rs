@@ -627,7 +627,7 @@ impl Results {
                 let Some(col) = self.columns.get(k) else {
                     bail!(
                         "--where: no column `{k}` in cases.parquet{}; the varying keys are: {}",
-                        crate::sweep::closest(k, self.columns.keys().map(String::as_str))
+                        crate::text::closest(k, self.columns.keys().map(String::as_str))
                             .map(|c| format!(" (did you mean `{c}`?)"))
                             .unwrap_or_default(),
                         self.varying.join(", ")
@@ -1016,7 +1016,7 @@ pub fn sweep_figure(results: &Results, layout: &SweepLayout, feature: &str) -> R
     if !results.columns.contains_key(feature) {
         bail!(
             "no feature `{feature}` in cases.parquet{}",
-            crate::sweep::closest(
+            crate::text::closest(
                 feature,
                 raceway_core::FEATURE_COLUMNS.iter().map(|(n, _)| *n)
             )

@@ -26,6 +26,7 @@ use toml::Spanned;
 
 use crate::sweep::keys::{KEYS, Kind, Section, Value};
 use crate::sweep::sample::Sample;
+use crate::text::closest;
 
 /// Most values one axis may have.
 pub const MAX_AXIS_LEN: usize = 1_000_000;
@@ -225,17 +226,6 @@ impl LineIndex {
         let col = self.text[start..offset].chars().count() + 1;
         (line, col)
     }
-}
-
-/// The closest of `candidates` to `word`, if any is close enough to be a
-/// likely typo.
-pub fn closest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
-    candidates
-        .into_iter()
-        .map(|c| (strsim::jaro_winkler(word, c), c))
-        .filter(|(score, c)| *score >= 0.8 || strsim::damerau_levenshtein(word, c) <= 1)
-        .max_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, c)| c)
 }
 
 fn did_you_mean<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> String {

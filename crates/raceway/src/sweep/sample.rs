@@ -163,7 +163,7 @@ pub fn parse(
                         at,
                         format!(
                             "[sample] `method` must be one of \"latin-hypercube\", \"sobol\", \"random\", not \"{other}\"{}",
-                            match crate::sweep::closest(other, METHODS.iter().copied()) {
+                            match crate::text::closest(other, METHODS.iter().copied()) {
                                 Some(c) => format!("; did you mean \"{c}\"?"),
                                 None => String::new(),
                             }
@@ -280,7 +280,7 @@ fn parse_param(name: &str, v: &toml::Value) -> Result<SampledParam, String> {
     let Some(i) = keys::index(name) else {
         return Err(format!(
             "unknown key `{name}` in [sample] (it takes `method`, `n`, `seed` and parameters as `{{ min, max, scale }}`){}",
-            match crate::sweep::closest(
+            match crate::text::closest(
                 name,
                 KEYS.iter()
                     .map(|k| k.name)
@@ -307,7 +307,7 @@ fn parse_param(name: &str, v: &toml::Value) -> Result<SampledParam, String> {
         if !PARAM_KEYS.contains(&k.as_str()) {
             return Err(format!(
                 "sampled `{name}`: unknown key `{k}`{}; it takes min, max and scale",
-                crate::sweep::closest(k, PARAM_KEYS.iter().copied())
+                crate::text::closest(k, PARAM_KEYS.iter().copied())
                     .map(|c| format!("; did you mean `{c}`?"))
                     .unwrap_or_default()
             ));

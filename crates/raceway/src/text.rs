@@ -1,0 +1,13 @@
+//! Small text helpers shared by every stage (a leaf: it imports nothing
+//! of the crate).
+
+/// The closest of `candidates` to `word`, if any is close enough to be a
+/// likely typo.
+pub fn closest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+    candidates
+        .into_iter()
+        .map(|c| (strsim::jaro_winkler(word, c), c))
+        .filter(|(score, c)| *score >= 0.8 || strsim::damerau_levenshtein(word, c) <= 1)
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| c)
+}
