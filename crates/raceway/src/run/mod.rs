@@ -20,7 +20,7 @@ pub mod shard;
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
@@ -34,7 +34,7 @@ use raceway_core::simulate::Workspace;
 
 use crate::sweep::keys::KEYS;
 use crate::store::output::{self, Outcome};
-use crate::store::resume;
+use crate::store::{resume, results};
 use crate::sweep::Sweep;
 
 /// How often the plain (non-terminal) progress log prints a line.
@@ -307,7 +307,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     };
     let session = resume::Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
     if session.finished {
-        return resume::finished_report(dir, session.all.len());
+        return finished_report(dir, session.all.len());
     }
     let started_at = SystemTime::now();
     let start = Instant::now();
@@ -471,6 +471,23 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         failed: assembled.failed,
         wall_s: start.elapsed().as_secs_f64(),
         files: assembled.files,
+        interrupted: None,
+    })
+}
+
+/// The report of a run found finished: its files and failure count.
+fn finished_report(dir: &Path, total: usize) -> Result<RunReport> {
+    let summary = results::read_summary(dir)?;
+    let files = resume::FINAL_FILES
+        .iter()
+        .map(|f| dir.join(f))
+        .filter(|p| p.exists())
+        .collect();
+    Ok(RunReport {
+        total,
+        failed: summary["cases"]["failed"].as_u64().unwrap_or(0) as usize,
+        wall_s: 0.0,
+        files,
         interrupted: None,
     })
 }

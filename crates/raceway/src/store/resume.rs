@@ -168,7 +168,7 @@ pub enum Mode {
 }
 
 /// Final files of a results folder.
-const FINAL_FILES: [&str; 5] = [
+pub const FINAL_FILES: [&str; 5] = [
     "cases.parquet",
     "spectra.parquet",
     "waveforms.parquet",
@@ -562,23 +562,6 @@ fn fault_injection() -> Option<String> {
     let n = COMMITS.fetch_add(1, Ordering::Relaxed);
     (n >= limit).then(|| {
         "No space left on device (os error 28) [injected by RACEWAY_FAIL_COMMIT_AFTER]".into()
-    })
-}
-
-/// The report of a run found finished: its files and failure count.
-pub fn finished_report(dir: &Path, total: usize) -> Result<crate::run::RunReport> {
-    let summary = results::read_summary(dir)?;
-    let files = FINAL_FILES
-        .iter()
-        .map(|f| dir.join(f))
-        .filter(|p| p.exists())
-        .collect();
-    Ok(crate::run::RunReport {
-        total,
-        failed: summary["cases"]["failed"].as_u64().unwrap_or(0) as usize,
-        wall_s: 0.0,
-        files,
-        interrupted: None,
     })
 }
 
