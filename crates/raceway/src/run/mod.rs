@@ -28,13 +28,11 @@ use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use raceway_core::FEATURE_COLUMNS;
 use raceway_core::batch::LANES;
 use raceway_core::simulate::Workspace;
 
-use crate::sweep::keys::KEYS;
 use crate::store::output::{self, Outcome};
-use crate::store::{resume, results};
+use crate::store::{resume, results, summary};
 use crate::sweep::Sweep;
 
 /// How often the plain (non-terminal) progress log prints a line.
@@ -447,8 +445,8 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     let shard = opts.shard;
     let assembled = resume::assemble(sweep, dir, &sources, &session.all, &|tables| {
         let wall_s = start.elapsed().as_secs_f64();
-        let mut s = summary_json(sweep, started_at, wall_s, threads, tables);
-        resume::adjust_summary(&mut s, session.all.len(), tables.failed, wall_s, shard);
+        let mut s = summary::summary_json(sweep, started_at, wall_s, threads, tables);
+        summary::adjust_summary(&mut s, session.all.len(), tables.failed, wall_s, shard);
         if let Some(o) = s.as_object_mut() {
             o.insert("resumed_cases".into(), resumed.into());
         }
@@ -490,105 +488,6 @@ fn finished_report(dir: &Path, total: usize) -> Result<RunReport> {
         files,
         interrupted: None,
     })
-}
-
-/// The summary of a run (before shard and resume adjustments).
-pub fn summary_json(
-    sweep: &Sweep,
-    started_at: SystemTime,
-    wall_s: f64,
-    threads: usize,
-    tables: &output::FinishedTables,
-) -> serde_json::Value {
-    use serde_json::json;
-    let total = sweep.case_count;
-    let axes: Vec<serde_json::Value> = sweep
-        .axes
-        .iter()
-        .map(|a| {
-            let key = &KEYS[a.key];
-            json!({
-                "key": key.name,
-                "unit": key.unit,
-                "values": a.values.iter().map(|v| v.to_json()).collect::<Vec<_>>(),
-            })
-        })
-        .collect();
-    let fixed: serde_json::Map<String, serde_json::Value> = KEYS
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| sweep.origin[*i] == crate::sweep::Origin::Fixed)
-        .map(|(i, k)| (k.name.to_string(), sweep.base[i].to_json()))
-        .collect();
-    // A list, in column order (a JSON object would lose the order).
-    let features: Vec<serde_json::Value> = FEATURE_COLUMNS
-        .iter()
-        .zip(&tables.ranges)
-        .map(|((name, unit), range)| {
-            json!({
-                "name": name,
-                "unit": unit,
-                "min": range.as_ref().map(|r| r.min),
-                "max": range.as_ref().map(|r| r.max),
-            })
-        })
-        .collect();
-    let failures: Vec<serde_json::Value> = tables
-        .failures
-        .iter()
-        .map(|(id, msg)| json!({ "case_id": id, "error": msg }))
-        .collect();
-    let mut files = vec!["cases.parquet"];
-    if sweep.output.spectra {
-        files.push("spectra.parquet");
-    }
-    if sweep.output.waveforms {
-        files.push("waveforms.parquet");
-    }
-    if sweep.output.poincare {
-        files.push("poincare.parquet");
-    }
-    files.push("summary.json");
-    json!({
-        "name": sweep.name,
-        "description": sweep.description,
-        "sweep_file": sweep.file,
-        "sweep_sha256": sweep.sha256,
-        "raceway_version": output::VERSION,
-        "git_commit": output::GIT_COMMIT,
-        "started_at": output::rfc3339(started_at),
-        "wall_s": wall_s,
-        "threads": threads,
-        "cases": {
-            "total": total,
-            "ok": total - tables.failed,
-            "failed": tables.failed,
-        },
-        "failures": failures,
-        "throughput_cases_per_s": total as f64 / wall_s.max(1e-9),
-        "peak_rss_mib": peak_rss_mib(),
-        "axes": axes,
-        "sample": sweep.sample.as_ref().map(crate::sweep::sample::Sample::to_json),
-        "fixed": fixed,
-        "output": {
-            "spectra": sweep.output.spectra,
-            "spectra_max_hz": sweep.output.spectra_max_hz,
-            "waveforms": sweep.output.waveforms,
-            "poincare": sweep.output.poincare,
-            "files": files,
-        },
-        "features": features,
-    })
-}
-
-/// This process's peak resident memory so far, MiB (Linux: `VmHWM` in
-/// /proc/self/status; None elsewhere), for the summary: an overnight run's
-/// memory is part of its record.
-fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
 }
 
 #[cfg(test)]

@@ -15,7 +15,7 @@ use std::time::SystemTime;
 use anyhow::{Context, Result, bail};
 
 use crate::store::output::LongTable;
-use crate::store::results;
+use crate::store::{results, summary};
 use crate::store::resume::{self, Manifest, Source};
 use crate::sweep::Sweep;
 
@@ -188,8 +188,8 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
         })
         .collect();
     let assembled = resume::assemble(&sweep, out, &sources, &all, &|tables| {
-        let mut s = crate::run::summary_json(&sweep, started_at, wall, threads as usize, tables);
-        resume::adjust_summary(&mut s, sweep.case_count, tables.failed, wall, None);
+        let mut s = summary::summary_json(&sweep, started_at, wall, threads as usize, tables);
+        summary::adjust_summary(&mut s, sweep.case_count, tables.failed, wall, None);
         if let Some(o) = s.as_object_mut() {
             o.insert("merged_from".into(), shards.clone().into());
             o.insert(

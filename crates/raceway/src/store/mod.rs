@@ -4,3 +4,4 @@ pub mod merge;
 pub mod output;
 pub mod results;
 pub mod resume;
+pub mod summary;

@@ -996,34 +996,6 @@ fn stats_of(batch: &RecordBatch) -> Stats {
     (failures.len(), failures, ranges)
 }
 
-/// Sets the case counts, throughput and shard of a summary built by
-/// `run::summary_json` (which counts the whole sweep).
-pub fn adjust_summary(
-    s: &mut serde_json::Value,
-    total: usize,
-    failed: usize,
-    wall_s: f64,
-    shard: Option<Shard>,
-) {
-    if let Some(o) = s.as_object_mut() {
-        o.insert(
-            "cases".into(),
-            serde_json::json!({ "total": total, "ok": total - failed, "failed": failed }),
-        );
-        o.insert(
-            "throughput_cases_per_s".into(),
-            (total as f64 / wall_s.max(1e-9)).into(),
-        );
-        o.insert(
-            "shard".into(),
-            shard.map_or(
-                serde_json::Value::Null,
-                |s| serde_json::json!({ "index": s.index, "count": s.count }),
-            ),
-        );
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
