@@ -55,7 +55,7 @@ pub struct RunOptions {
     /// What to do with an existing results folder.
     pub mode: resume::Mode,
     /// Run only this shard.
-    pub shard: Option<crate::run::shard::Shard>,
+    pub shard: Option<crate::sweep::shard::Shard>,
 }
 
 /// What a run did.
@@ -300,7 +300,7 @@ fn signals() -> Result<(Arc<AtomicBool>, Arc<AtomicUsize>)> {
 pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     let dir = &opts.out_dir;
     let all: Vec<usize> = match opts.shard {
-        Some(s) => crate::run::shard::ids(sweep, s),
+        Some(s) => crate::sweep::shard::ids(sweep, s),
         None => (0..sweep.case_count).collect(),
     };
     let session = resume::Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;

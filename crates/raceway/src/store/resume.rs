@@ -30,7 +30,7 @@ use crate::store::output::{
     self, FeatureRange, FinishedTables, LongTable, Outcome, PendingFile, ResultsWriter,
 };
 use crate::store::results::{self, Col};
-use crate::run::shard::Shard;
+use crate::sweep::shard::Shard;
 use crate::sweep::Sweep;
 
 /// The manifest's file name.

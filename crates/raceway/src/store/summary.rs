@@ -5,7 +5,7 @@ use std::time::SystemTime;
 
 use raceway_core::FEATURE_COLUMNS;
 
-use crate::run::shard::Shard;
+use crate::sweep::shard::Shard;
 use crate::store::output;
 use crate::sweep::keys::KEYS;
 use crate::sweep::sample::Sample;

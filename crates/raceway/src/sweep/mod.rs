@@ -14,6 +14,7 @@
 pub mod keys;
 pub mod plan;
 pub mod sample;
+pub mod shard;
 
 use std::collections::BTreeMap;
 use std::fmt;
