@@ -114,10 +114,10 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Merge the results folders of the shards of one sweep into one.
-    Merge(merge::MergeArgs),
+    Merge(MergeArgs),
     /// Compare two results folders case by case (matched by parameters);
     /// exit 0 same within tolerance, 1 different, 2 not comparable.
-    Diff(diff::DiffArgs),
+    Diff(DiffArgs),
     /// Validate a sweep and list its cases without running them.
     Plan {
         /// The sweep file; without it, the embedded paper speed sweep.
@@ -126,6 +126,51 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// `raceway diff` arguments.
+#[derive(Debug, clap::Args)]
+#[command(
+    after_help = "Compared: status and error exactly; every feature column and steps, \
+rejected_steps, rhs_evals within |a-b| <= atol + rtol*max(|a|,|b|) (NaN equals NaN). \
+Not compared: case_id, wall_s.\nExit status: 0 same within tolerance; 1 values moved or cases \
+appeared/vanished; 2 the inputs cannot be read or compared."
+)]
+struct DiffArgs {
+    /// Baseline results folder (or its cases.parquet).
+    baseline: PathBuf,
+    /// New results folder (or its cases.parquet).
+    new: PathBuf,
+    /// Relative tolerance of every compared column.
+    #[arg(long, default_value_t = diff::DEFAULT_RTOL)]
+    rtol: f64,
+    /// Absolute tolerance of every compared column.
+    #[arg(long, default_value_t = diff::DEFAULT_ATOL)]
+    atol: f64,
+    /// Relative tolerance of one column, e.g. --column kurtosis=1e-6 (repeatable).
+    #[arg(long = "column", value_name = "COL=RTOL")]
+    columns: Vec<String>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `raceway merge` arguments.
+#[derive(Debug, clap::Args)]
+#[command(
+    after_help = "Exit status: 0 merged, all cases ok; 1 merged, some cases failed; \
+                        2 the folders cannot be merged (the reason is printed)."
+)]
+struct MergeArgs {
+    /// The shards' results folders.
+    #[arg(required = true, value_name = "DIR")]
+    dirs: Vec<PathBuf>,
+    /// The merged results folder.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Replace a finished results folder at --out.
+    #[arg(long)]
+    force: bool,
 }
 
 /// Reads and validates the sweep (the embedded one when `path` is None).
@@ -157,9 +202,48 @@ pub fn emit(text: &str) -> Result<()> {
     }
 }
 
+/// Runs `raceway diff`: 0 same, 1 different (errors are 2, from main).
+fn diff_command(args: &DiffArgs) -> Result<ExitCode> {
+    let tol = diff::Tolerances::new(args.rtol, args.atol, &args.columns)?;
+    let report = diff::diff(&args.baseline, &args.new, tol)?;
+    let out = if args.json {
+        format!("{}\n", serde_json::to_string_pretty(&diff::json(&report))?)
+    } else {
+        diff::text(&report)
+    };
+    emit(&out)?;
+    Ok(if report.same() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// Runs `raceway merge`: 0 all cases ok, 1 some failed.
+fn merge_command(args: &MergeArgs) -> Result<ExitCode> {
+    let merged = merge::merge(&args.dirs, &args.out, args.force)?;
+    let assembled = &merged.assembled;
+    let mut text = format!(
+        "raceway merge: {} shards, {} cases ({} ok, {} failed); results:\n",
+        merged.shards,
+        assembled.total,
+        assembled.total - assembled.failed,
+        assembled.failed
+    );
+    for f in &assembled.files {
+        text.push_str(&format!("  {}\n", f.display()));
+    }
+    emit(&text)?;
+    Ok(if assembled.failed > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
 fn dispatch(cli: Cli) -> Result<ExitCode> {
     match cli.command {
-        Command::Diff(args) => diff::command(&args),
+        Command::Diff(args) => diff_command(&args),
         Command::Plan { sweep, json } => {
             let sweep = load(sweep.as_ref())?;
             let text = if json {
@@ -208,7 +292,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             emit(&format!("raceway report: {}\n", out.display()))?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Merge(args) => merge::command(&args),
+        Command::Merge(args) => merge_command(&args),
         Command::Run {
             sweep: sweep_path,
             out,

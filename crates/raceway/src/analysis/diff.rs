@@ -413,50 +413,6 @@ pub fn json(r: &DiffReport) -> serde_json::Value {
     })
 }
 
-/// `raceway diff` arguments.
-#[derive(Debug, clap::Args)]
-#[command(
-    after_help = "Compared: status and error exactly; every feature column and steps, \
-rejected_steps, rhs_evals within |a-b| <= atol + rtol*max(|a|,|b|) (NaN equals NaN). \
-Not compared: case_id, wall_s.\nExit status: 0 same within tolerance; 1 values moved or cases \
-appeared/vanished; 2 the inputs cannot be read or compared."
-)]
-pub struct DiffArgs {
-    /// Baseline results folder (or its cases.parquet).
-    pub baseline: PathBuf,
-    /// New results folder (or its cases.parquet).
-    pub new: PathBuf,
-    /// Relative tolerance of every compared column.
-    #[arg(long, default_value_t = DEFAULT_RTOL)]
-    pub rtol: f64,
-    /// Absolute tolerance of every compared column.
-    #[arg(long, default_value_t = DEFAULT_ATOL)]
-    pub atol: f64,
-    /// Relative tolerance of one column, e.g. --column kurtosis=1e-6 (repeatable).
-    #[arg(long = "column", value_name = "COL=RTOL")]
-    pub columns: Vec<String>,
-    /// Print JSON instead of a table.
-    #[arg(long)]
-    pub json: bool,
-}
-
-/// Runs `raceway diff`: 0 same, 1 different (errors are 2, from main).
-pub fn command(args: &DiffArgs) -> Result<std::process::ExitCode> {
-    let tol = Tolerances::new(args.rtol, args.atol, &args.columns)?;
-    let report = diff(&args.baseline, &args.new, tol)?;
-    let out = if args.json {
-        format!("{}\n", serde_json::to_string_pretty(&json(&report))?)
-    } else {
-        text(&report)
-    };
-    crate::cli::emit(&out)?;
-    Ok(if report.same() {
-        std::process::ExitCode::SUCCESS
-    } else {
-        std::process::ExitCode::from(1)
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

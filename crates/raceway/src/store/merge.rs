@@ -9,33 +9,14 @@
 //! a summary whose counts and wall time add up the shards'.
 
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 use std::time::SystemTime;
 
 use anyhow::{Context, Result, bail};
 
 use crate::store::output::LongTable;
 use crate::store::{results, summary};
-use crate::store::resume::{self, Manifest, Source};
+use crate::store::resume::{self, Assembled, Manifest, Source};
 use crate::sweep::Sweep;
-
-/// `raceway merge` arguments.
-#[derive(Debug, clap::Args)]
-#[command(
-    after_help = "Exit status: 0 merged, all cases ok; 1 merged, some cases failed; \
-                        2 the folders cannot be merged (the reason is printed)."
-)]
-pub struct MergeArgs {
-    /// The shards' results folders.
-    #[arg(required = true, value_name = "DIR")]
-    pub dirs: Vec<PathBuf>,
-    /// The merged results folder.
-    #[arg(long, value_name = "DIR")]
-    pub out: PathBuf,
-    /// Replace a finished results folder at --out.
-    #[arg(long)]
-    pub force: bool,
-}
 
 struct Input {
     dir: PathBuf,
@@ -91,10 +72,23 @@ fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
     })
 }
 
-/// Merges the folders; returns the exit code.
-pub fn command(args: &MergeArgs) -> Result<ExitCode> {
+/// What [`merge`] wrote.
+#[derive(Debug)]
+pub struct Merged {
+    /// Shard folders merged.
+    pub shards: usize,
+    /// The merged folder's files and case counts.
+    pub assembled: Assembled,
+}
+
+/// Merges the finished shard folders `dirs` into `out` (`force`: replace a
+/// finished results folder there).
+pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
     let started_at = SystemTime::now();
-    let first = args.dirs[0].as_path();
+    let Some(first) = dirs.first() else {
+        bail!("no results folders to merge");
+    };
+    let first = first.as_path();
     let m0 = Manifest::read(first)?.with_context(|| {
         format!(
             "{} is not a raceway results folder (no {})",
@@ -111,7 +105,7 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
         );
     }
     let mut inputs = Vec::new();
-    for dir in &args.dirs {
+    for dir in dirs {
         let input = read_input(dir, Some(&sweep))?;
         let diffs = input.manifest.differences(&Manifest {
             shard: input.manifest.shard,
@@ -127,7 +121,6 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
         }
         inputs.push(input);
     }
-    let out = &args.out;
     for i in &inputs {
         if same_dir(&i.dir, out) {
             bail!("--out {} is one of the folders being merged", out.display());
@@ -142,13 +135,13 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let existing =
         Manifest::read(out).ok().flatten().is_some() || out.join("cases.parquet").exists();
-    if existing && !args.force {
+    if existing && !force {
         bail!(
             "{} already holds results; raceway does not overwrite them: use --force, or another --out",
             out.display()
         );
     }
-    if args.force {
+    if force {
         for f in [
             resume::MANIFEST,
             "cases.parquet",
@@ -204,21 +197,9 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
     manifest.git_commit = m0.git_commit.clone();
     manifest.state = "complete".into();
     manifest.write(out)?;
-    let mut text = format!(
-        "raceway merge: {} shards, {} cases ({} ok, {} failed); results:\n",
-        inputs.len(),
-        assembled.total,
-        assembled.total - assembled.failed,
-        assembled.failed
-    );
-    for f in &assembled.files {
-        text.push_str(&format!("  {}\n", f.display()));
-    }
-    crate::cli::emit(&text)?;
-    Ok(if assembled.failed > 0 {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
+    Ok(Merged {
+        shards: inputs.len(),
+        assembled,
     })
 }
 
