@@ -15,7 +15,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
-use crate::sweep::Sweep;
+use crate::sweep::{self, Sweep};
 use crate::analysis::{diff, plot, report};
 use crate::run::{self, shard};
 use crate::store::{merge, resume};
@@ -180,16 +180,13 @@ fn load(path: Option<&PathBuf>) -> Result<Sweep> {
 
 /// The sweep and its file's text.
 fn load_with_text(path: Option<&PathBuf>) -> Result<(Sweep, String)> {
-    let (label, text) = match path {
-        Some(p) => (
-            p.display().to_string(),
-            std::fs::read_to_string(p)
-                .with_context(|| format!("reading sweep file {}", p.display()))?,
-        ),
-        None => (EMBEDDED_NAME.to_string(), EMBEDDED_SWEEP.to_string()),
-    };
-    let sweep = Sweep::parse(&label, &text)?;
-    Ok((sweep, text))
+    match path {
+        Some(p) => sweep::load_with_text(p),
+        None => Ok((
+            Sweep::parse(EMBEDDED_NAME, EMBEDDED_SWEEP)?,
+            EMBEDDED_SWEEP.to_string(),
+        )),
+    }
 }
 
 /// Writes to stdout; a closed pipe (`raceway plan x | head`) is not an error.

@@ -1,0 +1,398 @@
+//! Validation: a parsed [`WireSweep`] checked key by key into a [`Sweep`],
+//! every problem collected with its place in the file, then every case's
+//! physics checked before anything runs.
+
+use std::ops::Range;
+
+use sha2::{Digest, Sha256};
+
+use crate::sweep::keys::{self, KEYS, Section, Value};
+use crate::sweep::wire::{
+    LineIndex, WireSweep, allowed, axis_values, explain_unknown_field, scalar,
+};
+use crate::sweep::{Axis, CaseProblem, MAX_CASES, Origin, OutputSettings, Problem, Sweep, SweepError};
+use crate::text::closest;
+
+/// Case errors reported in full before "and N more".
+const MAX_CASE_PROBLEMS: usize = 5;
+
+/// The sha256 of `bytes` in lower-case hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+struct Problems<'a> {
+    lines: &'a LineIndex,
+    list: Vec<(usize, Problem)>,
+}
+
+impl Problems<'_> {
+    fn push(&mut self, span: Option<Range<usize>>, message: String) {
+        let at = span.as_ref().map(|s| self.lines.at(s.start));
+        let order = span.map_or(usize::MAX, |s| s.start);
+        self.list.push((order, Problem { at, message }));
+    }
+}
+
+impl Sweep {
+    /// Parses and validates the sweep file `text`, named `file` in messages.
+    pub fn parse(file: &str, text: &str) -> Result<Sweep, SweepError> {
+        let lines = LineIndex::new(text);
+        let fail = |problems: Vec<Problem>| SweepError {
+            file: file.to_string(),
+            problems,
+        };
+        let wire: WireSweep = toml::from_str(text).map_err(|e| {
+            let at = e.span().map(|s| lines.at(s.start));
+            fail(vec![Problem {
+                at,
+                message: explain_unknown_field(e.message().trim()),
+            }])
+        })?;
+        let mut problems = Problems {
+            lines: &lines,
+            list: Vec::new(),
+        };
+        let name = wire.name.get_ref().clone();
+        let name_ok = !name.is_empty()
+            && !name.starts_with('.')
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+        if !name_ok {
+            problems.push(
+                Some(wire.name.span()),
+                format!(
+                    "`name` = \"{name}\" must be a folder name: letters, digits, '-', '_' and '.', not starting with '.'"
+                ),
+            );
+        }
+
+        let mut base = keys::defaults();
+        let mut origin = vec![Origin::Default; KEYS.len()];
+        let mut spans: Vec<Option<Range<usize>>> = vec![None; KEYS.len()];
+        // Keys written in the file, valid or not (to avoid follow-on errors).
+        let mut mentioned = vec![false; KEYS.len()];
+
+        // Fixed values.
+        for (section, table) in [
+            (Section::Model, &wire.model),
+            (Section::Solver, &wire.solver),
+        ] {
+            let Some(table) = table else { continue };
+            for (k, v) in table {
+                let Some(i) = keys::index(k.get_ref()) else {
+                    let same: Vec<&str> = KEYS
+                        .iter()
+                        .filter(|key| key.section == section)
+                        .map(|key| key.name)
+                        .collect();
+                    problems.push(
+                        Some(k.span()),
+                        format!(
+                            "unknown key `{}` in {}{}",
+                            k.get_ref(),
+                            section.table(),
+                            match closest(k.get_ref(), KEYS.iter().map(|key| key.name)) {
+                                Some(c) => {
+                                    // Presumably meant: no follow-on "missing" error.
+                                    if let Some(j) = keys::index(c) {
+                                        mentioned[j] = true;
+                                    }
+                                    format!("; did you mean `{c}`?")
+                                }
+                                None => format!("; allowed keys: {}", same.join(", ")),
+                            }
+                        ),
+                    );
+                    continue;
+                };
+                let key = &KEYS[i];
+                mentioned[i] = true;
+                if key.section != section {
+                    problems.push(
+                        Some(k.span()),
+                        format!(
+                            "`{}` belongs in {}, not {}",
+                            key.name,
+                            key.section.table(),
+                            section.table()
+                        ),
+                    );
+                    continue;
+                }
+                if matches!(v.get_ref(), toml::Value::Array(_) | toml::Value::Table(_)) {
+                    problems.push(
+                        Some(v.span()),
+                        format!(
+                            "`{}` in {} takes one value ({}); to sweep it, make it an axis in [grid]",
+                            key.name,
+                            section.table(),
+                            allowed(key)
+                        ),
+                    );
+                    continue;
+                }
+                match scalar(key, v.get_ref()) {
+                    Ok(value) => {
+                        base[i] = value;
+                        origin[i] = Origin::Fixed;
+                        spans[i] = Some(k.span());
+                    }
+                    Err(msg) => problems.push(Some(v.span()), msg),
+                }
+            }
+        }
+
+        // Axes, in file order.
+        let mut axes: Vec<(usize, Axis)> = Vec::new();
+        if let Some(grid) = &wire.grid {
+            for (k, v) in grid {
+                let Some(i) = keys::index(k.get_ref()) else {
+                    problems.push(
+                        Some(k.span()),
+                        format!(
+                            "unknown key `{}` in [grid]{}",
+                            k.get_ref(),
+                            match closest(k.get_ref(), KEYS.iter().map(|key| key.name)) {
+                                Some(c) => {
+                                    // Presumably meant: no follow-on "missing" error.
+                                    if let Some(j) = keys::index(c) {
+                                        mentioned[j] = true;
+                                    }
+                                    format!("; did you mean `{c}`?")
+                                }
+                                None => format!(
+                                    "; allowed keys: {}",
+                                    KEYS.iter()
+                                        .map(|key| key.name)
+                                        .collect::<Vec<_>>()
+                                        .join(", ")
+                                ),
+                            }
+                        ),
+                    );
+                    continue;
+                };
+                let key = &KEYS[i];
+                mentioned[i] = true;
+                if origin[i] == Origin::Fixed {
+                    let (line, _) = spans[i].as_ref().map_or((0, 0), |s| lines.at(s.start));
+                    problems.push(
+                        Some(k.span()),
+                        format!(
+                            "`{}` is fixed in {} (line {line}) and also a grid axis; a key is either fixed or an axis",
+                            key.name,
+                            key.section.table()
+                        ),
+                    );
+                    continue;
+                }
+                match axis_values(key, v.get_ref()) {
+                    Ok(values) => {
+                        origin[i] = Origin::Axis;
+                        spans[i] = Some(k.span());
+                        axes.push((k.span().start, Axis { key: i, values }));
+                    }
+                    Err(msg) => problems.push(Some(v.span()), msg),
+                }
+            }
+        }
+        axes.sort_by_key(|(start, _)| *start);
+        let axes: Vec<Axis> = axes.into_iter().map(|(_, a)| a).collect();
+
+        // Sampled parameters (design of experiments).
+        let sample = wire.sample.as_ref().and_then(|table| {
+            for k in table.get_ref().keys() {
+                if let Some(i) = keys::index(k.get_ref()) {
+                    mentioned[i] = true;
+                }
+            }
+            match crate::sweep::sample::parse(table.get_ref(), Some(table.span())) {
+                Err(list) => {
+                    for (span, msg) in list {
+                        problems.push(span, msg);
+                    }
+                    None
+                }
+                Ok((sample, keys_at)) => {
+                    let mut ok = true;
+                    for (i, span) in keys_at {
+                        if origin[i] != Origin::Default {
+                            ok = false;
+                            let (line, _) =
+                                spans[i].as_ref().map_or((0, 0), |s| lines.at(s.start));
+                            let place = if origin[i] == Origin::Axis {
+                                "a grid axis".to_string()
+                            } else {
+                                format!("fixed in {}", KEYS[i].section.table())
+                            };
+                            problems.push(
+                                Some(span),
+                                format!(
+                                    "`{}` is {place} (line {line}) and also sampled in [sample]; a key is fixed, an axis or sampled",
+                                    KEYS[i].name
+                                ),
+                            );
+                        } else {
+                            origin[i] = Origin::Sampled;
+                            spans[i] = Some(span);
+                        }
+                    }
+                    ok.then_some(sample)
+                }
+            }
+        });
+
+        let speed = keys::index("speed_rpm").unwrap_or_default();
+        if !mentioned[speed] {
+            problems.push(
+                None,
+                "`speed_rpm` has no default: set it in [model] or make it an axis in [grid]".into(),
+            );
+        }
+
+        // Method-specific settings.
+        let method_i = keys::index("method").unwrap_or_default();
+        if origin[method_i] != Origin::Axis {
+            let method = base[method_i].clone();
+            for (setting, applies) in [("step_s", "rk4"), ("rtol", "adaptive")] {
+                let i = keys::index(setting).unwrap_or_default();
+                if origin[i] != Origin::Default && method != Value::Choice(applies) {
+                    problems.push(
+                        spans[i].clone(),
+                        format!(
+                            "`{setting}` applies only to method = \"{applies}\", but method is {method}"
+                        ),
+                    );
+                }
+            }
+        }
+
+        let output = match wire.output {
+            None => OutputSettings {
+                spectra: false,
+                spectra_max_hz: None,
+                waveforms: false,
+                poincare: false,
+            },
+            Some(out) => {
+                let spectra = out.spectra.unwrap_or(false);
+                if let Some(max) = &out.spectra_max_hz {
+                    let x = *max.get_ref();
+                    if !spectra {
+                        problems.push(
+                            Some(max.span()),
+                            "`spectra_max_hz` has no effect without `spectra = true` in [output]"
+                                .into(),
+                        );
+                    } else if !(x.is_finite() && x > 0.0) {
+                        problems.push(
+                            Some(max.span()),
+                            format!("`spectra_max_hz` must be a number of Hz > 0, not {x}"),
+                        );
+                    }
+                }
+                OutputSettings {
+                    spectra,
+                    spectra_max_hz: out.spectra_max_hz.map(|s| s.into_inner()),
+                    waveforms: out.waveforms.unwrap_or(false),
+                    poincare: out.poincare.unwrap_or(false),
+                }
+            }
+        };
+
+        let mut case_count: usize = 1;
+        for axis in &axes {
+            case_count = case_count.saturating_mul(axis.values.len());
+        }
+        if let Some(sample) = &sample {
+            case_count = case_count.saturating_mul(sample.n);
+        }
+        if case_count > MAX_CASES {
+            problems.push(
+                None,
+                format!(
+                    "the grid has {case_count} cases ({}), at most {MAX_CASES} allowed",
+                    axes.iter()
+                        .map(|a| format!("{} × {}", KEYS[a.key].name, a.values.len()))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            );
+        }
+
+        if !problems.list.is_empty() {
+            let mut list = problems.list;
+            list.sort_by_key(|(order, _)| *order);
+            return Err(fail(list.into_iter().map(|(_, p)| p).collect()));
+        }
+
+        let sweep = Sweep {
+            name,
+            description: wire.description.unwrap_or_default(),
+            file: file.to_string(),
+            sha256: sha256_hex(text.as_bytes()),
+            base,
+            origin,
+            axes,
+            sample,
+            output,
+            case_count,
+            spans,
+            text_lines: lines.clone(),
+        };
+
+        // Every case's physics, before anything runs. A problem that does
+        // not depend on the axes would repeat in every case: each distinct
+        // problem is reported once, with its first case and a count.
+        let mut distinct: Vec<(CaseProblem, usize)> = Vec::new();
+        let mut failed_cases = 0usize;
+        for id in 0..sweep.case_count {
+            if let Err(p) = sweep.case(id) {
+                failed_cases += 1;
+                if let Some((_, n)) = distinct.iter_mut().find(|(q, _)| q.detail == p.detail) {
+                    *n += 1;
+                } else if distinct.len() < MAX_CASE_PROBLEMS {
+                    distinct.push((p, 1));
+                }
+            }
+        }
+        if failed_cases > 0 {
+            let mut shown = 0;
+            let mut list: Vec<Problem> = distinct
+                .into_iter()
+                .map(|(p, n)| {
+                    shown += n;
+                    let more = match n {
+                        1 => String::new(),
+                        2 => " (and 1 more case)".to_string(),
+                        n => format!(" (and {} more cases)", n - 1),
+                    };
+                    Problem {
+                        at: p.span.map(|s| lines.at(s.start)),
+                        message: format!("{}: {}{more}", p.case, p.detail),
+                    }
+                })
+                .collect();
+            if failed_cases > shown {
+                // The count of the cases not listed goes with the last
+                // listed problem, so that every problem keeps its place.
+                let more = format!(
+                    "; ... and {} more invalid cases ({failed_cases} of {} in all)",
+                    failed_cases - shown,
+                    sweep.case_count
+                );
+                if let Some(last) = list.last_mut() {
+                    last.message.push_str(&more);
+                }
+            }
+            return Err(fail(list));
+        }
+        Ok(sweep)
+    }
+
+}

@@ -1,0 +1,425 @@
+//! Tests of the sweep file format: parsing, validation and expansion.
+
+use crate::sweep::keys::{self, KEYS, Value};
+use crate::sweep::parse::sha256_hex;
+use crate::sweep::{Origin, Sweep, SweepError};
+use crate::text::closest;
+
+fn parse(text: &str) -> Result<Sweep, SweepError> {
+    Sweep::parse("t.toml", text)
+}
+
+fn err(text: &str) -> SweepError {
+    parse(text).expect_err("should be invalid")
+}
+
+fn reals(sweep: &Sweep, axis: usize) -> Vec<f64> {
+    sweep.axes[axis]
+        .values
+        .iter()
+        .map(|v| match v {
+            Value::Real(x) => *x,
+            Value::Count(n) => *n as f64,
+            other => panic!("{other:?}"),
+        })
+        .collect()
+}
+
+#[test]
+fn grid_is_the_cartesian_product_last_axis_fastest() {
+    let s = parse(
+        "name = \"g\"\n[grid]\nspeed_rpm = [300, 600, 900]\nload_n = { start = 500, stop = 2000, num = 4 }\nballs = [\"inertial\", \"massless\"]\n",
+    )
+    .unwrap();
+    assert_eq!(s.case_count, 24);
+    assert_eq!(reals(&s, 1), vec![500.0, 1000.0, 1500.0, 2000.0]);
+    let speed = keys::index("speed_rpm").unwrap();
+    let load = keys::index("load_n").unwrap();
+    let balls = keys::index("balls").unwrap();
+    let v0 = s.case_values(0);
+    assert_eq!(v0[speed], Value::Real(300.0));
+    assert_eq!(v0[load], Value::Real(500.0));
+    assert_eq!(v0[balls], Value::Choice("inertial"));
+    let v1 = s.case_values(1);
+    assert_eq!(v1[balls], Value::Choice("massless"));
+    assert_eq!(v1[load], Value::Real(500.0));
+    let v2 = s.case_values(2);
+    assert_eq!(v2[load], Value::Real(1000.0));
+    let last = s.case_values(23);
+    assert_eq!(last[speed], Value::Real(900.0));
+    assert_eq!(last[load], Value::Real(2000.0));
+    assert_eq!(last[balls], Value::Choice("massless"));
+    // Every combination exactly once.
+    let mut seen = std::collections::BTreeSet::new();
+    for id in 0..s.case_count {
+        let v = s.case_values(id);
+        seen.insert(format!("{} {} {}", v[speed], v[load], v[balls]));
+    }
+    assert_eq!(seen.len(), 24);
+}
+
+#[test]
+fn axes_follow_file_order_not_key_order() {
+    let s = parse("name = \"g\"\n[grid]\nload_n = [1, 2]\nspeed_rpm = [300, 600]\n").unwrap();
+    assert_eq!(KEYS[s.axes[0].key].name, "load_n");
+    assert_eq!(KEYS[s.axes[1].key].name, "speed_rpm");
+}
+
+#[test]
+fn step_ranges_include_the_stop_and_are_tidy() {
+    let s = parse(
+        "name = \"g\"\n[model]\nspeed_rpm = 600\n[grid]\ndefect_amplitude_um = { start = 0, stop = 1, step = 0.1 }\n",
+    )
+    .unwrap();
+    let v = reals(&s, 0);
+    assert_eq!(v.len(), 11);
+    assert_eq!(v[3], 0.3);
+    assert_eq!(v[10], 1.0);
+    let s = parse(
+        "name = \"g\"\n[model]\nspeed_rpm = 600\n[grid]\nn_balls = { start = 6, stop = 9, step = 1 }\n",
+    )
+    .unwrap();
+    assert_eq!(
+        s.axes[0].values,
+        (6..=9).map(Value::Count).collect::<Vec<_>>()
+    );
+}
+
+const SAMPLED: &str = "name = \"s\"\n[grid]\nspeed_rpm = [600, 1200]\n[sample]\nmethod = \"latin-hypercube\"\nn = 4\nseed = 3\nload_n = { min = 500, max = 2000 }\ndefect_amplitude_um = { min = 1, max = 40, scale = \"log\" }\n";
+
+#[test]
+fn sample_cases_are_grid_times_sample_sample_fastest() {
+    let s = parse(SAMPLED).unwrap();
+    assert_eq!(s.case_count, 8);
+    let speed = keys::index("speed_rpm").unwrap();
+    let load = keys::index("load_n").unwrap();
+    let amp = keys::index("defect_amplitude_um").unwrap();
+    assert_eq!(s.origin[load], Origin::Sampled);
+    assert_eq!(s.varying_keys(), vec![speed, load, amp]);
+    let real = |v: &Value| match v {
+        Value::Real(x) => *x,
+        other => panic!("{other:?}"),
+    };
+    let mut strata = std::collections::BTreeSet::new();
+    for id in 0..8 {
+        let v = s.case_values(id);
+        assert_eq!(real(&v[speed]), if id < 4 { 600.0 } else { 1200.0 });
+        // The same sample under each grid point.
+        assert_eq!(v[load], s.case_values(id % 4)[load]);
+        let l = real(&v[load]);
+        let a = real(&v[amp]);
+        assert!(
+            (500.0..2000.0).contains(&l) && (1.0..40.0).contains(&a),
+            "{l} {a}"
+        );
+        if id < 4 {
+            // Latin hypercube in load: one point per quarter of the range.
+            strata.insert(((l - 500.0) / 1500.0 * 4.0) as usize);
+        }
+    }
+    assert_eq!(strata.len(), 4);
+    assert!(
+        s.describe_case(5).contains("load_n = "),
+        "{}",
+        s.describe_case(5)
+    );
+    // Same file, same cases; another seed, other cases.
+    let again = parse(SAMPLED).unwrap();
+    for id in 0..8 {
+        assert_eq!(s.case_values(id), again.case_values(id));
+    }
+    let other = parse(&SAMPLED.replace("seed = 3", "seed = 4")).unwrap();
+    assert_ne!(s.case_values(0), other.case_values(0));
+}
+
+#[test]
+fn shipped_latin_hypercube_gives_pinned_cases() {
+    // The same file gives these values on every machine (PRNG,
+    // permutations, log mapping and rounding are all raceway's own): a
+    // change here changes the cases of every sampled sweep.
+    let s = parse(include_str!("../../../../sweeps/doe-lhs.toml")).unwrap();
+    let keys = ["speed_rpm", "defect_amplitude_um", "load_n"].map(|k| keys::index(k).unwrap());
+    let expect = [
+        [310.682229598, 11.921563066, 1400.78476706],
+        [752.410488872, 3.42994831438, 598.446863697],
+        [955.465907847, 1.22710843068, 1930.82328032],
+    ];
+    for (id, row) in expect.iter().enumerate() {
+        let v = s.case_values(id);
+        for (k, x) in keys.iter().zip(row) {
+            assert_eq!(v[*k], Value::Real(*x), "case {id} {}", KEYS[*k].name);
+        }
+    }
+}
+
+#[test]
+fn sample_without_grid_and_sobol_without_seed() {
+    let s = parse(
+        "name = \"s\"\n[sample]\nmethod = \"sobol\"\nn = 4\nspeed_rpm = { min = 300, max = 1200 }\n",
+    )
+    .unwrap();
+    assert_eq!(s.case_count, 4);
+    let speed = keys::index("speed_rpm").unwrap();
+    let got: Vec<Value> = (0..4).map(|id| s.case_values(id)[speed].clone()).collect();
+    // Sobol dimension 1: 0, 1/2, 3/4, 1/4 of the range.
+    assert_eq!(got, [300.0, 750.0, 975.0, 525.0].map(Value::Real).to_vec());
+}
+
+#[test]
+fn sample_problems_are_explained() {
+    let e = err(
+        "name = \"x\"\n[model]\nspeed_rpm = 600\n[sample]\nmethod = \"random\"\nn = 3\nseed = 1\nspeed_rpm = { min = 1, max = 2 }\n",
+    );
+    assert!(
+        e.to_string()
+            .contains("fixed in [model] (line 3) and also sampled"),
+        "{e}"
+    );
+    assert_eq!(e.problems[0].at, Some((8, 1)), "{e}");
+    let e = err(
+        "name = \"x\"\n[sample]\nmethod = \"random\"\nn = 3\nspeed_rpm = { min = 1, max = 2 }\n",
+    );
+    assert!(e.to_string().contains("needs `seed`"), "{e}");
+    let e = err(
+        "name = \"x\"\n[sample]\nmethod = \"lhs\"\nn = 3\nseed = 1\nspeed_rpm = { min = 1, max = 2, scale = \"log\" }\ndefect_amplitude_um = { min = 0, max = 2, scale = \"log\" }\nmethod_x = 1\n",
+    );
+    let text = e.to_string();
+    assert!(text.contains("`method` must be one of"), "{text}");
+    assert!(text.contains("needs min > 0"), "{text}");
+    assert!(
+        text.contains("unknown key `method_x` in [sample]"),
+        "{text}"
+    );
+    // A sampled value the physics rejects is caught before running.
+    let e = err(
+        "name = \"x\"\n[sample]\nmethod = \"sobol\"\nn = 2\nspeed_rpm = { min = 600, max = 700 }\nball_diameter_mm = { min = 10, max = 80 }\n",
+    );
+    assert!(
+        e.to_string()
+            .contains("case 1 (speed_rpm = 650, ball_diameter_mm = 45)"),
+        "{e}"
+    );
+}
+
+#[test]
+fn no_axes_is_one_case() {
+    let s = parse("name = \"one\"\n[model]\nspeed_rpm = 600\n").unwrap();
+    assert_eq!(s.case_count, 1);
+    assert_eq!(s.describe_case(0), "case 0");
+}
+
+#[test]
+fn fixed_values_and_defaults_fill_every_key() {
+    let s = parse(
+        "name = \"f\"\n[model]\nspeed_rpm = 600\nload_n = 1500\n[solver]\nrecord_s = 0.5\n",
+    )
+    .unwrap();
+    let v = s.case_values(0);
+    assert_eq!(v[keys::index("load_n").unwrap()], Value::Real(1500.0));
+    assert_eq!(v[keys::index("record_s").unwrap()], Value::Real(0.5));
+    assert_eq!(v[keys::index("n_balls").unwrap()], Value::Count(7));
+    assert_eq!(v[keys::index("method").unwrap()], Value::Choice("rk4"));
+    assert_eq!(v[keys::index("rtol").unwrap()], Value::Absent);
+    assert_eq!(s.origin[keys::index("load_n").unwrap()], Origin::Fixed);
+    assert_eq!(
+        s.origin[keys::index("ball_mass_kg").unwrap()],
+        Origin::Default
+    );
+}
+
+#[test]
+fn misspelled_keys_get_a_suggestion_and_a_position() {
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[grid]\nload_nn = [1, 2]\n");
+    assert_eq!(e.problems.len(), 1);
+    assert_eq!(e.problems[0].at, Some((5, 1)));
+    assert!(
+        e.problems[0].message.contains("did you mean `load_n`"),
+        "{e}"
+    );
+    // A misspelled speed_rpm gives one error, not also "speed_rpm missing".
+    let e = err("name = \"x\"\n[grid]\nsped_rpm = [1, 2]\n");
+    assert_eq!(e.problems.len(), 1, "{e}");
+    assert!(e.to_string().contains("did you mean `speed_rpm`"), "{e}");
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\nball_diameter_m = 17\n");
+    assert!(e.problems[0].message.contains("`ball_diameter_mm`"), "{e}");
+    let e = err("name = \"x\"\n[grd]\nspeed_rpm = [1]\n");
+    assert!(e.to_string().contains("did you mean `grid`"), "{e}");
+    assert_eq!(e.problems[0].at.map(|a| a.0), Some(2));
+    let e = err(
+        "name = \"x\"\n[model]\nspeed_rpm = 600\n[output]\nspectra = true\nspectra_max = 5\n",
+    );
+    assert!(
+        e.to_string().contains("did you mean `spectra_max_hz`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn values_are_type_checked() {
+    let e = err(
+        "name = \"x\"\n[model]\nspeed_rpm = \"fast\"\nballs = \"inertal\"\nn_balls = 7.5\n",
+    );
+    assert_eq!(e.problems.len(), 3, "{e}");
+    let text = e.to_string();
+    assert!(
+        text.contains("t.toml:3:13: `speed_rpm` must be a number in rpm"),
+        "{text}"
+    );
+    assert!(text.contains("did you mean \"inertial\""), "{text}");
+    assert!(text.contains("`n_balls` must be a whole number"), "{text}");
+}
+
+#[test]
+fn a_key_is_fixed_or_an_axis_not_both() {
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[grid]\nspeed_rpm = [1, 2]\n");
+    assert!(
+        e.to_string()
+            .contains("fixed in [model] (line 3) and also a grid axis"),
+        "{e}"
+    );
+}
+
+#[test]
+fn wrong_section_and_list_in_fixed_table() {
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = [600, 900]\nstep_s = 1e-6\n");
+    let text = e.to_string();
+    assert!(text.contains("make it an axis in [grid]"), "{text}");
+    assert!(text.contains("`step_s` belongs in [solver]"), "{text}");
+}
+
+#[test]
+fn bad_ranges_are_explained() {
+    for (range, expect) in [
+        ("{ start = 1, stop = 2 }", "needs `num` or `step`"),
+        ("{ start = 1, stop = 2, num = 3, step = 1 }", "not both"),
+        ("{ start = 1, stop = 2, nm = 3 }", "did you mean `num`"),
+        ("{ start = 2, stop = 1, step = 1 }", "does not lead"),
+        ("{ start = 1, stop = 2, num = 0 }", "`num` must be"),
+        ("[]", "empty list"),
+        ("600", "to fix one value write it in [model]"),
+    ] {
+        let e = err(&format!("name = \"x\"\n[grid]\nspeed_rpm = {range}\n"));
+        assert!(e.to_string().contains(expect), "{range}: {e}");
+        assert_eq!(e.problems[0].at.map(|a| a.0), Some(3), "{range}");
+    }
+}
+
+#[test]
+fn speed_is_required_and_method_settings_must_apply() {
+    let e = err("name = \"x\"\n");
+    assert!(e.to_string().contains("`speed_rpm` has no default"), "{e}");
+    let e = err(
+        "name = \"x\"\n[model]\nspeed_rpm = 600\n[solver]\nmethod = \"adaptive\"\nstep_s = 1e-6\n",
+    );
+    assert!(
+        e.to_string()
+            .contains("`step_s` applies only to method = \"rk4\""),
+        "{e}"
+    );
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[solver]\nrtol = 1e-6\n");
+    assert!(
+        e.to_string()
+            .contains("`rtol` applies only to method = \"adaptive\""),
+        "{e}"
+    );
+    // With method as an axis both may be given; each case uses its own.
+    let s = parse(
+        "name = \"x\"\n[model]\nspeed_rpm = 600\n[solver]\nstep_s = 5e-7\nrtol = 1e-7\n[grid]\nmethod = [\"rk4\", \"adaptive\"]\n",
+    )
+    .unwrap();
+    assert_eq!(
+        s.case_values(0)[keys::index("rtol").unwrap()],
+        Value::Absent
+    );
+    assert_eq!(
+        s.case_values(1)[keys::index("step_s").unwrap()],
+        Value::Absent
+    );
+    assert_eq!(
+        s.case_values(1)[keys::index("rtol").unwrap()],
+        Value::Real(1e-7)
+    );
+}
+
+#[test]
+fn invalid_physics_names_case_parameter_and_line() {
+    let e = err(
+        "name = \"x\"\n[model]\nspeed_rpm = 600\n[grid]\nball_diameter_mm = [17.463, 70]\nload_n = [1000, 2000]\n",
+    );
+    let text = e.to_string();
+    // Cases 2 and 3 have 70 mm balls, which exceed the default pitch:
+    // one problem, reported once with its first case and a count.
+    assert_eq!(e.problems.len(), 1, "{text}");
+    assert!(text.contains("(and 1 more case)"), "{text}");
+    assert_eq!(e.problems[0].at, None, "the offending key is a default");
+    assert!(
+        text.contains("case 2 (ball_diameter_mm = 70, load_n = 1000)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("pitch_diameter_mm = 57.5 (default)"),
+        "{text}"
+    );
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\nball_mass_kg = -1\n");
+    assert_eq!(e.problems[0].at, Some((4, 1)), "{e}");
+    assert!(
+        e.to_string().contains("ball_mass_kg = -1 is out of range"),
+        "{e}"
+    );
+    // Distinct problems are reported separately, at their axis.
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[grid]\nload_n = [-1, -2, 5]\n");
+    assert_eq!(e.problems.len(), 2, "{e}");
+    assert_eq!(e.problems[1].at, Some((5, 1)), "{e}");
+    assert!(
+        e.to_string()
+            .contains("case 1 (load_n = -2): load_n = -2 is out of range: must be >= 0"),
+        "{e}"
+    );
+}
+
+#[test]
+fn non_dividing_step_is_rejected_before_running() {
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[solver]\nstep_s = 3e-6\n");
+    let text = e.to_string();
+    assert!(text.contains("does not divide"), "{text}");
+    assert!(text.contains("t.toml:5:1"), "{text}");
+}
+
+#[test]
+fn step_longer_than_the_sample_period_is_rejected() {
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\n[solver]\nstep_s = 1e-4\n");
+    let text = e.to_string();
+    assert!(
+        text.contains("longer than the internal sample period 5e-6 s"),
+        "{text}"
+    );
+}
+
+#[test]
+fn malformed_toml_has_a_position() {
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = = 600\n");
+    assert_eq!(e.problems[0].at.map(|a| a.0), Some(3), "{e}");
+}
+
+#[test]
+fn bad_names_are_rejected() {
+    let e = err("name = \"../evil\"\n[model]\nspeed_rpm = 600\n");
+    assert!(e.to_string().contains("must be a folder name"), "{e}");
+}
+
+#[test]
+fn closest_finds_typos_only() {
+    assert_eq!(
+        closest("speed_rp", KEYS.iter().map(|k| k.name)),
+        Some("speed_rpm")
+    );
+    assert_eq!(closest("zzz", KEYS.iter().map(|k| k.name)), None);
+}
+
+#[test]
+fn hash_is_sha256() {
+    assert_eq!(
+        sha256_hex(b"abc"),
+        "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+    );
+}

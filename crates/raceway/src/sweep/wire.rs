@@ -1,0 +1,320 @@
+//! The sweep file as written: the wire structs serde reads at the boundary,
+//! and the readers of one value, one grid axis and serde's own messages
+//! (each problem as text, placed by the caller).
+
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::sweep::keys::{self, KEYS, Kind, Value};
+use crate::text::closest;
+
+/// Most values one axis may have.
+pub const MAX_AXIS_LEN: usize = 1_000_000;
+/// Top-level keys of a sweep file.
+const TOP_KEYS: &[&str] = &[
+    "name",
+    "description",
+    "model",
+    "grid",
+    "sample",
+    "solver",
+    "output",
+];
+/// Keys of `[output]`.
+const OUTPUT_KEYS: &[&str] = &["spectra", "spectra_max_hz", "waveforms", "poincare"];
+/// Keys of a range axis.
+const RANGE_KEYS: &[&str] = &["start", "stop", "num", "step"];
+
+pub(super) type WireTable = BTreeMap<Spanned<String>, Spanned<toml::Value>>;
+
+/// The file as written (boundary type; validated into [`Sweep`]).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct WireSweep {
+    pub(super) name: Spanned<String>,
+    pub(super) description: Option<String>,
+    pub(super) model: Option<WireTable>,
+    pub(super) grid: Option<WireTable>,
+    pub(super) sample: Option<Spanned<WireTable>>,
+    pub(super) solver: Option<WireTable>,
+    pub(super) output: Option<WireOutput>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct WireOutput {
+    pub(super) spectra: Option<bool>,
+    pub(super) spectra_max_hz: Option<Spanned<f64>>,
+    pub(super) waveforms: Option<bool>,
+    pub(super) poincare: Option<bool>,
+}
+
+/// Byte offset to line and column.
+#[derive(Clone, Debug)]
+pub(crate) struct LineIndex {
+    starts: Vec<usize>,
+    text: String,
+}
+
+impl LineIndex {
+    pub(crate) fn new(text: &str) -> LineIndex {
+        let mut starts = vec![0];
+        starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
+        LineIndex {
+            starts,
+            text: text.to_string(),
+        }
+    }
+
+    pub(crate) fn at(&self, offset: usize) -> (usize, usize) {
+        let offset = offset.min(self.text.len());
+        let line = self.starts.partition_point(|&s| s <= offset);
+        let start = self.starts[line - 1];
+        let col = self.text[start..offset].chars().count() + 1;
+        (line, col)
+    }
+}
+
+fn did_you_mean<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> String {
+    match closest(word, candidates) {
+        Some(c) => format!("; did you mean `{c}`?"),
+        None => String::new(),
+    }
+}
+
+/// A short description of what a key accepts.
+pub(super) fn allowed(key: &keys::Key) -> String {
+    match key.kind {
+        Kind::Real if key.unit == "1" => "a number".into(),
+        Kind::Real => format!("a number in {}", key.unit),
+        Kind::Count => "a whole number".into(),
+        Kind::Choice(words) => format!(
+            "one of {}",
+            words
+                .iter()
+                .map(|w| format!("\"{w}\""))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+/// Reads one scalar value of `key`.
+pub(super) fn scalar(key: &keys::Key, v: &toml::Value) -> Result<Value, String> {
+    let bad = || {
+        format!(
+            "`{}` must be {}, not {} `{}`",
+            key.name,
+            allowed(key),
+            v.type_str(),
+            v
+        )
+    };
+    match key.kind {
+        Kind::Real => {
+            let x = match v {
+                toml::Value::Integer(i) => *i as f64,
+                toml::Value::Float(x) => *x,
+                _ => return Err(bad()),
+            };
+            if x.is_finite() {
+                Ok(Value::Real(x))
+            } else {
+                Err(format!("`{}` must be a finite number, not {x}", key.name))
+            }
+        }
+        Kind::Count => match v {
+            toml::Value::Integer(i) if *i >= 0 => Ok(Value::Count(*i as u64)),
+            toml::Value::Float(x) if *x >= 0.0 && x.fract() == 0.0 && *x < 1e15 => {
+                Ok(Value::Count(*x as u64))
+            }
+            _ => Err(bad()),
+        },
+        Kind::Choice(words) => match v {
+            toml::Value::String(s) => match words.iter().find(|w| **w == s.as_str()) {
+                Some(w) => Ok(Value::Choice(w)),
+                None => Err(format!(
+                    "`{}` must be {}, not \"{s}\"{}",
+                    key.name,
+                    allowed(key),
+                    match closest(s, words.iter().copied()) {
+                        Some(c) => format!("; did you mean \"{c}\"?"),
+                        None => String::new(),
+                    }
+                )),
+            },
+            _ => Err(bad()),
+        },
+    }
+}
+
+fn range_number(key: &keys::Key, t: &toml::Table, field: &str) -> Result<Option<f64>, String> {
+    match t.get(field) {
+        None => Ok(None),
+        Some(toml::Value::Integer(i)) => Ok(Some(*i as f64)),
+        Some(toml::Value::Float(x)) if x.is_finite() => Ok(Some(*x)),
+        Some(other) => Err(format!(
+            "`{}`: range `{field}` must be a finite number, not {} `{other}`",
+            key.name,
+            other.type_str()
+        )),
+    }
+}
+
+/// Reads a grid axis: a list, `{start, stop, num}` or `{start, stop, step}`.
+pub(super) fn axis_values(key: &keys::Key, v: &toml::Value) -> Result<Vec<Value>, String> {
+    let forms = "a list of values, { start, stop, num } or { start, stop, step }";
+    match v {
+        toml::Value::Array(items) => {
+            if items.is_empty() {
+                return Err(format!("grid axis `{}` is an empty list", key.name));
+            }
+            if items.len() > MAX_AXIS_LEN {
+                return Err(format!(
+                    "grid axis `{}` has {} values, at most {MAX_AXIS_LEN} allowed",
+                    key.name,
+                    items.len()
+                ));
+            }
+            items.iter().map(|item| scalar(key, item)).collect()
+        }
+        toml::Value::Table(t) => {
+            if let Kind::Choice(_) = key.kind {
+                return Err(format!(
+                    "grid axis `{}` takes a list of words ({}), not a range",
+                    key.name,
+                    allowed(key)
+                ));
+            }
+            for k in t.keys() {
+                if !RANGE_KEYS.contains(&k.as_str()) {
+                    return Err(format!(
+                        "grid axis `{}`: unknown range key `{k}`{}; a range is {forms}",
+                        key.name,
+                        did_you_mean(k, RANGE_KEYS.iter().copied())
+                    ));
+                }
+            }
+            let start = range_number(key, t, "start")?;
+            let stop = range_number(key, t, "stop")?;
+            let (Some(start), Some(stop)) = (start, stop) else {
+                return Err(format!(
+                    "grid axis `{}`: a range needs both `start` and `stop`; it is {forms}",
+                    key.name
+                ));
+            };
+            let reals = match (t.get("num"), range_number(key, t, "step")?) {
+                (Some(_), Some(_)) => {
+                    return Err(format!(
+                        "grid axis `{}`: give either `num` or `step`, not both",
+                        key.name
+                    ));
+                }
+                (None, None) => {
+                    return Err(format!(
+                        "grid axis `{}`: a range needs `num` or `step`; it is {forms}",
+                        key.name
+                    ));
+                }
+                (Some(num), None) => {
+                    let num = match num {
+                        toml::Value::Integer(n) if *n >= 1 && *n as usize <= MAX_AXIS_LEN => {
+                            *n as usize
+                        }
+                        _ => {
+                            return Err(format!(
+                                "grid axis `{}`: `num` must be a whole number in 1..={MAX_AXIS_LEN}, not `{num}`",
+                                key.name
+                            ));
+                        }
+                    };
+                    if num == 1 && start != stop {
+                        return Err(format!(
+                            "grid axis `{}`: num = 1 needs start = stop",
+                            key.name
+                        ));
+                    }
+                    (0..num)
+                        .map(|i| {
+                            if i + 1 == num {
+                                stop
+                            } else {
+                                keys::tidy(start + (stop - start) * i as f64 / (num - 1) as f64)
+                            }
+                        })
+                        .collect::<Vec<f64>>()
+                }
+                (None, Some(step)) => {
+                    let span = (stop - start) / step;
+                    if step == 0.0 || span < -1e-9 {
+                        return Err(format!(
+                            "grid axis `{}`: step = {step} does not lead from start = {start} to stop = {stop}",
+                            key.name
+                        ));
+                    }
+                    let count = (span.max(0.0) * (1.0 + 1e-12) + 1e-9).floor() + 1.0;
+                    if count > MAX_AXIS_LEN as f64 {
+                        return Err(format!(
+                            "grid axis `{}` would have {count} values, at most {MAX_AXIS_LEN} allowed",
+                            key.name
+                        ));
+                    }
+                    (0..count as usize)
+                        .map(|i| keys::tidy(start + step * i as f64))
+                        .collect()
+                }
+            };
+            match key.kind {
+                Kind::Count => reals
+                    .into_iter()
+                    .map(|x| {
+                        if x >= 0.0 && x.fract() == 0.0 {
+                            Ok(Value::Count(x as u64))
+                        } else {
+                            Err(format!(
+                                "grid axis `{}`: the range gives {x}, but `{}` must be a whole number",
+                                key.name, key.name
+                            ))
+                        }
+                    })
+                    .collect(),
+                _ => Ok(reals.into_iter().map(Value::Real).collect()),
+            }
+        }
+        other => Err(format!(
+            "grid axis `{}` must be {forms}, not {} `{other}`; to fix one value write it in {}",
+            key.name,
+            other.type_str(),
+            key.section.table()
+        )),
+    }
+}
+
+/// Adds a suggestion to serde's "unknown field" messages.
+pub(super) fn explain_unknown_field(message: &str) -> String {
+    let Some(rest) = message.split("unknown field `").nth(1) else {
+        return message.to_string();
+    };
+    let Some(field) = rest.split('`').next() else {
+        return message.to_string();
+    };
+    if let Some(i) = keys::index(field) {
+        return format!(
+            "`{field}` is a parameter: fix it in {} or make it an axis in [grid]",
+            KEYS[i].section.table()
+        );
+    }
+    let head = message.split(", expected").next().unwrap_or(message);
+    let candidates = TOP_KEYS.iter().chain(OUTPUT_KEYS).copied();
+    match closest(field, candidates) {
+        Some(c) => format!("{head}; did you mean `{c}`?"),
+        None => format!(
+            "{head}; allowed at the top level: {}; in [output]: {}",
+            TOP_KEYS.join(", "),
+            OUTPUT_KEYS.join(", ")
+        ),
+    }
+}
+
