@@ -18,7 +18,8 @@ use clap::{Parser, Subcommand};
 use crate::sweep::{self, Sweep};
 use crate::analysis::{diff, plot, report};
 use crate::run::{self, shard};
-use crate::store::{merge, resume};
+use crate::store::merge;
+use crate::store::parts::Mode;
 use crate::sweep::plan;
 
 /// `sweeps/paper-speed.toml`, compiled in so that a fresh clone runs with no
@@ -311,9 +312,9 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 None => PathBuf::from("results").join(&sweep.name),
             });
             let mode = match (resume, force) {
-                (true, _) => resume::Mode::Resume,
-                (_, true) => resume::Mode::Force,
-                _ => resume::Mode::Default,
+                (true, _) => Mode::Resume,
+                (_, true) => Mode::Force,
+                _ => Mode::Default,
             };
             let threads = threads
                 .map(NonZeroUsize::get)

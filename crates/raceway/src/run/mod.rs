@@ -32,7 +32,8 @@ use raceway_core::batch::LANES;
 use raceway_core::simulate::Workspace;
 
 use crate::store::output::{self, Outcome};
-use crate::store::{resume, results, summary};
+use crate::store::parts::{self, Mode, Session};
+use crate::store::{assemble, manifest, results, summary};
 use crate::sweep::Sweep;
 
 /// How often the plain (non-terminal) progress log prints a line.
@@ -53,7 +54,7 @@ pub struct RunOptions {
     /// The sweep file's text (recorded in the manifest).
     pub sweep_text: String,
     /// What to do with an existing results folder.
-    pub mode: resume::Mode,
+    pub mode: Mode,
     /// Run only this shard.
     pub shard: Option<crate::sweep::shard::Shard>,
 }
@@ -303,7 +304,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         Some(s) => crate::sweep::shard::ids(sweep, s),
         None => (0..sweep.case_count).collect(),
     };
-    let session = resume::Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
+    let session = Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
     if session.finished {
         return finished_report(dir, session.all.len());
     }
@@ -443,7 +444,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     sources.extend(writer.committed.iter().cloned());
     let resumed = session.committed;
     let shard = opts.shard;
-    let assembled = resume::assemble(sweep, dir, &sources, &session.all, &|tables| {
+    let assembled = assemble::assemble(sweep, dir, &sources, &session.all, &|tables| {
         let wall_s = start.elapsed().as_secs_f64();
         let mut s = summary::summary_json(sweep, started_at, wall_s, threads, tables);
         summary::adjust_summary(&mut s, session.all.len(), tables.failed, wall_s, shard);
@@ -462,7 +463,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     let mut manifest = session.manifest.clone();
     manifest.state = "complete".into();
     manifest.write(dir)?;
-    let parts = dir.join(resume::PARTS);
+    let parts = dir.join(parts::PARTS);
     std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
     Ok(RunReport {
         total: assembled.total,
@@ -476,7 +477,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
 /// The report of a run found finished: its files and failure count.
 fn finished_report(dir: &Path, total: usize) -> Result<RunReport> {
     let summary = results::read_summary(dir)?;
-    let files = resume::FINAL_FILES
+    let files = manifest::FINAL_FILES
         .iter()
         .map(|f| dir.join(f))
         .filter(|p| p.exists())

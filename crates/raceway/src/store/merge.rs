@@ -15,7 +15,9 @@ use anyhow::{Context, Result, bail};
 
 use crate::store::output::LongTable;
 use crate::store::{results, summary};
-use crate::store::resume::{self, Assembled, Manifest, Source};
+use crate::store::assemble::{self, Assembled, check_coverage};
+use crate::store::manifest::{self, Manifest};
+use crate::store::parts::Source;
 use crate::sweep::Sweep;
 
 struct Input {
@@ -30,7 +32,7 @@ fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
         format!(
             "{} is not a raceway results folder (no {})",
             dir.display(),
-            resume::MANIFEST
+            manifest::MANIFEST
         )
     })?;
     if manifest.state != "complete" {
@@ -93,7 +95,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         format!(
             "{} is not a raceway results folder (no {})",
             first.display(),
-            resume::MANIFEST
+            manifest::MANIFEST
         )
     })?;
     let sweep = Sweep::parse(&m0.sweep_file, &m0.sweep_text)
@@ -131,7 +133,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         .flat_map(|i| i.source.ids.iter().copied())
         .collect();
     have.sort_unstable();
-    resume::check_coverage(&have, &(0..sweep.case_count).collect::<Vec<_>>())?;
+    check_coverage(&have, &(0..sweep.case_count).collect::<Vec<_>>())?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let existing =
         Manifest::read(out).ok().flatten().is_some() || out.join("cases.parquet").exists();
@@ -143,7 +145,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
     }
     if force {
         for f in [
-            resume::MANIFEST,
+            manifest::MANIFEST,
             "cases.parquet",
             "spectra.parquet",
             "waveforms.parquet",
@@ -180,7 +182,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
             })
         })
         .collect();
-    let assembled = resume::assemble(&sweep, out, &sources, &all, &|tables| {
+    let assembled = assemble::assemble(&sweep, out, &sources, &all, &|tables| {
         let mut s = summary::summary_json(&sweep, started_at, wall, threads as usize, tables);
         summary::adjust_summary(&mut s, sweep.case_count, tables.failed, wall, None);
         if let Some(o) = s.as_object_mut() {

@@ -1,7 +1,9 @@
 //! The results folder on disk.
 
+pub mod assemble;
+pub mod manifest;
 pub mod merge;
 pub mod output;
+pub mod parts;
 pub mod results;
-pub mod resume;
 pub mod summary;

@@ -96,6 +96,23 @@ impl Drop for PendingFile {
     }
 }
 
+/// fsyncs a folder so that renames in it are durable.
+pub fn sync_dir(dir: &Path) -> Result<()> {
+    File::open(dir)
+        .and_then(|f| f.sync_all())
+        .with_context(|| format!("syncing folder {}", dir.display()))
+}
+
+/// Removes `path`; a missing file is not an error.
+pub fn remove_if_exists(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(e).with_context(|| format!("removing {}", path.display()))
+        }
+        _ => Ok(()),
+    }
+}
+
 fn unit_field(name: &str, data_type: DataType, nullable: bool, unit: &str) -> Field {
     let field = Field::new(name, data_type, nullable);
     if unit.is_empty() {

@@ -1,0 +1,475 @@
+//! Assembly: the final `cases.parquet`, long tables and `summary.json` of a
+//! results folder, streamed in `case_id` order from sources that together
+//! hold every case exactly once (a run's committed parts, or the shard
+//! folders `raceway merge` is given), the values copied as written.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use arrow::array::{Array, AsArray, RecordBatch};
+use arrow::datatypes::Int64Type;
+use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_reader::{ParquetRecordBatchReader, ParquetRecordBatchReaderBuilder};
+use raceway_core::FEATURE_COLUMNS;
+
+use crate::store::output::{
+    self, FeatureRange, FinishedTables, LongTable, PendingFile, remove_if_exists, sync_dir,
+};
+use crate::store::parts::Source;
+use crate::store::results::{self, Col};
+use crate::sweep::Sweep;
+
+/// Compact text of a list of ids: "3, 5-9, 12".
+pub fn id_ranges(ids: &[i64]) -> String {
+    let mut out: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < ids.len() {
+        let mut j = i;
+        while j + 1 < ids.len() && ids[j + 1] == ids[j] + 1 {
+            j += 1;
+        }
+        out.push(if i == j {
+            ids[i].to_string()
+        } else {
+            format!("{}-{}", ids[i], ids[j])
+        });
+        i = j + 1;
+        if out.len() >= 20 && i < ids.len() {
+            out.push(format!("... ({} more)", ids.len() - i));
+            break;
+        }
+    }
+    out.join(", ")
+}
+
+/// Streams the rows of a long table (spectra, waveforms, Poincaré points)
+/// of sorted case ids from one source.
+struct SpectraStream {
+    table: LongTable,
+    path: PathBuf,
+    reader: ParquetRecordBatchReader,
+    batch: Option<RecordBatch>,
+    offset: usize,
+}
+
+impl SpectraStream {
+    fn open(path: &Path, table: LongTable) -> Result<SpectraStream> {
+        results::guard_reader(path, || Self::open_unguarded(path, table))
+    }
+
+    fn open_unguarded(path: &Path, table: LongTable) -> Result<SpectraStream> {
+        let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+        let builder = ParquetRecordBatchReaderBuilder::try_new(file)
+            .with_context(|| format!("{}: not a readable Parquet file", path.display()))?;
+        let schema = table.schema();
+        for f in schema.fields() {
+            match builder.schema().field_with_name(f.name()) {
+                Ok(h) if h.data_type() == f.data_type() => {}
+                _ => bail!(
+                    "{}: not a raceway {} table: column `{}` missing or of the wrong type",
+                    path.display(),
+                    table.name(),
+                    f.name()
+                ),
+            }
+        }
+        let reader = builder
+            .with_batch_size(8192)
+            .build()
+            .with_context(|| format!("{}: not a readable Parquet file", path.display()))?;
+        Ok(SpectraStream {
+            table,
+            path: path.to_path_buf(),
+            reader,
+            batch: None,
+            offset: 0,
+        })
+    }
+
+    /// The rows of case `id` (which must be the next case in the file).
+    fn take(&mut self, id: i64, out: &mut Vec<RecordBatch>) -> Result<()> {
+        loop {
+            let need_batch = self
+                .batch
+                .as_ref()
+                .is_none_or(|b| self.offset >= b.num_rows());
+            if need_batch {
+                let path = self.path.clone();
+                let next = results::guard_reader(&path, || Ok(self.reader.next()))?;
+                match next {
+                    None => return Ok(()),
+                    Some(b) => {
+                        self.batch = Some(b.with_context(|| {
+                            format!("{}: corrupt Parquet data", self.path.display())
+                        })?);
+                        self.offset = 0;
+                        continue;
+                    }
+                }
+            }
+            let Some(b) = &self.batch else { return Ok(()) };
+            let ids = b
+                .column_by_name("case_id")
+                .and_then(|c| c.as_primitive_opt::<Int64Type>())
+                .with_context(|| format!("{}: case_id unreadable", self.path.display()))?;
+            let start = self.offset;
+            let mut end = start;
+            while end < ids.len() && ids.value(end) == id {
+                end += 1;
+            }
+            if end == start {
+                if ids.value(start) < id {
+                    bail!(
+                        "{}: {} rows of case {} are out of order or belong to no case",
+                        self.path.display(),
+                        self.table.name(),
+                        ids.value(start)
+                    );
+                }
+                return Ok(());
+            }
+            out.push(b.slice(start, end - start));
+            self.offset = end;
+            if end < ids.len() {
+                return Ok(());
+            }
+        }
+    }
+}
+
+/// What [`assemble`] wrote.
+#[derive(Debug)]
+pub struct Assembled {
+    /// Final files.
+    pub files: Vec<PathBuf>,
+    /// Cases written.
+    pub total: usize,
+    /// Failed cases.
+    pub failed: usize,
+}
+
+/// Checks that `have` (sorted case ids) holds each id of `expected` exactly
+/// once; the error names missing, duplicated and foreign case_ids.
+pub fn check_coverage(have: &[i64], expected: &[usize]) -> Result<()> {
+    let mut dup: Vec<i64> = have
+        .windows(2)
+        .filter(|w| w[0] == w[1])
+        .map(|w| w[0])
+        .collect();
+    dup.dedup();
+    let have_set: std::collections::BTreeSet<i64> = have.iter().copied().collect();
+    let want: std::collections::BTreeSet<i64> = expected.iter().map(|&i| i as i64).collect();
+    let missing: Vec<i64> = want.difference(&have_set).copied().collect();
+    let extra: Vec<i64> = have_set.difference(&want).copied().collect();
+    let mut problems = Vec::new();
+    if !missing.is_empty() {
+        problems.push(format!(
+            "{} case(s) missing: case_id {}",
+            missing.len(),
+            id_ranges(&missing)
+        ));
+    }
+    if !dup.is_empty() {
+        problems.push(format!(
+            "{} case(s) duplicated: case_id {}",
+            dup.len(),
+            id_ranges(&dup)
+        ));
+    }
+    if !extra.is_empty() {
+        problems.push(format!(
+            "{} case(s) not in the sweep: case_id {}",
+            extra.len(),
+            id_ranges(&extra)
+        ));
+    }
+    if !problems.is_empty() {
+        bail!(
+            "the results do not cover the sweep exactly once:\n  - {}",
+            problems.join("\n  - ")
+        );
+    }
+
+    Ok(())
+}
+
+/// Writes `dir/cases.parquet`, `spectra.parquet` and `summary.json` from the
+/// sources, which together must hold each id of `expected` exactly once.
+/// `summary` builds the summary from the final tables.
+pub fn assemble(
+    sweep: &Sweep,
+    dir: &Path,
+    sources: &[Source],
+    expected: &[usize],
+    summary: &dyn Fn(&FinishedTables) -> serde_json::Value,
+) -> Result<Assembled> {
+    // Every case in case_id order, streamed: a source (a part or a shard)
+    // is read when its first case comes and dropped once its last is
+    // written, and rows go to the file a chunk at a time, so memory holds
+    // a few sources and one chunk however many cases the sweep has. (A
+    // long run commits thousands of small parts; holding all of them, or
+    // the whole table, made the peak grow with the case count.)
+    const CHUNK_ROWS: usize = 2048;
+    const MAX_OPEN: usize = 64;
+    let mut order: Vec<(i64, usize, usize)> = sources
+        .iter()
+        .enumerate()
+        .flat_map(|(si, s)| s.ids.iter().enumerate().map(move |(r, &id)| (id, si, r)))
+        .collect();
+    order.sort_unstable();
+    {
+        let have: Vec<i64> = order.iter().map(|o| o.0).collect();
+        check_coverage(&have, expected)?;
+    }
+    let schema = output::cases_schema();
+    let (cases_file, f) = PendingFile::create(dir, "cases.parquet")?;
+    let mut w = ArrowWriter::try_new(
+        f,
+        schema.clone(),
+        Some(output::properties(sweep, "cases", 4096)?),
+    )?;
+    // Each source's last case id: it is closed once that is written.
+    let last: Vec<Option<i64>> = sources
+        .iter()
+        .map(|s| s.ids.iter().max().copied())
+        .collect();
+    let mut open: BTreeMap<usize, RecordBatch> = BTreeMap::new();
+    let mut chunk: Vec<(usize, usize)> = Vec::with_capacity(CHUNK_ROWS);
+    let mut stats: Stats = (0, Vec::new(), vec![None; FEATURE_COLUMNS.len()]);
+    for (k, &(id, si, r)) in order.iter().enumerate() {
+        if let std::collections::btree_map::Entry::Vacant(e) = open.entry(si) {
+            let path = &sources[si].cases;
+            let t = results::read_cases(path)?;
+            if t.ids != sources[si].ids {
+                bail!(
+                    "{}: its case ids changed while the results were assembled",
+                    path.display()
+                );
+            }
+            let columns = schema
+                .fields()
+                .iter()
+                .map(|f| t.file.batch.column_by_name(f.name()).cloned())
+                .collect::<Option<Vec<_>>>()
+                .context("internal error: a checked column vanished")?;
+            e.insert(
+                RecordBatch::try_new(schema.clone(), columns)
+                    .with_context(|| format!("{}: columns of the wrong type", path.display()))?,
+            );
+        }
+        chunk.push((si, r));
+        if chunk.len() >= CHUNK_ROWS || open.len() >= MAX_OPEN || k + 1 == order.len() {
+            let keys: Vec<usize> = open.keys().copied().collect();
+            let indices: Vec<(usize, usize)> = chunk
+                .iter()
+                .map(|&(si, r)| (keys.binary_search(&si).expect("open source"), r))
+                .collect();
+            let mut columns = Vec::with_capacity(schema.fields().len());
+            for c in 0..schema.fields().len() {
+                let arrays: Vec<&dyn Array> = open.values().map(|b| b.column(c).as_ref()).collect();
+                columns.push(arrow::compute::interleave(&arrays, &indices)?);
+            }
+            let rows = RecordBatch::try_new(schema.clone(), columns)
+                .context("assembling cases.parquet")?;
+            w.write(&rows).context("writing cases.parquet")?;
+            merge_stats(&mut stats, stats_of(&rows));
+            chunk.clear();
+            // Every case up to `id` is written: sources that end there are done.
+            open.retain(|&si, _| last[si].is_some_and(|l| l > id));
+        }
+    }
+    w.into_inner()
+        .context("writing cases.parquet")?
+        .sync_all()
+        .context("writing cases.parquet")?;
+
+    let mut long_files: [Option<PendingFile>; 3] = [None, None, None];
+    for t in LongTable::ALL.into_iter().filter(|t| t.enabled(sweep)) {
+        long_files[t.index()] = Some(write_long(sweep, dir, sources, &order, &last, t)?);
+    }
+
+    let [spectra_file, waveforms_file, poincare_file] = long_files;
+    let mut finished = FinishedTables {
+        cases: cases_file,
+        spectra: spectra_file,
+        waveforms: waveforms_file,
+        poincare: poincare_file,
+        failed: stats.0,
+        failures: stats.1,
+        ranges: stats.2,
+        ids: Vec::new(),
+    };
+    let summary = summary(&finished);
+    let (summary_file, mut f) = PendingFile::create(dir, "summary.json")?;
+    serde_json::to_writer_pretty(&mut f, &summary).context("writing summary.json")?;
+    use std::io::Write;
+    writeln!(f).context("writing summary.json")?;
+    f.sync_all().context("writing summary.json")?;
+    drop(f);
+    let mut files = Vec::new();
+    for t in LongTable::ALL {
+        match finished.take(t) {
+            Some(s) => files.push(s.commit()?),
+            None => remove_if_exists(&dir.join(t.file()))?,
+        }
+    }
+    files.insert(0, finished.cases.commit()?);
+    files.push(summary_file.commit()?);
+    sync_dir(dir)?;
+    Ok(Assembled {
+        files,
+        total: order.len(),
+        failed: finished.failed,
+    })
+}
+
+/// Writes `dir/<table>.parquet` from the sources' part files, in case order.
+fn write_long(
+    sweep: &Sweep,
+    dir: &Path,
+    sources: &[Source],
+    order: &[(i64, usize, usize)],
+    last: &[Option<i64>],
+    table: LongTable,
+) -> Result<PendingFile> {
+    let schema = table.schema();
+    let (pending, f) = PendingFile::create(dir, table.file())?;
+    let mut w = ArrowWriter::try_new(
+        f,
+        schema.clone(),
+        Some(output::properties(sweep, table.name(), 262_144)?),
+    )?;
+    // Each source is opened when its first case comes and closed after its
+    // last (`last[source]`).
+    let mut open: BTreeMap<usize, SpectraStream> = BTreeMap::new();
+    let mut buf: Vec<RecordBatch> = Vec::new();
+    let mut buf_rows = 0;
+    for &(id, si, _) in order {
+        let Some(path) = &sources[si].long[table.index()] else {
+            bail!(
+                "{}: no {} file beside it",
+                sources[si].cases.display(),
+                table.name()
+            );
+        };
+        let stream = match open.entry(si) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(e) => {
+                e.insert(SpectraStream::open(path, table)?)
+            }
+        };
+        let before = buf.len();
+        stream.take(id, &mut buf)?;
+        buf_rows += buf[before..]
+            .iter()
+            .map(RecordBatch::num_rows)
+            .sum::<usize>();
+        if last[si] == Some(id) {
+            open.remove(&si);
+        }
+        if buf_rows >= 65_536 {
+            let b = arrow::compute::concat_batches(&schema, &buf)?;
+            w.write(&RecordBatch::try_new(schema.clone(), b.columns().to_vec())?)?;
+            buf.clear();
+            buf_rows = 0;
+        }
+    }
+    if !buf.is_empty() {
+        let b = arrow::compute::concat_batches(&schema, &buf)?;
+        w.write(&RecordBatch::try_new(schema.clone(), b.columns().to_vec())?)?;
+    }
+    w.into_inner()
+        .with_context(|| format!("writing {}", table.file()))?
+        .sync_all()
+        .with_context(|| format!("writing {}", table.file()))?;
+    Ok(pending)
+}
+
+type Stats = (usize, Vec<(usize, String)>, Vec<Option<FeatureRange>>);
+
+/// Adds the failures and feature ranges of `more` (later cases) to `into`.
+fn merge_stats(into: &mut Stats, more: Stats) {
+    into.0 += more.0;
+    into.1.extend(more.1);
+    for (a, b) in into.2.iter_mut().zip(more.2) {
+        *a = match (a.take(), b) {
+            (Some(x), Some(y)) => Some(FeatureRange {
+                min: x.min.min(y.min),
+                max: x.max.max(y.max),
+            }),
+            (x, y) => x.or(y),
+        };
+    }
+}
+
+/// Failures and feature ranges of a cases batch.
+fn stats_of(batch: &RecordBatch) -> Stats {
+    let col = |n: &str| results::column(batch, n);
+    let ids = match col("case_id") {
+        Some(Col::I64(v)) => v,
+        _ => Vec::new(),
+    };
+    let status = match col("status") {
+        Some(Col::Str(v)) => v,
+        _ => Vec::new(),
+    };
+    let error = match col("error") {
+        Some(Col::Str(v)) => v,
+        _ => Vec::new(),
+    };
+    let mut failures = Vec::new();
+    for (i, s) in status.iter().enumerate() {
+        if s.as_deref() != Some("ok") {
+            let id = ids.get(i).copied().flatten().unwrap_or(-1);
+            failures.push((
+                id as usize,
+                error.get(i).cloned().flatten().unwrap_or_default(),
+            ));
+        }
+    }
+    let ranges = FEATURE_COLUMNS
+        .iter()
+        .map(|(name, _)| {
+            let Some(Col::F64(v)) = col(name) else {
+                return None;
+            };
+            let mut range: Option<FeatureRange> = None;
+            for (i, x) in v.iter().enumerate() {
+                if let Some(x) = x
+                    && x.is_finite()
+                    && status.get(i).and_then(|s| s.as_deref()) == Some("ok")
+                {
+                    let r = range.get_or_insert(FeatureRange { min: *x, max: *x });
+                    r.min = r.min.min(*x);
+                    r.max = r.max.max(*x);
+                }
+            }
+            range
+        })
+        .collect();
+    (failures.len(), failures, ranges)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn coverage_names_missing_duplicated_and_foreign_ids() {
+        assert!(check_coverage(&[0, 1, 2], &[0, 1, 2]).is_ok());
+        let e = check_coverage(&[0, 2, 2, 3, 9], &[0, 1, 2, 3, 4])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("2 case(s) missing: case_id 1, 4"), "{e}");
+        assert!(e.contains("1 case(s) duplicated: case_id 2"), "{e}");
+        assert!(e.contains("1 case(s) not in the sweep: case_id 9"), "{e}");
+    }
+
+    #[test]
+    fn id_ranges_are_compact() {
+        assert_eq!(id_ranges(&[1, 2, 3, 5, 7, 8]), "1-3, 5, 7-8");
+        assert_eq!(id_ranges(&[]), "");
+    }
+}

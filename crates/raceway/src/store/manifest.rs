@@ -1,0 +1,131 @@
+//! The results folder's layout and its `manifest.json`: which sweep (its
+//! hash and text), which raceway (version and git commit), which shard, and
+//! whether the run is complete.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::store::output::{self, PendingFile, sync_dir};
+use crate::sweep::Sweep;
+use crate::sweep::shard::Shard;
+
+/// The manifest's file name.
+pub const MANIFEST: &str = "manifest.json";
+/// Final files of a results folder.
+pub const FINAL_FILES: [&str; 5] = [
+    "cases.parquet",
+    "spectra.parquet",
+    "waveforms.parquet",
+    "poincare.parquet",
+    "summary.json",
+];
+
+/// `manifest.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Layout version of the results folder.
+    pub format: u32,
+    /// "running" or "complete".
+    pub state: String,
+    /// The sweep's name.
+    pub sweep_name: String,
+    /// The sweep file as named when the run started.
+    pub sweep_file: String,
+    /// sha256 of the sweep file.
+    pub sweep_sha256: String,
+    /// The sweep file's text (so that `merge` needs no copy of it).
+    pub sweep_text: String,
+    /// raceway's version.
+    pub raceway_version: String,
+    /// The git commit raceway was built from.
+    pub git_commit: String,
+    /// The shard, when the run is one.
+    pub shard: Option<Shard>,
+    /// Cases this run (or shard) has.
+    pub cases: usize,
+}
+
+impl Manifest {
+    /// The manifest of a run of `sweep` now.
+    pub fn new(sweep: &Sweep, text: &str, shard: Option<Shard>, cases: usize) -> Manifest {
+        Manifest {
+            format: 1,
+            state: "running".into(),
+            sweep_name: sweep.name.clone(),
+            sweep_file: sweep.file.clone(),
+            sweep_sha256: sweep.sha256.clone(),
+            sweep_text: text.to_string(),
+            raceway_version: output::VERSION.into(),
+            git_commit: output::GIT_COMMIT.into(),
+            shard,
+            cases,
+        }
+    }
+
+    /// Reads `dir/manifest.json` (None when absent).
+    pub fn read(dir: &Path) -> Result<Option<Manifest>> {
+        let path = dir.join(MANIFEST);
+        match std::fs::read_to_string(&path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+            Ok(text) => serde_json::from_str(&text)
+                .map(Some)
+                .with_context(|| format!("{}: not a raceway manifest", path.display())),
+        }
+    }
+
+    /// Writes `dir/manifest.json` durably.
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let (pending, mut f) = PendingFile::create(dir, MANIFEST)?;
+        serde_json::to_writer_pretty(&mut f, self).context("writing manifest.json")?;
+        f.sync_all().context("writing manifest.json")?;
+        drop(f);
+        pending.commit()?;
+        sync_dir(dir)
+    }
+
+    /// What differs between this (on disk) and `now`, one line each.
+    pub fn differences(&self, now: &Manifest) -> Vec<String> {
+        let mut d = Vec::new();
+        if self.sweep_sha256 != now.sweep_sha256 {
+            d.push(format!(
+                "the sweep file changed: sha256 {} ({}) when the run started, {} ({}) now",
+                short(&self.sweep_sha256),
+                self.sweep_file,
+                short(&now.sweep_sha256),
+                now.sweep_file
+            ));
+        }
+        if self.raceway_version != now.raceway_version {
+            d.push(format!(
+                "raceway version {} started the run, this is {}",
+                self.raceway_version, now.raceway_version
+            ));
+        }
+        if self.git_commit != now.git_commit {
+            d.push(format!(
+                "raceway built from commit {} started the run, this one is from {}",
+                short(&self.git_commit),
+                short(&now.git_commit)
+            ));
+        }
+        if self.shard != now.shard {
+            let s = |x: &Option<Shard>| {
+                x.map_or("the whole sweep".to_string(), |s| format!("shard {s}"))
+            };
+            d.push(format!(
+                "the run was {}, this is {}",
+                s(&self.shard),
+                s(&now.shard)
+            ));
+        }
+        d
+    }
+}
+
+fn short(s: &str) -> &str {
+    &s[..s.len().min(12)]
+}
+
