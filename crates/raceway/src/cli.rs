@@ -16,7 +16,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use crate::sweep::{self, Sweep};
-use crate::analysis::{diff, plot, report};
+use crate::analysis::{diff, plot, render, report};
 use crate::run::{self, shard};
 use crate::store::merge;
 use crate::store::parts::Mode;
@@ -89,7 +89,7 @@ enum Command {
         filter: Option<String>,
         /// Image format.
         #[arg(long, value_enum, default_value = "png")]
-        format: plot::Format,
+        format: render::Format,
         /// Linear amplitude axes for the spectra [default: logarithmic].
         #[arg(long)]
         linear: bool,

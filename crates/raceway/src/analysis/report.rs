@@ -13,7 +13,9 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use crate::analysis::plot::{self, FIGURE_SIZE, Results};
+use crate::analysis::render::{self, FIGURE_SIZE};
+use crate::analysis::figures;
+use crate::store::read::{self, Results};
 
 /// Cases whose figures are inlined (the table lists every case): about
 /// 0.3 MB of PNG per case keeps the file under ~30 MB.
@@ -67,8 +69,8 @@ pub fn base64(bytes: &[u8]) -> String {
     out
 }
 
-fn img(fig: &plot::Figure, alt: &str) -> Result<String> {
-    let png = plot::render_png(fig, FIGURE_SIZE)?;
+fn img(fig: &render::Figure, alt: &str) -> Result<String> {
+    let png = render::render_png(fig, FIGURE_SIZE)?;
     Ok(format!(
         "<img width=\"{}\" height=\"{}\" alt=\"{}\" src=\"data:image/png;base64,{}\">\n",
         FIGURE_SIZE.0,
@@ -159,9 +161,9 @@ if (sortBy) {
 /// The report's HTML.
 pub fn html(dir: &Path) -> Result<String> {
     let results = Results::read(dir)?;
-    let spectra = plot::read_spectra(dir)?;
-    let waveforms = plot::read_waveforms(dir)?;
-    let sections = plot::read_sections(dir)?;
+    let spectra = read::read_spectra(dir)?;
+    let waveforms = read::read_waveforms(dir)?;
+    let sections = read::read_sections(dir)?;
     let s = &results.summary;
     let name = s["name"]
         .as_str()
@@ -211,7 +213,7 @@ pub fn html(dir: &Path) -> Result<String> {
                 format!(
                     "{} {} ({} values)",
                     vals.join(", "),
-                    plot::pretty_unit(a["unit"].as_str().unwrap_or("")),
+                    read::pretty_unit(a["unit"].as_str().unwrap_or("")),
                     vals.len()
                 ),
             );
@@ -229,7 +231,7 @@ pub fn html(dir: &Path) -> Result<String> {
                             p["key"].as_str().unwrap_or("?"),
                             json_text(&p["min"]),
                             json_text(&p["max"]),
-                            plot::pretty_unit(p["unit"].as_str().unwrap_or("")),
+                            read::pretty_unit(p["unit"].as_str().unwrap_or("")),
                             p["scale"].as_str().unwrap_or("linear")
                         )
                     })
@@ -342,16 +344,16 @@ pub fn html(dir: &Path) -> Result<String> {
     h.push_str("</tbody>\n</table>\n");
 
     // Sweep charts.
-    if let Some(layout) = plot::SweepLayout::choose(&results, None, None)? {
+    if let Some(layout) = figures::SweepLayout::choose(&results, None, None)? {
         h.push_str("<h2 id=\"sweep\">Sweep charts</h2>\n");
-        for f in plot::DEFAULT_FEATURES {
-            let fig = plot::sweep_figure(&results, &layout, f)?;
+        for f in figures::DEFAULT_FEATURES {
+            let fig = figures::sweep_figure(&results, &layout, f)?;
             h.push_str(&img(&fig, &fig.title)?);
         }
         match &sections {
             Some(sec) => {
                 h.push_str("<h2 id=\"bifurcation\">Bifurcation diagram</h2>\n<p class=\"note\">Inner-ring y once per BPFO period over the record: one dot per case for a period-1 response, p dots for period p, a smear when not periodic.</p>\n");
-                let fig = plot::bifurcation_figure(&results, &layout, sec);
+                let fig = figures::bifurcation_figure(&results, &layout, sec);
                 h.push_str(&img(&fig, &fig.title)?);
             }
             None => h.push_str(
@@ -379,13 +381,13 @@ pub fn html(dir: &Path) -> Result<String> {
             esc(&results.describe(row))
         );
         if let Some(sp) = spectra.as_ref().and_then(|m| m.get(&id)) {
-            let fig = plot::spectrum_figure(&results, row, sp, true);
+            let fig = figures::spectrum_figure(&results, row, sp, true);
             h.push_str(&img(&fig, &fig.title)?);
-            let fig = plot::envelope_figure(&results, row, sp, true);
+            let fig = figures::envelope_figure(&results, row, sp, true);
             h.push_str(&img(&fig, &fig.title)?);
         }
         if let Some((t, a)) = waveforms.as_ref().and_then(|m| m.get(&id)) {
-            let fig = plot::waveform_figure(&results, row, t, a);
+            let fig = figures::waveform_figure(&results, row, t, a);
             h.push_str(&img(&fig, &fig.title)?);
         }
         h.push_str("</section>\n");

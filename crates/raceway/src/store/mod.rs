@@ -5,5 +5,6 @@ pub mod manifest;
 pub mod merge;
 pub mod output;
 pub mod parts;
+pub mod read;
 pub mod results;
 pub mod summary;

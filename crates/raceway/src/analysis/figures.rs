@@ -1,0 +1,354 @@
+//! The figures of a results folder, as data: per case the amplitude
+//! spectrum (BPFO harmonics and the shaft line marked), the squared-envelope
+//! spectrum (BPFO harmonics marked) and three BPFO periods of ÿ; for the
+//! sweep, each feature against one parameter (one line per value of a
+//! second) and the bifurcation diagram (the stroboscopic section's y values
+//! against a parameter).
+
+use std::collections::HashMap;
+
+use anyhow::{Result, bail};
+
+use crate::analysis::render::{Figure, Marker, Series, Style};
+use crate::store::read::{CaseSpectrum, Results};
+
+/// The features charted by default.
+pub const DEFAULT_FEATURES: &[&str] = &[
+    "bpfo_peak_amp_ms2",
+    "rms_ms2",
+    "env_bpfo_amp_ms2sq",
+    "kurtosis",
+];
+fn harmonic_markers(results: &Results, row: usize, max_hz: f64, shaft: bool) -> Vec<Marker> {
+    let mut out = Vec::new();
+    if let Some(bpfo) = results.num("bpfo_hz", row).filter(|b| *b > 0.0) {
+        let mut k = 1;
+        while k as f64 * bpfo <= max_hz && k <= 40 {
+            out.push(Marker {
+                x: k as f64 * bpfo,
+                label: if k == 1 {
+                    "BPFO".into()
+                } else if k <= 5 {
+                    format!("{k}×")
+                } else {
+                    String::new()
+                },
+                kind: 0,
+            });
+            k += 1;
+        }
+    }
+    if shaft && let Some(fs) = results.num("shaft_hz", row).filter(|f| *f > 0.0) {
+        out.push(Marker {
+            x: fs,
+            label: "f_s".into(),
+            kind: 1,
+        });
+    }
+    out
+}
+
+fn case_title(results: &Results, row: usize, what: &str) -> String {
+    let d = results.describe(row);
+    if d.is_empty() {
+        format!("case {}: {what}", results.ids[row])
+    } else {
+        format!("case {} ({d}): {what}", results.ids[row])
+    }
+}
+
+/// The amplitude spectrum of one case, 0..spectra_max_hz.
+pub fn spectrum_figure(results: &Results, row: usize, s: &CaseSpectrum, log: bool) -> Figure {
+    let max_hz = s.freq_hz.last().copied().unwrap_or(1.0);
+    Figure {
+        title: case_title(results, row, "amplitude spectrum of ÿ"),
+        x_label: "frequency (Hz)".into(),
+        y_label: "amplitude (m/s²)".into(),
+        x_log: false,
+        y_log: log,
+        x_range: Some((0.0, max_hz)),
+        series: vec![Series {
+            label: None,
+            points: s
+                .freq_hz
+                .iter()
+                .zip(&s.amp_ms2)
+                .map(|(f, a)| (*f, *a))
+                .collect(),
+            style: Style::Line,
+        }],
+        markers: harmonic_markers(results, row, max_hz, true),
+    }
+}
+
+/// The squared-envelope spectrum of one case, BPFO harmonics marked.
+pub fn envelope_figure(results: &Results, row: usize, s: &CaseSpectrum, log: bool) -> Figure {
+    let top = s.freq_hz.last().copied().unwrap_or(1.0);
+    // Up to 10 × BPFO (the envelope's content is at its harmonics).
+    let max_hz = results
+        .num("bpfo_hz", row)
+        .map_or(top, |b| (10.5 * b).min(top));
+    Figure {
+        title: case_title(results, row, "squared-envelope spectrum"),
+        x_label: "frequency (Hz)".into(),
+        y_label: "squared-envelope amplitude ((m/s²)²)".into(),
+        x_log: false,
+        y_log: log,
+        x_range: Some((0.0, max_hz)),
+        series: vec![Series {
+            label: None,
+            points: s
+                .freq_hz
+                .iter()
+                .zip(&s.env_amp_ms2sq)
+                .skip(1) // the DC bin is the mean square
+                .map(|(f, a)| (*f, *a))
+                .collect(),
+            style: Style::Line,
+        }],
+        markers: harmonic_markers(results, row, max_hz, false),
+    }
+}
+
+/// Three BPFO periods of ÿ from the start of the record.
+pub fn waveform_figure(results: &Results, row: usize, t: &[f64], a: &[f64]) -> Figure {
+    let t0 = t.first().copied().unwrap_or(0.0);
+    let len = results
+        .num("bpfo_hz", row)
+        .filter(|b| *b > 0.0)
+        .map_or(f64::INFINITY, |b| 3.0 / b);
+    Figure {
+        title: case_title(results, row, "ÿ over three BPFO periods"),
+        x_label: "time from record start (ms)".into(),
+        y_label: "inner-ring acceleration ÿ (m/s²)".into(),
+        x_log: false,
+        y_log: false,
+        x_range: None,
+        series: vec![Series {
+            label: None,
+            points: t
+                .iter()
+                .zip(a)
+                .take_while(|(ti, _)| **ti - t0 <= len)
+                .map(|(ti, ai)| ((ti - t0) * 1e3, *ai))
+                .collect(),
+            style: Style::Line,
+        }],
+        markers: Vec::new(),
+    }
+}
+
+/// Chosen x axis and line grouping of the sweep charts.
+#[derive(Clone, Debug)]
+pub struct SweepLayout {
+    /// x axis key.
+    pub x: String,
+    /// One line per value of this key (None: one line).
+    pub by: Option<String>,
+}
+
+impl SweepLayout {
+    /// `--x` / `--by`, defaulting to speed (or the first varying key) and the
+    /// next varying key.
+    pub fn choose(
+        results: &Results,
+        x: Option<&str>,
+        by: Option<&str>,
+    ) -> Result<Option<SweepLayout>> {
+        for k in x.iter().chain(by.iter()) {
+            if !results.columns.contains_key(*k) {
+                bail!(
+                    "no column `{k}` in cases.parquet; the varying keys are: {}",
+                    results.varying.join(", ")
+                );
+            }
+        }
+        let x = match x {
+            Some(x) => x.to_string(),
+            None => match results
+                .varying
+                .iter()
+                .find(|k| *k == "speed_rpm")
+                .or_else(|| results.varying.first())
+            {
+                Some(k) => k.clone(),
+                None => return Ok(None),
+            },
+        };
+        let by = match by {
+            Some(b) => Some(b.to_string()),
+            // A grid axis: a sampled key has a value per case, not lines.
+            None => results
+                .varying
+                .iter()
+                .filter(|k| **k != x)
+                .find(|k| !results.sampled.contains(k))
+                .cloned(),
+        };
+        Ok(Some(SweepLayout { x, by }))
+    }
+}
+
+fn spans_decades(values: impl Iterator<Item = f64>) -> bool {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    lo > 0.0 && hi / lo >= 100.0
+}
+
+/// Series of (x, value) for ok cases, one per value of `by` (and of the
+/// other varying grid keys when the sweep has no sample).
+fn grouped(
+    results: &Results,
+    layout: &SweepLayout,
+    value: impl Fn(usize) -> Vec<f64>,
+) -> (Vec<Series>, bool) {
+    let continuous = !results.sampled.is_empty();
+    let others: Vec<&String> = if continuous {
+        layout.by.iter().collect()
+    } else {
+        let mut o: Vec<&String> = layout.by.iter().collect();
+        o.extend(
+            results
+                .varying
+                .iter()
+                .filter(|k| **k != layout.x && Some(*k) != layout.by.as_ref()),
+        );
+        o
+    };
+    let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for row in 0..results.len() {
+        if !results.ok(row) {
+            continue;
+        }
+        let Some(x) = results.num(&layout.x, row) else {
+            continue;
+        };
+        let label = others
+            .iter()
+            .map(|k| format!("{k} = {}", results.text(k, row)))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let i = match groups.iter().position(|(l, _)| *l == label) {
+            Some(i) => i,
+            None => {
+                groups.push((label, Vec::new()));
+                groups.len() - 1
+            }
+        };
+        for y in value(row) {
+            groups[i].1.push((x, y));
+        }
+    }
+    let series = groups
+        .into_iter()
+        .map(|(label, mut points)| {
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            Series {
+                label: (!label.is_empty()).then_some(label),
+                points,
+                style: if continuous {
+                    Style::Points
+                } else {
+                    Style::LinePoints
+                },
+            }
+        })
+        .collect();
+    (series, continuous)
+}
+
+/// A feature against the layout's x axis.
+pub fn sweep_figure(results: &Results, layout: &SweepLayout, feature: &str) -> Result<Figure> {
+    if !results.columns.contains_key(feature) {
+        bail!(
+            "no feature `{feature}` in cases.parquet{}",
+            crate::text::closest(
+                feature,
+                raceway_core::FEATURE_COLUMNS.iter().map(|(n, _)| *n)
+            )
+            .map(|c| format!("; did you mean `{c}`?"))
+            .unwrap_or_default()
+        );
+    }
+    let (series, _) = grouped(results, layout, |row| {
+        results.num(feature, row).into_iter().collect()
+    });
+    let ys = series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+    let y_log = spans_decades(ys);
+    let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+    let x_log = results.log_sampled.contains(&layout.x) || spans_decades(xs);
+    Ok(Figure {
+        title: format!(
+            "{feature} against {}{}",
+            layout.x,
+            layout
+                .by
+                .as_ref()
+                .map(|b| format!(", by {b}"))
+                .unwrap_or_default()
+        ),
+        x_label: results.label(&layout.x),
+        y_label: results.label(feature),
+        x_log,
+        y_log,
+        x_range: None,
+        series,
+        markers: Vec::new(),
+    })
+}
+
+/// The bifurcation diagram: the section's y values against the x axis.
+pub fn bifurcation_figure(
+    results: &Results,
+    layout: &SweepLayout,
+    sections: &HashMap<usize, Vec<f64>>,
+) -> Figure {
+    let (mut series, _) = grouped(results, layout, |row| {
+        sections.get(&results.ids[row]).cloned().unwrap_or_default()
+    });
+    for s in &mut series {
+        s.style = Style::Dots;
+    }
+    let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+    let x_log = results.log_sampled.contains(&layout.x) || spans_decades(xs);
+    Figure {
+        title: format!(
+            "bifurcation diagram: stroboscopic section (once per BPFO period) against {}",
+            layout.x
+        ),
+        x_label: results.label(&layout.x),
+        y_label: "inner-ring y at the section (µm)".into(),
+        x_log,
+        y_log: false,
+        x_range: None,
+        series,
+        markers: Vec::new(),
+    }
+}
+
+// ---------------------------------------------------------------------------
+// `raceway plot`.
+
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::render::pow10_label;
+    use crate::store::read::pretty_unit;
+
+    #[test]
+    fn log_axes_only_when_values_span_decades() {
+        assert!(spans_decades([0.01, 1.0, 5.0].into_iter()));
+        assert!(!spans_decades([3.0, 30.0, 200.0].into_iter()));
+        assert!(
+            !spans_decades([0.0, 1e-3, 10.0].into_iter()),
+            "zero cannot be on a log axis"
+        );
+        assert_eq!(pow10_label(-3.0), "10⁻³");
+        assert_eq!(pow10_label(2.0), "10²");
+        assert_eq!(pretty_unit("m/s^2"), "m/s²");
+    }
+}

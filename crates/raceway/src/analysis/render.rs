@@ -1,0 +1,432 @@
+//! Figures as data ([`Figure`]: series, markers, axes) and their rendering
+//! by plotters as PNG or SVG; PNG text uses the DejaVu Sans font compiled
+//! into the binary, so no system font is needed. Knows nothing of results
+//! folders.
+
+use std::sync::Once;
+
+use anyhow::{Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+/// Width and height of every figure, px.
+pub const FIGURE_SIZE: (u32, u32) = (1000, 600);
+/// Font family the embedded font is registered under.
+const FONT: &str = "sans-serif";
+static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+fn register_font() {
+    REGISTER.call_once(|| {
+        // The bytes are a valid TrueType font, compiled in.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES);
+    });
+}
+
+/// PNG or SVG.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// Raster, with the embedded font.
+    Png,
+    /// Vector.
+    Svg,
+}
+
+impl Format {
+    /// File extension.
+    pub fn ext(self) -> &'static str {
+        match self {
+            Format::Png => "png",
+            Format::Svg => "svg",
+        }
+    }
+}
+
+/// How a series is drawn.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Style {
+    /// Connected line.
+    Line,
+    /// Line with markers.
+    LinePoints,
+    /// Markers only.
+    Points,
+    /// Small dots (many points).
+    Dots,
+}
+
+/// One series of a figure.
+#[derive(Clone, Debug)]
+pub struct Series {
+    /// Legend text (None: no legend entry).
+    pub label: Option<String>,
+    /// (x, y) in data units.
+    pub points: Vec<(f64, f64)>,
+    /// How it is drawn.
+    pub style: Style,
+}
+
+/// A marked frequency.
+#[derive(Clone, Debug)]
+pub struct Marker {
+    /// Position, x units.
+    pub x: f64,
+    /// Text at the top.
+    pub label: String,
+    /// 0: BPFO family, 1: shaft.
+    pub kind: usize,
+}
+
+/// A figure as data.
+#[derive(Clone, Debug)]
+pub struct Figure {
+    /// Title.
+    pub title: String,
+    /// x-axis label, with unit.
+    pub x_label: String,
+    /// y-axis label, with unit.
+    pub y_label: String,
+    /// Logarithmic x axis.
+    pub x_log: bool,
+    /// Logarithmic y axis.
+    pub y_log: bool,
+    /// x range, data units (None: from the data).
+    pub x_range: Option<(f64, f64)>,
+    /// The series.
+    pub series: Vec<Series>,
+    /// Vertical markers.
+    pub markers: Vec<Marker>,
+}
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+const MARKER_COLORS: [RGBColor; 2] = [RGBColor(200, 30, 30), RGBColor(20, 140, 20)];
+
+/// Most legend entries drawn.
+const MAX_LEGEND: usize = 12;
+
+/// "10⁻³" for integer exponents, else a short number.
+pub(crate) fn pow10_label(v: f64) -> String {
+    if (v - v.round()).abs() < 1e-9 {
+        let k = v.round() as i64;
+        let sup: String = k
+            .to_string()
+            .chars()
+            .map(|c| match c {
+                '-' => '⁻',
+                '0' => '⁰',
+                '1' => '¹',
+                '2' => '²',
+                '3' => '³',
+                '4' => '⁴',
+                '5' => '⁵',
+                '6' => '⁶',
+                '7' => '⁷',
+                '8' => '⁸',
+                _ => '⁹',
+            })
+            .collect();
+        format!("10{sup}")
+    } else {
+        short_number(10f64.powf(v))
+    }
+}
+
+/// A compact tick label.
+fn short_number(x: f64) -> String {
+    let a = x.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e5).contains(&a) {
+        format!("{x:.1e}")
+    } else {
+        let s = format!("{x:.4}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        s.to_string()
+    }
+}
+
+/// Data range of a set of values, widened when empty or flat.
+fn span(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values {
+        if v.is_finite() {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if log {
+        return (
+            lo.floor(),
+            if hi.ceil() > lo.floor() {
+                hi.ceil()
+            } else {
+                lo.floor() + 1.0
+            },
+        );
+    }
+    if hi - lo <= 1e-12 * hi.abs().max(1e-300) {
+        let pad = if hi == 0.0 { 1.0 } else { 0.05 * hi.abs() };
+        return (lo - pad, hi + pad);
+    }
+    let pad = 0.05 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+/// Draws `fig` on `root`.
+pub fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    register_font();
+    let tx = |x: f64| if fig.x_log { x.log10() } else { x };
+    let ty = |y: f64| if fig.y_log { y.log10() } else { y };
+    let keep = |x: f64, y: f64| {
+        x.is_finite() && y.is_finite() && (!fig.x_log || x > 0.0) && (!fig.y_log || y > 0.0)
+    };
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let xs = fig
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|(x, y)| keep(*x, *y))
+        .map(|(x, _)| tx(*x));
+    let (x0, x1) = match fig.x_range {
+        Some((a, b)) => (tx(a), tx(b)),
+        None => span(xs, fig.x_log),
+    };
+    let ys = fig
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|(x, y)| keep(*x, *y) && (fig.x_range.is_none() || (tx(*x) >= x0 && tx(*x) <= x1)))
+        .map(|(_, y)| ty(*y));
+    let (y0, y1) = span(ys, fig.y_log);
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
+    let mut chart = ChartBuilder::on(root)
+        .caption(&fig.title, (FONT, 22))
+        .margin(14)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    let x_fmt = |v: &f64| {
+        if fig.x_log {
+            pow10_label(*v)
+        } else {
+            short_number(*v)
+        }
+    };
+    let y_fmt = |v: &f64| {
+        if fig.y_log {
+            pow10_label(*v)
+        } else {
+            short_number(*v)
+        }
+    };
+    let decades = |a: f64, b: f64| ((b - a).round() as usize + 1).clamp(2, 12);
+    chart
+        .configure_mesh()
+        .x_desc(fig.x_label.as_str())
+        .y_desc(fig.y_label.as_str())
+        .x_labels(if fig.x_log { decades(x0, x1) } else { 10 })
+        .y_labels(if fig.y_log { decades(y0, y1) } else { 8 })
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+
+    // Labels closer than this to the previous one of their kind are left out.
+    let min_gap = 0.045 * (x1 - x0);
+    let mut last_label = [f64::NEG_INFINITY; 2];
+    for m in &fig.markers {
+        let x = tx(m.x);
+        if !(x0..=x1).contains(&x) {
+            continue;
+        }
+        let kind = m.kind.min(1);
+        let label = if !m.label.is_empty() && x - last_label[kind] >= min_gap {
+            last_label[kind] = x;
+            m.label.clone()
+        } else {
+            String::new()
+        };
+        // Shaft labels sit below the BPFO ones.
+        let label_y = y1 - (y1 - y0) * 0.045 * kind as f64;
+        let color = MARKER_COLORS[kind];
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(x, y0), (x, y1)],
+                6,
+                4,
+                color.mix(0.7).stroke_width(1),
+            ))
+            .map_err(err)?;
+        if label.is_empty() {
+            continue;
+        }
+        chart
+            .draw_series(std::iter::once(Text::new(
+                label,
+                (x, label_y),
+                (FONT, 13).into_font().color(&color),
+            )))
+            .map_err(err)?;
+    }
+
+    let mut legend = 0;
+    for (i, s) in fig.series.iter().enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(|(x, y)| keep(*x, *y))
+            .map(|(x, y)| (tx(*x), ty(*y)))
+            .filter(|(x, _)| *x >= x0 && *x <= x1)
+            .collect();
+        let anno = match s.style {
+            Style::Line => chart
+                .draw_series(LineSeries::new(pts, color.stroke_width(1)))
+                .map_err(err)?,
+            Style::LinePoints => {
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                    .map_err(err)?;
+                chart
+                    .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
+                    .map_err(err)?
+            }
+            Style::Points => chart
+                .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
+                .map_err(err)?,
+            Style::Dots => chart
+                .draw_series(pts.iter().map(|p| Circle::new(*p, 2, color.filled())))
+                .map_err(err)?,
+        };
+        if let Some(label) = &s.label
+            && legend < MAX_LEGEND
+        {
+            legend += 1;
+            anno.label(label.as_str()).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3))
+            });
+        }
+    }
+    if legend > 0 {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .label_font((FONT, 14))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(err)?;
+    }
+    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+/// Renders `fig` to PNG bytes of [`FIGURE_SIZE`] (or `size`).
+pub fn render_png(fig: &Figure, size: (u32, u32)) -> Result<Vec<u8>> {
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw(&root, fig)?;
+    }
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, size.0, size.1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().context("encoding PNG")?;
+        w.write_image_data(&rgb).context("encoding PNG")?;
+    }
+    Ok(out)
+}
+
+/// Renders `fig` to an SVG document.
+pub fn render_svg(fig: &Figure, size: (u32, u32)) -> Result<String> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, size).into_drawing_area();
+        draw(&root, fig)?;
+    }
+    Ok(out)
+}
+
+// ---------------------------------------------------------------------------
+// Reading a results folder.
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn figure(title: &str, points: Vec<(f64, f64)>) -> Figure {
+        Figure {
+            title: title.into(),
+            x_label: "frequency (Hz)".into(),
+            y_label: "amplitude (m/s²)".into(),
+            x_log: false,
+            y_log: true,
+            x_range: None,
+            series: vec![Series {
+                label: Some("a line".into()),
+                points,
+                style: Style::Line,
+            }],
+            markers: vec![Marker {
+                x: 2.0,
+                label: "BPFO".into(),
+                kind: 0,
+            }],
+        }
+    }
+
+    fn rgb(fig: &Figure) -> Vec<u8> {
+        let mut buf = vec![0u8; 400 * 300 * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (400, 300)).into_drawing_area();
+            draw(&root, fig).unwrap();
+        }
+        buf
+    }
+
+    #[test]
+    fn text_is_drawn_with_the_embedded_font() {
+        let pts = vec![(1.0, 1e-3), (2.0, 1.0), (3.0, 1e-2)];
+        let with = rgb(&figure("A title with text", pts.clone()));
+        let without = rgb(&figure("", pts));
+        let differ = with
+            .chunks(3)
+            .zip(without.chunks(3))
+            .filter(|(a, b)| a != b)
+            .count();
+        // The title alone inks a few hundred pixels.
+        assert!(differ > 200, "{differ} pixels differ");
+    }
+
+    #[test]
+    fn empty_and_degenerate_data_still_render() {
+        for pts in [vec![], vec![(1.0, 5.0)], vec![(1.0, f64::NAN), (2.0, -1.0)]] {
+            let png = render_png(&figure("t", pts), (300, 200)).unwrap();
+            assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+            let svg = render_svg(&figure("t", vec![(1.0, 1.0), (2.0, 3.0)]), (300, 200)).unwrap();
+            assert!(svg.contains("<svg") && svg.contains("frequency (Hz)"));
+        }
+    }
+}
