@@ -1,0 +1,90 @@
+//! A worker's batch: consecutive cases on one solver workspace, grouped by
+//! solver settings and run in SIMD lanes; a solver panic fails its group's
+//! cases, not the sweep.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::time::Instant;
+
+use raceway_core::simulate::Workspace;
+
+use crate::store::output::{self, Outcome};
+use crate::sweep::Sweep;
+
+/// Runs consecutive cases on this thread's workspace: the cases with the
+/// same solver settings (all of them, unless a solver key is an axis) go
+/// through [`Workspace::simulate_batch`], which runs fixed-step cases
+/// several at a time in SIMD lanes (bitwise the results of running them one
+/// by one); each case's `wall_s` is then an equal share of its group's wall
+/// time. A panic in the solver fails the cases of its group (and gets a
+/// fresh workspace) instead of the sweep.
+pub(super) fn run_batch(sweep: &Sweep, ids: &[usize], ws: &mut Workspace) -> Vec<Outcome> {
+    let mut outcomes: Vec<Option<Outcome>> = ids.iter().map(|_| None).collect();
+    let mut groups: Vec<(
+        raceway_core::SolverConfig,
+        Vec<(usize, raceway_core::CaseParams)>,
+    )> = Vec::new();
+    for (slot, &id) in ids.iter().enumerate() {
+        let start = Instant::now();
+        match sweep.case(id) {
+            Err(problem) => {
+                outcomes[slot] = Some(Outcome {
+                    id,
+                    wall_s: start.elapsed().as_secs_f64(),
+                    result: Err(problem.to_string()),
+                })
+            }
+            Ok(case) => match groups.iter_mut().find(|(c, _)| *c == case.config) {
+                Some((_, group)) => group.push((slot, case.params)),
+                None => groups.push((case.config, vec![(slot, case.params)])),
+            },
+        }
+    }
+    for (config, group) in groups {
+        let start = Instant::now();
+        let params: Vec<&raceway_core::CaseParams> = group.iter().map(|(_, p)| p).collect();
+        let results = catch_unwind(AssertUnwindSafe(|| ws.simulate_batch(&params, &config)));
+        let share_s = start.elapsed().as_secs_f64() / group.len() as f64;
+        let results: Vec<Result<raceway_core::CaseResult, String>> = match results {
+            Ok(results) => results
+                .into_iter()
+                .map(|result| {
+                    result
+                        .map(|mut r| {
+                            if let Some(s) = &mut r.spectrum {
+                                output::truncate_spectrum(s, sweep.output.spectra_max_hz);
+                            }
+                            r
+                        })
+                        .map_err(|e| e.to_string())
+                })
+                .collect(),
+            Err(panic) => {
+                *ws = Workspace::new();
+                let what = panic_text(&*panic);
+                group
+                    .iter()
+                    .map(|_| Err(format!("internal error: the solver panicked: {what}")))
+                    .collect()
+            }
+        };
+        for ((slot, _), result) in group.iter().zip(results) {
+            outcomes[*slot] = Some(Outcome {
+                id: ids[*slot],
+                wall_s: share_s,
+                result,
+            });
+        }
+    }
+    outcomes
+        .into_iter()
+        .map(|o| o.expect("every case has an outcome"))
+        .collect()
+}
+
+fn panic_text(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
