@@ -37,6 +37,21 @@ impl Problems<'_> {
     }
 }
 
+/// The hint after "unknown key `word`": the closest key, which is then
+/// marked mentioned (presumably meant: no follow-on "missing" error), or
+/// else the `allowed` keys.
+fn unknown_key_hint(word: &str, mentioned: &mut [bool], allowed: &[&str]) -> String {
+    match closest(word, KEYS.iter().map(|key| key.name)) {
+        Some(c) => {
+            if let Some(j) = keys::index(c) {
+                mentioned[j] = true;
+            }
+            format!("; did you mean `{c}`?")
+        }
+        None => format!("; allowed keys: {}", allowed.join(", ")),
+    }
+}
+
 impl Sweep {
     /// Parses and validates the sweep file `text`, named `file` in messages.
     pub fn parse(file: &str, text: &str) -> Result<Sweep, SweepError> {
@@ -96,16 +111,7 @@ impl Sweep {
                             "unknown key `{}` in {}{}",
                             k.get_ref(),
                             section.table(),
-                            match closest(k.get_ref(), KEYS.iter().map(|key| key.name)) {
-                                Some(c) => {
-                                    // Presumably meant: no follow-on "missing" error.
-                                    if let Some(j) = keys::index(c) {
-                                        mentioned[j] = true;
-                                    }
-                                    format!("; did you mean `{c}`?")
-                                }
-                                None => format!("; allowed keys: {}", same.join(", ")),
-                            }
+                            unknown_key_hint(k.get_ref(), &mut mentioned, &same)
                         ),
                     );
                     continue;
@@ -157,22 +163,11 @@ impl Sweep {
                         format!(
                             "unknown key `{}` in [grid]{}",
                             k.get_ref(),
-                            match closest(k.get_ref(), KEYS.iter().map(|key| key.name)) {
-                                Some(c) => {
-                                    // Presumably meant: no follow-on "missing" error.
-                                    if let Some(j) = keys::index(c) {
-                                        mentioned[j] = true;
-                                    }
-                                    format!("; did you mean `{c}`?")
-                                }
-                                None => format!(
-                                    "; allowed keys: {}",
-                                    KEYS.iter()
-                                        .map(|key| key.name)
-                                        .collect::<Vec<_>>()
-                                        .join(", ")
-                                ),
-                            }
+                            unknown_key_hint(
+                                k.get_ref(),
+                                &mut mentioned,
+                                &KEYS.iter().map(|key| key.name).collect::<Vec<_>>()
+                            )
                         ),
                     );
                     continue;
