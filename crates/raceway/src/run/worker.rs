@@ -9,6 +9,7 @@ use raceway_core::simulate::Workspace;
 
 use crate::store::output::{self, Outcome};
 use crate::sweep::Sweep;
+use crate::text::panic_message;
 
 /// Runs consecutive cases on this thread's workspace: the cases with the
 /// same solver settings (all of them, unless a solver key is an axis) go
@@ -60,7 +61,7 @@ pub(super) fn run_batch(sweep: &Sweep, ids: &[usize], ws: &mut Workspace) -> Vec
                 .collect(),
             Err(panic) => {
                 *ws = Workspace::new();
-                let what = panic_text(&*panic);
+                let what = panic_message(&*panic).unwrap_or_else(|| "unknown panic".into());
                 group
                     .iter()
                     .map(|_| Err(format!("internal error: the solver panicked: {what}")))
@@ -79,12 +80,4 @@ pub(super) fn run_batch(sweep: &Sweep, ids: &[usize], ws: &mut Workspace) -> Vec
         .into_iter()
         .map(|o| o.expect("every case has an outcome"))
         .collect()
-}
-
-fn panic_text(panic: &(dyn std::any::Any + Send)) -> String {
-    panic
-        .downcast_ref::<&str>()
-        .map(|s| s.to_string())
-        .or_else(|| panic.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "unknown panic".into())
 }

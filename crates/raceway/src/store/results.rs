@@ -14,6 +14,7 @@ use arrow::datatypes::{DataType, Float64Type, Int64Type, SchemaRef};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
 use crate::store::output;
+use crate::text::panic_message;
 
 /// One column of a cases table, as plain vectors.
 #[derive(Clone, Debug, PartialEq)]
@@ -63,11 +64,7 @@ pub fn guard_reader<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> 
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
         Ok(r) => r,
         Err(panic) => {
-            let what = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown failure".into());
+            let what = panic_message(&*panic).unwrap_or_else(|| "unknown failure".into());
             anyhow::bail!(
                 "{}: corrupt Parquet file (the reader failed: {what})",
                 path.display()
