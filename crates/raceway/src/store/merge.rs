@@ -17,6 +17,7 @@ use crate::store::output::LongTable;
 use crate::store::{results, summary};
 use crate::store::assemble::{self, Assembled, check_coverage};
 use crate::store::manifest::{self, Manifest};
+use crate::store::output::remove_if_exists;
 use crate::store::parts::Source;
 use crate::sweep::Sweep;
 
@@ -27,14 +28,19 @@ struct Input {
     source: Source,
 }
 
-fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
-    let manifest = Manifest::read(dir)?.with_context(|| {
+/// The manifest of the results folder `dir`, which must have one.
+fn read_manifest(dir: &Path) -> Result<Manifest> {
+    Manifest::read(dir)?.with_context(|| {
         format!(
             "{} is not a raceway results folder (no {})",
             dir.display(),
             manifest::MANIFEST
         )
-    })?;
+    })
+}
+
+fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
+    let manifest = read_manifest(dir)?;
     if manifest.state != "complete" {
         bail!(
             "{} holds an unfinished run ({}): finish it first with `raceway run ... --resume` on that folder",
@@ -91,13 +97,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         bail!("no results folders to merge");
     };
     let first = first.as_path();
-    let m0 = Manifest::read(first)?.with_context(|| {
-        format!(
-            "{} is not a raceway results folder (no {})",
-            first.display(),
-            manifest::MANIFEST
-        )
-    })?;
+    let m0 = read_manifest(first)?;
     let sweep = Sweep::parse(&m0.sweep_file, &m0.sweep_text)
         .with_context(|| format!("{}: the sweep recorded in its manifest", first.display()))?;
     if sweep.sha256 != m0.sweep_sha256 {
@@ -144,18 +144,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         );
     }
     if force {
-        for f in [
-            manifest::MANIFEST,
-            "cases.parquet",
-            "spectra.parquet",
-            "waveforms.parquet",
-            "poincare.parquet",
-            "summary.json",
-        ] {
-            let p = out.join(f);
-            if p.exists() {
-                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
-            }
+        for f in std::iter::once(manifest::MANIFEST).chain(manifest::FINAL_FILES) {
+            remove_if_exists(&out.join(f))?;
         }
     }
 
