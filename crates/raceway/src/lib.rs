@@ -6,6 +6,37 @@
 //! is compiled in. `raceway plan SWEEP.toml` lists the cases without running.
 //! `raceway plot DIR` draws a results folder's figures and `raceway report
 //! DIR` writes its self-contained report.html.
+//!
+//! # The data flow, one folder per stage
+//!
+//! A sweep file becomes cases ([`sweep`]); cases become results, committed
+//! in parts ([`run`]); parts become the tables of a results folder
+//! ([`store`]); the tables feed diff, plot and report ([`analysis`]).
+//! [`cli`] is the thin command line over all of it; [`text`] holds small
+//! helpers every stage may use.
+//!
+//! Imports run one way, never back: `cli → analysis, run → store → sweep →
+//! text` (and `analysis → store, sweep`). No file imports a file that
+//! imports it back, and no folder a folder that imports it back
+//! (`.ci/import-cycles` checks both).
+//!
+//! # Library entry points
+//!
+//! - [`sweep::load`] (a file) or [`sweep::Sweep::parse`] (a string): a
+//!   validated [`sweep::Sweep`];
+//! - [`run::run`] with [`run::RunOptions::new`]: run it into a results folder;
+//! - [`store::read`]: read a results folder back;
+//! - [`analysis::diff::diff`]: compare two results folders.
+//!
+//! ```no_run
+//! # fn main() -> anyhow::Result<()> {
+//! let (sweep, text) = raceway::sweep::load_with_text("sweeps/doe-example.toml".as_ref())?;
+//! let report = raceway::run::run(&sweep, &raceway::run::RunOptions::new("results/doe", text))?;
+//! let results = raceway::store::read("results/doe".as_ref())?;
+//! assert_eq!(results.len(), report.total);
+//! # Ok(())
+//! # }
+//! ```
 
 pub mod analysis;
 pub mod cli;

@@ -10,7 +10,7 @@ use std::collections::HashMap;
 use anyhow::{Result, bail};
 
 use crate::analysis::render::{Figure, Marker, Series, Style};
-use crate::store::read::{CaseSpectrum, Results};
+use crate::store::folder::{CaseSpectrum, Results};
 
 /// The features charted by default.
 pub const DEFAULT_FEATURES: &[&str] = &[
@@ -329,15 +329,11 @@ pub fn bifurcation_figure(
     }
 }
 
-// ---------------------------------------------------------------------------
-// `raceway plot`.
-
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::analysis::render::pow10_label;
-    use crate::store::read::pretty_unit;
+    use crate::store::folder::pretty_unit;
 
     #[test]
     fn log_axes_only_when_values_span_decades() {

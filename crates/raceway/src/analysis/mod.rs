@@ -1,4 +1,10 @@
-//! What is read from a results folder.
+//! What is made of a finished results folder: comparison with another one
+//! ([`diff`]), figures ([`figures`] as data, [`render`] to PNG/SVG, [`plot`]
+//! to files) and the self-contained HTML [`report`].
+//!
+//! Imports: [`crate::store`] (to read the folder), [`crate::sweep`] (key
+//! names and units) and [`crate::text`]; never [`crate::run`] or
+//! [`crate::cli`].
 
 pub mod diff;
 pub mod figures;

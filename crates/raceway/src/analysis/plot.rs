@@ -10,7 +10,7 @@ use crate::analysis::figures::{
     sweep_figure, waveform_figure,
 };
 use crate::analysis::render::{FIGURE_SIZE, Figure, Format, render_png, render_svg};
-use crate::store::read::{Results, read_sections, read_spectra, read_waveforms};
+use crate::store::folder::{Results, read_sections, read_spectra, read_waveforms};
 
 /// What `raceway plot` was asked for.
 #[derive(Clone, Debug)]

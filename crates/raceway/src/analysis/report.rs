@@ -13,9 +13,9 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use crate::analysis::render::{self, FIGURE_SIZE};
 use crate::analysis::figures;
-use crate::store::read::{self, Results};
+use crate::analysis::render::{self, FIGURE_SIZE};
+use crate::store::folder::{self, Results};
 
 /// Cases whose figures are inlined (the table lists every case): about
 /// 0.3 MB of PNG per case keeps the file under ~30 MB.
@@ -161,9 +161,9 @@ if (sortBy) {
 /// The report's HTML.
 pub fn html(dir: &Path) -> Result<String> {
     let results = Results::read(dir)?;
-    let spectra = read::read_spectra(dir)?;
-    let waveforms = read::read_waveforms(dir)?;
-    let sections = read::read_sections(dir)?;
+    let spectra = folder::read_spectra(dir)?;
+    let waveforms = folder::read_waveforms(dir)?;
+    let sections = folder::read_sections(dir)?;
     let s = &results.summary;
     let name = s["name"]
         .as_str()
@@ -213,7 +213,7 @@ pub fn html(dir: &Path) -> Result<String> {
                 format!(
                     "{} {} ({} values)",
                     vals.join(", "),
-                    read::pretty_unit(a["unit"].as_str().unwrap_or("")),
+                    folder::pretty_unit(a["unit"].as_str().unwrap_or("")),
                     vals.len()
                 ),
             );
@@ -231,7 +231,7 @@ pub fn html(dir: &Path) -> Result<String> {
                             p["key"].as_str().unwrap_or("?"),
                             json_text(&p["min"]),
                             json_text(&p["max"]),
-                            read::pretty_unit(p["unit"].as_str().unwrap_or("")),
+                            folder::pretty_unit(p["unit"].as_str().unwrap_or("")),
                             p["scale"].as_str().unwrap_or("linear")
                         )
                     })

@@ -1,5 +1,11 @@
 //! Running a sweep: cases in parallel on a rayon pool, results streamed to
-//! disk in `case_id` order.
+//! disk in `case_id` order, committed in parts and assembled at the end.
+//!
+//! Owns the schedule ([`schedule`]), the workers ([`worker`]), the progress
+//! display ([`progress`]), signals, and choosing this process's shard
+//! ([`shard`]). Imports: [`crate::store`] (where the results go),
+//! [`crate::sweep`] (what to run) and [`crate::text`]; never
+//! [`crate::analysis`] or [`crate::cli`].
 //!
 //! Scheduling: each worker (one per pool thread, each with its own solver
 //! [`Workspace`] so FFT plans are reused) takes the next batch of the
@@ -51,6 +57,21 @@ pub struct RunOptions {
     pub mode: Mode,
     /// Run only this shard.
     pub shard: Option<crate::sweep::shard::Shard>,
+}
+
+impl RunOptions {
+    /// Run the whole sweep into `out_dir` on every core, resuming a partial
+    /// run there (the default of `raceway run`); `sweep_text` is the sweep
+    /// file's text, recorded in the manifest.
+    pub fn new(out_dir: impl Into<PathBuf>, sweep_text: impl Into<String>) -> RunOptions {
+        RunOptions {
+            out_dir: out_dir.into(),
+            threads: std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get),
+            sweep_text: sweep_text.into(),
+            mode: Mode::Default,
+            shard: None,
+        }
+    }
 }
 
 /// What a run did.
@@ -280,4 +301,3 @@ fn finished_report(dir: &Path, total: usize) -> Result<RunReport> {
         interrupted: None,
     })
 }
-

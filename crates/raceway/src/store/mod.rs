@@ -1,10 +1,38 @@
-//! The results folder on disk.
+//! The results folder on disk: everything that writes or reads
+//! `results/<name>/`.
+//!
+//! - [`output`]: the Parquet schemas and streaming writers of `cases`,
+//!   `spectra`, `waveforms` and `poincare`; the one case result they take
+//!   ([`output::Outcome`]); durable files ([`output::PendingFile`]).
+//! - [`parts`]: durable progress while a sweep runs (committed parts under
+//!   `parts/`) and the resume session that decides start / resume / refuse;
+//!   [`manifest`]: `manifest.json` and the folder's final file names.
+//! - [`assemble`]: the final files from the parts (or from shard folders);
+//!   [`summary`]: `summary.json`; [`merge`]: shard folders into one.
+//! - [`results`]: cases tables read back and checked against the schema
+//!   (diff, merge, resume); [`folder`]: a whole folder read back for
+//!   analysis ([`read`]).
+//!
+//! Imports: [`crate::sweep`] (what a folder holds follows from the sweep)
+//! and [`crate::text`]; never [`crate::run`], [`crate::analysis`] or
+//! [`crate::cli`]: the runner hands the store plain data (outcomes, the
+//! sweep, the shard) and gets plain data back.
+
+use std::path::Path;
+
+use anyhow::Result;
 
 pub mod assemble;
+pub mod folder;
 pub mod manifest;
 pub mod merge;
 pub mod output;
 pub mod parts;
-pub mod read;
 pub mod results;
 pub mod summary;
+
+/// Reads the results folder `dir` back (`cases.parquet` and `summary.json`;
+/// the long tables with [`folder::read_spectra`] and its siblings).
+pub fn read(dir: &Path) -> Result<folder::Results> {
+    folder::Results::read(dir)
+}

@@ -10,6 +10,13 @@
 //! `case_id` is its index in that order, so it is stable for a given file.
 //! Cases are computed on demand from their id, so a sweep of any size takes
 //! the same memory.
+//!
+//! The sweep file format, and what it expands to: the wire structs and
+//! value readers (`wire`, at the boundary), validation (`parse`), the
+//! keys and their units ([`keys`]), sampled parameters ([`sample`]), the
+//! listing of cases ([`plan`]) and the split into shards ([`shard`]).
+//! Entry points: [`load`] (a file) and [`Sweep::parse`] (a string).
+//! Imports: only [`crate::text`] and raceway-core; nothing else of the crate.
 
 pub mod keys;
 mod parse;
@@ -292,4 +299,3 @@ impl Sweep {
             .map(|s| self.text_lines.at(s.start).0)
     }
 }
-

@@ -164,6 +164,11 @@ impl Results {
         self.ids.len()
     }
 
+    /// Whether the folder holds no case.
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
+
     /// Row of case `id`.
     pub fn row_of(&self, id: usize) -> Option<usize> {
         self.ids.iter().position(|&i| i == id)
@@ -386,4 +391,3 @@ pub fn read_sections(dir: &Path) -> Result<Option<HashMap<usize, Vec<f64>>>> {
             .collect(),
     ))
 }
-
