@@ -15,12 +15,12 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
-use crate::sweep::{self, Sweep};
 use crate::analysis::{diff, plot, render, report};
 use crate::run::{self, shard};
 use crate::store::merge;
 use crate::store::parts::Mode;
 use crate::sweep::plan;
+use crate::sweep::{self, Sweep};
 
 /// `sweeps/paper-speed.toml`, compiled in so that a fresh clone runs with no
 /// files: the paper's Table 2 (MODEL.md §8).

@@ -11,8 +11,8 @@ use arrow::datatypes::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use proptest::prelude::*;
 
-use crate::sweep::keys::KEYS;
 use crate::sweep::Sweep;
+use crate::sweep::keys::KEYS;
 
 const SEEDS: [&str; 5] = [
     include_str!("../../../sweeps/paper-speed.toml"),

@@ -16,8 +16,8 @@ use anyhow::{Result, bail};
 use raceway_core::FEATURE_COLUMNS;
 use serde_json::json;
 
-use crate::sweep::keys::KEYS;
 use crate::store::results::{self, Col};
+use crate::sweep::keys::KEYS;
 
 /// Default relative tolerance.
 pub const DEFAULT_RTOL: f64 = 1e-9;

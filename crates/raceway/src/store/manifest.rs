@@ -128,4 +128,3 @@ impl Manifest {
 fn short(s: &str) -> &str {
     &s[..s.len().min(12)]
 }
-

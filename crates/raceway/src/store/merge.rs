@@ -13,12 +13,12 @@ use std::time::SystemTime;
 
 use anyhow::{Context, Result, bail};
 
-use crate::store::output::LongTable;
-use crate::store::{results, summary};
 use crate::store::assemble::{self, Assembled, check_coverage};
 use crate::store::manifest::{self, Manifest};
+use crate::store::output::LongTable;
 use crate::store::output::remove_if_exists;
 use crate::store::parts::Source;
+use crate::store::{results, summary};
 use crate::sweep::Sweep;
 
 struct Input {

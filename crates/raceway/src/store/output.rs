@@ -21,8 +21,8 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use raceway_core::{CaseResult, FEATURE_COLUMNS, SpectrumOutput};
 
-use crate::sweep::keys::{KEYS, Kind, Value};
 use crate::sweep::Sweep;
+use crate::sweep::keys::{KEYS, Kind, Value};
 
 /// Rows of `cases.parquet` buffered before they are handed to the writer.
 const CASE_BATCH_ROWS: usize = 256;

@@ -418,4 +418,3 @@ fn fault_injection() -> Option<String> {
         "No space left on device (os error 28) [injected by RACEWAY_FAIL_COMMIT_AFTER]".into()
     })
 }
-

@@ -5,10 +5,10 @@ use std::time::SystemTime;
 
 use raceway_core::FEATURE_COLUMNS;
 
-use crate::sweep::shard::Shard;
 use crate::store::output;
 use crate::sweep::keys::KEYS;
 use crate::sweep::sample::Sample;
+use crate::sweep::shard::Shard;
 use crate::sweep::{Origin, Sweep};
 
 /// The summary of a run (before shard and resume adjustments).

@@ -10,7 +10,9 @@ use crate::sweep::keys::{self, KEYS, Section, Value};
 use crate::sweep::wire::{
     LineIndex, WireSweep, allowed, axis_values, explain_unknown_field, scalar,
 };
-use crate::sweep::{Axis, CaseProblem, MAX_CASES, Origin, OutputSettings, Problem, Sweep, SweepError};
+use crate::sweep::{
+    Axis, CaseProblem, MAX_CASES, Origin, OutputSettings, Problem, Sweep, SweepError,
+};
 use crate::text::closest;
 
 /// Case errors reported in full before "and N more".
@@ -389,5 +391,4 @@ impl Sweep {
         }
         Ok(sweep)
     }
-
 }

@@ -210,10 +210,9 @@ fn no_axes_is_one_case() {
 
 #[test]
 fn fixed_values_and_defaults_fill_every_key() {
-    let s = parse(
-        "name = \"f\"\n[model]\nspeed_rpm = 600\nload_n = 1500\n[solver]\nrecord_s = 0.5\n",
-    )
-    .unwrap();
+    let s =
+        parse("name = \"f\"\n[model]\nspeed_rpm = 600\nload_n = 1500\n[solver]\nrecord_s = 0.5\n")
+            .unwrap();
     let v = s.case_values(0);
     assert_eq!(v[keys::index("load_n").unwrap()], Value::Real(1500.0));
     assert_eq!(v[keys::index("record_s").unwrap()], Value::Real(0.5));
@@ -245,9 +244,8 @@ fn misspelled_keys_get_a_suggestion_and_a_position() {
     let e = err("name = \"x\"\n[grd]\nspeed_rpm = [1]\n");
     assert!(e.to_string().contains("did you mean `grid`"), "{e}");
     assert_eq!(e.problems[0].at.map(|a| a.0), Some(2));
-    let e = err(
-        "name = \"x\"\n[model]\nspeed_rpm = 600\n[output]\nspectra = true\nspectra_max = 5\n",
-    );
+    let e =
+        err("name = \"x\"\n[model]\nspeed_rpm = 600\n[output]\nspectra = true\nspectra_max = 5\n");
     assert!(
         e.to_string().contains("did you mean `spectra_max_hz`"),
         "{e}"
@@ -256,9 +254,8 @@ fn misspelled_keys_get_a_suggestion_and_a_position() {
 
 #[test]
 fn values_are_type_checked() {
-    let e = err(
-        "name = \"x\"\n[model]\nspeed_rpm = \"fast\"\nballs = \"inertal\"\nn_balls = 7.5\n",
-    );
+    let e =
+        err("name = \"x\"\n[model]\nspeed_rpm = \"fast\"\nballs = \"inertal\"\nn_balls = 7.5\n");
     assert_eq!(e.problems.len(), 3, "{e}");
     let text = e.to_string();
     assert!(

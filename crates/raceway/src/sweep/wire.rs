@@ -317,4 +317,3 @@ pub(super) fn explain_unknown_field(message: &str) -> String {
         ),
     }
 }
-
