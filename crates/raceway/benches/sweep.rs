@@ -1,4 +1,4 @@
-//! Sweep-level benchmark of the `raceway` binary:
+//! Sweep-level benchmark of `raceway`:
 //! `cargo bench -p raceway --bench sweep` (add `-- --quick` for one repeat
 //! and a 2 000-case memory sweep instead of 20 000).
 //!
@@ -8,6 +8,10 @@
 //! - the peak resident memory (`peak_rss_mib` of summary.json) of a
 //!   200-, a 20 000- and a 40 000-case sweep with short records, which must
 //!   not grow with the case count.
+//!
+//! The throughput runs call the library ([`raceway::run::run`]) in this
+//! process; the memory runs start the binary, one process each, since a
+//! process's peak resident memory only grows.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -20,6 +24,21 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// Runs `sweep` into `out` in this process; returns the wall time, s.
+fn run_in_process(sweep: &Path, out: &Path, threads: usize) -> f64 {
+    let _ = std::fs::remove_dir_all(out);
+    let (sweep, text) = raceway::sweep::load_with_text(sweep).expect("a valid sweep");
+    let mut opts = raceway::run::RunOptions::new(out, text);
+    opts.threads = threads;
+    let start = Instant::now();
+    let report = raceway::run::run(&sweep, &opts).expect("raceway runs");
+    let wall = start.elapsed().as_secs_f64();
+    assert_eq!(report.failed, 0, "cases failed in {}", out.display());
+    wall
+}
+
+/// Runs `sweep` into `out` in a `raceway` process of its own; returns the
+/// wall time, s, and the summary.
 fn run(sweep: &Path, out: &Path, threads: usize) -> (f64, serde_json::Value) {
     let _ = std::fs::remove_dir_all(out);
     let start = Instant::now();
@@ -73,7 +92,7 @@ fn main() {
     let mut rate = Vec::new();
     for threads in [1, all_threads] {
         let walls: Vec<f64> = (0..repeats)
-            .map(|_| run(&doe, &dir.path().join("doe"), threads).0)
+            .map(|_| run_in_process(&doe, &dir.path().join("doe"), threads))
             .collect();
         let wall = median(walls);
         rate.push(36.0 / wall);

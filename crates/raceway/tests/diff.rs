@@ -23,11 +23,16 @@ fn raceway(dir: &Path, args: &[&str]) -> Output {
         .expect("running raceway")
 }
 
+/// Runs a sweep into `dir/out` through the library (the results are the
+/// input here; `raceway diff` itself is run as a subprocess).
 fn run_sweep(dir: &Path, text: &str, out: &str) -> PathBuf {
-    std::fs::write(dir.join(format!("{out}.toml")), text).unwrap();
-    let o = raceway(dir, &["run", &format!("{out}.toml"), "--out", out]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    dir.join(out)
+    let path = dir.join(format!("{out}.toml"));
+    std::fs::write(&path, text).unwrap();
+    let (sweep, text) = raceway::sweep::load_with_text(&path).unwrap();
+    let out = dir.join(out);
+    let report = raceway::run::run(&sweep, &raceway::run::RunOptions::new(&out, text)).unwrap();
+    assert_eq!(report.failed, 0);
+    out
 }
 
 fn read(path: &Path) -> RecordBatch {

@@ -1,0 +1,62 @@
+//! The library's entry points, called directly (no subprocess): a sweep
+//! file loaded and validated, run into a results folder, read back, and
+//! compared with a second run.
+
+use raceway::analysis::diff::{self, Tolerances};
+use raceway::run::{self, RunOptions};
+use raceway::{store, sweep};
+
+const SWEEP: &str = "name = \"lib\"\n[model]\nload_n = 1000\n[grid]\nspeed_rpm = [600, 1200]\n\
+defect_amplitude_um = [0, 10]\n[solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\n\
+record_s = 0.05\nsample_rate_hz = 5000\noversample = 4\n[output]\nspectra = true\n";
+
+#[test]
+fn a_sweep_loads_runs_reads_back_and_diffs_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("lib.toml");
+    std::fs::write(&path, SWEEP).unwrap();
+    let (sweep, text) = sweep::load_with_text(&path).unwrap();
+    assert_eq!(sweep.case_count, 4);
+    assert_eq!(text, SWEEP);
+    assert_eq!(sweep::load(&path).unwrap().sha256, sweep.sha256);
+
+    let mut folders = Vec::new();
+    for name in ["a", "b"] {
+        let out = dir.path().join(name);
+        let mut opts = RunOptions::new(&out, text.clone());
+        opts.threads = 2;
+        let report = run::run(&sweep, &opts).unwrap();
+        assert_eq!((report.total, report.failed), (4, 0));
+        assert!(report.interrupted.is_none());
+        assert!(report.files.iter().any(|f| f.ends_with("cases.parquet")));
+        folders.push(out);
+    }
+    // A finished folder is not run again: the report comes from its summary.
+    let again = run::run(&sweep, &RunOptions::new(&folders[0], text.clone())).unwrap();
+    assert_eq!((again.total, again.failed), (4, 0));
+
+    let results = store::read(&folders[0]).unwrap();
+    assert_eq!(results.len(), 4);
+    assert_eq!(results.ids, [0, 1, 2, 3]);
+    assert!((0..results.len()).all(|r| results.ok(r)));
+    assert_eq!(results.varying, ["speed_rpm", "defect_amplitude_um"]);
+    let spectra = store::folder::read_spectra(&folders[0]).unwrap().unwrap();
+    assert_eq!(spectra.len(), 4);
+
+    let tol = Tolerances::new(diff::DEFAULT_RTOL, diff::DEFAULT_ATOL, &[]).unwrap();
+    let report = diff::diff(&folders[0], &folders[1], tol).unwrap();
+    assert!(report.same(), "{}", diff::text(&report));
+}
+
+#[test]
+fn invalid_sweeps_are_errors_that_name_the_file() {
+    let e = sweep::Sweep::parse("bad.toml", "name = \"x\"\n[model]\nspeed_rp = 600\n").unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("invalid sweep file bad.toml"), "{msg}");
+    assert!(msg.contains("did you mean `speed_rpm`?"), "{msg}");
+    let e = sweep::load("no/such/sweep.toml".as_ref()).unwrap_err();
+    assert!(
+        format!("{e:#}").contains("reading sweep file no/such/sweep.toml"),
+        "{e:#}"
+    );
+}
