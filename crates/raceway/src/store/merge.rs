@@ -9,33 +9,17 @@
 //! a summary whose counts and wall time add up the shards'.
 
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 use std::time::SystemTime;
 
 use anyhow::{Context, Result, bail};
 
-use crate::output::LongTable;
-use crate::results;
-use crate::resume::{self, Manifest, Source};
+use crate::store::assemble::{self, Assembled, check_coverage};
+use crate::store::manifest::{self, Manifest};
+use crate::store::output::LongTable;
+use crate::store::output::remove_if_exists;
+use crate::store::parts::Source;
+use crate::store::{results, summary};
 use crate::sweep::Sweep;
-
-/// `raceway merge` arguments.
-#[derive(Debug, clap::Args)]
-#[command(
-    after_help = "Exit status: 0 merged, all cases ok; 1 merged, some cases failed; \
-                        2 the folders cannot be merged (the reason is printed)."
-)]
-pub struct MergeArgs {
-    /// The shards' results folders.
-    #[arg(required = true, value_name = "DIR")]
-    pub dirs: Vec<PathBuf>,
-    /// The merged results folder.
-    #[arg(long, value_name = "DIR")]
-    pub out: PathBuf,
-    /// Replace a finished results folder at --out.
-    #[arg(long)]
-    pub force: bool,
-}
 
 struct Input {
     dir: PathBuf,
@@ -44,14 +28,19 @@ struct Input {
     source: Source,
 }
 
-fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
-    let manifest = Manifest::read(dir)?.with_context(|| {
+/// The manifest of the results folder `dir`, which must have one.
+fn read_manifest(dir: &Path) -> Result<Manifest> {
+    Manifest::read(dir)?.with_context(|| {
         format!(
             "{} is not a raceway results folder (no {})",
             dir.display(),
-            resume::MANIFEST
+            manifest::MANIFEST
         )
-    })?;
+    })
+}
+
+fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
+    let manifest = read_manifest(dir)?;
     if manifest.state != "complete" {
         bail!(
             "{} holds an unfinished run ({}): finish it first with `raceway run ... --resume` on that folder",
@@ -91,17 +80,24 @@ fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
     })
 }
 
-/// Merges the folders; returns the exit code.
-pub fn command(args: &MergeArgs) -> Result<ExitCode> {
+/// What [`merge`] wrote.
+#[derive(Debug)]
+pub struct Merged {
+    /// Shard folders merged.
+    pub shards: usize,
+    /// The merged folder's files and case counts.
+    pub assembled: Assembled,
+}
+
+/// Merges the finished shard folders `dirs` into `out` (`force`: replace a
+/// finished results folder there).
+pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
     let started_at = SystemTime::now();
-    let first = args.dirs[0].as_path();
-    let m0 = Manifest::read(first)?.with_context(|| {
-        format!(
-            "{} is not a raceway results folder (no {})",
-            first.display(),
-            resume::MANIFEST
-        )
-    })?;
+    let Some(first) = dirs.first() else {
+        bail!("no results folders to merge");
+    };
+    let first = first.as_path();
+    let m0 = read_manifest(first)?;
     let sweep = Sweep::parse(&m0.sweep_file, &m0.sweep_text)
         .with_context(|| format!("{}: the sweep recorded in its manifest", first.display()))?;
     if sweep.sha256 != m0.sweep_sha256 {
@@ -111,7 +107,7 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
         );
     }
     let mut inputs = Vec::new();
-    for dir in &args.dirs {
+    for dir in dirs {
         let input = read_input(dir, Some(&sweep))?;
         let diffs = input.manifest.differences(&Manifest {
             shard: input.manifest.shard,
@@ -127,7 +123,6 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
         }
         inputs.push(input);
     }
-    let out = &args.out;
     for i in &inputs {
         if same_dir(&i.dir, out) {
             bail!("--out {} is one of the folders being merged", out.display());
@@ -138,29 +133,19 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
         .flat_map(|i| i.source.ids.iter().copied())
         .collect();
     have.sort_unstable();
-    resume::check_coverage(&have, &(0..sweep.case_count).collect::<Vec<_>>())?;
+    check_coverage(&have, &(0..sweep.case_count).collect::<Vec<_>>())?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let existing =
         Manifest::read(out).ok().flatten().is_some() || out.join("cases.parquet").exists();
-    if existing && !args.force {
+    if existing && !force {
         bail!(
             "{} already holds results; raceway does not overwrite them: use --force, or another --out",
             out.display()
         );
     }
-    if args.force {
-        for f in [
-            resume::MANIFEST,
-            "cases.parquet",
-            "spectra.parquet",
-            "waveforms.parquet",
-            "poincare.parquet",
-            "summary.json",
-        ] {
-            let p = out.join(f);
-            if p.exists() {
-                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
-            }
+    if force {
+        for f in std::iter::once(manifest::MANIFEST).chain(manifest::FINAL_FILES) {
+            remove_if_exists(&out.join(f))?;
         }
     }
 
@@ -187,9 +172,9 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
             })
         })
         .collect();
-    let assembled = resume::assemble(&sweep, out, &sources, &all, &|tables| {
-        let mut s = crate::run::summary_json(&sweep, started_at, wall, threads as usize, tables);
-        resume::adjust_summary(&mut s, sweep.case_count, tables.failed, wall, None);
+    let assembled = assemble::assemble(&sweep, out, &sources, &all, &|tables| {
+        let mut s = summary::summary_json(&sweep, started_at, wall, threads as usize, tables);
+        summary::adjust_summary(&mut s, sweep.case_count, tables.failed, wall, None);
         if let Some(o) = s.as_object_mut() {
             o.insert("merged_from".into(), shards.clone().into());
             o.insert(
@@ -204,21 +189,9 @@ pub fn command(args: &MergeArgs) -> Result<ExitCode> {
     manifest.git_commit = m0.git_commit.clone();
     manifest.state = "complete".into();
     manifest.write(out)?;
-    let mut text = format!(
-        "raceway merge: {} shards, {} cases ({} ok, {} failed); results:\n",
-        inputs.len(),
-        assembled.total,
-        assembled.total - assembled.failed,
-        assembled.failed
-    );
-    for f in &assembled.files {
-        text.push_str(&format!("  {}\n", f.display()));
-    }
-    crate::emit(&text)?;
-    Ok(if assembled.failed > 0 {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
+    Ok(Merged {
+        shards: inputs.len(),
+        assembled,
     })
 }
 

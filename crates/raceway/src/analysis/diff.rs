@@ -16,8 +16,8 @@ use anyhow::{Result, bail};
 use raceway_core::FEATURE_COLUMNS;
 use serde_json::json;
 
-use crate::keys::KEYS;
-use crate::results::{self, Col};
+use crate::store::results::{self, Col};
+use crate::sweep::keys::KEYS;
 
 /// Default relative tolerance.
 pub const DEFAULT_RTOL: f64 = 1e-9;
@@ -59,7 +59,7 @@ impl Tolerances {
                 bail!("--column {c}: expected COL=RTOL, e.g. kurtosis=1e-6");
             };
             if !known.contains(&name) {
-                let hint = crate::sweep::closest(name, known.iter().copied())
+                let hint = crate::text::closest(name, known.iter().copied())
                     .map(|s| format!("; did you mean `{s}`?"))
                     .unwrap_or_default();
                 bail!("--column {c}: `{name}` is not a compared column{hint}");
@@ -410,50 +410,6 @@ pub fn json(r: &DiffReport) -> serde_json::Value {
         "moved": moved,
         "appeared": r.appeared,
         "vanished": r.vanished,
-    })
-}
-
-/// `raceway diff` arguments.
-#[derive(Debug, clap::Args)]
-#[command(
-    after_help = "Compared: status and error exactly; every feature column and steps, \
-rejected_steps, rhs_evals within |a-b| <= atol + rtol*max(|a|,|b|) (NaN equals NaN). \
-Not compared: case_id, wall_s.\nExit status: 0 same within tolerance; 1 values moved or cases \
-appeared/vanished; 2 the inputs cannot be read or compared."
-)]
-pub struct DiffArgs {
-    /// Baseline results folder (or its cases.parquet).
-    pub baseline: PathBuf,
-    /// New results folder (or its cases.parquet).
-    pub new: PathBuf,
-    /// Relative tolerance of every compared column.
-    #[arg(long, default_value_t = DEFAULT_RTOL)]
-    pub rtol: f64,
-    /// Absolute tolerance of every compared column.
-    #[arg(long, default_value_t = DEFAULT_ATOL)]
-    pub atol: f64,
-    /// Relative tolerance of one column, e.g. --column kurtosis=1e-6 (repeatable).
-    #[arg(long = "column", value_name = "COL=RTOL")]
-    pub columns: Vec<String>,
-    /// Print JSON instead of a table.
-    #[arg(long)]
-    pub json: bool,
-}
-
-/// Runs `raceway diff`: 0 same, 1 different (errors are 2, from main).
-pub fn command(args: &DiffArgs) -> Result<std::process::ExitCode> {
-    let tol = Tolerances::new(args.rtol, args.atol, &args.columns)?;
-    let report = diff(&args.baseline, &args.new, tol)?;
-    let out = if args.json {
-        format!("{}\n", serde_json::to_string_pretty(&json(&report))?)
-    } else {
-        text(&report)
-    };
-    crate::emit(&out)?;
-    Ok(if report.same() {
-        std::process::ExitCode::SUCCESS
-    } else {
-        std::process::ExitCode::from(1)
     })
 }
 

@@ -21,8 +21,8 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use raceway_core::{CaseResult, FEATURE_COLUMNS, SpectrumOutput};
 
-use crate::keys::{KEYS, Kind, Value};
 use crate::sweep::Sweep;
+use crate::sweep::keys::{KEYS, Kind, Value};
 
 /// Rows of `cases.parquet` buffered before they are handed to the writer.
 const CASE_BATCH_ROWS: usize = 256;
@@ -93,6 +93,23 @@ impl Drop for PendingFile {
         if !self.done {
             let _ = std::fs::remove_file(&self.tmp);
         }
+    }
+}
+
+/// fsyncs a folder so that renames in it are durable.
+pub fn sync_dir(dir: &Path) -> Result<()> {
+    File::open(dir)
+        .and_then(|f| f.sync_all())
+        .with_context(|| format!("syncing folder {}", dir.display()))
+}
+
+/// Removes `path`; a missing file is not an error.
+pub fn remove_if_exists(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(e).with_context(|| format!("removing {}", path.display()))
+        }
+        _ => Ok(()),
     }
 }
 

@@ -1,0 +1,147 @@
+//! `raceway plot`: the figures of a results folder ([`crate::analysis::figures`]),
+//! for every selected case and the sweep, written as PNG or SVG files.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+
+use crate::analysis::figures::{
+    DEFAULT_FEATURES, SweepLayout, bifurcation_figure, envelope_figure, spectrum_figure,
+    sweep_figure, waveform_figure,
+};
+use crate::analysis::render::{FIGURE_SIZE, Figure, Format, render_png, render_svg};
+use crate::store::folder::{Results, read_sections, read_spectra, read_waveforms};
+
+/// What `raceway plot` was asked for.
+#[derive(Clone, Debug)]
+pub struct PlotOptions {
+    /// Results folder.
+    pub dir: PathBuf,
+    /// `--case`.
+    pub case: Option<usize>,
+    /// `--where`.
+    pub filter: Option<String>,
+    /// PNG or SVG.
+    pub format: Format,
+    /// Linear amplitude axes for the spectra (default log).
+    pub linear: bool,
+    /// Sweep chart x axis.
+    pub x: Option<String>,
+    /// Sweep chart line grouping.
+    pub by: Option<String>,
+    /// Features to chart.
+    pub features: Vec<String>,
+    /// Output folder (default DIR/plots).
+    pub out: Option<PathBuf>,
+}
+
+fn save(
+    dir: &Path,
+    name: &str,
+    fig: &Figure,
+    format: Format,
+    files: &mut Vec<PathBuf>,
+) -> Result<()> {
+    use std::io::Write;
+    let file_name = format!("{name}.{}", format.ext());
+    let bytes = match format {
+        Format::Png => render_png(fig, FIGURE_SIZE)?,
+        Format::Svg => render_svg(fig, FIGURE_SIZE)?.into_bytes(),
+    };
+    // Written under a temporary name and renamed, like the results.
+    let (pending, mut f) = crate::store::output::PendingFile::create(dir, &file_name)?;
+    f.write_all(&bytes)
+        .with_context(|| format!("writing {}", dir.join(&file_name).display()))?;
+    drop(f);
+    files.push(pending.commit()?);
+    Ok(())
+}
+
+/// Writes the figures; returns the files written and notes on what was not
+/// drawn (e.g. no spectra in the results).
+pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
+    let results = Results::read(&opts.dir)?;
+    let out = opts.out.clone().unwrap_or_else(|| opts.dir.join("plots"));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let selected = opts.case.is_some() || opts.filter.is_some();
+    let rows = results.select(opts.case, opts.filter.as_deref())?;
+    let mut files = Vec::new();
+    let mut notes = Vec::new();
+    let log = !opts.linear;
+
+    let spectra = read_spectra(&opts.dir)?;
+    let waveforms = read_waveforms(&opts.dir)?;
+    match &spectra {
+        None if selected => bail!(
+            "{} has no spectra.parquet: run the sweep with `spectra = true` in [output]",
+            opts.dir.display()
+        ),
+        None => notes.push("no spectra.parquet (output.spectra = false): no case spectra".into()),
+        Some(_) => {}
+    }
+    for &row in &rows {
+        let id = results.ids[row];
+        if !results.ok(row) {
+            notes.push(format!("case {id} failed: no figures"));
+            continue;
+        }
+        if let Some(s) = spectra.as_ref().and_then(|m| m.get(&id)) {
+            save(
+                &out,
+                &format!("case-{id}-spectrum"),
+                &spectrum_figure(&results, row, s, log),
+                opts.format,
+                &mut files,
+            )?;
+            save(
+                &out,
+                &format!("case-{id}-envelope"),
+                &envelope_figure(&results, row, s, log),
+                opts.format,
+                &mut files,
+            )?;
+        }
+        if let Some((t, a)) = waveforms.as_ref().and_then(|m| m.get(&id)) {
+            save(
+                &out,
+                &format!("case-{id}-waveform"),
+                &waveform_figure(&results, row, t, a),
+                opts.format,
+                &mut files,
+            )?;
+        }
+    }
+    if waveforms.is_none() {
+        notes.push("no waveforms.parquet (output.waveforms = false): no time waveforms".into());
+    }
+
+    // Sweep charts: only for the whole sweep (no selection), or when asked
+    // for through --x.
+    if !selected || opts.x.is_some() {
+        match SweepLayout::choose(&results, opts.x.as_deref(), opts.by.as_deref())? {
+            None => notes.push("no parameter varies: no sweep charts".into()),
+            Some(layout) => {
+                let features: Vec<String> = if opts.features.is_empty() {
+                    DEFAULT_FEATURES.iter().map(|s| s.to_string()).collect()
+                } else {
+                    opts.features.clone()
+                };
+                for f in &features {
+                    let fig = sweep_figure(&results, &layout, f)?;
+                    save(&out, &format!("sweep-{f}"), &fig, opts.format, &mut files)?;
+                }
+                match read_sections(&opts.dir)? {
+                    Some(sections) => {
+                        let fig = bifurcation_figure(&results, &layout, &sections);
+                        save(&out, "bifurcation", &fig, opts.format, &mut files)?;
+                    }
+                    None => notes.push(
+                        "no poincare.parquet (output.poincare = false): no bifurcation diagram"
+                            .into(),
+                    ),
+                }
+            }
+        }
+    }
+    Ok((files, notes))
+}

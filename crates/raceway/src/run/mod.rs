@@ -1,0 +1,303 @@
+//! Running a sweep: cases in parallel on a rayon pool, results streamed to
+//! disk in `case_id` order, committed in parts and assembled at the end.
+//!
+//! Owns the schedule ([`schedule`]), the workers ([`worker`]), the progress
+//! display ([`progress`]), signals, and choosing this process's shard
+//! ([`shard`]). Imports: [`crate::store`] (where the results go),
+//! [`crate::sweep`] (what to run) and [`crate::text`]; never
+//! [`crate::analysis`] or [`crate::cli`].
+//!
+//! Scheduling: each worker (one per pool thread, each with its own solver
+//! [`Workspace`] so FFT plans are reused) takes the next batch of the
+//! schedule (see `schedule::batches`: `LANES` consecutive cases, fewer in the
+//! tail) from a shared counter and runs it with
+//! [`Workspace::simulate_batch`] (fixed-step cases share SIMD lanes), so
+//! cases start in id order and a worker that finishes early starts the next
+//! batch at once: there is no barrier, and uneven case lengths do not idle
+//! cores. Finished cases go through a channel to the writer (the
+//! calling thread), which keeps a reorder buffer and appends rows in `case_id`
+//! order. A worker does not start a case more than `reorder_window` ids
+//! ahead of the oldest unwritten one, which bounds the buffer (memory stays
+//! flat however many cases the sweep has); it waits only in the rare case
+//! where one case runs for longer than that many others together.
+
+mod progress;
+mod schedule;
+pub mod shard;
+mod worker;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant, SystemTime};
+
+use anyhow::{Context, Result};
+use raceway_core::Workspace;
+
+use crate::run::progress::Progress;
+use crate::run::schedule::{Schedule, batches, reorder_window};
+use crate::run::worker::run_batch;
+use crate::store::output::Outcome;
+use crate::store::parts::{self, Mode, Session};
+use crate::store::{assemble, manifest, results, summary};
+use crate::sweep::Sweep;
+
+/// What `raceway run` was asked to do.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// Results folder.
+    pub out_dir: PathBuf,
+    /// Worker threads.
+    pub threads: usize,
+    /// The sweep file's text (recorded in the manifest).
+    pub sweep_text: String,
+    /// What to do with an existing results folder.
+    pub mode: Mode,
+    /// Run only this shard.
+    pub shard: Option<crate::sweep::shard::Shard>,
+}
+
+impl RunOptions {
+    /// Run the whole sweep into `out_dir` on every core, resuming a partial
+    /// run there (the default of `raceway run`); `sweep_text` is the sweep
+    /// file's text, recorded in the manifest.
+    pub fn new(out_dir: impl Into<PathBuf>, sweep_text: impl Into<String>) -> RunOptions {
+        RunOptions {
+            out_dir: out_dir.into(),
+            threads: std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get),
+            sweep_text: sweep_text.into(),
+            mode: Mode::Default,
+            shard: None,
+        }
+    }
+}
+
+/// What a run did.
+#[derive(Clone, Debug)]
+pub struct RunReport {
+    /// Cases run.
+    pub total: usize,
+    /// Cases that failed.
+    pub failed: usize,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+    /// Stopped by this signal, with this many cases committed.
+    pub interrupted: Option<(i32, usize)>,
+}
+
+/// Registers SIGINT and SIGTERM: the first sets the returned flag (and
+/// records which signal came); a second one exits at once (128 + signal).
+fn signals() -> Result<(Arc<AtomicBool>, Arc<AtomicUsize>)> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let stop = Arc::new(AtomicBool::new(false));
+    let which = Arc::new(AtomicUsize::new(0));
+    for sig in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, Arc::clone(&stop))
+            .context("installing the signal handlers")?;
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("installing the signal handlers")?;
+        signal_hook::flag::register_usize(sig, Arc::clone(&which), sig as usize)
+            .context("installing the signal handlers")?;
+    }
+    Ok((stop, which))
+}
+
+/// Runs the cases of `sweep` that its results folder does not hold yet
+/// (every case, or one shard's), committing them in parts, and assembles the
+/// results folder when all are done.
+pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
+    let dir = &opts.out_dir;
+    let all: Vec<usize> = match opts.shard {
+        Some(s) => crate::sweep::shard::ids(sweep, s),
+        None => (0..sweep.case_count).collect(),
+    };
+    let session = Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
+    if session.finished {
+        return finished_report(dir, session.all.len());
+    }
+    let started_at = SystemTime::now();
+    let start = Instant::now();
+    let todo = &session.todo;
+    let total = todo.len();
+    let threads = opts.threads.max(1).min(total.max(1));
+    let shard_note = opts
+        .shard
+        .map(|s| format!(", shard {s}"))
+        .unwrap_or_default();
+    eprintln!(
+        "raceway: sweep {} ({}{shard_note}): {total} cases to run ({} already committed) on {threads} threads -> {}",
+        sweep.name,
+        sweep.file,
+        session.committed,
+        dir.display()
+    );
+
+    let (stop, which) = signals()?;
+    let mut writer = session.part_writer(sweep);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("raceway-case-{i}"))
+        .build()
+        .context("starting the worker threads")?;
+    let schedule = Schedule {
+        batches: batches(total, threads),
+        next: AtomicUsize::new(0),
+        abort: AtomicBool::new(false),
+        written: Mutex::new(0),
+        advanced: Condvar::new(),
+        window: reorder_window(threads),
+    };
+    let mut progress = Progress::new(total);
+
+    let write_result: Result<usize> = std::thread::scope(|scope| {
+        let (tx, rx) = mpsc::channel::<Outcome>();
+        let schedule = &schedule;
+        let stop = &stop;
+        scope.spawn(move || {
+            pool.scope(|s| {
+                for _ in 0..threads {
+                    let tx = tx.clone();
+                    s.spawn(move |_| {
+                        let mut ws = Workspace::new();
+                        loop {
+                            let b = schedule.next.fetch_add(1, Ordering::Relaxed);
+                            let Some(&(idx, end)) = schedule.batches.get(b) else {
+                                break;
+                            };
+                            if stop.load(Ordering::Relaxed)
+                                || !schedule.wait_for_window(end - 1)
+                                || stop.load(Ordering::Relaxed)
+                            {
+                                break;
+                            }
+                            let outcomes = run_batch(sweep, &todo[idx..end], &mut ws);
+                            if outcomes.into_iter().any(|o| tx.send(o).is_err()) {
+                                break;
+                            }
+                        }
+                    });
+                }
+            });
+            drop(tx);
+        });
+
+        let mut pending: BTreeMap<usize, Outcome> = BTreeMap::new();
+        let mut written = 0usize;
+        let mut done = 0usize;
+        let mut failed_seen = 0usize;
+        let result = (|| -> Result<usize> {
+            loop {
+                match rx.recv_timeout(Duration::from_secs(1)) {
+                    Ok(outcome) => {
+                        done += 1;
+                        if outcome.result.is_err() {
+                            failed_seen += 1;
+                        }
+                        pending.insert(outcome.id, outcome);
+                        let before = written;
+                        while written < total
+                            && let Some(o) = pending.remove(&todo[written])
+                        {
+                            writer.push(&o)?;
+                            written += 1;
+                        }
+                        if written != before {
+                            schedule.set_written(written);
+                        }
+                        writer.tick()?;
+                        progress.update(done, failed_seen, done == total);
+                    }
+                    Err(mpsc::RecvTimeoutError::Timeout) => {
+                        writer.tick()?;
+                        progress.update(done, failed_seen, false);
+                    }
+                    Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                }
+            }
+            // Stopped by a signal: keep the cases that finished out of order
+            // too (ascending, so each part stays in case_id order).
+            for o in std::mem::take(&mut pending).into_values() {
+                writer.push(&o)?;
+                written += 1;
+            }
+            writer.commit()?;
+            anyhow::ensure!(
+                written == total || stop.load(Ordering::Relaxed),
+                "internal error: {written} of {total} cases were written"
+            );
+            Ok(written)
+        })();
+        if result.is_err() {
+            schedule.abort();
+        }
+        drop(rx);
+        result
+    });
+    progress.finish();
+    let written = write_result?;
+    let committed = session.committed + written;
+
+    if stop.load(Ordering::Relaxed) && written < total {
+        return Ok(RunReport {
+            total: session.all.len(),
+            failed: 0,
+            wall_s: start.elapsed().as_secs_f64(),
+            files: Vec::new(),
+            interrupted: Some((which.load(Ordering::Relaxed) as i32, committed)),
+        });
+    }
+
+    let mut sources = session.parts.clone();
+    sources.extend(writer.committed.iter().cloned());
+    let resumed = session.committed;
+    let shard = opts.shard;
+    let assembled = assemble::assemble(sweep, dir, &sources, &session.all, &|tables| {
+        let wall_s = start.elapsed().as_secs_f64();
+        let mut s = summary::summary_json(sweep, started_at, wall_s, threads, tables);
+        summary::adjust_summary(&mut s, session.all.len(), tables.failed, wall_s, shard);
+        if let Some(o) = s.as_object_mut() {
+            o.insert("resumed_cases".into(), resumed.into());
+        }
+        s
+    })
+    .with_context(|| {
+        format!(
+            "assembling the final results in {} (the committed parts are kept: \
+             fix the cause, e.g. free disk space, and run the same command again)",
+            dir.display()
+        )
+    })?;
+    let mut manifest = session.manifest.clone();
+    manifest.state = "complete".into();
+    manifest.write(dir)?;
+    let parts = dir.join(parts::PARTS);
+    std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
+    Ok(RunReport {
+        total: assembled.total,
+        failed: assembled.failed,
+        wall_s: start.elapsed().as_secs_f64(),
+        files: assembled.files,
+        interrupted: None,
+    })
+}
+
+/// The report of a run found finished: its files and failure count.
+fn finished_report(dir: &Path, total: usize) -> Result<RunReport> {
+    let summary = results::read_summary(dir)?;
+    let files = manifest::FINAL_FILES
+        .iter()
+        .map(|f| dir.join(f))
+        .filter(|p| p.exists())
+        .collect();
+    Ok(RunReport {
+        total,
+        failed: summary["cases"]["failed"].as_u64().unwrap_or(0) as usize,
+        wall_s: 0.0,
+        files,
+        interrupted: None,
+    })
+}

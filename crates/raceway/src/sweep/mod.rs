@@ -1,0 +1,301 @@
+//! Sweep files: TOML parsed into wire structs at the boundary, then validated
+//! once into a [`Sweep`] whose cases are the cartesian product of its axes.
+//!
+//! Validation is complete before anything runs: every key, every value and
+//! every case's physics (the core's [`CaseParams::new`]) is checked, and the
+//! problems are reported together, each with file, line and column.
+//!
+//! Expansion order: the axes in the order they appear in `[grid]`, the last
+//! one varying fastest (as nested loops read top to bottom). A case's
+//! `case_id` is its index in that order, so it is stable for a given file.
+//! Cases are computed on demand from their id, so a sweep of any size takes
+//! the same memory.
+//!
+//! The sweep file format, and what it expands to: the wire structs and
+//! value readers (`wire`, at the boundary), validation (`parse`), the
+//! keys and their units ([`keys`]), sampled parameters ([`sample`]), the
+//! listing of cases ([`plan`]) and the split into shards ([`shard`]).
+//! Entry points: [`load`] (a file) and [`Sweep::parse`] (a string).
+//! Imports: only [`crate::text`] and raceway-core; nothing else of the crate.
+
+pub mod keys;
+mod parse;
+pub mod plan;
+pub mod sample;
+pub mod shard;
+#[cfg(test)]
+mod tests;
+mod wire;
+
+use std::fmt;
+use std::ops::Range;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use raceway_core::{CaseParams, SolverConfig};
+
+use crate::sweep::keys::{KEYS, Value};
+use crate::sweep::sample::Sample;
+use crate::sweep::wire::LineIndex;
+
+pub use crate::sweep::wire::MAX_AXIS_LEN;
+
+/// Most cases one sweep may have.
+pub const MAX_CASES: usize = 10_000_000;
+/// One problem in a sweep file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    /// 1-based line and column, when known.
+    pub at: Option<(usize, usize)>,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+/// Everything wrong with a sweep file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepError {
+    /// The file, as named to the user.
+    pub file: String,
+    /// The problems, in file order where possible.
+    pub problems: Vec<Problem>,
+}
+
+impl fmt::Display for SweepError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let n = self.problems.len();
+        write!(
+            f,
+            "invalid sweep file {} ({n} problem{}); nothing was run",
+            self.file,
+            if n == 1 { "" } else { "s" }
+        )?;
+        for p in &self.problems {
+            match p.at {
+                Some((line, col)) => write!(f, "\n  {}:{line}:{col}: {}", self.file, p.message)?,
+                None => write!(f, "\n  {}: {}", self.file, p.message)?,
+            }
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for SweepError {}
+
+/// Where a key's value comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Origin {
+    /// MODEL.md's default.
+    Default,
+    /// Fixed in `[model]` or `[solver]`.
+    Fixed,
+    /// A grid axis.
+    Axis,
+    /// Sampled in `[sample]`.
+    Sampled,
+}
+
+/// One grid axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Axis {
+    /// Index into [`KEYS`].
+    pub key: usize,
+    /// Its values, in file order.
+    pub values: Vec<Value>,
+}
+
+/// `[output]` settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutputSettings {
+    /// Write `spectra.parquet`.
+    pub spectra: bool,
+    /// Highest frequency written to `spectra.parquet`, Hz (None: all bins).
+    pub spectra_max_hz: Option<f64>,
+    /// Write `waveforms.parquet` (ÿ of every ok case).
+    pub waveforms: bool,
+    /// Write `poincare.parquet` (the stroboscopic section of every ok case).
+    pub poincare: bool,
+}
+
+/// A validated sweep.
+#[derive(Clone, Debug)]
+pub struct Sweep {
+    /// Name (also the default results folder).
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// The file as named to the user.
+    pub file: String,
+    /// sha256 of the file's bytes, lower-case hex.
+    pub sha256: String,
+    /// Every key's value before the axes are applied.
+    pub base: Vec<Value>,
+    /// Where each key's value comes from.
+    pub origin: Vec<Origin>,
+    /// Grid axes in expansion order.
+    pub axes: Vec<Axis>,
+    /// `[sample]`, when given (its points vary fastest).
+    pub sample: Option<Sample>,
+    /// `[output]`.
+    pub output: OutputSettings,
+    /// Number of cases (product of the axis lengths, times the sample's n).
+    pub case_count: usize,
+    /// Byte span of each key in the file, for messages.
+    spans: Vec<Option<Range<usize>>>,
+    text_lines: LineIndex,
+}
+
+/// Why one case is invalid.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaseProblem {
+    /// Where the offending key is set in the file (None for a default).
+    pub span: Option<Range<usize>>,
+    /// "case 3 (speed_rpm = 600, load_n = -5)".
+    pub case: String,
+    /// The parameter and what is wrong with it.
+    pub detail: String,
+}
+
+impl fmt::Display for CaseProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.case, self.detail)
+    }
+}
+
+/// One case, ready to run.
+#[derive(Clone, Debug)]
+pub struct Case {
+    /// Validated physics.
+    pub params: CaseParams,
+    /// Solver settings.
+    pub config: SolverConfig,
+}
+
+/// Reads the sweep file at `path` and validates it (see [`Sweep::parse`]);
+/// the error names the file and every problem in it.
+pub fn load(path: &Path) -> Result<Sweep> {
+    Ok(load_with_text(path)?.0)
+}
+
+/// [`load`], also returning the file's text (which a run records in its
+/// manifest).
+pub fn load_with_text(path: &Path) -> Result<(Sweep, String)> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading sweep file {}", path.display()))?;
+    let sweep = Sweep::parse(&path.display().to_string(), &text)?;
+    Ok((sweep, text))
+}
+
+impl Sweep {
+    /// Every key's value in case `id` (file units, [`KEYS`] order), with the
+    /// keys that do not apply to its method blanked.
+    pub fn case_values(&self, id: usize) -> Vec<Value> {
+        let mut values = self.base.clone();
+        let mut rest = id;
+        if let Some(sample) = &self.sample {
+            let point = rest % sample.n;
+            rest /= sample.n;
+            for (j, p) in sample.params.iter().enumerate() {
+                values[p.key] = Value::Real(sample.value(point, j));
+            }
+        }
+        for axis in self.axes.iter().rev() {
+            let n = axis.values.len();
+            values[axis.key] = axis.values[rest % n].clone();
+            rest /= n;
+        }
+        keys::blank_inapplicable(&mut values);
+        values
+    }
+
+    /// "speed_rpm = 600, load_n = 500": the axis values of case `id`.
+    pub fn describe_case(&self, id: usize) -> String {
+        let values = self.case_values(id);
+        let axes: Vec<String> = self
+            .varying_keys()
+            .into_iter()
+            .map(|k| format!("{} = {}", KEYS[k].name, values[k]))
+            .collect();
+        if axes.is_empty() {
+            format!("case {id}")
+        } else {
+            format!("case {id} ({})", axes.join(", "))
+        }
+    }
+
+    /// The keys that vary between cases: the grid axes in expansion order,
+    /// then the sampled parameters in file order.
+    pub fn varying_keys(&self) -> Vec<usize> {
+        let mut keys: Vec<usize> = self.axes.iter().map(|a| a.key).collect();
+        if let Some(s) = &self.sample {
+            keys.extend(s.params.iter().map(|p| p.key));
+        }
+        keys
+    }
+
+    /// "file:line:col" of where `key` is set, or "" for a default.
+    fn key_at(&self, key: usize) -> Option<Range<usize>> {
+        self.spans[key].clone()
+    }
+
+    /// Builds and validates case `id`.
+    pub fn case(&self, id: usize) -> Result<Case, CaseProblem> {
+        let values = self.case_values(id);
+        let (spec, mut config) = keys::assemble(&values, self.output.spectra);
+        config.keep_signals = self.output.waveforms;
+        // A problem with a key the file does not set has no place in the
+        // file: it names the key and says its default applies.
+        let problem = |key: Option<usize>, detail: String| CaseProblem {
+            span: key.and_then(|i| self.key_at(i)),
+            case: self.describe_case(id),
+            detail: match key {
+                Some(i) if self.key_at(i).is_none() => format!(
+                    "{detail} (`{}` is not set in the file: its default applies)",
+                    KEYS[i].name
+                ),
+                _ => detail,
+            },
+        };
+        match CaseParams::new(spec) {
+            // The core's own checks of the solver settings for this case
+            // (ranges; an RK4 step must divide the internal sample period).
+            Ok(params) => match config.check(&params) {
+                Ok(()) => Ok(Case { params, config }),
+                Err(e) => {
+                    let key = SolverConfig::error_setting(&e).and_then(keys::index);
+                    Err(problem(key, e.to_string()))
+                }
+            },
+            Err(e) => {
+                let key = keys::key_of_spec_field(e.field());
+                let detail = match key {
+                    // Same name, same unit: the core's message says it all.
+                    Some(i) if KEYS[i].name == e.field() => e.to_string(),
+                    Some(i) => {
+                        let shown = match &values[i] {
+                            Value::Real(x) => keys::fmt_real(*x),
+                            other => other.to_string(),
+                        };
+                        let note = if self.origin[i] == Origin::Default {
+                            " (default)"
+                        } else {
+                            ""
+                        };
+                        format!(
+                            "invalid {} = {shown}{note}; the solver says (SI units): {e}",
+                            KEYS[i].name
+                        )
+                    }
+                    None => e.to_string(),
+                };
+                Err(problem(key, detail))
+            }
+        }
+    }
+
+    /// The line where the key is set (None for defaults).
+    pub fn line_of(&self, key: usize) -> Option<usize> {
+        self.spans[key]
+            .as_ref()
+            .map(|s| self.text_lines.at(s.start).0)
+    }
+}
