@@ -47,13 +47,25 @@ pub enum ParamError {
         /// The bound, in words.
         requirement: String,
     },
+    /// The value of one setting needs another setting that is not there.
+    #[error("{field} conflicts with {other}: {requirement}")]
+    Conflict {
+        /// Field name as spelled in the spec struct.
+        field: &'static str,
+        /// The field it needs or contradicts.
+        other: &'static str,
+        /// What is needed, in words.
+        requirement: String,
+    },
 }
 
 impl ParamError {
     /// The name of the offending field.
     pub fn field(&self) -> &'static str {
         match self {
-            ParamError::NotFinite { field, .. } | ParamError::OutOfRange { field, .. } => field,
+            ParamError::NotFinite { field, .. }
+            | ParamError::OutOfRange { field, .. }
+            | ParamError::Conflict { field, .. } => field,
         }
     }
 }

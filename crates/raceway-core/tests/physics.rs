@@ -1,6 +1,7 @@
 //! Physics validation of the solver against analytic results and the
 //! contract's reference figures (MODEL.md §5–8). Each test can fail.
 
+use raceway_core::model::defect::DefectPath;
 use raceway_core::model::equilibrium;
 use raceway_core::model::{InertialBearing, state_scales};
 use raceway_core::signal::spectrum::find_peak;
@@ -61,7 +62,7 @@ fn rk4_is_fourth_order_on_the_healthy_bearing() {
 #[test]
 fn adaptive_pair_meets_its_tolerance_against_a_tighter_run() {
     let (model, y0) = still_cage_problem(healthy_spec(1200.0), 0.5e-6);
-    let scales = state_scales(BallModel::Inertial, 7);
+    let scales = state_scales(&CaseParams::new(healthy_spec(1200.0)).unwrap());
     let run = |rtol: f64| {
         let tol = Tolerances {
             rtol,
@@ -132,8 +133,12 @@ fn undamped_still_cage_conserves_energy_to_fourth_order() {
     );
 }
 
+/// The paper's case with its literal profile (`defect_path = "pointwise"`):
+/// MODEL.md §8's statements (periodicity, the folded ball resonances) are
+/// about that model.
 fn default_case(rpm: f64, amplitude_um: f64, eccentricity_um: f64) -> CaseParams {
     let mut s = CaseSpec::paper_table1(rpm);
+    s.defect_path = DefectPath::Pointwise;
     s.defect_amplitude_m = amplitude_um * 1e-6;
     s.unbalance_eccentricity_m = eccentricity_um * 1e-6;
     CaseParams::new(s).unwrap()

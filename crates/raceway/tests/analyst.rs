@@ -60,9 +60,10 @@ fn unit(b: &RecordBatch, col: &str) -> Option<String> {
 
 /// Speed × defect amplitude with e = 0 (MODEL.md §8's periodicity points),
 /// RK4 at the contract's 1 µs step (the periodicity tolerance is set for
-/// it), 0.3 s records at 5 kHz. Spectra, waveforms and sections kept.
+/// it), 0.3 s records at 5 kHz. Spectra, waveforms and sections kept. The
+/// paper's literal profile (`defect_path = "pointwise"`): §8 speaks of it.
 const PERIODIC: &str = "name = \"periodic\"\n\
-[model]\nunbalance_eccentricity_um = 0\nload_n = 1000\n\
+[model]\nunbalance_eccentricity_um = 0\nload_n = 1000\ndefect_path = \"pointwise\"\n\
 [grid]\nspeed_rpm = [300, 600, 900, 1200]\ndefect_amplitude_um = [0, 10, 20, 40]\n\
 [solver]\nmethod = \"rk4\"\nstep_s = 1e-6\nsettle_s = 0.1\nrecord_s = 0.3\nsample_rate_hz = 5000\noversample = 20\n\
 [output]\nspectra = true\nspectra_max_hz = 1000\nwaveforms = true\npoincare = true\n";

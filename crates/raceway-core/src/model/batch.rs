@@ -15,30 +15,61 @@
 
 use std::cell::Cell;
 
-use crate::model::bearing::{InertialBearing, SMALL_BALLS, pos_pow15};
+use crate::model::bearing::{ContactObserver, InertialBearing, SMALL_BALLS, pos_pow15};
+use crate::model::defect::DefectProfile;
+use crate::model::defect_path::ContactDepth;
 use crate::solve::ode::OdeSystem;
 
 /// Cases per batch: four lanes fill an AVX2 register (two SSE2 registers).
 pub const LANES: usize = 4;
 
-/// L inertial bearings of the same ball count as one system.
+/// How a lane's defect depth is found (fixed per case).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum LaneDefect {
+    /// R_a = 0.
+    Healthy,
+    /// A race defect, the raw sine profile (the vectorised path).
+    Sine,
+    /// A race defect, the raw dent profile.
+    Dent,
+    /// A race defect, the raw flat profile.
+    Flat,
+    /// A race defect seen through its ball-centre path table.
+    Table,
+    /// A defect on ball 1: the lane's own scalar code.
+    OnBall,
+}
+
+/// L inertial bearings of the same ball count and state layout (housing,
+/// sensor) as one system.
 #[derive(Clone, Debug)]
 pub struct InertialBatch<const L: usize> {
     lanes: [InertialBearing; L],
     n_balls: usize,
+    /// Whether the lanes have a pedestal (all or none).
+    housing: bool,
+    /// Whether the lanes have a sensor resonance (all or none).
+    sensor: bool,
     /// cos, sin of each ball's direction at t = 0, per ball per lane.
     ball_cos0: [[f64; L]; SMALL_BALLS],
     ball_sin0: [[f64; L]; SMALL_BALLS],
     /// j as a float, in every lane, per ball.
     ball_index: [[f64; L]; SMALL_BALLS],
-    /// R_a per lane, m (0: healthy).
+    defect: [LaneDefect; L],
+    /// The depth goes to the inner contact (an inner-ring defect).
+    defect_on_inner: [bool; L],
+    /// R_a per lane, m.
     defect_amplitude_m: [f64; L],
-    defect_arc_rad: [f64; L],
+    /// The range of φ where the depth may be non-zero: [0, θ_arc) for the
+    /// raw profile, the table's range for a path.
+    defect_phi_lo_rad: [f64; L],
+    defect_phi_hi_rad: [f64; L],
+    /// The profile's sine argument per unit φ (see `Defect`).
     defect_wavenumber_per_rad: [f64; L],
     /// θ_arc/2 per lane, rad.
     defect_half_arc_rad: [f64; L],
-    /// True where the profile is flat (else sine).
-    defect_flat: [bool; L],
+    /// Ω per lane, rad/s: ω_c (outer race) or ω_c − ω_s (inner ring).
+    defect_rate_rad_s: [f64; L],
     cage_speed_rad_s: [f64; L],
     shaft_speed_rad_s: [f64; L],
     unbalance_force_n: [f64; L],
@@ -51,6 +82,15 @@ pub struct InertialBatch<const L: usize> {
     ball_mass_kg: [f64; L],
     ball_damping_ns_per_m: [f64; L],
     centrifugal_force_n: [f64; L],
+    /// Pedestal per lane (zeros without one).
+    housing_inv_mass_per_kg: [f64; L],
+    housing_stiffness_n_per_m: [f64; L],
+    housing_damping_ns_per_m: [f64; L],
+    /// Sensor per lane (zeros without one).
+    sensor_omega_sq_per_s2: [f64; L],
+    sensor_two_zeta_omega_per_s: [f64; L],
+    /// The sensor's body per lane: 0 (ring) or the housing's index.
+    sensor_body_index: [usize; L],
     /// The last evaluation time and [sin ω_c t, cos ω_c t, sin ω_s t, cos ω_s t]
     /// per lane (all lanes share the time).
     trig_cache: Cell<(f64, [[f64; L]; 4])>,
@@ -58,10 +98,20 @@ pub struct InertialBatch<const L: usize> {
 
 impl<const L: usize> InertialBatch<L> {
     /// The batch of `lanes`, or `None` when they cannot share one: different
-    /// ball counts, or more balls than the stack buffers hold.
+    /// ball counts or state layouts (a pedestal, a sensor), or more balls
+    /// than the stack buffers hold.
     pub fn new(lanes: [InertialBearing; L]) -> Option<InertialBatch<L>> {
-        let n_balls = lanes[0].common.n_balls();
-        if n_balls > SMALL_BALLS || lanes.iter().any(|m| m.common.n_balls() != n_balls) {
+        let first = &lanes[0].common;
+        let n_balls = first.n_balls();
+        let housing = first.housing.is_some();
+        let sensor = first.sensor.is_some();
+        if n_balls > SMALL_BALLS
+            || lanes.iter().any(|m| {
+                m.common.n_balls() != n_balls
+                    || m.common.housing.is_some() != housing
+                    || m.common.sensor.is_some() != sensor
+            })
+        {
             return None;
         }
         let per_lane = |f: &dyn Fn(&InertialBearing) -> f64| -> [f64; L] {
@@ -79,18 +129,66 @@ impl<const L: usize> InertialBatch<L> {
         for (j, index) in ball_index.iter_mut().enumerate().take(n_balls) {
             *index = [j as f64; L];
         }
+        // The race defect's one contact depth, if any.
+        let race_depth = |m: &InertialBearing| -> Option<ContactDepth> {
+            let site = &m.common.defect;
+            match site.location {
+                crate::model::defect::DefectLocation::Ball => None,
+                _ => site.outer.clone().or_else(|| site.inner.clone()),
+            }
+        };
+        let defect: [LaneDefect; L] = std::array::from_fn(|l| {
+            let site = &lanes[l].common.defect;
+            if site.healthy {
+                return LaneDefect::Healthy;
+            }
+            match race_depth(&lanes[l]) {
+                None => LaneDefect::OnBall,
+                Some(ContactDepth::Path(_)) => LaneDefect::Table,
+                Some(ContactDepth::Pointwise(d)) => match d.profile {
+                    DefectProfile::Sine => LaneDefect::Sine,
+                    DefectProfile::Dent => LaneDefect::Dent,
+                    DefectProfile::Flat => LaneDefect::Flat,
+                },
+            }
+        });
+        let range = |l: usize| -> (f64, f64) {
+            match race_depth(&lanes[l]) {
+                Some(ContactDepth::Path(t)) => t.phi_range_rad(),
+                Some(ContactDepth::Pointwise(d)) => (0.0, d.arc_rad),
+                None => (0.0, 0.0),
+            }
+        };
+        let profile_value = |l: usize, f: &dyn Fn(&crate::model::defect::Defect) -> f64| {
+            race_depth(&lanes[l]).map_or(0.0, |c| f(c.defect()))
+        };
+        let (h0, _, _) = first.layout(2 * n_balls);
+        let housing_value = |f: &dyn Fn(&crate::model::bearing::HousingMount) -> f64| {
+            per_lane(&|m| m.common.housing.as_ref().map_or(0.0, f))
+        };
+        let sensor_value = |f: &dyn Fn(&crate::model::bearing::SensorDynamics) -> f64| {
+            per_lane(&|m| m.common.sensor.as_ref().map_or(0.0, f))
+        };
         Some(InertialBatch {
             n_balls,
+            housing,
+            sensor,
             ball_cos0,
             ball_sin0,
             ball_index,
-            defect_amplitude_m: per_lane(&|m| m.common.defect.amplitude_m),
-            defect_arc_rad: per_lane(&|m| m.common.defect.arc_rad),
-            defect_wavenumber_per_rad: per_lane(&|m| m.common.defect.wavenumber_per_rad),
-            defect_half_arc_rad: per_lane(&|m| 0.5 * m.common.defect.arc_rad),
-            defect_flat: std::array::from_fn(|l| {
-                lanes[l].common.defect.profile == crate::model::defect::DefectProfile::Flat
+            defect,
+            defect_on_inner: std::array::from_fn(|l| {
+                let site = &lanes[l].common.defect;
+                site.location == crate::model::defect::DefectLocation::Inner
             }),
+            defect_amplitude_m: std::array::from_fn(|l| profile_value(l, &|d| d.amplitude_m)),
+            defect_phi_lo_rad: std::array::from_fn(|l| range(l).0),
+            defect_phi_hi_rad: std::array::from_fn(|l| range(l).1),
+            defect_wavenumber_per_rad: std::array::from_fn(|l| {
+                profile_value(l, &|d| d.wavenumber_per_rad)
+            }),
+            defect_half_arc_rad: std::array::from_fn(|l| profile_value(l, &|d| 0.5 * d.arc_rad)),
+            defect_rate_rad_s: per_lane(&|m| m.common.defect.rate_rad_s),
             cage_speed_rad_s: per_lane(&|m| m.common.cage_speed_rad_s),
             shaft_speed_rad_s: per_lane(&|m| m.common.shaft_speed_rad_s),
             unbalance_force_n: per_lane(&|m| m.common.unbalance_force_n),
@@ -103,6 +201,18 @@ impl<const L: usize> InertialBatch<L> {
             ball_mass_kg: per_lane(&|m| m.ball_mass_kg),
             ball_damping_ns_per_m: per_lane(&|m| m.ball_damping_ns_per_m),
             centrifugal_force_n: per_lane(&|m| m.centrifugal_force_n),
+            housing_inv_mass_per_kg: housing_value(&|h| h.inv_mass_per_kg),
+            housing_stiffness_n_per_m: housing_value(&|h| h.stiffness_n_per_m),
+            housing_damping_ns_per_m: housing_value(&|h| h.damping_ns_per_m),
+            sensor_omega_sq_per_s2: sensor_value(&|s| s.omega_sq_per_s2),
+            sensor_two_zeta_omega_per_s: sensor_value(&|s| s.two_zeta_omega_per_s),
+            sensor_body_index: std::array::from_fn(|l| {
+                if lanes[l].common.record_housing {
+                    h0
+                } else {
+                    0
+                }
+            }),
             trig_cache: Cell::new((f64::NAN, [[0.0; L]; 4])),
             lanes,
         })
@@ -113,9 +223,15 @@ impl<const L: usize> InertialBatch<L> {
         &self.lanes[l]
     }
 
-    /// Dimension of one lane's state, 4 + 2n_b.
+    /// Dimension of one lane's state: 4 + 2n_b, + 4 with a pedestal, + 4
+    /// with a sensor.
     pub fn lane_dim(&self) -> usize {
-        4 + 2 * self.n_balls
+        self.lanes[0].dim()
+    }
+
+    /// Each lane's indices (x, y) of the recorded signal in its derivative.
+    pub fn signal_index(&self) -> [(usize, usize); L] {
+        std::array::from_fn(|l| self.lanes[l].signal_index())
     }
 
     /// Copies lane `l` of the batch state `y` into `out` (length [`Self::lane_dim`]).
@@ -149,75 +265,110 @@ impl<const L: usize> InertialBatch<L> {
         values
     }
 
-    /// Per lane: the index (as a float) of the one ball that can be inside
-    /// the defect arc at `t_s`, and its depth w, m (0 outside the arc or on
-    /// a healthy raceway). The arithmetic of
-    /// [`crate::model::bearing::BearingCommon::defect_depth`] and
-    /// [`crate::model::defect::Defect::depth_at`], lane by lane, with the integer
-    /// remainder done exactly in floats and the branches turned into selects.
+    /// Per lane: the index (as a float) of the one ball that can meet the
+    /// defect at `t_s`, and the depths its outer and inner contacts see, m
+    /// (0 where it is outside the defect or the bearing is healthy). The
+    /// arithmetic of [`crate::model::bearing::BearingCommon::defect_depth`],
+    /// lane by lane: the ball index and angle of a race defect in floats
+    /// (the integer remainder done exactly) for every lane at once, the
+    /// sines of the raw profiles vectorised, a path table or a ball defect
+    /// looked up by the lane's own scalar code.
     #[inline(always)]
-    fn defect_depths(&self, t_s: f64) -> ([f64; L], [f64; L]) {
+    fn defect_depths(&self, t_s: f64) -> ([f64; L], [f64; L], [f64; L]) {
         use std::f64::consts::TAU;
         let n = V::splat(self.n_balls as f64);
         let spacing = V::splat(TAU / self.n_balls as f64);
-        let angle = V(self.cage_speed_rad_s) * V::splat(t_s);
+        let angle = V(self.defect_rate_rad_s) * V::splat(t_s);
         let j = (-angle).div(spacing).round_small();
         // j mod n: with j = n m + r, (j − (n − 1)/2)/n rounds to m.
         let half_n = V::splat((self.n_balls as f64 - 1.0) * 0.5);
-        let ball = j - n * (j - half_n).div(n).round_small();
+        let mut ball = j - n * (j - half_n).div(n).round_small();
         let a = V::splat(TAU) * ball;
         let a = a.div(n) + angle;
         let a = a - V::splat(TAU) * a.div(V::splat(TAU)).round_small();
         let phi = a + V(self.defect_half_arc_rad);
         let mut inside = [false; L];
-        let mut any = false;
+        let mut any_wave = false;
         for (l, inside) in inside.iter_mut().enumerate() {
-            *inside = self.defect_amplitude_m[l] != 0.0
-                && phi.0[l] >= 0.0
-                && phi.0[l] < self.defect_arc_rad[l];
-            any |= *inside;
+            *inside = matches!(
+                self.defect[l],
+                LaneDefect::Sine | LaneDefect::Dent | LaneDefect::Flat | LaneDefect::Table
+            ) && phi.0[l] >= self.defect_phi_lo_rad[l]
+                && phi.0[l] < self.defect_phi_hi_rad[l];
+            any_wave |= *inside && matches!(self.defect[l], LaneDefect::Sine | LaneDefect::Dent);
         }
         let mut depth = [0.0; L];
-        if !any {
-            return (ball.0, depth);
-        }
-        let (wave_sin, _) =
-            crate::trig::sin_cos_lanes::<L>((V(self.defect_wavenumber_per_rad) * phi).0);
-        for (l, d) in depth.iter_mut().enumerate() {
-            if inside[l] {
-                *d = if self.defect_flat[l] {
-                    self.defect_amplitude_m[l]
-                } else {
-                    self.defect_amplitude_m[l] * wave_sin[l]
-                };
+        let mut outer = [0.0; L];
+        let mut inner = [0.0; L];
+        let wave_sin = if any_wave {
+            crate::trig::sin_cos_lanes::<L>((V(self.defect_wavenumber_per_rad) * phi).0).0
+        } else {
+            [0.0; L]
+        };
+        for l in 0..L {
+            match self.defect[l] {
+                LaneDefect::Healthy => {}
+                LaneDefect::OnBall => {
+                    let hit = self.lanes[l].common.defect.ball_defect_depths(t_s);
+                    ball.0[l] = hit.ball as f64;
+                    outer[l] = hit.outer_m;
+                    inner[l] = hit.inner_m;
+                    continue;
+                }
+                _ if !inside[l] => {}
+                LaneDefect::Sine => depth[l] = self.defect_amplitude_m[l] * wave_sin[l],
+                LaneDefect::Dent => {
+                    depth[l] = self.defect_amplitude_m[l] * (wave_sin[l] * wave_sin[l])
+                }
+                LaneDefect::Flat => depth[l] = self.defect_amplitude_m[l],
+                LaneDefect::Table => {
+                    let site = &self.lanes[l].common.defect;
+                    let table = match site.outer.as_ref().or(site.inner.as_ref()) {
+                        Some(ContactDepth::Path(t)) => t,
+                        _ => unreachable!("a Table lane has a path table"),
+                    };
+                    depth[l] = table.depth_at_phi(phi.0[l]);
+                }
+            }
+            if self.defect_on_inner[l] {
+                inner[l] = depth[l];
+            } else {
+                outer[l] = depth[l];
             }
         }
-        (ball.0, depth)
+        (ball.0, outer, inner)
     }
 
     /// f(t, y) of every lane into `dy`; with `TRACK_FORCE` also each lane's
     /// largest contact force (else zeros). The equations are those of
-    /// [`InertialBearing`], lane by lane:
-    /// δ_i = r_j − u_j − G_r/4, δ_o = u_j − G_r/4 − w(θ_j),
+    /// [`InertialBearing`], lane by lane, with the same operations in the
+    /// same order: δ_i = r_j − u_j − G_r/4 (− w_i), δ_o = u_j − G_r/4 − w_o,
     /// m_b ü_j = K_i⟨δ_i⟩^{3/2} − K_o⟨δ_o⟩^{3/2} + F_c − c_b u̇_j,
     /// m_s ẍ = −Σ Q_i,j cos θ_j − c_s ẋ + F_u cos ω_s t,
-    /// m_s ÿ = −Σ Q_i,j sin θ_j − c_s ẏ + W + F_u sin ω_s t.
+    /// m_s ÿ = −Σ Q_i,j sin θ_j − c_s ẏ + W + F_u sin ω_s t; with
+    /// the pedestal of MODEL.md §9 when the lanes have one (one predictable
+    /// branch, outside the ball loop), and the sensor likewise.
     #[inline(always)]
     fn evaluate<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> [f64; L] {
         let n = self.n_balls;
+        let housing = self.housing;
+        let h0 = 4 + 2 * n;
         let (y, _) = y.as_chunks::<L>();
         let (dy, _) = dy.as_chunks_mut::<L>();
         let [sr, cr, su, cu] = self.trig_at(t_s);
-        // Per lane, the one ball that can be inside the defect arc and its
-        // depth (0 when it is outside or the raceway is healthy).
-        let (defect_ball, defect_depth) = self.defect_depths(t_s);
-        let (x, yy) = (y[0], y[1]);
+        // Per lane, the one ball that can meet the defect and the depths of
+        // its contacts (0 when it is outside or the bearing is healthy).
+        let (defect_ball, outer_depth, inner_depth) = self.defect_depths(t_s);
+        let (x, yy) = if housing {
+            (V(y[0]) - V(y[h0]), V(y[1]) - V(y[h0 + 1]))
+        } else {
+            (V(y[0]), V(y[1]))
+        };
         let (u, v) = y[4..4 + 2 * n].split_at(n);
         let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
         let inv_mb: [f64; L] = std::array::from_fn(|l| 1.0 / self.ball_mass_kg[l]);
         let (ki, ko, g4) = (self.inner_k, self.outer_k, self.quarter_clearance_m);
         let (fc, cb) = (self.centrifugal_force_n, self.ball_damping_ns_per_m);
-        let (x, yy) = (V(x), V(yy));
         let (cr, sr) = (V(cr), V(sr));
         let (ki, ko, g4, fc, cb, inv_mb) = (V(ki), V(ko), V(g4), V(fc), V(cb), V(inv_mb));
         // −0.0 is the identity of IEEE addition, as in the scalar `sum`.
@@ -234,12 +385,16 @@ impl<const L: usize> InertialBatch<L> {
         {
             *duj = *vj;
             let (c0, s0, uj, vj) = (V(*c0), V(*s0), V(*uj), V(*vj));
-            let w = V(defect_depth).where_equal(V(defect_ball), V(*ball));
+            let wo = V(outer_depth).where_equal(V(defect_ball), V(*ball));
             let ct = c0 * cr - s0 * sr;
             let st = s0 * cr + c0 * sr;
             let r = x * ct + yy * st;
-            let qi = ki * (r - uj - g4).pos_pow15();
-            let qo = ko * (uj - g4 - w).pos_pow15();
+            // w_i is +0 in lanes whose defect is off the inner contact, and
+            // x − (+0) is x exactly: those lanes match the scalar model,
+            // which has no such subtraction.
+            let wi = V(inner_depth).where_equal(V(defect_ball), V(*ball));
+            let qi = ki * (r - uj - g4 - wi).pos_pow15();
+            let qo = ko * (uj - g4 - wo).pos_pow15();
             *dvj = ((qi - qo + fc - cb * vj) * inv_mb).0;
             fxv = fxv + qi * ct;
             fyv = fyv + qi * st;
@@ -247,14 +402,75 @@ impl<const L: usize> InertialBatch<L> {
                 q_maxv = q_maxv.max(qi).max(qo);
             }
         }
-        let (vx, vy) = (V(y[2]), V(y[3]));
+        let (vx, vy) = if housing {
+            (V(y[2]) - V(y[h0 + 2]), V(y[3]) - V(y[h0 + 3]))
+        } else {
+            (V(y[2]), V(y[3]))
+        };
         let inv_m = V::splat(1.0).div(V(self.shaft_mass_kg));
         let c = V(self.inner_damping_ns_per_m);
         let fu = V(self.unbalance_force_n);
-        dy[0] = vx.0;
-        dy[1] = vy.0;
+        dy[0] = y[2];
+        dy[1] = y[3];
         dy[2] = ((-fxv - c * vx + fu * V(cu)) * inv_m).0;
         dy[3] = ((-fyv - c * vy + V(self.load_n) + fu * V(su)) * inv_m).0;
+        let s0 = if housing {
+            // The force on the housing, Σ (Q_o + c_b u̇_j)(cos θ_j, sin θ_j),
+            // in a second pass (the same operations as the scalar model's
+            // first, so the same values).
+            let (mut hxv, mut hyv) = (V::splat(-0.0), V::splat(-0.0));
+            for ((((c0, s0), ball), uj), vj) in self.ball_cos0[..n]
+                .iter()
+                .zip(&self.ball_sin0[..n])
+                .zip(&self.ball_index[..n])
+                .zip(u)
+                .zip(v)
+            {
+                let (c0, s0, uj, vj) = (V(*c0), V(*s0), V(*uj), V(*vj));
+                let wo = V(outer_depth).where_equal(V(defect_ball), V(*ball));
+                let ct = c0 * cr - s0 * sr;
+                let st = s0 * cr + c0 * sr;
+                let qo = ko * (uj - g4 - wo).pos_pow15();
+                let on_housing = qo + cb * vj;
+                hxv = hxv + on_housing * ct;
+                hyv = hyv + on_housing * st;
+            }
+            // m_h ẍ_h = f_x + c_s (ẋ − ẋ_h) − k_h x_h − c_h ẋ_h, as HousingMount::accel.
+            let (kh, ch) = (
+                V(self.housing_stiffness_n_per_m),
+                V(self.housing_damping_ns_per_m),
+            );
+            let inv_mh = V(self.housing_inv_mass_per_kg);
+            let ax_h = (hxv + c * vx - kh * V(y[h0]) - ch * V(y[h0 + 2])) * inv_mh;
+            let ay_h = (hyv + c * vy - kh * V(y[h0 + 1]) - ch * V(y[h0 + 3])) * inv_mh;
+            dy[h0] = y[h0 + 2];
+            dy[h0 + 1] = y[h0 + 3];
+            dy[h0 + 2] = ax_h.0;
+            dy[h0 + 3] = ay_h.0;
+            for ((c0, s0), dvj) in self.ball_cos0[..n]
+                .iter()
+                .zip(&self.ball_sin0[..n])
+                .zip(dy[4 + n..4 + 2 * n].iter_mut())
+            {
+                let (c0, s0) = (V(*c0), V(*s0));
+                let ct = c0 * cr - s0 * sr;
+                let st = s0 * cr + c0 * sr;
+                *dvj = (V(*dvj) - (ax_h * ct + ay_h * st)).0;
+            }
+            h0 + 4
+        } else {
+            h0
+        };
+        if self.sensor {
+            // z̈ = −ω_r² (z − y_b) − 2 ζ_r ω_r (ż − ẏ_b), as SensorDynamics::accel.
+            let w2 = V(self.sensor_omega_sq_per_s2);
+            let zw = V(self.sensor_two_zeta_omega_per_s);
+            let body = |i: usize| V(std::array::from_fn(|l| y[self.sensor_body_index[l] + i][l]));
+            dy[s0] = y[s0 + 2];
+            dy[s0 + 1] = y[s0 + 3];
+            dy[s0 + 2] = ((-w2) * (V(y[s0]) - body(0)) - zw * (V(y[s0 + 2]) - body(2))).0;
+            dy[s0 + 3] = ((-w2) * (V(y[s0 + 1]) - body(1)) - zw * (V(y[s0 + 3]) - body(3))).0;
+        }
         q_maxv.0
     }
 
@@ -271,7 +487,13 @@ impl<const L: usize> InertialBatch<L> {
             poison = poison + V(*c) * V::splat(0.0);
         }
         let mut largest = V::splat(0.0);
-        for c in y[..2].iter().chain(&y[4..4 + n]) {
+        let h0 = 4 + 2 * n;
+        let housing = if self.housing {
+            &y[h0..h0 + 2]
+        } else {
+            &y[h0..h0]
+        };
+        for c in y[..2].iter().chain(&y[4..4 + n]).chain(housing) {
             largest = largest.max(V(*c).abs());
         }
         std::array::from_fn(|l| poison.0[l] != 0.0 || largest.0[l] > bound_m[l])
@@ -447,6 +669,109 @@ mod tests {
         }
     }
 
+    /// Every lane bitwise its scalar case, for `lanes` of one shape.
+    fn assert_bitwise(params: &[CaseParams; LANES], seed: u64) {
+        let batch =
+            InertialBatch::<LANES>::new(std::array::from_fn(|l| InertialBearing::new(&params[l])))
+                .unwrap();
+        let d = batch.lane_dim();
+        let mut rand = crate::test_util::uniform(seed);
+        let mut y = vec![0.0; batch.dim()];
+        let mut dy = vec![0.0; batch.dim()];
+        let (mut lane_y, mut lane_dy, mut from_batch) = (vec![0.0; d], vec![0.0; d], vec![0.0; d]);
+        for _ in 0..3000 {
+            let t = rand() * 2.0;
+            for v in &mut y {
+                *v = (rand() - 0.5) * 6e-5;
+            }
+            let q_max = batch.rhs_and_max_contact_force_n(t, &y, &mut dy);
+            for (l, &q) in q_max.iter().enumerate() {
+                batch.extract_lane(&y, l, &mut lane_y);
+                let q0 = batch
+                    .lane(l)
+                    .rhs_and_max_contact_force_n(t, &lane_y, &mut lane_dy);
+                batch.extract_lane(&dy, l, &mut from_batch);
+                for (i, (a, b)) in from_batch.iter().zip(&lane_dy).enumerate() {
+                    assert_eq!(a.to_bits(), b.to_bits(), "lane {l} component {i} at t={t}");
+                }
+                assert_eq!(q.to_bits(), q0.to_bits());
+            }
+        }
+    }
+
+    /// MODEL.md §4 and §9's options in lanes: every defect location,
+    /// profile and path mixed in one batch; pedestal lanes with and without
+    /// a sensor and either recorded body.
+    #[test]
+    fn every_defect_housing_and_sensor_option_is_bitwise_the_scalar_model() {
+        use crate::model::defect::{DefectLocation, DefectPath};
+        use crate::model::params::{Housing, Pedestal, RecordedBody, Sensor};
+        let mk = |rpm: f64,
+                  amp_um: f64,
+                  location: DefectLocation,
+                  profile: DefectProfile,
+                  path: DefectPath| {
+            let mut spec = CaseSpec::paper_table1(rpm);
+            spec.defect_amplitude_m = amp_um * 1e-6;
+            spec.defect_location = location;
+            spec.defect_profile = profile;
+            spec.defect_path = path;
+            spec
+        };
+        use DefectLocation::{Ball, Inner, Outer};
+        use DefectPath::{Ball as Path, Pointwise};
+        use DefectProfile::{Dent, Flat, Sine};
+        let groups = [
+            [
+                mk(1200.0, 10.0, Inner, Sine, Path),
+                mk(600.0, 20.0, Ball, Flat, Path),
+                mk(900.0, 5.0, Outer, Dent, Pointwise),
+                mk(300.0, 0.0, Inner, Dent, Pointwise),
+            ],
+            [
+                mk(1500.0, 30.0, Ball, Sine, Pointwise),
+                mk(700.0, 8.0, Inner, Flat, Pointwise),
+                mk(1100.0, 12.0, Outer, Flat, Path),
+                mk(800.0, 3.0, Ball, Dent, Path),
+            ],
+        ];
+        for (g, specs) in groups.iter().enumerate() {
+            let params = std::array::from_fn(|l| CaseParams::new(specs[l].clone()).unwrap());
+            assert_bitwise(&params, 0x51ed_270b_27b4_a11d ^ g as u64);
+        }
+        // Pedestal lanes: all with a sensor or none, either body recorded.
+        for sensor in [
+            None,
+            Some(Sensor {
+                resonance_hz: 5000.0,
+                damping_ratio: 0.05,
+            }),
+        ] {
+            let specs = &groups[0];
+            let params = std::array::from_fn(|l| {
+                let mut s = specs[l].clone();
+                let mut p = Pedestal::model_defaults();
+                p.mass_kg *= 1.0 + l as f64;
+                s.housing = Housing::Pedestal(p);
+                s.signal = RecordedBody::ALL[l % 2];
+                s.sensor = sensor;
+                s.sensor_gain = 1.0 + 0.5 * l as f64;
+                CaseParams::new(s).unwrap()
+            });
+            assert_bitwise(&params, 0x2545_f491_4f6c_dd1d);
+        }
+        // A rigid housing with a sensor on the inner ring.
+        let params = std::array::from_fn(|l| {
+            let mut s = groups[1][l].clone();
+            s.sensor = Some(Sensor {
+                resonance_hz: 3000.0 + 1000.0 * l as f64,
+                damping_ratio: 0.1,
+            });
+            CaseParams::new(s).unwrap()
+        });
+        assert_bitwise(&params, 0x9e37_79b9_7f4a_7c15);
+    }
+
     #[test]
     fn lanes_round_trip_and_shapes_must_match() {
         let params = lane_params();
@@ -468,6 +793,17 @@ mod tests {
         let nine = CaseParams::new(spec).unwrap();
         let mixed =
             std::array::from_fn(|l| InertialBearing::new(if l == 1 { &nine } else { &params[l] }));
+        assert!(InertialBatch::<LANES>::new(mixed).is_none());
+
+        // A pedestal lane cannot share a batch with rigid ones.
+        let mut spec = CaseSpec::paper_table1(600.0);
+        spec.housing = crate::model::params::Housing::Pedestal(
+            crate::model::params::Pedestal::model_defaults(),
+        );
+        let pedestal = CaseParams::new(spec).unwrap();
+        let mixed = std::array::from_fn(|l| {
+            InertialBearing::new(if l == 3 { &pedestal } else { &params[l] })
+        });
         assert!(InertialBatch::<LANES>::new(mixed).is_none());
     }
 }

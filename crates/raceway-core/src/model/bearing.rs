@@ -12,8 +12,9 @@
 use std::cell::Cell;
 use std::f64::consts::PI;
 
-use crate::model::defect::Defect;
-use crate::model::params::{BallModel, CaseParams, MAX_BALLS};
+use crate::model::defect::DefectLocation;
+use crate::model::defect_path::ContactDepth;
+use crate::model::params::{BallModel, CaseParams, Housing, MAX_BALLS, RecordedBody};
 use crate::solve::ode::OdeSystem;
 
 /// Index of ẍ in the state derivative (and of ẋ in the state).
@@ -44,7 +45,15 @@ pub struct BearingCommon {
     pub(crate) shaft_mass_kg: f64,
     /// c_s, N·s/m.
     pub(crate) inner_damping_ns_per_m: f64,
-    pub(crate) defect: Defect,
+    pub(crate) defect: DefectSite,
+    /// The moving housing, when there is one (MODEL.md §9).
+    pub(crate) housing: Option<HousingMount>,
+    /// The mounted accelerometer's resonance, when modelled.
+    pub(crate) sensor: Option<SensorDynamics>,
+    /// The recorded body: false the inner ring, true the housing.
+    pub(crate) record_housing: bool,
+    /// The factor on the recorded signal.
+    pub(crate) sensor_gain: f64,
     /// The last evaluation time and its (sin, cos) of ω_c t and ω_s t:
     /// RK4 evaluates twice at t + h/2 and Dormand–Prince twice at t + h, so
     /// a one-entry cache saves a quarter (a sixth) of the trig.
@@ -67,12 +76,25 @@ impl BearingCommon {
             load_n: s.load_n,
             shaft_mass_kg: s.shaft_mass_kg,
             inner_damping_ns_per_m: s.inner_damping_ns_per_m,
-            defect: Defect::new(
-                s.defect_profile,
-                s.defect_amplitude_m,
-                s.defect_arc_rad,
-                s.defect_waves,
-            ),
+            defect: DefectSite::new(params),
+            housing: match s.housing {
+                Housing::Rigid => None,
+                Housing::Pedestal(p) => Some(HousingMount {
+                    inv_mass_per_kg: 1.0 / p.mass_kg,
+                    mass_kg: p.mass_kg,
+                    stiffness_n_per_m: p.stiffness_n_per_m,
+                    damping_ns_per_m: p.damping_ns_per_m,
+                }),
+            },
+            sensor: s.sensor.map(|r| {
+                let omega = std::f64::consts::TAU * r.resonance_hz;
+                SensorDynamics {
+                    omega_sq_per_s2: omega * omega,
+                    two_zeta_omega_per_s: 2.0 * r.damping_ratio * omega,
+                }
+            }),
+            record_housing: s.signal == RecordedBody::Housing,
+            sensor_gain: s.sensor_gain,
             trig_cache: Cell::new((f64::NAN, [0.0; 4])),
         }
     }
@@ -98,19 +120,21 @@ impl BearingCommon {
     }
 
     /// Ball directions and defect depths at `t_s`: for j < n_b,
-    /// (cos θ_j, sin θ_j) into `cos_out`, `sin_out` and w(θ_j) into
-    /// `depth_out` (slices of length n_b).
+    /// (cos θ_j, sin θ_j) into `cos_out`, `sin_out`, the outer contact's
+    /// w_o,j into `outer_depth_out` and, when given, the inner contact's
+    /// w_i,j into `inner_depth_out` (slices of length n_b).
     ///
     /// θ_j = θ_d + 2π(j−1)/n_b + ω_c t: one `sin_cos` of ω_c t per call, then
     /// each ball's direction is a rotation of its precomputed one. The
-    /// defect is evaluated only for the one ball that can be inside its arc.
+    /// defect is evaluated only for the one ball that can meet it.
     #[inline(always)]
     fn ball_geometry(
         &self,
         t_s: f64,
         cos_out: &mut [f64],
         sin_out: &mut [f64],
-        depth_out: &mut [f64],
+        outer_depth_out: &mut [f64],
+        inner_depth_out: Option<&mut [f64]>,
     ) {
         let [sr, cr, _, _] = self.trig_at(t_s);
         for (((c, s), &c0), &s0) in cos_out
@@ -122,29 +146,53 @@ impl BearingCommon {
             *c = c0 * cr - s0 * sr;
             *s = s0 * cr + c0 * sr;
         }
-        depth_out.fill(0.0);
-        if let Some((j, w)) = self.defect_depth(t_s) {
-            depth_out[j] = w;
+        outer_depth_out.fill(0.0);
+        let hit = self.defect_depth(t_s);
+        if let Some(inner) = inner_depth_out {
+            inner.fill(0.0);
+            if let Some(h) = hit {
+                inner[h.ball] = h.inner_m;
+            }
+        }
+        if let Some(h) = hit {
+            outer_depth_out[h.ball] = h.outer_m;
         }
     }
 
-    /// The one ball that can be inside the defect arc at `t_s` and its
-    /// depth w(θ_j), m; `None` for a healthy raceway.
-    ///
-    /// The arc is no wider than the ball spacing (validated), so at most
-    /// one ball is inside it: the one whose angle from the defect centre,
-    /// α_j = 2π j/n_b + ω_c t, is nearest 0.
+    /// The one ball that can meet the defect at `t_s` and the depths its
+    /// outer and inner contacts see, m; `None` for a healthy bearing.
     #[inline(always)]
-    pub(crate) fn defect_depth(&self, t_s: f64) -> Option<(usize, f64)> {
-        if self.defect.is_healthy() {
-            return None;
+    pub(crate) fn defect_depth(&self, t_s: f64) -> Option<DefectHit> {
+        let site = &self.defect;
+        match site.location {
+            _ if site.healthy => None,
+            DefectLocation::Outer | DefectLocation::Inner => {
+                // The arc is no wider than the ball spacing (validated), so
+                // at most one ball is inside it: the one whose angle from
+                // the defect centre, α_j = 2π j/n_b + Ω t, is nearest 0, with
+                // Ω = ω_c (outer race) or ω_c − ω_s (inner ring).
+                let angle = site.rate_rad_s * t_s;
+                let n = self.ball_offset_rad.len();
+                let spacing = std::f64::consts::TAU / n as f64;
+                let j = (crate::trig::round_small(-angle / spacing) as i64).rem_euclid(n as i64)
+                    as usize;
+                let alpha = self.ball_offset_rad[j] + angle;
+                Some(match (&site.outer, &site.inner) {
+                    (Some(outer), _) => DefectHit {
+                        ball: j,
+                        outer_m: outer.depth_at(alpha),
+                        inner_m: 0.0,
+                    },
+                    (None, Some(inner)) => DefectHit {
+                        ball: j,
+                        outer_m: 0.0,
+                        inner_m: inner.depth_at(alpha),
+                    },
+                    (None, None) => unreachable!("a race defect is on one contact"),
+                })
+            }
+            DefectLocation::Ball => Some(site.ball_defect_depths(t_s)),
         }
-        let angle = self.cage_speed_rad_s * t_s;
-        let n = self.ball_offset_rad.len();
-        let spacing = std::f64::consts::TAU / n as f64;
-        let j = (crate::trig::round_small(-angle / spacing) as i64).rem_euclid(n as i64) as usize;
-        let w = self.defect.depth_at(self.ball_offset_rad[j] + angle);
-        Some((j, w))
     }
 
     /// Inner-ring accelerations from the summed contact force (fx, fy) on the
@@ -166,7 +214,118 @@ impl BearingCommon {
     /// changed.
     pub fn set_cage_speed_rad_s(&mut self, cage_speed_rad_s: f64) {
         self.cage_speed_rad_s = cage_speed_rad_s;
+        self.defect.rate_rad_s = match self.defect.location {
+            DefectLocation::Outer => cage_speed_rad_s,
+            DefectLocation::Inner => cage_speed_rad_s - self.shaft_speed_rad_s,
+            DefectLocation::Ball => self.defect.rate_rad_s,
+        };
         self.trig_cache.set((f64::NAN, [0.0; 4]));
+    }
+}
+
+/// The housing's mass and mount (MODEL.md §9).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct HousingMount {
+    pub(crate) mass_kg: f64,
+    pub(crate) inv_mass_per_kg: f64,
+    pub(crate) stiffness_n_per_m: f64,
+    pub(crate) damping_ns_per_m: f64,
+}
+
+impl HousingMount {
+    /// Housing acceleration from the force `f` of the bearing on it (one
+    /// axis), N: (f + c_s (v − v_h) − k_h x_h − c_h v_h) / m_h, with
+    /// `ring_damping_n` = c_s (v − v_h).
+    #[inline(always)]
+    pub(crate) fn accel(&self, f_n: f64, ring_damping_n: f64, x_h: f64, v_h: f64) -> f64 {
+        (f_n + ring_damping_n - self.stiffness_n_per_m * x_h - self.damping_ns_per_m * v_h)
+            * self.inv_mass_per_kg
+    }
+}
+
+/// A mounted accelerometer's resonance (MODEL.md §9).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorDynamics {
+    /// ω_r², s⁻².
+    pub omega_sq_per_s2: f64,
+    /// 2 ζ_r ω_r, s⁻¹.
+    pub two_zeta_omega_per_s: f64,
+}
+
+impl SensorDynamics {
+    /// z̈ = −ω_r² (z − y_b) − 2 ζ_r ω_r (ż − ẏ_b), m/s², for the sensor's
+    /// (z, ż) on a body at (y_b, ẏ_b) (one axis).
+    #[inline(always)]
+    pub fn accel(&self, z: f64, z_dot: f64, body: f64, body_dot: f64) -> f64 {
+        -self.omega_sq_per_s2 * (z - body) - self.two_zeta_omega_per_s * (z_dot - body_dot)
+    }
+}
+
+/// Where the defect is and what each contact sees of it (MODEL.md §4),
+/// fixed for a case.
+#[derive(Clone, Debug)]
+pub(crate) struct DefectSite {
+    pub(crate) location: DefectLocation,
+    /// R_a = 0: no contact sees anything.
+    pub(crate) healthy: bool,
+    /// The rate of the angle that moves the defect past the balls, rad/s:
+    /// ω_c (outer), ω_c − ω_s (inner), ω_b = 2π BSF (ball, the spin of
+    /// ball 1 relative to the cage).
+    pub(crate) rate_rad_s: f64,
+    /// θ_d, rad: for a ball defect ψ(t) = θ_d + ω_b t.
+    pub(crate) phase_rad: f64,
+    /// The outer contact's depth, when the defect is on it.
+    pub(crate) outer: Option<ContactDepth>,
+    /// The inner contact's depth, when the defect is on it.
+    pub(crate) inner: Option<ContactDepth>,
+}
+
+/// The ball that meets the defect and the depth each of its contacts sees.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct DefectHit {
+    pub(crate) ball: usize,
+    pub(crate) outer_m: f64,
+    pub(crate) inner_m: f64,
+}
+
+impl DefectSite {
+    fn new(params: &CaseParams) -> DefectSite {
+        let s = params.spec();
+        let k = params.kinematics();
+        let (outer, inner) = params.contact_depths();
+        DefectSite {
+            location: s.defect_location,
+            healthy: outer.is_none() && inner.is_none(),
+            rate_rad_s: match s.defect_location {
+                DefectLocation::Outer => k.cage_speed_rad_s,
+                DefectLocation::Inner => k.cage_speed_rad_s - k.shaft_speed_rad_s,
+                DefectLocation::Ball => std::f64::consts::TAU * k.bsf_hz,
+            },
+            phase_rad: s.defect_center_rad,
+            outer,
+            inner,
+        }
+    }
+
+    /// True when the defect can touch the inner contact.
+    #[inline(always)]
+    pub(crate) fn has_inner(&self) -> bool {
+        self.inner.is_some()
+    }
+
+    /// A defect on ball 1 (index 0): ψ = θ_d + ω_b t is the angle of its
+    /// centre from the point facing the outer race; the outer contact sees
+    /// it at α = ψ, the inner contact, half a turn later, at α = ψ − π.
+    #[inline(always)]
+    pub(crate) fn ball_defect_depths(&self, t_s: f64) -> DefectHit {
+        let psi = self.phase_rad + self.rate_rad_s * t_s;
+        let depth =
+            |c: &Option<ContactDepth>, alpha: f64| c.as_ref().map_or(0.0, |c| c.depth_at(alpha));
+        DefectHit {
+            ball: 0,
+            outer_m: depth(&self.outer, psi),
+            inner_m: depth(&self.inner, psi - std::f64::consts::PI),
+        }
     }
 }
 
@@ -225,20 +384,33 @@ impl InertialBearing {
     }
 
     /// Total mechanical energy of the undamped, unforced system (J):
-    /// ½m_s(ẋ²+ẏ²) + ½m_b Σu̇² + Σ(2/5)(K_i⟨δ_i⟩^{5/2} + K_o⟨δ_o⟩^{5/2}) − W y − F_c Σu_j.
-    /// Conserved only when c_s = c_b = 0, F_u = 0 and the cage is held still.
+    /// ½m_s(ẋ²+ẏ²) + ½m_b Σ v_r,j² + Σ(2/5)(K_i⟨δ_i⟩^{5/2} + K_o⟨δ_o⟩^{5/2}) − W y − F_c Σu_j,
+    /// with a pedestal also ½m_h(ẋ_h²+ẏ_h²) + ½k_h(x_h²+y_h²), where
+    /// v_r,j = ẋ_h cos θ_j + ẏ_h sin θ_j + u̇_j is ball j's radial velocity
+    /// (the balls are radial degrees of freedom only). Conserved only when
+    /// every damping is 0, F_u = 0 and the cage is held still.
     pub fn energy_j(&self, t_s: f64, y: &[f64]) -> f64 {
         let n = self.common.n_balls();
         let c = &self.common;
-        let (mut cos_t, mut sin_t, mut depth) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        c.ball_geometry(t_s, &mut cos_t, &mut sin_t, &mut depth);
+        let (mut cos_t, mut sin_t) = (vec![0.0; n], vec![0.0; n]);
+        let (mut depth, mut inner) = (vec![0.0; n], vec![0.0; n]);
+        c.ball_geometry(t_s, &mut cos_t, &mut sin_t, &mut depth, Some(&mut inner));
+        let (h0, _, _) = c.layout(2 * n);
+        let (xh, yh, vxh, vyh) = match c.housing {
+            Some(_) => (y[h0], y[h0 + 1], y[h0 + 2], y[h0 + 3]),
+            None => (0.0, 0.0, 0.0, 0.0),
+        };
         let (u, v) = y[4..4 + 2 * n].split_at(n);
         let mut e = 0.5 * c.shaft_mass_kg * (y[2] * y[2] + y[3] * y[3]) - c.load_n * y[1];
+        if let Some(h) = &c.housing {
+            e += 0.5 * h.mass_kg * (vxh * vxh + vyh * vyh)
+                + 0.5 * h.stiffness_n_per_m * (xh * xh + yh * yh);
+        }
         for j in 0..n {
-            let (ct, st, w) = (cos_t[j], sin_t[j], depth[j]);
-            let r = y[0] * ct + y[1] * st;
-            let di = r - u[j] - self.quarter_clearance_m;
-            let d_o = u[j] - self.quarter_clearance_m - w;
+            let (ct, st) = (cos_t[j], sin_t[j]);
+            let r = (y[0] - xh) * ct + (y[1] - yh) * st;
+            let di = r - u[j] - self.quarter_clearance_m - inner[j];
+            let d_o = u[j] - self.quarter_clearance_m - depth[j];
             let p = |k: f64, d: f64| {
                 if d > 0.0 {
                     0.4 * k * d * d * d.sqrt()
@@ -246,10 +418,39 @@ impl InertialBearing {
                     0.0
                 }
             };
-            e += 0.5 * self.ball_mass_kg * v[j] * v[j] + p(self.inner_k, di) + p(self.outer_k, d_o)
+            let v_radial = vxh * ct + vyh * st + v[j];
+            e += 0.5 * self.ball_mass_kg * v_radial * v_radial
+                + p(self.inner_k, di)
+                + p(self.outer_k, d_o)
                 - self.centrifugal_force_n * u[j];
         }
         e
+    }
+
+    /// Linear momentum of ring, housing and balls (N·s), x and y:
+    /// m_s ẋ + m_h ẋ_h + Σ_j m_b (ẋ_h cos θ_j + ẏ_h sin θ_j + u̇_j) cos θ_j,
+    /// and its y twin with sin θ_j. Conserved with no mount stiffness, no
+    /// external force (W = F_u = 0), no damping to the ground (c_h = 0) and
+    /// the cage held still.
+    pub fn momentum_ns(&self, t_s: f64, y: &[f64]) -> (f64, f64) {
+        let n = self.common.n_balls();
+        let c = &self.common;
+        let (mut cos_t, mut sin_t) = (vec![0.0; n], vec![0.0; n]);
+        let mut depth = vec![0.0; n];
+        c.ball_geometry(t_s, &mut cos_t, &mut sin_t, &mut depth, None);
+        let (h0, _, _) = c.layout(2 * n);
+        let (vxh, vyh, mh) = match &c.housing {
+            Some(h) => (y[h0 + 2], y[h0 + 3], h.mass_kg),
+            None => (0.0, 0.0, 0.0),
+        };
+        let mut px = c.shaft_mass_kg * y[2] + mh * vxh;
+        let mut py = c.shaft_mass_kg * y[3] + mh * vyh;
+        for j in 0..n {
+            let v_radial = vxh * cos_t[j] + vyh * sin_t[j] + y[4 + n + j];
+            px += self.ball_mass_kg * v_radial * cos_t[j];
+            py += self.ball_mass_kg * v_radial * sin_t[j];
+        }
+        (px, py)
     }
 }
 
@@ -275,17 +476,23 @@ impl MasslessBearing {
 pub(crate) const SMALL_BALLS: usize = 16;
 
 /// One evaluation's per-ball scratch on the stack: directions, defect
-/// depths and the contact force components on the ring.
-struct BallFrame<const CAP: usize> {
+/// depths and the contact force components on the ring (and, with a
+/// pedestal, on the housing). `ICAP` is `CAP` when the defect can touch the
+/// inner contact, else 0; `HCAP` is `CAP` with a pedestal, else 0: the
+/// buffers a case does not need have no length and cost nothing.
+struct BallFrame<const CAP: usize, const ICAP: usize, const HCAP: usize> {
     n: usize,
     cos_t: [f64; CAP],
     sin_t: [f64; CAP],
     depth: [f64; CAP],
+    inner_depth: [f64; ICAP],
     fx: [f64; CAP],
     fy: [f64; CAP],
+    hx: [f64; HCAP],
+    hy: [f64; HCAP],
 }
 
-impl<const CAP: usize> BallFrame<CAP> {
+impl<const CAP: usize, const ICAP: usize, const HCAP: usize> BallFrame<CAP, ICAP, HCAP> {
     /// Empty scratch for `n` balls.
     #[inline(always)]
     fn new(n: usize) -> Self {
@@ -294,8 +501,11 @@ impl<const CAP: usize> BallFrame<CAP> {
             cos_t: [0.0; CAP],
             sin_t: [0.0; CAP],
             depth: [0.0; CAP],
+            inner_depth: [0.0; ICAP],
             fx: [0.0; CAP],
             fy: [0.0; CAP],
+            hx: [0.0; HCAP],
+            hy: [0.0; HCAP],
         }
     }
 
@@ -303,45 +513,143 @@ impl<const CAP: usize> BallFrame<CAP> {
     #[inline(always)]
     fn fill(&mut self, common: &BearingCommon, t_s: f64) {
         let n = self.n;
+        let inner = if ICAP > 0 {
+            Some(&mut self.inner_depth[..n])
+        } else {
+            None
+        };
         common.ball_geometry(
             t_s,
             &mut self.cos_t[..n],
             &mut self.sin_t[..n],
             &mut self.depth[..n],
+            inner,
         );
     }
 
     /// Sums the ball forces −Σ Q_j (cos θ_j, sin θ_j) on the ring and writes
-    /// the ring's part of the derivative: (ẋ, ẏ, ẍ, ÿ).
+    /// the ring's part of the derivative: (ẋ, ẏ, ẍ, ÿ). With a housing at
+    /// state index `h0` the ring's damping acts on the velocity relative to
+    /// it. Returns Σ Q_j (cos θ_j, sin θ_j), the force on the outer ring of a
+    /// massless-ball bearing.
     #[inline(always)]
-    fn finish_ring(&self, common: &BearingCommon, t_s: f64, y: &[f64], dy: &mut [f64]) {
-        let fx = -self.fx[..self.n].iter().sum::<f64>();
-        let fy = -self.fy[..self.n].iter().sum::<f64>();
-        let (ax, ay) = common.ring_accel(t_s, fx, fy, y[2], y[3]);
+    fn finish_ring(
+        &self,
+        common: &BearingCommon,
+        t_s: f64,
+        y: &[f64],
+        dy: &mut [f64],
+        h0: Option<usize>,
+    ) -> (f64, f64) {
+        let sx = self.fx[..self.n].iter().sum::<f64>();
+        let sy = self.fy[..self.n].iter().sum::<f64>();
+        let (vx, vy) = match h0 {
+            Some(h0) => (y[2] - y[h0 + 2], y[3] - y[h0 + 3]),
+            None => (y[2], y[3]),
+        };
+        let (ax, ay) = common.ring_accel(t_s, -sx, -sy, vx, vy);
         dy[0] = y[2];
         dy[1] = y[3];
         dy[2] = ax;
         dy[3] = ay;
+        (sx, sy)
+    }
+}
+
+impl BearingCommon {
+    /// The housing's part of the derivative at state index `h0`, from the
+    /// bearing's force (fx, fy) on it (MODEL.md §9):
+    /// m_h ẍ_h = f_x + c_s (ẋ − ẋ_h) − k_h x_h − c_h ẋ_h (y likewise).
+    /// Returns (ẍ_h, ÿ_h).
+    #[inline(always)]
+    fn finish_housing(
+        &self,
+        mount: &HousingMount,
+        h0: usize,
+        fx: f64,
+        fy: f64,
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> (f64, f64) {
+        let c = self.inner_damping_ns_per_m;
+        let ax = mount.accel(fx, c * (y[2] - y[h0 + 2]), y[h0], y[h0 + 2]);
+        let ay = mount.accel(fy, c * (y[3] - y[h0 + 3]), y[h0 + 1], y[h0 + 3]);
+        dy[h0] = y[h0 + 2];
+        dy[h0 + 1] = y[h0 + 3];
+        dy[h0 + 2] = ax;
+        dy[h0 + 3] = ay;
+        (ax, ay)
+    }
+
+    /// The sensor's part of the derivative at state index `s0`: z̈ from the
+    /// recorded body at state index `body` (0: the inner ring; the
+    /// housing's index), x and y.
+    #[inline(always)]
+    fn finish_sensor(&self, s0: usize, h0: usize, y: &[f64], dy: &mut [f64]) {
+        if let Some(sensor) = &self.sensor {
+            let b = if self.record_housing { h0 } else { 0 };
+            dy[s0] = y[s0 + 2];
+            dy[s0 + 1] = y[s0 + 3];
+            dy[s0 + 2] = sensor.accel(y[s0], y[s0 + 2], y[b], y[b + 2]);
+            dy[s0 + 3] = sensor.accel(y[s0 + 1], y[s0 + 3], y[b + 1], y[b + 3]);
+        }
+    }
+
+    /// State layout after the ring and `ball_states` ball components:
+    /// (h0, s0, dim), the housing's and the sensor's first index (each
+    /// [x, y, ẋ, ẏ] when present) and the dimension.
+    #[inline(always)]
+    pub(crate) fn layout(&self, ball_states: usize) -> (usize, usize, usize) {
+        let h0 = 4 + ball_states;
+        let s0 = h0 + if self.housing.is_some() { 4 } else { 0 };
+        let dim = s0 + if self.sensor.is_some() { 4 } else { 0 };
+        (h0, s0, dim)
+    }
+
+    /// Indices in the derivative of the recorded signal's x and y (before
+    /// [`BearingCommon::sensor_gain`]): the sensor's z̈ when there is one,
+    /// else the recorded body's acceleration.
+    pub(crate) fn signal_index(&self, ball_states: usize) -> (usize, usize) {
+        let (h0, s0, _) = self.layout(ball_states);
+        let first = if self.sensor.is_some() {
+            s0
+        } else if self.record_housing {
+            h0
+        } else {
+            0
+        };
+        (first + 2, first + 3)
     }
 }
 
 impl InertialBearing {
     /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force
     /// (else 0). One body serves the integrator and the observer, chosen at
-    /// compile time. Per-ball work is in passes over stack arrays, which
-    /// the compiler vectorises.
+    /// compile time, as are the inner-contact depths (`ICAP` > 0) and the
+    /// pedestal (`HCAP` > 0). Per-ball work is in passes over stack arrays,
+    /// which the compiler vectorises.
+    ///
+    /// With a pedestal (MODEL.md §9) r_j uses the ring's position relative
+    /// to the housing, the ball damping's reaction and Q_o act on the
+    /// housing, and each ball's radial acceleration loses the housing's
+    /// component along it: ü_j −= ẍ_h cos θ_j + ÿ_h sin θ_j.
     #[inline(always)]
-    fn evaluate<const TRACK_FORCE: bool, const CAP: usize>(
+    fn evaluate<const TRACK_FORCE: bool, const CAP: usize, const ICAP: usize, const HCAP: usize>(
         &self,
         t_s: f64,
         y: &[f64],
         dy: &mut [f64],
     ) -> f64 {
         let c = &self.common;
-        let mut frame = BallFrame::<CAP>::new(c.n_balls());
+        let mut frame = BallFrame::<CAP, ICAP, HCAP>::new(c.n_balls());
         frame.fill(c, t_s);
         let n = frame.n;
-        let (x, yy) = (y[0], y[1]);
+        let h0 = 4 + 2 * n;
+        let (x, yy) = if HCAP > 0 {
+            (y[0] - y[h0], y[1] - y[h0 + 1])
+        } else {
+            (y[0], y[1])
+        };
         let (u, v) = y[4..4 + 2 * n].split_at(n);
         let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
         let inv_mb = 1.0 / self.ball_mass_kg;
@@ -351,83 +659,185 @@ impl InertialBearing {
         // Equal lengths up front, so the indexed loop has no bounds checks
         // and vectorises.
         let (cos_t, sin_t, depth) = (&frame.cos_t[..n], &frame.sin_t[..n], &frame.depth[..n]);
+        let inner_depth = &frame.inner_depth[..if ICAP > 0 { n } else { 0 }];
         let (fx_j, fy_j) = (&mut frame.fx[..n], &mut frame.fy[..n]);
+        let hn = if HCAP > 0 { n } else { 0 };
+        let (hx_j, hy_j) = (&mut frame.hx[..hn], &mut frame.hy[..hn]);
         let (u, v, dv) = (&u[..n], &v[..n], &mut dv[..n]);
         for j in 0..n {
             let (ct, st) = (cos_t[j], sin_t[j]);
             let r = x * ct + yy * st;
-            let qi = ki * pos_pow15(r - u[j] - g4);
+            let di = r - u[j] - g4;
+            let di = if ICAP > 0 { di - inner_depth[j] } else { di };
+            let qi = ki * pos_pow15(di);
             let qo = ko * pos_pow15(u[j] - g4 - depth[j]);
             dv[j] = (qi - qo + fc - cb * v[j]) * inv_mb;
             fx_j[j] = qi * ct;
             fy_j[j] = qi * st;
+            if HCAP > 0 {
+                let on_housing = qo + cb * v[j];
+                hx_j[j] = on_housing * ct;
+                hy_j[j] = on_housing * st;
+            }
             if TRACK_FORCE {
                 q_max = q_max.max(qi).max(qo);
             }
         }
         du.copy_from_slice(v);
-        frame.finish_ring(c, t_s, y, dy);
+        if HCAP > 0 {
+            let mount = c.housing.as_ref().expect("HCAP > 0 only with a housing");
+            frame.finish_ring(c, t_s, y, dy, Some(h0));
+            let hx = frame.hx[..n].iter().sum::<f64>();
+            let hy = frame.hy[..n].iter().sum::<f64>();
+            let (ax_h, ay_h) = c.finish_housing(mount, h0, hx, hy, y, dy);
+            let dv = &mut dy[4 + n..4 + 2 * n];
+            for ((d, &ct), &st) in dv.iter_mut().zip(&frame.cos_t[..n]).zip(&frame.sin_t[..n]) {
+                *d -= ax_h * ct + ay_h * st;
+            }
+            c.finish_sensor(h0 + 4, h0, y, dy);
+        } else {
+            frame.finish_ring(c, t_s, y, dy, None);
+            c.finish_sensor(h0, h0, y, dy);
+        }
         q_max
+    }
+
+    /// [`InertialBearing::evaluate`] for this case's ball count, defect and
+    /// housing (one predictable branch per call). The paper's shape (up to
+    /// 16 balls, a defect off the inner contact, a rigid housing) is inlined
+    /// into the integrator; the other shapes are one call away, so that
+    /// each integrator holds one copy of the contact loop, not eight.
+    #[inline(always)]
+    fn dispatch<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        let c = &self.common;
+        if c.n_balls() <= SMALL_BALLS && !c.defect.has_inner() && c.housing.is_none() {
+            self.evaluate::<TRACK_FORCE, SMALL_BALLS, 0, 0>(t_s, y, dy)
+        } else {
+            self.dispatch_other::<TRACK_FORCE>(t_s, y, dy)
+        }
+    }
+
+    /// The shapes other than the paper's, out of line.
+    #[inline(never)]
+    fn dispatch_other<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        const S: usize = SMALL_BALLS;
+        const M: usize = MAX_BALLS;
+        let c = &self.common;
+        match (c.n_balls() <= S, c.defect.has_inner(), c.housing.is_some()) {
+            (true, false, false) => self.evaluate::<TRACK_FORCE, S, 0, 0>(t_s, y, dy),
+            (true, true, false) => self.evaluate::<TRACK_FORCE, S, S, 0>(t_s, y, dy),
+            (true, false, true) => self.evaluate::<TRACK_FORCE, S, 0, S>(t_s, y, dy),
+            (true, true, true) => self.evaluate::<TRACK_FORCE, S, S, S>(t_s, y, dy),
+            (false, false, false) => self.evaluate::<TRACK_FORCE, M, 0, 0>(t_s, y, dy),
+            (false, true, false) => self.evaluate::<TRACK_FORCE, M, M, 0>(t_s, y, dy),
+            (false, false, true) => self.evaluate::<TRACK_FORCE, M, 0, M>(t_s, y, dy),
+            (false, true, true) => self.evaluate::<TRACK_FORCE, M, M, M>(t_s, y, dy),
+        }
     }
 }
 
 impl MasslessBearing {
     /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force.
+    /// δ_j = r_j − G_r/2 − w_i,j − w_o,j; with a pedestal (`HOUSING`) r_j
+    /// is relative to the housing, which carries Σ Q_j (cos θ_j, sin θ_j).
     #[inline(always)]
-    fn evaluate<const TRACK_FORCE: bool, const CAP: usize>(
+    fn evaluate<
+        const TRACK_FORCE: bool,
+        const CAP: usize,
+        const ICAP: usize,
+        const HOUSING: bool,
+    >(
         &self,
         t_s: f64,
         y: &[f64],
         dy: &mut [f64],
     ) -> f64 {
         let c = &self.common;
-        let mut frame = BallFrame::<CAP>::new(c.n_balls());
+        let mut frame = BallFrame::<CAP, ICAP, 0>::new(c.n_balls());
         frame.fill(c, t_s);
         let n = frame.n;
-        let (x, yy) = (y[0], y[1]);
+        let h0 = 4;
+        let (x, yy) = if HOUSING {
+            (y[0] - y[h0], y[1] - y[h0 + 1])
+        } else {
+            (y[0], y[1])
+        };
         let (k, g2) = (self.series_k, self.half_clearance_m);
         let mut q_max = 0.0f64;
         let (cos_t, sin_t, depth) = (&frame.cos_t[..n], &frame.sin_t[..n], &frame.depth[..n]);
+        let inner_depth = &frame.inner_depth[..if ICAP > 0 { n } else { 0 }];
         let (fx_j, fy_j) = (&mut frame.fx[..n], &mut frame.fy[..n]);
         for j in 0..n {
             let (ct, st) = (cos_t[j], sin_t[j]);
-            let q = k * pos_pow15(x * ct + yy * st - g2 - depth[j]);
+            let d = x * ct + yy * st - g2;
+            let d = if ICAP > 0 { d - inner_depth[j] } else { d };
+            let q = k * pos_pow15(d - depth[j]);
             fx_j[j] = q * ct;
             fy_j[j] = q * st;
             if TRACK_FORCE {
                 q_max = q_max.max(q);
             }
         }
-        frame.finish_ring(c, t_s, y, dy);
+        if HOUSING {
+            let mount = c.housing.as_ref().expect("HOUSING only with a housing");
+            let (sx, sy) = frame.finish_ring(c, t_s, y, dy, Some(h0));
+            c.finish_housing(mount, h0, sx, sy, y, dy);
+            c.finish_sensor(h0 + 4, h0, y, dy);
+        } else {
+            frame.finish_ring(c, t_s, y, dy, None);
+            c.finish_sensor(h0, h0, y, dy);
+        }
         q_max
+    }
+
+    /// [`MasslessBearing::evaluate`] for this case's ball count, defect and
+    /// housing: the paper's shape inlined, the others out of line.
+    #[inline(always)]
+    fn dispatch<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        let c = &self.common;
+        if c.n_balls() <= SMALL_BALLS && !c.defect.has_inner() && c.housing.is_none() {
+            self.evaluate::<TRACK_FORCE, SMALL_BALLS, 0, false>(t_s, y, dy)
+        } else {
+            self.dispatch_other::<TRACK_FORCE>(t_s, y, dy)
+        }
+    }
+
+    /// The shapes other than the paper's, out of line.
+    #[inline(never)]
+    fn dispatch_other<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        const S: usize = SMALL_BALLS;
+        const M: usize = MAX_BALLS;
+        let c = &self.common;
+        match (c.n_balls() <= S, c.defect.has_inner(), c.housing.is_some()) {
+            (true, false, false) => self.evaluate::<TRACK_FORCE, S, 0, false>(t_s, y, dy),
+            (true, true, false) => self.evaluate::<TRACK_FORCE, S, S, false>(t_s, y, dy),
+            (true, false, true) => self.evaluate::<TRACK_FORCE, S, 0, true>(t_s, y, dy),
+            (true, true, true) => self.evaluate::<TRACK_FORCE, S, S, true>(t_s, y, dy),
+            (false, false, false) => self.evaluate::<TRACK_FORCE, M, 0, false>(t_s, y, dy),
+            (false, true, false) => self.evaluate::<TRACK_FORCE, M, M, false>(t_s, y, dy),
+            (false, false, true) => self.evaluate::<TRACK_FORCE, M, 0, true>(t_s, y, dy),
+            (false, true, true) => self.evaluate::<TRACK_FORCE, M, M, true>(t_s, y, dy),
+        }
     }
 }
 
 impl OdeSystem for InertialBearing {
     fn dim(&self) -> usize {
-        4 + 2 * self.common.n_balls()
+        self.common.layout(2 * self.common.n_balls()).2
     }
 
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
-        if self.common.n_balls() <= SMALL_BALLS {
-            self.evaluate::<false, SMALL_BALLS>(t_s, y, dy);
-        } else {
-            self.evaluate::<false, MAX_BALLS>(t_s, y, dy);
-        }
+        self.dispatch::<false>(t_s, y, dy);
     }
 }
 
 impl OdeSystem for MasslessBearing {
     fn dim(&self) -> usize {
-        4
+        self.common.layout(0).2
     }
 
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
-        if self.common.n_balls() <= SMALL_BALLS {
-            self.evaluate::<false, SMALL_BALLS>(t_s, y, dy);
-        } else {
-            self.evaluate::<false, MAX_BALLS>(t_s, y, dy);
-        }
+        self.dispatch::<false>(t_s, y, dy);
     }
 }
 
@@ -437,66 +847,95 @@ pub trait ContactObserver: OdeSystem {
     /// largest Hertz contact force over all balls and both races, N.
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64;
 
-    /// Largest |displacement| component of the state (ring and balls), m:
-    /// the divergence guard compares it with a physical bound.
+    /// Largest |displacement| component of the state (ring, balls and
+    /// housing), m: the divergence guard compares it with a physical bound.
     fn max_displacement_m(&self, y: &[f64]) -> f64;
+
+    /// Indices in the derivative of the recorded signal's x and y
+    /// components (MODEL.md §6, §9), before the sensor gain.
+    fn signal_index(&self) -> (usize, usize);
+
+    /// The factor on the recorded signal (MODEL.md §9).
+    fn sensor_gain(&self) -> f64;
 }
 
 impl ContactObserver for InertialBearing {
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        if self.common.n_balls() <= SMALL_BALLS {
-            self.evaluate::<true, SMALL_BALLS>(t_s, y, dy)
-        } else {
-            self.evaluate::<true, MAX_BALLS>(t_s, y, dy)
-        }
+        self.dispatch::<true>(t_s, y, dy)
     }
 
     fn max_displacement_m(&self, y: &[f64]) -> f64 {
         let n = self.common.n_balls();
+        let (h0, s0, _) = self.common.layout(2 * n);
         y[..2]
             .iter()
             .chain(&y[4..4 + n])
+            .chain(&y[h0..(h0 + 2).min(s0)])
             .fold(0.0f64, |m, v| m.max(v.abs()))
+    }
+
+    fn signal_index(&self) -> (usize, usize) {
+        self.common.signal_index(2 * self.common.n_balls())
+    }
+
+    fn sensor_gain(&self) -> f64 {
+        self.common.sensor_gain
     }
 }
 
 impl ContactObserver for MasslessBearing {
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        if self.common.n_balls() <= SMALL_BALLS {
-            self.evaluate::<true, SMALL_BALLS>(t_s, y, dy)
-        } else {
-            self.evaluate::<true, MAX_BALLS>(t_s, y, dy)
-        }
+        self.dispatch::<true>(t_s, y, dy)
     }
 
     fn max_displacement_m(&self, y: &[f64]) -> f64 {
-        y[0].abs().max(y[1].abs())
+        let (h0, s0, _) = self.common.layout(0);
+        y[..2]
+            .iter()
+            .chain(&y[h0..(h0 + 2).min(s0)])
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+    }
+
+    fn signal_index(&self) -> (usize, usize) {
+        self.common.signal_index(0)
+    }
+
+    fn sensor_gain(&self) -> f64 {
+        self.common.sensor_gain
     }
 }
 
 /// Absolute-tolerance scales of each state component for adaptive error
 /// control: 1 µm for displacements, 1 mm/s for velocities. The adaptive
 /// integrator uses atol_i = rtol × scale_i.
-pub fn state_scales(balls: BallModel, n_balls: usize) -> Vec<f64> {
+pub fn state_scales(params: &CaseParams) -> Vec<f64> {
     const DISPLACEMENT_SCALE_M: f64 = 1e-6;
     const VELOCITY_SCALE_M_S: f64 = 1e-3;
-    let mut s = vec![
+    let s = params.spec();
+    let pair = [
         DISPLACEMENT_SCALE_M,
         DISPLACEMENT_SCALE_M,
         VELOCITY_SCALE_M_S,
         VELOCITY_SCALE_M_S,
     ];
-    if balls == BallModel::Inertial {
-        s.extend(std::iter::repeat_n(DISPLACEMENT_SCALE_M, n_balls));
-        s.extend(std::iter::repeat_n(VELOCITY_SCALE_M_S, n_balls));
+    let mut scales = pair.to_vec();
+    if s.balls == BallModel::Inertial {
+        scales.extend(std::iter::repeat_n(DISPLACEMENT_SCALE_M, s.n_balls));
+        scales.extend(std::iter::repeat_n(VELOCITY_SCALE_M_S, s.n_balls));
     }
-    s
+    if s.housing != Housing::Rigid {
+        scales.extend(pair);
+    }
+    if s.sensor.is_some() {
+        scales.extend(pair);
+    }
+    scales
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::defect::DefectProfile;
+    use crate::model::defect::{Defect, DefectPath, DefectProfile};
     use crate::model::params::CaseSpec;
 
     /// MODEL.md §5 written out literally, one ball at a time.
@@ -561,6 +1000,7 @@ mod tests {
             spec.defect_center_rad = f64::to_radians(center_deg);
             spec.contact_angle_rad = alpha;
             spec.defect_arc_rad = (2.0 * PI / n as f64).min(15f64.to_radians());
+            spec.defect_path = DefectPath::Pointwise;
             if n > 10 {
                 spec.ball_diameter_m = 4e-3;
             }
@@ -591,5 +1031,59 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// MODEL.md §9's sensor driven by a body moving as a pure sine
+    /// y_b = A sin ωt: the recorded z̈ over the body's ÿ_b is 1 ± 1 % well
+    /// below f_r and 1/(2ζ_r) ± 2 % at f_r (steady state, RK4 on (z, ż)).
+    #[test]
+    fn sensor_resonance_passes_low_frequencies_and_amplifies_at_f_r() {
+        let (f_r, zeta) = (5000.0, 0.05);
+        let w_r = 2.0 * PI * f_r;
+        let sensor = SensorDynamics {
+            omega_sq_per_s2: w_r * w_r,
+            two_zeta_omega_per_s: 2.0 * zeta * w_r,
+        };
+        let ratio = |f: f64| {
+            let w = 2.0 * PI * f;
+            let amp = 1e-6;
+            let body = |t: f64| (amp * (w * t).sin(), amp * w * (w * t).cos());
+            let deriv = |t: f64, z: [f64; 2]| {
+                let (yb, vb) = body(t);
+                [z[1], sensor.accel(z[0], z[1], yb, vb)]
+            };
+            let h = 1.0 / (f.max(f_r) * 400.0);
+            let settle = 40.0 / (zeta * w_r) + 5.0 / f;
+            let (mut t, mut z) = (0.0, [0.0, amp * w]);
+            let mut peak: f64 = 0.0;
+            while t < settle + 3.0 / f {
+                let k1 = deriv(t, z);
+                let k2 = deriv(
+                    t + h / 2.0,
+                    [z[0] + h / 2.0 * k1[0], z[1] + h / 2.0 * k1[1]],
+                );
+                let k3 = deriv(
+                    t + h / 2.0,
+                    [z[0] + h / 2.0 * k2[0], z[1] + h / 2.0 * k2[1]],
+                );
+                let k4 = deriv(t + h, [z[0] + h * k3[0], z[1] + h * k3[1]]);
+                for c in 0..2 {
+                    z[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c]);
+                }
+                t += h;
+                if t > settle {
+                    peak = peak.max(deriv(t, z)[1].abs());
+                }
+            }
+            peak / (amp * w * w)
+        };
+        let low = ratio(f_r / 20.0);
+        assert!((low - 1.0).abs() < 0.01, "well below f_r: {low}");
+        let at = ratio(f_r);
+        let expected = 1.0 / (2.0 * zeta);
+        assert!(
+            (at - expected).abs() < 0.02 * expected,
+            "at f_r: {at} vs {expected}"
+        );
     }
 }

@@ -143,6 +143,23 @@ impl Defect {
         self.amplitude_m == 0.0
     }
 
+    /// The lowest w over the arc, m (negative where material stands proud):
+    /// −R_a for a sine of at least ¾ wave, R_a min(0, sin 2π n_w) for fewer,
+    /// 0 for `dent` and `flat`.
+    pub fn min_depth_m(&self) -> f64 {
+        match self.profile {
+            DefectProfile::Sine => {
+                let waves = self.wavenumber_per_rad * self.arc_rad / (2.0 * PI);
+                if waves >= 0.75 {
+                    -self.amplitude_m
+                } else {
+                    self.amplitude_m * (2.0 * PI * waves).sin().min(0.0)
+                }
+            }
+            DefectProfile::Dent | DefectProfile::Flat => 0.0,
+        }
+    }
+
     /// The profile's formula at φ inside the arc (0 ≤ φ < θ_arc), m, with
     /// the fast sine of the hot loop.
     #[inline(always)]
@@ -253,6 +270,22 @@ mod tests {
         assert!((d.depth_at_phi(arc / 16.0) - 10e-6).abs() < 1e-15);
         // The dimples meet at the surface.
         assert!(d.depth_at_phi(arc / 8.0).abs() < 1e-18);
+    }
+
+    #[test]
+    fn lowest_depth_matches_a_scan() {
+        for profile in DefectProfile::ALL {
+            for waves in [0.3, 0.6, 0.7, 0.8, 1.0, 2.5, 8.0] {
+                let d = Defect::new(profile, 7e-6, 0.2, waves);
+                let scanned = (0..=100_000)
+                    .map(|i| d.formula_at(0.2 * i as f64 / 100_000.0))
+                    .fold(0.0f64, f64::min);
+                assert!(
+                    (d.min_depth_m() - scanned).abs() < 1e-14,
+                    "{profile:?} {waves}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -97,14 +97,9 @@ impl PathTable {
     }
 
     /// √(2 r_eff max(0, −w_min)) / ρ, rad: how far beyond the arc the path
-    /// can differ from 0 (w_min from a fine scan of the profile).
+    /// can differ from 0.
     pub fn margin_rad(defect: &Defect, surface_radius_m: f64, relative_radius_m: f64) -> f64 {
-        const SCAN: usize = 4096;
-        let w_min = (0..SCAN)
-            .map(|i| defect.depth_at_phi(defect.arc_rad * i as f64 / SCAN as f64))
-            .fold(0.0f64, f64::min);
-        // The scan can miss the exact minimum by a little: widen by 1 %.
-        1.01 * (2.0 * relative_radius_m * (-w_min)).sqrt() / surface_radius_m
+        (2.0 * relative_radius_m * (-defect.min_depth_m()).max(0.0)).sqrt() / surface_radius_m
     }
 
     /// The profile this table was made from.

@@ -16,7 +16,7 @@ use std::f64::consts::PI;
 use nalgebra::{Matrix2, Vector2};
 
 use crate::error::CaseError;
-use crate::model::params::{BallModel, CaseParams};
+use crate::model::params::{BallModel, CaseParams, Housing, RecordedBody};
 
 /// The equilibrium state and the ball loads there.
 #[derive(Clone, Debug, PartialEq)]
@@ -45,6 +45,35 @@ impl Equilibrium {
             .iter()
             .chain(&self.outer_load_n)
             .fold(0.0f64, |m, &q| m.max(q))
+    }
+
+    /// The whole initial state of the case (MODEL.md §5, §9): this
+    /// equilibrium's ring and balls; with a pedestal, shaft and housing both
+    /// moved by W/k_h along +y (the mount carries the load) and the
+    /// housing's [0, W/k_h, 0, 0] after the balls; with a sensor, its
+    /// [x_b, y_b, 0, 0] at the recorded body.
+    pub fn initial_state_of(&self, params: &CaseParams) -> Vec<f64> {
+        let s = params.spec();
+        let mut state = self.initial_state(s.balls);
+        let mut body = (state[0], state[1]);
+        if let Housing::Pedestal(p) = s.housing {
+            let sag_m = if p.stiffness_n_per_m > 0.0 {
+                s.load_n / p.stiffness_n_per_m
+            } else {
+                0.0
+            };
+            state[1] += sag_m;
+            body = if s.signal == RecordedBody::Housing {
+                (0.0, sag_m)
+            } else {
+                (state[0], state[1])
+            };
+            state.extend([0.0, sag_m, 0.0, 0.0]);
+        }
+        if s.sensor.is_some() {
+            state.extend([body.0, body.1, 0.0, 0.0]);
+        }
+        state
     }
 
     /// The state vector [x, y, 0, 0, u…, 0…] for the given ball model.

@@ -8,7 +8,8 @@
 use std::f64::consts::PI;
 
 use crate::error::ParamError;
-use crate::model::defect::DefectProfile;
+use crate::model::defect::{Defect, DefectLocation, DefectPath, DefectProfile};
+use crate::model::defect_path::{ContactDepth, PATH_TABLE_STEP_M, PathTable};
 use crate::model::hertz::HertzConstants;
 use crate::model::kinematics::Kinematics;
 
@@ -40,6 +41,87 @@ impl BallModel {
             BallModel::Massless => "massless",
         }
     }
+}
+
+/// A housing of mass m_h on an isotropic mount (k_h, c_h), moving in x and
+/// y (MODEL.md §9).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pedestal {
+    /// m_h, kg.
+    pub mass_kg: f64,
+    /// k_h, N/m.
+    pub stiffness_n_per_m: f64,
+    /// c_h, N·s/m.
+    pub damping_ns_per_m: f64,
+}
+
+impl Pedestal {
+    /// MODEL.md §9's defaults: 12.6 kg on 1.51e7 N/m and 2211 N·s/m, a
+    /// pedestal near 175 Hz with 8 % damping (Sawalhi and Randall's 2008
+    /// model as reproduced by Mishra et al., JSV 2017).
+    pub const fn model_defaults() -> Pedestal {
+        Pedestal {
+            mass_kg: 12.6,
+            stiffness_n_per_m: 1.51e7,
+            damping_ns_per_m: 2211.0,
+        }
+    }
+}
+
+/// What holds the outer ring (MODEL.md §9).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Housing {
+    /// Rigid and fixed: §5 as written.
+    Rigid,
+    /// A moving housing on a mount: four more states.
+    Pedestal(Pedestal),
+}
+
+impl Housing {
+    /// The spelling used in sweep files and output columns.
+    pub const fn as_str(&self) -> &'static str {
+        match self {
+            Housing::Rigid => "rigid",
+            Housing::Pedestal(_) => "pedestal",
+        }
+    }
+}
+
+/// The body whose acceleration is recorded (MODEL.md §6, §9).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RecordedBody {
+    /// The inner ring (the default).
+    InnerRing,
+    /// The housing (a pedestal only).
+    Housing,
+}
+
+impl RecordedBody {
+    /// Every body, default first.
+    pub const ALL: [RecordedBody; 2] = [RecordedBody::InnerRing, RecordedBody::Housing];
+
+    /// The body spelled `name` (as in [`RecordedBody::as_str`]).
+    pub fn from_name(name: &str) -> Option<RecordedBody> {
+        RecordedBody::ALL.into_iter().find(|b| b.as_str() == name)
+    }
+
+    /// The spelling used in sweep files and output columns.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            RecordedBody::InnerRing => "inner_ring",
+            RecordedBody::Housing => "housing",
+        }
+    }
+}
+
+/// An accelerometer with its own resonance, mounted on the recorded body
+/// without loading it (MODEL.md §9): z̈ = −ω_r² (z − y_b) − 2 ζ_r ω_r (ż − ẏ_b).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sensor {
+    /// f_r = ω_r / 2π, Hz.
+    pub resonance_hz: f64,
+    /// ζ_r.
+    pub damping_ratio: f64,
 }
 
 /// The parameters of one case, as proposed (not yet validated). SI units.
@@ -90,8 +172,20 @@ pub struct CaseSpec {
     pub defect_center_rad: f64,
     /// Defect shape.
     pub defect_profile: DefectProfile,
+    /// Which surface carries the defect.
+    pub defect_location: DefectLocation,
+    /// What depth a contact sees: the ball-centre path or the raw profile.
+    pub defect_path: DefectPath,
     /// Ball model.
     pub balls: BallModel,
+    /// What holds the outer ring.
+    pub housing: Housing,
+    /// The body whose acceleration is the signal.
+    pub signal: RecordedBody,
+    /// A mounted accelerometer's resonance, if modelled.
+    pub sensor: Option<Sensor>,
+    /// A factor on the recorded signal (a transducer's sensitivity).
+    pub sensor_gain: f64,
 }
 
 impl CaseSpec {
@@ -121,7 +215,13 @@ impl CaseSpec {
             defect_waves: 8.0,
             defect_center_rad: 90f64.to_radians(),
             defect_profile: DefectProfile::Sine,
+            defect_location: DefectLocation::Outer,
+            defect_path: DefectPath::Ball,
             balls: BallModel::Inertial,
+            housing: Housing::Rigid,
+            signal: RecordedBody::InnerRing,
+            sensor: None,
+            sensor_gain: 1.0,
         }
     }
 }
@@ -132,6 +232,8 @@ pub struct CaseParams {
     spec: CaseSpec,
     hertz: HertzConstants,
     kinematics: Kinematics,
+    /// Grid step of the ball-centre path tables, m of arc length.
+    path_table_step_m: f64,
 }
 
 fn check(
@@ -292,6 +394,82 @@ impl CaseParams {
             "must be > 0",
         )?;
         check("defect_center_rad", s.defect_center_rad, true, "")?;
+        if let Housing::Pedestal(h) = &s.housing {
+            check("housing_mass_kg", h.mass_kg, h.mass_kg > 0.0, "must be > 0")?;
+            check(
+                "housing_stiffness_n_per_m",
+                h.stiffness_n_per_m,
+                h.stiffness_n_per_m >= 0.0,
+                "must be >= 0",
+            )?;
+            check(
+                "housing_damping_ns_per_m",
+                h.damping_ns_per_m,
+                h.damping_ns_per_m >= 0.0,
+                "must be >= 0",
+            )?;
+            if h.stiffness_n_per_m == 0.0 && s.load_n != 0.0 {
+                return Err(ParamError::OutOfRange {
+                    field: "housing_stiffness_n_per_m",
+                    value: 0.0,
+                    requirement: "must be > 0 under a load (the mount carries W)".into(),
+                });
+            }
+        }
+        if s.signal == RecordedBody::Housing && s.housing == Housing::Rigid {
+            return Err(ParamError::Conflict {
+                field: "signal",
+                other: "housing",
+                requirement: "signal = \"housing\" needs housing = \"pedestal\" (a rigid \
+                              housing does not move)"
+                    .into(),
+            });
+        }
+        if let Some(sensor) = &s.sensor {
+            check(
+                "sensor_resonance_hz",
+                sensor.resonance_hz,
+                sensor.resonance_hz > 0.0,
+                "must be > 0 (leave it out for no sensor resonance)",
+            )?;
+            check(
+                "sensor_damping_ratio",
+                sensor.damping_ratio,
+                sensor.damping_ratio > 0.0,
+                "must be > 0",
+            )?;
+        }
+        check(
+            "sensor_gain",
+            s.sensor_gain,
+            s.sensor_gain > 0.0,
+            "must be > 0",
+        )?;
+        if s.defect_path == DefectPath::Ball && s.defect_location != DefectLocation::Ball {
+            // At most one ball may be inside the window where the path
+            // differs from 0: the arc widened by the margins of its table.
+            let (rho, r_eff) = ball_path_geometry(s, s.defect_location == DefectLocation::Outer);
+            let defect = Defect::new(
+                s.defect_profile,
+                s.defect_amplitude_m,
+                s.defect_arc_rad,
+                s.defect_waves,
+            );
+            let window_rad = s.defect_arc_rad
+                + 2.0
+                    * (PathTable::margin_rad(&defect, rho, r_eff) + 3.0 * PATH_TABLE_STEP_M / rho);
+            check(
+                "defect_arc_rad",
+                s.defect_arc_rad,
+                window_rad <= ball_spacing_rad,
+                format!(
+                    "with defect_path = \"ball\" the arc plus the ball path's margins \
+                     ({window_rad:.4} rad) must be no wider than the ball spacing \
+                     2π/n_b = {ball_spacing_rad:.4} rad: use a smaller arc or \
+                     defect_path = \"pointwise\""
+                ),
+            )?;
+        }
         let hertz = HertzConstants::from_geometry(
             s.ball_diameter_m,
             s.pitch_diameter_m,
@@ -312,6 +490,7 @@ impl CaseParams {
             spec,
             hertz,
             kinematics,
+            path_table_step_m: PATH_TABLE_STEP_M,
         })
     }
 
@@ -336,10 +515,72 @@ impl CaseParams {
         self.spec.ball_mass_kg * 0.5 * self.spec.pitch_diameter_m * w * w
     }
 
+    /// The same case with ball-centre path tables on a grid of `step_m` of
+    /// arc length instead of [`PATH_TABLE_STEP_M`] (for convergence checks).
+    pub fn with_path_table_step_m(mut self, step_m: f64) -> CaseParams {
+        self.path_table_step_m = step_m;
+        self
+    }
+
+    /// The profile w(φ) of the defect (MODEL.md §4).
+    pub fn defect(&self) -> Defect {
+        let s = &self.spec;
+        Defect::new(
+            s.defect_profile,
+            s.defect_amplitude_m,
+            s.defect_arc_rad,
+            s.defect_waves,
+        )
+    }
+
+    /// What the outer and the inner contact see of the defect (MODEL.md
+    /// §4): `None` for a contact the defect is not on, or a healthy bearing;
+    /// else the raw profile or its ball-centre path, tabulated here (call
+    /// once per case: a table is some thousands of points).
+    pub fn contact_depths(&self) -> (Option<ContactDepth>, Option<ContactDepth>) {
+        let s = &self.spec;
+        let defect = self.defect();
+        if defect.is_healthy() {
+            return (None, None);
+        }
+        let depth = |outer_contact: bool| match s.defect_path {
+            DefectPath::Pointwise => ContactDepth::Pointwise(defect),
+            DefectPath::Ball => {
+                let (rho, r_eff) = ball_path_geometry(s, outer_contact);
+                let rho = if s.defect_location == DefectLocation::Ball {
+                    0.5 * s.ball_diameter_m
+                } else {
+                    rho
+                };
+                ContactDepth::Path(PathTable::new(defect, rho, r_eff, self.path_table_step_m))
+            }
+        };
+        match s.defect_location {
+            DefectLocation::Outer => (Some(depth(true)), None),
+            DefectLocation::Inner => (None, Some(depth(false))),
+            DefectLocation::Ball => (Some(depth(true)), Some(depth(false))),
+        }
+    }
+
     /// Unbalance force amplitude F_u = M e ω_s², N.
     pub fn unbalance_force_n(&self) -> f64 {
         let w = self.kinematics.shaft_speed_rad_s;
         self.spec.rotor_mass_kg * self.spec.unbalance_eccentricity_m * w * w
+    }
+}
+
+/// (ρ, r_eff) of MODEL.md §4 for a race defect's ball path: the race's
+/// radius R_o = (D_p + d_b)/2 or R_i = (D_p − d_b)/2, and the contact's
+/// relative radius in the rolling direction, 1/r_eff = 1/r_b − 1/R_o
+/// (outer contact) or 1/r_b + 1/R_i (inner), m.
+fn ball_path_geometry(s: &CaseSpec, outer_contact: bool) -> (f64, f64) {
+    let ball_radius_m = 0.5 * s.ball_diameter_m;
+    if outer_contact {
+        let race_m = 0.5 * (s.pitch_diameter_m + s.ball_diameter_m);
+        (race_m, 1.0 / (1.0 / ball_radius_m - 1.0 / race_m))
+    } else {
+        let race_m = 0.5 * (s.pitch_diameter_m - s.ball_diameter_m);
+        (race_m, 1.0 / (1.0 / ball_radius_m + 1.0 / race_m))
     }
 }
 

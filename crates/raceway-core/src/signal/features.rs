@@ -32,6 +32,20 @@ pub struct Features {
     pub shaft_peak_hz: f64,
     /// Its amplitude, m/s².
     pub shaft_peak_amp_ms2: f64,
+    /// Refined frequency of the largest line within ±2 % of BPFI, Hz (an
+    /// inner-ring defect's line).
+    pub bpfi_peak_hz: f64,
+    /// Its amplitude, m/s².
+    pub bpfi_peak_amp_ms2: f64,
+    /// Refined frequency of the largest line within ±2 % of 2 × BSF, Hz (a
+    /// ball defect strikes both races once a spin turn).
+    pub bsf2_peak_hz: f64,
+    /// Its amplitude, m/s².
+    pub bsf2_peak_amp_ms2: f64,
+    /// Refined frequency of the largest line within ±2 % of FTF, Hz.
+    pub ftf_peak_hz: f64,
+    /// Its amplitude, m/s².
+    pub ftf_peak_amp_ms2: f64,
     /// Standard deviation of ÿ, m/s².
     pub rms_ms2: f64,
     /// max |ÿ − mean|, m/s².
@@ -42,6 +56,10 @@ pub struct Features {
     pub kurtosis: f64,
     /// Largest squared-envelope line within ±2 % of BPFO, (m/s²)².
     pub env_bpfo_amp_ms2sq: f64,
+    /// Largest squared-envelope line within ±2 % of BPFI, (m/s²)².
+    pub env_bpfi_amp_ms2sq: f64,
+    /// Largest squared-envelope line within ±2 % of 2 × BSF, (m/s²)².
+    pub env_bsf2_amp_ms2sq: f64,
     /// Period of the response in BPFO periods (1..=8), 0 when the
     /// stroboscopic section does not repeat (see [`crate::signal::poincare`]).
     pub response_period: f64,
@@ -56,7 +74,7 @@ pub struct Features {
 }
 
 /// Column name and unit of each feature, in [`Features::values`] order.
-pub const FEATURE_COLUMNS: [(&str, &str); 23] = [
+pub const FEATURE_COLUMNS: [(&str, &str); 31] = [
     ("bpfo_hz", "Hz"),
     ("bpfi_hz", "Hz"),
     ("ftf_hz", "Hz"),
@@ -70,11 +88,19 @@ pub const FEATURE_COLUMNS: [(&str, &str); 23] = [
     ("bpfo3_peak_amp_ms2", "m/s^2"),
     ("shaft_peak_hz", "Hz"),
     ("shaft_peak_amp_ms2", "m/s^2"),
+    ("bpfi_peak_hz", "Hz"),
+    ("bpfi_peak_amp_ms2", "m/s^2"),
+    ("bsf2_peak_hz", "Hz"),
+    ("bsf2_peak_amp_ms2", "m/s^2"),
+    ("ftf_peak_hz", "Hz"),
+    ("ftf_peak_amp_ms2", "m/s^2"),
     ("rms_ms2", "m/s^2"),
     ("peak_ms2", "m/s^2"),
     ("crest_factor", "1"),
     ("kurtosis", "1"),
     ("env_bpfo_amp_ms2sq", "(m/s^2)^2"),
+    ("env_bpfi_amp_ms2sq", "(m/s^2)^2"),
+    ("env_bsf2_amp_ms2sq", "(m/s^2)^2"),
     ("response_period", "1"),
     ("poincare_spread_um", "um"),
     ("max_contact_force_n", "N"),
@@ -84,7 +110,7 @@ pub const FEATURE_COLUMNS: [(&str, &str); 23] = [
 
 impl Features {
     /// The values in [`FEATURE_COLUMNS`] order.
-    pub fn values(&self) -> [f64; 23] {
+    pub fn values(&self) -> [f64; 31] {
         [
             self.bpfo_hz,
             self.bpfi_hz,
@@ -99,11 +125,19 @@ impl Features {
             self.bpfo3_peak_amp_ms2,
             self.shaft_peak_hz,
             self.shaft_peak_amp_ms2,
+            self.bpfi_peak_hz,
+            self.bpfi_peak_amp_ms2,
+            self.bsf2_peak_hz,
+            self.bsf2_peak_amp_ms2,
+            self.ftf_peak_hz,
+            self.ftf_peak_amp_ms2,
             self.rms_ms2,
             self.peak_ms2,
             self.crest_factor,
             self.kurtosis,
             self.env_bpfo_amp_ms2sq,
+            self.env_bpfi_amp_ms2sq,
+            self.env_bsf2_amp_ms2sq,
             self.response_period,
             self.poincare_spread_um,
             self.max_contact_force_n,
@@ -158,10 +192,30 @@ pub fn time_stats(signal: &[f64]) -> TimeStats {
 /// [`spectral_features`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct SpectralFeatures {
-    /// (refined frequency Hz, amplitude) of the lines at BPFO, 2×, 3×, f_s.
-    pub lines: [(f64, f64); 4],
-    /// Largest squared-envelope line within ±2 % of BPFO, (m/s²)².
-    pub env_bpfo_amp: f64,
+    /// (refined frequency Hz, amplitude) of the lines at BPFO, 2×BPFO,
+    /// 3×BPFO, f_s, BPFI, 2×BSF and FTF ([`LINES`] order).
+    pub lines: [(f64, f64); 7],
+    /// Largest squared-envelope lines within ±2 % of BPFO, BPFI and 2×BSF,
+    /// (m/s²)².
+    pub env_amp: [f64; 3],
+}
+
+/// The characteristic lines searched in the amplitude spectrum, in
+/// [`SpectralFeatures::lines`] order (MODEL.md §7).
+pub const LINES: [&str; 7] = ["bpfo", "bpfo2", "bpfo3", "shaft", "bpfi", "bsf2", "ftf"];
+
+/// The frequencies of [`LINES`] for `kinematics`, Hz.
+pub fn line_frequencies_hz(kinematics: &Kinematics) -> [f64; 7] {
+    let k = kinematics;
+    [
+        k.bpfo_hz,
+        2.0 * k.bpfo_hz,
+        3.0 * k.bpfo_hz,
+        k.shaft_hz,
+        k.bpfi_hz,
+        2.0 * k.bsf_hz,
+        k.ftf_hz,
+    ]
 }
 
 /// Relative half-width of the search band around each characteristic line.
@@ -178,19 +232,16 @@ pub fn spectral_features(
 ) -> SpectralFeatures {
     plan.amplitude_spectrum(accel);
     plan.squared_envelope_spectrum(accel, sample_rate_hz);
-    let bpfo = kinematics.bpfo_hz;
-    let targets = [bpfo, 2.0 * bpfo, 3.0 * bpfo, kinematics.shaft_hz];
     let n = accel.len();
     let amp = plan.amplitude();
-    let lines = targets.map(|f| {
+    let lines = line_frequencies_hz(kinematics).map(|f| {
         let peak = find_peak(amp, n, sample_rate_hz, f, LINE_BAND_RELATIVE);
         (peak.freq_hz, peak.amp)
     });
-    let env = find_peak(plan.envelope(), n, sample_rate_hz, bpfo, LINE_BAND_RELATIVE);
-    SpectralFeatures {
-        lines,
-        env_bpfo_amp: env.amp,
-    }
+    let k = kinematics;
+    let env_amp = [k.bpfo_hz, k.bpfi_hz, 2.0 * k.bsf_hz]
+        .map(|f| find_peak(plan.envelope(), n, sample_rate_hz, f, LINE_BAND_RELATIVE).amp);
+    SpectralFeatures { lines, env_amp }
 }
 
 #[cfg(test)]

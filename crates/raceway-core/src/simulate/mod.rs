@@ -128,7 +128,7 @@ impl Workspace {
             }
         }
         // Batchable cases, grouped by ball count, in case order.
-        let mut groups: Vec<(usize, Vec<usize>)> = Vec::new();
+        let mut groups: Vec<((usize, bool, bool), Vec<usize>)> = Vec::new();
         let mut single: Vec<usize> = Vec::new();
         for (i, p) in prepared.iter().enumerate() {
             let Some(p) = p else { continue };
@@ -140,9 +140,15 @@ impl Workspace {
                 single.push(i);
                 continue;
             }
-            match groups.iter_mut().find(|(n, _)| *n == spec.n_balls) {
+            // Lanes of a batch share the state layout.
+            let shape = (
+                spec.n_balls,
+                spec.housing != crate::model::params::Housing::Rigid,
+                spec.sensor.is_some(),
+            );
+            match groups.iter_mut().find(|(s, _)| *s == shape) {
                 Some((_, ids)) => ids.push(i),
-                None => groups.push((spec.n_balls, vec![i])),
+                None => groups.push((shape, vec![i])),
             }
         }
         for (_, ids) in groups {
@@ -207,8 +213,7 @@ impl Workspace {
             steps_per_sample: prepared.steps_per_sample,
             plan: &prepared.plan,
             guard: &prepared.guard,
-            balls: spec.balls,
-            n_balls: spec.n_balls,
+            params,
         };
         match spec.balls {
             BallModel::Inertial => self.record(&InertialBearing::new(params), &job),
@@ -233,14 +238,18 @@ impl Workspace {
         }
         let batch =
             InertialBatch::<L>::new(std::array::from_fn(|l| InertialBearing::new(params[l])))
-                .expect("one ball count, within the stack buffers");
+                .expect("one ball count and state layout, within the stack buffers");
         let steps_per_sample = preps[0].steps_per_sample.expect("fixed step");
         let recordings = {
             let mut sinks: Vec<Sink<'_>> = self
                 .lane_buffers
                 .iter_mut()
                 .zip(preps)
-                .map(|((by, bx), p)| Sink::new(&p.plan, by, bx, batch.lane_dim()))
+                .enumerate()
+                .map(|(l, ((by, bx), p))| {
+                    let gain = batch.lane(l).sensor_gain();
+                    Sink::new(&p.plan, by, bx, batch.lane_dim(), gain)
+                })
                 .collect();
             let stats =
                 record_rk4_batch_dispatch(self.simd, &batch, preps, steps_per_sample, &mut sinks);
@@ -305,7 +314,8 @@ impl Workspace {
         let kin = params.kinematics();
         let spectral = spectral_features(plan, &self.recorded_y, config.sample_rate_hz, kin);
         let ts = time_stats(&self.recorded_y);
-        let [l1, l2, l3, ls] = spectral.lines;
+        let [l1, l2, l3, ls, li, lb, lc] = spectral.lines;
+        let [env_o, env_i, env_b] = spectral.env_amp;
         let features = Features {
             bpfo_hz: kin.bpfo_hz,
             bpfi_hz: kin.bpfi_hz,
@@ -320,11 +330,19 @@ impl Workspace {
             bpfo3_peak_amp_ms2: l3.1,
             shaft_peak_hz: ls.0,
             shaft_peak_amp_ms2: ls.1,
+            bpfi_peak_hz: li.0,
+            bpfi_peak_amp_ms2: li.1,
+            bsf2_peak_hz: lb.0,
+            bsf2_peak_amp_ms2: lb.1,
+            ftf_peak_hz: lc.0,
+            ftf_peak_amp_ms2: lc.1,
             rms_ms2: ts.rms,
             peak_ms2: ts.peak,
             crest_factor: ts.crest_factor,
             kurtosis: ts.kurtosis,
-            env_bpfo_amp_ms2sq: spectral.env_bpfo_amp,
+            env_bpfo_amp_ms2sq: env_o,
+            env_bpfi_amp_ms2sq: env_i,
+            env_bsf2_amp_ms2sq: env_b,
             response_period: f64::from(recording.periodicity.response_period),
             poincare_spread_um: recording.periodicity.poincare_spread_um,
             max_contact_force_n: recording.max_contact_force_n,
@@ -368,22 +386,19 @@ impl Workspace {
             steps_per_sample,
             plan,
             guard,
-            balls,
-            n_balls,
+            params,
         } = *job;
         let mut sink = Sink::new(
             plan,
             &mut self.internal_y,
             &mut self.internal_x,
             model.dim(),
+            model.sensor_gain(),
         );
         let stats = match (config.method, steps_per_sample) {
             (Method::Rk4 { .. }, Some(m)) => record_rk4(model, y0, m, plan, guard, &mut sink)?,
             (Method::Adaptive { rtol }, _) => {
-                let atol = state_scales(balls, n_balls)
-                    .into_iter()
-                    .map(|s| s * rtol)
-                    .collect();
+                let atol = state_scales(params).into_iter().map(|s| s * rtol).collect();
                 record_adaptive(model, y0, Tolerances { rtol, atol }, plan, guard, &mut sink)?
             }
             (Method::Rk4 { .. }, None) => unreachable!("RK4 steps are checked before recording"),
@@ -413,7 +428,7 @@ mod tests {
     ) {
         match (a, b) {
             (Ok(a), Ok(b)) => {
-                for ((name, _), (x, y)) in crate::FEATURE_COLUMNS
+                for ((name, _), (x, y)) in crate::signal::features::FEATURE_COLUMNS
                     .iter()
                     .zip(a.features.values().into_iter().zip(b.features.values()))
                 {

@@ -6,8 +6,7 @@
 
 use crate::error::CaseError;
 use crate::model::batch::InertialBatch;
-use crate::model::bearing::{ContactObserver, X_ACCEL, Y_ACCEL};
-use crate::model::params::BallModel;
+use crate::model::bearing::ContactObserver;
 use crate::signal::poincare::{Periodicity, SectionSampler};
 use crate::solve::integrate::{AdaptiveError, Dopri5, IntegratorStats, Rk4, Tolerances};
 use crate::solve::ode::OdeSystem;
@@ -51,7 +50,7 @@ pub(super) fn prepare(params: &CaseParams, config: &SolverConfig) -> Result<Prep
         Method::Rk4 { step_s } => Some(steps_per_period(step_s, period_s, stability_limit_s)?),
         Method::Adaptive { .. } => None,
     };
-    let y0 = eq.initial_state(params.spec().balls);
+    let y0 = eq.initial_state_of(params);
     let internal_len = config.record_len() * config.oversample;
     let settle_periods = (config.settle_s / period_s - 1e-9).ceil().max(0.0) as u64;
     let guard = Guard {
@@ -83,6 +82,8 @@ pub(super) struct Sink<'a> {
     pub(super) dy: Vec<f64>,
     pub(super) max_contact_force_n: f64,
     pub(super) observations: u64,
+    /// The factor on the recorded signal (MODEL.md §9's sensor gain).
+    pub(super) gain: f64,
 }
 
 impl<'a> Sink<'a> {
@@ -92,6 +93,7 @@ impl<'a> Sink<'a> {
         internal_y: &'a mut [f64],
         internal_x: &'a mut [f64],
         dim: usize,
+        gain: f64,
     ) -> Sink<'a> {
         Sink {
             section: SectionSampler::new(
@@ -103,14 +105,17 @@ impl<'a> Sink<'a> {
             dy: vec![0.0; dim],
             max_contact_force_n: 0.0,
             observations: 0,
+            gain,
         }
     }
 
-    /// Records sample `i` at (t, y): ÿ and ẍ from the equations of motion.
+    /// Records sample `i` at (t, y): the recorded signal's ÿ and ẍ from
+    /// the equations of motion.
     #[inline]
     pub(super) fn observe<M: ContactObserver>(&mut self, model: &M, i: usize, t_s: f64, y: &[f64]) {
         let q_max = model.rhs_and_max_contact_force_n(t_s, y, &mut self.dy);
-        let (ax, ay) = (self.dy[X_ACCEL], self.dy[Y_ACCEL]);
+        let (ix, iy) = model.signal_index();
+        let (ax, ay) = (self.dy[ix], self.dy[iy]);
         self.record_observation(i, ax, ay, q_max, [y[0], y[1], y[2], y[3]]);
     }
 
@@ -126,8 +131,8 @@ impl<'a> Sink<'a> {
         ring: [f64; 4],
     ) {
         self.observations += 1;
-        self.internal_y[i] = accel_y_ms2;
-        self.internal_x[i] = accel_x_ms2;
+        self.internal_y[i] = accel_y_ms2 * self.gain;
+        self.internal_x[i] = accel_x_ms2 * self.gain;
         self.max_contact_force_n = self.max_contact_force_n.max(q_max);
         self.section.record_range(ring);
     }
@@ -205,8 +210,7 @@ pub(super) struct RecordJob<'a> {
     pub(super) steps_per_sample: Option<u64>,
     pub(super) plan: &'a RecordPlan,
     pub(super) guard: &'a Guard,
-    pub(super) balls: BallModel,
-    pub(super) n_balls: usize,
+    pub(super) params: &'a CaseParams,
 }
 
 pub(super) struct RecordPlan {
@@ -285,6 +289,7 @@ pub(super) fn record_rk4<M: OdeSystem + ContactObserver>(
     let total = plan.settle_periods + plan.internal_len as u64;
     let record_end_s = (total - 1) as f64 * plan.period_s;
     let mut section_state = y.clone();
+    let (ix, iy) = model.signal_index();
     for p in 0..total {
         let t = p as f64 * plan.period_s;
         guard.check(model, t, &y, h)?;
@@ -293,7 +298,7 @@ pub(super) fn record_rk4<M: OdeSystem + ContactObserver>(
         if observed {
             let q_max = model.rhs_and_max_contact_force_n(t, &y, rk.derivative_mut());
             let k1 = rk.derivative_mut();
-            let (ax, ay) = (k1[X_ACCEL], k1[Y_ACCEL]);
+            let (ax, ay) = (k1[ix], k1[iy]);
             let i = (p - plan.settle_periods) as usize;
             sink.record_observation(i, ax, ay, q_max, [y[0], y[1], y[2], y[3]]);
         }
@@ -351,6 +356,7 @@ pub(super) fn record_rk4_batch<const L: usize>(
     let mut section_state = vec![0.0; d];
     let total = plan.settle_periods + plan.internal_len as u64;
     let record_end_s = (total - 1) as f64 * plan.period_s;
+    let signal_index = batch.signal_index();
     for p in 0..total {
         let t = p as f64 * plan.period_s;
         let suspect = batch.lanes_beyond(&y, bound_m);
@@ -374,10 +380,11 @@ pub(super) fn record_rk4_batch<const L: usize>(
             let k1 = rk.derivative_mut();
             for (l, sink) in sinks.iter_mut().enumerate() {
                 let at = |c: usize| y[c * L + l];
+                let (ix, iy) = signal_index[l];
                 sink.record_observation(
                     i,
-                    k1[X_ACCEL * L + l],
-                    k1[Y_ACCEL * L + l],
+                    k1[ix * L + l],
+                    k1[iy * L + l],
                     q_max[l],
                     [at(0), at(1), at(2), at(3)],
                 );

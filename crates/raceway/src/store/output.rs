@@ -193,7 +193,7 @@ pub fn cases_schema() -> SchemaRef {
     ];
     for key in KEYS {
         // Only the method-specific settings can be absent.
-        let nullable = matches!(key.name, "step_s" | "rtol");
+        let nullable = crate::sweep::keys::may_be_absent(key.name);
         fields.push(match key.kind {
             Kind::Real => unit_field(key.name, DataType::Float64, nullable, key.unit),
             Kind::Count => unit_field(key.name, DataType::Int64, nullable, key.unit),

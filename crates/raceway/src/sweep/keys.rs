@@ -9,12 +9,18 @@
 //! `rtol` (raceway's choice, [`DEFAULT_RTOL`]) and `speed_rpm` (none: every
 //! sweep must set it).
 
+use raceway_core::model::defect::{DefectLocation, DefectPath};
+use raceway_core::model::params::{Housing, Pedestal, RecordedBody, Sensor};
 use raceway_core::{BallModel, CaseSpec, DefectProfile, Method, SolverConfig};
 
 /// Relative tolerance of `method = "adaptive"` when `rtol` is not given.
 /// MODEL.md gives no default; 1e-8 keeps the features of periodic cases
 /// within about 1e-5 of RK4 at 1 µs.
 pub const DEFAULT_RTOL: f64 = 1e-8;
+
+/// ζ_r of a sensor resonance when `sensor_damping_ratio` is not given
+/// (MODEL.md §9).
+pub const DEFAULT_SENSOR_DAMPING_RATIO: f64 = 0.05;
 
 /// Which table of the sweep file a fixed key belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -68,6 +74,25 @@ pub struct Key {
 const PROFILES: &[&str] = &[
     DefectProfile::ALL[0].as_str(),
     DefectProfile::ALL[1].as_str(),
+    DefectProfile::ALL[2].as_str(),
+];
+const LOCATIONS: &[&str] = &[
+    DefectLocation::ALL[0].as_str(),
+    DefectLocation::ALL[1].as_str(),
+    DefectLocation::ALL[2].as_str(),
+];
+const PATHS: &[&str] = &[DefectPath::ALL[0].as_str(), DefectPath::ALL[1].as_str()];
+const HOUSINGS: &[&str] = &[
+    Housing::Rigid.as_str(),
+    Housing::Pedestal(Pedestal::model_defaults()).as_str(),
+];
+const SIGNALS: &[&str] = &[RecordedBody::ALL[0].as_str(), RecordedBody::ALL[1].as_str()];
+
+/// The keys that apply only to `housing = "pedestal"`.
+pub const HOUSING_KEYS: [&str; 3] = [
+    "housing_mass_kg",
+    "housing_stiffness_n_per_m",
+    "housing_damping_ns_per_m",
 ];
 const BALLS: &[&str] = &[BallModel::ALL[0].as_str(), BallModel::ALL[1].as_str()];
 const METHODS: &[&str] = &["rk4", "adaptive"];
@@ -103,6 +128,8 @@ pub const KEYS: &[Key] = &[
     key("defect_waves", Model, Real, "1", "defect_waves", "number of sine waves in the arc"),
     key("defect_center_deg", Model, Real, "deg", "defect_center_rad", "defect centre angle from +x towards +y"),
     key("defect_profile", Model, Choice(PROFILES), "", "defect_profile", "defect shape"),
+    key("defect_location", Model, Choice(LOCATIONS), "", "defect_location", "surface that carries the defect"),
+    key("defect_path", Model, Choice(PATHS), "", "defect_path", "what a contact sees: the ball-centre path or the raw profile"),
     key("radial_clearance_um", Model, Real, "um", "radial_clearance_m", "radial internal clearance G_r (total play)"),
     key("n_balls", Model, Count, "1", "n_balls", "number of balls"),
     key("ball_diameter_mm", Model, Real, "mm", "ball_diameter_m", "ball diameter d_b"),
@@ -119,6 +146,14 @@ pub const KEYS: &[Key] = &[
     key("youngs_modulus_gpa", Model, Real, "GPa", "youngs_modulus_pa", "Young's modulus E"),
     key("poisson_ratio", Model, Real, "1", "poisson_ratio", "Poisson ratio"),
     key("balls", Model, Choice(BALLS), "", "balls", "ball model"),
+    key("housing", Model, Choice(HOUSINGS), "", "housing", "what holds the outer ring"),
+    key("housing_mass_kg", Model, Real, "kg", "housing_mass_kg", "housing mass m_h (pedestal only)"),
+    key("housing_stiffness_n_per_m", Model, Real, "N/m", "housing_stiffness_n_per_m", "mount stiffness k_h (pedestal only)"),
+    key("housing_damping_ns_per_m", Model, Real, "N*s/m", "housing_damping_ns_per_m", "mount damping c_h (pedestal only)"),
+    key("signal", Model, Choice(SIGNALS), "", "signal", "body whose acceleration is recorded"),
+    key("sensor_resonance_hz", Model, Real, "Hz", "sensor_resonance_hz", "mounted accelerometer's resonance f_r (0 = none)"),
+    key("sensor_damping_ratio", Model, Real, "1", "sensor_damping_ratio", "accelerometer damping ratio (with a resonance)"),
+    key("sensor_gain", Model, Real, "1", "sensor_gain", "factor on the recorded signal"),
     key("method", Solver, Choice(METHODS), "", "", "integrator"),
     key("step_s", Solver, Real, "s", "", "RK4 step (rk4 only)"),
     key("rtol", Solver, Real, "1", "", "relative tolerance (adaptive only)"),
@@ -200,6 +235,7 @@ pub fn defaults() -> Vec<Value> {
     // speed_rpm has no default; the placeholder is overwritten below.
     let s = CaseSpec::paper_table1(f64::NAN);
     let c = SolverConfig::contract_defaults();
+    let pedestal = Pedestal::model_defaults();
     let step_s = match c.method {
         Method::Rk4 { step_s } => Value::Real(step_s),
         Method::Adaptive { .. } => Value::Absent,
@@ -231,6 +267,16 @@ pub fn defaults() -> Vec<Value> {
             "youngs_modulus_gpa" => r(s.youngs_modulus_pa / 1e9),
             "poisson_ratio" => r(s.poisson_ratio),
             "balls" => Value::Choice(s.balls.as_str()),
+            "defect_location" => Value::Choice(s.defect_location.as_str()),
+            "defect_path" => Value::Choice(s.defect_path.as_str()),
+            "housing" => Value::Choice(s.housing.as_str()),
+            "housing_mass_kg" => r(pedestal.mass_kg),
+            "housing_stiffness_n_per_m" => r(pedestal.stiffness_n_per_m),
+            "housing_damping_ns_per_m" => r(pedestal.damping_ns_per_m),
+            "signal" => Value::Choice(s.signal.as_str()),
+            "sensor_resonance_hz" => r(s.sensor.map_or(0.0, |x| x.resonance_hz)),
+            "sensor_damping_ratio" => r(DEFAULT_SENSOR_DAMPING_RATIO),
+            "sensor_gain" => r(s.sensor_gain),
             "method" => Value::Choice(method),
             "step_s" => step_s.clone(),
             "rtol" => Value::Real(DEFAULT_RTOL),
@@ -261,12 +307,27 @@ pub fn key_of_spec_field(field: &str) -> Option<usize> {
         .position(|k| !k.spec_field.is_empty() && k.spec_field == field)
 }
 
-/// Blanks the keys that do not apply to the case's method (`step_s` for
-/// adaptive, `rtol` for rk4), so that they read as null in the outputs.
+/// True for the keys that [`blank_inapplicable`] may blank: their output
+/// columns are nullable.
+pub fn may_be_absent(name: &str) -> bool {
+    matches!(name, "step_s" | "rtol" | "sensor_damping_ratio") || HOUSING_KEYS.contains(&name)
+}
+
+/// Blanks the keys that do not apply to the case (`step_s` for adaptive,
+/// `rtol` for rk4, the housing's keys for a rigid housing, the sensor's
+/// damping without a resonance), so that they read as null in the outputs.
 pub fn blank_inapplicable(values: &mut [Value]) {
     match values[idx("method")] {
         Value::Choice("adaptive") => values[idx("step_s")] = Value::Absent,
         _ => values[idx("rtol")] = Value::Absent,
+    }
+    if values[idx("housing")] == Value::Choice("rigid") {
+        for name in HOUSING_KEYS {
+            values[idx(name)] = Value::Absent;
+        }
+    }
+    if values[idx("sensor_resonance_hz")] == Value::Real(0.0) {
+        values[idx("sensor_damping_ratio")] = Value::Absent;
     }
 }
 
@@ -312,6 +373,26 @@ pub fn assemble(values: &[Value], keep_spectrum: bool) -> (CaseSpec, SolverConfi
         .unwrap_or_else(|| unreachable!("defect_profile was validated against PROFILES"));
     spec.balls = BallModel::from_name(word("balls"))
         .unwrap_or_else(|| unreachable!("balls was validated against BALLS"));
+    spec.defect_location = DefectLocation::from_name(word("defect_location"))
+        .unwrap_or_else(|| unreachable!("defect_location was validated against LOCATIONS"));
+    spec.defect_path = DefectPath::from_name(word("defect_path"))
+        .unwrap_or_else(|| unreachable!("defect_path was validated against PATHS"));
+    spec.housing = match word("housing") {
+        "pedestal" => Housing::Pedestal(Pedestal {
+            mass_kg: real("housing_mass_kg"),
+            stiffness_n_per_m: real("housing_stiffness_n_per_m"),
+            damping_ns_per_m: real("housing_damping_ns_per_m"),
+        }),
+        _ => Housing::Rigid,
+    };
+    spec.signal = RecordedBody::from_name(word("signal"))
+        .unwrap_or_else(|| unreachable!("signal was validated against SIGNALS"));
+    let resonance_hz = real("sensor_resonance_hz");
+    spec.sensor = (resonance_hz != 0.0).then(|| Sensor {
+        resonance_hz,
+        damping_ratio: real("sensor_damping_ratio"),
+    });
+    spec.sensor_gain = real("sensor_gain");
     let mut config = SolverConfig::contract_defaults();
     config.method = match word("method") {
         "adaptive" => Method::Adaptive { rtol: real("rtol") },
@@ -342,6 +423,12 @@ mod tests {
         assert_eq!(spec.n_balls, paper.n_balls);
         assert_eq!(spec.balls, paper.balls);
         assert_eq!(spec.defect_profile, paper.defect_profile);
+        assert_eq!(spec.defect_location, paper.defect_location);
+        assert_eq!(spec.defect_path, paper.defect_path);
+        assert_eq!(spec.housing, paper.housing);
+        assert_eq!(spec.signal, paper.signal);
+        assert_eq!(spec.sensor, paper.sensor);
+        assert_eq!(spec.sensor_gain, paper.sensor_gain);
         let pairs = [
             (spec.ball_diameter_m, paper.ball_diameter_m),
             (spec.pitch_diameter_m, paper.pitch_diameter_m),
@@ -403,7 +490,17 @@ mod tests {
             "defect_waves",
             "defect_center_rad",
             "defect_profile",
+            "defect_location",
+            "defect_path",
             "balls",
+            "housing",
+            "housing_mass_kg",
+            "housing_stiffness_n_per_m",
+            "housing_damping_ns_per_m",
+            "signal",
+            "sensor_resonance_hz",
+            "sensor_damping_ratio",
+            "sensor_gain",
         ] {
             assert!(key_of_spec_field(field).is_some(), "{field}");
         }

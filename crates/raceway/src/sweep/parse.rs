@@ -269,6 +269,50 @@ impl Sweep {
             }
         }
 
+        // Settings that need another: the housing's keys need a pedestal,
+        // the housing signal too, the sensor's damping a resonance.
+        let fixed = |name: &str| {
+            let i = keys::index(name).unwrap_or_default();
+            (origin[i] != Origin::Axis && origin[i] != Origin::Sampled).then(|| base[i].clone())
+        };
+        let given = |name: &str| {
+            let i = keys::index(name).unwrap_or_default();
+            (origin[i] != Origin::Default).then(|| spans[i].clone())
+        };
+        if fixed("housing") == Some(Value::Choice("rigid")) {
+            for name in keys::HOUSING_KEYS {
+                if let Some(span) = given(name) {
+                    problems.push(
+                        span,
+                        format!(
+                            "`{name}` applies only to housing = \"pedestal\", but housing is \"rigid\" \
+                             (set `housing = \"pedestal\"` in [model], or remove `{name}`)"
+                        ),
+                    );
+                }
+            }
+            if fixed("signal") == Some(Value::Choice("housing")) {
+                let span = given("signal").flatten();
+                problems.push(
+                    span,
+                    "`signal = \"housing\"` needs `housing = \"pedestal\"`: a rigid housing \
+                     does not move (set `housing = \"pedestal\"` in [model])"
+                        .into(),
+                );
+            }
+        }
+        if fixed("sensor_resonance_hz") == Some(Value::Real(0.0))
+            && let Some(span) = given("sensor_damping_ratio")
+        {
+            problems.push(
+                span,
+                "`sensor_damping_ratio` applies only with a sensor resonance, but \
+                 `sensor_resonance_hz` is 0 (none): set `sensor_resonance_hz` > 0, or remove \
+                 `sensor_damping_ratio`"
+                    .into(),
+            );
+        }
+
         let output = match wire.output {
             None => OutputSettings {
                 spectra: false,
