@@ -21,18 +21,23 @@ from pathlib import Path
 PARAMETERS = {
     "speed_rpm": "rpm", "load_n": "N", "defect_amplitude_um": "um",
     "defect_arc_deg": "deg", "defect_waves": "1", "defect_center_deg": "deg",
-    "defect_profile": None, "radial_clearance_um": "um", "n_balls": "1",
+    "defect_profile": None, "defect_location": None, "defect_path": None,
+    "radial_clearance_um": "um", "n_balls": "1",
     "ball_diameter_mm": "mm", "pitch_diameter_mm": "mm",
     "contact_angle_deg": "deg", "ball_mass_kg": "kg", "shaft_mass_kg": "kg",
     "rotor_mass_kg": "kg", "unbalance_eccentricity_um": "um",
     "inner_damping_ns_per_m": "N*s/m", "ball_damping_ns_per_m": "N*s/m",
     "groove_curvature_inner": "1", "groove_curvature_outer": "1",
     "youngs_modulus_gpa": "GPa", "poisson_ratio": "1", "balls": None,
+    "housing": None, "housing_mass_kg": "kg", "housing_stiffness_n_per_m": "N/m",
+    "housing_damping_ns_per_m": "N*s/m", "signal": None, "sensor_resonance_hz": "Hz",
+    "sensor_damping_ratio": "1", "sensor_gain": "1",
     "method": None, "step_s": "s", "rtol": "1", "settle_s": "s",
     "record_s": "s", "sample_rate_hz": "Hz", "oversample": "1",
 }
 INTEGER_COLUMNS = {"case_id", "n_balls", "oversample", "steps", "rejected_steps", "rhs_evals"}
-STRING_COLUMNS = {"status", "error", "defect_profile", "balls", "method"}
+STRING_COLUMNS = {"status", "error", "defect_profile", "defect_location", "defect_path",
+                  "balls", "housing", "signal", "method"}
 SPECTRA_COLUMNS = {"case_id": "1", "freq_hz": "Hz", "amp_ms2": "m/s^2", "env_amp_ms2sq": "(m/s^2)^2"}
 
 results = []
