@@ -163,10 +163,10 @@ impl<const L: usize> InertialBatch<L> {
             race_depth(&lanes[l]).map_or(0.0, |c| f(c.defect()))
         };
         let (h0, _, _) = first.layout(2 * n_balls);
-        let housing_value = |f: &dyn Fn(&crate::model::bearing::HousingMount) -> f64| {
+        let housing_value = |f: &dyn Fn(&crate::model::housing::HousingMount) -> f64| {
             per_lane(&|m| m.common.housing.as_ref().map_or(0.0, f))
         };
-        let sensor_value = |f: &dyn Fn(&crate::model::bearing::SensorDynamics) -> f64| {
+        let sensor_value = |f: &dyn Fn(&crate::model::housing::SensorDynamics) -> f64| {
             per_lane(&|m| m.common.sensor.as_ref().map_or(0.0, f))
         };
         Some(InertialBatch {
@@ -638,35 +638,7 @@ mod tests {
 
     #[test]
     fn each_lane_is_bitwise_the_scalar_model() {
-        let params = lane_params();
-        let batch =
-            InertialBatch::<LANES>::new(std::array::from_fn(|l| InertialBearing::new(&params[l])))
-                .unwrap();
-        let d = batch.lane_dim();
-        let mut rand = crate::test_util::uniform(0x9e37_79b9_7f4a_7c15u64);
-        let mut y = vec![0.0; batch.dim()];
-        let mut dy = vec![0.0; batch.dim()];
-        let mut lane_y = vec![0.0; d];
-        let mut lane_dy = vec![0.0; d];
-        let mut from_batch = vec![0.0; d];
-        for _ in 0..3000 {
-            let t = rand() * 2.0;
-            for v in &mut y {
-                *v = (rand() - 0.5) * 6e-5;
-            }
-            let q_max = batch.rhs_and_max_contact_force_n(t, &y, &mut dy);
-            for (l, &q) in q_max.iter().enumerate() {
-                batch.extract_lane(&y, l, &mut lane_y);
-                let q0 = batch
-                    .lane(l)
-                    .rhs_and_max_contact_force_n(t, &lane_y, &mut lane_dy);
-                batch.extract_lane(&dy, l, &mut from_batch);
-                for (i, (a, b)) in from_batch.iter().zip(&lane_dy).enumerate() {
-                    assert_eq!(a.to_bits(), b.to_bits(), "lane {l} component {i} at t={t}");
-                }
-                assert_eq!(q, q0);
-            }
-        }
+        assert_bitwise(&lane_params(), 0x9e37_79b9_7f4a_7c15u64);
     }
 
     /// Every lane bitwise its scalar case, for `lanes` of one shape.

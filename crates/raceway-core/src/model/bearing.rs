@@ -13,7 +13,8 @@ use std::cell::Cell;
 use std::f64::consts::PI;
 
 use crate::model::defect::DefectLocation;
-use crate::model::defect_path::ContactDepth;
+use crate::model::defect_site::{DefectHit, DefectSite};
+use crate::model::housing::{HousingMount, SensorDynamics};
 use crate::model::params::{BallModel, CaseParams, Housing, MAX_BALLS, RecordedBody};
 use crate::solve::ode::OdeSystem;
 
@@ -61,7 +62,7 @@ pub struct BearingCommon {
 }
 
 impl BearingCommon {
-    fn new(params: &CaseParams) -> BearingCommon {
+    pub(crate) fn new(params: &CaseParams) -> BearingCommon {
         let s = params.spec();
         let n = s.n_balls;
         let ball_offset_rad: Vec<f64> = (0..n).map(|j| 2.0 * PI * j as f64 / n as f64).collect();
@@ -128,7 +129,7 @@ impl BearingCommon {
     /// each ball's direction is a rotation of its precomputed one. The
     /// defect is evaluated only for the one ball that can meet it.
     #[inline(always)]
-    fn ball_geometry(
+    pub(crate) fn ball_geometry(
         &self,
         t_s: f64,
         cos_out: &mut [f64],
@@ -223,112 +224,6 @@ impl BearingCommon {
     }
 }
 
-/// The housing's mass and mount (MODEL.md §9).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct HousingMount {
-    pub(crate) mass_kg: f64,
-    pub(crate) inv_mass_per_kg: f64,
-    pub(crate) stiffness_n_per_m: f64,
-    pub(crate) damping_ns_per_m: f64,
-}
-
-impl HousingMount {
-    /// Housing acceleration from the force `f` of the bearing on it (one
-    /// axis), N: (f + c_s (v − v_h) − k_h x_h − c_h v_h) / m_h, with
-    /// `ring_damping_n` = c_s (v − v_h).
-    #[inline(always)]
-    pub(crate) fn accel(&self, f_n: f64, ring_damping_n: f64, x_h: f64, v_h: f64) -> f64 {
-        (f_n + ring_damping_n - self.stiffness_n_per_m * x_h - self.damping_ns_per_m * v_h)
-            * self.inv_mass_per_kg
-    }
-}
-
-/// A mounted accelerometer's resonance (MODEL.md §9).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SensorDynamics {
-    /// ω_r², s⁻².
-    pub omega_sq_per_s2: f64,
-    /// 2 ζ_r ω_r, s⁻¹.
-    pub two_zeta_omega_per_s: f64,
-}
-
-impl SensorDynamics {
-    /// z̈ = −ω_r² (z − y_b) − 2 ζ_r ω_r (ż − ẏ_b), m/s², for the sensor's
-    /// (z, ż) on a body at (y_b, ẏ_b) (one axis).
-    #[inline(always)]
-    pub fn accel(&self, z: f64, z_dot: f64, body: f64, body_dot: f64) -> f64 {
-        -self.omega_sq_per_s2 * (z - body) - self.two_zeta_omega_per_s * (z_dot - body_dot)
-    }
-}
-
-/// Where the defect is and what each contact sees of it (MODEL.md §4),
-/// fixed for a case.
-#[derive(Clone, Debug)]
-pub(crate) struct DefectSite {
-    pub(crate) location: DefectLocation,
-    /// R_a = 0: no contact sees anything.
-    pub(crate) healthy: bool,
-    /// The rate of the angle that moves the defect past the balls, rad/s:
-    /// ω_c (outer), ω_c − ω_s (inner), ω_b = 2π BSF (ball, the spin of
-    /// ball 1 relative to the cage).
-    pub(crate) rate_rad_s: f64,
-    /// θ_d, rad: for a ball defect ψ(t) = θ_d + ω_b t.
-    pub(crate) phase_rad: f64,
-    /// The outer contact's depth, when the defect is on it.
-    pub(crate) outer: Option<ContactDepth>,
-    /// The inner contact's depth, when the defect is on it.
-    pub(crate) inner: Option<ContactDepth>,
-}
-
-/// The ball that meets the defect and the depth each of its contacts sees.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct DefectHit {
-    pub(crate) ball: usize,
-    pub(crate) outer_m: f64,
-    pub(crate) inner_m: f64,
-}
-
-impl DefectSite {
-    fn new(params: &CaseParams) -> DefectSite {
-        let s = params.spec();
-        let k = params.kinematics();
-        let (outer, inner) = params.contact_depths();
-        DefectSite {
-            location: s.defect_location,
-            healthy: outer.is_none() && inner.is_none(),
-            rate_rad_s: match s.defect_location {
-                DefectLocation::Outer => k.cage_speed_rad_s,
-                DefectLocation::Inner => k.cage_speed_rad_s - k.shaft_speed_rad_s,
-                DefectLocation::Ball => std::f64::consts::TAU * k.bsf_hz,
-            },
-            phase_rad: s.defect_center_rad,
-            outer,
-            inner,
-        }
-    }
-
-    /// True when the defect can touch the inner contact.
-    #[inline(always)]
-    pub(crate) fn has_inner(&self) -> bool {
-        self.inner.is_some()
-    }
-
-    /// A defect on ball 1 (index 0): ψ = θ_d + ω_b t is the angle of its
-    /// centre from the point facing the outer race; the outer contact sees
-    /// it at α = ψ, the inner contact, half a turn later, at α = ψ − π.
-    #[inline(always)]
-    pub(crate) fn ball_defect_depths(&self, t_s: f64) -> DefectHit {
-        let psi = self.phase_rad + self.rate_rad_s * t_s;
-        let depth =
-            |c: &Option<ContactDepth>, alpha: f64| c.as_ref().map_or(0.0, |c| c.depth_at(alpha));
-        DefectHit {
-            ball: 0,
-            outer_m: depth(&self.outer, psi),
-            inner_m: depth(&self.inner, psi - std::f64::consts::PI),
-        }
-    }
-}
-
 /// ⟨δ⟩^{3/2}: δ√δ for δ > 0, else 0. Branch-free: contacts open and close
 /// unpredictably, and a mispredicted branch costs more than the sqrt. The
 /// select `δ > 0 ? δ : 0` is one `maxpd` (NaN gives 0, as `f64::max` does,
@@ -354,15 +249,6 @@ pub struct InertialBearing {
     pub(crate) centrifugal_force_n: f64,
 }
 
-/// The 2-DOF model with massless balls: δ_j = r_j − G_r/2 − w(θ_j),
-/// Q_j = K⟨δ_j⟩^{3/2} with the series constant K.
-#[derive(Clone, Debug)]
-pub struct MasslessBearing {
-    common: BearingCommon,
-    series_k: f64,
-    half_clearance_m: f64,
-}
-
 impl InertialBearing {
     /// The model of `params` (whose `balls` is ignored: this is the inertial model).
     pub fn new(params: &CaseParams) -> InertialBearing {
@@ -382,92 +268,6 @@ impl InertialBearing {
     pub fn common_mut(&mut self) -> &mut BearingCommon {
         &mut self.common
     }
-
-    /// Total mechanical energy of the undamped, unforced system (J):
-    /// ½m_s(ẋ²+ẏ²) + ½m_b Σ v_r,j² + Σ(2/5)(K_i⟨δ_i⟩^{5/2} + K_o⟨δ_o⟩^{5/2}) − W y − F_c Σu_j,
-    /// with a pedestal also ½m_h(ẋ_h²+ẏ_h²) + ½k_h(x_h²+y_h²), where
-    /// v_r,j = ẋ_h cos θ_j + ẏ_h sin θ_j + u̇_j is ball j's radial velocity
-    /// (the balls are radial degrees of freedom only). Conserved only when
-    /// every damping is 0, F_u = 0 and the cage is held still.
-    pub fn energy_j(&self, t_s: f64, y: &[f64]) -> f64 {
-        let n = self.common.n_balls();
-        let c = &self.common;
-        let (mut cos_t, mut sin_t) = (vec![0.0; n], vec![0.0; n]);
-        let (mut depth, mut inner) = (vec![0.0; n], vec![0.0; n]);
-        c.ball_geometry(t_s, &mut cos_t, &mut sin_t, &mut depth, Some(&mut inner));
-        let (h0, _, _) = c.layout(2 * n);
-        let (xh, yh, vxh, vyh) = match c.housing {
-            Some(_) => (y[h0], y[h0 + 1], y[h0 + 2], y[h0 + 3]),
-            None => (0.0, 0.0, 0.0, 0.0),
-        };
-        let (u, v) = y[4..4 + 2 * n].split_at(n);
-        let mut e = 0.5 * c.shaft_mass_kg * (y[2] * y[2] + y[3] * y[3]) - c.load_n * y[1];
-        if let Some(h) = &c.housing {
-            e += 0.5 * h.mass_kg * (vxh * vxh + vyh * vyh)
-                + 0.5 * h.stiffness_n_per_m * (xh * xh + yh * yh);
-        }
-        for j in 0..n {
-            let (ct, st) = (cos_t[j], sin_t[j]);
-            let r = (y[0] - xh) * ct + (y[1] - yh) * st;
-            let di = r - u[j] - self.quarter_clearance_m - inner[j];
-            let d_o = u[j] - self.quarter_clearance_m - depth[j];
-            let p = |k: f64, d: f64| {
-                if d > 0.0 {
-                    0.4 * k * d * d * d.sqrt()
-                } else {
-                    0.0
-                }
-            };
-            let v_radial = vxh * ct + vyh * st + v[j];
-            e += 0.5 * self.ball_mass_kg * v_radial * v_radial
-                + p(self.inner_k, di)
-                + p(self.outer_k, d_o)
-                - self.centrifugal_force_n * u[j];
-        }
-        e
-    }
-
-    /// Linear momentum of ring, housing and balls (N·s), x and y:
-    /// m_s ẋ + m_h ẋ_h + Σ_j m_b (ẋ_h cos θ_j + ẏ_h sin θ_j + u̇_j) cos θ_j,
-    /// and its y twin with sin θ_j. Conserved with no mount stiffness, no
-    /// external force (W = F_u = 0), no damping to the ground (c_h = 0) and
-    /// the cage held still.
-    pub fn momentum_ns(&self, t_s: f64, y: &[f64]) -> (f64, f64) {
-        let n = self.common.n_balls();
-        let c = &self.common;
-        let (mut cos_t, mut sin_t) = (vec![0.0; n], vec![0.0; n]);
-        let mut depth = vec![0.0; n];
-        c.ball_geometry(t_s, &mut cos_t, &mut sin_t, &mut depth, None);
-        let (h0, _, _) = c.layout(2 * n);
-        let (vxh, vyh, mh) = match &c.housing {
-            Some(h) => (y[h0 + 2], y[h0 + 3], h.mass_kg),
-            None => (0.0, 0.0, 0.0),
-        };
-        let mut px = c.shaft_mass_kg * y[2] + mh * vxh;
-        let mut py = c.shaft_mass_kg * y[3] + mh * vyh;
-        for j in 0..n {
-            let v_radial = vxh * cos_t[j] + vyh * sin_t[j] + y[4 + n + j];
-            px += self.ball_mass_kg * v_radial * cos_t[j];
-            py += self.ball_mass_kg * v_radial * sin_t[j];
-        }
-        (px, py)
-    }
-}
-
-impl MasslessBearing {
-    /// The model of `params` (whose `balls` is ignored: this is the massless model).
-    pub fn new(params: &CaseParams) -> MasslessBearing {
-        MasslessBearing {
-            common: BearingCommon::new(params),
-            series_k: params.hertz().series_n_per_m15,
-            half_clearance_m: 0.5 * params.spec().radial_clearance_m,
-        }
-    }
-
-    /// Shared geometry and forcing.
-    pub fn common_mut(&mut self) -> &mut BearingCommon {
-        &mut self.common
-    }
 }
 
 /// Stack-buffer capacity of the common path: bearings of up to 16 balls
@@ -480,14 +280,14 @@ pub(crate) const SMALL_BALLS: usize = 16;
 /// pedestal, on the housing). `ICAP` is `CAP` when the defect can touch the
 /// inner contact, else 0; `HCAP` is `CAP` with a pedestal, else 0: the
 /// buffers a case does not need have no length and cost nothing.
-struct BallFrame<const CAP: usize, const ICAP: usize, const HCAP: usize> {
-    n: usize,
-    cos_t: [f64; CAP],
-    sin_t: [f64; CAP],
-    depth: [f64; CAP],
-    inner_depth: [f64; ICAP],
-    fx: [f64; CAP],
-    fy: [f64; CAP],
+pub(crate) struct BallFrame<const CAP: usize, const ICAP: usize, const HCAP: usize> {
+    pub(crate) n: usize,
+    pub(crate) cos_t: [f64; CAP],
+    pub(crate) sin_t: [f64; CAP],
+    pub(crate) depth: [f64; CAP],
+    pub(crate) inner_depth: [f64; ICAP],
+    pub(crate) fx: [f64; CAP],
+    pub(crate) fy: [f64; CAP],
     hx: [f64; HCAP],
     hy: [f64; HCAP],
 }
@@ -495,7 +295,7 @@ struct BallFrame<const CAP: usize, const ICAP: usize, const HCAP: usize> {
 impl<const CAP: usize, const ICAP: usize, const HCAP: usize> BallFrame<CAP, ICAP, HCAP> {
     /// Empty scratch for `n` balls.
     #[inline(always)]
-    fn new(n: usize) -> Self {
+    pub(crate) fn new(n: usize) -> Self {
         BallFrame {
             n,
             cos_t: [0.0; CAP],
@@ -511,7 +311,7 @@ impl<const CAP: usize, const ICAP: usize, const HCAP: usize> BallFrame<CAP, ICAP
 
     /// Fills in the ball directions and defect depths at `t_s`.
     #[inline(always)]
-    fn fill(&mut self, common: &BearingCommon, t_s: f64) {
+    pub(crate) fn fill(&mut self, common: &BearingCommon, t_s: f64) {
         let n = self.n;
         let inner = if ICAP > 0 {
             Some(&mut self.inner_depth[..n])
@@ -533,7 +333,7 @@ impl<const CAP: usize, const ICAP: usize, const HCAP: usize> BallFrame<CAP, ICAP
     /// it. Returns Σ Q_j (cos θ_j, sin θ_j), the force on the outer ring of a
     /// massless-ball bearing.
     #[inline(always)]
-    fn finish_ring(
+    pub(crate) fn finish_ring(
         &self,
         common: &BearingCommon,
         t_s: f64,
@@ -562,7 +362,7 @@ impl BearingCommon {
     /// m_h ẍ_h = f_x + c_s (ẋ − ẋ_h) − k_h x_h − c_h ẋ_h (y likewise).
     /// Returns (ẍ_h, ÿ_h).
     #[inline(always)]
-    fn finish_housing(
+    pub(crate) fn finish_housing(
         &self,
         mount: &HousingMount,
         h0: usize,
@@ -585,7 +385,7 @@ impl BearingCommon {
     /// recorded body at state index `body` (0: the inner ring; the
     /// housing's index), x and y.
     #[inline(always)]
-    fn finish_sensor(&self, s0: usize, h0: usize, y: &[f64], dy: &mut [f64]) {
+    pub(crate) fn finish_sensor(&self, s0: usize, h0: usize, y: &[f64], dy: &mut [f64]) {
         if let Some(sensor) = &self.sensor {
             let b = if self.record_housing { h0 } else { 0 };
             dy[s0] = y[s0 + 2];
@@ -736,104 +536,9 @@ impl InertialBearing {
     }
 }
 
-impl MasslessBearing {
-    /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force.
-    /// δ_j = r_j − G_r/2 − w_i,j − w_o,j; with a pedestal (`HOUSING`) r_j
-    /// is relative to the housing, which carries Σ Q_j (cos θ_j, sin θ_j).
-    #[inline(always)]
-    fn evaluate<
-        const TRACK_FORCE: bool,
-        const CAP: usize,
-        const ICAP: usize,
-        const HOUSING: bool,
-    >(
-        &self,
-        t_s: f64,
-        y: &[f64],
-        dy: &mut [f64],
-    ) -> f64 {
-        let c = &self.common;
-        let mut frame = BallFrame::<CAP, ICAP, 0>::new(c.n_balls());
-        frame.fill(c, t_s);
-        let n = frame.n;
-        let h0 = 4;
-        let (x, yy) = if HOUSING {
-            (y[0] - y[h0], y[1] - y[h0 + 1])
-        } else {
-            (y[0], y[1])
-        };
-        let (k, g2) = (self.series_k, self.half_clearance_m);
-        let mut q_max = 0.0f64;
-        let (cos_t, sin_t, depth) = (&frame.cos_t[..n], &frame.sin_t[..n], &frame.depth[..n]);
-        let inner_depth = &frame.inner_depth[..if ICAP > 0 { n } else { 0 }];
-        let (fx_j, fy_j) = (&mut frame.fx[..n], &mut frame.fy[..n]);
-        for j in 0..n {
-            let (ct, st) = (cos_t[j], sin_t[j]);
-            let d = x * ct + yy * st - g2;
-            let d = if ICAP > 0 { d - inner_depth[j] } else { d };
-            let q = k * pos_pow15(d - depth[j]);
-            fx_j[j] = q * ct;
-            fy_j[j] = q * st;
-            if TRACK_FORCE {
-                q_max = q_max.max(q);
-            }
-        }
-        if HOUSING {
-            let mount = c.housing.as_ref().expect("HOUSING only with a housing");
-            let (sx, sy) = frame.finish_ring(c, t_s, y, dy, Some(h0));
-            c.finish_housing(mount, h0, sx, sy, y, dy);
-            c.finish_sensor(h0 + 4, h0, y, dy);
-        } else {
-            frame.finish_ring(c, t_s, y, dy, None);
-            c.finish_sensor(h0, h0, y, dy);
-        }
-        q_max
-    }
-
-    /// [`MasslessBearing::evaluate`] for this case's ball count, defect and
-    /// housing: the paper's shape inlined, the others out of line.
-    #[inline(always)]
-    fn dispatch<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        let c = &self.common;
-        if c.n_balls() <= SMALL_BALLS && !c.defect.has_inner() && c.housing.is_none() {
-            self.evaluate::<TRACK_FORCE, SMALL_BALLS, 0, false>(t_s, y, dy)
-        } else {
-            self.dispatch_other::<TRACK_FORCE>(t_s, y, dy)
-        }
-    }
-
-    /// The shapes other than the paper's, out of line.
-    #[inline(never)]
-    fn dispatch_other<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        const S: usize = SMALL_BALLS;
-        const M: usize = MAX_BALLS;
-        let c = &self.common;
-        match (c.n_balls() <= S, c.defect.has_inner(), c.housing.is_some()) {
-            (true, false, false) => self.evaluate::<TRACK_FORCE, S, 0, false>(t_s, y, dy),
-            (true, true, false) => self.evaluate::<TRACK_FORCE, S, S, false>(t_s, y, dy),
-            (true, false, true) => self.evaluate::<TRACK_FORCE, S, 0, true>(t_s, y, dy),
-            (true, true, true) => self.evaluate::<TRACK_FORCE, S, S, true>(t_s, y, dy),
-            (false, false, false) => self.evaluate::<TRACK_FORCE, M, 0, false>(t_s, y, dy),
-            (false, true, false) => self.evaluate::<TRACK_FORCE, M, M, false>(t_s, y, dy),
-            (false, false, true) => self.evaluate::<TRACK_FORCE, M, 0, true>(t_s, y, dy),
-            (false, true, true) => self.evaluate::<TRACK_FORCE, M, M, true>(t_s, y, dy),
-        }
-    }
-}
-
 impl OdeSystem for InertialBearing {
     fn dim(&self) -> usize {
         self.common.layout(2 * self.common.n_balls()).2
-    }
-
-    fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
-        self.dispatch::<false>(t_s, y, dy);
-    }
-}
-
-impl OdeSystem for MasslessBearing {
-    fn dim(&self) -> usize {
-        self.common.layout(0).2
     }
 
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
@@ -883,28 +588,6 @@ impl ContactObserver for InertialBearing {
     }
 }
 
-impl ContactObserver for MasslessBearing {
-    fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        self.dispatch::<true>(t_s, y, dy)
-    }
-
-    fn max_displacement_m(&self, y: &[f64]) -> f64 {
-        let (h0, s0, _) = self.common.layout(0);
-        y[..2]
-            .iter()
-            .chain(&y[h0..(h0 + 2).min(s0)])
-            .fold(0.0f64, |m, v| m.max(v.abs()))
-    }
-
-    fn signal_index(&self) -> (usize, usize) {
-        self.common.signal_index(0)
-    }
-
-    fn sensor_gain(&self) -> f64 {
-        self.common.sensor_gain
-    }
-}
-
 /// Absolute-tolerance scales of each state component for adaptive error
 /// control: 1 µm for displacements, 1 mm/s for velocities. The adaptive
 /// integrator uses atol_i = rtol × scale_i.
@@ -936,6 +619,7 @@ pub fn state_scales(params: &CaseParams) -> Vec<f64> {
 mod tests {
     use super::*;
     use crate::model::defect::{Defect, DefectPath, DefectProfile};
+    use crate::model::massless::MasslessBearing;
     use crate::model::params::CaseSpec;
 
     /// MODEL.md §5 written out literally, one ball at a time.
@@ -1031,59 +715,5 @@ mod tests {
                 }
             }
         }
-    }
-
-    /// MODEL.md §9's sensor driven by a body moving as a pure sine
-    /// y_b = A sin ωt: the recorded z̈ over the body's ÿ_b is 1 ± 1 % well
-    /// below f_r and 1/(2ζ_r) ± 2 % at f_r (steady state, RK4 on (z, ż)).
-    #[test]
-    fn sensor_resonance_passes_low_frequencies_and_amplifies_at_f_r() {
-        let (f_r, zeta) = (5000.0, 0.05);
-        let w_r = 2.0 * PI * f_r;
-        let sensor = SensorDynamics {
-            omega_sq_per_s2: w_r * w_r,
-            two_zeta_omega_per_s: 2.0 * zeta * w_r,
-        };
-        let ratio = |f: f64| {
-            let w = 2.0 * PI * f;
-            let amp = 1e-6;
-            let body = |t: f64| (amp * (w * t).sin(), amp * w * (w * t).cos());
-            let deriv = |t: f64, z: [f64; 2]| {
-                let (yb, vb) = body(t);
-                [z[1], sensor.accel(z[0], z[1], yb, vb)]
-            };
-            let h = 1.0 / (f.max(f_r) * 400.0);
-            let settle = 40.0 / (zeta * w_r) + 5.0 / f;
-            let (mut t, mut z) = (0.0, [0.0, amp * w]);
-            let mut peak: f64 = 0.0;
-            while t < settle + 3.0 / f {
-                let k1 = deriv(t, z);
-                let k2 = deriv(
-                    t + h / 2.0,
-                    [z[0] + h / 2.0 * k1[0], z[1] + h / 2.0 * k1[1]],
-                );
-                let k3 = deriv(
-                    t + h / 2.0,
-                    [z[0] + h / 2.0 * k2[0], z[1] + h / 2.0 * k2[1]],
-                );
-                let k4 = deriv(t + h, [z[0] + h * k3[0], z[1] + h * k3[1]]);
-                for c in 0..2 {
-                    z[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c]);
-                }
-                t += h;
-                if t > settle {
-                    peak = peak.max(deriv(t, z)[1].abs());
-                }
-            }
-            peak / (amp * w * w)
-        };
-        let low = ratio(f_r / 20.0);
-        assert!((low - 1.0).abs() < 0.01, "well below f_r: {low}");
-        let at = ratio(f_r);
-        let expected = 1.0 / (2.0 * zeta);
-        assert!(
-            (at - expected).abs() < 0.02 * expected,
-            "at f_r: {at} vs {expected}"
-        );
     }
 }

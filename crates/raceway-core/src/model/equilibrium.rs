@@ -326,7 +326,8 @@ pub fn solve(params: &CaseParams) -> Result<Equilibrium, CaseError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::bearing::{InertialBearing, MasslessBearing};
+    use crate::model::bearing::InertialBearing;
+    use crate::model::massless::MasslessBearing;
     use crate::model::params::CaseSpec;
     use crate::solve::ode::OdeSystem;
 

@@ -7,7 +7,9 @@
 //! Knows nothing of integrators, sampling or spectra.
 //!
 //! Inside, imports run one way: `kinematics`, `hertz`, `defect` are leaves;
-//! `defect_path` tabulates a `defect`'s ball-centre path;
+//! `defect_path` tabulates a `defect`'s ball-centre path; `housing` (the
+//! mount and the sensor's laws) is a leaf; `defect_site` places the defect
+//! of a case; `invariants` (energy, momentum) reads `bearing`;
 //! `params` validates a spec with them; `bearing` and `equilibrium` read
 //! `params`; `batch` is `bearing` in lanes.
 
@@ -15,12 +17,16 @@ pub mod batch;
 pub mod bearing;
 pub mod defect;
 pub mod defect_path;
+pub(crate) mod defect_site;
 pub mod equilibrium;
 pub mod hertz;
+pub mod housing;
+mod invariants;
 pub mod kinematics;
+pub mod massless;
 pub mod params;
 
 pub use bearing::{
-    BearingCommon, ContactObserver, InertialBearing, MasslessBearing, X_ACCEL, Y_ACCEL,
-    state_scales,
+    BearingCommon, ContactObserver, InertialBearing, X_ACCEL, Y_ACCEL, state_scales,
 };
+pub use massless::MasslessBearing;

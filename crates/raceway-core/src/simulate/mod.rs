@@ -20,7 +20,8 @@ use rustfft::FftPlanner;
 
 use crate::error::CaseError;
 use crate::model::batch::{InertialBatch, LANES};
-use crate::model::bearing::{ContactObserver, InertialBearing, MasslessBearing, state_scales};
+use crate::model::bearing::{ContactObserver, InertialBearing, state_scales};
+use crate::model::massless::MasslessBearing;
 use crate::model::params::{BallModel, CaseParams};
 use crate::signal::features::{Features, spectral_features, time_stats};
 use crate::signal::sampling::Decimator;

@@ -1,0 +1,151 @@
+//! The classic 2-DOF model with massless balls (MODEL.md §5, `balls =
+//! "massless"`): δ_j = r_j − G_r/2 − w_i,j − w_o,j, Q_j = K⟨δ_j⟩^{3/2} with
+//! the series Hertz constant, the same inner-ring (and housing) equations as
+//! the inertial model. Shares [`BearingCommon`] and the per-ball scratch of
+//! [`crate::model::bearing`].
+
+use crate::model::bearing::{BallFrame, BearingCommon, ContactObserver, SMALL_BALLS, pos_pow15};
+use crate::model::params::{CaseParams, MAX_BALLS};
+use crate::solve::ode::OdeSystem;
+
+/// The 2-DOF model with massless balls: δ_j = r_j − G_r/2 − w(θ_j),
+/// Q_j = K⟨δ_j⟩^{3/2} with the series constant K.
+#[derive(Clone, Debug)]
+pub struct MasslessBearing {
+    common: BearingCommon,
+    series_k: f64,
+    half_clearance_m: f64,
+}
+
+impl MasslessBearing {
+    /// The model of `params` (whose `balls` is ignored: this is the massless model).
+    pub fn new(params: &CaseParams) -> MasslessBearing {
+        MasslessBearing {
+            common: BearingCommon::new(params),
+            series_k: params.hertz().series_n_per_m15,
+            half_clearance_m: 0.5 * params.spec().radial_clearance_m,
+        }
+    }
+
+    /// Shared geometry and forcing.
+    pub fn common_mut(&mut self) -> &mut BearingCommon {
+        &mut self.common
+    }
+}
+
+impl MasslessBearing {
+    /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force.
+    /// δ_j = r_j − G_r/2 − w_i,j − w_o,j; with a pedestal (`HOUSING`) r_j
+    /// is relative to the housing, which carries Σ Q_j (cos θ_j, sin θ_j).
+    #[inline(always)]
+    fn evaluate<
+        const TRACK_FORCE: bool,
+        const CAP: usize,
+        const ICAP: usize,
+        const HOUSING: bool,
+    >(
+        &self,
+        t_s: f64,
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> f64 {
+        let c = &self.common;
+        let mut frame = BallFrame::<CAP, ICAP, 0>::new(c.n_balls());
+        frame.fill(c, t_s);
+        let n = frame.n;
+        let h0 = 4;
+        let (x, yy) = if HOUSING {
+            (y[0] - y[h0], y[1] - y[h0 + 1])
+        } else {
+            (y[0], y[1])
+        };
+        let (k, g2) = (self.series_k, self.half_clearance_m);
+        let mut q_max = 0.0f64;
+        let (cos_t, sin_t, depth) = (&frame.cos_t[..n], &frame.sin_t[..n], &frame.depth[..n]);
+        let inner_depth = &frame.inner_depth[..if ICAP > 0 { n } else { 0 }];
+        let (fx_j, fy_j) = (&mut frame.fx[..n], &mut frame.fy[..n]);
+        for j in 0..n {
+            let (ct, st) = (cos_t[j], sin_t[j]);
+            let d = x * ct + yy * st - g2;
+            let d = if ICAP > 0 { d - inner_depth[j] } else { d };
+            let q = k * pos_pow15(d - depth[j]);
+            fx_j[j] = q * ct;
+            fy_j[j] = q * st;
+            if TRACK_FORCE {
+                q_max = q_max.max(q);
+            }
+        }
+        if HOUSING {
+            let mount = c.housing.as_ref().expect("HOUSING only with a housing");
+            let (sx, sy) = frame.finish_ring(c, t_s, y, dy, Some(h0));
+            c.finish_housing(mount, h0, sx, sy, y, dy);
+            c.finish_sensor(h0 + 4, h0, y, dy);
+        } else {
+            frame.finish_ring(c, t_s, y, dy, None);
+            c.finish_sensor(h0, h0, y, dy);
+        }
+        q_max
+    }
+
+    /// [`MasslessBearing::evaluate`] for this case's ball count, defect and
+    /// housing: the paper's shape inlined, the others out of line.
+    #[inline(always)]
+    fn dispatch<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        let c = &self.common;
+        if c.n_balls() <= SMALL_BALLS && !c.defect.has_inner() && c.housing.is_none() {
+            self.evaluate::<TRACK_FORCE, SMALL_BALLS, 0, false>(t_s, y, dy)
+        } else {
+            self.dispatch_other::<TRACK_FORCE>(t_s, y, dy)
+        }
+    }
+
+    /// The shapes other than the paper's, out of line.
+    #[inline(never)]
+    fn dispatch_other<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        const S: usize = SMALL_BALLS;
+        const M: usize = MAX_BALLS;
+        let c = &self.common;
+        match (c.n_balls() <= S, c.defect.has_inner(), c.housing.is_some()) {
+            (true, false, false) => self.evaluate::<TRACK_FORCE, S, 0, false>(t_s, y, dy),
+            (true, true, false) => self.evaluate::<TRACK_FORCE, S, S, false>(t_s, y, dy),
+            (true, false, true) => self.evaluate::<TRACK_FORCE, S, 0, true>(t_s, y, dy),
+            (true, true, true) => self.evaluate::<TRACK_FORCE, S, S, true>(t_s, y, dy),
+            (false, false, false) => self.evaluate::<TRACK_FORCE, M, 0, false>(t_s, y, dy),
+            (false, true, false) => self.evaluate::<TRACK_FORCE, M, M, false>(t_s, y, dy),
+            (false, false, true) => self.evaluate::<TRACK_FORCE, M, 0, true>(t_s, y, dy),
+            (false, true, true) => self.evaluate::<TRACK_FORCE, M, M, true>(t_s, y, dy),
+        }
+    }
+}
+
+impl OdeSystem for MasslessBearing {
+    fn dim(&self) -> usize {
+        self.common.layout(0).2
+    }
+
+    fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
+        self.dispatch::<false>(t_s, y, dy);
+    }
+}
+
+impl ContactObserver for MasslessBearing {
+    fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        self.dispatch::<true>(t_s, y, dy)
+    }
+
+    fn max_displacement_m(&self, y: &[f64]) -> f64 {
+        let (h0, s0, _) = self.common.layout(0);
+        y[..2]
+            .iter()
+            .chain(&y[h0..(h0 + 2).min(s0)])
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+    }
+
+    fn signal_index(&self) -> (usize, usize) {
+        self.common.signal_index(0)
+    }
+
+    fn sensor_gain(&self) -> f64 {
+        self.common.sensor_gain
+    }
+}
