@@ -23,6 +23,7 @@ pub mod hertz;
 pub mod housing;
 mod invariants;
 pub mod kinematics;
+mod literal_tests;
 pub mod massless;
 pub mod params;
 
