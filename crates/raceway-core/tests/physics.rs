@@ -391,3 +391,49 @@ fn stroboscopic_section_separates_periodic_from_non_periodic_responses() {
         assert!(spread > 1e-3, "1200 rpm, {amp} um: spread {spread} um");
     }
 }
+
+/// MODEL.md §4, §7: each defect location has its own envelope line. A flat
+/// 3° spall, 20 µm deep, at 1200 rpm (e = 0, the ball-centre path): the
+/// largest of the envelope lines at BPFO, BPFI and 2 × BSF is BPFO for an
+/// outer-race defect, BPFI for an inner-ring one and 2 × BSF for a ball
+/// one; a healthy bearing's BPFI and 2 × BSF envelope lines are far below
+/// the defective ones.
+#[test]
+fn each_defect_location_has_its_own_envelope_line() {
+    use raceway_core::model::defect::{DefectLocation, DefectProfile};
+    let run = |location: DefectLocation, amplitude_um: f64| {
+        let mut s = CaseSpec::paper_table1(1200.0);
+        s.unbalance_eccentricity_m = 0.0;
+        s.defect_profile = DefectProfile::Flat;
+        s.defect_arc_rad = 3f64.to_radians();
+        s.defect_amplitude_m = amplitude_um * 1e-6;
+        s.defect_location = location;
+        let f = simulate(
+            &CaseParams::new(s).unwrap(),
+            &SolverConfig::contract_defaults(),
+        )
+        .unwrap()
+        .features;
+        [
+            f.env_bpfo_amp_ms2sq,
+            f.env_bpfi_amp_ms2sq,
+            f.env_bsf2_amp_ms2sq,
+        ]
+    };
+    let largest = |e: [f64; 3]| (0..3).max_by(|&a, &b| e[a].total_cmp(&e[b])).unwrap();
+    let outer = run(DefectLocation::Outer, 20.0);
+    let inner = run(DefectLocation::Inner, 20.0);
+    let ball = run(DefectLocation::Ball, 20.0);
+    let healthy = run(DefectLocation::Outer, 0.0);
+    assert_eq!(largest(outer), 0, "outer: {outer:?}");
+    assert_eq!(largest(inner), 1, "inner: {inner:?}");
+    assert_eq!(largest(ball), 2, "ball: {ball:?}");
+    assert!(
+        healthy[1] < 0.01 * inner[1],
+        "healthy {healthy:?} vs inner {inner:?}"
+    );
+    assert!(
+        healthy[2] < 0.01 * ball[2],
+        "healthy {healthy:?} vs ball {ball:?}"
+    );
+}
