@@ -437,3 +437,159 @@ fn each_defect_location_has_its_own_envelope_line() {
         "healthy {healthy:?} vs ball {ball:?}"
     );
 }
+
+/// A healthy bearing on the default pedestal with its cage held still,
+/// started from `initial_state_of` (MODEL.md §9), displaced by `dy_m`.
+fn still_cage_pedestal(mut spec: CaseSpec, dy_m: f64) -> (InertialBearing, Vec<f64>) {
+    use raceway_core::model::params::{Housing, Pedestal};
+    if spec.housing == raceway_core::model::params::Housing::Rigid {
+        spec.housing = Housing::Pedestal(Pedestal::model_defaults());
+    }
+    let params = CaseParams::new(spec).unwrap();
+    let eq = equilibrium::solve(&params).unwrap();
+    let mut model = InertialBearing::new(&params);
+    model.common_mut().set_cage_speed_rad_s(0.0);
+    let mut y0 = eq.initial_state_of(&params);
+    y0[1] += dy_m;
+    (model, y0)
+}
+
+/// MODEL.md §9's start: the housing at W/k_h, and no transient beyond 1e-6
+/// of W over the first settle (0.1 s) with the cage held still (a healthy,
+/// balanced bearing, so that nothing else moves it).
+#[test]
+fn pedestal_starts_static_with_the_housing_at_w_over_k() {
+    let spec = healthy_spec(1200.0);
+    let (model, y0) = still_cage_pedestal(spec.clone(), 0.0);
+    let n = spec.n_balls;
+    let h0 = 4 + 2 * n;
+    let k_h = 1.51e7;
+    assert!(
+        (y0[h0 + 1] - spec.load_n / k_h).abs() < 1e-15,
+        "{}",
+        y0[h0 + 1]
+    );
+    let mut rk = Rk4::new(model.dim());
+    let mut y = y0.clone();
+    let step = 1e-6;
+    let mut worst = 0.0f64;
+    for i in 0..100_000u64 {
+        rk.step(&model, i as f64 * step, &mut y, step);
+        if i % 100 == 0 {
+            worst = worst.max((k_h * y[h0 + 1] - spec.load_n).abs());
+        }
+    }
+    assert!(worst < 1e-6 * spec.load_n, "mount force moved by {worst} N");
+}
+
+/// With the cage held still, W = F_u = 0 and every damping zero, the energy
+/// (kinetic, Hertz, mount) is conserved as the rigid test measures it (drift
+/// below 1e-3 of the oscillation energy at 1 µs); with
+/// k_h = 0 too, the momentum of ring, housing and balls is conserved to
+/// 1e-9 of its scale.
+#[test]
+fn undamped_pedestal_conserves_energy_and_free_momentum() {
+    use raceway_core::model::params::{Housing, Pedestal};
+    let mut spec = healthy_spec(1200.0);
+    spec.load_n = 0.0;
+    spec.inner_damping_ns_per_m = 0.0;
+    spec.ball_damping_ns_per_m = 0.0;
+    let mut pedestal = Pedestal::model_defaults();
+    pedestal.damping_ns_per_m = 0.0;
+    spec.housing = Housing::Pedestal(pedestal);
+    // Unloaded, the balls sit on the outer race with clearance: push the
+    // ring 8 µm into them so that the contacts carry load and oscillate.
+    let (model, y0) = still_cage_pedestal(spec.clone(), 8.0e-6);
+    let (_, y_eq) = still_cage_pedestal(spec.clone(), 0.0);
+    let e0 = model.energy_j(0.0, &y0);
+    let oscillation_energy = e0 - model.energy_j(0.0, &y_eq);
+    assert!(oscillation_energy > 0.0);
+    let drift = |h: f64| {
+        let n = (0.05 / h).round() as u64;
+        let mut rk = Rk4::new(model.dim());
+        let mut y = y0.clone();
+        let mut worst = 0.0f64;
+        for i in 0..n {
+            rk.step(&model, i as f64 * h, &mut y, h);
+            if i % 50 == 0 {
+                worst = worst.max((model.energy_j(0.0, &y) - e0).abs());
+            }
+        }
+        worst
+    };
+    let (d1, d05) = (drift(1e-6), drift(0.5e-6));
+    assert!(
+        d1 < 1e-3 * oscillation_energy,
+        "drift {d1:e} J of {oscillation_energy:e} J"
+    );
+    // Unloaded, the contacts open and close as the ring oscillates in its
+    // clearance, and ⟨δ⟩^{3/2} has no second derivative at δ = 0: RK4 is of
+    // second order across those instants (the rigid test, held under W, is
+    // smooth and of fourth order). Halving the step still cuts the drift.
+    assert!(
+        d1 / d05 >= 3.0,
+        "halving the step cut the drift only {}x",
+        d1 / d05
+    );
+
+    // k_h = 0: no force from the ground at all.
+    pedestal.stiffness_n_per_m = 0.0;
+    spec.housing = Housing::Pedestal(pedestal);
+    let (model, mut y) = still_cage_pedestal(spec, 8.0e-6);
+    y[2] = 0.01; // and a push along x
+    let (px0, py0) = model.momentum_ns(0.0, &y);
+    let scale = 0.2093 * 0.01 + 0.2093 * (y[3].abs() + 1e-3);
+    let mut rk = Rk4::new(model.dim());
+    let mut worst = 0.0f64;
+    for i in 0..20_000u64 {
+        rk.step(&model, i as f64 * 1e-6, &mut y, 1e-6);
+        let (px, py) = model.momentum_ns(0.0, &y);
+        worst = worst.max((px - px0).abs()).max((py - py0).abs());
+    }
+    assert!(
+        worst < 1e-9 * scale,
+        "momentum moved by {worst:e} N·s (scale {scale:e})"
+    );
+}
+
+/// A very stiff, heavy pedestal reproduces the rigid housing's inner-ring
+/// features to 1e-3 (the default case at 1200 rpm, RK4 at 1 µs).
+#[test]
+fn a_stiff_heavy_pedestal_is_a_rigid_housing() {
+    use raceway_core::model::params::{Housing, Pedestal};
+    let rigid_spec = CaseSpec::paper_table1(1200.0);
+    let mut stiff = rigid_spec.clone();
+    stiff.housing = Housing::Pedestal(Pedestal {
+        mass_kg: 1.0e4,
+        stiffness_n_per_m: 1.0e11,
+        damping_ns_per_m: 2.0e7,
+    });
+    let cfg = SolverConfig::contract_defaults();
+    let a = simulate(&CaseParams::new(rigid_spec).unwrap(), &cfg)
+        .unwrap()
+        .features;
+    let b = simulate(&CaseParams::new(stiff).unwrap(), &cfg)
+        .unwrap()
+        .features;
+    for (name, x, y) in [
+        ("rms_ms2", a.rms_ms2, b.rms_ms2),
+        ("kurtosis", a.kurtosis, b.kurtosis),
+        (
+            "bpfo_peak_amp_ms2",
+            a.bpfo_peak_amp_ms2,
+            b.bpfo_peak_amp_ms2,
+        ),
+        (
+            "env_bpfo_amp_ms2sq",
+            a.env_bpfo_amp_ms2sq,
+            b.env_bpfo_amp_ms2sq,
+        ),
+        (
+            "max_contact_force_n",
+            a.max_contact_force_n,
+            b.max_contact_force_n,
+        ),
+    ] {
+        assert!(rel(x, y) < 1e-3, "{name}: rigid {x} vs stiff pedestal {y}");
+    }
+}
