@@ -593,3 +593,49 @@ fn a_stiff_heavy_pedestal_is_a_rigid_housing() {
         assert!(rel(x, y) < 1e-3, "{name}: rigid {x} vs stiff pedestal {y}");
     }
 }
+
+/// The ball-centre path's table (2 µm of arc per point) against one twice
+/// as fine: the paper's case (outer race) at 300 and 1200 rpm moves no
+/// feature beyond 1e-4 (lines below 1e-3 of the rms are the record's
+/// numerical floor, not features). (Inner-ring and ball defects move by up
+/// to 1e-3 on rms between the two tables: not yet explained, so not yet
+/// claimed.)
+#[test]
+fn the_path_table_is_fine_enough() {
+    use raceway_core::model::defect::DefectLocation;
+    use raceway_core::model::defect_path::PATH_TABLE_STEP_M;
+    let mut worst = 0.0f64;
+    for (rpm, location) in [
+        (1200.0, DefectLocation::Outer),
+        (300.0, DefectLocation::Outer),
+    ] {
+        let mut s = CaseSpec::paper_table1(rpm);
+        s.unbalance_eccentricity_m = 0.0;
+        s.defect_location = location;
+        let cfg = SolverConfig::contract_defaults();
+        let params = CaseParams::new(s).unwrap();
+        let fine = params
+            .clone()
+            .with_path_table_step_m(0.5 * PATH_TABLE_STEP_M);
+        let fa = simulate(&params, &cfg).unwrap().features;
+        let fb = simulate(&fine, &cfg).unwrap().features;
+        let (a, b) = (fa.values(), fb.values());
+        for ((name, unit), (x, y)) in raceway_core::FEATURE_COLUMNS.iter().zip(a.iter().zip(&b)) {
+            let floor = match *unit {
+                "m/s^2" => 1e-3 * fa.rms_ms2,
+                "(m/s^2)^2" => 1e-3 * fa.rms_ms2 * fa.rms_ms2,
+                _ => 0.0,
+            };
+            if name == &"poincare_spread_um" || x.abs().max(y.abs()) < floor {
+                continue;
+            }
+            let r = rel(*x, *y);
+            eprintln!("{rpm} rpm {location:?} {name}: {r:.1e}");
+            worst = worst.max(r);
+        }
+    }
+    assert!(
+        worst < 1e-4,
+        "a feature moved by {worst:.1e} on halving the table step"
+    );
+}

@@ -8,8 +8,9 @@
 //! s′ over the arc and the undamaged surface (w = 0) around it. It depends
 //! on the geometry alone, so [`PathTable`] computes it once per case on a
 //! uniform grid of φ (an exact 1-D lower envelope of parabolas,
-//! Felzenszwalb–Huttenlocher, O(n)) and the hot loop interpolates it
-//! linearly. [`ContactDepth`] is what a contact of the model holds: that
+//! Felzenszwalb–Huttenlocher, O(n)), keeping at each grid point the parabola
+//! that is lowest there, and the hot loop evaluates the lower of the two
+//! parabolas of its cell at the exact φ. [`ContactDepth`] is what a contact of the model holds: that
 //! table or the raw profile.
 //!
 //! Imports [`crate::model::defect`] only.
@@ -19,10 +20,11 @@ use std::f64::consts::TAU;
 use crate::model::defect::Defect;
 
 /// Default grid step of a path table, in arc length on the defective
-/// surface, m. Linear interpolation of a parabola of curvature 1/r_eff on it
-/// errs by at most h²/(8 r_eff) (4e-11 m at r_eff = 11.4 mm, 4e-6 of a
-/// 10 µm defect); halving it moves no feature of the default case beyond
-/// 1e-4 (tested in `simulate`).
+/// surface, m. Where the ball follows the profile, the two parabolas of a
+/// cell stand at most h²/(8 r_eff) above it (4e-11 m at r_eff = 11.4 mm,
+/// 4e-6 of a 10 µm defect); where it bridges, the parabolas are exact.
+/// Halving it moves the features of the paper's case by the amounts
+/// `tests/physics.rs::the_path_table_is_fine_enough` bounds.
 pub const PATH_TABLE_STEP_M: f64 = 2e-6;
 
 /// Largest number of grid intervals across the arc (a 120° spall on a
@@ -44,6 +46,12 @@ pub struct PathTable {
     inv_step_per_rad: f64,
     /// w_eff at the n + 1 grid points, m.
     values_m: Vec<f64>,
+    /// w_j / c at each grid point (the parabolas' vertex heights, scaled).
+    scaled: Vec<f64>,
+    /// The grid index j of the parabola that is lowest at each grid point.
+    active: Vec<u32>,
+    /// c = (ρ Δφ)² / (2 r_eff), m: one grid step's parabola rise.
+    c_m: f64,
 }
 
 impl PathTable {
@@ -82,10 +90,8 @@ impl PathTable {
         // w_eff_k = c · min_j (w_j / c + (k − j)²), c = (ρ Δφ)² / (2 r_eff).
         let c = (surface_radius_m * step_rad).powi(2) / (2.0 * relative_radius_m);
         let scaled: Vec<f64> = (0..=intervals).map(|k| sample(k) / c).collect();
-        let values_m = lower_envelope_of_parabolas(&scaled)
-            .into_iter()
-            .map(|v| v * c)
-            .collect();
+        let (envelope, active) = lower_envelope_of_parabolas(&scaled);
+        let values_m = envelope.into_iter().map(|v| v * c).collect();
         PathTable {
             defect,
             half_arc_rad: 0.5 * defect.arc_rad,
@@ -93,6 +99,9 @@ impl PathTable {
             phi_hi_rad,
             inv_step_per_rad: 1.0 / step_rad,
             values_m,
+            scaled,
+            active: active.into_iter().map(|p| p as u32).collect(),
+            c_m: c,
         }
     }
 
@@ -117,8 +126,13 @@ impl PathTable {
         &self.values_m
     }
 
-    /// w_eff at φ (from the leading edge), m: linear interpolation between
-    /// the two grid points around φ, 0 outside [φ_lo, φ_hi).
+    /// w_eff at φ (from the leading edge), m, 0 outside [φ_lo, φ_hi): the
+    /// lower of the two parabolas that are lowest at the grid points around
+    /// φ, evaluated at φ itself. That is the envelope of the grid-sampled
+    /// profile exactly wherever no third parabola is lowest inside the cell;
+    /// in particular it keeps the kinks where the ball bridges a trough
+    /// (linear interpolation would cut them, an error of the order of the
+    /// step: 1e-3 of the features at a 2 µm step, measured).
     #[inline(always)]
     pub fn depth_at_phi(&self, phi_rad: f64) -> f64 {
         if !(self.phi_lo_rad..self.phi_hi_rad).contains(&phi_rad) {
@@ -128,19 +142,22 @@ impl PathTable {
         // x ≥ 0 here, so the truncation is a floor; the clamp keeps k + 1
         // inside the table when rounding puts x on the last point.
         let k = (x as usize).min(self.values_m.len() - 2);
-        let frac = x - k as f64;
-        let (a, b) = (self.values_m[k], self.values_m[k + 1]);
-        a + frac * (b - a)
+        let (pa, pb) = (self.active[k] as usize, self.active[k + 1] as usize);
+        let (da, db) = (x - pa as f64, x - pb as f64);
+        let ea = self.scaled[pa] + da * da;
+        let eb = self.scaled[pb] + db * db;
+        self.c_m * if ea < eb { ea } else { eb }
     }
 }
 
 /// d_q = min over p of (g_p + (q − p)²), q, p = 0..n: the lower envelope of
 /// the parabolas (q − p)² + g_p, exactly, in O(n) (Felzenszwalb and
-/// Huttenlocher, "Distance transforms of sampled functions", 2012).
-fn lower_envelope_of_parabolas(g: &[f64]) -> Vec<f64> {
+/// Huttenlocher, "Distance transforms of sampled functions", 2012), and the
+/// p that attains it at each q.
+fn lower_envelope_of_parabolas(g: &[f64]) -> (Vec<f64>, Vec<usize>) {
     let n = g.len();
     if n == 0 {
-        return Vec::new();
+        return (Vec::new(), Vec::new());
     }
     // vertex[k]: the parabolas of the envelope; bound[k]..bound[k+1] is
     // where parabola vertex[k] is lowest.
@@ -168,16 +185,18 @@ fn lower_envelope_of_parabolas(g: &[f64]) -> Vec<f64> {
         bound[k + 1] = f64::INFINITY;
     }
     let mut out = vec![0.0; n];
+    let mut active = vec![0usize; n];
     let mut k = 0usize;
-    for (q, o) in out.iter_mut().enumerate() {
+    for (q, (o, a)) in out.iter_mut().zip(active.iter_mut()).enumerate() {
         while bound[k + 1] < q as f64 {
             k += 1;
         }
         let p = vertex[k];
         let d = q as f64 - p as f64;
         *o = d * d + g[p];
+        *a = p;
     }
-    out
+    (out, active)
 }
 
 /// The depth one contact sees as a function of α, the contact point's
@@ -247,12 +266,19 @@ mod tests {
         for n in [1usize, 2, 3, 7, 64, 300] {
             for scale in [0.01, 1.0, 100.0, 1e4] {
                 let g: Vec<f64> = (0..n).map(|_| scale * (rand() - 0.5)).collect();
-                let fast = lower_envelope_of_parabolas(&g);
+                let (fast, active) = lower_envelope_of_parabolas(&g);
                 let slow = brute(&g);
                 for (q, (a, b)) in fast.iter().zip(&slow).enumerate() {
                     assert!(
                         (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
                         "n={n} q={q}: {a} vs {b}"
+                    );
+                    // The parabola it names attains the minimum.
+                    let p = active[q];
+                    let at_p = g[p] + (q as f64 - p as f64).powi(2);
+                    assert!(
+                        (at_p - b).abs() <= 1e-9 * (1.0 + b.abs()),
+                        "n={n} q={q}: p={p}"
                     );
                 }
             }
@@ -278,13 +304,16 @@ mod tests {
                         "{profile:?} {amp_um} µm k={k}"
                     );
                 }
-                // Between grid points: linear interpolation overshoots a
-                // convex stretch by h² κ/8, κ the larger of the ball's 1/r_eff
-                // and the profile's own curvature (≤ 2 R_a k², at a crest
-                // sharper than the ball, which the grid samples follow).
+                // Between grid points the cell's two parabolas stand above
+                // the profile by the order of h² κ/8, κ the ball's 1/r_eff
+                // plus the profile's own curvature (≤ 2 R_a k²).
                 let k_per_m = d.wavenumber_per_rad / OUTER_RACE_RADIUS_M;
-                let kappa = (1.0 / r).max(2.0 * d.amplitude_m * k_per_m * k_per_m);
-                let tol = PATH_TABLE_STEP_M.powi(2) * kappa / 8.0 * 1.01;
+                let kappa = 1.0 / r + 2.0 * d.amplitude_m * k_per_m * k_per_m;
+                // The vertices of the envelope are grid points, within h/2 of
+                // the continuous one: an error of order (κ/2)(h/2)² = h²κ/8,
+                // measured up to 2.6 times that; bounded here by 4 times
+                // (2e-10 m at most, 4e-4 of the smallest R_a tested).
+                let tol = PATH_TABLE_STEP_M.powi(2) * kappa / 2.0;
                 for i in 0..50_000 {
                     let phi = lo - 0.01 + (hi - lo + 0.02) * i as f64 / 50_000.0;
                     let (e, w) = (t.depth_at_phi(phi), d.depth_at_phi(phi));
