@@ -97,6 +97,23 @@ fn adaptive_pair_meets_its_tolerance_against_a_tighter_run() {
     }
 }
 
+/// The largest |E(t) − E(0)| of RK4 at `step_s` from `y0` over `duration_s`
+/// (every 50th step and the last), J.
+fn energy_drift_j(model: &InertialBearing, y0: &[f64], step_s: f64, duration_s: f64) -> f64 {
+    let e0 = model.energy_j(0.0, y0);
+    let n = (duration_s / step_s).round() as u64;
+    let mut rk = Rk4::new(model.dim());
+    let mut y = y0.to_vec();
+    let mut worst = 0.0f64;
+    for i in 0..n {
+        rk.step(model, i as f64 * step_s, &mut y, step_s);
+        if i % 50 == 0 {
+            worst = worst.max((model.energy_j(0.0, &y) - e0).abs());
+        }
+    }
+    worst.max((model.energy_j(0.0, &y) - e0).abs())
+}
+
 #[test]
 fn undamped_still_cage_conserves_energy_to_fourth_order() {
     let mut spec = healthy_spec(1200.0);
@@ -108,19 +125,7 @@ fn undamped_still_cage_conserves_energy_to_fourth_order() {
     let e0 = model.energy_j(0.0, &y0);
     let oscillation_energy = e0 - e_eq;
     assert!(oscillation_energy > 0.0);
-    let drift = |h: f64| {
-        let n = (0.1 / h).round() as u64;
-        let mut rk = Rk4::new(model.dim());
-        let mut y = y0.clone();
-        let mut worst = 0.0f64;
-        for i in 0..n {
-            rk.step(&model, i as f64 * h, &mut y, h);
-            if i % 50 == 0 {
-                worst = worst.max((model.energy_j(0.0, &y) - e0).abs());
-            }
-        }
-        worst.max((model.energy_j(0.0, &y) - e0).abs())
-    };
+    let drift = |h: f64| energy_drift_j(&model, &y0, h, 0.1);
     let (d1, d05) = (drift(1e-6), drift(0.5e-6));
     assert!(
         d1 < 1e-3 * oscillation_energy,
@@ -504,19 +509,7 @@ fn undamped_pedestal_conserves_energy_and_free_momentum() {
     let e0 = model.energy_j(0.0, &y0);
     let oscillation_energy = e0 - model.energy_j(0.0, &y_eq);
     assert!(oscillation_energy > 0.0);
-    let drift = |h: f64| {
-        let n = (0.05 / h).round() as u64;
-        let mut rk = Rk4::new(model.dim());
-        let mut y = y0.clone();
-        let mut worst = 0.0f64;
-        for i in 0..n {
-            rk.step(&model, i as f64 * h, &mut y, h);
-            if i % 50 == 0 {
-                worst = worst.max((model.energy_j(0.0, &y) - e0).abs());
-            }
-        }
-        worst
-    };
+    let drift = |h: f64| energy_drift_j(&model, &y0, h, 0.05);
     let (d1, d05) = (drift(1e-6), drift(0.5e-6));
     assert!(
         d1 < 1e-3 * oscillation_energy,

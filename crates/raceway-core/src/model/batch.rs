@@ -139,7 +139,7 @@ impl<const L: usize> InertialBatch<L> {
         };
         let defect: [LaneDefect; L] = std::array::from_fn(|l| {
             let site = &lanes[l].common.defect;
-            if site.healthy {
+            if site.is_healthy() {
                 return LaneDefect::Healthy;
             }
             match race_depth(&lanes[l]) {

@@ -166,7 +166,7 @@ impl BearingCommon {
     pub(crate) fn defect_depth(&self, t_s: f64) -> Option<DefectHit> {
         let site = &self.defect;
         match site.location {
-            _ if site.healthy => None,
+            _ if site.is_healthy() => None,
             DefectLocation::Outer | DefectLocation::Inner => {
                 // The arc is no wider than the ball spacing (validated), so
                 // at most one ball is inside it: the one whose angle from
@@ -422,7 +422,70 @@ impl BearingCommon {
     }
 }
 
-impl InertialBearing {
+/// A ball model whose evaluation is monomorphised on the case's shape: the
+/// ball buffers' capacity `CAP`, the inner-contact depths (`ICAP` > 0) and
+/// the pedestal (`HCAP` > 0).
+pub(crate) trait ShapedModel {
+    /// Shared geometry and forcing.
+    fn common(&self) -> &BearingCommon;
+
+    /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force.
+    fn evaluate<const TRACK_FORCE: bool, const CAP: usize, const ICAP: usize, const HCAP: usize>(
+        &self,
+        t_s: f64,
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> f64;
+}
+
+/// [`ShapedModel::evaluate`] for the case's ball count, defect and housing
+/// (one predictable branch per call). The paper's shape (up to 16 balls, a
+/// defect off the inner contact, a rigid housing) is inlined into the
+/// integrator; the other shapes are one call away, so that each integrator
+/// holds one copy of the contact loop, not eight.
+#[inline(always)]
+pub(crate) fn dispatch<M: ShapedModel, const TRACK_FORCE: bool>(
+    model: &M,
+    t_s: f64,
+    y: &[f64],
+    dy: &mut [f64],
+) -> f64 {
+    let c = model.common();
+    if c.n_balls() <= SMALL_BALLS && !c.defect.has_inner() && c.housing.is_none() {
+        model.evaluate::<TRACK_FORCE, SMALL_BALLS, 0, 0>(t_s, y, dy)
+    } else {
+        dispatch_other::<M, TRACK_FORCE>(model, t_s, y, dy)
+    }
+}
+
+/// The shapes other than the paper's, out of line.
+#[inline(never)]
+fn dispatch_other<M: ShapedModel, const TRACK_FORCE: bool>(
+    model: &M,
+    t_s: f64,
+    y: &[f64],
+    dy: &mut [f64],
+) -> f64 {
+    const S: usize = SMALL_BALLS;
+    const L: usize = MAX_BALLS;
+    let c = model.common();
+    match (c.n_balls() <= S, c.defect.has_inner(), c.housing.is_some()) {
+        (true, false, false) => model.evaluate::<TRACK_FORCE, S, 0, 0>(t_s, y, dy),
+        (true, true, false) => model.evaluate::<TRACK_FORCE, S, S, 0>(t_s, y, dy),
+        (true, false, true) => model.evaluate::<TRACK_FORCE, S, 0, S>(t_s, y, dy),
+        (true, true, true) => model.evaluate::<TRACK_FORCE, S, S, S>(t_s, y, dy),
+        (false, false, false) => model.evaluate::<TRACK_FORCE, L, 0, 0>(t_s, y, dy),
+        (false, true, false) => model.evaluate::<TRACK_FORCE, L, L, 0>(t_s, y, dy),
+        (false, false, true) => model.evaluate::<TRACK_FORCE, L, 0, L>(t_s, y, dy),
+        (false, true, true) => model.evaluate::<TRACK_FORCE, L, L, L>(t_s, y, dy),
+    }
+}
+
+impl ShapedModel for InertialBearing {
+    fn common(&self) -> &BearingCommon {
+        &self.common
+    }
+
     /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force
     /// (else 0). One body serves the integrator and the observer, chosen at
     /// compile time, as are the inner-contact depths (`ICAP` > 0) and the
@@ -501,39 +564,6 @@ impl InertialBearing {
         }
         q_max
     }
-
-    /// [`InertialBearing::evaluate`] for this case's ball count, defect and
-    /// housing (one predictable branch per call). The paper's shape (up to
-    /// 16 balls, a defect off the inner contact, a rigid housing) is inlined
-    /// into the integrator; the other shapes are one call away, so that
-    /// each integrator holds one copy of the contact loop, not eight.
-    #[inline(always)]
-    fn dispatch<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        let c = &self.common;
-        if c.n_balls() <= SMALL_BALLS && !c.defect.has_inner() && c.housing.is_none() {
-            self.evaluate::<TRACK_FORCE, SMALL_BALLS, 0, 0>(t_s, y, dy)
-        } else {
-            self.dispatch_other::<TRACK_FORCE>(t_s, y, dy)
-        }
-    }
-
-    /// The shapes other than the paper's, out of line.
-    #[inline(never)]
-    fn dispatch_other<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        const S: usize = SMALL_BALLS;
-        const M: usize = MAX_BALLS;
-        let c = &self.common;
-        match (c.n_balls() <= S, c.defect.has_inner(), c.housing.is_some()) {
-            (true, false, false) => self.evaluate::<TRACK_FORCE, S, 0, 0>(t_s, y, dy),
-            (true, true, false) => self.evaluate::<TRACK_FORCE, S, S, 0>(t_s, y, dy),
-            (true, false, true) => self.evaluate::<TRACK_FORCE, S, 0, S>(t_s, y, dy),
-            (true, true, true) => self.evaluate::<TRACK_FORCE, S, S, S>(t_s, y, dy),
-            (false, false, false) => self.evaluate::<TRACK_FORCE, M, 0, 0>(t_s, y, dy),
-            (false, true, false) => self.evaluate::<TRACK_FORCE, M, M, 0>(t_s, y, dy),
-            (false, false, true) => self.evaluate::<TRACK_FORCE, M, 0, M>(t_s, y, dy),
-            (false, true, true) => self.evaluate::<TRACK_FORCE, M, M, M>(t_s, y, dy),
-        }
-    }
 }
 
 impl OdeSystem for InertialBearing {
@@ -542,7 +572,7 @@ impl OdeSystem for InertialBearing {
     }
 
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
-        self.dispatch::<false>(t_s, y, dy);
+        dispatch::<Self, false>(self, t_s, y, dy);
     }
 }
 
@@ -566,7 +596,7 @@ pub trait ContactObserver: OdeSystem {
 
 impl ContactObserver for InertialBearing {
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        self.dispatch::<true>(t_s, y, dy)
+        dispatch::<Self, true>(self, t_s, y, dy)
     }
 
     fn max_displacement_m(&self, y: &[f64]) -> f64 {

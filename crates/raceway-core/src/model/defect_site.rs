@@ -11,8 +11,6 @@ use crate::model::params::CaseParams;
 #[derive(Clone, Debug)]
 pub(crate) struct DefectSite {
     pub(crate) location: DefectLocation,
-    /// R_a = 0: no contact sees anything.
-    pub(crate) healthy: bool,
     /// The rate of the angle that moves the defect past the balls, rad/s:
     /// ω_c (outer), ω_c − ω_s (inner), ω_b = 2π BSF (ball, the spin of
     /// ball 1 relative to the cage).
@@ -40,7 +38,6 @@ impl DefectSite {
         let (outer, inner) = params.contact_depths();
         DefectSite {
             location: s.defect_location,
-            healthy: outer.is_none() && inner.is_none(),
             rate_rad_s: match s.defect_location {
                 DefectLocation::Outer => k.cage_speed_rad_s,
                 DefectLocation::Inner => k.cage_speed_rad_s - k.shaft_speed_rad_s,
@@ -50,6 +47,12 @@ impl DefectSite {
             outer,
             inner,
         }
+    }
+
+    /// True for a healthy bearing (R_a = 0): no contact sees anything.
+    #[inline(always)]
+    pub(crate) fn is_healthy(&self) -> bool {
+        self.outer.is_none() && self.inner.is_none()
     }
 
     /// True when the defect can touch the inner contact.

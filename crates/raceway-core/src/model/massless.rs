@@ -4,8 +4,10 @@
 //! the inertial model. Shares [`BearingCommon`] and the per-ball scratch of
 //! [`crate::model::bearing`].
 
-use crate::model::bearing::{BallFrame, BearingCommon, ContactObserver, SMALL_BALLS, pos_pow15};
-use crate::model::params::{CaseParams, MAX_BALLS};
+use crate::model::bearing::{
+    BallFrame, BearingCommon, ContactObserver, ShapedModel, dispatch, pos_pow15,
+};
+use crate::model::params::CaseParams;
 use crate::solve::ode::OdeSystem;
 
 /// The 2-DOF model with massless balls: δ_j = r_j − G_r/2 − w(θ_j),
@@ -33,17 +35,16 @@ impl MasslessBearing {
     }
 }
 
-impl MasslessBearing {
+impl ShapedModel for MasslessBearing {
+    fn common(&self) -> &BearingCommon {
+        &self.common
+    }
+
     /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force.
-    /// δ_j = r_j − G_r/2 − w_i,j − w_o,j; with a pedestal (`HOUSING`) r_j
+    /// δ_j = r_j − G_r/2 − w_i,j − w_o,j; with a pedestal (`HCAP` > 0) r_j
     /// is relative to the housing, which carries Σ Q_j (cos θ_j, sin θ_j).
     #[inline(always)]
-    fn evaluate<
-        const TRACK_FORCE: bool,
-        const CAP: usize,
-        const ICAP: usize,
-        const HOUSING: bool,
-    >(
+    fn evaluate<const TRACK_FORCE: bool, const CAP: usize, const ICAP: usize, const HCAP: usize>(
         &self,
         t_s: f64,
         y: &[f64],
@@ -54,7 +55,7 @@ impl MasslessBearing {
         frame.fill(c, t_s);
         let n = frame.n;
         let h0 = 4;
-        let (x, yy) = if HOUSING {
+        let (x, yy) = if HCAP > 0 {
             (y[0] - y[h0], y[1] - y[h0 + 1])
         } else {
             (y[0], y[1])
@@ -75,8 +76,8 @@ impl MasslessBearing {
                 q_max = q_max.max(q);
             }
         }
-        if HOUSING {
-            let mount = c.housing.as_ref().expect("HOUSING only with a housing");
+        if HCAP > 0 {
+            let mount = c.housing.as_ref().expect("HCAP > 0 only with a housing");
             let (sx, sy) = frame.finish_ring(c, t_s, y, dy, Some(h0));
             c.finish_housing(mount, h0, sx, sy, y, dy);
             c.finish_sensor(h0 + 4, h0, y, dy);
@@ -86,36 +87,6 @@ impl MasslessBearing {
         }
         q_max
     }
-
-    /// [`MasslessBearing::evaluate`] for this case's ball count, defect and
-    /// housing: the paper's shape inlined, the others out of line.
-    #[inline(always)]
-    fn dispatch<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        let c = &self.common;
-        if c.n_balls() <= SMALL_BALLS && !c.defect.has_inner() && c.housing.is_none() {
-            self.evaluate::<TRACK_FORCE, SMALL_BALLS, 0, false>(t_s, y, dy)
-        } else {
-            self.dispatch_other::<TRACK_FORCE>(t_s, y, dy)
-        }
-    }
-
-    /// The shapes other than the paper's, out of line.
-    #[inline(never)]
-    fn dispatch_other<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        const S: usize = SMALL_BALLS;
-        const M: usize = MAX_BALLS;
-        let c = &self.common;
-        match (c.n_balls() <= S, c.defect.has_inner(), c.housing.is_some()) {
-            (true, false, false) => self.evaluate::<TRACK_FORCE, S, 0, false>(t_s, y, dy),
-            (true, true, false) => self.evaluate::<TRACK_FORCE, S, S, false>(t_s, y, dy),
-            (true, false, true) => self.evaluate::<TRACK_FORCE, S, 0, true>(t_s, y, dy),
-            (true, true, true) => self.evaluate::<TRACK_FORCE, S, S, true>(t_s, y, dy),
-            (false, false, false) => self.evaluate::<TRACK_FORCE, M, 0, false>(t_s, y, dy),
-            (false, true, false) => self.evaluate::<TRACK_FORCE, M, M, false>(t_s, y, dy),
-            (false, false, true) => self.evaluate::<TRACK_FORCE, M, 0, true>(t_s, y, dy),
-            (false, true, true) => self.evaluate::<TRACK_FORCE, M, M, true>(t_s, y, dy),
-        }
-    }
 }
 
 impl OdeSystem for MasslessBearing {
@@ -124,13 +95,13 @@ impl OdeSystem for MasslessBearing {
     }
 
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
-        self.dispatch::<false>(t_s, y, dy);
+        dispatch::<Self, false>(self, t_s, y, dy);
     }
 }
 
 impl ContactObserver for MasslessBearing {
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
-        self.dispatch::<true>(t_s, y, dy)
+        dispatch::<Self, true>(self, t_s, y, dy)
     }
 
     fn max_displacement_m(&self, y: &[f64]) -> f64 {
