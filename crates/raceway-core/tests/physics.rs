@@ -443,6 +443,102 @@ fn each_defect_location_has_its_own_envelope_line() {
     );
 }
 
+/// The envelope spectrum of a flat 3° spall at 1200 rpm (e = 0, the
+/// ball-centre path) at `location`, `amplitude_um` deep: (features, the
+/// envelope amplitude per bin, record length, sample rate).
+fn flat_spall_envelope(
+    location: raceway_core::model::defect::DefectLocation,
+    amplitude_um: f64,
+) -> (raceway_core::Features, Vec<f64>, usize, f64) {
+    use raceway_core::model::defect::DefectProfile;
+    let mut s = CaseSpec::paper_table1(1200.0);
+    s.unbalance_eccentricity_m = 0.0;
+    s.defect_profile = DefectProfile::Flat;
+    s.defect_arc_rad = 3f64.to_radians();
+    s.defect_amplitude_m = amplitude_um * 1e-6;
+    s.defect_location = location;
+    let mut cfg = SolverConfig::contract_defaults();
+    cfg.keep_spectrum = true;
+    let r = simulate(&CaseParams::new(s).unwrap(), &cfg).unwrap();
+    let env = r.spectrum.unwrap().env_amp_ms2sq;
+    (r.features, env, cfg.record_len(), cfg.sample_rate_hz)
+}
+
+/// MODEL.md §7: the load zone modulates a rotating defect's impacts. An
+/// inner-ring defect turns with the shaft, so its envelope has lines at
+/// BPFI ± f_s; a ball defect goes round with the cage, so its envelope has
+/// lines at 2 × BSF ± FTF. Each sideband is a line: the largest bin within
+/// ±1.5 Hz of it (the record is 1 s: 1 Hz bins) stands at least 5 times
+/// above the median of the envelope spectrum over 1–300 Hz, and a healthy
+/// bearing's envelope there is below 1 % of it.
+#[test]
+fn rotating_defects_carry_their_modulation_sidebands() {
+    use raceway_core::model::defect::DefectLocation;
+    let line =
+        |env: &[f64], n: usize, rate: f64, f_hz: f64| find_peak(env, n, rate, f_hz, 1.5 / f_hz).amp;
+    let median_1_to_300_hz = |env: &[f64], n: usize, rate: f64| {
+        let bin_hz = rate / n as f64;
+        let mut band: Vec<f64> = env[(1.0 / bin_hz) as usize..=(300.0 / bin_hz) as usize].to_vec();
+        band.sort_by(f64::total_cmp);
+        band[band.len() / 2]
+    };
+    let (_, healthy_env, _, _) = flat_spall_envelope(DefectLocation::Outer, 0.0);
+    for location in [DefectLocation::Inner, DefectLocation::Ball] {
+        let (f, env, n, rate) = flat_spall_envelope(location, 20.0);
+        let (carrier_hz, modulation_hz) = match location {
+            DefectLocation::Inner => (f.bpfi_hz, f.shaft_hz),
+            _ => (2.0 * f.bsf_hz, f.ftf_hz),
+        };
+        let floor = median_1_to_300_hz(&env, n, rate);
+        for side_hz in [carrier_hz - modulation_hz, carrier_hz + modulation_hz] {
+            let amp = line(&env, n, rate, side_hz);
+            let healthy = line(&healthy_env, n, rate, side_hz);
+            eprintln!(
+                "{location:?}: sideband {side_hz:.2} Hz {amp:.3e}, median {floor:.3e}, healthy {healthy:.3e}"
+            );
+            assert!(
+                amp > 5.0 * floor,
+                "{location:?} {side_hz} Hz: {amp} vs median {floor}"
+            );
+            assert!(
+                healthy < 0.01 * amp,
+                "{location:?} {side_hz} Hz: healthy {healthy} vs {amp}"
+            );
+        }
+    }
+}
+
+/// MODEL.md §4: a `dent` (w = R_a sin², material removed only) on the outer
+/// race makes a BPFO line that grows with its depth, R_a = 2.5, 5, 10 and
+/// 20 µm (1200 rpm, e = 0, the ball-centre path), each at least 1.1 times
+/// the one before (measured: 0.044, 0.069, 0.099, 0.122 m/s²; healthy 0.011) and all above the healthy bearing's varying-compliance
+/// line.
+#[test]
+fn a_deeper_dent_makes_a_larger_bpfo_line() {
+    use raceway_core::model::defect::DefectProfile;
+    let bpfo_line = |amplitude_um: f64| {
+        let mut s = CaseSpec::paper_table1(1200.0);
+        s.unbalance_eccentricity_m = 0.0;
+        s.defect_profile = DefectProfile::Dent;
+        s.defect_amplitude_m = amplitude_um * 1e-6;
+        simulate(
+            &CaseParams::new(s).unwrap(),
+            &SolverConfig::contract_defaults(),
+        )
+        .unwrap()
+        .features
+        .bpfo_peak_amp_ms2
+    };
+    let lines: Vec<f64> = [0.0, 2.5, 5.0, 10.0, 20.0]
+        .iter()
+        .map(|&a| bpfo_line(a))
+        .collect();
+    eprintln!("BPFO line, healthy and R_a = 2.5, 5, 10, 20 µm: {lines:?}");
+    for pair in lines.windows(2) {
+        assert!(pair[1] > 1.1 * pair[0], "{lines:?}");
+    }
+}
+
 /// A healthy bearing on the default pedestal with its cage held still,
 /// started from `initial_state_of` (MODEL.md §9), displaced by `dy_m`.
 fn still_cage_pedestal(mut spec: CaseSpec, dy_m: f64) -> (InertialBearing, Vec<f64>) {
@@ -587,39 +683,75 @@ fn a_stiff_heavy_pedestal_is_a_rigid_housing() {
     }
 }
 
-/// The ball-centre path's table (2 µm of arc per point) against one twice
-/// as fine: the paper's case (outer race) at 300 and 1200 rpm moves no
-/// feature beyond 1e-4 (lines below 1e-3 of the rms are the record's
-/// numerical floor, not features). (Inner-ring and ball defects move by up
-/// to 1e-3 on rms between the two tables: not yet explained, so not yet
-/// claimed.)
+/// The ball-centre path's table (MODEL.md §4; `path_table_step_m`: 2 µm of
+/// arc for the paper's waves on the races, 0.39 µm on a ball, whose waves
+/// are shorter, 1.0 µm across a 3° spall on the inner ring) against one
+/// twice as fine moves no feature beyond 1e-4 (lines below 1e-3 of the rms
+/// are the record's numerical floor, not features, and so are their
+/// frequencies): the paper's case on the
+/// outer race and on a ball at 300 and 1200 rpm, and a flat 3° spall, 20 µm
+/// deep, on the inner ring.
+///
+/// The paper's wavy profile on the inner ring is not in this list. Its table
+/// converges as the others (max |Δw_eff| 3.2e-10, 7.8e-11, 2.0e-11 m on
+/// successive halvings from 2 µm, `defect_path::tests`), and RK4 is converged
+/// there (5e-7 s against 2.5e-7 s: 1.3e-5 on rms), but its features move by
+/// 1e-3 on every halving without shrinking: an unloaded ball rattles between
+/// the races in the inner ring's pits (its radial position swings through
+/// ±1.3 µm within 2 ms), and those impacts amplify a 1e-10 m difference of
+/// the path into 1e-8 m of ring motion before the damping brings the two
+/// runs back together (traced at 300 rpm, `dent` profile). A uniform change
+/// of R_a by 1e-5 moves the same features by 5e-5 only: it is the path's
+/// shape at the impacts, resolved far below any table step's reach, that the
+/// features are sensitive to.
 #[test]
 fn the_path_table_is_fine_enough() {
-    use raceway_core::model::defect::DefectLocation;
-    use raceway_core::model::defect_path::PATH_TABLE_STEP_M;
+    use raceway_core::model::defect::{DefectLocation, DefectProfile};
     let mut worst = 0.0f64;
     for (rpm, location) in [
         (1200.0, DefectLocation::Outer),
         (300.0, DefectLocation::Outer),
+        (1200.0, DefectLocation::Ball),
+        (300.0, DefectLocation::Ball),
+        (1200.0, DefectLocation::Inner),
+        (300.0, DefectLocation::Inner),
     ] {
         let mut s = CaseSpec::paper_table1(rpm);
         s.unbalance_eccentricity_m = 0.0;
         s.defect_location = location;
+        if location == DefectLocation::Inner {
+            s.defect_profile = DefectProfile::Flat;
+            s.defect_arc_rad = 3f64.to_radians();
+            s.defect_amplitude_m = 20e-6;
+        }
         let cfg = SolverConfig::contract_defaults();
         let params = CaseParams::new(s).unwrap();
-        let fine = params
-            .clone()
-            .with_path_table_step_m(0.5 * PATH_TABLE_STEP_M);
+        let fine = params.clone().with_path_table_step_scale(0.5);
         let fa = simulate(&params, &cfg).unwrap().features;
         let fb = simulate(&fine, &cfg).unwrap().features;
         let (a, b) = (fa.values(), fb.values());
-        for ((name, unit), (x, y)) in raceway_core::FEATURE_COLUMNS.iter().zip(a.iter().zip(&b)) {
-            let floor = match *unit {
+        let columns = raceway_core::FEATURE_COLUMNS;
+        let below_floor = |i: usize| {
+            let floor = match columns[i].1 {
                 "m/s^2" => 1e-3 * fa.rms_ms2,
                 "(m/s^2)^2" => 1e-3 * fa.rms_ms2 * fa.rms_ms2,
                 _ => 0.0,
             };
-            if name == &"poincare_spread_um" || x.abs().max(y.abs()) < floor {
+            a[i].abs().max(b[i].abs()) < floor
+        };
+        for (i, ((name, _), (x, y))) in columns.iter().zip(a.iter().zip(&b)).enumerate() {
+            // A line's frequency counts when its amplitude does.
+            let amplitude = name.strip_suffix("_peak_hz").and_then(|line| {
+                columns
+                    .iter()
+                    .position(|c| c.0 == format!("{line}_peak_amp_ms2"))
+            });
+            if name == &"poincare_spread_um"
+                || below_floor(i)
+                || amplitude.is_some_and(below_floor)
+                || x == y
+                || (x.is_nan() && y.is_nan())
+            {
                 continue;
             }
             let r = rel(*x, *y);

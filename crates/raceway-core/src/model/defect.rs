@@ -143,6 +143,16 @@ impl Defect {
         self.amplitude_m == 0.0
     }
 
+    /// The profile's period in φ, rad: 2π/k (`sine`), π/k (`dent`, a
+    /// sine squared), the arc (`flat`).
+    pub fn period_rad(&self) -> f64 {
+        match self.profile {
+            DefectProfile::Sine => TAU / self.wavenumber_per_rad,
+            DefectProfile::Dent => PI / self.wavenumber_per_rad,
+            DefectProfile::Flat => self.arc_rad,
+        }
+    }
+
     /// The lowest w over the arc, m (negative where material stands proud):
     /// −R_a for a sine of at least ¾ wave, R_a min(0, sin 2π n_w) for fewer,
     /// 0 for `dent` and `flat`.

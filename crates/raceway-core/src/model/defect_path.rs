@@ -27,6 +27,14 @@ use crate::model::defect::Defect;
 /// `tests/physics.rs::the_path_table_is_fine_enough` bounds.
 pub const PATH_TABLE_STEP_M: f64 = 2e-6;
 
+/// Fewest grid points per period of a wavy profile: where the waves are
+/// short (a ball's surface), the step is finer than [`PATH_TABLE_STEP_M`]
+/// (see [`crate::model::params::path_table_step_m`]).
+pub const PATH_TABLE_POINTS_PER_WAVE: f64 = 500.0;
+
+/// Fewest grid points across a `flat` spall.
+pub const PATH_TABLE_POINTS_PER_SPALL: f64 = 1000.0;
+
 /// Largest number of grid intervals across the arc (a 120° spall on a
 /// 100 mm race at the default step needs about 52 000).
 const MAX_TABLE_INTERVALS: usize = 1 << 17;

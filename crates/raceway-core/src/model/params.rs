@@ -9,7 +9,10 @@ use std::f64::consts::PI;
 
 use crate::error::ParamError;
 use crate::model::defect::{Defect, DefectLocation, DefectPath, DefectProfile};
-use crate::model::defect_path::{ContactDepth, PATH_TABLE_STEP_M, PathTable};
+use crate::model::defect_path::{
+    ContactDepth, PATH_TABLE_POINTS_PER_SPALL, PATH_TABLE_POINTS_PER_WAVE, PATH_TABLE_STEP_M,
+    PathTable,
+};
 use crate::model::hertz::HertzConstants;
 use crate::model::kinematics::Kinematics;
 
@@ -232,8 +235,9 @@ pub struct CaseParams {
     spec: CaseSpec,
     hertz: HertzConstants,
     kinematics: Kinematics,
-    /// Grid step of the ball-centre path tables, m of arc length.
-    path_table_step_m: f64,
+    /// Factor on the ball-centre path tables' grid step (1 by default;
+    /// convergence checks halve it).
+    path_table_step_scale: f64,
 }
 
 fn check(
@@ -490,7 +494,7 @@ impl CaseParams {
             spec,
             hertz,
             kinematics,
-            path_table_step_m: PATH_TABLE_STEP_M,
+            path_table_step_scale: 1.0,
         })
     }
 
@@ -515,10 +519,10 @@ impl CaseParams {
         self.spec.ball_mass_kg * 0.5 * self.spec.pitch_diameter_m * w * w
     }
 
-    /// The same case with ball-centre path tables on a grid of `step_m` of
-    /// arc length instead of [`PATH_TABLE_STEP_M`] (for convergence checks).
-    pub fn with_path_table_step_m(mut self, step_m: f64) -> CaseParams {
-        self.path_table_step_m = step_m;
+    /// The same case with ball-centre path tables on a grid `scale` times
+    /// the default [`path_table_step_m`] (for convergence checks).
+    pub fn with_path_table_step_scale(mut self, scale: f64) -> CaseParams {
+        self.path_table_step_scale = scale;
         self
     }
 
@@ -552,7 +556,8 @@ impl CaseParams {
                 } else {
                     rho
                 };
-                ContactDepth::Path(PathTable::new(defect, rho, r_eff, self.path_table_step_m))
+                let step_m = self.path_table_step_scale * path_table_step_m(&defect, rho);
+                ContactDepth::Path(PathTable::new(defect, rho, r_eff, step_m))
             }
         };
         match s.defect_location {
@@ -567,6 +572,24 @@ impl CaseParams {
         let w = self.kinematics.shaft_speed_rad_s;
         self.spec.rotor_mass_kg * self.spec.unbalance_eccentricity_m * w * w
     }
+}
+
+/// The grid step of a path table over `defect` on a surface of radius
+/// `surface_radius_m` (ρ), m of arc length: [`PATH_TABLE_STEP_M`], or finer
+/// where the profile is short: min(2 µm, ρ λ / 500) for a wavy profile, λ
+/// its period in φ (2π/k for `sine`, π/k for `dent`), and min(2 µm, ρ θ_arc /
+/// 1000) for a `flat` spall, whose edges the ball drops off and climbs.
+/// Measured (`tests/physics.rs::the_path_table_is_fine_enough`): the paper's
+/// waves are 1.2 mm long on the outer race (2 µm) but 0.2 mm on a ball
+/// (0.39 µm; at 2 µm a ball defect's envelope lines moved by 2e-4 on halving
+/// the step); a 3° spall on the inner ring is 1.0 mm long (1.0 µm; at 2 µm
+/// its weaker envelope lines moved by 1.8e-4).
+pub fn path_table_step_m(defect: &Defect, surface_radius_m: f64) -> f64 {
+    let points = match defect.profile {
+        DefectProfile::Flat => PATH_TABLE_POINTS_PER_SPALL,
+        DefectProfile::Sine | DefectProfile::Dent => PATH_TABLE_POINTS_PER_WAVE,
+    };
+    PATH_TABLE_STEP_M.min(surface_radius_m * defect.period_rad() / points)
 }
 
 /// (ρ, r_eff) of MODEL.md §4 for a race defect's ball path: the race's
@@ -626,5 +649,47 @@ mod tests {
         let msg = CaseParams::new(spec).unwrap_err().to_string();
         assert!(msg.contains("ball_mass_kg"), "{msg}");
         assert!(msg.contains("> 0"), "{msg}");
+    }
+
+    /// Every location's path table converges: on halving the default step,
+    /// the largest change of w_eff over the arc (sampled 40 000 times) is
+    /// below 1e-4 of R_a, and for the smooth profiles (`sine`, `dent`) it
+    /// falls by at least 2.5 on halving again (4 for the step squared; a
+    /// `flat` spall's error is where an edge's parabola meets the bottom
+    /// inside a cell, 4e-11 m then 2e-11 m). (MODEL.md §4; the features'
+    /// convergence is `tests/physics.rs::the_path_table_is_fine_enough`.)
+    #[test]
+    fn path_tables_converge_as_the_step_squared() {
+        use crate::model::defect::DefectLocation;
+        for location in DefectLocation::ALL {
+            for profile in DefectProfile::ALL {
+                let mut spec = CaseSpec::paper_table1(600.0);
+                spec.defect_location = location;
+                spec.defect_profile = profile;
+                let tables: Vec<ContactDepth> = [1.0, 0.5, 0.25]
+                    .iter()
+                    .map(|&scale| {
+                        let p = CaseParams::new(spec.clone())
+                            .unwrap()
+                            .with_path_table_step_scale(scale);
+                        let (outer, inner) = p.contact_depths();
+                        outer.or(inner).unwrap()
+                    })
+                    .collect();
+                let arc = spec.defect_arc_rad;
+                let mut change = [0.0f64; 2];
+                for k in 0..=40_000 {
+                    let alpha = arc * (-0.6 + 1.2 * k as f64 / 40_000.0);
+                    let w: Vec<f64> = tables.iter().map(|t| t.depth_at(alpha)).collect();
+                    change[0] = change[0].max((w[0] - w[1]).abs());
+                    change[1] = change[1].max((w[1] - w[2]).abs());
+                }
+                let what = format!("{location:?} {profile:?}: {change:?}");
+                assert!(change[0] < 1e-4 * spec.defect_amplitude_m, "{what}");
+                if profile != DefectProfile::Flat {
+                    assert!(change[1] * 2.5 < change[0], "{what}");
+                }
+            }
+        }
     }
 }
