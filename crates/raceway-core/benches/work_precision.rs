@@ -16,7 +16,15 @@
 //! baseline, against the same four run one by one. Batched results are
 //! bitwise the one-by-one results, so the error columns above hold.
 //!
-//! Arguments: `--quick` (one repeat), `batch` (only the batch table).
+//! Then the cost of the signal path (MODEL.md §9) and of each defect
+//! location (§4), batched at the contract's 1 µs step: the same four speeds
+//! on a rigid housing recording the inner ring, on the default pedestal
+//! recording the housing, and on the pedestal through a 5 kHz sensor; and
+//! an outer-race, inner-ring and ball defect on the ball-centre path
+//! against the paper's literal profile.
+//!
+//! Arguments: `--quick` (one repeat), `batch` (only the batch table),
+//! `signal` (only the signal-path table).
 
 use std::time::Instant;
 
@@ -68,10 +76,97 @@ fn main() {
         Method::Adaptive { rtol: 1e-8 },
     ];
     let mut ws = Workspace::new();
-    if !std::env::args().any(|a| a == "batch") {
+    let only = |what: &str| std::env::args().any(|a| a == what);
+    if !only("batch") && !only("signal") {
         tables(&mut ws, &methods, repeats);
     }
-    batch_table(repeats);
+    if !only("signal") {
+        batch_table(repeats);
+    }
+    if !only("batch") {
+        signal_path_table(repeats);
+    }
+}
+
+/// Cost per case, batched (four speeds, one per lane) and one by one, of
+/// the signal path's options and the defect locations, against the rigid
+/// housing's outer-race case.
+fn signal_path_table(repeats: usize) {
+    use raceway_core::model::defect::{DefectLocation, DefectPath};
+    use raceway_core::model::params::{Housing, Pedestal, RecordedBody, Sensor};
+    let variants: [(&str, fn(&mut CaseSpec)); 7] = [
+        (
+            "rigid housing, inner-ring signal (outer defect, ball path)",
+            |_| {},
+        ),
+        ("pedestal, housing signal", |s| {
+            s.housing = Housing::Pedestal(Pedestal::model_defaults());
+            s.signal = RecordedBody::Housing;
+        }),
+        ("pedestal, housing signal, 5 kHz sensor", |s| {
+            s.housing = Housing::Pedestal(Pedestal::model_defaults());
+            s.signal = RecordedBody::Housing;
+            s.sensor = Some(Sensor {
+                resonance_hz: 5000.0,
+                damping_ratio: 0.05,
+            });
+        }),
+        ("outer defect, pointwise profile", |s| {
+            s.defect_path = DefectPath::Pointwise
+        }),
+        ("inner-ring defect, ball path", |s| {
+            s.defect_location = DefectLocation::Inner
+        }),
+        ("ball defect, ball path", |s| {
+            s.defect_location = DefectLocation::Ball
+        }),
+        ("healthy", |s| s.defect_amplitude_m = 0.0),
+    ];
+    let mut cfg = SolverConfig::contract_defaults();
+    cfg.method = Method::Rk4 { step_s: 1e-6 };
+    println!();
+    println!(
+        "| case (1200, 300, 900, 600 rpm; RK4 1 µs) | batch of 4 (best SIMD), ms per case | × the first | one by one, ms per case | × the first |"
+    );
+    println!("|---|---|---|---|---|");
+    let mut first: Option<(f64, f64)> = None;
+    for (name, change) in variants {
+        let cases: Vec<CaseParams> = [1200.0, 300.0, 900.0, 600.0]
+            .iter()
+            .map(|&rpm| {
+                let mut s = CaseSpec::paper_table1(rpm);
+                change(&mut s);
+                CaseParams::new(s).expect("a valid variant")
+            })
+            .collect();
+        let refs: Vec<&CaseParams> = cases.iter().collect();
+        let time = |f: &mut dyn FnMut()| {
+            let mut times = Vec::new();
+            for _ in 0..repeats {
+                let t = Instant::now();
+                f();
+                times.push(t.elapsed().as_secs_f64() / refs.len() as f64);
+            }
+            median(times) * 1e3
+        };
+        let mut ws = Workspace::new();
+        let batched = time(&mut || {
+            for r in ws.simulate_batch(&refs, &cfg) {
+                r.expect("case runs");
+            }
+        });
+        let alone = time(&mut || {
+            for p in &refs {
+                ws.simulate(p, &cfg).expect("case runs");
+            }
+        });
+        let (b0, a0) = *first.get_or_insert((batched, alone));
+        println!(
+            "| {name} | {batched:.1} | {:.2}× | {alone:.1} | {:.2}× |",
+            batched / b0,
+            alone / a0
+        );
+    }
 }
 
 /// Cost per case of four fixed-step cases run as one batch.

@@ -405,3 +405,79 @@ fn a_sampled_sweep_runs_the_planned_cases() {
     assert_eq!((w, h), (1000, 600));
     assert!(sd > 10.0);
 }
+
+/// One flat 3° spall per defect location (MODEL.md §4), short records with
+/// spectra: the figures mark each location's own lines.
+const FAULTS: &str = "name = \"faults\"\n\
+[model]\nspeed_rpm = 1200\ndefect_profile = \"flat\"\ndefect_arc_deg = 3\ndefect_amplitude_um = 20\n\
+[grid]\ndefect_location = [\"outer\", \"inner\", \"ball\"]\n\
+[solver]\nmethod = \"rk4\"\nstep_s = 2e-6\nsettle_s = 0.02\nrecord_s = 0.2\nsample_rate_hz = 10000\noversample = 5\n\
+[output]\nspectra = true\nspectra_max_hz = 1000\nwaveforms = true\n";
+
+#[test]
+fn figures_mark_the_lines_of_each_defect_location_and_the_report_names_it() {
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("analyst-faults");
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    std::fs::write(root.join("faults.toml"), FAULTS).unwrap();
+    let out = raceway(&root, &["run", "faults.toml", "--out", "results"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let dir = root.join("results");
+    // (location, case id, labels its figures must carry, labels they must not).
+    let expect: [(&str, usize, &[&str], &[&str]); 3] = [
+        ("outer", 0, &["BPFO"], &["BPFI", "BSF", "FTF"]),
+        ("inner", 1, &["BPFI", "±f_s"], &["BPFO", "BSF", "FTF"]),
+        ("ball", 2, &["2×BSF", "±FTF"], &["BPFO", "BPFI"]),
+    ];
+    for (location, id, present, absent) in expect {
+        let out_dir = root.join(format!("plots-{location}"));
+        let filter = format!("defect_location={location}");
+        let out = raceway(
+            &dir,
+            &[
+                "plot",
+                ".",
+                "--where",
+                &filter,
+                "--format",
+                "svg",
+                "--out",
+                out_dir.to_str().unwrap(),
+            ],
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+        for figure in ["spectrum", "envelope"] {
+            let svg =
+                std::fs::read_to_string(out_dir.join(format!("case-{id}-{figure}.svg"))).unwrap();
+            for label in present {
+                assert!(svg.contains(label), "{location} {figure}: no `{label}`");
+            }
+            for label in absent {
+                assert!(
+                    !svg.contains(label),
+                    "{location} {figure}: `{label}` marked"
+                );
+            }
+        }
+        let svg = std::fs::read_to_string(out_dir.join(format!("case-{id}-waveform.svg"))).unwrap();
+        let line = present[0];
+        assert!(
+            svg.contains(&format!("three {line} periods")),
+            "{location} waveform title"
+        );
+    }
+    let out_file = root.join("report.html");
+    let out = raceway(&dir, &["report", ".", "--out", out_file.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let html = std::fs::read_to_string(&out_file).unwrap();
+    assert!(
+        html.contains("data-key=\"defect_location\""),
+        "no location column"
+    );
+    for location in ["outer", "inner", "ball"] {
+        assert!(
+            html.contains(&format!("<td class=\"text\">{location}</td>")),
+            "no `{location}` cell"
+        );
+    }
+}

@@ -540,3 +540,48 @@ fn uneven_cases_are_written_in_case_id_order() {
         .collect();
     assert!(steps[0] > 50 * steps[1], "{} vs {}", steps[0], steps[1]);
 }
+
+/// MODEL.md §9: settings that need another name both keys, before anything
+/// runs, and nothing is written: a housing key or the housing signal on a
+/// rigid housing (fixed, or a grid value), the sensor's damping without a
+/// resonance, a ball path with an arc too wide for it.
+#[test]
+fn settings_that_need_another_name_both_keys() {
+    let cases: [(&str, &[&str]); 6] = [
+        (
+            "housing = \"rigid\"\nhousing_mass_kg = 12\n",
+            &["housing_mass_kg", "housing = \"pedestal\"", "c.toml:5:1"],
+        ),
+        (
+            "housing_stiffness_n_per_m = 2e7\n",
+            &["housing_stiffness_n_per_m", "housing = \"pedestal\""],
+        ),
+        (
+            "signal = \"housing\"\n",
+            &[
+                "signal = \"housing\"",
+                "housing = \"pedestal\"",
+                "c.toml:4:1",
+            ],
+        ),
+        (
+            "signal = \"housing\"\n[grid]\nhousing = [\"rigid\", \"pedestal\"]\n",
+            &["signal", "housing"],
+        ),
+        (
+            "sensor_damping_ratio = 0.05\n",
+            &["sensor_damping_ratio", "sensor_resonance_hz"],
+        ),
+        (
+            "defect_arc_deg = 50\n",
+            &["defect_arc", "defect_path = \"pointwise\""],
+        ),
+    ];
+    for (model, needles) in cases {
+        let text = format!("name = \"c\"\n[model]\nspeed_rpm = 600\n{model}{FAST}");
+        let err = rejected("c.toml", &text);
+        for needle in needles {
+            assert!(err.contains(needle), "{model}: no `{needle}` in\n{err}");
+        }
+    }
+}

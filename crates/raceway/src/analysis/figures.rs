@@ -1,6 +1,8 @@
 //! The figures of a results folder, as data: per case the amplitude
-//! spectrum (BPFO harmonics and the shaft line marked), the squared-envelope
-//! spectrum (BPFO harmonics marked) and three BPFO periods of ÿ; for the
+//! spectrum (the harmonics of the defect location's line, BPFO, BPFI or
+//! 2 × BSF, with their load-zone sidebands, and the shaft line marked), the
+//! squared-envelope spectrum (the same lines) and three periods of that
+//! line of the recorded signal; for the
 //! sweep, each feature against one parameter (one line per value of a
 //! second) and the bifurcation diagram (the stroboscopic section's y values
 //! against a parameter).
@@ -9,7 +11,7 @@ use std::collections::HashMap;
 
 use anyhow::{Result, bail};
 
-use crate::analysis::render::{Figure, Marker, Series, Style};
+use crate::analysis::render::{Figure, Marker, MarkerKind, Series, Style};
 use crate::store::folder::{CaseSpectrum, Results};
 
 /// The features charted by default.
@@ -19,22 +21,74 @@ pub const DEFAULT_FEATURES: &[&str] = &[
     "env_bpfo_amp_ms2sq",
     "kurtosis",
 ];
-fn harmonic_markers(results: &Results, row: usize, max_hz: f64, shaft: bool) -> Vec<Marker> {
+/// A case's defect location as its `defect_location` column spells it
+/// ("outer" when the column is absent: results written before there was a
+/// choice).
+fn defect_location(results: &Results, row: usize) -> String {
+    match results.text("defect_location", row).as_str() {
+        "-" => "outer".into(),
+        other => other.into(),
+    }
+}
+
+/// The fundamental of the lines a case's defect location makes (MODEL.md
+/// §7), Hz, and its name: BPFO (outer race), BPFI (inner ring), 2 × BSF
+/// (ball).
+fn defect_line(results: &Results, row: usize) -> Option<(f64, &'static str)> {
+    let (column, factor, name) = match defect_location(results, row).as_str() {
+        "inner" => ("bpfi_hz", 1.0, "BPFI"),
+        "ball" => ("bsf_hz", 2.0, "2×BSF"),
+        _ => ("bpfo_hz", 1.0, "BPFO"),
+    };
+    results
+        .num(column, row)
+        .map(|f| factor * f)
+        .filter(|f| *f > 0.0)
+        .map(|f| (f, name))
+}
+
+/// The markers of a case's defect location up to `max_hz`: the harmonics
+/// k f_d of its line (MODEL.md §7: BPFO, BPFI or 2 × BSF), and for the
+/// defects that turn through the load zone their sidebands k f_d ± f_m
+/// (f_m = f_s for the inner ring, FTF for a ball); with `shaft`, the shaft
+/// line too.
+fn defect_markers(results: &Results, row: usize, max_hz: f64, shaft: bool) -> Vec<Marker> {
     let mut out = Vec::new();
-    if let Some(bpfo) = results.num("bpfo_hz", row).filter(|b| *b > 0.0) {
+    let location = defect_location(results, row);
+    if let Some((fd, name)) = defect_line(results, row) {
+        let (modulation_hz, modulation_name) = match location.as_str() {
+            "inner" => (results.num("shaft_hz", row), "f_s"),
+            "ball" => (results.num("ftf_hz", row), "FTF"),
+            _ => (None, ""),
+        };
         let mut k = 1;
-        while k as f64 * bpfo <= max_hz && k <= 40 {
+        while k as f64 * fd <= max_hz && k <= 40 {
+            let x = k as f64 * fd;
             out.push(Marker {
-                x: k as f64 * bpfo,
+                x,
                 label: if k == 1 {
-                    "BPFO".into()
+                    name.into()
                 } else if k <= 5 {
                     format!("{k}×")
                 } else {
                     String::new()
                 },
-                kind: 0,
+                kind: MarkerKind::Defect,
             });
+            if let Some(fm) = modulation_hz.filter(|f| *f > 0.0) {
+                // One label for the pair (they are too close for two).
+                for sign in [-1.0, 1.0] {
+                    out.push(Marker {
+                        x: x + sign * fm,
+                        label: if k == 1 && sign < 0.0 {
+                            format!("±{modulation_name}")
+                        } else {
+                            String::new()
+                        },
+                        kind: MarkerKind::Sideband,
+                    });
+                }
+            }
             k += 1;
         }
     }
@@ -42,10 +96,23 @@ fn harmonic_markers(results: &Results, row: usize, max_hz: f64, shaft: bool) -> 
         out.push(Marker {
             x: fs,
             label: "f_s".into(),
-            kind: 1,
+            kind: MarkerKind::Shaft,
         });
     }
     out
+}
+
+/// What the recorded signal is (MODEL.md §9), for axis labels: the inner
+/// ring or the housing, through the sensor when it has a resonance.
+fn signal_label(results: &Results, row: usize) -> String {
+    let body = match results.text("signal", row).as_str() {
+        "housing" => "housing",
+        _ => "inner-ring",
+    };
+    match results.num("sensor_resonance_hz", row).filter(|f| *f > 0.0) {
+        Some(f) => format!("{body} acceleration through a {f:.0} Hz sensor (m/s²)"),
+        None => format!("{body} acceleration ÿ (m/s²)"),
+    }
 }
 
 fn case_title(results: &Results, row: usize, what: &str) -> String {
@@ -77,17 +144,16 @@ pub fn spectrum_figure(results: &Results, row: usize, s: &CaseSpectrum, log: boo
                 .collect(),
             style: Style::Line,
         }],
-        markers: harmonic_markers(results, row, max_hz, true),
+        markers: defect_markers(results, row, max_hz, true),
     }
 }
 
-/// The squared-envelope spectrum of one case, BPFO harmonics marked.
+/// The squared-envelope spectrum of one case, the lines of its defect
+/// location marked.
 pub fn envelope_figure(results: &Results, row: usize, s: &CaseSpectrum, log: bool) -> Figure {
     let top = s.freq_hz.last().copied().unwrap_or(1.0);
-    // Up to 10 × BPFO (the envelope's content is at its harmonics).
-    let max_hz = results
-        .num("bpfo_hz", row)
-        .map_or(top, |b| (10.5 * b).min(top));
+    // Up to 10 harmonics of the defect's line (the envelope's content).
+    let max_hz = defect_line(results, row).map_or(top, |(f, _)| (10.5 * f).min(top));
     Figure {
         title: case_title(results, row, "squared-envelope spectrum"),
         x_label: "frequency (Hz)".into(),
@@ -106,21 +172,24 @@ pub fn envelope_figure(results: &Results, row: usize, s: &CaseSpectrum, log: boo
                 .collect(),
             style: Style::Line,
         }],
-        markers: harmonic_markers(results, row, max_hz, false),
+        markers: defect_markers(results, row, max_hz, false),
     }
 }
 
-/// Three BPFO periods of ÿ from the start of the record.
+/// Three periods of the defect's line (BPFO, BPFI or 2 × BSF) of the
+/// recorded signal from the start of the record.
 pub fn waveform_figure(results: &Results, row: usize, t: &[f64], a: &[f64]) -> Figure {
     let t0 = t.first().copied().unwrap_or(0.0);
-    let len = results
-        .num("bpfo_hz", row)
-        .filter(|b| *b > 0.0)
-        .map_or(f64::INFINITY, |b| 3.0 / b);
+    let line = defect_line(results, row);
+    let len = line.map_or(f64::INFINITY, |(f, _)| 3.0 / f);
+    let what = match line {
+        Some((_, name)) => format!("ÿ over three {name} periods"),
+        None => "ÿ".into(),
+    };
     Figure {
-        title: case_title(results, row, "ÿ over three BPFO periods"),
+        title: case_title(results, row, &what),
         x_label: "time from record start (ms)".into(),
-        y_label: "inner-ring acceleration ÿ (m/s²)".into(),
+        y_label: signal_label(results, row),
         x_log: false,
         y_log: false,
         x_range: None,

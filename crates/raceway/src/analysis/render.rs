@@ -74,8 +74,29 @@ pub struct Marker {
     pub x: f64,
     /// Text at the top.
     pub label: String,
-    /// 0: BPFO family, 1: shaft.
-    pub kind: usize,
+    /// Which family of lines it marks (its colour and label row).
+    pub kind: MarkerKind,
+}
+
+/// The families of marked lines.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MarkerKind {
+    /// The defect location's line and its harmonics (BPFO, BPFI, 2 × BSF).
+    Defect,
+    /// The shaft line.
+    Shaft,
+    /// A load-zone sideband of a defect line (± f_s, ± FTF).
+    Sideband,
+}
+
+impl MarkerKind {
+    fn index(self) -> usize {
+        match self {
+            MarkerKind::Defect => 0,
+            MarkerKind::Shaft => 1,
+            MarkerKind::Sideband => 2,
+        }
+    }
 }
 
 /// A figure as data.
@@ -109,7 +130,11 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(227, 119, 194),
     RGBColor(23, 190, 207),
 ];
-const MARKER_COLORS: [RGBColor; 2] = [RGBColor(200, 30, 30), RGBColor(20, 140, 20)];
+const MARKER_COLORS: [RGBColor; 3] = [
+    RGBColor(200, 30, 30),
+    RGBColor(20, 140, 20),
+    RGBColor(30, 90, 200),
+];
 
 /// Most legend entries drawn.
 const MAX_LEGEND: usize = 12;
@@ -253,20 +278,20 @@ where
 
     // Labels closer than this to the previous one of their kind are left out.
     let min_gap = 0.045 * (x1 - x0);
-    let mut last_label = [f64::NEG_INFINITY; 2];
+    let mut last_label = [f64::NEG_INFINITY; 3];
     for m in &fig.markers {
         let x = tx(m.x);
         if !(x0..=x1).contains(&x) {
             continue;
         }
-        let kind = m.kind.min(1);
+        let kind = m.kind.index();
         let label = if !m.label.is_empty() && x - last_label[kind] >= min_gap {
             last_label[kind] = x;
             m.label.clone()
         } else {
             String::new()
         };
-        // Shaft labels sit below the BPFO ones.
+        // Shaft labels sit below the defect's, sideband labels below those.
         let label_y = y1 - (y1 - y0) * 0.045 * kind as f64;
         let color = MARKER_COLORS[kind];
         chart
@@ -392,7 +417,7 @@ mod tests {
             markers: vec![Marker {
                 x: 2.0,
                 label: "BPFO".into(),
-                kind: 0,
+                kind: MarkerKind::Defect,
             }],
         }
     }

@@ -21,6 +21,9 @@ use crate::store::folder::{self, Results};
 /// 0.3 MB of PNG per case keeps the file under ~30 MB.
 pub const MAX_CASE_FIGURES: usize = 100;
 
+/// Parameters shown in the table whether they vary or not.
+const TABLE_PARAMETERS: &[&str] = &["defect_location"];
+
 /// Features shown in the table.
 const TABLE_FEATURES: &[&str] = &[
     "response_period",
@@ -30,6 +33,8 @@ const TABLE_FEATURES: &[&str] = &[
     "kurtosis",
     "crest_factor",
     "env_bpfo_amp_ms2sq",
+    "env_bpfi_amp_ms2sq",
+    "env_bsf2_amp_ms2sq",
     "poincare_spread_um",
     "max_contact_force_n",
 ];
@@ -283,12 +288,26 @@ pub fn html(dir: &Path) -> Result<String> {
         "<h2 id=\"cases-title\">Cases</h2>\n<p class=\"note\">Click a column to sort (or open report.html?sort=COLUMN); a case id opens its figures. response_period: 1–8 when the stroboscopic section repeats, 0 when not periodic.</p>"
     );
     h.push_str("<table id=\"cases\" class=\"sortable\">\n<thead><tr><th data-type=\"num\" data-key=\"case_id\">case_id</th><th data-key=\"status\">status</th>");
-    for k in &results.varying {
+    // The defect location always (it decides which lines matter), then the
+    // parameters that vary.
+    let parameters: Vec<&str> = TABLE_PARAMETERS
+        .iter()
+        .copied()
+        .filter(|k| results.columns.contains_key(*k) && !results.varying.iter().any(|v| v == k))
+        .chain(results.varying.iter().map(String::as_str))
+        .collect();
+    for k in &parameters {
+        let numeric = matches!(results.columns.get(*k), Some(folder::Column::Num(_)));
         let _ = write!(
             h,
-            "<th data-type=\"num\" data-key=\"{}\">{}</th>",
+            "<th{} data-key=\"{}\">{}</th>",
+            if numeric { " data-type=\"num\"" } else { "" },
             esc(k),
-            esc(&results.label(k))
+            if numeric {
+                esc(&results.label(k))
+            } else {
+                esc(k)
+            }
         );
     }
     let features: Vec<&str> = TABLE_FEATURES
@@ -324,12 +343,7 @@ pub fn html(dir: &Path) -> Result<String> {
             let _ = write!(h, "{id}");
         }
         let _ = write!(h, "</td><td class=\"text\">{}</td>", esc(&status));
-        for k in results
-            .varying
-            .iter()
-            .map(String::as_str)
-            .chain(features.iter().copied())
-        {
+        for k in parameters.iter().chain(features.iter()).copied() {
             match results.num(k, row) {
                 Some(x) => {
                     let _ = write!(h, "<td data-v=\"{x:e}\">{}</td>", short(x));
