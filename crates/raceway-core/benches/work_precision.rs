@@ -88,13 +88,16 @@ fn main() {
     }
 }
 
+/// A change of the paper's case.
+type Variant = fn(&mut CaseSpec);
+
 /// Cost per case, batched (four speeds, one per lane) and one by one, of
 /// the signal path's options and the defect locations, against the rigid
 /// housing's outer-race case.
 fn signal_path_table(repeats: usize) {
     use raceway_core::model::defect::{DefectLocation, DefectPath};
     use raceway_core::model::params::{Housing, Pedestal, RecordedBody, Sensor};
-    let variants: [(&str, fn(&mut CaseSpec)); 7] = [
+    let variants: [(&str, Variant); 7] = [
         (
             "rigid housing, inner-ring signal (outer defect, ball path)",
             |_| {},

@@ -373,6 +373,9 @@ impl<const L: usize> InertialBatch<L> {
         let (ki, ko, g4, fc, cb, inv_mb) = (V(ki), V(ko), V(g4), V(fc), V(cb), V(inv_mb));
         // −0.0 is the identity of IEEE addition, as in the scalar `sum`.
         let (mut fxv, mut fyv) = (V::splat(-0.0), V::splat(-0.0));
+        // The force on the housing, Σ (Q_o + c_b u̇_j)(cos θ_j, sin θ_j), in
+        // the same pass (its own sums, in ball order, as the scalar model's).
+        let (mut hxv, mut hyv) = (V::splat(-0.0), V::splat(-0.0));
         let mut q_maxv = V::splat(0.0);
         for ((((((c0, s0), ball), uj), vj), duj), dvj) in self.ball_cos0[..n]
             .iter()
@@ -398,6 +401,11 @@ impl<const L: usize> InertialBatch<L> {
             *dvj = ((qi - qo + fc - cb * vj) * inv_mb).0;
             fxv = fxv + qi * ct;
             fyv = fyv + qi * st;
+            if housing {
+                let on_housing = qo + cb * vj;
+                hxv = hxv + on_housing * ct;
+                hyv = hyv + on_housing * st;
+            }
             if TRACK_FORCE {
                 q_maxv = q_maxv.max(qi).max(qo);
             }
@@ -415,26 +423,6 @@ impl<const L: usize> InertialBatch<L> {
         dy[2] = ((-fxv - c * vx + fu * V(cu)) * inv_m).0;
         dy[3] = ((-fyv - c * vy + V(self.load_n) + fu * V(su)) * inv_m).0;
         let s0 = if housing {
-            // The force on the housing, Σ (Q_o + c_b u̇_j)(cos θ_j, sin θ_j),
-            // in a second pass (the same operations as the scalar model's
-            // first, so the same values).
-            let (mut hxv, mut hyv) = (V::splat(-0.0), V::splat(-0.0));
-            for ((((c0, s0), ball), uj), vj) in self.ball_cos0[..n]
-                .iter()
-                .zip(&self.ball_sin0[..n])
-                .zip(&self.ball_index[..n])
-                .zip(u)
-                .zip(v)
-            {
-                let (c0, s0, uj, vj) = (V(*c0), V(*s0), V(*uj), V(*vj));
-                let wo = V(outer_depth).where_equal(V(defect_ball), V(*ball));
-                let ct = c0 * cr - s0 * sr;
-                let st = s0 * cr + c0 * sr;
-                let qo = ko * (uj - g4 - wo).pos_pow15();
-                let on_housing = qo + cb * vj;
-                hxv = hxv + on_housing * ct;
-                hyv = hyv + on_housing * st;
-            }
             // m_h ẍ_h = f_x + c_s (ẋ − ẋ_h) − k_h x_h − c_h ẋ_h, as HousingMount::accel.
             let (kh, ch) = (
                 V(self.housing_stiffness_n_per_m),
