@@ -127,47 +127,56 @@ fn signal_path_table(repeats: usize) {
     ];
     let mut cfg = SolverConfig::contract_defaults();
     cfg.method = Method::Rk4 { step_s: 1e-6 };
-    println!();
-    println!(
-        "| case (1200, 300, 900, 600 rpm; RK4 1 µs) | batch of 4 (best SIMD), ms per case | × the first | one by one, ms per case | × the first |"
-    );
-    println!("|---|---|---|---|---|");
-    let mut first: Option<(f64, f64)> = None;
-    for (name, change) in variants {
-        let cases: Vec<CaseParams> = [1200.0, 300.0, 900.0, 600.0]
-            .iter()
-            .map(|&rpm| {
-                let mut s = CaseSpec::paper_table1(rpm);
-                change(&mut s);
-                CaseParams::new(s).expect("a valid variant")
-            })
-            .collect();
-        let refs: Vec<&CaseParams> = cases.iter().collect();
-        let time = |f: &mut dyn FnMut()| {
-            let mut times = Vec::new();
-            for _ in 0..repeats {
-                let t = Instant::now();
-                f();
-                times.push(t.elapsed().as_secs_f64() / refs.len() as f64);
-            }
-            median(times) * 1e3
-        };
-        let mut ws = Workspace::new();
-        let batched = time(&mut || {
+    let cases: Vec<Vec<CaseParams>> = variants
+        .iter()
+        .map(|(_, change)| {
+            [1200.0, 300.0, 900.0, 600.0]
+                .iter()
+                .map(|&rpm| {
+                    let mut s = CaseSpec::paper_table1(rpm);
+                    change(&mut s);
+                    CaseParams::new(s).expect("a valid variant")
+                })
+                .collect()
+        })
+        .collect();
+    // Rounds of every variant in turn, so that the machine's drift falls on
+    // all of them alike; the ratios are medians of each round's ratio to the
+    // first variant of the same round.
+    let rounds = repeats.max(5);
+    let mut ws = Workspace::new();
+    let mut batched = vec![Vec::new(); variants.len()];
+    let mut alone = vec![Vec::new(); variants.len()];
+    for _ in 0..rounds {
+        for (v, params) in cases.iter().enumerate() {
+            let refs: Vec<&CaseParams> = params.iter().collect();
+            let t = Instant::now();
             for r in ws.simulate_batch(&refs, &cfg) {
                 r.expect("case runs");
             }
-        });
-        let alone = time(&mut || {
+            batched[v].push(t.elapsed().as_secs_f64() * 1e3 / refs.len() as f64);
+            let t = Instant::now();
             for p in &refs {
                 ws.simulate(p, &cfg).expect("case runs");
             }
-        });
-        let (b0, a0) = *first.get_or_insert((batched, alone));
+            alone[v].push(t.elapsed().as_secs_f64() * 1e3 / refs.len() as f64);
+        }
+    }
+    let ratio = |times: &[Vec<f64>], v: usize| {
+        median(times[v].iter().zip(&times[0]).map(|(a, b)| a / b).collect())
+    };
+    println!();
+    println!(
+        "| case (1200, 300, 900, 600 rpm; RK4 1 µs; median of {rounds} interleaved rounds) | batch of 4 (best SIMD), ms per case | × the first | one by one, ms per case | × the first |"
+    );
+    println!("|---|---|---|---|---|");
+    for (v, (name, _)) in variants.iter().enumerate() {
         println!(
-            "| {name} | {batched:.1} | {:.2}× | {alone:.1} | {:.2}× |",
-            batched / b0,
-            alone / a0
+            "| {name} | {:.1} | {:.2}× | {:.1} | {:.2}× |",
+            median(batched[v].clone()),
+            ratio(&batched, v),
+            median(alone[v].clone()),
+            ratio(&alone, v)
         );
     }
 }
