@@ -49,6 +49,19 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Fit the model's unknowns to a rig's measured features (MODEL.md §10):
+    /// writes calibration.json, trace.parquet, calibrated.toml and
+    /// calibration.png to results/<name>-calibration/.
+    Calibrate {
+        /// The calibration file (see sweeps/README.md, "Calibration").
+        file: PathBuf,
+        /// Output folder [default: results/<name>-calibration]
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Worker threads [default: all cores]
+        #[arg(long, value_name = "N")]
+        threads: Option<NonZeroUsize>,
+    },
     /// Run a sweep and write results/<name>/ (cases.parquet, spectra.parquet, summary.json).
     Run {
         /// The sweep file; without it, the embedded paper speed sweep
@@ -291,6 +304,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Merge(args) => merge_command(&args),
+        Command::Calibrate { file, out, threads } => calibrate_command(&file, out, threads),
         Command::Run {
             sweep: sweep_path,
             out,
@@ -373,6 +387,91 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             }
         }
     }
+}
+
+fn calibrate_command(
+    file: &std::path::Path,
+    out: Option<PathBuf>,
+    threads: Option<NonZeroUsize>,
+) -> Result<ExitCode> {
+    let (cal, text) = crate::calibrate::load(file)?;
+    let out_dir = out.unwrap_or_else(|| crate::calibrate::default_out_dir(&cal));
+    let threads = threads
+        .map(NonZeroUsize::get)
+        .or_else(|| {
+            std::thread::available_parallelism()
+                .ok()
+                .map(NonZeroUsize::get)
+        })
+        .unwrap_or(1);
+    let (stop, which) = run::signals()?;
+    eprintln!(
+        "raceway: calibrating {} ({} free parameter{}{}, {} rows, at most {} evaluations) on {threads} threads -> {}",
+        file.display(),
+        cal.params.len(),
+        if cal.params.len() == 1 { "" } else { "s" },
+        if cal.gain.is_some() {
+            " + sensor_gain in closed form"
+        } else {
+            ""
+        },
+        cal.rows.len(),
+        cal.fit.budget,
+        out_dir.display()
+    );
+    let outcome = crate::calibrate::calibrate(
+        &cal,
+        &crate::calibrate::CalibrateOptions {
+            threads,
+            progress: true,
+        },
+        &stop,
+    )?;
+    let files = crate::calibrate::output::write(&out_dir, &cal, &outcome, &text)?;
+    let best = &outcome.trace[outcome.best];
+    let mut summary = format!(
+        "raceway: objective {:.4e} after {} evaluations in {:.1} s ({:.1} evaluations/s)\n",
+        best.objective,
+        outcome.trace.len(),
+        outcome.wall_s,
+        outcome.trace.len() as f64 / outcome.wall_s.max(1e-9)
+    );
+    for (j, (p, x)) in cal
+        .params
+        .iter()
+        .zip(crate::calibrate::output::fitted_values(&cal, &outcome))
+        .enumerate()
+    {
+        let note = match outcome.determination.get(j) {
+            Some(d) if !d.determined => "  (not determined by the data)",
+            _ => "",
+        };
+        summary.push_str(&format!(
+            "  {} = {}{note}\n",
+            p.name(),
+            crate::sweep::keys::fmt_real(x)
+        ));
+    }
+    if let (Some(g), Some(x)) = (&cal.gain, best.gain) {
+        summary.push_str(&format!(
+            "  {} = {} (closed form)\n",
+            g.name(),
+            crate::sweep::keys::fmt_real(x)
+        ));
+    }
+    for f in &files {
+        summary.push_str(&format!("  {}\n", f.display()));
+    }
+    emit(&summary)?;
+    if outcome.interrupted {
+        let signal = which.load(std::sync::atomic::Ordering::Relaxed);
+        eprintln!(
+            "raceway: stopped by signal {signal}: the best point of {} evaluations and the trace are written",
+            outcome.trace.len()
+        );
+        return Ok(ExitCode::from(128 + signal as u8));
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// Parses the command line, runs the command and returns its exit status

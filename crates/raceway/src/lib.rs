@@ -39,6 +39,7 @@
 //! ```
 
 pub mod analysis;
+pub mod calibrate;
 pub mod cli;
 #[cfg(test)]
 mod fuzz_tests;

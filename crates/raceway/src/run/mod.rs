@@ -91,7 +91,7 @@ pub struct RunReport {
 
 /// Registers SIGINT and SIGTERM: the first sets the returned flag (and
 /// records which signal came); a second one exits at once (128 + signal).
-fn signals() -> Result<(Arc<AtomicBool>, Arc<AtomicUsize>)> {
+pub(crate) fn signals() -> Result<(Arc<AtomicBool>, Arc<AtomicUsize>)> {
     use signal_hook::consts::{SIGINT, SIGTERM};
     let stop = Arc::new(AtomicBool::new(false));
     let which = Arc::new(AtomicUsize::new(0));

@@ -25,7 +25,7 @@ pub mod sample;
 pub mod shard;
 #[cfg(test)]
 mod tests;
-mod wire;
+pub(crate) mod wire;
 
 use std::fmt;
 use std::ops::Range;

@@ -8,12 +8,13 @@ use sha2::{Digest, Sha256};
 
 use crate::sweep::keys::{self, KEYS, Section, Value};
 use crate::sweep::wire::{
-    LineIndex, WireSweep, allowed, axis_values, explain_unknown_field, scalar,
+    LineIndex, WireSweep, WireTable, allowed, axis_values, explain_unknown_field, scalar,
 };
 use crate::sweep::{
     Axis, CaseProblem, MAX_CASES, Origin, OutputSettings, Problem, Sweep, SweepError,
 };
 use crate::text::closest;
+use toml::Spanned;
 
 /// Case errors reported in full before "and N more".
 const MAX_CASE_PROBLEMS: usize = 5;
@@ -69,6 +70,41 @@ impl Sweep {
                 message: explain_unknown_field(e.message().trim()),
             }])
         })?;
+        Sweep::from_wire(file, text, wire)
+    }
+
+    /// A sweep of the `[model]` and `[solver]` tables of another file
+    /// format (a calibration file) that shares them: validated exactly as a
+    /// sweep's, with messages placed in `text`. Its one case is the base.
+    pub(crate) fn from_model_and_solver(
+        file: &str,
+        text: &str,
+        name: Spanned<String>,
+        description: Option<String>,
+        model: Option<WireTable>,
+        solver: Option<WireTable>,
+    ) -> Result<Sweep, SweepError> {
+        Sweep::from_wire(
+            file,
+            text,
+            WireSweep {
+                name,
+                description,
+                model,
+                grid: None,
+                sample: None,
+                solver,
+                output: None,
+            },
+        )
+    }
+
+    fn from_wire(file: &str, text: &str, wire: WireSweep) -> Result<Sweep, SweepError> {
+        let lines = LineIndex::new(text);
+        let fail = |problems: Vec<Problem>| SweepError {
+            file: file.to_string(),
+            problems,
+        };
         let mut problems = Problems {
             lines: &lines,
             list: Vec::new(),

@@ -27,7 +27,7 @@ const OUTPUT_KEYS: &[&str] = &["spectra", "spectra_max_hz", "waveforms", "poinca
 /// Keys of a range axis.
 const RANGE_KEYS: &[&str] = &["start", "stop", "num", "step"];
 
-pub(super) type WireTable = BTreeMap<Spanned<String>, Spanned<toml::Value>>;
+pub(crate) type WireTable = BTreeMap<Spanned<String>, Spanned<toml::Value>>;
 
 /// The file as written (boundary type; validated into [`Sweep`]).
 #[derive(Debug, Deserialize)]
@@ -102,7 +102,7 @@ pub(super) fn allowed(key: &keys::Key) -> String {
 }
 
 /// Reads one scalar value of `key`.
-pub(super) fn scalar(key: &keys::Key, v: &toml::Value) -> Result<Value, String> {
+pub(crate) fn scalar(key: &keys::Key, v: &toml::Value) -> Result<Value, String> {
     let bad = || {
         format!(
             "`{}` must be {}, not {} `{}`",
@@ -293,7 +293,7 @@ pub(super) fn axis_values(key: &keys::Key, v: &toml::Value) -> Result<Vec<Value>
 }
 
 /// Adds a suggestion to serde's "unknown field" messages.
-pub(super) fn explain_unknown_field(message: &str) -> String {
+pub(crate) fn explain_unknown_field(message: &str) -> String {
     let Some(rest) = message.split("unknown field `").nth(1) else {
         return message.to_string();
     };

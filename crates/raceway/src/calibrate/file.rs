@@ -1,0 +1,595 @@
+//! The calibration file (MODEL.md §10): wire structs read by serde at the
+//! boundary, then validated once into a [`Calibration`], every problem
+//! collected with its line and column before anything runs.
+//!
+//! ```toml
+//! name = "rig"
+//! [model]                      # the base model, as in a sweep file
+//! load_n = 1000
+//! [solver]                     # as in a sweep file
+//! step_s = 2.5e-6
+//! [fit]
+//! seed = 1                     # shifts the Sobol design (Cranley–Patterson)
+//! starts = 32                  # Sobol points of the global start
+//! refine = 3                   # best starts refined by Nelder–Mead
+//! budget = 200                 # most evaluations in all
+//! inner_damping_ns_per_m = { min = 100, max = 10000, scale = "log" }
+//! sensor_gain = { min = 0.1, max = 10, scale = "log" }   # solved in closed form
+//! [[measured]]
+//! speed_rpm = 300              # conditions: any [model] key
+//! bpfo_peak_amp_ms2 = 0.0328   # measured features: any feature column
+//! holdout = false              # true: reported, not fitted
+//! ```
+
+use std::collections::BTreeMap;
+use std::ops::Range;
+
+use raceway_core::FEATURE_COLUMNS;
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::sweep::keys::{self, KEYS, Kind, Section, Value};
+use crate::sweep::sample::Scale;
+use crate::sweep::wire::{LineIndex, WireTable, explain_unknown_field, scalar};
+use crate::sweep::{Origin, Problem, Sweep};
+use crate::text::closest;
+
+/// Keys of `[fit]` that are not free parameters.
+pub const FIT_SETTINGS: &[&str] = &["seed", "starts", "refine", "budget"];
+/// The key solved in closed form when free: a factor on the signal.
+pub const GAIN_KEY: &str = "sensor_gain";
+/// Most evaluations one calibration may ask for.
+pub const MAX_BUDGET: usize = 100_000;
+
+/// Everything wrong with a calibration file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CalibrationError {
+    /// The file, as named to the user.
+    pub file: String,
+    /// The problems, in file order where possible.
+    pub problems: Vec<Problem>,
+}
+
+impl std::fmt::Display for CalibrationError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let n = self.problems.len();
+        write!(
+            f,
+            "invalid calibration file {} ({n} problem{}); nothing was run",
+            self.file,
+            if n == 1 { "" } else { "s" }
+        )?;
+        for p in &self.problems {
+            match p.at {
+                Some((line, col)) => write!(f, "\n  {}:{line}:{col}: {}", self.file, p.message)?,
+                None => write!(f, "\n  {}: {}", self.file, p.message)?,
+            }
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for CalibrationError {}
+
+/// The file as written (boundary type).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WireCalibration {
+    name: Spanned<String>,
+    description: Option<String>,
+    model: Option<WireTable>,
+    solver: Option<WireTable>,
+    fit: Option<Spanned<WireTable>>,
+    measured: Option<Vec<Spanned<WireTable>>>,
+}
+
+/// One free parameter: searched in [0, 1] mapped to [min, max].
+#[derive(Clone, Debug, PartialEq)]
+pub struct FreeParam {
+    /// Index into [`KEYS`].
+    pub key: usize,
+    /// Bounds, file units.
+    pub min: f64,
+    pub max: f64,
+    /// How a unit coordinate maps to the range.
+    pub scale: Scale,
+}
+
+impl FreeParam {
+    /// The value at unit coordinate u ∈ [0, 1], file units: min + u (max −
+    /// min), or min (max/min)^u on the log scale (the deterministic ln/exp
+    /// of [`crate::sweep::sample`], so every machine gets the same values).
+    pub fn value(&self, u: f64) -> f64 {
+        use crate::sweep::sample::{exp, ln};
+        let u = u.clamp(0.0, 1.0);
+        let x = match self.scale {
+            Scale::Linear => self.min + u * (self.max - self.min),
+            Scale::Log => exp(ln(self.min) + u * (ln(self.max) - ln(self.min))),
+        };
+        x.clamp(self.min, self.max)
+    }
+
+    /// The key's name.
+    pub fn name(&self) -> &'static str {
+        KEYS[self.key].name
+    }
+}
+
+/// One measured row.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MeasuredRow {
+    /// 1-based line of its `[[measured]]` header, for messages.
+    pub line: usize,
+    /// The conditions: (key index, value), file units.
+    pub conditions: Vec<(usize, Value)>,
+    /// The measured features: (index into [`FEATURE_COLUMNS`], value).
+    pub features: Vec<(usize, f64)>,
+    /// Reported, not fitted.
+    pub holdout: bool,
+}
+
+/// `[fit]`'s search settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitSettings {
+    /// Shift of the Sobol design.
+    pub seed: u64,
+    /// Sobol points of the global start.
+    pub starts: usize,
+    /// Best starts refined by Nelder–Mead.
+    pub refine: usize,
+    /// Most evaluations in all (global, refinement and the final probes).
+    pub budget: usize,
+}
+
+/// A validated calibration.
+#[derive(Clone, Debug)]
+pub struct Calibration {
+    /// The base model and solver, validated as a sweep (its one case).
+    pub base: Sweep,
+    /// The searched parameters, in file order.
+    pub params: Vec<FreeParam>,
+    /// `sensor_gain`, when free: solved in closed form.
+    pub gain: Option<FreeParam>,
+    /// The measured rows, in file order.
+    pub rows: Vec<MeasuredRow>,
+    /// The search settings.
+    pub fit: FitSettings,
+}
+
+struct Problems<'a> {
+    lines: &'a LineIndex,
+    list: Vec<(usize, Problem)>,
+}
+
+impl Problems<'_> {
+    fn push(&mut self, span: Option<Range<usize>>, message: String) {
+        let at = span.as_ref().map(|s| self.lines.at(s.start));
+        let order = span.map_or(usize::MAX, |s| s.start);
+        self.list.push((order, Problem { at, message }));
+    }
+}
+
+/// The power of the signal's gain g in a feature (MODEL.md §7, §9): 1 for
+/// amplitudes (m/s²), 2 for squared-envelope lines, 0 for frequencies and
+/// ratios.
+pub fn gain_power(feature: usize) -> i32 {
+    match FEATURE_COLUMNS[feature].1 {
+        "m/s^2" => 1,
+        "(m/s^2)^2" => 2,
+        _ => 0,
+    }
+}
+
+fn number(v: &toml::Value) -> Option<f64> {
+    match v {
+        toml::Value::Integer(i) => Some(*i as f64),
+        toml::Value::Float(x) => Some(*x),
+        _ => None,
+    }
+}
+
+impl Calibration {
+    /// Parses and validates the calibration file `text`, named `file`.
+    pub fn parse(file: &str, text: &str) -> Result<Calibration, CalibrationError> {
+        let lines = LineIndex::new(text);
+        let fail = |problems: Vec<Problem>| CalibrationError {
+            file: file.to_string(),
+            problems,
+        };
+        let wire: WireCalibration = toml::from_str(text).map_err(|e| {
+            let at = e.span().map(|s| lines.at(s.start));
+            fail(vec![Problem {
+                at,
+                message: explain_unknown_field(e.message().trim()),
+            }])
+        })?;
+        let mut problems = Problems {
+            lines: &lines,
+            list: Vec::new(),
+        };
+        let rows_wire = wire.measured.unwrap_or_default();
+        if rows_wire.is_empty() {
+            problems.push(
+                None,
+                "no `[[measured]]` rows: add at least one with its conditions and a measured feature"
+                    .into(),
+            );
+        }
+
+        // Conditions every row sets stand in for the base's missing ones
+        // (speed_rpm has no default): the first row's value, placed there.
+        let mut model = wire.model.unwrap_or_default();
+        if let Some(first) = rows_wire.first() {
+            for (k, v) in first.get_ref() {
+                let Some(i) = keys::index(k.get_ref()) else {
+                    continue;
+                };
+                let everywhere = rows_wire
+                    .iter()
+                    .all(|r| r.get_ref().keys().any(|rk| rk.get_ref() == k.get_ref()));
+                let in_model = model.keys().any(|mk| mk.get_ref() == k.get_ref());
+                if KEYS[i].section == Section::Model && everywhere && !in_model {
+                    model.insert(k.clone(), v.clone());
+                }
+            }
+        }
+        let base = Sweep::from_model_and_solver(
+            file,
+            text,
+            wire.name,
+            wire.description,
+            Some(model),
+            wire.solver,
+        );
+        let base = match base {
+            Ok(b) => Some(b),
+            Err(e) => {
+                for mut p in e.problems {
+                    // The base is one case: "case 0: " says nothing here.
+                    if let Some(rest) = p.message.strip_prefix("case 0: ") {
+                        p.message = rest.to_string();
+                    }
+                    let order = p.at.map_or(usize::MAX, |(l, c)| l * 10_000 + c.min(9_999));
+                    problems.list.push((order, p));
+                }
+                None
+            }
+        };
+
+        // [fit].
+        let mut settings: BTreeMap<&str, u64> = BTreeMap::new();
+        let mut params = Vec::new();
+        let mut gain = None;
+        let mut free = vec![false; KEYS.len()];
+        match &wire.fit {
+            None => problems.push(
+                None,
+                "no `[fit]`: name the free parameters there, e.g. `inner_damping_ns_per_m = { min = 100, max = 10000, scale = \"log\" }`"
+                    .into(),
+            ),
+            Some(fit) => {
+                for (k, v) in fit.get_ref() {
+                    let name = k.get_ref().as_str();
+                    if FIT_SETTINGS.contains(&name) {
+                        match v.get_ref() {
+                            toml::Value::Integer(n) if *n >= 0 => {
+                                settings.insert(
+                                    FIT_SETTINGS.iter().find(|s| **s == name).copied().unwrap_or(""),
+                                    *n as u64,
+                                );
+                            }
+                            other => problems.push(
+                                Some(v.span()),
+                                format!("`{name}` in [fit] must be a whole number ≥ 0, not `{other}`"),
+                            ),
+                        }
+                        continue;
+                    }
+                    let Some(i) = keys::index(name) else {
+                        let hint = closest(
+                            name,
+                            KEYS.iter().map(|k| k.name).chain(FIT_SETTINGS.iter().copied()),
+                        )
+                        .map_or(String::new(), |c| format!("; did you mean `{c}`?"));
+                        problems.push(
+                            Some(k.span()),
+                            format!("unknown key `{name}` in [fit]{hint}"),
+                        );
+                        continue;
+                    };
+                    let key = &KEYS[i];
+                    if key.section != Section::Model || key.kind != Kind::Real {
+                        problems.push(
+                            Some(k.span()),
+                            format!(
+                                "`{name}` cannot be fitted: only real-valued [model] keys can (it is {})",
+                                if key.section != Section::Model { "a [solver] key" } else { "not a number" }
+                            ),
+                        );
+                        continue;
+                    }
+                    let toml::Value::Table(t) = v.get_ref() else {
+                        problems.push(
+                            Some(v.span()),
+                            format!("`{name}` in [fit] takes `{{ min = …, max = …, scale = \"log\" | \"linear\" }}`"),
+                        );
+                        continue;
+                    };
+                    let mut ok = true;
+                    for extra in t.keys().filter(|e| !["min", "max", "scale"].contains(&e.as_str())) {
+                        problems.push(
+                            Some(v.span()),
+                            format!("unknown key `{extra}` in `{name}`: a free parameter has min, max and scale"),
+                        );
+                        ok = false;
+                    }
+                    let bound = |b: &str| t.get(b).and_then(number);
+                    let (Some(min), Some(max)) = (bound("min"), bound("max")) else {
+                        problems.push(
+                            Some(v.span()),
+                            format!("`{name}` in [fit] needs numeric `min` and `max` ({})", key.unit),
+                        );
+                        continue;
+                    };
+                    let scale = match t.get("scale") {
+                        None => Scale::Linear,
+                        Some(toml::Value::String(s)) if s == "linear" => Scale::Linear,
+                        Some(toml::Value::String(s)) if s == "log" => Scale::Log,
+                        Some(other) => {
+                            problems.push(
+                                Some(v.span()),
+                                format!("`scale` of `{name}` must be \"log\" or \"linear\", not `{other}`"),
+                            );
+                            continue;
+                        }
+                    };
+                    if !(min.is_finite() && max.is_finite() && min < max) {
+                        problems.push(
+                            Some(v.span()),
+                            format!("`{name}`: min = {min} must be below max = {max}"),
+                        );
+                        ok = false;
+                    }
+                    if scale == Scale::Log && min <= 0.0 {
+                        problems.push(
+                            Some(v.span()),
+                            format!("`{name}`: a log scale needs min > 0, not {min} (use scale = \"linear\")"),
+                        );
+                        ok = false;
+                    }
+                    if let Some(b) = &base
+                        && b.origin[i] == Origin::Fixed
+                    {
+                        problems.push(
+                            Some(k.span()),
+                            format!(
+                                "`{name}` is free in [fit] but also fixed in [model] (line {}): remove one",
+                                b.line_of(i).unwrap_or(0)
+                            ),
+                        );
+                        ok = false;
+                    }
+                    free[i] = true;
+                    if ok {
+                        let p = FreeParam { key: i, min, max, scale };
+                        if name == GAIN_KEY {
+                            gain = Some(p);
+                        } else {
+                            params.push(p);
+                        }
+                    }
+                }
+            }
+        }
+        let fit_span = wire.fit.as_ref().map(|f| f.span());
+        let setting = |name: &str, default: u64| settings.get(name).copied().unwrap_or(default);
+        let fit = FitSettings {
+            seed: setting("seed", 0),
+            starts: setting("starts", 32) as usize,
+            refine: setting("refine", 3) as usize,
+            budget: setting("budget", 200) as usize,
+        };
+        if wire.fit.is_some() && params.is_empty() && gain.is_none() {
+            problems.push(fit_span.clone(), "`[fit]` names no free parameter".into());
+        }
+        if fit.starts == 0 || fit.refine == 0 || fit.refine > fit.starts {
+            problems.push(
+                fit_span.clone(),
+                format!(
+                    "[fit] needs starts ≥ 1 and 1 ≤ refine ≤ starts (starts = {}, refine = {})",
+                    fit.starts, fit.refine
+                ),
+            );
+        }
+        let probes = 2 * params.len();
+        if fit.budget < fit.starts + probes + fit.refine || fit.budget > MAX_BUDGET {
+            problems.push(
+                fit_span,
+                format!(
+                    "[fit] budget = {} must cover the starts, one step per refined start and the {probes} final probes ({}), and be at most {MAX_BUDGET}",
+                    fit.budget,
+                    fit.starts + probes + fit.refine
+                ),
+            );
+        }
+
+        // [[measured]].
+        let mut rows = Vec::new();
+        for row in &rows_wire {
+            let line = lines.at(row.span().start).0;
+            let mut conditions = Vec::new();
+            let mut features = Vec::new();
+            let mut holdout = false;
+            for (k, v) in row.get_ref() {
+                let name = k.get_ref().as_str();
+                if name == "holdout" {
+                    match v.get_ref() {
+                        toml::Value::Boolean(b) => holdout = *b,
+                        other => problems.push(
+                            Some(v.span()),
+                            format!("`holdout` must be true or false, not `{other}`"),
+                        ),
+                    }
+                } else if let Some(f) = FEATURE_COLUMNS.iter().position(|c| c.0 == name) {
+                    match number(v.get_ref()) {
+                        Some(x) if x > 0.0 && x.is_finite() => features.push((f, x)),
+                        _ => problems.push(
+                            Some(v.span()),
+                            format!(
+                                "measured `{name}` = {} must be a number > 0 (the objective compares logarithms)",
+                                v.get_ref()
+                            ),
+                        ),
+                    }
+                } else if let Some(i) = keys::index(name) {
+                    if KEYS[i].section != Section::Model {
+                        problems.push(
+                            Some(k.span()),
+                            format!("`{name}` is a [solver] key: a measured row's conditions are [model] keys"),
+                        );
+                    } else if free[i] {
+                        problems.push(
+                            Some(k.span()),
+                            format!("`{name}` is free in [fit] and cannot be a condition too"),
+                        );
+                    } else {
+                        match scalar(&KEYS[i], v.get_ref()) {
+                            Ok(value) => conditions.push((i, value)),
+                            Err(msg) => problems.push(Some(v.span()), msg),
+                        }
+                    }
+                } else {
+                    let hint = closest(
+                        name,
+                        FEATURE_COLUMNS
+                            .iter()
+                            .map(|c| c.0)
+                            .chain(KEYS.iter().map(|k| k.name))
+                            .chain(["holdout"]),
+                    )
+                    .map_or(String::new(), |c| format!("; did you mean `{c}`?"));
+                    problems.push(
+                        Some(k.span()),
+                        format!(
+                            "unknown key `{name}` in [[measured]]: not a [model] key, a feature column or `holdout`{hint}"
+                        ),
+                    );
+                }
+            }
+            if features.is_empty() {
+                problems.push(
+                    Some(row.span()),
+                    "this `[[measured]]` row has no measured feature (e.g. `bpfo_peak_amp_ms2 = 0.43`)"
+                        .into(),
+                );
+            }
+            rows.push(MeasuredRow {
+                line,
+                conditions,
+                features,
+                holdout,
+            });
+        }
+        if !rows.is_empty() && rows.iter().all(|r| r.holdout) {
+            problems.push(
+                None,
+                "every `[[measured]]` row is a holdout: nothing to fit".into(),
+            );
+        }
+        if let Some(g) = &gain
+            && rows
+                .iter()
+                .filter(|r| !r.holdout)
+                .all(|r| r.features.iter().all(|(f, _)| gain_power(*f) == 0))
+        {
+            problems.push(
+                None,
+                format!(
+                    "`{}` is free but no fitted feature scales with it (frequencies and ratios do not)",
+                    KEYS[g.key].name
+                ),
+            );
+        }
+
+        // Every row's physics at the centre and the corners of the bounds,
+        // so that no evaluation fails on a bad combination.
+        if problems.list.is_empty()
+            && let Some(b) = &base
+        {
+            let cal = Calibration {
+                base: b.clone(),
+                params: params.clone(),
+                gain: gain.clone(),
+                rows: rows.clone(),
+                fit: fit.clone(),
+            };
+            let d = params.len();
+            let mut points = vec![vec![0.5; d]];
+            for j in 0..d {
+                for u in [0.0, 1.0] {
+                    let mut p = vec![0.5; d];
+                    p[j] = u;
+                    points.push(p);
+                }
+            }
+            'rows: for (r, row) in rows.iter().enumerate() {
+                for p in &points {
+                    if let Err(e) = cal.case_params(r, p, 1.0) {
+                        problems.push(
+                            None,
+                            format!("the [[measured]] row at line {}: {e}", row.line),
+                        );
+                        continue 'rows;
+                    }
+                }
+            }
+        }
+
+        if problems.list.is_empty()
+            && let Some(base) = base
+        {
+            return Ok(Calibration {
+                base,
+                params,
+                gain,
+                rows,
+                fit,
+            });
+        }
+        let mut list = problems.list;
+        list.sort_by_key(|(order, _)| *order);
+        Err(fail(list.into_iter().map(|(_, p)| p).collect()))
+    }
+
+    /// Every key's value for row `row` at unit point `unit` (one coordinate
+    /// per searched parameter) with the signal's gain `gain`, file units.
+    pub fn row_values(&self, row: usize, unit: &[f64], gain: f64) -> Vec<Value> {
+        let mut values = self.base.case_values(0);
+        for (i, v) in &self.rows[row].conditions {
+            values[*i] = v.clone();
+        }
+        for (p, u) in self.params.iter().zip(unit) {
+            values[p.key] = Value::Real(p.value(*u));
+        }
+        if let Some(g) = &self.gain {
+            values[g.key] = Value::Real(gain);
+        }
+        keys::blank_inapplicable(&mut values);
+        values
+    }
+
+    /// The validated case of row `row` at unit point `unit` with gain
+    /// `gain`, or the core's message.
+    pub fn case_params(
+        &self,
+        row: usize,
+        unit: &[f64],
+        gain: f64,
+    ) -> Result<(raceway_core::CaseParams, raceway_core::SolverConfig), String> {
+        let values = self.row_values(row, unit, gain);
+        let (spec, config) = keys::assemble(&values, false);
+        let params = raceway_core::CaseParams::new(spec).map_err(|e| e.to_string())?;
+        config.check(&params).map_err(|e| e.to_string())?;
+        Ok((params, config))
+    }
+}

@@ -1,0 +1,403 @@
+//! `raceway calibrate`: the model's unknowns fitted to a rig's measured
+//! features (MODEL.md §10).
+//!
+//! The objective is the mean over the fitted rows and their measured
+//! features of (ln(model/measured))², a failed case or a model value ≤ 0
+//! counting (ln 10⁻⁶)². One evaluation runs every row as one batch of cases
+//! (`Workspace::simulate_batch`). The search works in unit coordinates (one
+//! per free parameter, mapped linearly or logarithmically onto its bounds):
+//! a Sobol design evaluated in parallel, then Nelder–Mead from the best few
+//! of its points, in parallel, then two probes per parameter at ±5 % of its
+//! range around the best point, which say whether the data determine it.
+//! `sensor_gain`, a factor on the signal, is not searched: for each
+//! evaluation its best value is the closed-form least-squares one.
+//!
+//! Files: [`file`] (the calibration file), [`search`] (the optimiser,
+//! knowing nothing of bearings), [`output`] (the results folder).
+//! Imports: `sweep` (the file's keys and `[model]`/`[solver]` validation),
+//! `run` (the signal handlers), `store` (Parquet helpers), `analysis`
+//! (figures), raceway-core.
+
+pub mod file;
+pub mod output;
+pub mod search;
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use raceway_core::simulate::Workspace;
+use raceway_core::{CaseParams, FEATURE_COLUMNS};
+use rayon::prelude::*;
+
+use crate::calibrate::file::gain_power;
+pub use crate::calibrate::file::{Calibration, FreeParam, MeasuredRow};
+use crate::calibrate::search::{best_gain, nelder_mead, shifted_sobol};
+
+/// The objective's value for a failed case or a model value ≤ 0:
+/// (ln 10⁻⁶)².
+pub fn failure_penalty() -> f64 {
+    (1e-6f64).ln().powi(2)
+}
+
+/// Half-width of the final probes around the best point, unit coordinates.
+pub const PROBE_STEP: f64 = 0.05;
+
+/// Which stage of the search an evaluation belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// A point of the Sobol design.
+    Global,
+    /// A Nelder–Mead step from one of the best design points.
+    Local,
+    /// A probe around the best point.
+    Probe,
+}
+
+impl Phase {
+    /// The word in `trace.parquet`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Phase::Global => "sobol",
+            Phase::Local => "nelder-mead",
+            Phase::Probe => "probe",
+        }
+    }
+}
+
+/// One evaluation of the objective.
+#[derive(Clone, Debug)]
+pub struct Evaluation {
+    /// Stage of the search.
+    pub phase: Phase,
+    /// For a local step, which refined start (0-based).
+    pub start: Option<usize>,
+    /// The point, unit coordinates.
+    pub unit: Vec<f64>,
+    /// The closed-form gain, when it is free.
+    pub gain: Option<f64>,
+    /// The objective.
+    pub objective: f64,
+    /// Per row, the model's value of each measured feature (None: the
+    /// case failed), in the row's feature order, with the gain applied.
+    pub model: Vec<Vec<Option<f64>>>,
+}
+
+/// Whether the data determine one free parameter.
+#[derive(Clone, Debug)]
+pub struct Determination {
+    /// min(J(x* + δ e_j), J(x* − δ e_j)) − J(x*), δ = [`PROBE_STEP`] (only
+    /// the side inside the bounds when x* is on one).
+    pub objective_rise: f64,
+    /// The rise is above [`determined_threshold`].
+    pub determined: bool,
+}
+
+/// A rise of the objective that says a parameter matters: 1e-3 of the
+/// best objective, and at least 1e-10.
+pub fn determined_threshold(best: f64) -> f64 {
+    (1e-3 * best).max(1e-10)
+}
+
+/// What a calibration found.
+#[derive(Clone, Debug)]
+pub struct CalibrationOutcome {
+    /// Every evaluation, in a deterministic order: the design, then each
+    /// refined start's steps in turn, then the probes.
+    pub trace: Vec<Evaluation>,
+    /// Index into `trace` of the best evaluation.
+    pub best: usize,
+    /// Per searched parameter.
+    pub determination: Vec<Determination>,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Stopped by a signal before the search ended.
+    pub interrupted: bool,
+}
+
+/// Options of [`calibrate`].
+#[derive(Clone, Debug)]
+pub struct CalibrateOptions {
+    /// Worker threads.
+    pub threads: usize,
+    /// Draw a progress bar (or log lines) on stderr.
+    pub progress: bool,
+}
+
+/// Runs every row of `cal` at unit point `unit` as one batch and scores it.
+pub fn evaluate(cal: &Calibration, ws: &mut Workspace, unit: &[f64], phase: Phase) -> Evaluation {
+    let mut cases: Vec<Option<CaseParams>> = Vec::with_capacity(cal.rows.len());
+    let mut config = None;
+    for r in 0..cal.rows.len() {
+        match cal.case_params(r, unit, 1.0) {
+            Ok((p, c)) => {
+                cases.push(Some(p));
+                config.get_or_insert(c);
+            }
+            Err(_) => cases.push(None),
+        }
+    }
+    let refs: Vec<&CaseParams> = cases.iter().flatten().collect();
+    let results = match &config {
+        Some(config) => ws.simulate_batch(&refs, config),
+        None => Vec::new(),
+    };
+    let mut results = results.into_iter();
+    // Per row, the features at gain 1.
+    let raw: Vec<Option<[f64; 31]>> = cases
+        .iter()
+        .map(|c| {
+            c.as_ref().and_then(|_| {
+                results
+                    .next()
+                    .and_then(|r| r.ok())
+                    .map(|r| r.features.values())
+            })
+        })
+        .collect();
+    let gain = cal.gain.as_ref().map(|g| {
+        let entries: Vec<(i32, f64, f64)> = cal
+            .rows
+            .iter()
+            .zip(&raw)
+            .filter(|(row, _)| !row.holdout)
+            .flat_map(|(row, f)| {
+                row.features
+                    .iter()
+                    .filter_map(move |&(k, measured)| f.map(|f| (gain_power(k), f[k], measured)))
+            })
+            .collect();
+        best_gain(&entries, g.min, g.max).unwrap_or_else(|| 1f64.clamp(g.min, g.max))
+    });
+    let model: Vec<Vec<Option<f64>>> = cal
+        .rows
+        .iter()
+        .zip(&raw)
+        .map(|(row, f)| {
+            row.features
+                .iter()
+                .map(|&(k, _)| {
+                    f.map(|f| match gain {
+                        Some(g) => f[k] * g.powi(gain_power(k)),
+                        None => f[k],
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    let objective = objective(cal, &model);
+    Evaluation {
+        phase,
+        start: None,
+        unit: unit.to_vec(),
+        gain,
+        objective,
+        model,
+    }
+}
+
+/// MODEL.md §10: the mean over fitted rows and features of
+/// (ln(model/measured))², (ln 10⁻⁶)² for a failed case or a model ≤ 0.
+pub fn objective(cal: &Calibration, model: &[Vec<Option<f64>>]) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (row, values) in cal.rows.iter().zip(model) {
+        if row.holdout {
+            continue;
+        }
+        for (&(_, measured), m) in row.features.iter().zip(values) {
+            sum += match m {
+                Some(m) if *m > 0.0 && m.is_finite() => (m / measured).ln().powi(2),
+                _ => failure_penalty(),
+            };
+            n += 1;
+        }
+    }
+    sum / n.max(1) as f64
+}
+
+/// Runs the calibration: the design, the refinements and the probes
+/// (see the module's documentation). `stop` is polled between
+/// evaluations; when it is set the search ends with what it has.
+pub fn calibrate(
+    cal: &Calibration,
+    opts: &CalibrateOptions,
+    stop: &AtomicBool,
+) -> Result<CalibrationOutcome> {
+    let start_time = Instant::now();
+    let d = cal.params.len();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.max(1))
+        .build()
+        .context("starting the worker threads")?;
+    let fit = &cal.fit;
+    let probes = 2 * d;
+    let total = fit.budget;
+    let progress = opts.progress.then(|| progress_bar(total));
+    let best_so_far = Mutex::new(f64::INFINITY);
+    let note = |e: &Evaluation| {
+        if let Some(bar) = &progress {
+            let mut best = best_so_far.lock().unwrap_or_else(|p| p.into_inner());
+            if e.objective < *best {
+                *best = e.objective;
+            }
+            bar.set_message(format!("best objective {:.3e}", *best));
+            bar.inc(1);
+        }
+    };
+    let stopped = || stop.load(Ordering::Relaxed);
+
+    // The design.
+    let design = if d == 0 {
+        vec![Vec::new()]
+    } else {
+        shifted_sobol(fit.starts, d, fit.seed)
+    };
+    let mut trace: Vec<Evaluation> = pool.install(|| {
+        design
+            .par_iter()
+            .map_init(Workspace::new, |ws, u| {
+                if stopped() {
+                    return None;
+                }
+                let e = evaluate(cal, ws, u, Phase::Global);
+                note(&e);
+                Some(e)
+            })
+            .collect::<Vec<_>>()
+            .into_iter()
+            .flatten()
+            .collect()
+    });
+
+    // Nelder–Mead from the best distinct design points.
+    if d > 0 && !stopped() {
+        let mut order: Vec<usize> = (0..trace.len()).collect();
+        order.sort_by(|&a, &b| trace[a].objective.total_cmp(&trace[b].objective));
+        let starts: Vec<Vec<f64>> = order
+            .iter()
+            .take(fit.refine)
+            .map(|&i| trace[i].unit.clone())
+            .collect();
+        let per_start = (fit.budget - trace.len() - probes) / starts.len().max(1);
+        let runs: Vec<Vec<Evaluation>> = pool.install(|| {
+            starts
+                .par_iter()
+                .enumerate()
+                .map_init(Workspace::new, |ws, (s, x0)| {
+                    let mut steps = Vec::new();
+                    let mut f = |x: &[f64]| {
+                        let mut e = evaluate(cal, ws, x, Phase::Local);
+                        e.start = Some(s);
+                        let j = e.objective;
+                        note(&e);
+                        steps.push(e);
+                        j
+                    };
+                    nelder_mead(&mut f, x0, 0.1, per_start, 1e-7, 1e-14, &stopped);
+                    steps
+                })
+                .collect()
+        });
+        trace.extend(runs.into_iter().flatten());
+    }
+    let best = best_index(&trace).context("no evaluation finished")?;
+
+    // Probes: does each parameter matter?
+    let mut determination = Vec::with_capacity(d);
+    let interrupted = stopped();
+    if d > 0 && !interrupted {
+        let centre = trace[best].unit.clone();
+        let points: Vec<Vec<f64>> = (0..d)
+            .flat_map(|j| {
+                [-PROBE_STEP, PROBE_STEP].map(|s| {
+                    let mut p = centre.clone();
+                    p[j] = (p[j] + s).clamp(0.0, 1.0);
+                    p
+                })
+            })
+            .collect();
+        let probed: Vec<Evaluation> = pool.install(|| {
+            points
+                .par_iter()
+                .map_init(Workspace::new, |ws, u| {
+                    let e = evaluate(cal, ws, u, Phase::Probe);
+                    note(&e);
+                    e
+                })
+                .collect()
+        });
+        let j_best = trace[best].objective;
+        for (j, pair) in probed.chunks(2).enumerate() {
+            // A probe clamped back onto the best point (it sits on a bound)
+            // says nothing: the other side decides.
+            let moved = |e: &Evaluation| e.unit[j] != centre[j];
+            let rise = pair
+                .iter()
+                .filter(|e| moved(e))
+                .map(|e| e.objective)
+                .fold(f64::INFINITY, f64::min)
+                - j_best;
+            determination.push(Determination {
+                objective_rise: rise,
+                determined: rise > determined_threshold(j_best),
+            });
+        }
+        trace.extend(probed);
+    }
+    if let Some(bar) = &progress {
+        bar.finish_and_clear();
+    }
+    // A probe may have found a better point: it is reported as the best.
+    let best = best_index(&trace).context("no evaluation finished")?;
+    Ok(CalibrationOutcome {
+        trace,
+        best,
+        determination,
+        wall_s: start_time.elapsed().as_secs_f64(),
+        interrupted,
+    })
+}
+
+fn best_index(trace: &[Evaluation]) -> Option<usize> {
+    (0..trace.len()).min_by(|&a, &b| trace[a].objective.total_cmp(&trace[b].objective))
+}
+
+fn progress_bar(total: usize) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    let bar = if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(total as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let style = indicatif::ProgressStyle::with_template(
+        "{elapsed_precise} [{bar:30}] {pos}/{len} evaluations (at most)  {per_sec}  {msg}",
+    )
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+    .progress_chars("=> ");
+    bar.set_style(style);
+    bar
+}
+
+/// Reads and validates the calibration file at `path`, returning it and
+/// its text.
+pub fn load(path: &Path) -> Result<(Calibration, String)> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading calibration file {}", path.display()))?;
+    let cal = Calibration::parse(&path.display().to_string(), &text)?;
+    Ok((cal, text))
+}
+
+/// The default output folder: `results/<name>-calibration`.
+pub fn default_out_dir(cal: &Calibration) -> PathBuf {
+    Path::new("results").join(format!("{}-calibration", cal.base.name))
+}
+
+/// The feature column names of a row, in its order.
+pub fn feature_names(row: &MeasuredRow) -> Vec<&'static str> {
+    row.features
+        .iter()
+        .map(|(k, _)| FEATURE_COLUMNS[*k].0)
+        .collect()
+}

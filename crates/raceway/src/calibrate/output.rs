@@ -1,0 +1,389 @@
+//! A calibration's results folder: `calibration.json` (the fit and every
+//! row's errors), `trace.parquet` (every evaluation), `calibrated.toml` (a
+//! runnable sweep file with the fitted values fixed) and
+//! `calibration.png` (measured against model). Each file is written to a
+//! temporary name and renamed into place.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use arrow::array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow::datatypes::{DataType, Field, Schema};
+use parquet::arrow::ArrowWriter;
+use raceway_core::FEATURE_COLUMNS;
+use serde_json::json;
+
+use crate::analysis::render::{Figure, Series, Style, render_png};
+use crate::calibrate::{Calibration, CalibrationOutcome, determined_threshold};
+use crate::store::output::{self, VERSION};
+use crate::sweep::keys::{self, KEYS, Value};
+
+/// The fitted value of every searched parameter, file units.
+pub fn fitted_values(cal: &Calibration, outcome: &CalibrationOutcome) -> Vec<f64> {
+    let best = &outcome.trace[outcome.best];
+    cal.params
+        .iter()
+        .zip(&best.unit)
+        .map(|(p, u)| p.value(*u))
+        .collect()
+}
+
+/// 100 (model − measured)/measured, %.
+fn error_pct(model: Option<f64>, measured: f64) -> Option<f64> {
+    model.map(|m| 100.0 * (m - measured) / measured)
+}
+
+/// Mean |error| % over the fitted (or held-out) rows' features.
+fn mean_abs_error_pct(
+    cal: &Calibration,
+    outcome: &CalibrationOutcome,
+    holdout: bool,
+) -> Option<f64> {
+    let best = &outcome.trace[outcome.best];
+    let errors: Vec<f64> = cal
+        .rows
+        .iter()
+        .zip(&best.model)
+        .filter(|(row, _)| row.holdout == holdout)
+        .flat_map(|(row, model)| {
+            row.features
+                .iter()
+                .zip(model)
+                .filter_map(|((_, y), m)| error_pct(*m, *y).map(f64::abs))
+        })
+        .collect();
+    (!errors.is_empty()).then(|| errors.iter().sum::<f64>() / errors.len() as f64)
+}
+
+/// `calibration.json`'s content.
+pub fn calibration_json(
+    cal: &Calibration,
+    outcome: &CalibrationOutcome,
+    file_text: &str,
+) -> serde_json::Value {
+    let best = &outcome.trace[outcome.best];
+    let values = fitted_values(cal, outcome);
+    let parameters: Vec<serde_json::Value> = cal
+        .params
+        .iter()
+        .enumerate()
+        .map(|(j, p)| {
+            let d = outcome.determination.get(j);
+            json!({
+                "key": p.name(),
+                "unit": KEYS[p.key].unit,
+                "value": values[j],
+                "min": p.min,
+                "max": p.max,
+                "scale": p.scale.as_str(),
+                "determined": d.map(|d| d.determined),
+                "objective_rise_at_5_percent": d.map(|d| d.objective_rise),
+            })
+        })
+        .collect();
+    let rows: Vec<serde_json::Value> = cal
+        .rows
+        .iter()
+        .zip(&best.model)
+        .map(|(row, model)| {
+            let conditions: serde_json::Map<String, serde_json::Value> = row
+                .conditions
+                .iter()
+                .map(|(k, v)| (KEYS[*k].name.to_string(), value_json(v)))
+                .collect();
+            json!({
+                "line": row.line,
+                "holdout": row.holdout,
+                "conditions": conditions,
+                "features": row.features.iter().zip(model).map(|((k, y), m)| json!({
+                    "feature": FEATURE_COLUMNS[*k].0,
+                    "unit": FEATURE_COLUMNS[*k].1,
+                    "measured": y,
+                    "model": m,
+                    "error_percent": error_pct(*m, *y),
+                })).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    let evaluations = outcome.trace.len();
+    json!({
+        "name": cal.base.name,
+        "file": cal.base.file,
+        "file_sha256": cal.base.sha256,
+        "file_text": file_text,
+        "raceway_version": VERSION,
+        "git_commit": output::GIT_COMMIT,
+        "objective": best.objective,
+        "objective_definition": "mean over fitted rows and features of (ln(model/measured))^2; a failed case or model <= 0 counts (ln 1e-6)^2 (MODEL.md §10)",
+        "parameters": parameters,
+        "sensor_gain": cal.gain.as_ref().map(|g| json!({
+            "value": best.gain,
+            "min": g.min,
+            "max": g.max,
+            "closed_form": true,
+        })),
+        "determined_threshold": determined_threshold(best.objective),
+        "rows": rows,
+        "mean_abs_error_percent_fitted": mean_abs_error_pct(cal, outcome, false),
+        "mean_abs_error_percent_holdout": mean_abs_error_pct(cal, outcome, true),
+        "evaluations": evaluations,
+        "cases_run": evaluations * cal.rows.len(),
+        "wall_s": outcome.wall_s,
+        "evaluations_per_s": evaluations as f64 / outcome.wall_s.max(1e-9),
+        "interrupted": outcome.interrupted,
+        "fit": {
+            "seed": cal.fit.seed,
+            "starts": cal.fit.starts,
+            "refine": cal.fit.refine,
+            "budget": cal.fit.budget,
+        },
+    })
+}
+
+fn value_json(v: &Value) -> serde_json::Value {
+    match v {
+        Value::Real(x) => json!(x),
+        Value::Count(n) => json!(n),
+        other => json!(other.to_string()),
+    }
+}
+
+/// `calibrated.toml`: the base `[model]` and `[solver]` with the fitted
+/// values fixed, and a `[grid]` of the measured conditions (each varying
+/// condition an axis of its distinct values; the grid is their product,
+/// which holds every measured row).
+pub fn calibrated_toml(cal: &Calibration, outcome: &CalibrationOutcome) -> String {
+    let best = &outcome.trace[outcome.best];
+    let mut model: Vec<(usize, Value)> = Vec::new();
+    let base = cal.base.case_values(0);
+    for (i, key) in KEYS.iter().enumerate() {
+        if cal.base.origin[i] == crate::sweep::Origin::Fixed {
+            model.push((i, base[i].clone()));
+        }
+        let _ = key;
+    }
+    for (p, x) in cal.params.iter().zip(fitted_values(cal, outcome)) {
+        model.push((p.key, Value::Real(keys::tidy(x))));
+    }
+    if let (Some(g), Some(x)) = (&cal.gain, best.gain) {
+        model.push((g.key, Value::Real(keys::tidy(x))));
+    }
+    // Conditions: a key every row gives the same value is fixed; the
+    // others are axes.
+    let mut axes: Vec<(usize, Vec<Value>)> = Vec::new();
+    let mut condition_keys: Vec<usize> = Vec::new();
+    for row in &cal.rows {
+        for (k, _) in &row.conditions {
+            if !condition_keys.contains(k) {
+                condition_keys.push(*k);
+            }
+        }
+    }
+    for k in condition_keys {
+        let mut distinct: Vec<Value> = Vec::new();
+        for row in &cal.rows {
+            let v = row
+                .conditions
+                .iter()
+                .find(|(c, _)| *c == k)
+                .map_or_else(|| base[k].clone(), |(_, v)| v.clone());
+            if !distinct.contains(&v) {
+                distinct.push(v);
+            }
+        }
+        model.retain(|(m, _)| *m != k);
+        if distinct.len() == 1 {
+            model.push((k, distinct.remove(0)));
+        } else {
+            axes.push((k, distinct));
+        }
+    }
+    let toml_value = |v: &Value| match v {
+        Value::Real(x) => keys::fmt_real(*x),
+        Value::Count(n) => n.to_string(),
+        Value::Choice(word) => format!("\"{word}\""),
+        Value::Absent => String::new(),
+    };
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "# Written by `raceway calibrate {}` (raceway {VERSION}): the base model\n# with the fitted values fixed, objective {:.4e}. Run it with\n# `raceway run calibrated.toml`.",
+        cal.base.file, best.objective
+    );
+    let _ = writeln!(out, "name = \"{}-calibrated\"", cal.base.name);
+    let _ = writeln!(out, "\n[model]");
+    model.sort_by_key(|(k, _)| *k);
+    for (k, v) in &model {
+        if KEYS[*k].section == keys::Section::Model && !matches!(v, Value::Absent) {
+            let _ = writeln!(out, "{} = {}", KEYS[*k].name, toml_value(v));
+        }
+    }
+    if !axes.is_empty() {
+        let _ = writeln!(out, "\n[grid]");
+        for (k, values) in &axes {
+            let list: Vec<String> = values.iter().map(toml_value).collect();
+            let _ = writeln!(out, "{} = [{}]", KEYS[*k].name, list.join(", "));
+        }
+    }
+    let solver: Vec<(usize, Value)> = KEYS
+        .iter()
+        .enumerate()
+        .filter(|(i, k)| {
+            k.section == keys::Section::Solver && cal.base.origin[*i] == crate::sweep::Origin::Fixed
+        })
+        .map(|(i, _)| (i, base[i].clone()))
+        .collect();
+    if !solver.is_empty() {
+        let _ = writeln!(out, "\n[solver]");
+        for (k, v) in &solver {
+            let _ = writeln!(out, "{} = {}", KEYS[*k].name, toml_value(v));
+        }
+    }
+    out
+}
+
+/// `trace.parquet`'s batch: evaluation, phase, start, each parameter
+/// (file units, its unit in the field metadata), the gain, the objective.
+pub fn trace_batch(cal: &Calibration, outcome: &CalibrationOutcome) -> Result<RecordBatch> {
+    let trace = &outcome.trace;
+    let mut fields = vec![
+        Field::new("evaluation", DataType::Int64, false),
+        Field::new("phase", DataType::Utf8, false),
+        Field::new("start", DataType::Int64, true),
+    ];
+    let mut columns: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from_iter_values(0..trace.len() as i64)),
+        Arc::new(StringArray::from_iter_values(
+            trace.iter().map(|e| e.phase.as_str()),
+        )),
+        Arc::new(Int64Array::from_iter(
+            trace.iter().map(|e| e.start.map(|s| s as i64)),
+        )),
+    ];
+    for (j, p) in cal.params.iter().enumerate() {
+        fields.push(
+            Field::new(p.name(), DataType::Float64, false)
+                .with_metadata([("unit", KEYS[p.key].unit)]),
+        );
+        columns.push(Arc::new(Float64Array::from_iter_values(
+            trace.iter().map(|e| p.value(e.unit[j])),
+        )));
+    }
+    if let Some(g) = &cal.gain {
+        fields.push(Field::new(g.name(), DataType::Float64, true));
+        columns.push(Arc::new(Float64Array::from_iter(
+            trace.iter().map(|e| e.gain),
+        )));
+    }
+    fields.push(Field::new("objective", DataType::Float64, false));
+    columns.push(Arc::new(Float64Array::from_iter_values(
+        trace.iter().map(|e| e.objective),
+    )));
+    RecordBatch::try_new(Arc::new(Schema::new(fields)), columns).context("building the trace table")
+}
+
+/// Measured against model, log–log, the fitted and the held-out features
+/// as two series and the line model = measured.
+pub fn figure(cal: &Calibration, outcome: &CalibrationOutcome) -> Figure {
+    let best = &outcome.trace[outcome.best];
+    let mut fitted = Vec::new();
+    let mut held = Vec::new();
+    for (row, model) in cal.rows.iter().zip(&best.model) {
+        for ((_, y), m) in row.features.iter().zip(model) {
+            if let Some(m) = m.filter(|m| *m > 0.0) {
+                if row.holdout {
+                    held.push((*y, m));
+                } else {
+                    fitted.push((*y, m));
+                }
+            }
+        }
+    }
+    let all: Vec<f64> = fitted
+        .iter()
+        .chain(&held)
+        .flat_map(|(a, b)| [*a, *b])
+        .collect();
+    let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = all.iter().copied().fold(0.0, f64::max);
+    let mut series = vec![Series {
+        label: Some("model = measured".into()),
+        points: if lo.is_finite() {
+            vec![(lo, lo), (hi, hi)]
+        } else {
+            Vec::new()
+        },
+        style: Style::Line,
+    }];
+    series.push(Series {
+        label: Some("fitted rows".into()),
+        points: fitted,
+        style: Style::Points,
+    });
+    if !held.is_empty() {
+        series.push(Series {
+            label: Some("held-out rows".into()),
+            points: held,
+            style: Style::Points,
+        });
+    }
+    Figure {
+        title: format!(
+            "{}: measured against calibrated model (objective {:.3e})",
+            cal.base.name, best.objective
+        ),
+        x_label: "measured (feature units)".into(),
+        y_label: "model (feature units)".into(),
+        x_log: true,
+        y_log: true,
+        x_range: None,
+        series,
+        markers: Vec::new(),
+    }
+}
+
+fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    write(&tmp)?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+}
+
+/// Writes the results folder `dir` (created if missing); returns the files.
+pub fn write(
+    dir: &Path,
+    cal: &Calibration,
+    outcome: &CalibrationOutcome,
+    file_text: &str,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let json_path = dir.join("calibration.json");
+    write_atomically(&json_path, |p| {
+        let text = serde_json::to_string_pretty(&calibration_json(cal, outcome, file_text))?;
+        std::fs::write(p, text + "\n").with_context(|| format!("writing {}", p.display()))
+    })?;
+    let trace_path = dir.join("trace.parquet");
+    write_atomically(&trace_path, |p| {
+        let batch = trace_batch(cal, outcome)?;
+        let file = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
+        let props = output::properties(&cal.base, "trace", 65_536)?;
+        let mut w = ArrowWriter::try_new(file, batch.schema(), Some(props))?;
+        w.write(&batch)?;
+        w.close()?;
+        Ok(())
+    })?;
+    let toml_path = dir.join("calibrated.toml");
+    write_atomically(&toml_path, |p| {
+        std::fs::write(p, calibrated_toml(cal, outcome))
+            .with_context(|| format!("writing {}", p.display()))
+    })?;
+    let png_path = dir.join("calibration.png");
+    write_atomically(&png_path, |p| {
+        let png = render_png(&figure(cal, outcome), (1000, 600))?;
+        std::fs::write(p, png).with_context(|| format!("writing {}", p.display()))
+    })?;
+    output::sync_dir(dir)?;
+    Ok(vec![json_path, trace_path, toml_path, png_path])
+}

@@ -1,0 +1,327 @@
+//! End-to-end tests of `raceway calibrate` (MODEL.md §10): measurements
+//! made by the model itself at known parameter values are recovered from
+//! the bounds alone; a parameter the data cannot see is reported as not
+//! determined; a held-out row does not move the fit; the same file gives
+//! the same result on any number of threads; bad files are refused before
+//! anything runs, naming the place.
+
+use std::fs::File;
+use std::path::Path;
+use std::process::{Command, Output};
+
+use arrow::array::{AsArray, RecordBatch};
+use arrow::datatypes::Float64Type;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+
+/// Short records (0.05 s at 5 kHz, RK4 at 5 µs): each case takes a few ms.
+const FAST: &str = "[solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\nrecord_s = 0.05\nsample_rate_hz = 5000\noversample = 4\n";
+
+/// The known values the measurements are made at.
+const TRUE_DAMPING_NS_PER_M: f64 = 1500.0;
+const TRUE_AMPLITUDE_UM: f64 = 12.0;
+const TRUE_GAIN: f64 = 2.0;
+const SPEEDS: [f64; 3] = [600.0, 900.0, 1200.0];
+const FEATURES: [&str; 4] = [
+    "bpfo_peak_amp_ms2",
+    "rms_ms2",
+    "kurtosis",
+    "env_bpfo_amp_ms2sq",
+];
+
+fn raceway(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_raceway"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("running raceway")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn read(path: &Path) -> RecordBatch {
+    let builder = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap()).unwrap();
+    let schema = builder.schema().clone();
+    let batches: Vec<RecordBatch> = builder.build().unwrap().map(Result::unwrap).collect();
+    arrow::compute::concat_batches(&schema, &batches).unwrap()
+}
+
+fn column(b: &RecordBatch, name: &str) -> Vec<f64> {
+    b.column_by_name(name)
+        .unwrap_or_else(|| panic!("no column {name}"))
+        .as_primitive::<Float64Type>()
+        .iter()
+        .map(|v| v.unwrap())
+        .collect()
+}
+
+/// The measurements: a sweep of the speeds at the known values, run by
+/// raceway itself; per speed, the features.
+fn measurements(dir: &Path) -> Vec<Vec<f64>> {
+    let sweep = format!(
+        "name = \"truth\"\n[model]\nload_n = 1000\nunbalance_eccentricity_um = 0\n\
+         inner_damping_ns_per_m = {TRUE_DAMPING_NS_PER_M}\ndefect_amplitude_um = {TRUE_AMPLITUDE_UM}\n\
+         sensor_gain = {TRUE_GAIN}\n[grid]\nspeed_rpm = [600, 900, 1200]\n{FAST}"
+    );
+    std::fs::write(dir.join("truth.toml"), sweep).unwrap();
+    let out = raceway(dir, &["run", "truth.toml", "--out", "truth"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let cases = read(&dir.join("truth/cases.parquet"));
+    let columns: Vec<Vec<f64>> = FEATURES.iter().map(|f| column(&cases, f)).collect();
+    (0..SPEEDS.len())
+        .map(|i| columns.iter().map(|c| c[i]).collect())
+        .collect()
+}
+
+/// A calibration file over the measurements: damping and depth searched,
+/// the gain in closed form, and the rotor mass, which with e = 0 enters
+/// nothing (F_u = M e ω² = 0), free too. The row at `holdout_speed` is held
+/// out with its measurements times `holdout_factor`.
+fn calibration_file(
+    measured: &[Vec<f64>],
+    holdout_speed: Option<f64>,
+    holdout_factor: f64,
+) -> String {
+    let mut text = format!(
+        "name = \"recover\"\n[model]\nload_n = 1000\nunbalance_eccentricity_um = 0\n{FAST}\
+         [fit]\nseed = 5\nstarts = 16\nrefine = 2\nbudget = 400\n\
+         inner_damping_ns_per_m = {{ min = 300, max = 8000, scale = \"log\" }}\n\
+         defect_amplitude_um = {{ min = 6, max = 20 }}\n\
+         rotor_mass_kg = {{ min = 5, max = 50 }}\n\
+         sensor_gain = {{ min = 0.2, max = 20, scale = \"log\" }}\n"
+    );
+    for (speed, row) in SPEEDS.iter().zip(measured) {
+        let held = holdout_speed == Some(*speed);
+        text.push_str(&format!("[[measured]]\nspeed_rpm = {speed}\n"));
+        for (f, y) in FEATURES.iter().zip(row) {
+            let y = if held { y * holdout_factor } else { *y };
+            text.push_str(&format!("{f} = {y:e}\n"));
+        }
+        if held {
+            text.push_str("holdout = true\n");
+        }
+    }
+    text
+}
+
+fn calibrate(
+    dir: &Path,
+    file: &str,
+    text: &str,
+    out_dir: &str,
+    threads: &str,
+) -> serde_json::Value {
+    std::fs::write(dir.join(file), text).unwrap();
+    let out = raceway(
+        dir,
+        &["calibrate", file, "--out", out_dir, "--threads", threads],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json = std::fs::read_to_string(dir.join(out_dir).join("calibration.json")).unwrap();
+    serde_json::from_str(&json).unwrap()
+}
+
+fn parameter<'a>(json: &'a serde_json::Value, key: &str) -> &'a serde_json::Value {
+    json["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["key"] == key)
+        .unwrap_or_else(|| panic!("no parameter {key}"))
+}
+
+#[test]
+fn recovers_known_values_and_flags_what_the_data_cannot_see() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let measured = measurements(dir);
+    let text = calibration_file(&measured, None, 1.0);
+    let json = calibrate(dir, "recover.toml", &text, "fit", "2");
+    let objective = json["objective"].as_f64().unwrap();
+    assert!(objective < 1e-8, "objective {objective}");
+    for (key, truth) in [
+        ("inner_damping_ns_per_m", TRUE_DAMPING_NS_PER_M),
+        ("defect_amplitude_um", TRUE_AMPLITUDE_UM),
+    ] {
+        let p = parameter(&json, key);
+        let value = p["value"].as_f64().unwrap();
+        assert!(
+            (value / truth - 1.0).abs() < 0.01,
+            "{key} = {value}, truth {truth}"
+        );
+        assert_eq!(p["determined"], true, "{key}: {p}");
+    }
+    let gain = json["sensor_gain"]["value"].as_f64().unwrap();
+    assert!((gain / TRUE_GAIN - 1.0).abs() < 0.01, "gain {gain}");
+    // The rotor mass enters nothing here: not determined, whatever value
+    // the search left it at.
+    let rotor = parameter(&json, "rotor_mass_kg");
+    assert_eq!(rotor["determined"], false, "{rotor}");
+    assert!(rotor["objective_rise_at_5_percent"].as_f64().unwrap().abs() < 1e-12);
+    // Every row's error is reported and tiny.
+    for row in json["rows"].as_array().unwrap() {
+        for f in row["features"].as_array().unwrap() {
+            assert!(f["error_percent"].as_f64().unwrap().abs() < 0.05, "{f}");
+        }
+    }
+    // The trace holds every evaluation with its objective; the best is the
+    // reported one.
+    let trace = read(&dir.join("fit/trace.parquet"));
+    assert_eq!(
+        trace.num_rows() as u64,
+        json["evaluations"].as_u64().unwrap()
+    );
+    let best = column(&trace, "objective")
+        .into_iter()
+        .fold(f64::INFINITY, f64::min);
+    // (serde_json reads floats to within an ulp.)
+    assert!(
+        (best / objective - 1.0).abs() < 1e-12,
+        "{best} vs {objective}"
+    );
+    // calibrated.toml runs, and reproduces the measurements.
+    let out = raceway(dir, &["run", "fit/calibrated.toml", "--out", "rerun"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let rerun = read(&dir.join("rerun/cases.parquet"));
+    let rms = column(&rerun, "rms_ms2");
+    let speeds = column(&rerun, "speed_rpm");
+    for (speed, row) in SPEEDS.iter().zip(&measured) {
+        let i = speeds.iter().position(|s| s == speed).unwrap();
+        assert!(
+            (rms[i] / row[1] - 1.0).abs() < 1e-3,
+            "{speed} rpm: {} vs {}",
+            rms[i],
+            row[1]
+        );
+    }
+    assert!(dir.join("fit/calibration.png").exists());
+
+    // Same file, one thread: the same result, bit for bit.
+    let again = calibrate(dir, "recover.toml", &text, "fit-1-thread", "1");
+    assert_eq!(again["parameters"], json["parameters"]);
+    assert_eq!(again["objective"], json["objective"]);
+}
+
+#[test]
+fn a_held_out_row_does_not_move_the_fit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let measured = measurements(dir);
+    let a = calibrate(
+        dir,
+        "a.toml",
+        &calibration_file(&measured, Some(900.0), 1.0),
+        "a",
+        "2",
+    );
+    let b = calibrate(
+        dir,
+        "b.toml",
+        &calibration_file(&measured, Some(900.0), 3.0),
+        "b",
+        "2",
+    );
+    assert_eq!(a["parameters"], b["parameters"]);
+    assert_eq!(a["sensor_gain"], b["sensor_gain"]);
+    assert_eq!(a["objective"], b["objective"]);
+    // Its error is reported, apart: small when it is the truth, about
+    // −67 % when it was measured three times higher.
+    let ha = a["mean_abs_error_percent_holdout"].as_f64().unwrap();
+    let hb = b["mean_abs_error_percent_holdout"].as_f64().unwrap();
+    assert!(ha < 1.0 && (hb - 66.7).abs() < 1.0, "{ha} {hb}");
+}
+
+/// Runs an invalid calibration file: exit status 2, the message on stderr,
+/// nothing written.
+fn rejected(text: &str) -> String {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(tmp.path().join("c.toml"), text).unwrap();
+    let out = raceway(tmp.path(), &["calibrate", "c.toml", "--out", "out"]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        !tmp.path().join("out").exists(),
+        "nothing may be written: {err}"
+    );
+    err
+}
+
+#[test]
+fn bad_calibration_files_are_refused_naming_the_place() {
+    let head = format!("name = \"c\"\n[model]\nload_n = 1000\n{FAST}");
+    let fit = "[fit]\ninner_damping_ns_per_m = { min = 300, max = 8000, scale = \"log\" }\n";
+    let row = "[[measured]]\nspeed_rpm = 600\nbpfo_peak_amp_ms2 = 0.1\n";
+    let cases: Vec<(String, Vec<&str>)> = vec![
+        (
+            format!("{head}{fit}[[measured]]\nspeed_rpm = 600\nbpfo_peak_amp = 0.1\n"),
+            vec![
+                "unknown key `bpfo_peak_amp`",
+                "did you mean `bpfo_peak_amp_ms2`",
+                "c.toml:15:1",
+            ],
+        ),
+        (
+            format!("{head}[fit]\ninner_damping = {{ min = 1, max = 2 }}\n{row}"),
+            vec![
+                "unknown key `inner_damping` in [fit]",
+                "inner_damping_ns_per_m",
+            ],
+        ),
+        (
+            format!("{head}[fit]\ninner_damping_ns_per_m = {{ min = 8000, max = 300 }}\n{row}"),
+            vec!["min = 8000 must be below max = 300", "c.toml:12:"],
+        ),
+        (
+            format!(
+                "{head}[fit]\ndefect_amplitude_um = {{ min = 0, max = 20, scale = \"log\" }}\n{row}"
+            ),
+            vec!["log scale needs min > 0"],
+        ),
+        (
+            format!("{head}{fit}[[measured]]\nspeed_rpm = 600\nbpfo_peak_amp_ms2 = 0\n"),
+            vec!["must be a number > 0", "logarithms"],
+        ),
+        (
+            format!("{head}{fit}{row}holdout = true\n"),
+            vec!["every `[[measured]]` row is a holdout"],
+        ),
+        (format!("{head}{fit}"), vec!["no `[[measured]]` rows"]),
+        (
+            format!(
+                "name = \"c\"\n[model]\nload_n = 1000\ninner_damping_ns_per_m = 500\n{FAST}{fit}{row}"
+            ),
+            vec!["free in [fit] but also fixed in [model] (line 4)"],
+        ),
+        (
+            format!(
+                "{head}{fit}[[measured]]\nspeed_rpm = 600\ninner_damping_ns_per_m = 400\nrms_ms2 = 3\n"
+            ),
+            vec!["free in [fit] and cannot be a condition too"],
+        ),
+        (
+            format!("{head}{fit}[[measured]]\nspeed_rpm = 600\nstep_s = 1e-6\nrms_ms2 = 3\n"),
+            vec!["is a [solver] key"],
+        ),
+        (
+            format!(
+                "{head}[fit]\nsensor_gain = {{ min = 0.1, max = 10, scale = \"log\" }}\n[[measured]]\nspeed_rpm = 600\nkurtosis = 3\n"
+            ),
+            vec!["no fitted feature scales with it"],
+        ),
+        (
+            format!("{head}{fit}[[measured]]\nspeed_rpm = -600\nrms_ms2 = 3\n"),
+            vec![
+                "invalid calibration file c.toml",
+                "c.toml:14:1",
+                "speed_rpm = -600 is out of range",
+            ],
+        ),
+    ];
+    for (text, needles) in cases {
+        let err = rejected(&text);
+        for needle in needles {
+            assert!(err.contains(needle), "no `{needle}` in\n{err}\nfor\n{text}");
+        }
+    }
+}
