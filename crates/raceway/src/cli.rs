@@ -119,9 +119,10 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
     },
-    /// Write DIR/report.html: a self-contained report of a results folder.
+    /// Write DIR/report.html: a self-contained report of a results folder
+    /// (or of a calibration folder: its fit, rows and figure).
     Report {
-        /// The results folder of `raceway run`.
+        /// The results folder of `raceway run` or `raceway calibrate`.
         dir: PathBuf,
         /// Output file [default: DIR/report.html].
         #[arg(long, value_name = "FILE")]
@@ -299,7 +300,11 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         }
         Command::Report { dir, out } => {
             let out = out.unwrap_or_else(|| dir.join("report.html"));
-            report::write(&dir, &out)?;
+            if crate::analysis::calibration_report::is_calibration(&dir) {
+                crate::analysis::calibration_report::write(&dir, &out)?;
+            } else {
+                report::write(&dir, &out)?;
+            }
             emit(&format!("raceway report: {}\n", out.display()))?;
             Ok(ExitCode::SUCCESS)
         }

@@ -196,6 +196,20 @@ fn recovers_known_values_and_flags_what_the_data_cannot_see() {
         );
     }
     assert!(dir.join("fit/calibration.png").exists());
+    // `raceway report` of the folder: the fit, every row, the figure inlined.
+    let out = raceway(dir, &["report", "fit"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let html = std::fs::read_to_string(dir.join("fit/report.html")).unwrap();
+    for needle in [
+        "raceway calibration: recover",
+        "inner_damping_ns_per_m (N*s/m)",
+        "rotor_mass_kg",
+        "closed form",
+        "data:image/png;base64,",
+    ] {
+        assert!(html.contains(needle), "no `{needle}` in the report");
+    }
+    assert_eq!(html.matches("<td class=\"text\">speed_rpm = ").count(), 12);
 
     // Same file, one thread: the same result, bit for bit.
     let again = calibrate(dir, "recover.toml", &text, "fit-1-thread", "1");

@@ -1,11 +1,13 @@
 //! What is made of a finished results folder: comparison with another one
 //! ([`diff`]), figures ([`figures`] as data, [`render`] to PNG/SVG, [`plot`]
-//! to files) and the self-contained HTML [`report`].
+//! to files) and the self-contained HTML [`report`]; and the report of a
+//! calibration folder ([`calibration_report`], from its JSON and figure).
 //!
 //! Imports: [`crate::store`] (to read the folder), [`crate::sweep`] (key
 //! names and units) and [`crate::text`]; never [`crate::run`] or
 //! [`crate::cli`].
 
+pub mod calibration_report;
 pub mod diff;
 pub mod figures;
 pub mod plot;

@@ -117,7 +117,7 @@ fn short(x: f64) -> String {
     }
 }
 
-const STYLE: &str = "body{font-family:sans-serif;margin:1.5em 2em;color:#222;background:#fff}\
+pub(crate) const STYLE: &str = "body{font-family:sans-serif;margin:1.5em 2em;color:#222;background:#fff}\
 h1{margin-bottom:0.2em}table{border-collapse:collapse;font-size:13px}\
 th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}\
 th{background:#eef2f7;cursor:pointer;position:sticky;top:0}\
@@ -412,7 +412,11 @@ pub fn html(dir: &Path) -> Result<String> {
 
 /// Writes the report of `dir` to `out` (atomically).
 pub fn write(dir: &Path, out: &Path) -> Result<()> {
-    let text = html(dir)?;
+    write_html(&html(dir)?, out)
+}
+
+/// Writes `text` to `out` atomically.
+pub fn write_html(text: &str, out: &Path) -> Result<()> {
     let parent = match out.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),

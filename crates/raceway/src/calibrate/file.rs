@@ -96,12 +96,17 @@ pub struct FreeParam {
 }
 
 impl FreeParam {
-    /// The value at unit coordinate u ∈ [0, 1], file units: min + u (max −
-    /// min), or min (max/min)^u on the log scale (the deterministic ln/exp
+    /// The value at unit coordinate u ∈ [0, 1] (clamped; the ends exactly),
+    /// file units: min + u (max − min), or min (max/min)^u on the log scale (the deterministic ln/exp
     /// of [`crate::sweep::sample`], so every machine gets the same values).
     pub fn value(&self, u: f64) -> f64 {
         use crate::sweep::sample::{exp, ln};
-        let u = u.clamp(0.0, 1.0);
+        if u <= 0.0 {
+            return self.min;
+        }
+        if u >= 1.0 {
+            return self.max;
+        }
         let x = match self.scale {
             Scale::Linear => self.min + u * (self.max - self.min),
             Scale::Log => exp(ln(self.min) + u * (ln(self.max) - ln(self.min))),
@@ -591,5 +596,41 @@ impl Calibration {
         let params = raceway_core::CaseParams::new(spec).map_err(|e| e.to_string())?;
         config.check(&params).map_err(|e| e.to_string())?;
         Ok((params, config))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shipped paper calibration validates (it is run by hand and in
+    /// the benchmark, not in the tests: 25 s on two cores).
+    #[test]
+    fn the_shipped_paper_calibration_is_valid() {
+        let text = include_str!("../../../../sweeps/paper-calibration.toml");
+        let cal = Calibration::parse("paper-calibration.toml", text).unwrap();
+        assert_eq!(cal.rows.len(), 4);
+        assert_eq!(cal.rows.iter().filter(|r| r.holdout).count(), 1);
+        assert_eq!(cal.params.len(), 2);
+        assert!(cal.gain.is_some());
+    }
+
+    #[test]
+    fn a_free_parameter_maps_its_unit_coordinate_onto_its_bounds() {
+        let p = FreeParam {
+            key: keys::index("inner_damping_ns_per_m").unwrap(),
+            min: 100.0,
+            max: 10_000.0,
+            scale: Scale::Log,
+        };
+        assert_eq!(p.value(0.0), 100.0);
+        assert!((p.value(0.5) - 1000.0).abs() < 1e-9);
+        assert_eq!(p.value(1.0), 10_000.0);
+        assert_eq!(p.value(2.0), 10_000.0, "clamped");
+        let q = FreeParam {
+            scale: Scale::Linear,
+            ..p
+        };
+        assert_eq!(q.value(0.25), 2575.0);
     }
 }
