@@ -5,7 +5,8 @@
 //! to `results/<name>/`; with no file it runs the paper's speed sweep, which
 //! is compiled in. `raceway plan SWEEP.toml` lists the cases without running.
 //! `raceway plot DIR` draws a results folder's figures and `raceway report
-//! DIR` writes its self-contained report.html.
+//! DIR` writes its self-contained report.html. `raceway calibrate FILE` fits
+//! the model's unknowns to a rig's measured features ([`calibrate`]).
 //!
 //! # The data flow, one folder per stage
 //!
@@ -15,8 +16,9 @@
 //! [`cli`] is the thin command line over all of it; [`text`] holds small
 //! helpers every stage may use.
 //!
-//! Imports run one way, never back: `cli → analysis, run → store → sweep →
-//! text` (and `analysis → store, sweep`). No file imports a file that
+//! Imports run one way, never back: `cli → calibrate, analysis, run → store
+//! → sweep → text` (and `calibrate → analysis, store, sweep`, `analysis →
+//! store, sweep`). No file imports a file that
 //! imports it back, and no folder a folder that imports it back
 //! (`.ci/import-cycles` checks both).
 //!

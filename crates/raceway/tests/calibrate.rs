@@ -339,3 +339,53 @@ fn bad_calibration_files_are_refused_naming_the_place() {
         }
     }
 }
+
+/// Ctrl-C (SIGINT) during the search: exit 130, and the best point found
+/// so far and the trace of every finished evaluation are written.
+#[test]
+fn sigint_keeps_the_best_point_and_the_trace() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // A design of 4000 points, a few ms each: far longer than the wait.
+    let text = format!(
+        "name = \"long\"\n[model]\nload_n = 1000\n{FAST}[fit]\nstarts = 4000\nrefine = 1\nbudget = 4100\n\
+         inner_damping_ns_per_m = {{ min = 300, max = 8000, scale = \"log\" }}\n\
+         [[measured]]\nspeed_rpm = 600\nrms_ms2 = 20\n"
+    );
+    std::fs::write(dir.join("long.toml"), text).unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_raceway"))
+        .args(["calibrate", "long.toml", "--out", "out", "--threads", "1"])
+        .current_dir(dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("stopped by signal 2"), "{err}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/calibration.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["interrupted"], true);
+    let evaluations = json["evaluations"].as_u64().unwrap();
+    assert!((1..4000).contains(&evaluations), "{evaluations}");
+    let trace = read(&dir.join("out/trace.parquet"));
+    assert_eq!(trace.num_rows() as u64, evaluations);
+    let best = column(&trace, "objective")
+        .into_iter()
+        .fold(f64::INFINITY, f64::min);
+    let objective = json["objective"].as_f64().unwrap();
+    assert!(
+        (best / objective - 1.0).abs() < 1e-12,
+        "{best} vs {objective}"
+    );
+    // Interrupted before the probes: nothing is claimed determined.
+    assert!(json["parameters"][0]["determined"].is_null());
+}
