@@ -764,3 +764,28 @@ fn the_path_table_is_fine_enough() {
         "a feature moved by {worst:.1e} on halving the table step"
     );
 }
+
+/// MODEL.md §9: on a soft mount the housing and the ring sit W/k_h from the
+/// origin (2.5 mm at 1000 N and 4e5 N/m, beyond the guard's bound of a
+/// tenth of the ball diameter) without anything diverging: the guard bounds
+/// the ring relative to the housing and the housing relative to W/k_h. One
+/// by one and batched.
+#[test]
+fn a_soft_mount_is_not_a_divergence() {
+    use raceway_core::model::params::{Housing, Pedestal, RecordedBody};
+    let mut s = CaseSpec::paper_table1(900.0);
+    let mut mount = Pedestal::model_defaults();
+    mount.stiffness_n_per_m = 4e5;
+    s.housing = Housing::Pedestal(mount);
+    s.signal = RecordedBody::Housing;
+    let params = CaseParams::new(s).unwrap();
+    let mut cfg = SolverConfig::contract_defaults();
+    cfg.method = Method::Rk4 { step_s: 2.5e-6 };
+    cfg.record_s = 0.2;
+    let alone = simulate(&params, &cfg).unwrap();
+    assert!(alone.features.rms_ms2.is_finite() && alone.features.rms_ms2 > 0.0);
+    let refs = [&params, &params, &params, &params];
+    for r in raceway_core::simulate::Workspace::new().simulate_batch(&refs, &cfg) {
+        assert_eq!(r.unwrap().features.rms_ms2, alone.features.rms_ms2);
+    }
+}

@@ -85,6 +85,8 @@ pub struct InertialBatch<const L: usize> {
     /// Pedestal per lane (zeros without one).
     housing_inv_mass_per_kg: [f64; L],
     housing_stiffness_n_per_m: [f64; L],
+    /// W/k_h per lane, m (0 without a pedestal).
+    housing_static_y_m: [f64; L],
     housing_damping_ns_per_m: [f64; L],
     /// Sensor per lane (zeros without one).
     sensor_omega_sq_per_s2: [f64; L],
@@ -203,6 +205,12 @@ impl<const L: usize> InertialBatch<L> {
             centrifugal_force_n: per_lane(&|m| m.centrifugal_force_n),
             housing_inv_mass_per_kg: housing_value(&|h| h.inv_mass_per_kg),
             housing_stiffness_n_per_m: housing_value(&|h| h.stiffness_n_per_m),
+            housing_static_y_m: per_lane(&|m| {
+                m.common
+                    .housing
+                    .as_ref()
+                    .map_or(0.0, |h| h.static_deflection_m(m.common.load_n))
+            }),
             housing_damping_ns_per_m: housing_value(&|h| h.damping_ns_per_m),
             sensor_omega_sq_per_s2: sensor_value(&|s| s.omega_sq_per_s2),
             sensor_two_zeta_omega_per_s: sensor_value(&|s| s.two_zeta_omega_per_s),
@@ -463,8 +471,10 @@ impl<const L: usize> InertialBatch<L> {
     }
 
     /// Lanes whose state may fail the divergence guard: a non-finite
-    /// component, or a displacement (ring or ball) beyond the lane's
-    /// `bound_m`. A cheap filter before the exact per-lane check.
+    /// component, or a displacement beyond the lane's `bound_m` (the
+    /// quantities of `BearingCommon::guard_displacement_m`: the ring
+    /// relative to the housing, the balls, the housing relative to W/k_h).
+    /// A cheap filter before the exact per-lane check.
     #[inline(always)]
     pub fn lanes_beyond(&self, y: &[f64], bound_m: [f64; L]) -> [bool; L] {
         let n = self.n_balls;
@@ -476,13 +486,18 @@ impl<const L: usize> InertialBatch<L> {
         }
         let mut largest = V::splat(0.0);
         let h0 = 4 + 2 * n;
-        let housing = if self.housing {
-            &y[h0..h0 + 2]
-        } else {
-            &y[h0..h0]
-        };
-        for c in y[..2].iter().chain(&y[4..4 + n]).chain(housing) {
+        for c in &y[4..4 + n] {
             largest = largest.max(V(*c).abs());
+        }
+        if self.housing {
+            let (x_h, y_h) = (V(y[h0]), V(y[h0 + 1]));
+            largest = largest
+                .max((V(y[0]) - x_h).abs())
+                .max((V(y[1]) - y_h).abs())
+                .max(x_h.abs())
+                .max((y_h - V(self.housing_static_y_m)).abs());
+        } else {
+            largest = largest.max(V(y[0]).abs()).max(V(y[1]).abs());
         }
         std::array::from_fn(|l| poison.0[l] != 0.0 || largest.0[l] > bound_m[l])
     }

@@ -115,6 +115,28 @@ impl BearingCommon {
         values
     }
 
+    /// The largest displacement the divergence guard bounds, m: the ring's
+    /// components relative to the housing (what the contacts deform by),
+    /// the balls' radial ones (`balls`), and the housing's relative to its
+    /// static position (0, W/k_h). On a soft mount the housing and the ring
+    /// sit W/k_h from the origin (1.7 mm at 1000 N and 5.8e5 N/m) without
+    /// anything diverging.
+    pub(crate) fn guard_displacement_m(&self, y: &[f64], balls: &[f64], ball_states: usize) -> f64 {
+        let largest = balls.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        match &self.housing {
+            None => largest.max(y[0].abs()).max(y[1].abs()),
+            Some(h) => {
+                let (h0, _, _) = self.layout(ball_states);
+                let (x_h, y_h) = (y[h0], y[h0 + 1]);
+                largest
+                    .max((y[0] - x_h).abs())
+                    .max((y[1] - y_h).abs())
+                    .max(x_h.abs())
+                    .max((y_h - h.static_deflection_m(self.load_n)).abs())
+            }
+        }
+    }
+
     /// Number of balls.
     pub fn n_balls(&self) -> usize {
         self.ball_offset_rad.len()
@@ -582,8 +604,9 @@ pub trait ContactObserver: OdeSystem {
     /// largest Hertz contact force over all balls and both races, N.
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64;
 
-    /// Largest |displacement| component of the state (ring, balls and
-    /// housing), m: the divergence guard compares it with a physical bound.
+    /// Largest |displacement| component of the state, m (the ring relative
+    /// to the housing, the balls, the housing relative to its static
+    /// position): the divergence guard compares it with a physical bound.
     fn max_displacement_m(&self, y: &[f64]) -> f64;
 
     /// Indices in the derivative of the recorded signal's x and y
@@ -601,12 +624,7 @@ impl ContactObserver for InertialBearing {
 
     fn max_displacement_m(&self, y: &[f64]) -> f64 {
         let n = self.common.n_balls();
-        let (h0, s0, _) = self.common.layout(2 * n);
-        y[..2]
-            .iter()
-            .chain(&y[4..4 + n])
-            .chain(&y[h0..(h0 + 2).min(s0)])
-            .fold(0.0f64, |m, v| m.max(v.abs()))
+        self.common.guard_displacement_m(y, &y[4..4 + n], 2 * n)
     }
 
     fn signal_index(&self) -> (usize, usize) {

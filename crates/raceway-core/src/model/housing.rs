@@ -12,6 +12,16 @@ pub(crate) struct HousingMount {
 }
 
 impl HousingMount {
+    /// The housing's static deflection under the load W along +y, m:
+    /// W/k_h (0 for a free housing, k_h = 0).
+    pub(crate) fn static_deflection_m(&self, load_n: f64) -> f64 {
+        if self.stiffness_n_per_m > 0.0 {
+            load_n / self.stiffness_n_per_m
+        } else {
+            0.0
+        }
+    }
+
     /// Housing acceleration from the force `f` of the bearing on it (one
     /// axis), N: (f + c_s (v − v_h) − k_h x_h − c_h v_h) / m_h, with
     /// `ring_damping_n` = c_s (v − v_h).

@@ -105,11 +105,7 @@ impl ContactObserver for MasslessBearing {
     }
 
     fn max_displacement_m(&self, y: &[f64]) -> f64 {
-        let (h0, s0, _) = self.common.layout(0);
-        y[..2]
-            .iter()
-            .chain(&y[h0..(h0 + 2).min(s0)])
-            .fold(0.0f64, |m, v| m.max(v.abs()))
+        self.common.guard_displacement_m(y, &[], 0)
     }
 
     fn signal_index(&self) -> (usize, usize) {

@@ -39,7 +39,8 @@ use crate::calibrate::search::{best_gain, nelder_mead, shifted_sobol};
 /// The objective's value for a failed case or a model value ≤ 0:
 /// (ln 10⁻⁶)².
 pub fn failure_penalty() -> f64 {
-    (1e-6f64).ln().powi(2)
+    let l = crate::sweep::sample::ln(1e-6);
+    l * l
 }
 
 /// Half-width of the final probes around the best point, unit coordinates.
@@ -199,7 +200,9 @@ pub fn evaluate(cal: &Calibration, ws: &mut Workspace, unit: &[f64], phase: Phas
 }
 
 /// MODEL.md §10: the mean over fitted rows and features of
-/// (ln(model/measured))², (ln 10⁻⁶)² for a failed case or a model ≤ 0.
+/// (ln(model/measured))², (ln 10⁻⁶)² for a failed case or a model ≤ 0
+/// (the logarithms by the deterministic `sweep::sample::ln`, so every
+/// machine scores alike).
 pub fn objective(cal: &Calibration, model: &[Vec<Option<f64>>]) -> f64 {
     let (mut sum, mut n) = (0.0, 0usize);
     for (row, values) in cal.rows.iter().zip(model) {
@@ -208,7 +211,10 @@ pub fn objective(cal: &Calibration, model: &[Vec<Option<f64>>]) -> f64 {
         }
         for (&(_, measured), m) in row.features.iter().zip(values) {
             sum += match m {
-                Some(m) if *m > 0.0 && m.is_finite() => (m / measured).ln().powi(2),
+                Some(m) if *m > 0.0 && m.is_finite() => {
+                    let r = crate::sweep::sample::ln(*m) - crate::sweep::sample::ln(measured);
+                    r * r
+                }
                 _ => failure_penalty(),
             };
             n += 1;

@@ -5,7 +5,7 @@
 //! the argmin crate's Nelder–Mead has no bounds, and the whole method is
 //! some sixty lines whose every step must be reproducible bit for bit.
 
-use crate::sweep::sample::{Rng, sobol_points};
+use crate::sweep::sample::{Rng, exp, ln, sobol_points};
 
 /// The first `n` points of the `d`-dimensional Sobol sequence, each
 /// coordinate shifted by the seed's offset modulo 1 (seed 0: no shift, the
@@ -46,11 +46,12 @@ pub struct Minimum {
 
 /// Nelder–Mead (reflection 1, expansion 2, contraction ½, shrink ½) from
 /// `x0` in the unit cube, the cube's bounds kept by a change of variables:
-/// the simplex moves freely in z and f is evaluated at x = (1 + sin z)/2
-/// (Box's transformation, as in fminsearchbnd), so a minimum on a face is
-/// reached without the simplex collapsing onto it (projecting trial points
-/// onto the cube does collapse it). The first simplex steps `step` of x
-/// along each axis. Stops after `budget` evaluations, when `stop()` says so,
+/// the simplex moves freely in z and f is evaluated at x = fold(z), z
+/// reflected back into [0, 1] at each face (a triangle wave; x = z inside
+/// the cube). A minimum on a face is reached without the simplex collapsing
+/// onto it, as projecting trial points onto the cube does; and unlike Box's
+/// x = (1 + sin z)/2 it needs no libm, so every machine takes the same
+/// steps. The first simplex steps `step` along each axis. Stops after `budget` evaluations, when `stop()` says so,
 /// or when the simplex spans less than `x_tol` of x in every coordinate and
 /// its values differ by less than `f_tol`.
 pub fn nelder_mead(
@@ -63,29 +64,24 @@ pub fn nelder_mead(
     stop: &dyn Fn() -> bool,
 ) -> Minimum {
     let d = x0.len();
-    let to_x = |z: &[f64]| -> Vec<f64> {
-        z.iter()
-            .map(|z| (0.5 * (1.0 + z.sin())).clamp(0.0, 1.0))
-            .collect()
-    };
+    let to_x = |z: &[f64]| -> Vec<f64> { z.iter().map(|z| fold(*z)).collect() };
     let mut evaluations = 0usize;
     let mut eval = |z: &[f64], evaluations: &mut usize| {
         *evaluations += 1;
         f(&to_x(z))
     };
-    let start: Vec<f64> = x0
-        .iter()
-        .map(|x| (2.0 * x.clamp(0.0, 1.0) - 1.0).asin())
-        .collect();
-    // dx/dz = cos(z)/2 ≤ ½: a step of 2 × `step` in z moves x by at most
-    // `step` (less near a face).
-    let z_step = 2.0 * step;
+    let start: Vec<f64> = x0.iter().map(|x| x.clamp(0.0, 1.0)).collect();
+    let z_step = step;
     let mut simplex: Vec<(Vec<f64>, f64)> = Vec::with_capacity(d + 1);
     let f0 = eval(&start, &mut evaluations);
     simplex.push((start.clone(), f0));
     for j in 0..d {
         let mut z = start.clone();
-        z[j] += if start[j] <= 0.0 { z_step } else { -z_step };
+        z[j] += if start[j] + z_step <= 1.0 {
+            z_step
+        } else {
+            -z_step
+        };
         let fz = eval(&z, &mut evaluations);
         simplex.push((z, fz));
     }
@@ -164,11 +160,19 @@ pub fn nelder_mead(
     }
 }
 
+/// z reflected into [0, 1]: z itself inside, 2 − z on (1, 2], and so on
+/// with period 2 (exact: `rem_euclid` is IEEE remainder arithmetic).
+fn fold(z: f64) -> f64 {
+    let t = z.rem_euclid(2.0);
+    if t <= 1.0 { t } else { 2.0 - t }
+}
+
 /// The signal gain that minimises Σ (ln(g^p m) − ln y)² over the fitted
 /// entries (p: the feature's power of the gain, m the model at g = 1, y
 /// the measurement; entries with m ≤ 0 or p = 0 do not depend on g):
 /// ln g = Σ p (ln y − ln m) / Σ p², clamped to [ln g_min, ln g_max] (the
-/// objective is a parabola in ln g, so the clamp is the bounded optimum).
+/// objective is a parabola in ln g, so the clamp is the bounded optimum),
+/// with the deterministic ln/exp of [`crate::sweep::sample`].
 /// None when no entry depends on g.
 pub fn best_gain(entries: &[(i32, f64, f64)], min: f64, max: f64) -> Option<f64> {
     let (mut num, mut den) = (0.0, 0.0);
@@ -177,10 +181,10 @@ pub fn best_gain(entries: &[(i32, f64, f64)], min: f64, max: f64) -> Option<f64>
             continue;
         }
         let p = f64::from(p);
-        num += p * (measured.ln() - model.ln());
+        num += p * (ln(measured) - ln(model));
         den += p * p;
     }
-    (den > 0.0).then(|| (num / den).exp().clamp(min, max))
+    (den > 0.0).then(|| exp(num / den).clamp(min, max))
 }
 
 #[cfg(test)]
