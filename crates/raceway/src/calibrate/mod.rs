@@ -84,6 +84,8 @@ pub struct Evaluation {
     /// Per row, the model's value of each measured feature (None: the
     /// case failed), in the row's feature order, with the gain applied.
     pub model: Vec<Vec<Option<f64>>>,
+    /// Per row, why its case failed (None: it ran).
+    pub errors: Vec<Option<String>>,
 }
 
 /// Whether the data determine one free parameter.
@@ -130,14 +132,18 @@ pub struct CalibrateOptions {
 /// Runs every row of `cal` at unit point `unit` as one batch and scores it.
 pub fn evaluate(cal: &Calibration, ws: &mut Workspace, unit: &[f64], phase: Phase) -> Evaluation {
     let mut cases: Vec<Option<CaseParams>> = Vec::with_capacity(cal.rows.len());
+    let mut errors: Vec<Option<String>> = vec![None; cal.rows.len()];
     let mut config = None;
-    for r in 0..cal.rows.len() {
+    for (r, error) in errors.iter_mut().enumerate() {
         match cal.case_params(r, unit, 1.0) {
             Ok((p, c)) => {
                 cases.push(Some(p));
                 config.get_or_insert(c);
             }
-            Err(_) => cases.push(None),
+            Err(e) => {
+                *error = Some(e);
+                cases.push(None);
+            }
         }
     }
     let refs: Vec<&CaseParams> = cases.iter().flatten().collect();
@@ -149,12 +155,15 @@ pub fn evaluate(cal: &Calibration, ws: &mut Workspace, unit: &[f64], phase: Phas
     // Per row, the features at gain 1.
     let raw: Vec<Option<[f64; 31]>> = cases
         .iter()
-        .map(|c| {
-            c.as_ref().and_then(|_| {
-                results
-                    .next()
-                    .and_then(|r| r.ok())
-                    .map(|r| r.features.values())
+        .zip(errors.iter_mut())
+        .map(|(c, error)| {
+            c.as_ref().and_then(|_| match results.next() {
+                Some(Ok(r)) => Some(r.features.values()),
+                Some(Err(e)) => {
+                    *error = Some(e.to_string());
+                    None
+                }
+                None => None,
             })
         })
         .collect();
@@ -196,6 +205,7 @@ pub fn evaluate(cal: &Calibration, ws: &mut Workspace, unit: &[f64], phase: Phas
         gain,
         objective,
         model,
+        errors,
     }
 }
 

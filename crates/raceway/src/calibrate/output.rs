@@ -87,7 +87,8 @@ pub fn calibration_json(
         .rows
         .iter()
         .zip(&best.model)
-        .map(|(row, model)| {
+        .zip(&best.errors)
+        .map(|((row, model), error)| {
             let conditions: serde_json::Map<String, serde_json::Value> = row
                 .conditions
                 .iter()
@@ -96,6 +97,7 @@ pub fn calibration_json(
             json!({
                 "line": row.line,
                 "holdout": row.holdout,
+                "error": error,
                 "conditions": conditions,
                 "features": row.features.iter().zip(model).map(|((k, y), m)| json!({
                     "feature": FEATURE_COLUMNS[*k].0,
