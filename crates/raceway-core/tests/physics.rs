@@ -405,20 +405,9 @@ fn stroboscopic_section_separates_periodic_from_non_periodic_responses() {
 /// the defective ones.
 #[test]
 fn each_defect_location_has_its_own_envelope_line() {
-    use raceway_core::model::defect::{DefectLocation, DefectProfile};
+    use raceway_core::model::defect::DefectLocation;
     let run = |location: DefectLocation, amplitude_um: f64| {
-        let mut s = CaseSpec::paper_table1(1200.0);
-        s.unbalance_eccentricity_m = 0.0;
-        s.defect_profile = DefectProfile::Flat;
-        s.defect_arc_rad = 3f64.to_radians();
-        s.defect_amplitude_m = amplitude_um * 1e-6;
-        s.defect_location = location;
-        let f = simulate(
-            &CaseParams::new(s).unwrap(),
-            &SolverConfig::contract_defaults(),
-        )
-        .unwrap()
-        .features;
+        let f = flat_spall_envelope(location, amplitude_um).0;
         [
             f.env_bpfo_amp_ms2sq,
             f.env_bpfi_amp_ms2sq,

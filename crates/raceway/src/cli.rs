@@ -335,14 +335,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 (_, true) => Mode::Force,
                 _ => Mode::Default,
             };
-            let threads = threads
-                .map(NonZeroUsize::get)
-                .or_else(|| {
-                    std::thread::available_parallelism()
-                        .ok()
-                        .map(NonZeroUsize::get)
-                })
-                .unwrap_or(1);
+            let threads = thread_count(threads);
             let report = run::run(
                 &sweep,
                 &run::RunOptions {
@@ -394,6 +387,18 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
     }
 }
 
+/// `--threads N`, or every core.
+fn thread_count(threads: Option<NonZeroUsize>) -> usize {
+    threads
+        .map(NonZeroUsize::get)
+        .or_else(|| {
+            std::thread::available_parallelism()
+                .ok()
+                .map(NonZeroUsize::get)
+        })
+        .unwrap_or(1)
+}
+
 fn calibrate_command(
     file: &std::path::Path,
     out: Option<PathBuf>,
@@ -401,14 +406,7 @@ fn calibrate_command(
 ) -> Result<ExitCode> {
     let (cal, text) = crate::calibrate::load(file)?;
     let out_dir = out.unwrap_or_else(|| crate::calibrate::default_out_dir(&cal));
-    let threads = threads
-        .map(NonZeroUsize::get)
-        .or_else(|| {
-            std::thread::available_parallelism()
-                .ok()
-                .map(NonZeroUsize::get)
-        })
-        .unwrap_or(1);
+    let threads = thread_count(threads);
     let (stop, which) = run::signals()?;
     eprintln!(
         "raceway: calibrating {} ({} free parameter{}{}, {} rows, at most {} evaluations) on {threads} threads -> {}",

@@ -5,13 +5,14 @@
 //! the same result on any number of threads; bad files are refused before
 //! anything runs, naming the place.
 
-use std::fs::File;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 
 use arrow::array::{AsArray, RecordBatch};
 use arrow::datatypes::Float64Type;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+
+mod common;
+use common::{bin, raceway, read, stderr};
 
 /// Short records (0.05 s at 5 kHz, RK4 at 5 µs): each case takes a few ms.
 const FAST: &str = "[solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\nrecord_s = 0.05\nsample_rate_hz = 5000\noversample = 4\n";
@@ -27,25 +28,6 @@ const FEATURES: [&str; 4] = [
     "kurtosis",
     "env_bpfo_amp_ms2sq",
 ];
-
-fn raceway(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_raceway"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("running raceway")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn read(path: &Path) -> RecordBatch {
-    let builder = ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap()).unwrap();
-    let schema = builder.schema().clone();
-    let batches: Vec<RecordBatch> = builder.build().unwrap().map(Result::unwrap).collect();
-    arrow::compute::concat_batches(&schema, &batches).unwrap()
-}
 
 fn column(b: &RecordBatch, name: &str) -> Vec<f64> {
     b.column_by_name(name)
@@ -353,7 +335,7 @@ fn sigint_keeps_the_best_point_and_the_trace() {
          [[measured]]\nspeed_rpm = 600\nrms_ms2 = 20\n"
     );
     std::fs::write(dir.join("long.toml"), text).unwrap();
-    let child = Command::new(env!("CARGO_BIN_EXE_raceway"))
+    let child = Command::new(bin())
         .args(["calibrate", "long.toml", "--out", "out", "--threads", "1"])
         .current_dir(dir)
         .stdout(std::process::Stdio::null())

@@ -22,15 +22,15 @@
 //! ```
 
 use std::collections::BTreeMap;
-use std::ops::Range;
 
 use raceway_core::FEATURE_COLUMNS;
 use serde::Deserialize;
 use toml::Spanned;
 
 use crate::sweep::keys::{self, KEYS, Kind, Section, Value};
+use crate::sweep::parse::Problems;
 use crate::sweep::sample::Scale;
-use crate::sweep::wire::{LineIndex, WireTable, explain_unknown_field, scalar};
+use crate::sweep::wire::{LineIndex, WireTable, from_toml, scalar};
 use crate::sweep::{Origin, Problem, Sweep};
 use crate::text::closest;
 
@@ -52,20 +52,7 @@ pub struct CalibrationError {
 
 impl std::fmt::Display for CalibrationError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let n = self.problems.len();
-        write!(
-            f,
-            "invalid calibration file {} ({n} problem{}); nothing was run",
-            self.file,
-            if n == 1 { "" } else { "s" }
-        )?;
-        for p in &self.problems {
-            match p.at {
-                Some((line, col)) => write!(f, "\n  {}:{line}:{col}: {}", self.file, p.message)?,
-                None => write!(f, "\n  {}: {}", self.file, p.message)?,
-            }
-        }
-        Ok(())
+        crate::sweep::write_problems(f, "calibration", &self.file, &self.problems)
     }
 }
 
@@ -161,19 +148,6 @@ pub struct Calibration {
     pub fit: FitSettings,
 }
 
-struct Problems<'a> {
-    lines: &'a LineIndex,
-    list: Vec<(usize, Problem)>,
-}
-
-impl Problems<'_> {
-    fn push(&mut self, span: Option<Range<usize>>, message: String) {
-        let at = span.as_ref().map(|s| self.lines.at(s.start));
-        let order = span.map_or(usize::MAX, |s| s.start);
-        self.list.push((order, Problem { at, message }));
-    }
-}
-
 /// The power of the signal's gain g in a feature (MODEL.md §7, §9): 1 for
 /// amplitudes (m/s²), 2 for squared-envelope lines, 0 for frequencies and
 /// ratios.
@@ -201,17 +175,8 @@ impl Calibration {
             file: file.to_string(),
             problems,
         };
-        let wire: WireCalibration = toml::from_str(text).map_err(|e| {
-            let at = e.span().map(|s| lines.at(s.start));
-            fail(vec![Problem {
-                at,
-                message: explain_unknown_field(e.message().trim()),
-            }])
-        })?;
-        let mut problems = Problems {
-            lines: &lines,
-            list: Vec::new(),
-        };
+        let wire: WireCalibration = from_toml(text, &lines).map_err(|p| fail(vec![p]))?;
+        let mut problems = Problems::new(&lines);
         let rows_wire = wire.measured.unwrap_or_default();
         if rows_wire.is_empty() {
             problems.push(

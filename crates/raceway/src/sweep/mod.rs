@@ -19,7 +19,7 @@
 //! Imports: only [`crate::text`] and raceway-core; nothing else of the crate.
 
 pub mod keys;
-mod parse;
+pub(crate) mod parse;
 pub mod plan;
 pub mod sample;
 pub mod shard;
@@ -62,21 +62,31 @@ pub struct SweepError {
 
 impl fmt::Display for SweepError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let n = self.problems.len();
-        write!(
-            f,
-            "invalid sweep file {} ({n} problem{}); nothing was run",
-            self.file,
-            if n == 1 { "" } else { "s" }
-        )?;
-        for p in &self.problems {
-            match p.at {
-                Some((line, col)) => write!(f, "\n  {}:{line}:{col}: {}", self.file, p.message)?,
-                None => write!(f, "\n  {}: {}", self.file, p.message)?,
-            }
-        }
-        Ok(())
+        write_problems(f, "sweep", &self.file, &self.problems)
     }
+}
+
+/// "invalid {what} file F (n problems); nothing was run", then each problem
+/// on its own line as `F:line:col: message`.
+pub(crate) fn write_problems(
+    f: &mut fmt::Formatter<'_>,
+    what: &str,
+    file: &str,
+    problems: &[Problem],
+) -> fmt::Result {
+    let n = problems.len();
+    write!(
+        f,
+        "invalid {what} file {file} ({n} problem{}); nothing was run",
+        if n == 1 { "" } else { "s" }
+    )?;
+    for p in problems {
+        match p.at {
+            Some((line, col)) => write!(f, "\n  {file}:{line}:{col}: {}", p.message)?,
+            None => write!(f, "\n  {file}: {}", p.message)?,
+        }
+    }
+    Ok(())
 }
 
 impl std::error::Error for SweepError {}

@@ -8,7 +8,7 @@ use sha2::{Digest, Sha256};
 
 use crate::sweep::keys::{self, KEYS, Section, Value};
 use crate::sweep::wire::{
-    LineIndex, WireSweep, WireTable, allowed, axis_values, explain_unknown_field, scalar,
+    LineIndex, WireSweep, WireTable, allowed, axis_values, from_toml, scalar,
 };
 use crate::sweep::{
     Axis, CaseProblem, MAX_CASES, Origin, OutputSettings, Problem, Sweep, SweepError,
@@ -27,13 +27,22 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         .collect()
 }
 
-struct Problems<'a> {
+/// Problems collected with their byte offsets (for file order).
+pub(crate) struct Problems<'a> {
     lines: &'a LineIndex,
-    list: Vec<(usize, Problem)>,
+    pub(crate) list: Vec<(usize, Problem)>,
 }
 
-impl Problems<'_> {
-    fn push(&mut self, span: Option<Range<usize>>, message: String) {
+impl<'a> Problems<'a> {
+    pub(crate) fn new(lines: &'a LineIndex) -> Problems<'a> {
+        Problems {
+            lines,
+            list: Vec::new(),
+        }
+    }
+
+    /// One problem at `span` of the file (None: no place).
+    pub(crate) fn push(&mut self, span: Option<Range<usize>>, message: String) {
         let at = span.as_ref().map(|s| self.lines.at(s.start));
         let order = span.map_or(usize::MAX, |s| s.start);
         self.list.push((order, Problem { at, message }));
@@ -63,13 +72,7 @@ impl Sweep {
             file: file.to_string(),
             problems,
         };
-        let wire: WireSweep = toml::from_str(text).map_err(|e| {
-            let at = e.span().map(|s| lines.at(s.start));
-            fail(vec![Problem {
-                at,
-                message: explain_unknown_field(e.message().trim()),
-            }])
-        })?;
+        let wire: WireSweep = from_toml(text, &lines).map_err(|p| fail(vec![p]))?;
         Sweep::from_wire(file, text, wire)
     }
 
@@ -105,10 +108,7 @@ impl Sweep {
             file: file.to_string(),
             problems,
         };
-        let mut problems = Problems {
-            lines: &lines,
-            list: Vec::new(),
-        };
+        let mut problems = Problems::new(&lines);
         let name = wire.name.get_ref().clone();
         let name_ok = !name.is_empty()
             && !name.starts_with('.')

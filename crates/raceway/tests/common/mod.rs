@@ -1,4 +1,4 @@
-//! Helpers shared by the resume, shard and merge tests.
+//! Helpers shared by the resume, shard, merge and calibrate tests.
 #![allow(dead_code)]
 
 use std::fs::File;
