@@ -28,9 +28,9 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use crate::sweep::keys::{self, KEYS, Kind, Section, Value};
-use crate::sweep::parse::Problems;
+use crate::sweep::parse::{Problems, from_toml};
 use crate::sweep::sample::Scale;
-use crate::sweep::wire::{LineIndex, WireTable, from_toml, scalar};
+use crate::sweep::wire::{LineIndex, WireTable, scalar};
 use crate::sweep::{Origin, Problem, Sweep};
 use crate::text::closest;
 

@@ -8,7 +8,7 @@ use sha2::{Digest, Sha256};
 
 use crate::sweep::keys::{self, KEYS, Section, Value};
 use crate::sweep::wire::{
-    LineIndex, WireSweep, WireTable, allowed, axis_values, from_toml, scalar,
+    LineIndex, WireSweep, WireTable, allowed, axis_values, explain_unknown_field, scalar,
 };
 use crate::sweep::{
     Axis, CaseProblem, MAX_CASES, Origin, OutputSettings, Problem, Sweep, SweepError,
@@ -25,6 +25,18 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         .iter()
         .map(|b| format!("{b:02x}"))
         .collect()
+}
+
+/// `text` read by serde into `T`, or the one problem toml reports, placed
+/// and explained (an unknown field gets the allowed ones).
+pub(crate) fn from_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    lines: &LineIndex,
+) -> Result<T, Problem> {
+    toml::from_str(text).map_err(|e| Problem {
+        at: e.span().map(|s| lines.at(s.start)),
+        message: explain_unknown_field(e.message().trim()),
+    })
 }
 
 /// Problems collected with their byte offsets (for file order).

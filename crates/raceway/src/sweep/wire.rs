@@ -7,7 +7,6 @@ use std::collections::BTreeMap;
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::sweep::Problem;
 use crate::sweep::keys::{self, KEYS, Kind, Value};
 use crate::text::closest;
 
@@ -50,18 +49,6 @@ pub(super) struct WireOutput {
     pub(super) spectra_max_hz: Option<Spanned<f64>>,
     pub(super) waveforms: Option<bool>,
     pub(super) poincare: Option<bool>,
-}
-
-/// `text` read by serde into `T`, or the one problem toml reports, placed
-/// and explained (an unknown field gets the allowed ones).
-pub(crate) fn from_toml<T: serde::de::DeserializeOwned>(
-    text: &str,
-    lines: &LineIndex,
-) -> Result<T, Problem> {
-    toml::from_str(text).map_err(|e| Problem {
-        at: e.span().map(|s| lines.at(s.start)),
-        message: explain_unknown_field(e.message().trim()),
-    })
 }
 
 /// Byte offset to line and column.
