@@ -338,3 +338,83 @@ fn waveforms_and_poincare_points_survive_resume_and_merge() {
         }
     }
 }
+
+/// One writer per results folder: while a run is going, the same command,
+/// `--force`, `--resume`, a different sweep and a merge into its folder are
+/// all refused at once (exit 2, naming the running process), touching
+/// nothing; plot, report and diff refuse the unfinished folder saying how to
+/// finish it; the run then finishes equal to a clean run, and its lock goes
+/// with it.
+#[test]
+fn a_second_writer_is_refused_while_a_run_holds_the_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    clean_run(dir);
+    // Records ten times longer than the clean run's: the run lasts seconds,
+    // far longer than the refused commands below take.
+    write(
+        dir,
+        "long.toml",
+        &SWEEP.replace("record_s = 0.05", "record_s = 0.5"),
+    );
+    let o = raceway(dir, &["run", "long.toml", "--out", "clean-long"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    write(
+        dir,
+        "other.toml",
+        &SWEEP.replace("name = \"k\"", "name = \"other\""),
+    );
+    let child = Command::new(bin())
+        .args(["run", "long.toml", "--out", "r", "--threads", "1"])
+        .env("RACEWAY_PART_CASES", "1")
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id().to_string();
+    let mut polls = 0;
+    while committed_parts(&dir.join("r")) == 0 {
+        polls += 1;
+        assert!(polls < 60_000, "no part was ever committed");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    for args in [
+        vec!["run", "long.toml", "--out", "r"],
+        vec!["run", "long.toml", "--out", "r", "--force"],
+        vec!["run", "long.toml", "--out", "r", "--resume"],
+        vec!["run", "other.toml", "--out", "r"],
+        vec!["merge", "clean", "--out", "r", "--force"],
+    ] {
+        let o = raceway(dir, &args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("is in use by raceway (pid ") && err.contains(&pid),
+            "{args:?}: {err}"
+        );
+    }
+    // The readers refuse the unfinished folder and say how to finish it.
+    for args in [
+        vec!["plot", "r"],
+        vec!["report", "r"],
+        vec!["diff", "clean", "r"],
+    ] {
+        let o = raceway(dir, &args);
+        let err = stderr(&o);
+        assert_ne!(o.status.code(), Some(0), "{args:?}: {err}");
+        assert!(
+            err.contains("holds an unfinished run of sweep k")
+                && err.contains("raceway run long.toml --out r --resume"),
+            "{args:?}: {err}"
+        );
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_same_results(&dir.join("clean-long"), &dir.join("r"));
+    assert!(!dir.join("r/.raceway.lock").exists());
+}

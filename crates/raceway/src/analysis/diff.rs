@@ -164,6 +164,9 @@ struct Side {
 }
 
 fn side(path: &Path) -> Result<Side> {
+    if path.is_dir() {
+        crate::store::manifest::Manifest::require_complete(path)?;
+    }
     let path = results::cases_path(path);
     let cases = results::read_cases(&path)?;
     let batch = &cases.file.batch;

@@ -72,6 +72,7 @@ fn num_column(batch: &RecordBatch, name: &str) -> Option<Vec<Option<f64>>> {
 impl Results {
     /// Reads `dir/cases.parquet` and `dir/summary.json`.
     pub fn read(dir: &Path) -> Result<Results> {
+        crate::store::manifest::Manifest::require_complete(dir)?;
         let cases = dir.join("cases.parquet");
         if !cases.exists() {
             bail!(

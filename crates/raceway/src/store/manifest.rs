@@ -65,6 +65,24 @@ impl Manifest {
     }
 
     /// Reads `dir/manifest.json` (None when absent).
+    /// Refuses a folder whose run is not finished (its manifest says
+    /// `running`): the readers (diff, plot, report) see only whole runs.
+    pub fn require_complete(dir: &Path) -> Result<()> {
+        if let Ok(Some(m)) = Manifest::read(dir)
+            && m.state != "complete"
+        {
+            anyhow::bail!(
+                "{} holds an unfinished run of sweep {} ({} cases): finish it first with                  `raceway run {} --out {} --resume` (or wait for the running one)",
+                dir.display(),
+                m.sweep_name,
+                m.cases,
+                m.sweep_file,
+                dir.display()
+            );
+        }
+        Ok(())
+    }
+
     pub fn read(dir: &Path) -> Result<Option<Manifest>> {
         let path = dir.join(MANIFEST);
         match std::fs::read_to_string(&path) {

@@ -24,6 +24,7 @@ use anyhow::Result;
 
 pub mod assemble;
 pub mod folder;
+pub mod lock;
 pub mod manifest;
 pub mod merge;
 pub mod output;

@@ -9,6 +9,7 @@
 //! cases of its uncommitted part; when every case is committed, the parts
 //! are assembled into the final files ([`crate::store::assemble`]).
 
+use crate::store::lock::FolderLock;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime};
@@ -56,6 +57,9 @@ pub struct Session {
     pub all: Vec<usize>,
     /// The folder already holds this run, finished.
     pub finished: bool,
+    /// This process's exclusive lock on the folder, held as long as the
+    /// session (see [`crate::store::lock`]).
+    pub lock: Option<FolderLock>,
 }
 
 /// One source of committed cases: a cases file, its long-table files, its ids.
@@ -71,7 +75,8 @@ pub struct Source {
 }
 
 impl Session {
-    /// Inspects `dir` and decides: start, resume, or refuse.
+    /// Takes the folder's lock (another writer: an error, nothing touched),
+    /// then inspects `dir` and decides: start, resume, or refuse.
     pub fn open(
         sweep: &Sweep,
         text: &str,
@@ -82,6 +87,20 @@ impl Session {
     ) -> Result<Session> {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating results folder {}", dir.display()))?;
+        let lock = FolderLock::acquire(dir)?;
+        let mut session = Session::open_locked(sweep, text, dir, shard, all, mode)?;
+        session.lock = Some(lock);
+        Ok(session)
+    }
+
+    fn open_locked(
+        sweep: &Sweep,
+        text: &str,
+        dir: &Path,
+        shard: Option<Shard>,
+        all: Vec<usize>,
+        mode: Mode,
+    ) -> Result<Session> {
         let now = Manifest::new(sweep, text, shard, all.len());
         let old = match Manifest::read(dir) {
             Ok(m) => m,
@@ -135,6 +154,7 @@ impl Session {
                     todo: Vec::new(),
                     all,
                     finished: true,
+                    lock: None,
                 })
             }
             Some(m) if m.state == "complete" => bail!(
@@ -172,6 +192,7 @@ impl Session {
                     todo: Vec::new(),
                     all,
                     finished: false,
+                    lock: None,
                 };
                 s.scan(sweep)?;
                 eprintln!(
@@ -198,6 +219,7 @@ impl Session {
             todo: all.clone(),
             all,
             finished: false,
+            lock: None,
         })
     }
 
