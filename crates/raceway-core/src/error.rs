@@ -26,6 +26,25 @@ impl fmt::Display for Short {
     }
 }
 
+/// A step to suggest, s: every digit it needs to be read back as the very
+/// same f64 (so that a suggested step passes the check it came from), and
+/// "1/N s" when it is the reciprocal of a whole number, as the divisors of
+/// 1/(q f_sr) are for integer rates.
+#[derive(Clone, Copy, Debug)]
+pub struct StepValue(pub f64);
+
+impl fmt::Display for StepValue {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // `{:e}` without a precision writes the shortest round-trip digits.
+        write!(f, "{:e} s", self.0)?;
+        let n = (1.0 / self.0).round();
+        if self.0 > 0.0 && (1.0..1e15).contains(&n) && (1.0 / self.0 - n).abs() <= 1e-9 * n {
+            write!(f, " (1/{n:.0} s)")?;
+        }
+        Ok(())
+    }
+}
+
 /// A parameter outside its physical range.
 #[derive(Clone, Debug, Error, PartialEq)]
 pub enum ParamError {
@@ -88,9 +107,9 @@ pub enum CaseError {
     },
     /// The fixed step does not divide the internal sample period 1/(q f_sr).
     #[error(
-        "step_s = {} s does not divide the internal sample period {} s \
-         (1/(oversample × sample_rate_hz)); nearest steps that do: {} s and {} s",
-        Short(*step_s), Short(*sample_period_s), Short(*nearest_below_s), Short(*nearest_above_s)
+        "step_s = {} s does not divide the internal sample period {} \
+         (1/(oversample × sample_rate_hz)); nearest steps that do: {} and {}",
+        Short(*step_s), StepValue(*sample_period_s), StepValue(*nearest_below_s), StepValue(*nearest_above_s)
     )]
     StepDoesNotDivide {
         /// The requested step, s.
@@ -104,10 +123,10 @@ pub enum CaseError {
     },
     /// The fixed step is longer than the internal sample period.
     #[error(
-        "step_s = {} s is longer than the internal sample period {} s \
+        "step_s = {} s is longer than the internal sample period {} \
          (1/(oversample × sample_rate_hz)), which it must divide; the largest valid step is \
-         {} s, and the explicit-RK stability limit for this bearing is about {} s",
-        Short(*step_s), Short(*sample_period_s), Short(*sample_period_s), Short(*stability_limit_s)
+         {}, and the explicit-RK stability limit for this bearing is about {} s",
+        Short(*step_s), StepValue(*sample_period_s), StepValue(*sample_period_s), Short(*stability_limit_s)
     )]
     StepExceedsSamplePeriod {
         /// The requested step, s.

@@ -272,6 +272,41 @@ fn paper_step_diverges_with_a_clear_error() {
     );
 }
 
+/// The steps the error suggests pass the check they came from, read back
+/// from the message as a user would copy them (at audio rates whose sample
+/// period is not a short decimal: 25 600, 44 100 and 48 000 Hz; the
+/// five-digit suggestions they used to get were refused), and the message
+/// gives them as 1/N s too.
+#[test]
+fn the_suggested_steps_are_accepted() {
+    let params = default_case(600.0, 10.0, 10.0);
+    for rate_hz in [25_600.0, 44_100.0, 48_000.0] {
+        let mut cfg = SolverConfig::contract_defaults();
+        cfg.sample_rate_hz = rate_hz;
+        cfg.record_s = 0.01;
+        cfg.settle_s = 0.001;
+        cfg.method = Method::Rk4 { step_s: 1e-6 };
+        let err = match cfg.check(&params) {
+            Err(e @ CaseError::StepDoesNotDivide { .. }) => e.to_string(),
+            other => panic!("{rate_hz} Hz: {other:?}"),
+        };
+        let tail = err.split("nearest steps that do: ").nth(1).unwrap();
+        let suggested: Vec<f64> = tail
+            .split(" and ")
+            .map(|part| part.split(" s").next().unwrap().parse().unwrap())
+            .collect();
+        assert_eq!(suggested.len(), 2, "{err}");
+        assert!(err.contains("(1/"), "{err}");
+        for step_s in suggested {
+            cfg.method = Method::Rk4 { step_s };
+            assert!(
+                cfg.check(&params).is_ok(),
+                "{rate_hz} Hz: {step_s} from `{err}`"
+            );
+        }
+    }
+}
+
 #[test]
 fn a_step_that_does_not_divide_the_sample_period_is_rejected_up_front() {
     let params = default_case(600.0, 10.0, 10.0);
