@@ -99,14 +99,11 @@ fn sigkill_at_random_points_then_resume_gives_the_clean_run() {
     assert_same_results(&dir.join("clean"), &dir.join("r"));
 }
 
-fn signal_stops_and_commits(signal: &str, code: i32) {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path();
-    clean_run(dir);
-    // One case per part, 1 thread: the run is long enough to be signalled
-    // after its first commit.
+/// Starts `raceway run SWEEP --out OUT` on one thread, one case per part,
+/// and returns once its first part is committed (the run still going).
+fn run_until_first_part(dir: &Path, sweep: &str, out: &str) -> std::process::Child {
     let child = Command::new(bin())
-        .args(["run", "k.toml", "--out", "r", "--threads", "1"])
+        .args(["run", sweep, "--out", out, "--threads", "1"])
         .env("RACEWAY_PART_CASES", "1")
         .current_dir(dir)
         .stdout(Stdio::null())
@@ -114,11 +111,21 @@ fn signal_stops_and_commits(signal: &str, code: i32) {
         .spawn()
         .unwrap();
     let mut polls = 0;
-    while committed_parts(&dir.join("r")) == 0 {
+    while committed_parts(&dir.join(out)) == 0 {
         polls += 1;
         assert!(polls < 60_000, "no part was ever committed");
         std::thread::sleep(Duration::from_millis(1));
     }
+    child
+}
+
+fn signal_stops_and_commits(signal: &str, code: i32) {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    clean_run(dir);
+    // One case per part, 1 thread: the run is long enough to be signalled
+    // after its first commit.
+    let child = run_until_first_part(dir, "k.toml", "r");
     let st = Command::new("kill")
         .args([&format!("-{signal}"), &child.id().to_string()])
         .status()
@@ -364,21 +371,8 @@ fn a_second_writer_is_refused_while_a_run_holds_the_folder() {
         "other.toml",
         &SWEEP.replace("name = \"k\"", "name = \"other\""),
     );
-    let child = Command::new(bin())
-        .args(["run", "long.toml", "--out", "r", "--threads", "1"])
-        .env("RACEWAY_PART_CASES", "1")
-        .current_dir(dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = run_until_first_part(dir, "long.toml", "r");
     let pid = child.id().to_string();
-    let mut polls = 0;
-    while committed_parts(&dir.join("r")) == 0 {
-        polls += 1;
-        assert!(polls < 60_000, "no part was ever committed");
-        std::thread::sleep(Duration::from_millis(1));
-    }
     for args in [
         vec!["run", "long.toml", "--out", "r"],
         vec!["run", "long.toml", "--out", "r", "--force"],

@@ -28,8 +28,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use raceway_core::CaseParams;
 use raceway_core::simulate::Workspace;
-use raceway_core::{CaseParams, FEATURE_COLUMNS};
 use rayon::prelude::*;
 
 use crate::calibrate::file::gain_power;
@@ -408,12 +408,4 @@ pub fn load(path: &Path) -> Result<(Calibration, String)> {
 /// The default output folder: `results/<name>-calibration`.
 pub fn default_out_dir(cal: &Calibration) -> PathBuf {
     Path::new("results").join(format!("{}-calibration", cal.base.name))
-}
-
-/// The feature column names of a row, in its order.
-pub fn feature_names(row: &MeasuredRow) -> Vec<&'static str> {
-    row.features
-        .iter()
-        .map(|(k, _)| FEATURE_COLUMNS[*k].0)
-        .collect()
 }

@@ -160,11 +160,10 @@ pub fn calibrated_toml(cal: &Calibration, outcome: &CalibrationOutcome) -> Strin
     let best = &outcome.trace[outcome.best];
     let mut model: Vec<(usize, Value)> = Vec::new();
     let base = cal.base.case_values(0);
-    for (i, key) in KEYS.iter().enumerate() {
-        if cal.base.origin[i] == crate::sweep::Origin::Fixed {
+    for (i, origin) in cal.base.origin.iter().enumerate() {
+        if *origin == crate::sweep::Origin::Fixed {
             model.push((i, base[i].clone()));
         }
-        let _ = key;
     }
     for (p, x) in cal.params.iter().zip(fitted_values(cal, outcome)) {
         model.push((p.key, Value::Real(keys::tidy(x))));
