@@ -88,6 +88,10 @@ enum Command {
         /// Number of shards for `--shard auto` on Kubernetes (the Job's completions).
         #[arg(long, value_name = "N", requires = "shard")]
         shards: Option<usize>,
+        /// Refuse to start a run whose estimated peak memory is above SIZE
+        /// (e.g. 8G, 512M) [default: 75% of the machine's memory]
+        #[arg(long, value_name = "SIZE", value_parser = run::memory::parse_size)]
+        max_memory: Option<u64>,
     },
     /// Figures of a results folder (written to DIR/plots/): each case's
     /// spectrum, envelope spectrum and waveform; sweep charts; bifurcation diagram.
@@ -196,11 +200,30 @@ fn load(path: Option<&PathBuf>) -> Result<Sweep> {
 /// The sweep and its file's text.
 fn load_with_text(path: Option<&PathBuf>) -> Result<(Sweep, String)> {
     match path {
-        Some(p) => sweep::load_with_text(p),
+        Some(p) => sweep::load_with_progress(p, &validation_progress),
         None => Ok((
             Sweep::parse(EMBEDDED_NAME, EMBEDDED_SWEEP)?,
             EMBEDDED_SWEEP.to_string(),
         )),
+    }
+}
+
+/// One line on stderr about the validation of a big sweep's cases.
+fn validation_progress(v: &sweep::Validation) {
+    let percent = 100.0 * v.done as f64 / v.total.max(1) as f64;
+    let rate = v.done as f64 / v.elapsed.as_secs_f64().max(1e-9);
+    if v.done < v.total {
+        let eta_s = (v.total - v.done) as f64 / rate.max(1e-9);
+        eprintln!(
+            "raceway: validating {} cases: {} done ({percent:.0}%), {rate:.0} cases/s, about {eta_s:.0} s left",
+            v.total, v.done
+        );
+    } else {
+        eprintln!(
+            "raceway: validated {} cases in {:.1} s",
+            v.total,
+            v.elapsed.as_secs_f64()
+        );
     }
 }
 
@@ -258,13 +281,27 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Diff(args) => diff_command(&args),
         Command::Plan { sweep, json } => {
             let sweep = load(sweep.as_ref())?;
-            let text = if json {
-                format!("{}\n", serde_json::to_string_pretty(&plan::json(&sweep))?)
-            } else {
-                plan::text(&sweep)
+            let estimate = run::memory::estimate(&sweep, thread_count(None));
+            let memory = plan::PlanMemory {
+                threads: estimate.threads,
+                peak_bytes: estimate.peak_bytes,
+                workspace_bytes: estimate.workspace_bytes,
+                limit_bytes: run::memory::default_limit_bytes(),
             };
-            emit(&text)?;
-            Ok(ExitCode::SUCCESS)
+            let stdout = std::io::stdout().lock();
+            let mut out = std::io::BufWriter::with_capacity(1 << 16, stdout);
+            let written = if json {
+                plan::write_json(&sweep, &memory, &mut out)
+            } else {
+                plan::write_text(&sweep, &memory, &mut out)
+            }
+            .and_then(|()| std::io::Write::flush(&mut out));
+            match written {
+                Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+                    Err(e).context("writing to stdout")
+                }
+                _ => Ok(ExitCode::SUCCESS),
+            }
         }
         Command::Plot {
             dir,
@@ -318,6 +355,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             force,
             shard,
             shards,
+            max_memory,
         } => {
             let (sweep, sweep_text) = load_with_text(sweep_path.as_ref())?;
             let shard = shard
@@ -344,6 +382,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                     sweep_text,
                     mode,
                     shard,
+                    max_memory_bytes: max_memory,
                 },
             )?;
             if let Some((signal, committed)) = report.interrupted {

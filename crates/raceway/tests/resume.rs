@@ -412,3 +412,131 @@ fn a_second_writer_is_refused_while_a_run_holds_the_folder() {
     assert_same_results(&dir.join("clean-long"), &dir.join("r"));
     assert!(!dir.join("r/.raceway.lock").exists());
 }
+
+/// Races two `raceway run` on one results folder: the second starts after
+/// a random delay (up to twice the clean run's time, so it lands at
+/// start-up, mid-run, during the final assembly or after it). Returns each
+/// one's (status, stderr).
+fn race(
+    dir: &Path,
+    first: &str,
+    second: &str,
+    t_clean: Duration,
+    rng: &mut Rng,
+) -> [(i32, String); 2] {
+    let out = "raced";
+    let _ = std::fs::remove_dir_all(dir.join(out));
+    let spawn = |sweep: &str| {
+        Command::new(bin())
+            .args(["run", sweep, "--out", out, "--threads", "2"])
+            .env("RACEWAY_PART_CASES", "4")
+            .current_dir(dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let a = spawn(first);
+    std::thread::sleep(t_clean.mul_f64(2.0 * rng.unit()));
+    let b = spawn(second);
+    [a, b].map(|c| {
+        let o = c.wait_with_output().unwrap();
+        (
+            o.status.code().expect("not signalled"),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    })
+}
+
+#[test]
+fn two_runs_raced_on_one_folder_leave_one_writer_and_a_whole_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // Every table on: the temporaries of all four are in play.
+    let every_table = SWEEP.replace(
+        "[output]\n",
+        "[output]\nwaveforms = true\npoincare = true\n",
+    );
+    let other = every_table
+        .replace("name = \"k\"", "name = \"other\"")
+        .replace("[300, 600, 900, 1200, 1500]", "[400, 800, 1600]");
+    write(dir, "k.toml", &every_table);
+    write(dir, "other.toml", &other);
+    let t = Instant::now();
+    for (sweep, out) in [("k.toml", "clean-k"), ("other.toml", "clean-other")] {
+        let o = raceway(dir, &["run", sweep, "--out", out]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let t_clean = (t.elapsed() / 2).max(Duration::from_millis(20));
+    let mut rng = Rng::from_time();
+    eprintln!("seed {}", rng.0);
+    let (mut refused, mut after) = (0, 0);
+    for attempt in 0..24 {
+        let sweeps = if attempt % 2 == 0 {
+            ["k.toml", "k.toml"]
+        } else {
+            ["k.toml", "other.toml"]
+        };
+        let outcomes = race(dir, sweeps[0], sweeps[1], t_clean, &mut rng);
+        eprintln!(
+            "attempt {attempt}: {sweeps:?}: {:?}",
+            outcomes.each_ref().map(|o| o.0)
+        );
+        let in_use: Vec<bool> = outcomes
+            .iter()
+            .map(|(_, e)| e.contains("is in use by raceway (pid "))
+            .collect();
+        let folder = dir.join("raced");
+        let winner = match in_use[..] {
+            // One met the other's lock: exit 2, nothing touched; the
+            // other ran the whole sweep.
+            [true, false] | [false, true] => {
+                let w = usize::from(in_use[0]);
+                assert_eq!(outcomes[1 - w].0, 2, "{}", outcomes[1 - w].1);
+                assert_eq!(outcomes[w].0, 0, "{}", outcomes[w].1);
+                refused += 1;
+                w
+            }
+            // The second came after the first had finished: the same sweep
+            // finds nothing to do, another is refused for the finished folder.
+            [false, false] => {
+                after += 1;
+                assert_eq!(outcomes[0].0, 0, "{}", outcomes[0].1);
+                let err = &outcomes[1].1;
+                if sweeps[1] == sweeps[0] {
+                    assert_eq!(outcomes[1].0, 0, "{err}");
+                    assert!(err.contains("nothing to do"), "{err}");
+                } else {
+                    assert_eq!(outcomes[1].0, 2, "{err}");
+                    assert!(err.contains("holds a finished run of sweep k"), "{err}");
+                }
+                0
+            }
+            _ => panic!("both refused: {outcomes:?}"),
+        };
+        // Always one whole run, bitwise as a clean one.
+        let clean = dir.join(if sweeps[winner] == "k.toml" {
+            "clean-k"
+        } else {
+            "clean-other"
+        });
+        assert_same_results(&clean, &folder);
+        for table in ["waveforms.parquet", "poincare.parquet"] {
+            assert_eq!(
+                read(&clean.join(table)),
+                read(&folder.join(table)),
+                "{table}"
+            );
+        }
+        let leftovers: Vec<String> = files_in(&folder)
+            .into_iter()
+            .filter(|f| f.starts_with('.'))
+            .collect();
+        assert!(
+            leftovers.is_empty(),
+            "temporaries or lock left: {leftovers:?}"
+        );
+    }
+    eprintln!("{refused} races met a live run, {after} came after it");
+    assert!(refused >= 4, "only {refused} of 24 races met a live run");
+}

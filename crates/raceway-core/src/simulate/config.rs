@@ -71,6 +71,40 @@ impl SolverConfig {
         (self.record_s * self.sample_rate_hz).round() as usize
     }
 
+    /// Bytes a worker's [`crate::Workspace`] holds while it runs one batch
+    /// of cases with these settings (for a memory estimate before a sweep
+    /// runs). With N = [`SolverConfig::record_len`] and q N internal samples:
+    /// each case of the batch (L = [`crate::LANES`] for RK4, which is batched;
+    /// 1 for the adaptive method) records ÿ and ẍ at q N samples (16 q N
+    /// bytes each), and the decimator's real FFT of length q N holds its
+    /// input and half-spectrum (16 q N); the inverse of length N, the
+    /// recorded ÿ and ẍ, and the spectrum plan (window, input, squared
+    /// signal, analytic signal and scratch, two half-length spectra) hold
+    /// about 96 N. So (L + 1) · 16 q N + 96 N; measured peak RSS grows by
+    /// 81 bytes per internal sample per thread with L = 4 (BENCHMARKS.md),
+    /// against 80 here.
+    pub fn workspace_bytes(&self) -> u64 {
+        let n = self.record_len() as u64;
+        let internal = n * self.oversample as u64;
+        let lanes = match self.method {
+            Method::Rk4 { .. } => crate::LANES as u64,
+            Method::Adaptive { .. } => 1,
+        };
+        16 * internal * (lanes + 1) + 96 * n
+    }
+
+    /// Bytes the [`crate::CaseResult`] of one case holds beyond its fixed
+    /// part: the spectra (two half-length f64 vectors, 8 N bytes) when kept,
+    /// the signals (ÿ and ẍ, 16 N) when kept, and the Poincaré section
+    /// (one point per BPFO period, far fewer than N / 64: bounded by N / 8
+    /// bytes).
+    pub fn result_bytes(&self) -> u64 {
+        let n = self.record_len() as u64;
+        let spectra = if self.keep_spectrum { 8 * (n + 2) } else { 0 };
+        let signals = if self.keep_signals { 16 * n } else { 0 };
+        1024 + spectra + signals + n / 8
+    }
+
     /// The internal sample period 1/(q f_sr), s.
     pub fn internal_period_s(&self) -> f64 {
         1.0 / (self.oversample as f64 * self.sample_rate_hz)

@@ -21,6 +21,7 @@
 //! flat however many cases the sweep has); it waits only in the rare case
 //! where one case runs for longer than that many others together.
 
+pub mod memory;
 mod progress;
 mod schedule;
 pub mod shard;
@@ -57,6 +58,9 @@ pub struct RunOptions {
     pub mode: Mode,
     /// Run only this shard.
     pub shard: Option<crate::sweep::shard::Shard>,
+    /// Refuse to start when the estimated peak memory is above this many
+    /// bytes (None: [`memory::default_limit_bytes`]).
+    pub max_memory_bytes: Option<u64>,
 }
 
 impl RunOptions {
@@ -70,6 +74,7 @@ impl RunOptions {
             sweep_text: sweep_text.into(),
             mode: Mode::Default,
             shard: None,
+            max_memory_bytes: None,
         }
     }
 }
@@ -115,6 +120,12 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         Some(s) => crate::sweep::shard::ids(sweep, s),
         None => (0..sweep.case_count).collect(),
     };
+    // The memory check comes first: a refused run touches nothing.
+    let estimate = memory::estimate(sweep, opts.threads.min(all.len().max(1)));
+    let limit = opts.max_memory_bytes.or_else(memory::default_limit_bytes);
+    if let Some(limit) = limit {
+        memory::check(sweep, &estimate, limit, opts.max_memory_bytes.is_some())?;
+    }
     let session = Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
     if session.finished {
         return finished_report(dir, session.all.len());

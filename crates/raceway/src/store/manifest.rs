@@ -72,7 +72,8 @@ impl Manifest {
             && m.state != "complete"
         {
             anyhow::bail!(
-                "{} holds an unfinished run of sweep {} ({} cases): finish it first with                  `raceway run {} --out {} --resume` (or wait for the running one)",
+                "{} holds an unfinished run of sweep {} ({} cases): finish it first with \
+                 `raceway run {} --out {} --resume` (or wait for the running one)",
                 dir.display(),
                 m.sweep_name,
                 m.cases,

@@ -136,6 +136,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
     check_coverage(&have, &(0..sweep.case_count).collect::<Vec<_>>())?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let _lock = crate::store::lock::FolderLock::acquire(out)?;
+    crate::store::output::remove_stale_temporaries(out)?;
     let existing =
         Manifest::read(out).ok().flatten().is_some() || out.join("cases.parquet").exists();
     if existing && !force {

@@ -53,6 +53,25 @@ pub struct Outcome {
     pub result: Result<CaseResult, String>,
 }
 
+/// How every temporary file's name ends.
+pub const TEMP_SUFFIX: &str = ".partial";
+
+/// Removes the temporaries (`.*.partial`) a killed process left in `dir`;
+/// call it only while holding the folder's lock.
+pub fn remove_stale_temporaries(dir: &Path) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with('.') && name.ends_with(TEMP_SUFFIX) {
+            remove_if_exists(&e.path())?;
+        }
+    }
+    Ok(())
+}
+
 /// A file written under a temporary name and renamed into place by
 /// [`PendingFile::commit`]; dropped uncommitted, the temporary is removed.
 #[derive(Debug)]
@@ -63,9 +82,11 @@ pub struct PendingFile {
 }
 
 impl PendingFile {
-    /// Creates `dir/.name.partial` for the eventual `dir/name`.
+    /// Creates `dir/.name.PID.partial` for the eventual `dir/name` (named
+    /// by this process's id, so that no two processes ever share a
+    /// temporary, even outside the folder lock).
     pub fn create(dir: &Path, name: &str) -> Result<(PendingFile, File)> {
-        let tmp = dir.join(format!(".{name}.partial"));
+        let tmp = dir.join(format!(".{name}.{}{TEMP_SUFFIX}", std::process::id()));
         let dest = dir.join(name);
         let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
         Ok((

@@ -17,7 +17,9 @@ use std::time::{Duration, Instant, SystemTime};
 use anyhow::{Context, Result, bail};
 
 use crate::store::manifest::{FINAL_FILES, MANIFEST, Manifest};
-use crate::store::output::{LongTable, Outcome, ResultsWriter, remove_if_exists, sync_dir};
+use crate::store::output::{
+    LongTable, Outcome, ResultsWriter, remove_if_exists, remove_stale_temporaries, sync_dir,
+};
 use crate::store::results;
 use crate::sweep::Sweep;
 use crate::sweep::shard::Shard;
@@ -88,6 +90,7 @@ impl Session {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating results folder {}", dir.display()))?;
         let lock = FolderLock::acquire(dir)?;
+        remove_stale_temporaries(dir)?;
         let mut session = Session::open_locked(sweep, text, dir, shard, all, mode)?;
         session.lock = Some(lock);
         Ok(session)

@@ -38,6 +38,7 @@ use crate::sweep::keys::{KEYS, Value};
 use crate::sweep::sample::Sample;
 use crate::sweep::wire::LineIndex;
 
+pub use crate::sweep::parse::{PROGRESS_AFTER, Validation};
 pub use crate::sweep::wire::MAX_AXIS_LEN;
 
 /// Most cases one sweep may have.
@@ -149,9 +150,22 @@ pub struct Sweep {
     pub output: OutputSettings,
     /// Number of cases (product of the axis lengths, times the sample's n).
     pub case_count: usize,
+    /// The most memory any one case needs (found when its cases were
+    /// validated).
+    pub memory: CaseMemory,
     /// Byte span of each key in the file, for messages.
     spans: Vec<Option<Range<usize>>>,
     text_lines: LineIndex,
+}
+
+/// What one case needs in memory, bytes: the largest of a sweep's cases
+/// (see [`SolverConfig::workspace_bytes`], [`SolverConfig::result_bytes`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CaseMemory {
+    /// A worker's buffers while it runs one batch of such cases.
+    pub workspace_bytes: u64,
+    /// One finished case waiting to be written.
+    pub result_bytes: u64,
 }
 
 /// Why one case is invalid.
@@ -189,9 +203,18 @@ pub fn load(path: &Path) -> Result<Sweep> {
 /// [`load`], also returning the file's text (which a run records in its
 /// manifest).
 pub fn load_with_text(path: &Path) -> Result<(Sweep, String)> {
+    load_with_progress(path, &|_| {})
+}
+
+/// [`load_with_text`], reporting the validation's progress (see
+/// [`Sweep::parse_with_progress`]).
+pub fn load_with_progress(
+    path: &Path,
+    progress: &(dyn Fn(&Validation) + Sync),
+) -> Result<(Sweep, String)> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("reading sweep file {}", path.display()))?;
-    let sweep = Sweep::parse(&path.display().to_string(), &text)?;
+    let sweep = Sweep::parse_with_progress(&path.display().to_string(), &text, progress)?;
     Ok((sweep, text))
 }
 

@@ -3,6 +3,11 @@
 //! physics checked before anything runs.
 
 use std::ops::Range;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use rayon::prelude::*;
 
 use sha2::{Digest, Sha256};
 
@@ -11,13 +16,81 @@ use crate::sweep::wire::{
     LineIndex, WireSweep, WireTable, allowed, axis_values, explain_unknown_field, scalar,
 };
 use crate::sweep::{
-    Axis, CaseProblem, MAX_CASES, Origin, OutputSettings, Problem, Sweep, SweepError,
+    Axis, CaseMemory, CaseProblem, MAX_CASES, Origin, OutputSettings, Problem, Sweep, SweepError,
 };
 use crate::text::closest;
 use toml::Spanned;
 
 /// Case errors reported in full before "and N more".
 const MAX_CASE_PROBLEMS: usize = 5;
+/// Cases validated per parallel task.
+const VALIDATION_CHUNK: usize = 4096;
+/// Distinct problems a chunk keeps (more than are shown, so that the
+/// counts of the shown ones stay exact unless a chunk holds this many
+/// different ones first).
+const CHUNK_PROBLEMS: usize = 64;
+/// The validation of a big sweep reports progress after this long (and
+/// then as often; RACEWAY_PROGRESS_AFTER_MS overrides it, for tests).
+pub const PROGRESS_AFTER: Duration = Duration::from_secs(1);
+
+fn progress_after() -> Duration {
+    std::env::var("RACEWAY_PROGRESS_AFTER_MS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .map_or(PROGRESS_AFTER, Duration::from_millis)
+}
+
+/// How far the validation of a sweep's cases has come.
+#[derive(Clone, Copy, Debug)]
+pub struct Validation {
+    /// Cases validated.
+    pub done: usize,
+    /// Cases in all.
+    pub total: usize,
+    /// Time since the validation of the cases began.
+    pub elapsed: Duration,
+}
+
+/// What the validation of one chunk of cases found.
+struct ChunkCheck {
+    distinct: Vec<(CaseProblem, usize)>,
+    failed: usize,
+    memory: CaseMemory,
+}
+
+impl Sweep {
+    /// Validates cases `ids`: their distinct problems (with counts), how
+    /// many failed, and the most memory any of them needs.
+    fn check_cases(&self, ids: Range<usize>) -> ChunkCheck {
+        let mut check = ChunkCheck {
+            distinct: Vec::new(),
+            failed: 0,
+            memory: CaseMemory::default(),
+        };
+        for id in ids {
+            match self.case(id) {
+                Ok(case) => {
+                    let m = &mut check.memory;
+                    m.workspace_bytes = m.workspace_bytes.max(case.config.workspace_bytes());
+                    m.result_bytes = m.result_bytes.max(case.config.result_bytes());
+                }
+                Err(p) => {
+                    check.failed += 1;
+                    if let Some((_, n)) = check
+                        .distinct
+                        .iter_mut()
+                        .find(|(q, _)| q.detail == p.detail)
+                    {
+                        *n += 1;
+                    } else if check.distinct.len() < CHUNK_PROBLEMS {
+                        check.distinct.push((p, 1));
+                    }
+                }
+            }
+        }
+        check
+    }
+}
 
 /// The sha256 of `bytes` in lower-case hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
@@ -79,13 +152,24 @@ fn unknown_key_hint(word: &str, mentioned: &mut [bool], allowed: &[&str]) -> Str
 impl Sweep {
     /// Parses and validates the sweep file `text`, named `file` in messages.
     pub fn parse(file: &str, text: &str) -> Result<Sweep, SweepError> {
+        Sweep::parse_with_progress(file, text, &|_| {})
+    }
+
+    /// [`Sweep::parse`], calling `progress` about once a second while the
+    /// cases are validated (first after [`PROGRESS_AFTER`]; never for a
+    /// sweep that validates sooner), and once more at the end.
+    pub fn parse_with_progress(
+        file: &str,
+        text: &str,
+        progress: &(dyn Fn(&Validation) + Sync),
+    ) -> Result<Sweep, SweepError> {
         let lines = LineIndex::new(text);
         let fail = |problems: Vec<Problem>| SweepError {
             file: file.to_string(),
             problems,
         };
         let wire: WireSweep = from_toml(text, &lines).map_err(|p| fail(vec![p]))?;
-        Sweep::from_wire(file, text, wire)
+        Sweep::from_wire(file, text, wire, progress)
     }
 
     /// A sweep of the `[model]` and `[solver]` tables of another file
@@ -111,10 +195,16 @@ impl Sweep {
                 solver,
                 output: None,
             },
+            &|_| {},
         )
     }
 
-    fn from_wire(file: &str, text: &str, wire: WireSweep) -> Result<Sweep, SweepError> {
+    fn from_wire(
+        file: &str,
+        text: &str,
+        wire: WireSweep,
+        progress: &(dyn Fn(&Validation) + Sync),
+    ) -> Result<Sweep, SweepError> {
         let lines = LineIndex::new(text);
         let fail = |problems: Vec<Problem>| SweepError {
             file: file.to_string(),
@@ -431,24 +521,66 @@ impl Sweep {
             sample,
             output,
             case_count,
+            memory: CaseMemory::default(),
             spans,
             text_lines: lines.clone(),
         };
 
-        // Every case's physics, before anything runs. A problem that does
-        // not depend on the axes would repeat in every case: each distinct
-        // problem is reported once, with its first case and a count.
+        // Every case's physics, before anything runs, in parallel chunks
+        // (a 10⁷-case sweep validates in seconds, not minutes). A problem
+        // that does not depend on the axes would repeat in every case: each
+        // distinct problem is reported once, with its first case and a
+        // count. Chunks are merged in case order, so the report is the
+        // same on any number of threads.
+        let mut sweep = sweep;
+        let total = sweep.case_count;
+        let done = AtomicUsize::new(0);
+        let started = Instant::now();
+        let last_report = Mutex::new(None::<Instant>);
+        let every = progress_after();
+        let checks: Vec<ChunkCheck> = (0..total.div_ceil(VALIDATION_CHUNK))
+            .into_par_iter()
+            .map(|chunk| {
+                let ids = chunk * VALIDATION_CHUNK..((chunk + 1) * VALIDATION_CHUNK).min(total);
+                let check = sweep.check_cases(ids.clone());
+                let done = done.fetch_add(ids.len(), Ordering::Relaxed) + ids.len();
+                if started.elapsed() >= every
+                    && let Ok(mut last) = last_report.try_lock()
+                    && last.is_none_or(|t| t.elapsed() >= every)
+                {
+                    *last = Some(Instant::now());
+                    progress(&Validation {
+                        done,
+                        total,
+                        elapsed: started.elapsed(),
+                    });
+                }
+                check
+            })
+            .collect();
         let mut distinct: Vec<(CaseProblem, usize)> = Vec::new();
         let mut failed_cases = 0usize;
-        for id in 0..sweep.case_count {
-            if let Err(p) = sweep.case(id) {
-                failed_cases += 1;
-                if let Some((_, n)) = distinct.iter_mut().find(|(q, _)| q.detail == p.detail) {
-                    *n += 1;
+        for check in checks {
+            failed_cases += check.failed;
+            sweep.memory.workspace_bytes = sweep
+                .memory
+                .workspace_bytes
+                .max(check.memory.workspace_bytes);
+            sweep.memory.result_bytes = sweep.memory.result_bytes.max(check.memory.result_bytes);
+            for (p, n) in check.distinct {
+                if let Some((_, m)) = distinct.iter_mut().find(|(q, _)| q.detail == p.detail) {
+                    *m += n;
                 } else if distinct.len() < MAX_CASE_PROBLEMS {
-                    distinct.push((p, 1));
+                    distinct.push((p, n));
                 }
             }
+        }
+        if started.elapsed() >= every {
+            progress(&Validation {
+                done: total,
+                total,
+                elapsed: started.elapsed(),
+            });
         }
         if failed_cases > 0 {
             let mut shown = 0;

@@ -1,12 +1,29 @@
 //! `raceway plan`: the expanded cases of a sweep, without running them.
 
+use std::io::{self, Write};
+
 use serde_json::json;
 
 use crate::sweep::keys::{KEYS, Value};
 use crate::sweep::{Origin, Sweep};
 
-/// The plan as JSON (for machines).
-pub fn json(sweep: &Sweep) -> serde_json::Value {
+/// How much memory running the plan would take, as the runner estimates it
+/// (`raceway::run::memory`), shown with the plan.
+#[derive(Clone, Copy, Debug)]
+pub struct PlanMemory {
+    /// Threads the estimate is for.
+    pub threads: usize,
+    /// The estimated peak, bytes.
+    pub peak_bytes: u64,
+    /// One worker's buffers for the largest case, bytes.
+    pub workspace_bytes: u64,
+    /// The run's default memory limit, bytes (None: unknown).
+    pub limit_bytes: Option<u64>,
+}
+
+/// The plan as JSON (for machines), streamed: the header, then one line
+/// per case, so that memory stays flat however many cases there are.
+pub fn write_json(sweep: &Sweep, memory: &PlanMemory, out: &mut dyn Write) -> io::Result<()> {
     let parameters: serde_json::Map<String, serde_json::Value> = KEYS
         .iter()
         .enumerate()
@@ -38,18 +55,7 @@ pub fn json(sweep: &Sweep) -> serde_json::Value {
             })
         })
         .collect();
-    let cases: Vec<serde_json::Value> = (0..sweep.case_count)
-        .map(|id| {
-            let values = sweep.case_values(id);
-            let mut row = serde_json::Map::new();
-            row.insert("case_id".into(), json!(id));
-            for k in sweep.varying_keys() {
-                row.insert(KEYS[k].name.into(), values[k].to_json());
-            }
-            serde_json::Value::Object(row)
-        })
-        .collect();
-    json!({
+    let header = json!({
         "name": sweep.name,
         "description": sweep.description,
         "sweep_file": sweep.file,
@@ -61,9 +67,45 @@ pub fn json(sweep: &Sweep) -> serde_json::Value {
         "output": {
             "spectra": sweep.output.spectra,
             "spectra_max_hz": sweep.output.spectra_max_hz,
+            "waveforms": sweep.output.waveforms,
+            "poincare": sweep.output.poincare,
         },
-        "cases": cases,
-    })
+        "memory": {
+            "threads": memory.threads,
+            "peak_bytes_estimate": memory.peak_bytes,
+            "workspace_bytes_per_thread": memory.workspace_bytes,
+            "limit_bytes": memory.limit_bytes,
+        },
+    });
+    let header = serde_json::to_string_pretty(&header).map_err(io::Error::other)?;
+    // The header without its closing brace, then "cases" last.
+    let open = header
+        .trim_end()
+        .strip_suffix('}')
+        .unwrap_or(&header)
+        .trim_end();
+    write!(out, "{open},\n  \"cases\": [")?;
+    let varying = sweep.varying_keys();
+    let names: Vec<String> = varying
+        .iter()
+        .map(|&k| serde_json::to_string(KEYS[k].name).map_err(io::Error::other))
+        .collect::<io::Result<_>>()?;
+    for id in 0..sweep.case_count {
+        let values = sweep.case_values(id);
+        write!(
+            out,
+            "{}\n    {{\"case_id\": {id}",
+            if id == 0 { "" } else { "," }
+        )?;
+        for (name, &k) in names.iter().zip(&varying) {
+            write!(out, ", {name}: {}", values[k].to_json())?;
+        }
+        out.write_all(b"}")?;
+    }
+    if sweep.case_count > 0 {
+        out.write_all(b"\n  ")?;
+    }
+    out.write_all(b"]\n}\n")
 }
 
 fn unit_suffix(unit: &str) -> String {
@@ -73,8 +115,10 @@ fn unit_suffix(unit: &str) -> String {
     }
 }
 
-/// The plan as text: header, parameters, and a table of the cases.
-pub fn text(sweep: &Sweep) -> String {
+/// The plan as text, streamed: header, parameters, and a table of the
+/// cases, one line each (the column widths come from the axes' values and
+/// the sample's points, so no row is held).
+pub fn write_text(sweep: &Sweep, memory: &PlanMemory, w: &mut dyn Write) -> io::Result<()> {
     let mut out = String::new();
     out.push_str(&format!("sweep {} ({})\n", sweep.name, sweep.file));
     if !sweep.description.is_empty() {
@@ -169,7 +213,7 @@ pub fn text(sweep: &Sweep) -> String {
         ));
     }
     out.push_str(&format!(
-        "output: cases.parquet{}, summary.json\n\n",
+        "output: cases.parquet{}{}{}, summary.json\n",
         if sweep.output.spectra {
             match sweep.output.spectra_max_hz {
                 Some(max) => format!(", spectra.parquet (up to {max} Hz)"),
@@ -177,29 +221,42 @@ pub fn text(sweep: &Sweep) -> String {
             }
         } else {
             String::new()
+        },
+        if sweep.output.waveforms {
+            ", waveforms.parquet"
+        } else {
+            ""
+        },
+        if sweep.output.poincare {
+            ", poincare.parquet"
+        } else {
+            ""
         }
     ));
+    out.push_str(&memory_line(memory));
     // The case table.
-    let mut header = vec!["case_id".to_string()];
     let varying = sweep.varying_keys();
+    let mut header = vec!["case_id".to_string()];
     header.extend(varying.iter().map(|&k| KEYS[k].name.to_string()));
-    let rows: Vec<Vec<String>> = (0..sweep.case_count)
-        .map(|id| {
-            let values = sweep.case_values(id);
-            let mut row = vec![id.to_string()];
-            row.extend(varying.iter().map(|&k| values[k].to_string()));
-            row
-        })
-        .collect();
-    let widths: Vec<usize> = (0..header.len())
-        .map(|c| {
-            rows.iter()
-                .map(|r| r[c].len())
-                .chain([header[c].len()])
+    let mut widths: Vec<usize> = header.iter().map(String::len).collect();
+    widths[0] = widths[0].max(sweep.case_count.saturating_sub(1).to_string().len());
+    let blank = Value::Absent.to_string().len();
+    for (c, &k) in varying.iter().enumerate() {
+        let widest = if let Some(axis) = sweep.axes.iter().find(|a| a.key == k) {
+            axis.values.iter().map(|v| v.to_string().len()).max()
+        } else if let Some((j, s)) = sweep
+            .sample
+            .as_ref()
+            .and_then(|s| s.params.iter().position(|p| p.key == k).map(|j| (j, s)))
+        {
+            (0..s.n)
+                .map(|point| Value::Real(s.value(point, j)).to_string().len())
                 .max()
-                .unwrap_or(0)
-        })
-        .collect();
+        } else {
+            None
+        };
+        widths[c + 1] = widths[c + 1].max(widest.unwrap_or(0)).max(blank);
+    }
     let line = |cells: &[String]| -> String {
         let cells: Vec<String> = cells
             .iter()
@@ -209,8 +266,34 @@ pub fn text(sweep: &Sweep) -> String {
         format!("{}\n", cells.join("  ").trim_end())
     };
     out.push_str(&line(&header));
-    for row in &rows {
-        out.push_str(&line(row));
+    w.write_all(out.as_bytes())?;
+    let mut row = Vec::with_capacity(header.len());
+    for id in 0..sweep.case_count {
+        let values = sweep.case_values(id);
+        row.clear();
+        row.push(id.to_string());
+        row.extend(varying.iter().map(|&k| values[k].to_string()));
+        w.write_all(line(&row).as_bytes())?;
     }
-    out
+    Ok(())
+}
+
+/// "memory: about 410 MiB on 2 threads (limit 18 GiB)".
+fn memory_line(m: &PlanMemory) -> String {
+    let fmt = crate::text::fmt_bytes;
+    format!(
+        "memory: about {} at the peak on {} thread{} ({} per thread for the largest case){}\n\n",
+        fmt(m.peak_bytes),
+        m.threads,
+        if m.threads == 1 { "" } else { "s" },
+        fmt(m.workspace_bytes),
+        match m.limit_bytes {
+            Some(l) if m.peak_bytes > l => format!(
+                "; above the default limit {}: `raceway run` refuses it without --max-memory",
+                fmt(l)
+            ),
+            Some(l) => format!(", within the default limit {}", fmt(l)),
+            None => String::new(),
+        }
+    )
 }

@@ -1,0 +1,201 @@
+//! The peak memory a run will need, estimated before it starts, and the
+//! limit it is held to (`--max-memory`).
+//!
+//! Peak ≈ base + threads × (one batch's workspace) + (cases in flight) ×
+//! (one finished case): each worker holds one [`Workspace`] sized for the
+//! largest case (`SolverConfig::workspace_bytes`), and finished cases wait
+//! for the writer in the reorder buffer, at most the reorder window plus
+//! one batch per thread (`SolverConfig::result_bytes`). The base covers the
+//! binary, thread stacks and the Parquet writers' row groups.
+//!
+//! [`Workspace`]: raceway_core::Workspace
+
+use anyhow::{Result, bail};
+use raceway_core::LANES;
+
+use crate::run::schedule::reorder_window;
+use crate::sweep::Sweep;
+use crate::text::fmt_bytes;
+
+/// The binary, stacks, and the Parquet writers' buffered row groups, bytes.
+const BASE_BYTES: u64 = 16 << 20;
+/// Share of the machine's memory a run may plan to use by default.
+const DEFAULT_SHARE: f64 = 0.75;
+
+/// A run's estimated peak memory and its parts, bytes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MemoryEstimate {
+    /// Worker threads the estimate is for.
+    pub threads: usize,
+    /// One worker's buffers for the sweep's largest case.
+    pub workspace_bytes: u64,
+    /// One finished case waiting to be written.
+    pub result_bytes: u64,
+    /// Finished cases that may wait at once.
+    pub results_in_flight: u64,
+    /// The whole estimate.
+    pub peak_bytes: u64,
+}
+
+/// The estimated peak memory of running `sweep` on `threads` threads.
+pub fn estimate(sweep: &Sweep, threads: usize) -> MemoryEstimate {
+    let threads = threads.max(1).min(sweep.case_count.max(1));
+    let results_in_flight =
+        (reorder_window(threads) + threads * LANES).min(sweep.case_count) as u64;
+    let workspace_bytes = sweep.memory.workspace_bytes;
+    let result_bytes = sweep.memory.result_bytes;
+    let peak_bytes = BASE_BYTES
+        .saturating_add(workspace_bytes.saturating_mul(threads as u64))
+        .saturating_add(result_bytes.saturating_mul(results_in_flight));
+    MemoryEstimate {
+        threads,
+        workspace_bytes,
+        result_bytes,
+        results_in_flight,
+        peak_bytes,
+    }
+}
+
+/// The default limit: [`DEFAULT_SHARE`] of the machine's memory (the
+/// smaller of the physical memory and a cgroup limit, on Linux); None where
+/// neither can be read.
+pub fn default_limit_bytes() -> Option<u64> {
+    let total = physical_memory_bytes();
+    let cgroup = cgroup_limit_bytes();
+    let machine = match (total, cgroup) {
+        (Some(t), Some(c)) => t.min(c),
+        (t, c) => t.or(c)?,
+    };
+    Some((machine as f64 * DEFAULT_SHARE) as u64)
+}
+
+/// `MemTotal` of /proc/meminfo, bytes.
+fn physical_memory_bytes() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// The cgroup v2 (`memory.max`) or v1 (`memory.limit_in_bytes`) limit of
+/// this process, bytes; None when unlimited or unreadable.
+fn cgroup_limit_bytes() -> Option<u64> {
+    [
+        "/sys/fs/cgroup/memory.max",
+        "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+    ]
+    .iter()
+    .filter_map(|p| std::fs::read_to_string(p).ok())
+    .filter_map(|s| s.trim().parse::<u64>().ok())
+    // v1 reports "unlimited" as a huge number.
+    .find(|&b| b < (1 << 60))
+}
+
+/// Parses a size: bytes, or a number with K, M, G or T (powers of 1024;
+/// "KiB", "MB", "g" alike), e.g. "512M", "1.5G", "2GiB".
+pub fn parse_size(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (number, unit) = t.split_at(split);
+    let number: f64 = number
+        .parse()
+        .map_err(|_| format!("`{text}` is not a size (e.g. 8G, 512M, 2GiB, 1000000)"))?;
+    let unit = unit.trim().to_ascii_lowercase();
+    let scale: u64 = match unit.trim_end_matches("ib").trim_end_matches('b') {
+        "" => 1,
+        "k" => 1 << 10,
+        "m" => 1 << 20,
+        "g" => 1 << 30,
+        "t" => 1 << 40,
+        _ => {
+            return Err(format!(
+                "`{text}`: unknown unit `{unit}` (use K, M, G or T, powers of 1024)"
+            ));
+        }
+    };
+    let bytes = number * scale as f64;
+    if !(1.0..1.8e19).contains(&bytes) {
+        return Err(format!("`{text}` is not a size of at least one byte"));
+    }
+    Ok(bytes as u64)
+}
+
+/// Refuses a run whose estimate exceeds `limit_bytes`, saying what would
+/// bring it under: fewer threads, a shorter record, or a higher limit.
+pub fn check(sweep: &Sweep, est: &MemoryEstimate, limit_bytes: u64, given: bool) -> Result<()> {
+    if est.peak_bytes <= limit_bytes {
+        return Ok(());
+    }
+    let per_thread = est.workspace_bytes.max(1);
+    let room = limit_bytes.saturating_sub(
+        BASE_BYTES.saturating_add(est.result_bytes.saturating_mul(est.results_in_flight)),
+    );
+    let fits_threads = room / per_thread;
+    let limit_note = if given {
+        format!("the limit --max-memory {}", fmt_bytes(limit_bytes))
+    } else {
+        format!(
+            "the default limit {} ({:.0}% of this machine's memory)",
+            fmt_bytes(limit_bytes),
+            DEFAULT_SHARE * 100.0
+        )
+    };
+    let threads_hint = if fits_threads >= 1 && (fits_threads as usize) < est.threads {
+        format!("run on fewer threads (--threads {fits_threads} fits), ")
+    } else {
+        String::new()
+    };
+    bail!(
+        "sweep {}: this run would need about {} of memory ({} threads × {} for the largest case's \
+         record, + {} finished cases in flight × {}), more than {limit_note}; nothing was run. \
+         To fit it: {threads_hint}shorten the record (`record_s`, `sample_rate_hz` or `oversample` in [solver]), \
+         or raise the limit (e.g. --max-memory {}G)",
+        sweep.name,
+        fmt_bytes(est.peak_bytes),
+        est.threads,
+        fmt_bytes(est.workspace_bytes),
+        est.results_in_flight,
+        fmt_bytes(est.result_bytes),
+        est.peak_bytes.div_ceil(1 << 30),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse_in_powers_of_1024() {
+        assert_eq!(parse_size("512M"), Ok(512 << 20));
+        assert_eq!(parse_size("2GiB"), Ok(2 << 30));
+        assert_eq!(parse_size("1.5g"), Ok(3 << 29));
+        assert_eq!(parse_size("1000"), Ok(1000));
+        assert_eq!(parse_size(" 4 KB "), Ok(4096));
+        assert!(parse_size("lots").unwrap_err().contains("not a size"));
+        assert!(parse_size("3X").unwrap_err().contains("unknown unit"));
+        assert!(parse_size("0").is_err());
+    }
+
+    #[test]
+    fn the_estimate_counts_every_thread_and_the_cases_in_flight() {
+        let sweep = Sweep::parse("s.toml", "name = \"s\"\n[grid]\nspeed_rpm = [600, 900]\n")
+            .expect("valid");
+        let one = estimate(&sweep, 1);
+        let two = estimate(&sweep, 2);
+        assert!(one.workspace_bytes > 0 && one.result_bytes > 0);
+        // Two cases: never more threads than cases.
+        assert_eq!(estimate(&sweep, 8).threads, 2);
+        assert_eq!(
+            two.peak_bytes - one.peak_bytes,
+            one.workspace_bytes
+                + one.result_bytes * (two.results_in_flight - one.results_in_flight)
+        );
+        let err = check(&sweep, &two, two.peak_bytes - 1, true)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("--max-memory"), "{err}");
+        assert!(check(&sweep, &two, two.peak_bytes, true).is_ok());
+    }
+}

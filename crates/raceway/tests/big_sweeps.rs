@@ -1,0 +1,129 @@
+//! Big sweeps speak and stay within memory: the validation reports its
+//! progress, `plan` streams (text and JSON), and a run whose estimated peak
+//! memory is above the limit is refused before it touches anything.
+
+mod common;
+
+use common::{raceway, raceway_env, stderr, write};
+
+/// 20 000 cases (a 4-axis grid), validated in well under a second.
+const WIDE: &str = "name = \"wide\"\n[grid]\n\
+speed_rpm = [600, 700, 800, 900, 1000, 1100, 1200, 1300, 1400, 1500]\n\
+load_n = [100, 200, 300, 400, 500, 600, 700, 800, 900, 1000]\n\
+defect_arc_deg = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20]\n\
+radial_clearance_um = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]\n";
+
+#[test]
+fn validation_reports_progress_and_plan_streams_every_case() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "wide.toml", WIDE);
+    // Progress lines forced from the start (a real run waits a second).
+    let o = raceway_env(
+        dir,
+        &["plan", "wide.toml"],
+        &[("RACEWAY_PROGRESS_AFTER_MS", "0")],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("raceway: validating 20000 cases:"), "{err}");
+    assert!(err.contains("raceway: validated 20000 cases in"), "{err}");
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(text.contains("memory: about "), "{text}");
+    let table: Vec<&str> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("case_id"))
+        .collect();
+    assert_eq!(table.len(), 1 + 20_000, "header and one row per case");
+    assert_eq!(
+        table[0].split_whitespace().collect::<Vec<_>>(),
+        [
+            "case_id",
+            "speed_rpm",
+            "load_n",
+            "defect_arc_deg",
+            "radial_clearance_um"
+        ]
+    );
+    // Right-aligned under the widest value: every row as wide as the header.
+    assert!(table.iter().all(|l| l.len() == table[0].len()), "aligned");
+    assert_eq!(
+        table[20_000].split_whitespace().collect::<Vec<_>>(),
+        ["19999", "1500", "1000", "20", "10"]
+    );
+
+    // Without the override a fast validation says nothing.
+    let quiet = raceway(dir, &["plan", "wide.toml"]);
+    assert!(!stderr(&quiet).contains("validating"), "{}", stderr(&quiet));
+
+    let o = raceway(dir, &["plan", "--json", "wide.toml"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plan: serde_json::Value = serde_json::from_slice(&o.stdout).expect("valid JSON");
+    let cases = plan["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 20_000);
+    assert_eq!(plan["case_count"], 20_000);
+    assert_eq!(
+        cases[19_999],
+        serde_json::json!({"case_id": 19_999, "speed_rpm": 1500.0, "load_n": 1000.0,
+            "defect_arc_deg": 20.0, "radial_clearance_um": 10.0})
+    );
+    assert!(plan["memory"]["peak_bytes_estimate"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn plan_of_a_sweep_with_no_axes_is_valid_json() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(
+        dir,
+        "one.toml",
+        "name = \"one\"\n[model]\nspeed_rpm = 600\n",
+    );
+    let o = raceway(dir, &["plan", "--json", "one.toml"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plan: serde_json::Value = serde_json::from_slice(&o.stdout).expect("valid JSON");
+    assert_eq!(plan["cases"], serde_json::json!([{"case_id": 0}]));
+}
+
+#[test]
+fn a_run_above_the_memory_limit_is_refused_before_it_touches_anything() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // 10 s records at 20 kHz, q = 10: about 160 MB per thread.
+    write(
+        dir,
+        "long.toml",
+        "name = \"long\"\n[grid]\nspeed_rpm = [600, 900]\n[solver]\nrecord_s = 10\n",
+    );
+    let o = raceway(
+        dir,
+        &[
+            "run",
+            "long.toml",
+            "--out",
+            "r",
+            "--threads",
+            "2",
+            "--max-memory",
+            "100M",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("would need about"), "{err}");
+    assert!(
+        err.contains("more than the limit --max-memory 100 MiB"),
+        "{err}"
+    );
+    assert!(
+        err.contains("record_s"),
+        "names the setting to change: {err}"
+    );
+    assert!(err.contains("--max-memory"), "{err}");
+    assert!(!dir.join("r").exists(), "nothing was created");
+
+    // A malformed size is refused by the argument parser.
+    let o = raceway(dir, &["run", "long.toml", "--max-memory", "lots"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not a size"), "{}", stderr(&o));
+}
