@@ -523,10 +523,28 @@ pub fn main() -> ExitCode {
     match dispatch(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             ExitCode::from(EXIT_ERROR)
         }
     }
+}
+
+/// The error and its causes joined by ": ", as `{:#}` does, but a cause
+/// that only repeats the end of the message before it is left out (the
+/// parquet crate wraps an I/O error as "External: No space left on device
+/// (os error 28)" and keeps it as its source, which `{:#}` prints twice).
+pub fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.is_empty() {
+            out = text;
+        } else if !out.ends_with(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -537,6 +555,35 @@ mod tests {
     #[test]
     fn cli_is_well_formed() {
         Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn a_cause_that_repeats_its_wrapper_is_printed_once() {
+        // As the parquet crate reports a full disk: External(io::Error),
+        // whose source is the same io::Error.
+        #[derive(Debug)]
+        struct External(std::io::Error);
+        impl std::fmt::Display for External {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "External: {}", self.0)
+            }
+        }
+        impl std::error::Error for External {
+            fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+                Some(&self.0)
+            }
+        }
+        let io = std::io::Error::new(std::io::ErrorKind::StorageFull, "No space left on device");
+        let e = anyhow::Error::new(External(io)).context("committing finished cases");
+        assert_eq!(
+            format!("{e:#}"),
+            "committing finished cases: External: No space left on device: No space left on device",
+            "what {{:#}} prints"
+        );
+        assert_eq!(
+            error_chain(&e),
+            "committing finished cases: External: No space left on device"
+        );
     }
 
     #[test]

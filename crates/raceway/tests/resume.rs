@@ -193,7 +193,7 @@ fn resume_refuses_a_changed_sweep_or_version_and_force_starts_over() {
     let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
-        stderr(&o).contains("the sweep file changed"),
+        stderr(&o).contains("`load_n`: 1000 (fixed) then, 1100 (fixed) now"),
         "{}",
         stderr(&o)
     );
@@ -539,4 +539,167 @@ fn two_runs_raced_on_one_folder_leave_one_writer_and_a_whole_folder() {
     }
     eprintln!("{refused} races met a live run, {after} came after it");
     assert!(refused >= 4, "only {refused} of 24 races met a live run");
+}
+
+/// Starts a run of `sweep` into `r`, SIGKILLs it once it has committed a
+/// few parts, and returns the committed parts' cases files.
+fn killed_after_some_parts(dir: &Path, sweep: &str) -> Vec<std::path::PathBuf> {
+    let mut child = run_until_first_part(dir, sweep, "r");
+    let mut polls = 0;
+    while committed_parts(&dir.join("r")) < 3 && child.try_wait().unwrap().is_none() {
+        polls += 1;
+        assert!(polls < 60_000, "the run never committed 3 parts");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(
+        !dir.join("r/cases.parquet").exists(),
+        "killed before the end"
+    );
+    let mut parts: Vec<_> = std::fs::read_dir(dir.join("r/parts"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.to_string_lossy().ends_with(".cases.parquet"))
+        .collect();
+    parts.sort();
+    parts
+}
+
+#[test]
+fn a_comment_only_edit_resumes_and_a_changed_value_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    clean_run(dir);
+    let parts = killed_after_some_parts(dir, "k.toml");
+    assert!(parts.len() >= 3);
+    // A changed value: refused, naming the key, both values, and the way out.
+    write(
+        dir,
+        "k.toml",
+        &SWEEP.replace("load_n = 1000", "load_n = 500"),
+    );
+    let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("`load_n`: 1000 (fixed) then, 500 (fixed) now"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+    // Comments, layout and number forms change no case: resumed.
+    let edited = format!(
+        "# tuned for the rig\n{}",
+        SWEEP
+            .replace("load_n = 1000", "load_n = 1e3   # N")
+            .replace("step_s = 5e-6", "step_s = 0.000005")
+    );
+    write(dir, "k.toml", &edited);
+    let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("but not its cases"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("found a partial run"), "{}", stderr(&o));
+    assert_same_results(&dir.join("clean"), &dir.join("r"));
+    // The manifest now records the file as it is.
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("r/manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(m["sweep_text"], edited.as_str());
+}
+
+#[test]
+fn a_corrupt_part_is_set_aside_and_only_its_cases_run_again() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    clean_run(dir);
+    let parts = killed_after_some_parts(dir, "k.toml");
+    // One part's cases file truncated, another's spectra garbled mid-file.
+    let truncated = &parts[0];
+    let len = std::fs::metadata(truncated).unwrap().len();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(truncated)
+        .unwrap()
+        .set_len(len / 2)
+        .unwrap();
+    let spectra = std::path::PathBuf::from(
+        parts[1]
+            .to_string_lossy()
+            .replace(".cases.parquet", ".spectra.parquet"),
+    );
+    let mut bytes = std::fs::read(&spectra).unwrap();
+    let mid = bytes.len() / 2;
+    for b in &mut bytes[mid - 64..mid + 64] {
+        *b = !*b;
+    }
+    std::fs::write(&spectra, bytes).unwrap();
+    let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let stem = |p: &Path| {
+        p.file_name()
+            .unwrap()
+            .to_string_lossy()
+            .trim_end_matches(".cases.parquet")
+            .to_string()
+    };
+    for p in [&parts[0], &parts[1]] {
+        assert!(
+            err.contains(&format!(
+                "committed part {} is bad and was set aside",
+                stem(p)
+            )),
+            "{err}"
+        );
+        assert!(
+            dir.join("r/set-aside")
+                .join(p.file_name().unwrap())
+                .exists()
+        );
+    }
+    assert_same_results(&dir.join("clean"), &dir.join("r"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("r/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["set_aside_parts"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn the_summary_of_a_resumed_run_reports_the_whole_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    clean_run(dir);
+    let t = Instant::now();
+    let parts = killed_after_some_parts(dir, "k.toml");
+    let first_wall_s = t.elapsed().as_secs_f64();
+    let o = raceway(dir, &["run", "k.toml", "--out", "r", "--threads", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("r/summary.json")).unwrap())
+            .unwrap();
+    let invocations = s["invocations"].as_array().unwrap();
+    assert_eq!(invocations.len(), 2, "{s}");
+    assert_eq!(invocations[0]["threads"], 1);
+    assert_eq!(invocations[1]["threads"], 2);
+    let committed_first = invocations[0]["cases"].as_u64().unwrap() as usize;
+    assert_eq!(committed_first, parts.len(), "one case per part: {s}");
+    assert_eq!(
+        committed_first + invocations[1]["cases"].as_u64().unwrap() as usize,
+        60
+    );
+    let wall: f64 = invocations
+        .iter()
+        .map(|i| i["wall_s"].as_f64().unwrap())
+        .sum();
+    assert_eq!(s["wall_s"].as_f64().unwrap(), wall);
+    // The first invocation's record is at its last commit: before the kill.
+    assert!(invocations[0]["wall_s"].as_f64().unwrap() <= first_wall_s);
+    assert_eq!(s["threads"], 2, "the most threads any invocation used");
+    assert_eq!(s["started_at"], invocations[0]["started_at"]);
+    let throughput = s["throughput_cases_per_s"].as_f64().unwrap();
+    assert!((throughput - 60.0 / wall).abs() <= 1e-9 * throughput, "{s}");
+    assert_eq!(
+        s["resumed_cases"].as_u64().unwrap() as usize,
+        committed_first
+    );
 }

@@ -148,7 +148,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     );
 
     let (stop, which) = signals()?;
-    let mut writer = session.part_writer(sweep);
+    let mut writer = session.part_writer(sweep, threads);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("raceway-case-{i}"))
@@ -267,11 +267,33 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     let resumed = session.committed;
     let shard = opts.shard;
     let assembled = assemble::assemble(sweep, dir, &sources, &session.all, &|tables| {
-        let wall_s = start.elapsed().as_secs_f64();
-        let mut s = summary::summary_json(sweep, started_at, wall_s, threads, tables);
+        // The whole run's figures: every invocation's wall time (a resumed
+        // run's earlier ones from their records), the most threads any used.
+        let this = writer.invocation();
+        let invocations: Vec<&parts::Invocation> = session.earlier.iter().chain([&this]).collect();
+        let wall_s: f64 = invocations.iter().map(|i| i.wall_s).sum();
+        let max_threads = invocations
+            .iter()
+            .map(|i| i.threads)
+            .max()
+            .unwrap_or(threads);
+        let mut s = summary::summary_json(sweep, started_at, wall_s, max_threads, tables);
         summary::adjust_summary(&mut s, session.all.len(), tables.failed, wall_s, shard);
         if let Some(o) = s.as_object_mut() {
             o.insert("resumed_cases".into(), resumed.into());
+            if let Some(first) = session.earlier.first() {
+                o.insert("started_at".into(), first.started_at.clone().into());
+            }
+            let peak = invocations
+                .iter()
+                .filter_map(|i| i.peak_rss_mib)
+                .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
+            o.insert("peak_rss_mib".into(), peak.into());
+            o.insert(
+                "invocations".into(),
+                serde_json::to_value(&invocations).unwrap_or_default(),
+            );
+            o.insert("set_aside_parts".into(), session.set_aside.clone().into());
         }
         s
     })

@@ -35,6 +35,12 @@ pub struct Manifest {
     pub sweep_file: String,
     /// sha256 of the sweep file.
     pub sweep_sha256: String,
+    /// sha256 of what determines the cases ([`Sweep::cases_sha256`]):
+    /// resume compares this, so an edit that changes no case (a comment)
+    /// does not block it. Absent in folders of raceway before 0.1 issue 12
+    /// (then the file's sha256 is compared).
+    #[serde(default)]
+    pub sweep_cases_sha256: Option<String>,
     /// The sweep file's text (so that `merge` needs no copy of it).
     pub sweep_text: String,
     /// raceway's version.
@@ -56,6 +62,7 @@ impl Manifest {
             sweep_name: sweep.name.clone(),
             sweep_file: sweep.file.clone(),
             sweep_sha256: sweep.sha256.clone(),
+            sweep_cases_sha256: Some(sweep.cases_sha256()),
             sweep_text: text.to_string(),
             raceway_version: output::VERSION.into(),
             git_commit: output::GIT_COMMIT.into(),
@@ -64,7 +71,6 @@ impl Manifest {
         }
     }
 
-    /// Reads `dir/manifest.json` (None when absent).
     /// Refuses a folder whose run is not finished (its manifest says
     /// `running`): the readers (diff, plot, report) see only whole runs.
     pub fn require_complete(dir: &Path) -> Result<()> {
@@ -84,6 +90,7 @@ impl Manifest {
         Ok(())
     }
 
+    /// Reads `dir/manifest.json` (None when absent).
     pub fn read(dir: &Path) -> Result<Option<Manifest>> {
         let path = dir.join(MANIFEST);
         match std::fs::read_to_string(&path) {
@@ -108,14 +115,34 @@ impl Manifest {
     /// What differs between this (on disk) and `now`, one line each.
     pub fn differences(&self, now: &Manifest) -> Vec<String> {
         let mut d = Vec::new();
-        if self.sweep_sha256 != now.sweep_sha256 {
-            d.push(format!(
-                "the sweep file changed: sha256 {} ({}) when the run started, {} ({}) now",
-                short(&self.sweep_sha256),
-                self.sweep_file,
-                short(&now.sweep_sha256),
-                now.sweep_file
-            ));
+        let same_cases = match (&self.sweep_cases_sha256, &now.sweep_cases_sha256) {
+            (Some(a), Some(b)) => a == b,
+            _ => self.sweep_sha256 == now.sweep_sha256,
+        };
+        if !same_cases {
+            // Say which keys changed, from the text the run started with.
+            let then = Sweep::parse(&self.sweep_file, &self.sweep_text).ok();
+            let current = Sweep::parse(&now.sweep_file, &now.sweep_text).ok();
+            let changed = match (&then, &current) {
+                (Some(a), Some(b)) => crate::sweep::compare::changes(a, b),
+                _ => Vec::new(),
+            };
+            if changed.is_empty() {
+                d.push(format!(
+                    "the sweep file changed: sha256 {} ({}) when the run started, {} ({}) now",
+                    short(&self.sweep_sha256),
+                    self.sweep_file,
+                    short(&now.sweep_sha256),
+                    now.sweep_file
+                ));
+            } else {
+                d.push(format!(
+                    "the sweep's cases changed since the run started ({} then, {} now): {}",
+                    self.sweep_file,
+                    now.sweep_file,
+                    changed.join("; ")
+                ));
+            }
         }
         if self.raceway_version != now.raceway_version {
             d.push(format!(

@@ -10,11 +10,12 @@
 //! are assembled into the final files ([`crate::store::assemble`]).
 
 use crate::store::lock::FolderLock;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
 
 use crate::store::manifest::{FINAL_FILES, MANIFEST, Manifest};
 use crate::store::output::{
@@ -28,6 +29,10 @@ use crate::sweep::shard::Shard;
 pub const PARTS: &str = "parts";
 /// Cases per part (override with RACEWAY_PART_CASES).
 const PART_CASES: usize = 32;
+/// Where bad committed parts are moved on resume.
+pub const SET_ASIDE: &str = "set-aside";
+/// How the invocation records in `parts/` are named.
+const INVOCATION_PREFIX: &str = "invocation-";
 /// Longest time a finished case waits uncommitted.
 const PART_INTERVAL: Duration = Duration::from_secs(5);
 
@@ -62,6 +67,10 @@ pub struct Session {
     /// This process's exclusive lock on the folder, held as long as the
     /// session (see [`crate::store::lock`]).
     pub lock: Option<FolderLock>,
+    /// The earlier invocations of this run (a resumed run's), oldest first.
+    pub earlier: Vec<Invocation>,
+    /// The committed parts found bad and set aside, with why.
+    pub set_aside: Vec<String>,
 }
 
 /// One source of committed cases: a cases file, its long-table files, its ids.
@@ -158,6 +167,8 @@ impl Session {
                     all,
                     finished: true,
                     lock: None,
+                    earlier: Vec::new(),
+                    set_aside: Vec::new(),
                 })
             }
             Some(m) if m.state == "complete" => bail!(
@@ -187,6 +198,17 @@ impl Session {
                         diffs.join("\n  - ")
                     );
                 }
+                let m = if m.sweep_sha256 == now.sweep_sha256 {
+                    m
+                } else {
+                    eprintln!(
+                        "raceway: the sweep file changed since the run started ({} then, {} now) but \
+                         not its cases (only comments, layout, number forms or the description): resuming",
+                        m.sweep_file, now.sweep_file
+                    );
+                    now.write(dir)?;
+                    now
+                };
                 let mut s = Session {
                     dir: dir.to_path_buf(),
                     manifest: m,
@@ -196,6 +218,8 @@ impl Session {
                     all,
                     finished: false,
                     lock: None,
+                    earlier: Vec::new(),
+                    set_aside: Vec::new(),
                 };
                 s.scan(sweep)?;
                 eprintln!(
@@ -223,11 +247,16 @@ impl Session {
             all,
             finished: false,
             lock: None,
+            earlier: Vec::new(),
+            set_aside: Vec::new(),
         })
     }
 
-    /// Reads the committed parts; removes temporaries and orphans of a
-    /// killed run.
+    /// Reads the committed parts, verifying each (every file decoded, its
+    /// cases this run's and committed once): a bad part is set aside (moved
+    /// to `DIR/set-aside/`, and said) and its cases run again. Removes
+    /// temporaries and orphans of a killed run; reads the earlier
+    /// invocations' records.
     fn scan(&mut self, sweep: &Sweep) -> Result<()> {
         let parts_dir = self.dir.join(PARTS);
         std::fs::create_dir_all(&parts_dir)
@@ -240,11 +269,22 @@ impl Session {
             names.push(e.file_name().to_string_lossy().into_owned());
         }
         names.sort();
+        let wanted: BTreeSet<i64> = self.all.iter().map(|&id| id as i64).collect();
         let mut seen: BTreeMap<i64, PathBuf> = BTreeMap::new();
         for name in &names {
             let path = parts_dir.join(name);
             if name.starts_with('.') {
                 remove_if_exists(&path)?; // an uncommitted temporary
+                continue;
+            }
+            if name.starts_with(INVOCATION_PREFIX) && name.ends_with(".json") {
+                // A record that does not read is only a lost figure.
+                if let Some(inv) = std::fs::read_to_string(&path)
+                    .ok()
+                    .and_then(|t| serde_json::from_str::<Invocation>(&t).ok())
+                {
+                    self.earlier.push(inv);
+                }
                 continue;
             }
             if let Some(stem) = LongTable::ALL
@@ -259,49 +299,30 @@ impl Session {
             let Some(stem) = name.strip_suffix(".cases.parquet") else {
                 continue;
             };
-            let cases = results::read_cases(&path).with_context(|| {
-                format!(
-                    "reading committed part {} (use --force to start over)",
-                    path.display()
-                )
-            })?;
-            for &id in &cases.ids {
-                if let Some(other) = seen.insert(id, path.clone()) {
-                    bail!(
-                        "case {id} is committed twice, in {} and {} (use --force to start over)",
-                        other.display(),
-                        path.display()
-                    );
+            match verify_part(sweep, &parts_dir, stem, &wanted, &seen) {
+                Ok(source) => {
+                    for &id in &source.ids {
+                        seen.insert(id, source.cases.clone());
+                    }
+                    self.parts.push(source);
                 }
+                Err(why) => self.set_aside(stem, &names, &format!("{why:#}"))?,
             }
-            let mut long: [Option<PathBuf>; 3] = [None, None, None];
-            for t in LongTable::ALL.into_iter().filter(|t| t.enabled(sweep)) {
-                let long_path = parts_dir.join(format!("{stem}.{}.parquet", t.name()));
-                if !long_path.exists() {
-                    bail!(
-                        "committed part {} has no {} (use --force to start over)",
-                        path.display(),
-                        long_path.display()
-                    );
-                }
-                long[t.index()] = Some(long_path);
-            }
-            self.parts.push(Source {
-                cases: path,
-                long,
-                ids: cases.ids,
-            });
         }
-        let wanted: std::collections::BTreeSet<usize> = self.all.iter().copied().collect();
-        if let Some((&id, path)) = seen
-            .iter()
-            .find(|(id, _)| !wanted.contains(&(**id as usize)))
-        {
-            bail!(
-                "committed part {} holds case {id}, which this run does not have (use --force to start over)",
-                path.display()
-            );
+        for inv in &mut self.earlier {
+            let prefix = format!("part-{}-", inv.session);
+            inv.cases = self
+                .parts
+                .iter()
+                .filter(|p| {
+                    p.cases
+                        .file_name()
+                        .is_some_and(|n| n.to_string_lossy().starts_with(&prefix))
+                })
+                .map(|p| p.ids.len())
+                .sum();
         }
+        self.earlier.sort_by(|a, b| a.started_at.cmp(&b.started_at));
         self.committed = seen.len();
         self.todo = self
             .all
@@ -312,8 +333,30 @@ impl Session {
         Ok(())
     }
 
+    /// Moves every file of part `stem` to `DIR/set-aside/` and says so.
+    fn set_aside(&mut self, stem: &str, names: &[String], why: &str) -> Result<()> {
+        let parts_dir = self.dir.join(PARTS);
+        let aside = self.dir.join(SET_ASIDE);
+        std::fs::create_dir_all(&aside).with_context(|| format!("creating {}", aside.display()))?;
+        let prefix = format!("{stem}.");
+        for name in names.iter().filter(|n| n.starts_with(&prefix)) {
+            let (from, to) = (parts_dir.join(name), aside.join(name));
+            std::fs::rename(&from, &to)
+                .with_context(|| format!("moving {} to {}", from.display(), to.display()))?;
+        }
+        sync_dir(&parts_dir)?;
+        eprintln!(
+            "raceway: committed part {stem} is bad and was set aside in {} (its cases run again; \
+             delete the folder once you have looked): {why}",
+            aside.display()
+        );
+        self.set_aside.push(format!("{stem}: {why}"));
+        Ok(())
+    }
+
     /// A writer of new parts for this session.
-    pub fn part_writer<'a>(&self, sweep: &'a Sweep) -> PartWriter<'a> {
+    /// (`threads`: this invocation's, for its record.)
+    pub fn part_writer<'a>(&self, sweep: &'a Sweep, threads: usize) -> PartWriter<'a> {
         let every = std::env::var("RACEWAY_PART_CASES")
             .ok()
             .and_then(|v| v.parse().ok())
@@ -333,8 +376,78 @@ impl Session {
             first_at: None,
             every,
             committed: Vec::new(),
+            started: Instant::now(),
+            started_at: crate::store::output::rfc3339(SystemTime::now()),
+            threads,
+            cases_committed: 0,
         }
     }
+}
+
+/// Checks committed part `stem`: its cases file reads and has the schema,
+/// every case is this run's and in no other part, and each long table the
+/// sweep writes is there, decodes, and holds only the part's cases.
+fn verify_part(
+    sweep: &Sweep,
+    parts_dir: &Path,
+    stem: &str,
+    wanted: &BTreeSet<i64>,
+    seen: &BTreeMap<i64, PathBuf>,
+) -> Result<Source> {
+    let path = parts_dir.join(format!("{stem}.cases.parquet"));
+    let cases = results::read_cases(&path)?;
+    let mut own = BTreeSet::new();
+    for &id in &cases.ids {
+        if !wanted.contains(&id) {
+            bail!("it holds case {id}, which this run does not have");
+        }
+        if let Some(other) = seen.get(&id) {
+            bail!("case {id} is also committed in {}", other.display());
+        }
+        if !own.insert(id) {
+            bail!("it holds case {id} twice");
+        }
+    }
+    let mut long: [Option<PathBuf>; 3] = [None, None, None];
+    for t in LongTable::ALL.into_iter().filter(|t| t.enabled(sweep)) {
+        let long_path = parts_dir.join(format!("{stem}.{}.parquet", t.name()));
+        if !long_path.exists() {
+            bail!("its {} is missing", long_path.display());
+        }
+        let ids = results::long_table_ids(&long_path)?;
+        if let Some(id) = ids.iter().find(|id| !own.contains(id)) {
+            bail!(
+                "{} holds case {id}, which its cases file does not",
+                long_path.display()
+            );
+        }
+        long[t.index()] = Some(long_path);
+    }
+    Ok(Source {
+        cases: path,
+        long,
+        ids: cases.ids,
+    })
+}
+
+/// One invocation of a run (a start or a resume), as its part writer
+/// records it in `parts/invocation-*.json` at every commit, so that the
+/// summary of a resumed run can report the whole run's time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Invocation {
+    /// The session id its parts are named by (`part-SESSION-SEQ`).
+    pub session: String,
+    /// When it started, RFC 3339.
+    pub started_at: String,
+    /// Wall time from its start to its last commit, s.
+    pub wall_s: f64,
+    /// Its worker threads.
+    pub threads: usize,
+    /// Cases it committed (on resume, counted from its parts found good:
+    /// its record may predate its last commit).
+    pub cases: usize,
+    /// Its peak resident memory, MiB (Linux).
+    pub peak_rss_mib: Option<f64>,
 }
 
 /// Writes finished cases into parts and commits them.
@@ -349,6 +462,10 @@ pub struct PartWriter<'a> {
     every: usize,
     /// Parts committed by this writer.
     pub committed: Vec<Source>,
+    started: Instant,
+    started_at: String,
+    threads: usize,
+    cases_committed: usize,
 }
 
 impl std::fmt::Debug for PartWriter<'_> {
@@ -424,7 +541,32 @@ impl PartWriter<'_> {
         }
         let cases = tables.cases.commit().with_context(|| hint.clone())?;
         sync_dir(&self.dir).with_context(|| hint.clone())?;
+        self.cases_committed += ids.len();
         self.committed.push(Source { cases, long, ids });
+        self.record().with_context(|| hint.clone())
+    }
+
+    /// This invocation so far, as a resumed run will read it.
+    pub fn invocation(&self) -> Invocation {
+        Invocation {
+            session: self.session.clone(),
+            started_at: self.started_at.clone(),
+            wall_s: self.started.elapsed().as_secs_f64(),
+            threads: self.threads,
+            cases: self.cases_committed,
+            peak_rss_mib: crate::store::summary::peak_rss_mib(),
+        }
+    }
+
+    /// Writes `parts/invocation-SESSION.json` (replaced at every commit;
+    /// not fsync'd: a lost record costs only a figure of the summary).
+    fn record(&self) -> Result<()> {
+        let name = format!("{INVOCATION_PREFIX}{}.json", self.session);
+        let (pending, mut f) = crate::store::output::PendingFile::create(&self.dir, &name)?;
+        serde_json::to_writer(&mut f, &self.invocation())
+            .with_context(|| format!("writing {name}"))?;
+        drop(f);
+        pending.commit()?;
         Ok(())
     }
 }

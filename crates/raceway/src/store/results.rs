@@ -195,3 +195,22 @@ pub fn read_cases(path: &Path) -> Result<Cases> {
     let ids = case_ids(path, &file.batch)?;
     Ok(Cases { file, ids })
 }
+
+/// Reads every row of a long table (spectra, waveforms, poincare) batch by
+/// batch, decoding each column (so that a corrupt page is found), and
+/// returns the distinct case ids it holds, ascending. Memory stays at one
+/// batch.
+pub fn long_table_ids(path: &Path) -> Result<Vec<i64>> {
+    guard_reader(path, || {
+        let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+        let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+            .and_then(|b| b.build())
+            .with_context(|| format!("{}: not a readable Parquet file", path.display()))?;
+        let mut ids = std::collections::BTreeSet::new();
+        for b in reader {
+            let b = b.with_context(|| format!("{}: corrupt Parquet data", path.display()))?;
+            ids.extend(case_ids(path, &b)?);
+        }
+        Ok(ids.into_iter().collect())
+    })
+}

@@ -103,7 +103,7 @@ pub fn summary_json(
 /// This process's peak resident memory so far, MiB (Linux: `VmHWM` in
 /// /proc/self/status; None elsewhere), for the summary: an overnight run's
 /// memory is part of its record.
-fn peak_rss_mib() -> Option<f64> {
+pub fn peak_rss_mib() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;

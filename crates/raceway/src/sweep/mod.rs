@@ -18,6 +18,7 @@
 //! Entry points: [`load`] (a file) and [`Sweep::parse`] (a string).
 //! Imports: only [`crate::text`] and raceway-core; nothing else of the crate.
 
+pub mod compare;
 pub mod keys;
 pub(crate) mod parse;
 pub mod plan;

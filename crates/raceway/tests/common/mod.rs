@@ -55,7 +55,18 @@ pub fn cases_values(dir: &Path) -> RecordBatch {
     let keep: Vec<usize> = (0..b.num_columns())
         .filter(|&i| b.schema().field(i).name() != "wall_s")
         .collect();
-    b.project(&keep).unwrap()
+    without_file_metadata(b.project(&keep).unwrap())
+}
+
+/// `b` without its schema's key-value metadata (the sweep file's sha256,
+/// the commit): what a comment-only edit of the sweep file changes.
+pub fn without_file_metadata(b: RecordBatch) -> RecordBatch {
+    let schema = b
+        .schema()
+        .as_ref()
+        .clone()
+        .with_metadata(std::collections::HashMap::new());
+    RecordBatch::try_new(std::sync::Arc::new(schema), b.columns().to_vec()).unwrap()
 }
 
 pub fn case_ids(dir: &Path) -> Vec<i64> {
@@ -83,8 +94,8 @@ pub fn assert_same_results(clean: &Path, other: &Path) {
         "cases.parquet values"
     );
     let (a, b) = (
-        read(&clean.join("spectra.parquet")),
-        read(&other.join("spectra.parquet")),
+        without_file_metadata(read(&clean.join("spectra.parquet"))),
+        without_file_metadata(read(&other.join("spectra.parquet"))),
     );
     assert!(a.num_rows() > 0);
     assert_eq!(a, b, "spectra.parquet values");
