@@ -121,8 +121,8 @@ impl Manifest {
         };
         if !same_cases {
             // Say which keys changed, from the text the run started with.
-            let then = Sweep::parse(&self.sweep_file, &self.sweep_text).ok();
-            let current = Sweep::parse(&now.sweep_file, &now.sweep_text).ok();
+            let then = Sweep::parse_structure(&self.sweep_file, &self.sweep_text).ok();
+            let current = Sweep::parse_structure(&now.sweep_file, &now.sweep_text).ok();
             let changed = match (&then, &current) {
                 (Some(a), Some(b)) => crate::sweep::compare::changes(a, b),
                 _ => Vec::new(),

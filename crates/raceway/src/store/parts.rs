@@ -135,9 +135,11 @@ impl Session {
                 remove_if_exists(&dir.join(f))?;
             }
             remove_if_exists(&dir.join(MANIFEST))?;
-            if parts_dir.exists() {
-                std::fs::remove_dir_all(&parts_dir)
-                    .with_context(|| format!("removing {}", parts_dir.display()))?;
+            for sub in [&parts_dir, &dir.join(SET_ASIDE)] {
+                if sub.exists() {
+                    std::fs::remove_dir_all(sub)
+                        .with_context(|| format!("removing {}", sub.display()))?;
+                }
             }
             return Session::start(dir, now, all);
         }
