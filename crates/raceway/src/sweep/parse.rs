@@ -169,7 +169,20 @@ impl Sweep {
             problems,
         };
         let wire: WireSweep = from_toml(text, &lines).map_err(|p| fail(vec![p]))?;
-        Sweep::from_wire(file, text, wire, progress)
+        Sweep::from_wire(file, text, wire, Some(progress))
+    }
+
+    /// The sweep file `text` checked key by key, without validating its
+    /// cases' physics: for comparing what two sweeps' cases are
+    /// ([`crate::sweep::compare`]), where a 10⁷-case validation would cost
+    /// a minute and say nothing new.
+    pub(crate) fn parse_structure(file: &str, text: &str) -> Result<Sweep, SweepError> {
+        let lines = LineIndex::new(text);
+        let wire: WireSweep = from_toml(text, &lines).map_err(|p| SweepError {
+            file: file.to_string(),
+            problems: vec![p],
+        })?;
+        Sweep::from_wire(file, text, wire, None)
     }
 
     /// A sweep of the `[model]` and `[solver]` tables of another file
@@ -195,7 +208,7 @@ impl Sweep {
                 solver,
                 output: None,
             },
-            &|_| {},
+            Some(&|_| {}),
         )
     }
 
@@ -203,7 +216,7 @@ impl Sweep {
         file: &str,
         text: &str,
         wire: WireSweep,
-        progress: &(dyn Fn(&Validation) + Sync),
+        progress: Option<&(dyn Fn(&Validation) + Sync)>,
     ) -> Result<Sweep, SweepError> {
         let lines = LineIndex::new(text);
         let fail = |problems: Vec<Problem>| SweepError {
@@ -524,6 +537,9 @@ impl Sweep {
             memory: CaseMemory::default(),
             spans,
             text_lines: lines.clone(),
+        };
+        let Some(progress) = progress else {
+            return Ok(sweep);
         };
 
         // Every case's physics, before anything runs, in parallel chunks
