@@ -21,6 +21,7 @@ use crate::store::merge;
 use crate::store::parts::Mode;
 use crate::sweep::plan;
 use crate::sweep::{self, Sweep};
+use crate::text::count;
 
 /// `sweeps/paper-speed.toml`, compiled in so that a fresh clone runs with no
 /// files: the paper's Table 2 (MODEL.md §8).
@@ -215,13 +216,14 @@ fn validation_progress(v: &sweep::Validation) {
     if v.done < v.total {
         let eta_s = (v.total - v.done) as f64 / rate.max(1e-9);
         eprintln!(
-            "raceway: validating {} cases: {} done ({percent:.0}%), {rate:.0} cases/s, about {eta_s:.0} s left",
-            v.total, v.done
+            "raceway: validating {}: {} done ({percent:.0}%), {rate:.0} cases/s, about {eta_s:.0} s left",
+            count(v.total, "case", "cases"),
+            v.done
         );
     } else {
         eprintln!(
-            "raceway: validated {} cases in {:.1} s",
-            v.total,
+            "raceway: validated {} in {:.1} s",
+            count(v.total, "case", "cases"),
             v.elapsed.as_secs_f64()
         );
     }
@@ -259,9 +261,9 @@ fn merge_command(args: &MergeArgs) -> Result<ExitCode> {
     let merged = merge::merge(&args.dirs, &args.out, args.force)?;
     let assembled = &merged.assembled;
     let mut text = format!(
-        "raceway merge: {} shards, {} cases ({} ok, {} failed); results:\n",
-        merged.shards,
-        assembled.total,
+        "raceway merge: {}, {} ({} ok, {} failed); results:\n",
+        count(merged.shards, "shard", "shards"),
+        count(assembled.total, "case", "cases"),
         assembled.total - assembled.failed,
         assembled.failed
     );
@@ -281,6 +283,9 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Diff(args) => diff_command(&args),
         Command::Plan { sweep, json } => {
             let sweep = load(sweep.as_ref())?;
+            if let Some(note) = plan::unresolved_lines_note(&sweep) {
+                eprintln!("raceway: {note}");
+            }
             let estimate = run::memory::estimate(&sweep, thread_count(None));
             let memory = plan::PlanMemory {
                 threads: estimate.threads,
@@ -314,7 +319,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             features,
             out,
         } => {
-            let (files, notes) = plot::plot(&plot::PlotOptions {
+            let plotted = plot::plot(&plot::PlotOptions {
                 dir,
                 case,
                 filter,
@@ -324,11 +329,21 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 by,
                 features,
                 out,
-            })?;
+            });
+            let (files, notes) = match plotted {
+                Err(e) if e.downcast_ref::<plot::NothingToPlot>().is_some() => {
+                    eprintln!("raceway plot: {e}");
+                    return Ok(ExitCode::from(EXIT_CASES_FAILED));
+                }
+                other => other?,
+            };
             for n in notes {
                 eprintln!("raceway plot: {n}");
             }
-            let mut text = format!("raceway plot: {} figures:\n", files.len());
+            let mut text = format!(
+                "raceway plot: {}:\n",
+                count(files.len(), "figure", "figures")
+            );
             for f in &files {
                 text.push_str(&format!("  {}\n", f.display()));
             }
@@ -358,6 +373,9 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             max_memory,
         } => {
             let (sweep, sweep_text) = load_with_text(sweep_path.as_ref())?;
+            if let Some(note) = plan::unresolved_lines_note(&sweep) {
+                eprintln!("raceway: {note}");
+            }
             let shard = shard
                 .map(|s| shard::parse(&s, shards, &|k| std::env::var(k).ok()))
                 .transpose()?;
@@ -397,17 +415,19 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                     again.push_str(&format!(" --shard {s}"));
                 }
                 eprintln!(
-                    "raceway: stopped by signal {signal}: {committed} of {} cases are committed in {}; \
+                    "raceway: stopped by signal {signal}: {committed} of {} committed in {}; \
                      resume with:\n  {again} --resume",
-                    report.total,
+                    count(report.total, "case", "cases"),
                     out_dir.display()
                 );
                 return Ok(ExitCode::from(128 + signal as u8));
             }
             let ok = report.total - report.failed;
             let mut text = format!(
-                "raceway: {} cases ({ok} ok, {} failed) in {:.2} s; results:\n",
-                report.total, report.failed, report.wall_s
+                "raceway: {} ({ok} ok, {} failed) in {:.2} s; results:\n",
+                count(report.total, "case", "cases"),
+                report.failed,
+                report.wall_s
             );
             for f in &report.files {
                 text.push_str(&format!("  {}\n", f.display()));
@@ -415,8 +435,8 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             emit(&text)?;
             if report.failed > 0 {
                 eprintln!(
-                    "raceway: {} case(s) failed; see status/error in cases.parquet and failures in summary.json",
-                    report.failed
+                    "raceway: {} failed; see status/error in cases.parquet and failures in summary.json",
+                    count(report.failed, "case", "cases")
                 );
                 Ok(ExitCode::from(EXIT_CASES_FAILED))
             } else {
@@ -448,17 +468,17 @@ fn calibrate_command(
     let threads = thread_count(threads);
     let (stop, which) = run::signals()?;
     eprintln!(
-        "raceway: calibrating {} ({} free parameter{}{}, {} rows, at most {} evaluations) on {threads} threads -> {}",
+        "raceway: calibrating {} ({}{}, {}, at most {}) on {} -> {}",
         file.display(),
-        cal.params.len(),
-        if cal.params.len() == 1 { "" } else { "s" },
+        count(cal.params.len(), "free parameter", "free parameters"),
         if cal.gain.is_some() {
             " + sensor_gain in closed form"
         } else {
             ""
         },
-        cal.rows.len(),
-        cal.fit.budget,
+        count(cal.rows.len(), "row", "rows"),
+        count(cal.fit.budget, "evaluation", "evaluations"),
+        count(threads, "thread", "threads"),
         out_dir.display()
     );
     let outcome = crate::calibrate::calibrate(
@@ -472,9 +492,9 @@ fn calibrate_command(
     let files = crate::calibrate::output::write(&out_dir, &cal, &outcome, &text)?;
     let best = &outcome.trace[outcome.best];
     let mut summary = format!(
-        "raceway: objective {:.4e} after {} evaluations in {:.1} s ({:.1} evaluations/s)\n",
+        "raceway: objective {:.4e} after {} in {:.1} s ({:.1} evaluations/s)\n",
         best.objective,
-        outcome.trace.len(),
+        count(outcome.trace.len(), "evaluation", "evaluations"),
         outcome.wall_s,
         outcome.trace.len() as f64 / outcome.wall_s.max(1e-9)
     );
@@ -508,8 +528,8 @@ fn calibrate_command(
     if outcome.interrupted {
         let signal = which.load(std::sync::atomic::Ordering::Relaxed);
         eprintln!(
-            "raceway: stopped by signal {signal}: the best point of {} evaluations and the trace are written",
-            outcome.trace.len()
+            "raceway: stopped by signal {signal}: the best point of {} and the trace are written",
+            count(outcome.trace.len(), "evaluation", "evaluations")
         );
         return Ok(ExitCode::from(128 + signal as u8));
     }

@@ -20,6 +20,16 @@ pub fn panic_message(panic: &(dyn std::any::Any + Send)) -> Option<String> {
         .or_else(|| panic.downcast_ref::<String>().cloned())
 }
 
+/// `n` and the noun for it: `count(1, "case", "cases")` is "1 case",
+/// `count(2, "case", "cases")` "2 cases".
+pub fn count(n: usize, one: &str, many: &str) -> String {
+    if n == 1 {
+        format!("1 {one}")
+    } else {
+        format!("{n} {many}")
+    }
+}
+
 /// A size in the unit that reads best: "512 MiB", "1.5 GiB".
 pub fn fmt_bytes(bytes: u64) -> String {
     let b = bytes as f64;
@@ -38,5 +48,17 @@ pub fn fmt_bytes(bytes: u64) -> String {
         format!("{value:.0} {unit}")
     } else {
         format!("{value:.1} {unit}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::count;
+
+    #[test]
+    fn count_says_one_case_and_two_cases() {
+        assert_eq!(count(0, "case", "cases"), "0 cases");
+        assert_eq!(count(1, "case", "cases"), "1 case");
+        assert_eq!(count(2, "thread", "threads"), "2 threads");
     }
 }

@@ -503,12 +503,13 @@ fn no_argument_run_is_the_embedded_paper_sweep_from_an_empty_directory() {
 
 #[test]
 fn uneven_cases_are_written_in_case_id_order() {
-    // Case 0 records 400 times longer than the 99 others: they finish first
-    // and wait in the reorder buffer, whose window (64 cases ahead at 2
-    // threads) then also holds the workers back until case 0 is written.
+    // Case 0 records 160 to 400 times longer than the 99 others: they finish
+    // first and wait in the reorder buffer, whose window (64 cases ahead at
+    // 2 threads) then also holds the workers back until case 0 is written.
+    // (Each value once: 64, 65, ... 162 samples.)
     let tmp = tempfile::tempdir().unwrap();
     let mut records = vec!["5.12".to_string()];
-    records.extend(std::iter::repeat_n("0.0128".to_string(), 99));
+    records.extend((0..99).map(|k| format!("{:.4}", 0.0128 + 0.0002 * k as f64)));
     write(
         tmp.path(),
         "uneven.toml",
@@ -531,14 +532,14 @@ fn uneven_cases_are_written_in_case_id_order() {
     assert_eq!(ids, (0..100).collect::<Vec<i64>>());
     let record = cases.f64s_ok("record_s");
     assert_eq!(record[0], 5.12);
-    assert!(record[1..].iter().all(|&r| r == 0.0128));
+    assert!(record[1..].iter().all(|&r| (0.0128..0.033).contains(&r)));
     // Each row carries its own case's work: the long case took ~100x the steps.
     let steps: Vec<i64> = cases
         .i64s("steps")
         .into_iter()
         .map(Option::unwrap)
         .collect();
-    assert!(steps[0] > 50 * steps[1], "{} vs {}", steps[0], steps[1]);
+    assert!(steps[0] > 50 * steps[99], "{} vs {}", steps[0], steps[99]);
 }
 
 /// MODEL.md §9: settings that need another name both keys, before anything

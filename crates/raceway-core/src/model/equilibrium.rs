@@ -260,7 +260,20 @@ pub fn solve(params: &CaseParams) -> Result<Equilibrium, CaseError> {
     let (mut pi, mut f, mut hess) = evaluate(p);
     let mut iterations = 0;
     const MAX_ITERATIONS: usize = 500;
-    while f.norm() > tolerance_n {
+    // The relative residual accepted when the absolute test is below
+    // round-off (see the loop).
+    const ROUND_OFF_TOLERANCE: f64 = 1e-9;
+    // A very stiff bearing (youngs_modulus_gpa = 1e9) cannot meet
+    // `tolerance_n`: one ulp of the ring position moves the force by more.
+    // There the round-off floor ‖H‖ ε ‖p‖ (a few times over) is accepted, up
+    // to `ROUND_OFF_TOLERANCE` of the force scale. A bearing of ordinary
+    // stiffness has its floor below `tolerance_n`, so its equilibrium is
+    // the one the absolute test alone gives.
+    let accepted_n = |hess: &Matrix2<f64>, p: &Vector2<f64>| {
+        let floor_n = 4.0 * f64::EPSILON * hess.trace() * p.norm();
+        tolerance_n.max(floor_n.min(ROUND_OFF_TOLERANCE * force_scale))
+    };
+    while f.norm() > accepted_n(&hess, &p) {
         if iterations == MAX_ITERATIONS {
             return Err(CaseError::Equilibrium {
                 iterations,
@@ -463,6 +476,27 @@ mod tests {
             );
         }
         eq
+    }
+
+    #[test]
+    fn converges_for_a_very_stiff_modulus() {
+        // youngs_modulus_gpa = 1e9: one ulp of the ring position moves the
+        // force by more than 1e-13 of the load, which used to fail after
+        // 500 iterations with a residual of 2e-10 N.
+        for e_pa in [1e15, 1e18, 1e20] {
+            for balls in [BallModel::Inertial, BallModel::Massless] {
+                let mut s = healthy(600.0);
+                s.youngs_modulus_pa = e_pa;
+                s.balls = balls;
+                let eq = check_balanced(s);
+                assert!(eq.residual_n <= 1e-9 * 1000.0, "{e_pa:e}: {eq:?}");
+                assert!(
+                    eq.iterations < 100,
+                    "{e_pa:e}: {} iterations",
+                    eq.iterations
+                );
+            }
+        }
     }
 
     #[test]

@@ -1,9 +1,18 @@
 //! The features of one case (MODEL.md §7): the columns of the results table.
 
 use crate::model::kinematics::Kinematics;
-use crate::signal::spectrum::{SpectrumPlan, find_peak};
+pub use crate::signal::spectrum::record_s_resolving;
+use crate::signal::spectrum::{SpectrumPlan, band_has_bin, find_peak};
 
 /// Every feature of one case. Units are in the names.
+///
+/// When the spectrum has no bin within ±2 % of a line (bins 1/record_s
+/// apart, coarser than the band: a record shorter than 1/(0.04 f_line)),
+/// its `*_peak_hz` and `*_peak_amp_ms2` are the nearest bin's (MODEL.md §7)
+/// and so not the line's; [`unresolved_lines`] names such lines and
+/// [`record_s_resolving`] gives the record that resolves one (the runner
+/// warns before a sweep runs). A line at or beyond the Nyquist frequency is
+/// NaN.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Features {
     /// Kinematic ball-pass frequency of the outer race, Hz.
@@ -221,6 +230,29 @@ pub fn line_frequencies_hz(kinematics: &Kinematics) -> [f64; 7] {
 /// Relative half-width of the search band around each characteristic line.
 pub const LINE_BAND_RELATIVE: f64 = 0.02;
 
+/// The characteristic lines ([`LINES`]; the envelope's are among them) that
+/// a record of `n` samples at `sample_rate_hz` cannot resolve, with their
+/// frequencies, Hz: no spectrum bin lies within ±[`LINE_BAND_RELATIVE`] of
+/// them, so their features are the nearest bin's (see [`Features`]). Lines at or beyond
+/// the Nyquist frequency are not listed (a higher sample rate, not a longer
+/// record, resolves them).
+pub fn unresolved_lines(
+    n: usize,
+    sample_rate_hz: f64,
+    kinematics: &Kinematics,
+) -> Vec<(&'static str, f64)> {
+    LINES
+        .iter()
+        .zip(line_frequencies_hz(kinematics))
+        .filter(|&(_, f)| {
+            f > 0.0
+                && f < 0.5 * sample_rate_hz
+                && !band_has_bin(n, sample_rate_hz, f, LINE_BAND_RELATIVE)
+        })
+        .map(|(&name, f)| (name, f))
+        .collect()
+}
+
 /// Computes the line features and the envelope line of `accel` (mean not yet
 /// removed) sampled at `sample_rate_hz`, using the plan's reusable buffers.
 /// The amplitude and envelope spectra are left in `plan` for the caller.
@@ -261,6 +293,52 @@ mod tests {
         approx::assert_relative_eq!(s.crest_factor, 2f64.sqrt(), max_relative = 1e-6);
         // Kurtosis of a sine is 1.5.
         approx::assert_relative_eq!(s.kurtosis, 1.5, max_relative = 1e-9);
+    }
+
+    #[test]
+    fn a_line_with_no_bin_in_its_band_is_named_and_a_longer_record_resolves_it() {
+        use crate::model::params::{CaseParams, CaseSpec};
+        use realfft::RealFftPlanner;
+        use rustfft::FftPlanner;
+        let params = CaseParams::new(CaseSpec::paper_table1(600.0)).unwrap();
+        let kin = params.kinematics();
+        let fs = 5000.0;
+        let bpfo = kin.bpfo_hz;
+        let sine = |n: usize| -> Vec<f64> {
+            (0..n)
+                .map(|i| (2.0 * std::f64::consts::PI * bpfo * i as f64 / fs).sin())
+                .collect()
+        };
+        let features = |n: usize| {
+            let mut plan = SpectrumPlan::new(n, &mut RealFftPlanner::new(), &mut FftPlanner::new());
+            spectral_features(&mut plan, &sine(n), fs, kin)
+        };
+        // 0.05 s: bins 20 Hz apart, far coarser than the ±2 % band of BPFO:
+        // the line is named, and its features are the nearest bin's
+        // (MODEL.md §7's fallback: finite, not the line's).
+        let missing = unresolved_lines(250, fs, kin);
+        assert!(
+            missing.iter().any(|&(name, f)| name == "bpfo" && f == bpfo),
+            "{missing:?}"
+        );
+        let short = features(250);
+        assert!(
+            short.lines[0].0.is_finite() && short.lines[0].1.is_finite(),
+            "{short:?}"
+        );
+        // A record that resolves it (1/(0.04 BPFO) or longer) finds the sine.
+        let n = (record_s_resolving(bpfo, LINE_BAND_RELATIVE) * fs).ceil() as usize;
+        assert!(
+            !unresolved_lines(n, fs, kin)
+                .iter()
+                .any(|&(name, _)| name == "bpfo")
+        );
+        let long = features(n);
+        assert!((long.lines[0].0 - bpfo).abs() < 0.02 * bpfo, "{long:?}");
+        assert!(
+            long.lines[0].1 > 0.8 && long.lines[0].1 <= 1.0 + 1e-9,
+            "{long:?}"
+        );
     }
 
     #[test]

@@ -266,6 +266,23 @@ pub fn find_peak(
     }
 }
 
+/// Whether the spectrum of `n` samples at `sample_rate_hz` has a bin other
+/// than DC within ±`band_relative` of `target_hz` (where [`find_peak`]
+/// looks first; without one it falls back to the nearest bin, MODEL.md §7).
+pub fn band_has_bin(n: usize, sample_rate_hz: f64, target_hz: f64, band_relative: f64) -> bool {
+    let bin_hz = sample_rate_hz / n as f64;
+    let lo = (((target_hz * (1.0 - band_relative)) / bin_hz).ceil() as usize).max(1);
+    let hi = (((target_hz * (1.0 + band_relative)) / bin_hz).floor() as usize).min(n / 2);
+    lo <= hi
+}
+
+/// The shortest record, s, whose spectrum has a bin within
+/// ±`band_relative` of `target_hz` wherever the line falls: bins 1/record_s
+/// apart no wider than the band, 1 / (2 · band_relative · target).
+pub fn record_s_resolving(target_hz: f64, band_relative: f64) -> f64 {
+    1.0 / (2.0 * band_relative * target_hz)
+}
+
 /// Convenience: the Hann amplitude spectrum of `signal` (allocates a plan).
 /// Returns (f_k Hz, A_k) for k = 0..=N/2.
 pub fn amplitude_spectrum(signal: &[f64], sample_rate_hz: f64) -> (Vec<f64>, Vec<f64>) {
@@ -385,6 +402,23 @@ mod tests {
         let p = find_peak(plan.envelope(), n, fs, fm, 0.02);
         assert!((p.amp - 2.0 * m).abs() < 1e-6, "{}", p.amp);
         assert!((p.freq_hz - fm).abs() < 0.05);
+    }
+
+    #[test]
+    fn a_band_has_a_bin_when_the_record_resolves_it() {
+        // 1 Hz bins: 6.5 Hz ± 0.1 % holds none, 6.0 Hz ± 0.1 % holds bin 6.
+        assert!(!band_has_bin(16, 16.0, 6.5, 0.001));
+        assert!(band_has_bin(16, 16.0, 6.0, 0.001));
+        // DC is never a line's bin; beyond Nyquist there is none.
+        assert!(!band_has_bin(16, 16.0, 0.01, 0.02));
+        assert!(!band_has_bin(16, 16.0, 9.0, 0.02));
+        assert_eq!(record_s_resolving(25.0, 0.02), 1.0);
+        // A record that long has a bin in the band wherever the line is.
+        for k in 0..100 {
+            let f = 25.0 + 0.173 * k as f64;
+            let n = (record_s_resolving(f, 0.02) * 1000.0).ceil() as usize;
+            assert!(band_has_bin(n, 1000.0, f, 0.02), "{f} Hz, {n} samples");
+        }
     }
 
     #[test]

@@ -229,6 +229,33 @@ pub(super) struct Guard {
 }
 
 impl Guard {
+    /// The step to suggest after a divergence at `step_s` (one that divides
+    /// the sample period, half the stability limit or less) and what to
+    /// change. A fixed step already at or below the suggestion is not
+    /// suggested again: the parameters that make the contacts violent are.
+    fn advice(&self, step_s: f64) -> (f64, String) {
+        let suggested = {
+            let target = 0.5 * self.stability_limit_s.min(self.period_s);
+            self.period_s / (self.period_s / target).ceil()
+        };
+        let advice = if self.adaptive {
+            "tighten rtol (the adaptive error control let the state run away)".to_string()
+        } else if step_s <= suggested * (1.0 + 1e-9) {
+            "the step is already at most half that limit, so a smaller one is unlikely to \
+             help: check the parameters that make the contacts violent \
+             (`radial_clearance_um`, `defect_amplitude_um`, `load_n`, `speed_rpm`), or try \
+             method = \"adaptive\""
+                .to_string()
+        } else {
+            format!(
+                "use a step below it that divides the sample period (e.g. step_s = {}) or \
+                 method = \"adaptive\"",
+                crate::error::Short(suggested)
+            )
+        };
+        (suggested, advice)
+    }
+
     /// Fails the case when the state is non-finite or beyond the physical bound.
     pub(super) fn check<M: ContactObserver>(
         &self,
@@ -248,19 +275,7 @@ impl Guard {
         } else {
             return Ok(());
         };
-        let suggested = {
-            let target = 0.5 * self.stability_limit_s.min(self.period_s);
-            self.period_s / (self.period_s / target).ceil()
-        };
-        let advice = if self.adaptive {
-            "tighten rtol (the adaptive error control let the state run away)".to_string()
-        } else {
-            format!(
-                "use a step below it that divides the sample period (e.g. step_s = {}) or \
-                 method = \"adaptive\"",
-                crate::error::Short(suggested)
-            )
-        };
+        let (suggested, advice) = self.advice(step_s);
         Err(CaseError::Diverged {
             time_s: t_s,
             step_s,
@@ -515,4 +530,39 @@ pub(super) fn record_adaptive<M: OdeSystem + ContactObserver>(
         }
     }
     Ok(solver.stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn guard(stability_limit_s: f64) -> Guard {
+        Guard {
+            adaptive: false,
+            bound_m: 1e-3,
+            stability_limit_s,
+            period_s: 1e-4,
+        }
+    }
+
+    #[test]
+    fn a_divergence_never_suggests_the_step_in_use() {
+        // Above the suggestion: the suggestion (1/40 of the period, the
+        // largest dividing step up to half the limit 5e-6 s) is the advice.
+        let g = guard(5e-6);
+        let (suggested, advice) = g.advice(4e-6);
+        assert_eq!(suggested, 2.5e-6);
+        assert!(advice.contains("step_s = 2.5e-6"), "{advice}");
+        // At or below it, a step is not the advice: the parameters are.
+        for step_s in [2.5e-6, 1e-6, 2e-7] {
+            let (_, advice) = g.advice(step_s);
+            assert!(!advice.contains("step_s ="), "{step_s}: {advice}");
+            assert!(
+                !advice.contains(&crate::error::Short(step_s).to_string()),
+                "{advice}"
+            );
+            assert!(advice.contains("radial_clearance_um"), "{advice}");
+            assert!(advice.contains("defect_amplitude_um"), "{advice}");
+        }
+    }
 }

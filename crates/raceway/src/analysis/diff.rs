@@ -314,12 +314,12 @@ fn num(x: Option<f64>) -> String {
 /// The report as a readable table.
 pub fn text(r: &DiffReport) -> String {
     let mut s = format!(
-        "raceway diff: baseline {} ({} cases) vs new {} ({} cases): {} matched by parameters\n\
+        "raceway diff: baseline {} ({}) vs new {} ({}): {} matched by parameters\n\
          tolerance: |a-b| <= atol + rtol*max(|a|,|b|), rtol {:e}, atol {:e}",
         r.baseline.display(),
-        r.baseline_cases,
+        crate::text::count(r.baseline_cases, "case", "cases"),
         r.new.display(),
-        r.new_cases,
+        crate::text::count(r.new_cases, "case", "cases"),
         r.matched,
         r.tol.rtol,
         r.tol.atol

@@ -35,6 +35,33 @@ pub struct PlotOptions {
     pub out: Option<PathBuf>,
 }
 
+/// `raceway plot` of a folder (or a selection) where no case finished ok:
+/// every chart would be blank, so nothing is drawn (the command exits 1).
+#[derive(Debug)]
+pub struct NothingToPlot {
+    /// The results folder.
+    pub dir: PathBuf,
+    /// Cases (selected) that failed: all of them.
+    pub failed: usize,
+    /// Whether `--case` or `--where` chose the cases.
+    pub selected: bool,
+}
+
+impl std::fmt::Display for NothingToPlot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "no {}case in {} finished ok ({} failed): nothing to plot; see the failures in {}",
+            if self.selected { "selected " } else { "" },
+            self.dir.display(),
+            self.failed,
+            self.dir.join("summary.json").display()
+        )
+    }
+}
+
+impl std::error::Error for NothingToPlot {}
+
 fn save(
     dir: &Path,
     name: &str,
@@ -62,9 +89,17 @@ fn save(
 pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
     let results = Results::read(&opts.dir)?;
     let out = opts.out.clone().unwrap_or_else(|| opts.dir.join("plots"));
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let selected = opts.case.is_some() || opts.filter.is_some();
     let rows = results.select(opts.case, opts.filter.as_deref())?;
+    if !rows.is_empty() && rows.iter().all(|&row| !results.ok(row)) {
+        return Err(NothingToPlot {
+            dir: opts.dir.clone(),
+            failed: rows.len(),
+            selected,
+        }
+        .into());
+    }
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut files = Vec::new();
     let mut notes = Vec::new();
     let log = !opts.linear;

@@ -205,7 +205,11 @@ pub fn html(dir: &Path) -> Result<String> {
         }
     }
     if let Some(w) = s["wall_s"].as_f64() {
-        dd("wall time", format!("{w:.2} s on {} threads", s["threads"]));
+        let threads = s["threads"].as_u64().map_or_else(
+            || format!("{} threads", s["threads"]),
+            |n| crate::text::count(n as usize, "thread", "threads"),
+        );
+        dd("wall time", format!("{w:.2} s on {threads}"));
     }
     if let Some(axes) = s["axes"].as_array() {
         for a in axes {

@@ -140,10 +140,12 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         .map(|s| format!(", shard {s}"))
         .unwrap_or_default();
     eprintln!(
-        "raceway: sweep {} ({}{shard_note}): {total} cases to run ({} already committed) on {threads} threads -> {}",
+        "raceway: sweep {} ({}{shard_note}): {} to run ({} already committed) on {} -> {}",
         sweep.name,
         sweep.file,
+        crate::text::count(total, "case", "cases"),
         session.committed,
+        crate::text::count(threads, "thread", "threads"),
         dir.display()
     );
 

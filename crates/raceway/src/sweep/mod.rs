@@ -31,6 +31,7 @@ pub(crate) mod wire;
 use std::fmt;
 use std::ops::Range;
 use std::path::Path;
+use std::time::Duration;
 
 use anyhow::{Context, Result};
 use raceway_core::{CaseParams, SolverConfig};
@@ -39,7 +40,6 @@ use crate::sweep::keys::{KEYS, Value};
 use crate::sweep::sample::Sample;
 use crate::sweep::wire::LineIndex;
 
-pub use crate::sweep::parse::{PROGRESS_AFTER, Validation};
 pub use crate::sweep::wire::MAX_AXIS_LEN;
 
 /// Most cases one sweep may have.
@@ -157,6 +157,21 @@ pub struct Sweep {
     /// Byte span of each key in the file, for messages.
     spans: Vec<Option<Range<usize>>>,
     text_lines: LineIndex,
+}
+
+/// The validation of a big sweep reports progress after this long (and
+/// then as often; RACEWAY_PROGRESS_AFTER_MS overrides it, for tests).
+pub const PROGRESS_AFTER: Duration = Duration::from_secs(1);
+
+/// How far the validation of a sweep's cases has come.
+#[derive(Clone, Copy, Debug)]
+pub struct Validation {
+    /// Cases validated.
+    pub done: usize,
+    /// Cases in all.
+    pub total: usize,
+    /// Time since the validation of the cases began.
+    pub elapsed: Duration,
 }
 
 /// What one case needs in memory, bytes: the largest of a sweep's cases

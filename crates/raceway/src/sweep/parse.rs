@@ -13,14 +13,18 @@ use sha2::{Digest, Sha256};
 
 use crate::sweep::keys::{self, KEYS, Section, Value};
 use crate::sweep::wire::{
-    LineIndex, WireSweep, WireTable, allowed, axis_values, explain_unknown_field, scalar,
+    LineIndex, WireSweep, WireTable, allowed, axis_values, explain_toml_error, scalar,
 };
 use crate::sweep::{
-    Axis, CaseMemory, CaseProblem, MAX_CASES, Origin, OutputSettings, Problem, Sweep, SweepError,
+    Axis, CaseMemory, CaseProblem, MAX_CASES, Origin, OutputSettings, PROGRESS_AFTER, Problem,
+    Sweep, SweepError, Validation,
 };
 use crate::text::closest;
 use toml::Spanned;
 
+/// Longest sweep name, bytes: it becomes the folder results/<name> (and
+/// results/<name>-calibration), and file systems refuse names over 255.
+pub const MAX_NAME_LEN: usize = 200;
 /// Case errors reported in full before "and N more".
 const MAX_CASE_PROBLEMS: usize = 5;
 /// Cases validated per parallel task.
@@ -29,26 +33,11 @@ const VALIDATION_CHUNK: usize = 4096;
 /// counts of the shown ones stay exact unless a chunk holds this many
 /// different ones first).
 const CHUNK_PROBLEMS: usize = 64;
-/// The validation of a big sweep reports progress after this long (and
-/// then as often; RACEWAY_PROGRESS_AFTER_MS overrides it, for tests).
-pub const PROGRESS_AFTER: Duration = Duration::from_secs(1);
-
 fn progress_after() -> Duration {
     std::env::var("RACEWAY_PROGRESS_AFTER_MS")
         .ok()
         .and_then(|v| v.parse().ok())
         .map_or(PROGRESS_AFTER, Duration::from_millis)
-}
-
-/// How far the validation of a sweep's cases has come.
-#[derive(Clone, Copy, Debug)]
-pub struct Validation {
-    /// Cases validated.
-    pub done: usize,
-    /// Cases in all.
-    pub total: usize,
-    /// Time since the validation of the cases began.
-    pub elapsed: Duration,
 }
 
 /// What the validation of one chunk of cases found.
@@ -108,7 +97,7 @@ pub(crate) fn from_toml<T: serde::de::DeserializeOwned>(
 ) -> Result<T, Problem> {
     toml::from_str(text).map_err(|e| Problem {
         at: e.span().map(|s| lines.at(s.start)),
-        message: explain_unknown_field(e.message().trim()),
+        message: explain_toml_error(e.message().trim(), text, e.span()),
     })
 }
 
@@ -235,6 +224,15 @@ impl Sweep {
                 Some(wire.name.span()),
                 format!(
                     "`name` = \"{name}\" must be a folder name: letters, digits, '-', '_' and '.', not starting with '.'"
+                ),
+            );
+        } else if name.len() > MAX_NAME_LEN {
+            problems.push(
+                Some(wire.name.span()),
+                format!(
+                    "`name` is {} characters long, at most {MAX_NAME_LEN} allowed: it becomes the \
+                     folder results/<name> (file systems refuse longer names); shorten it",
+                    name.len()
                 ),
             );
         }

@@ -297,3 +297,71 @@ fn memory_line(m: &PlanMemory) -> String {
         }
     )
 }
+
+/// Cases [`unresolved_lines_note`] looks at (the first ones).
+const LINE_NOTE_CASES: usize = 4096;
+
+/// A note when some of the first cases' records are too short to resolve a
+/// characteristic line (no spectrum bin within ±2 % of it, MODEL.md §7):
+/// those line features are the nearest bin's, not the line's (MODEL.md
+/// §7's fallback), and the note says which, in which case, and the
+/// record_s that resolves them. None when every line is resolved.
+pub fn unresolved_lines_note(sweep: &Sweep) -> Option<String> {
+    use raceway_core::signal::features::{
+        LINE_BAND_RELATIVE, record_s_resolving, unresolved_lines,
+    };
+    let looked = sweep.case_count.min(LINE_NOTE_CASES);
+    // The first case with unresolved lines: its id, record_s and lines.
+    type First = (usize, f64, Vec<(&'static str, f64)>);
+    let mut first: Option<First> = None;
+    let mut cases = 0usize;
+    for id in 0..looked {
+        let Ok(case) = sweep.case(id) else { continue };
+        let n = case.config.record_len();
+        let fs = case.config.sample_rate_hz;
+        let lines = unresolved_lines(n, fs, case.params.kinematics());
+        if lines.is_empty() {
+            continue;
+        }
+        cases += 1;
+        if first.is_none() {
+            first = Some((id, n as f64 / fs, lines));
+        }
+    }
+    let (id, record_s, lines) = first?;
+    let others = match (cases - 1, looked < sweep.case_count) {
+        (0, _) => String::new(),
+        (k, false) => format!(" and {}", crate::text::count(k, "other", "others")),
+        (k, true) => format!(" and {k} others of the first {looked}"),
+    };
+    let needed_s = lines
+        .iter()
+        .map(|&(_, f)| record_s_resolving(f, LINE_BAND_RELATIVE))
+        .fold(0.0f64, f64::max);
+    Some(format!(
+        "note: in case {id}{others} the spectrum's bins ({} Hz apart, record_s = {} s) are \
+         coarser than the ±{} % band of {}: these lines' features are the nearest bin's \
+         (MODEL.md §7), not the line's; record_s >= {} s resolves them",
+        crate::sweep::keys::fmt_real(1.0 / record_s),
+        crate::sweep::keys::fmt_real(record_s),
+        100.0 * LINE_BAND_RELATIVE,
+        lines
+            .iter()
+            .map(|(name, f)| format!("{name} ({} Hz)", crate::sweep::keys::fmt_real(round3(*f))))
+            .collect::<Vec<_>>()
+            .join(", "),
+        crate::sweep::keys::fmt_real(round3_up(needed_s)),
+    ))
+}
+
+/// `x` > 0 to 4 significant digits (for a note, not a value).
+fn round3(x: f64) -> f64 {
+    let scale = 10f64.powf(3.0 - x.log10().floor());
+    (x * scale).round() / scale
+}
+
+/// `x` > 0 rounded up to 4 significant digits.
+fn round3_up(x: f64) -> f64 {
+    let scale = 10f64.powf(3.0 - x.log10().floor());
+    (x * scale).ceil() / scale
+}

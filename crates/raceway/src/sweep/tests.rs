@@ -420,3 +420,83 @@ fn hash_is_sha256() {
         "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
     );
 }
+
+#[test]
+fn a_repeated_grid_value_is_a_problem_naming_key_and_value() {
+    let e = err("name = \"g\"\n[model]\nload_n = 1000\n[grid]\nspeed_rpm = [600, 600, 900]\n");
+    assert_eq!(e.problems.len(), 1, "{e}");
+    assert_eq!(e.problems[0].at, Some((5, 13)), "{e}");
+    assert!(
+        e.to_string().contains(
+            "t.toml:5:13: `speed_rpm` lists 600 twice in [grid]: each value once \
+             (duplicates would run the same case twice)"
+        ),
+        "{e}"
+    );
+    let e = err(
+        "name = \"g\"\n[model]\nspeed_rpm = 600\n[grid]\nballs = [\"inertial\", \"massless\", \"inertial\", \"inertial\"]\n",
+    );
+    assert!(
+        e.to_string()
+            .contains("`balls` lists \"inertial\" 3 times in [grid]"),
+        "{e}"
+    );
+    // 0 and -0 are one value; distinct values and ranges are fine.
+    assert!(
+        err("name = \"g\"\n[model]\nspeed_rpm = 600\n[grid]\ndefect_amplitude_um = [0, -0.0]\n")
+            .to_string()
+            .contains("lists 0 twice")
+    );
+    parse("name = \"g\"\n[model]\nspeed_rpm = 600\n[grid]\nload_n = { start = 100, stop = 1000, num = 10 }\ndefect_amplitude_um = [0, 5, 10]\n")
+        .unwrap();
+}
+
+#[test]
+fn a_name_too_long_for_a_folder_is_a_problem() {
+    let name = "a".repeat(300);
+    let e = err(&format!("name = \"{name}\"\n[model]\nspeed_rpm = 600\n"));
+    assert_eq!(e.problems[0].at, Some((1, 8)), "{e}");
+    assert!(
+        e.to_string()
+            .contains("`name` is 300 characters long, at most 200 allowed"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("shorten it"), "{e}");
+    let name = "b".repeat(200);
+    parse(&format!("name = \"{name}\"\n[model]\nspeed_rpm = 600\n")).unwrap();
+}
+
+#[test]
+fn a_whole_number_beyond_i64_is_a_number_too_large() {
+    let e = err("name = \"g\"\n[model]\nspeed_rpm = 600\nload_n = 99999999999999999999\n");
+    let text = e.to_string();
+    assert!(
+        text.contains("t.toml:4:10: `load_n`: 99999999999999999999 is a number too large"),
+        "{text}"
+    );
+    assert!(!text.contains("i128"), "{text}");
+}
+
+#[test]
+fn a_duplicate_key_or_table_is_named() {
+    // toml says only "duplicate key"; the key comes from the file.
+    let e = err("name = \"g\"\n[model]\nspeed_rpm = 600\nload_n = 100\nload_n = 200\n");
+    assert!(
+        e.to_string().contains(
+            "t.toml:5:1: `load_n` is set twice in [model] (first on line 4): set each key once"
+        ),
+        "{e}"
+    );
+    let e = err("name = \"g\"\nname = \"h\"\n[model]\nspeed_rpm = 600\n");
+    assert!(
+        e.to_string()
+            .contains("t.toml:2:1: `name` is set twice at the top level (first on line 1)"),
+        "{e}"
+    );
+    let e = err("name = \"g\"\n[model]\nspeed_rpm = 600\n[model]\nload_n = 200\n");
+    assert!(
+        e.to_string()
+            .contains("t.toml:4:2: table [model] appears twice"),
+        "{e}"
+    );
+}

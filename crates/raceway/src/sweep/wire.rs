@@ -3,6 +3,7 @@
 //! (each problem as text, placed by the caller).
 
 use std::collections::BTreeMap;
+use std::ops::Range;
 
 use serde::Deserialize;
 use toml::Spanned;
@@ -163,8 +164,51 @@ fn range_number(key: &keys::Key, t: &toml::Table, field: &str) -> Result<Option<
     }
 }
 
-/// Reads a grid axis: a list, `{start, stop, num}` or `{start, stop, step}`.
+/// Reads a grid axis: a list, `{start, stop, num}` or `{start, stop, step}`,
+/// each value once (a repeated value would run the same cases twice).
 pub(super) fn axis_values(key: &keys::Key, v: &toml::Value) -> Result<Vec<Value>, String> {
+    let values = axis_values_as_written(key, v)?;
+    match first_repeat(&values) {
+        None => Ok(values),
+        Some((value, times)) => Err(format!(
+            "`{}` lists {value} {} in [grid]: each value once (duplicates would run the same \
+             case twice)",
+            key.name,
+            match times {
+                2 => "twice".to_string(),
+                n => format!("{n} times"),
+            }
+        )),
+    }
+}
+
+/// The first value of `values` (in list order) that occurs more than once,
+/// and how often it occurs (0 and -0 are the same value).
+fn first_repeat(values: &[Value]) -> Option<(Value, usize)> {
+    #[derive(Clone, Copy, Hash, PartialEq, Eq)]
+    enum Seen {
+        Real(u64),
+        Count(u64),
+        Word(&'static str),
+        Absent,
+    }
+    let seen = |v: &Value| match v {
+        Value::Real(x) => Seen::Real((x + 0.0).to_bits()),
+        Value::Count(n) => Seen::Count(*n),
+        Value::Choice(w) => Seen::Word(w),
+        Value::Absent => Seen::Absent,
+    };
+    let mut set = std::collections::HashSet::with_capacity(values.len());
+    let repeated = values.iter().find(|v| !set.insert(seen(v)))?;
+    let same: Vec<&Value> = values
+        .iter()
+        .filter(|v| seen(v) == seen(repeated))
+        .collect();
+    Some((same[0].clone(), same.len()))
+}
+
+/// [`axis_values`] before the check for repeated values.
+fn axis_values_as_written(key: &keys::Key, v: &toml::Value) -> Result<Vec<Value>, String> {
     let forms = "a list of values, { start, stop, num } or { start, stop, step }";
     match v {
         toml::Value::Array(items) => {
@@ -290,6 +334,88 @@ pub(super) fn axis_values(key: &keys::Key, v: &toml::Value) -> Result<Vec<Value>
             key.section.table()
         )),
     }
+}
+
+/// toml's message for the problem at `span` of `text`, in the file's words:
+/// a whole number beyond i64 is "a number too large", a duplicate key is
+/// named, and an unknown field gets a suggestion ([`explain_unknown_field`]).
+pub(crate) fn explain_toml_error(message: &str, text: &str, span: Option<Range<usize>>) -> String {
+    let span = span.filter(|s| s.start <= s.end && s.end <= text.len());
+    let written = span
+        .as_ref()
+        .and_then(|s| text.get(s.clone()))
+        .map(str::trim)
+        .unwrap_or("");
+    // The key of the line the problem is on, and the table it is in.
+    let start = span.as_ref().map_or(0, |s| s.start);
+    let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next().unwrap_or("");
+    let key_of = |line: &str| {
+        line.split_once('=')
+            .map(|(k, _)| k.trim().trim_matches('"').to_string())
+            .filter(|k| !k.is_empty() && !k.starts_with('['))
+    };
+    let table = text[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .and_then(|l| l.find(']').map(|end| l[..=end].to_string()));
+    let table_words = table
+        .as_ref()
+        .map_or("at the top level".to_string(), |t| format!("in {t}"));
+    if message.contains("as i128") || message.contains("number too large") {
+        let number = message.split('`').nth(1).unwrap_or(written).to_string();
+        let what = match key_of(line) {
+            Some(k) => format!("`{k}`: {number}"),
+            None => number,
+        };
+        return format!(
+            "{what} is a number too large: a whole number must lie within ±{} (write a \
+             smaller value)",
+            i64::MAX
+        );
+    }
+    if message.starts_with("duplicate key") {
+        let header = written.starts_with('[') || text[..start].trim_end().ends_with('[');
+        let name = if header {
+            written
+                .trim_matches(|c| c == '[' || c == ']')
+                .trim()
+                .to_string()
+        } else {
+            written
+                .split(['=', ' ', '\t'])
+                .next()
+                .unwrap_or(written)
+                .trim_matches('"')
+                .to_string()
+        };
+        if name.is_empty() {
+            return message.to_string();
+        }
+        if header {
+            return format!(
+                "table [{name}] appears twice: write each table once, with all its keys"
+            );
+        }
+        // Where it was set first: an earlier line of the same table.
+        let mut first = None;
+        let mut in_table = table.is_none();
+        for (i, l) in text[..line_start].lines().enumerate() {
+            let t = l.trim();
+            if t.starts_with('[') {
+                in_table = table.as_deref().is_some_and(|h| t.starts_with(h));
+            } else if in_table && key_of(t).as_deref() == Some(name.as_str()) {
+                first.get_or_insert(i + 1);
+            }
+        }
+        let earlier = first.map_or(String::new(), |l| format!(" (first on line {l})"));
+        return format!(
+            "`{name}` is set twice {table_words}{earlier}: set each key once (remove one)"
+        );
+    }
+    explain_unknown_field(message)
 }
 
 /// Adds a suggestion to serde's "unknown field" messages.
