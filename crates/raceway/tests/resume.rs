@@ -193,7 +193,7 @@ fn resume_refuses_a_changed_sweep_or_version_and_force_starts_over() {
     let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
-        stderr(&o).contains("`load_n`: 1000 (fixed) then, 1100 (fixed) now"),
+        stderr(&o).contains("`load_n`: 1000 then, 1100 now"),
         "{}",
         stderr(&o)
     );
@@ -544,20 +544,25 @@ fn two_runs_raced_on_one_folder_leave_one_writer_and_a_whole_folder() {
 /// Starts a run of `sweep` into `r`, SIGKILLs it once it has committed a
 /// few parts, and returns the committed parts' cases files.
 fn killed_after_some_parts(dir: &Path, sweep: &str) -> Vec<std::path::PathBuf> {
-    let mut child = run_until_first_part(dir, sweep, "r");
+    killed_after_parts(dir, sweep, "r", 3)
+}
+
+/// [`killed_after_some_parts`] into `out`, after `parts` parts.
+fn killed_after_parts(dir: &Path, sweep: &str, out: &str, parts: usize) -> Vec<std::path::PathBuf> {
+    let mut child = run_until_first_part(dir, sweep, out);
     let mut polls = 0;
-    while committed_parts(&dir.join("r")) < 3 && child.try_wait().unwrap().is_none() {
+    while committed_parts(&dir.join(out)) < parts && child.try_wait().unwrap().is_none() {
         polls += 1;
-        assert!(polls < 60_000, "the run never committed 3 parts");
+        assert!(polls < 60_000, "the run never committed {parts} parts");
         std::thread::sleep(Duration::from_millis(1));
     }
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(
-        !dir.join("r/cases.parquet").exists(),
+        !dir.join(out).join("cases.parquet").exists(),
         "killed before the end"
     );
-    let mut parts: Vec<_> = std::fs::read_dir(dir.join("r/parts"))
+    let mut parts: Vec<_> = std::fs::read_dir(dir.join(out).join("parts"))
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.to_string_lossy().ends_with(".cases.parquet"))
@@ -582,7 +587,7 @@ fn a_comment_only_edit_resumes_and_a_changed_value_is_named() {
     let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("`load_n`: 1000 (fixed) then, 500 (fixed) now"),
+        stderr(&o).contains("`load_n`: 1000 then, 500 now"),
         "{}",
         stderr(&o)
     );
@@ -612,7 +617,38 @@ fn a_corrupt_part_is_set_aside_and_only_its_cases_run_again() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     clean_run(dir);
-    let parts = killed_after_some_parts(dir, "k.toml");
+    let parts = killed_after_parts(dir, "k.toml", "r", 4);
+    // A part of another sweep's run, copied in under a name of this run's.
+    write(
+        dir,
+        "other.toml",
+        &SWEEP.replace("load_n = 1000", "load_n = 900"),
+    );
+    let foreign = killed_after_parts(dir, "other.toml", "o", 1);
+    let foreign_stem = "part-0-0-000999";
+    let foreign_from = foreign[0]
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .replace(".cases.parquet", "");
+    for suffix in [".cases.parquet", ".spectra.parquet", ".sha256.json"] {
+        let from = foreign[0]
+            .to_string_lossy()
+            .replace(".cases.parquet", suffix);
+        let to = dir.join("r/parts").join(format!("{foreign_stem}{suffix}"));
+        std::fs::copy(from, &to).unwrap();
+        if suffix == ".sha256.json" {
+            // Its checksums renamed too: only the metadata tells.
+            let text = std::fs::read_to_string(&to).unwrap();
+            std::fs::write(&to, text.replace(&foreign_from, foreign_stem)).unwrap();
+        }
+    }
+    // One byte flipped in the middle of a part's cases file (it may well
+    // still decode: only the checksum tells).
+    let mut bytes = std::fs::read(&parts[2]).unwrap();
+    let at = bytes.len() / 3;
+    bytes[at] ^= 0x01;
+    std::fs::write(&parts[2], bytes).unwrap();
     // One part's cases file truncated, another's spectra garbled mid-file.
     let truncated = &parts[0];
     let len = std::fs::metadata(truncated).unwrap().len();
@@ -643,7 +679,7 @@ fn a_corrupt_part_is_set_aside_and_only_its_cases_run_again() {
             .trim_end_matches(".cases.parquet")
             .to_string()
     };
-    for p in [&parts[0], &parts[1]] {
+    for p in [&parts[0], &parts[1], &parts[2]] {
         assert!(
             err.contains(&format!(
                 "committed part {} is bad and was set aside",
@@ -657,11 +693,22 @@ fn a_corrupt_part_is_set_aside_and_only_its_cases_run_again() {
                 .exists()
         );
     }
+    assert!(err.contains("does not match its checksum"), "{err}");
+    assert!(
+        err.contains(&format!(
+            "committed part {foreign_stem} is bad and was set aside"
+        )),
+        "{err}"
+    );
+    assert!(
+        err.contains("it was written for other cases (sweep k, cases sha256 "),
+        "{err}"
+    );
     assert_same_results(&dir.join("clean"), &dir.join("r"));
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("r/summary.json")).unwrap())
             .unwrap();
-    assert_eq!(summary["set_aside_parts"].as_array().unwrap().len(), 2);
+    assert_eq!(summary["set_aside_parts"].as_array().unwrap().len(), 4);
 }
 
 #[test]

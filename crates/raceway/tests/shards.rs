@@ -140,7 +140,7 @@ fn shards_merge_to_the_single_machine_run() {
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(
-        stderr(&o).contains("`load_n`: 900 (fixed) then, 1000 (fixed) now"),
+        stderr(&o).contains("`load_n`: 900 then, 1000 now"),
         "{}",
         stderr(&o)
     );

@@ -99,6 +99,11 @@ impl PendingFile {
         ))
     }
 
+    /// The temporary's path (the file as written so far).
+    pub fn temporary_path(&self) -> &Path {
+        &self.tmp
+    }
+
     /// Renames the temporary to its final name.
     pub fn commit(mut self) -> Result<PathBuf> {
         std::fs::rename(&self.tmp, &self.dest).with_context(|| {
@@ -115,6 +120,25 @@ impl Drop for PendingFile {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
+}
+
+/// sha256 of the file at `path`, lower-case hex (read in 1 MiB blocks).
+pub fn file_sha256(path: &Path) -> Result<String> {
+    use sha2::{Digest, Sha256};
+    use std::io::Read;
+    let mut f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f
+            .read(&mut buf)
+            .with_context(|| format!("reading {}", path.display()))?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// fsyncs a folder so that renames in it are durable.
@@ -153,6 +177,7 @@ pub fn properties(sweep: &Sweep, table: &str, row_group_rows: usize) -> Result<W
             kv("table", table),
             kv("sweep_name", &sweep.name),
             kv("sweep_sha256", &sweep.sha256),
+            kv("sweep_cases_sha256", &sweep.cases_sha256()),
             kv("version", VERSION),
             kv("git_commit", GIT_COMMIT),
         ]))

@@ -19,7 +19,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::store::manifest::{FINAL_FILES, MANIFEST, Manifest};
 use crate::store::output::{
-    LongTable, Outcome, ResultsWriter, remove_if_exists, remove_stale_temporaries, sync_dir,
+    LongTable, Outcome, PendingFile, ResultsWriter, file_sha256, remove_if_exists,
+    remove_stale_temporaries, sync_dir,
 };
 use crate::store::results;
 use crate::sweep::Sweep;
@@ -31,6 +32,17 @@ pub const PARTS: &str = "parts";
 const PART_CASES: usize = 32;
 /// Where bad committed parts are moved on resume.
 pub const SET_ASIDE: &str = "set-aside";
+/// How a part's checksum record (file name → sha256, JSON) is named:
+/// `part-…{CHECKSUMS_SUFFIX}`, written just before its cases file.
+const CHECKSUMS_SUFFIX: &str = ".sha256.json";
+
+/// The last component of `path`, as text.
+fn file_name(path: &Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
 /// How the invocation records in `parts/` are named.
 const INVOCATION_PREFIX: &str = "invocation-";
 /// Longest time a finished case waits uncommitted.
@@ -291,7 +303,9 @@ impl Session {
             }
             if let Some(stem) = LongTable::ALL
                 .iter()
-                .find_map(|t| name.strip_suffix(&format!(".{}.parquet", t.name())))
+                .map(|t| format!(".{}.parquet", t.name()))
+                .chain([CHECKSUMS_SUFFIX.to_string()])
+                .find_map(|suffix| name.strip_suffix(&suffix))
             {
                 if !names.iter().any(|n| n == &format!("{stem}.cases.parquet")) {
                     remove_if_exists(&path)?; // killed between the renames
@@ -301,7 +315,8 @@ impl Session {
             let Some(stem) = name.strip_suffix(".cases.parquet") else {
                 continue;
             };
-            match verify_part(sweep, &parts_dir, stem, &wanted, &seen) {
+            let expected = self.manifest.sweep_cases_sha256.as_deref();
+            match verify_part(sweep, expected, &parts_dir, stem, &wanted, &seen) {
                 Ok(source) => {
                     for &id in &source.ids {
                         seen.insert(id, source.cases.clone());
@@ -391,13 +406,63 @@ impl Session {
 /// sweep writes is there, decodes, and holds only the part's cases.
 fn verify_part(
     sweep: &Sweep,
+    cases_sha256: Option<&str>,
     parts_dir: &Path,
     stem: &str,
     wanted: &BTreeSet<i64>,
     seen: &BTreeMap<i64, PathBuf>,
 ) -> Result<Source> {
     let path = parts_dir.join(format!("{stem}.cases.parquet"));
+    // The checksums first: a flipped byte in a data page may still decode.
+    // A run started by this raceway (its manifest has the cases' hash)
+    // writes them for every part; an older run's parts have none.
+    let sums_path = parts_dir.join(format!("{stem}{CHECKSUMS_SUFFIX}"));
+    if sums_path.exists() || cases_sha256.is_some() {
+        let text = std::fs::read_to_string(&sums_path)
+            .with_context(|| format!("its checksums {} do not read", sums_path.display()))?;
+        let sums: BTreeMap<String, String> = serde_json::from_str(&text)
+            .with_context(|| format!("its checksums {} are not JSON", sums_path.display()))?;
+        let mut files = vec![format!("{stem}.cases.parquet")];
+        files.extend(
+            LongTable::ALL
+                .into_iter()
+                .filter(|t| t.enabled(sweep))
+                .map(|t| format!("{stem}.{}.parquet", t.name())),
+        );
+        for f in files {
+            let Some(want) = sums.get(&f) else {
+                bail!("{f} is not in its checksums");
+            };
+            let p = parts_dir.join(&f);
+            if !p.exists() {
+                bail!("its {} is missing", p.display());
+            }
+            let got = file_sha256(&p)?;
+            if &got != want {
+                bail!(
+                    "{f} does not match its checksum (sha256 {} recorded, {} now): the file changed after it was committed",
+                    &want[..12.min(want.len())],
+                    &got[..12]
+                );
+            }
+        }
+    }
     let cases = results::read_cases(&path)?;
+    if let (Some(want), Some(got)) = (
+        cases_sha256,
+        cases.file.kv.get("raceway.sweep_cases_sha256"),
+    ) && want != got
+    {
+        bail!(
+            "it was written for other cases (sweep {}, cases sha256 {})",
+            cases
+                .file
+                .kv
+                .get("raceway.sweep_name")
+                .map_or("?", String::as_str),
+            &got[..12.min(got.len())]
+        );
+    }
     let mut own = BTreeSet::new();
     for &id in &cases.ids {
         if !wanted.contains(&id) {
@@ -523,7 +588,7 @@ impl PartWriter<'_> {
 
     /// Commits the current part (if any case is in it).
     pub fn commit(&mut self) -> Result<()> {
-        let Some((w, _stem)) = self.current.take() else {
+        let Some((w, stem)) = self.current.take() else {
             return Ok(());
         };
         self.count = 0;
@@ -534,13 +599,27 @@ impl PartWriter<'_> {
         }
         let mut tables = w.finish().with_context(|| hint.clone())?;
         let ids: Vec<i64> = tables.ids.iter().map(|&i| i as i64).collect();
-        // Long tables first, cases last: a part is committed when its cases file is.
+        // Long tables first, then the checksums, cases last: a part is
+        // committed when its cases file is, and verified on resume by the
+        // checksums (a flipped byte may still decode).
+        let mut sums: BTreeMap<String, String> = BTreeMap::new();
         let mut long: [Option<PathBuf>; 3] = [None, None, None];
         for t in LongTable::ALL {
             if let Some(f) = tables.take(t) {
-                long[t.index()] = Some(f.commit().with_context(|| hint.clone())?);
+                let sum = file_sha256(f.temporary_path()).with_context(|| hint.clone())?;
+                let path = f.commit().with_context(|| hint.clone())?;
+                sums.insert(file_name(&path), sum);
+                long[t.index()] = Some(path);
             }
         }
+        let cases_sum = file_sha256(tables.cases.temporary_path()).with_context(|| hint.clone())?;
+        sums.insert(format!("{stem}.cases.parquet"), cases_sum);
+        let (pending, mut f) = PendingFile::create(&self.dir, &format!("{stem}{CHECKSUMS_SUFFIX}"))
+            .with_context(|| hint.clone())?;
+        serde_json::to_writer(&mut f, &sums).context("writing the part's checksums")?;
+        f.sync_all().with_context(|| hint.clone())?;
+        drop(f);
+        pending.commit().with_context(|| hint.clone())?;
         let cases = tables.cases.commit().with_context(|| hint.clone())?;
         sync_dir(&self.dir).with_context(|| hint.clone())?;
         self.cases_committed += ids.len();

@@ -11,54 +11,71 @@ use std::fmt::Write;
 
 use crate::sweep::Sweep;
 use crate::sweep::keys::KEYS;
-use crate::sweep::parse::sha256_hex;
+use sha2::{Digest, Sha256};
+
+/// A `fmt::Write` that feeds a sha256 (the canonical text is never held:
+/// a 10⁷-point sample would make it hundreds of MB).
+struct Hasher(Sha256);
+
+impl Write for Hasher {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        self.0.update(s.as_bytes());
+        Ok(())
+    }
+}
 
 impl Sweep {
-    /// The canonical text of what determines the cases (see the module
-    /// docs): values in `{:?}` form, which round-trips every f64.
-    fn canonical_cases_text(&self) -> String {
-        let mut t = String::new();
-        let _ = writeln!(t, "name {:?}", self.name);
+    /// Writes the canonical text of what determines the cases (see the
+    /// module docs): values in `{:?}` form, which round-trips every f64. A
+    /// key's origin is not in it (a default written out is the same case),
+    /// only whether an axis or the sample sets it, which the axes and the
+    /// sample say.
+    fn write_canonical(&self, t: &mut dyn Write) -> std::fmt::Result {
+        writeln!(t, "name {:?}", self.name)?;
         for (i, key) in KEYS.iter().enumerate() {
-            let _ = writeln!(
-                t,
-                "key {} {:?} {:?}",
-                key.name, self.base[i], self.origin[i]
-            );
+            writeln!(t, "key {} {:?}", key.name, self.base[i])?;
         }
         for axis in &self.axes {
-            let _ = writeln!(t, "axis {} {:?}", KEYS[axis.key].name, axis.values);
+            writeln!(t, "axis {} {:?}", KEYS[axis.key].name, axis.values)?;
         }
         if let Some(s) = &self.sample {
-            let _ = writeln!(
+            writeln!(
                 t,
                 "sample {} n {} seed {:?}",
                 s.method.as_str(),
                 s.n,
                 s.seed
-            );
+            )?;
             for (j, p) in s.params.iter().enumerate() {
-                let points: Vec<f64> = (0..s.n).map(|i| s.value(i, j)).collect();
-                let _ = writeln!(
+                write!(
                     t,
-                    "sampled {} {:?} {:?} {:?} {points:?}",
+                    "sampled {} {:?} {:?} {:?}",
                     KEYS[p.key].name, p.min, p.max, p.scale
-                );
+                )?;
+                for i in 0..s.n {
+                    write!(t, " {:?}", s.value(i, j))?;
+                }
+                writeln!(t)?;
             }
         }
-        let _ = writeln!(t, "output {:?}", self.output);
-        t
+        writeln!(t, "output {:?}", self.output)
     }
 
     /// sha256 of what determines the cases (not of the file's bytes: see
-    /// the module docs), lower-case hex.
+    /// the module docs), lower-case hex; computed once per sweep.
     pub fn cases_sha256(&self) -> String {
-        sha256_hex(self.canonical_cases_text().as_bytes())
+        self.cases_hash
+            .get_or_init(|| {
+                let mut h = Hasher(Sha256::new());
+                let _ = self.write_canonical(&mut h);
+                h.0.finalize().iter().map(|b| format!("{b:02x}")).collect()
+            })
+            .clone()
     }
 }
 
 /// What differs between the cases of `old` and `new`, one line each, in
-/// file units: "`load_n`: 1000 (fixed) then, 500 (fixed) now".
+/// file units: "`load_n`: 1000 then, 500 now".
 pub fn changes(old: &Sweep, new: &Sweep) -> Vec<String> {
     let mut out = Vec::new();
     if old.name != new.name {
@@ -76,8 +93,7 @@ pub fn changes(old: &Sweep, new: &Sweep) -> Vec<String> {
         {
             return format!("sampled in {}..{} ({:?})", p.min, p.max, p.scale).to_lowercase();
         }
-        let origin = format!("{:?}", s.origin[i]).to_lowercase();
-        format!("{} ({origin})", s.base[i])
+        s.base[i].to_string()
     };
     for (i, key) in KEYS.iter().enumerate() {
         let (a, b) = (describe(old, i), describe(new, i));
@@ -93,24 +109,48 @@ pub fn changes(old: &Sweep, new: &Sweep) -> Vec<String> {
             order(new).join(", ")
         ));
     }
-    let sample = |s: &Sweep| {
-        s.sample
-            .as_ref()
-            .map(|x| format!("{} n = {} seed = {:?}", x.method.as_str(), x.n, x.seed))
+    let mut setting = |what: &str, a: String, b: String| {
+        if a != b {
+            out.push(format!("{what}: {a} then, {b} now"));
+        }
     };
-    if sample(old) != sample(new) {
-        out.push(format!(
-            "[sample]: {} then, {} now",
-            sample(old).unwrap_or_else(|| "none".into()),
-            sample(new).unwrap_or_else(|| "none".into())
-        ));
-    }
-    if old.output != new.output {
-        out.push(format!(
-            "[output]: {:?} then, {:?} now",
-            old.output, new.output
-        ));
-    }
+    let none = || "none".to_string();
+    let (sa, sb) = (old.sample.as_ref(), new.sample.as_ref());
+    setting(
+        "[sample] `method`",
+        sa.map_or_else(none, |s| s.method.as_str().to_string()),
+        sb.map_or_else(none, |s| s.method.as_str().to_string()),
+    );
+    setting(
+        "[sample] `n`",
+        sa.map_or_else(none, |s| s.n.to_string()),
+        sb.map_or_else(none, |s| s.n.to_string()),
+    );
+    let seed = |s: Option<&crate::sweep::sample::Sample>| {
+        s.and_then(|s| s.seed).map_or_else(none, |x| x.to_string())
+    };
+    setting("[sample] `seed`", seed(sa), seed(sb));
+    let max_hz = |o: &crate::sweep::OutputSettings| {
+        o.spectra_max_hz
+            .map_or_else(|| "all bins".into(), crate::sweep::keys::fmt_real)
+    };
+    let (oa, ob) = (&old.output, &new.output);
+    setting(
+        "[output] `spectra`",
+        oa.spectra.to_string(),
+        ob.spectra.to_string(),
+    );
+    setting("[output] `spectra_max_hz`", max_hz(oa), max_hz(ob));
+    setting(
+        "[output] `waveforms`",
+        oa.waveforms.to_string(),
+        ob.waveforms.to_string(),
+    );
+    setting(
+        "[output] `poincare`",
+        oa.poincare.to_string(),
+        ob.poincare.to_string(),
+    );
     if out.is_empty() && old.cases_sha256() != new.cases_sha256() {
         out.push("the sampled points".into());
     }
@@ -139,14 +179,41 @@ mod tests {
     }
 
     #[test]
+    fn a_default_written_out_is_the_same_case() {
+        let a = Sweep::parse("a.toml", BASE).unwrap();
+        let b = Sweep::parse(
+            "b.toml",
+            &BASE.replace("load_n = 1000", "load_n = 1000\ndefect_waves = 8"),
+        )
+        .unwrap();
+        assert_eq!(a.cases_sha256(), b.cases_sha256());
+        assert!(changes(&a, &b).is_empty(), "{:?}", changes(&a, &b));
+    }
+
+    #[test]
+    fn output_and_sample_changes_are_named_by_key() {
+        let a = Sweep::parse(
+            "a.toml",
+            &format!("{BASE}[output]\nspectra = true\nspectra_max_hz = 1000\n"),
+        )
+        .unwrap();
+        let b = Sweep::parse(
+            "b.toml",
+            &format!("{BASE}[output]\nspectra = true\nspectra_max_hz = 999\n"),
+        )
+        .unwrap();
+        assert_eq!(
+            changes(&a, &b),
+            ["[output] `spectra_max_hz`: 1000 then, 999 now"]
+        );
+    }
+
+    #[test]
     fn a_changed_value_is_named() {
         let a = Sweep::parse("a.toml", BASE).unwrap();
         let b = Sweep::parse("b.toml", &BASE.replace("load_n = 1000", "load_n = 500")).unwrap();
         assert_ne!(a.cases_sha256(), b.cases_sha256());
-        assert_eq!(
-            changes(&a, &b),
-            ["`load_n`: 1000 (fixed) then, 500 (fixed) now"]
-        );
+        assert_eq!(changes(&a, &b), ["`load_n`: 1000 then, 500 now"]);
         let c = Sweep::parse("c.toml", &BASE.replace("[600, 900]", "[600, 900, 1200]")).unwrap();
         assert_eq!(
             changes(&a, &c),

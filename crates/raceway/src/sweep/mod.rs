@@ -154,6 +154,8 @@ pub struct Sweep {
     /// The most memory any one case needs (found when its cases were
     /// validated).
     pub memory: CaseMemory,
+    /// [`Sweep::cases_sha256`], once computed.
+    cases_hash: std::sync::OnceLock<String>,
     /// Byte span of each key in the file, for messages.
     spans: Vec<Option<Range<usize>>>,
     text_lines: LineIndex,

@@ -533,6 +533,7 @@ impl Sweep {
             output,
             case_count,
             memory: CaseMemory::default(),
+            cases_hash: std::sync::OnceLock::new(),
             spans,
             text_lines: lines.clone(),
         };
