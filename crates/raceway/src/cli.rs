@@ -215,13 +215,13 @@ fn validation_progress(v: &sweep::Validation) {
     let rate = v.done as f64 / v.elapsed.as_secs_f64().max(1e-9);
     if v.done < v.total {
         let eta_s = (v.total - v.done) as f64 / rate.max(1e-9);
-        eprintln!(
+        say!(
             "raceway: validating {}: {} done ({percent:.0}%), {rate:.0} cases/s, about {eta_s:.0} s left",
             count(v.total, "case", "cases"),
             v.done
         );
     } else {
-        eprintln!(
+        say!(
             "raceway: validated {} in {:.1} s",
             count(v.total, "case", "cases"),
             v.elapsed.as_secs_f64()
@@ -284,7 +284,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Plan { sweep, json } => {
             let sweep = load(sweep.as_ref())?;
             if let Some(note) = plan::unresolved_lines_note(&sweep) {
-                eprintln!("raceway: {note}");
+                say!("raceway: {note}");
             }
             let estimate = run::memory::estimate(&sweep, thread_count(None));
             let memory = plan::PlanMemory {
@@ -332,13 +332,13 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             });
             let (files, notes) = match plotted {
                 Err(e) if e.downcast_ref::<plot::NothingToPlot>().is_some() => {
-                    eprintln!("raceway plot: {e}");
+                    say!("raceway plot: {e}");
                     return Ok(ExitCode::from(EXIT_CASES_FAILED));
                 }
                 other => other?,
             };
             for n in notes {
-                eprintln!("raceway plot: {n}");
+                say!("raceway plot: {n}");
             }
             let mut text = format!(
                 "raceway plot: {}:\n",
@@ -374,7 +374,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         } => {
             let (sweep, sweep_text) = load_with_text(sweep_path.as_ref())?;
             if let Some(note) = plan::unresolved_lines_note(&sweep) {
-                eprintln!("raceway: {note}");
+                say!("raceway: {note}");
             }
             let shard = shard
                 .map(|s| shard::parse(&s, shards, &|k| std::env::var(k).ok()))
@@ -414,7 +414,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 if let Some(s) = shard {
                     again.push_str(&format!(" --shard {s}"));
                 }
-                eprintln!(
+                say!(
                     "raceway: stopped by signal {signal}: {committed} of {} committed in {}; \
                      resume with:\n  {again} --resume",
                     count(report.total, "case", "cases"),
@@ -434,7 +434,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             }
             emit(&text)?;
             if report.failed > 0 {
-                eprintln!(
+                say!(
                     "raceway: {} failed; see status/error in cases.parquet and failures in summary.json",
                     count(report.failed, "case", "cases")
                 );
@@ -467,7 +467,7 @@ fn calibrate_command(
     let out_dir = out.unwrap_or_else(|| crate::calibrate::default_out_dir(&cal));
     let threads = thread_count(threads);
     let (stop, which) = run::signals()?;
-    eprintln!(
+    say!(
         "raceway: calibrating {} ({}{}, {}, at most {}) on {} -> {}",
         file.display(),
         count(cal.params.len(), "free parameter", "free parameters"),
@@ -527,7 +527,7 @@ fn calibrate_command(
     emit(&summary)?;
     if outcome.interrupted {
         let signal = which.load(std::sync::atomic::Ordering::Relaxed);
-        eprintln!(
+        say!(
             "raceway: stopped by signal {signal}: the best point of {} and the trace are written",
             count(outcome.trace.len(), "evaluation", "evaluations")
         );
@@ -543,7 +543,7 @@ pub fn main() -> ExitCode {
     match dispatch(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {}", error_chain(&e));
+            say!("error: {}", error_chain(&e));
             ExitCode::from(EXIT_ERROR)
         }
     }

@@ -40,6 +40,15 @@
 //! # }
 //! ```
 
+/// `eprintln!` that never panics: a closed stderr (a log pipe that died,
+/// `raceway run … 2>&1 | head`) must not stop a run or lose its results.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 pub mod analysis;
 pub mod calibrate;
 pub mod cli;

@@ -127,3 +127,29 @@ fn a_run_above_the_memory_limit_is_refused_before_it_touches_anything() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("not a size"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_closed_stderr_does_not_stop_a_run_or_a_plan() {
+    use std::process::{Command, Stdio};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "k.toml", common::SWEEP);
+    for args in [
+        vec!["run", "k.toml", "--out", "r", "--threads", "2"],
+        vec!["plan", "k.toml"],
+    ] {
+        let mut child = Command::new(common::bin())
+            .args(&args)
+            // Progress lines from the start: stderr is written at once.
+            .env("RACEWAY_PROGRESS_AFTER_MS", "0")
+            .current_dir(dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stderr.take()); // the reader goes away: EPIPE on stderr
+        let status = child.wait().unwrap();
+        assert_eq!(status.code(), Some(0), "{args:?}");
+    }
+    assert!(dir.join("r/cases.parquet").exists());
+}

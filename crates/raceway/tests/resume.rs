@@ -484,7 +484,7 @@ fn two_runs_raced_on_one_folder_leave_one_writer_and_a_whole_folder() {
         );
         let in_use: Vec<bool> = outcomes
             .iter()
-            .map(|(_, e)| e.contains("is in use by raceway (pid "))
+            .map(|(_, e)| e.contains("is in use by raceway ("))
             .collect();
         let folder = dir.join("raced");
         let winner = match in_use[..] {

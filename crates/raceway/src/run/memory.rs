@@ -15,7 +15,7 @@ use raceway_core::LANES;
 
 use crate::run::schedule::reorder_window;
 use crate::sweep::Sweep;
-use crate::text::fmt_bytes;
+use crate::text::{count, fmt_bytes};
 
 /// The binary, stacks, and the Parquet writers' buffered row groups, bytes.
 const BASE_BYTES: u64 = 16 << 20;
@@ -116,8 +116,16 @@ pub fn parse_size(text: &str) -> Result<u64, String> {
         }
     };
     let bytes = number * scale as f64;
-    if !(1.0..1.8e19).contains(&bytes) {
-        return Err(format!("`{text}` is not a size of at least one byte"));
+    if bytes < 1.0 {
+        return Err(format!("`{text}` is less than one byte"));
+    }
+    if bytes >= 1.8e19 {
+        return Err(format!("`{text}` is too large (at most 16E: 2^64 bytes)"));
+    }
+    if scale == 1 && bytes.fract() != 0.0 {
+        return Err(format!(
+            "`{text}`: a number of bytes is whole (or give a unit: 1.5G)"
+        ));
     }
     Ok(bytes as u64)
 }
@@ -142,23 +150,40 @@ pub fn check(sweep: &Sweep, est: &MemoryEstimate, limit_bytes: u64, given: bool)
             DEFAULT_SHARE * 100.0
         )
     };
-    let threads_hint = if fits_threads >= 1 && (fits_threads as usize) < est.threads {
-        format!("run on fewer threads (--threads {fits_threads} fits), ")
-    } else {
-        String::new()
-    };
+    let mut hints = Vec::new();
+    if fits_threads >= 1 && (fits_threads as usize) < est.threads {
+        hints.push(format!(
+            "run on fewer threads (--threads {fits_threads} fits)"
+        ));
+    }
+    // A shorter record helps only when the records are what is big.
+    if est.workspace_bytes.saturating_mul(est.threads as u64) > BASE_BYTES {
+        hints.push(
+            "shorten the largest records (`record_s`, `sample_rate_hz` or `oversample`, wherever \
+             the sweep sets them)"
+                .to_string(),
+        );
+    }
+    hints.push(format!(
+        "raise the limit (e.g. --max-memory {}G)",
+        est.peak_bytes.div_ceil(1 << 30)
+    ));
     bail!(
-        "sweep {}: this run would need about {} of memory ({} threads × {} for the largest case's \
-         record, + {} finished cases in flight × {}), more than {limit_note}; nothing was run. \
-         To fit it: {threads_hint}shorten the record (`record_s`, `sample_rate_hz` or `oversample` in [solver]), \
-         or raise the limit (e.g. --max-memory {}G)",
+        "sweep {}: this run would need about {} of memory ({} for the program and its writers, + {} × {} \
+         for the largest case's record, + {} in flight × {}), more than {limit_note}; nothing was run. \
+         To fit it: {}",
         sweep.name,
         fmt_bytes(est.peak_bytes),
-        est.threads,
+        fmt_bytes(BASE_BYTES),
+        count(est.threads, "thread", "threads"),
         fmt_bytes(est.workspace_bytes),
-        est.results_in_flight,
+        count(
+            est.results_in_flight as usize,
+            "finished case",
+            "finished cases"
+        ),
         fmt_bytes(est.result_bytes),
-        est.peak_bytes.div_ceil(1 << 30),
+        hints.join(", or ")
     )
 }
 
@@ -175,7 +200,13 @@ mod tests {
         assert_eq!(parse_size(" 4 KB "), Ok(4096));
         assert!(parse_size("lots").unwrap_err().contains("not a size"));
         assert!(parse_size("3X").unwrap_err().contains("unknown unit"));
-        assert!(parse_size("0").is_err());
+        assert!(parse_size("0").unwrap_err().contains("less than one byte"));
+        assert!(
+            parse_size("99999999999999999999G")
+                .unwrap_err()
+                .contains("too large")
+        );
+        assert!(parse_size("1.5").unwrap_err().contains("whole"));
     }
 
     #[test]

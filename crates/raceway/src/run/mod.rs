@@ -139,7 +139,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         .shard
         .map(|s| format!(", shard {s}"))
         .unwrap_or_default();
-    eprintln!(
+    say!(
         "raceway: sweep {} ({}{shard_note}): {} to run ({} already committed) on {} -> {}",
         sweep.name,
         sweep.file,

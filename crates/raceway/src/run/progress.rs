@@ -59,7 +59,7 @@ impl Progress {
                 } else {
                     "?".into()
                 };
-                eprintln!(
+                say!(
                     "raceway: {done}/{total} cases done, {failed} failed, {rate:.2} cases/s, {elapsed:.0} s elapsed, ETA {eta}"
                 );
             }

@@ -40,8 +40,19 @@ impl FolderLock {
             match file.try_lock() {
                 Ok(()) => {}
                 Err(std::fs::TryLockError::WouldBlock) => {
+                    // The holder writes its pid just after it takes the
+                    // lock: give it a moment before saying "another process".
                     let mut holder = String::new();
-                    let _ = file.read_to_string(&mut holder);
+                    for _ in 0..20 {
+                        holder.clear();
+                        let _ = file
+                            .rewind()
+                            .and_then(|()| file.read_to_string(&mut holder));
+                        if !holder.trim().is_empty() {
+                            break;
+                        }
+                        std::thread::sleep(std::time::Duration::from_millis(5));
+                    }
                     let holder = holder.trim();
                     bail!(
                         "{} is in use by raceway ({}): one command at a time writes a results folder; \

@@ -129,7 +129,7 @@ impl Session {
         let old = match Manifest::read(dir) {
             Ok(m) => m,
             Err(e) if mode == Mode::Force => {
-                eprintln!("raceway: --force: ignoring {e:#}");
+                say!("raceway: --force: ignoring {e:#}");
                 None
             }
             Err(e) => return Err(e.context("use --force to start over in this folder")),
@@ -138,7 +138,7 @@ impl Session {
         let parts_dir = dir.join(PARTS);
         if mode == Mode::Force {
             if old.is_some() || finished_files || parts_dir.exists() {
-                eprintln!(
+                say!(
                     "raceway: --force: discarding the earlier run in {}",
                     dir.display()
                 );
@@ -166,7 +166,7 @@ impl Session {
         }
         match old {
             Some(m) if m.state == "complete" && m.differences(&now).is_empty() => {
-                eprintln!(
+                say!(
                     "raceway: {} already holds the finished run of this sweep ({} cases); nothing to do \
                      (it is not overwritten; --force runs it again)",
                     dir.display(),
@@ -215,10 +215,11 @@ impl Session {
                 let m = if m.sweep_sha256 == now.sweep_sha256 {
                     m
                 } else {
-                    eprintln!(
+                    say!(
                         "raceway: the sweep file changed since the run started ({} then, {} now) but \
                          not its cases (only comments, layout, number forms or the description): resuming",
-                        m.sweep_file, now.sweep_file
+                        m.sweep_file,
+                        now.sweep_file
                     );
                     now.write(dir)?;
                     now
@@ -236,7 +237,7 @@ impl Session {
                     set_aside: Vec::new(),
                 };
                 s.scan(sweep)?;
-                eprintln!(
+                say!(
                     "raceway: found a partial run in {}: {} of {} cases committed; resuming (only the rest runs; --force starts over)",
                     dir.display(),
                     s.committed,
@@ -362,7 +363,7 @@ impl Session {
                 .with_context(|| format!("moving {} to {}", from.display(), to.display()))?;
         }
         sync_dir(&parts_dir)?;
-        eprintln!(
+        say!(
             "raceway: committed part {stem} is bad and was set aside in {} (its cases run again; \
              delete the folder once you have looked): {why}",
             aside.display()

@@ -503,14 +503,27 @@ impl Sweep {
             case_count = case_count.saturating_mul(sample.n);
         }
         if case_count > MAX_CASES {
+            // The exact count (u128 holds any product of the axis limits).
+            let mut exact: u128 = 1;
+            let mut dims: Vec<String> = Vec::new();
+            for a in &axes {
+                exact = exact.saturating_mul(a.values.len() as u128);
+                dims.push(format!("{} ({})", KEYS[a.key].name, a.values.len()));
+            }
+            if let Some(sample) = &sample {
+                exact = exact.saturating_mul(sample.n as u128);
+                dims.push(format!(
+                    "a {} sample ({})",
+                    sample.method.as_str(),
+                    sample.n
+                ));
+            }
             problems.push(
                 None,
                 format!(
-                    "the grid has {case_count} cases ({}), at most {MAX_CASES} allowed",
-                    axes.iter()
-                        .map(|a| format!("{} × {}", KEYS[a.key].name, a.values.len()))
-                        .collect::<Vec<_>>()
-                        .join(", ")
+                    "the sweep has {exact} cases ({}), at most {MAX_CASES} allowed: shorten an axis \
+                     or the sample's n, or split the sweep into several files",
+                    dims.join(" × ")
                 ),
             );
         }

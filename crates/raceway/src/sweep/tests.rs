@@ -500,3 +500,19 @@ fn a_duplicate_key_or_table_is_named() {
         "{e}"
     );
 }
+
+#[test]
+fn too_many_cases_are_counted_exactly_with_the_sample() {
+    let loads: Vec<String> = (1..=11).map(|i| (100 * i).to_string()).collect();
+    let e = err(&format!(
+        "name = \"h\"\n[model]\nspeed_rpm = 600\n[grid]\nload_n = [{}]\n[sample]\n\
+         method = \"latin-hypercube\"\nn = 1000000\nseed = 1\nunbalance_eccentricity_um = {{ min = 0, max = 10 }}\n",
+        loads.join(", ")
+    ));
+    assert!(
+        e.to_string().contains(
+            "the sweep has 11000000 cases (load_n (11) × a latin-hypercube sample (1000000)), at most 10000000 allowed"
+        ),
+        "{e}"
+    );
+}
