@@ -738,7 +738,10 @@ fn the_summary_of_a_resumed_run_reports_the_whole_run() {
         .iter()
         .map(|i| i["wall_s"].as_f64().unwrap())
         .sum();
-    assert_eq!(s["wall_s"].as_f64().unwrap(), wall);
+    // (serde_json's default float parsing is not always correctly rounded:
+    // compare to 1e-12, not bitwise.)
+    let total = s["wall_s"].as_f64().unwrap();
+    assert!((total - wall).abs() <= 1e-12 * wall, "{total} vs {wall}");
     // The first invocation's record is at its last commit: before the kill.
     assert!(invocations[0]["wall_s"].as_f64().unwrap() <= first_wall_s);
     assert_eq!(s["threads"], 2, "the most threads any invocation used");
