@@ -423,8 +423,16 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 return Ok(ExitCode::from(128 + signal as u8));
             }
             let ok = report.total - report.failed;
+            let whole = match report.earlier {
+                (_, 0) => String::new(),
+                (earlier_s, n) => format!(
+                    " (the whole run: {:.2} s over {})",
+                    earlier_s + report.wall_s,
+                    count(n + 1, "invocation", "invocations")
+                ),
+            };
             let mut text = format!(
-                "raceway: {} ({ok} ok, {} failed) in {:.2} s; results:\n",
+                "raceway: {} ({ok} ok, {} failed) in {:.2} s{whole}; results:\n",
                 count(report.total, "case", "cases"),
                 report.failed,
                 report.wall_s

@@ -721,6 +721,9 @@ fn the_summary_of_a_resumed_run_reports_the_whole_run() {
     let first_wall_s = t.elapsed().as_secs_f64();
     let o = raceway(dir, &["run", "k.toml", "--out", "r", "--threads", "2"]);
     assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("(the whole run: "), "{stdout}");
+    assert!(stdout.contains(" over 2 invocations)"), "{stdout}");
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("r/summary.json")).unwrap())
             .unwrap();

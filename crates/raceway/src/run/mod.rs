@@ -86,8 +86,11 @@ pub struct RunReport {
     pub total: usize,
     /// Cases that failed.
     pub failed: usize,
-    /// Wall time, s.
+    /// Wall time of this invocation, s.
     pub wall_s: f64,
+    /// The earlier invocations of a resumed run (their wall time, s, and
+    /// how many), as in summary.json; (0, 0) for a run done in one go.
+    pub earlier: (f64, usize),
     /// Files written.
     pub files: Vec<PathBuf>,
     /// Stopped by this signal, with this many cases committed.
@@ -259,6 +262,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
             total: session.all.len(),
             failed: 0,
             wall_s: start.elapsed().as_secs_f64(),
+            earlier: (0.0, 0),
             files: Vec::new(),
             interrupted: Some((which.load(Ordering::Relaxed) as i32, committed)),
         });
@@ -315,6 +319,10 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         total: assembled.total,
         failed: assembled.failed,
         wall_s: start.elapsed().as_secs_f64(),
+        earlier: (
+            session.earlier.iter().map(|i| i.wall_s).sum(),
+            session.earlier.len(),
+        ),
         files: assembled.files,
         interrupted: None,
     })
@@ -332,6 +340,7 @@ fn finished_report(dir: &Path, total: usize) -> Result<RunReport> {
         total,
         failed: summary["cases"]["failed"].as_u64().unwrap_or(0) as usize,
         wall_s: 0.0,
+        earlier: (0.0, 0),
         files,
         interrupted: None,
     })

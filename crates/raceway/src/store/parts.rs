@@ -293,12 +293,17 @@ impl Session {
                 continue;
             }
             if name.starts_with(INVOCATION_PREFIX) && name.ends_with(".json") {
-                // A record that does not read is only a lost figure.
-                if let Some(inv) = std::fs::read_to_string(&path)
+                // A record that does not read is only a lost figure: say so.
+                match std::fs::read_to_string(&path)
                     .ok()
                     .and_then(|t| serde_json::from_str::<Invocation>(&t).ok())
                 {
-                    self.earlier.push(inv);
+                    Some(inv) => self.earlier.push(inv),
+                    None => say!(
+                        "raceway: {} does not read: that invocation's wall time is missing from \
+                         summary.json's whole-run figures",
+                        path.display()
+                    ),
                 }
                 continue;
             }
