@@ -71,10 +71,7 @@ pub fn default_limit_bytes() -> Option<u64> {
 
 /// `MemTotal` of /proc/meminfo, bytes.
 fn physical_memory_bytes() -> Option<u64> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = info.lines().find(|l| l.starts_with("MemTotal:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
+    Some(crate::store::summary::proc_kib("/proc/meminfo", "MemTotal")? * 1024)
 }
 
 /// The cgroup v2 (`memory.max`) or v1 (`memory.limit_in_bytes`) limit of

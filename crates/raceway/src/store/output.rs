@@ -138,7 +138,7 @@ pub fn file_sha256(path: &Path) -> Result<String> {
         }
         h.update(&buf[..n]);
     }
-    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+    Ok(crate::sweep::parse::hex(&h.finalize()))
 }
 
 /// fsyncs a folder so that renames in it are durable.

@@ -172,18 +172,7 @@ impl Session {
                     dir.display(),
                     m.cases
                 );
-                Ok(Session {
-                    dir: dir.to_path_buf(),
-                    manifest: m,
-                    parts: Vec::new(),
-                    committed: 0,
-                    todo: Vec::new(),
-                    all,
-                    finished: true,
-                    lock: None,
-                    earlier: Vec::new(),
-                    set_aside: Vec::new(),
-                })
+                Ok(Session::empty(dir, m, all, Vec::new(), true))
             }
             Some(m) if m.state == "complete" => bail!(
                 "{} holds a finished run of sweep {} ({} cases) that differs from this one:\n  - {}\n\
@@ -224,18 +213,7 @@ impl Session {
                     now.write(dir)?;
                     now
                 };
-                let mut s = Session {
-                    dir: dir.to_path_buf(),
-                    manifest: m,
-                    parts: Vec::new(),
-                    committed: 0,
-                    todo: Vec::new(),
-                    all,
-                    finished: false,
-                    lock: None,
-                    earlier: Vec::new(),
-                    set_aside: Vec::new(),
-                };
+                let mut s = Session::empty(dir, m, all, Vec::new(), false);
                 s.scan(sweep)?;
                 say!(
                     "raceway: found a partial run in {}: {} of {} cases committed; resuming (only the rest runs; --force starts over)",
@@ -253,18 +231,30 @@ impl Session {
         std::fs::create_dir_all(&parts).with_context(|| format!("creating {}", parts.display()))?;
         sync_dir(dir)?;
         manifest.write(dir)?;
-        Ok(Session {
+        Ok(Session::empty(dir, manifest, all.clone(), all, false))
+    }
+
+    /// A session of `dir` with nothing committed or scanned yet (and no
+    /// lock: [`Session::open`] adds it).
+    fn empty(
+        dir: &Path,
+        manifest: Manifest,
+        all: Vec<usize>,
+        todo: Vec<usize>,
+        finished: bool,
+    ) -> Session {
+        Session {
             dir: dir.to_path_buf(),
             manifest,
             parts: Vec::new(),
             committed: 0,
-            todo: all.clone(),
+            todo,
             all,
-            finished: false,
+            finished,
             lock: None,
             earlier: Vec::new(),
             set_aside: Vec::new(),
-        })
+        }
     }
 
     /// Reads the committed parts, verifying each (every file decoded, its

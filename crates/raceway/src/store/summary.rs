@@ -104,10 +104,18 @@ pub fn summary_json(
 /// /proc/self/status; None elsewhere), for the summary: an overnight run's
 /// memory is part of its record.
 pub fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
+    Some(proc_kib("/proc/self/status", "VmHWM")? as f64 / 1024.0)
+}
+
+/// The value of the `key: N kB` line of a Linux /proc file (`status`,
+/// `meminfo`), KiB; None where there is none.
+pub fn proc_kib(path: &str, key: &str) -> Option<u64> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let line = text.lines().find(|l| {
+        l.strip_prefix(key)
+            .is_some_and(|rest| rest.starts_with(':'))
+    })?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// Sets the case counts, throughput and shard of a summary built by

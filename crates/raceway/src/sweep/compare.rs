@@ -68,7 +68,7 @@ impl Sweep {
             .get_or_init(|| {
                 let mut h = Hasher(Sha256::new());
                 let _ = self.write_canonical(&mut h);
-                h.0.finalize().iter().map(|b| format!("{b:02x}")).collect()
+                crate::sweep::parse::hex(&h.0.finalize())
             })
             .clone()
     }

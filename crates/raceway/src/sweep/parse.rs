@@ -40,6 +40,25 @@ fn progress_after() -> Duration {
         .map_or(PROGRESS_AFTER, Duration::from_millis)
 }
 
+/// Counts `n` more cases with problem `p`: added to the entry with the same
+/// detail, else a new entry while `distinct` has fewer than `cap`.
+fn add_distinct(distinct: &mut Vec<(CaseProblem, usize)>, p: CaseProblem, n: usize, cap: usize) {
+    if let Some((_, m)) = distinct.iter_mut().find(|(q, _)| q.detail == p.detail) {
+        *m += n;
+    } else if distinct.len() < cap {
+        distinct.push((p, n));
+    }
+}
+
+/// The sweep file `text` read into its wire structs (a TOML or unknown-key
+/// problem: the error, placed).
+fn read_wire(file: &str, text: &str) -> Result<WireSweep, SweepError> {
+    from_toml(text, &LineIndex::new(text)).map_err(|p| SweepError {
+        file: file.to_string(),
+        problems: vec![p],
+    })
+}
+
 /// What the validation of one chunk of cases found.
 struct ChunkCheck {
     distinct: Vec<(CaseProblem, usize)>,
@@ -65,15 +84,7 @@ impl Sweep {
                 }
                 Err(p) => {
                     check.failed += 1;
-                    if let Some((_, n)) = check
-                        .distinct
-                        .iter_mut()
-                        .find(|(q, _)| q.detail == p.detail)
-                    {
-                        *n += 1;
-                    } else if check.distinct.len() < CHUNK_PROBLEMS {
-                        check.distinct.push((p, 1));
-                    }
+                    add_distinct(&mut check.distinct, p, 1, CHUNK_PROBLEMS);
                 }
             }
         }
@@ -83,10 +94,12 @@ impl Sweep {
 
 /// The sha256 of `bytes` in lower-case hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    hex(&Sha256::digest(bytes))
+}
+
+/// `bytes` (a digest) in lower-case hex.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// `text` read by serde into `T`, or the one problem toml reports, placed
@@ -152,13 +165,7 @@ impl Sweep {
         text: &str,
         progress: &(dyn Fn(&Validation) + Sync),
     ) -> Result<Sweep, SweepError> {
-        let lines = LineIndex::new(text);
-        let fail = |problems: Vec<Problem>| SweepError {
-            file: file.to_string(),
-            problems,
-        };
-        let wire: WireSweep = from_toml(text, &lines).map_err(|p| fail(vec![p]))?;
-        Sweep::from_wire(file, text, wire, Some(progress))
+        Sweep::from_wire(file, text, read_wire(file, text)?, Some(progress))
     }
 
     /// The sweep file `text` checked key by key, without validating its
@@ -166,12 +173,7 @@ impl Sweep {
     /// ([`crate::sweep::compare`]), where a 10⁷-case validation would cost
     /// a minute and say nothing new.
     pub(crate) fn parse_structure(file: &str, text: &str) -> Result<Sweep, SweepError> {
-        let lines = LineIndex::new(text);
-        let wire: WireSweep = from_toml(text, &lines).map_err(|p| SweepError {
-            file: file.to_string(),
-            problems: vec![p],
-        })?;
-        Sweep::from_wire(file, text, wire, None)
+        Sweep::from_wire(file, text, read_wire(file, text)?, None)
     }
 
     /// A sweep of the `[model]` and `[solver]` tables of another file
@@ -596,11 +598,7 @@ impl Sweep {
                 .max(check.memory.workspace_bytes);
             sweep.memory.result_bytes = sweep.memory.result_bytes.max(check.memory.result_bytes);
             for (p, n) in check.distinct {
-                if let Some((_, m)) = distinct.iter_mut().find(|(q, _)| q.detail == p.detail) {
-                    *m += n;
-                } else if distinct.len() < MAX_CASE_PROBLEMS {
-                    distinct.push((p, n));
-                }
+                add_distinct(&mut distinct, p, n, MAX_CASE_PROBLEMS);
             }
         }
         if started.elapsed() >= every {
