@@ -7,7 +7,9 @@ use raceway_core::model::{InertialBearing, state_scales};
 use raceway_core::signal::spectrum::find_peak;
 use raceway_core::solve::integrate::{Dopri5, Rk4, Tolerances};
 use raceway_core::solve::ode::OdeSystem;
-use raceway_core::{BallModel, CaseError, CaseParams, CaseSpec, Method, SolverConfig, simulate};
+use raceway_core::{
+    BallModel, CaseError, CaseParams, CaseSpec, Method, SolverConfig, Workspace, simulate,
+};
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
@@ -237,8 +239,11 @@ fn anti_aliasing_removes_the_false_lines() {
         "q = 1: false line {aliased} m/s²"
     );
     assert!(clean < 1e-3, "q = 10: false line {clean} m/s²");
+    // The true line moves little: 3.4 % at the default 2.5 µs (what folds
+    // onto it at q = 1 is content up to the step's own Nyquist rate, so it
+    // depends on the step; under 2 % at 1 µs).
     assert!(
-        rel(bpfo_aliased, bpfo_clean) < 0.02,
+        rel(bpfo_aliased, bpfo_clean) < 0.05,
         "BPFO line {bpfo_aliased} vs {bpfo_clean}"
     );
 }
@@ -393,42 +398,59 @@ fn massless_model_runs_and_sees_the_defect() {
     assert!(defect.max_contact_force_n > healthy.max_contact_force_n);
 }
 
-fn period_of(rpm: f64, amplitude_um: f64) -> (f64, f64) {
-    let f = simulate(
-        &default_case(rpm, amplitude_um, 0.0),
-        &SolverConfig::contract_defaults(),
-    )
-    .unwrap()
-    .features;
-    (f.response_period, f.poincare_spread_um)
-}
-
+/// MODEL.md §8, with e = 0: periodic at 300–1200 rpm with 10 µm and at
+/// 600 rpm with 20 µm; not periodic at 1200 rpm with 20 or 40 µm. The flag
+/// gives these verdicts at the default step (2.5 µs) and at 1 µs, where
+/// its tolerance was first set (`poincare::period_tolerance_relative`).
 #[test]
 fn stroboscopic_section_separates_periodic_from_non_periodic_responses() {
-    // MODEL.md §8, with e = 0: periodic at 300–1200 rpm with 10 µm and at
-    // 600 rpm with 20 µm; not periodic at 1200 rpm with 20 or 40 µm.
-    for (rpm, amp) in [
+    let periodic = [
         (1200.0, 0.0),
         (300.0, 10.0),
         (600.0, 10.0),
         (900.0, 10.0),
         (1200.0, 10.0),
         (600.0, 20.0),
-    ] {
-        let (period, spread) = period_of(rpm, amp);
-        assert_eq!(
-            period, 1.0,
-            "{rpm} rpm, {amp} um: period {period}, spread {spread} um"
-        );
-        assert!(spread < 1e-3, "{rpm} rpm, {amp} um: spread {spread} um");
-    }
-    for amp in [20.0, 40.0] {
-        let (period, spread) = period_of(1200.0, amp);
-        assert_eq!(
-            period, 0.0,
-            "1200 rpm, {amp} um: period {period}, spread {spread} um"
-        );
-        assert!(spread > 1e-3, "1200 rpm, {amp} um: spread {spread} um");
+    ];
+    let non_periodic = [(1200.0, 20.0), (1200.0, 40.0)];
+    let params: Vec<CaseParams> = periodic
+        .iter()
+        .chain(&non_periodic)
+        .map(|&(rpm, amp)| default_case(rpm, amp, 0.0))
+        .collect();
+    let refs: Vec<&CaseParams> = params.iter().collect();
+    let default_step_s = match SolverConfig::contract_defaults().method {
+        Method::Rk4 { step_s } => step_s,
+        Method::Adaptive { .. } => panic!("the default method is RK4"),
+    };
+    assert_eq!(default_step_s, 2.5e-6, "MODEL.md §6");
+    for step_s in [1e-6, default_step_s] {
+        let mut cfg = SolverConfig::contract_defaults();
+        cfg.method = Method::Rk4 { step_s };
+        let results = Workspace::new().simulate_batch(&refs, &cfg);
+        for (k, (&(rpm, amp), r)) in periodic
+            .iter()
+            .chain(&non_periodic)
+            .zip(results)
+            .enumerate()
+        {
+            let r = r.unwrap();
+            let (period, spread) = (r.features.response_period, r.features.poincare_spread_um);
+            let what = format!(
+                "{rpm} rpm, {amp} um, step {step_s:e} s: period {period}, spread {spread} um, \
+                 repeat errors {:.1?}",
+                r.section_repeat_errors
+            );
+            if k < periodic.len() {
+                assert_eq!(period, 1.0, "{what}");
+                // 2.3e-4 µm at most at 1 µs, 1.6e-3 at 2.5 µs (600 rpm, 20 µm).
+                assert!(spread < 3e-3, "{what}");
+            } else {
+                assert_eq!(period, 0.0, "{what}");
+                // 5.3e-3 µm at least, at either step.
+                assert!(spread > 3e-3, "{what}");
+            }
+        }
     }
 }
 

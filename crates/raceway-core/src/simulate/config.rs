@@ -53,10 +53,12 @@ pub struct SolverConfig {
 }
 
 impl SolverConfig {
-    /// MODEL.md §6: RK4 at 1 µs, 0.1 s settle, 1 s record at 20 kHz, q = 10.
+    /// MODEL.md §6: RK4 at 2.5 µs (the cheapest step that holds rms,
+    /// kurtosis and the envelope line to 1e-4 at 300 and 1200 rpm), 0.1 s
+    /// settle, 1 s record at 20 kHz, q = 10.
     pub fn contract_defaults() -> SolverConfig {
         SolverConfig {
-            method: Method::Rk4 { step_s: 1e-6 },
+            method: Method::Rk4 { step_s: 2.5e-6 },
             settle_s: 0.1,
             record_s: 1.0,
             sample_rate_hz: 20_000.0,

@@ -371,6 +371,7 @@ impl Workspace {
                 iterations: eq.iterations,
             },
             section_y_um: recording.section_y_um,
+            section_repeat_errors: recording.periodicity.repeat_errors,
             signals,
             spectrum,
         }

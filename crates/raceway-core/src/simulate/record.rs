@@ -7,7 +7,7 @@
 use crate::error::CaseError;
 use crate::model::batch::InertialBatch;
 use crate::model::bearing::ContactObserver;
-use crate::signal::poincare::{Periodicity, SectionSampler};
+use crate::signal::poincare::{Periodicity, SectionSampler, period_tolerance_relative};
 use crate::solve::integrate::{AdaptiveError, Dopri5, IntegratorStats, Rk4, Tolerances};
 use crate::solve::ode::OdeSystem;
 
@@ -61,6 +61,10 @@ pub(super) fn prepare(params: &CaseParams, config: &SolverConfig) -> Result<Prep
     };
     let plan = RecordPlan {
         section_period_s: 1.0 / params.kinematics().bpfo_hz,
+        section_tolerance_relative: period_tolerance_relative(match config.method {
+            Method::Rk4 { step_s } => Some(step_s),
+            Method::Adaptive { .. } => None,
+        }),
         settle_periods,
         period_s,
         internal_len,
@@ -99,6 +103,7 @@ impl<'a> Sink<'a> {
             section: SectionSampler::new(
                 plan.settle_periods as f64 * plan.period_s,
                 plan.section_period_s,
+                plan.section_tolerance_relative,
             ),
             internal_y,
             internal_x,
@@ -216,6 +221,8 @@ pub(super) struct RecordJob<'a> {
 pub(super) struct RecordPlan {
     /// The forcing period 1/BPFO, s: the Poincaré section's stride.
     pub(super) section_period_s: f64,
+    /// The section's repeat tolerance for this method and step.
+    pub(super) section_tolerance_relative: f64,
     pub(super) settle_periods: u64,
     pub(super) period_s: f64,
     pub(super) internal_len: usize,

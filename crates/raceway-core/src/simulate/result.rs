@@ -65,6 +65,11 @@ pub struct CaseResult {
     /// The stroboscopic Poincaré section: inner-ring y at each BPFO period
     /// of the record, µm (for bifurcation diagrams).
     pub section_y_um: Vec<f64>,
+    /// The section's worst repeat error at 1..=8 forcing periods, relative
+    /// to the ring's peak-to-peak motion (what
+    /// [`crate::signal::poincare::period_tolerance_relative`] bounds; NaN
+    /// where the section is shorter than two periods).
+    pub section_repeat_errors: [f64; crate::signal::poincare::MAX_PERIOD],
     /// Present when [`SolverConfig::keep_signals`].
     pub signals: Option<RecordedSignals>,
     /// Present when [`SolverConfig::keep_spectrum`].

@@ -15,7 +15,7 @@ use raceway_core::{BallModel, CaseSpec, DefectProfile, Method, SolverConfig};
 
 /// Relative tolerance of `method = "adaptive"` when `rtol` is not given.
 /// MODEL.md gives no default; 1e-8 keeps the features of periodic cases
-/// within about 1e-5 of RK4 at 1 µs.
+/// within about 1e-5 of RK4 at 1 µs (BENCHMARKS.md, work-precision).
 pub const DEFAULT_RTOL: f64 = 1e-8;
 
 /// ζ_r of a sensor resonance when `sensor_damping_ratio` is not given
