@@ -5,7 +5,10 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use raceway_core::model::batch::{InertialBatch, LANES};
+use raceway_core::model::batch::InertialBatch;
+
+/// The batch the rhs benchmark evaluates (an AVX2 register's width).
+const LANES: usize = 4;
 use raceway_core::model::equilibrium;
 use raceway_core::model::{InertialBearing, MasslessBearing};
 use raceway_core::signal::features::spectral_features;

@@ -5,7 +5,10 @@
 use std::hint::black_box;
 
 use raceway_core::model::InertialBearing;
-use raceway_core::model::batch::{InertialBatch, LANES};
+use raceway_core::model::batch::InertialBatch;
+
+/// Cases per batch call (an AVX2 register's width).
+const LANES: usize = 4;
 use raceway_core::model::equilibrium;
 use raceway_core::solve::ode::OdeSystem;
 use raceway_core::{BallModel, CaseParams, CaseSpec};

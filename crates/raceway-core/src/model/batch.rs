@@ -20,8 +20,9 @@ use crate::model::defect::DefectProfile;
 use crate::model::defect_path::ContactDepth;
 use crate::solve::ode::OdeSystem;
 
-/// Cases per batch: four lanes fill an AVX2 register (two SSE2 registers).
-pub const LANES: usize = 4;
+/// The widest batch: eight lanes fill an AVX-512 register. The width a CPU
+/// runs is [`crate::Simd::lanes`] (8, 4 or 2).
+pub const MAX_LANES: usize = 8;
 
 /// How a lane's defect depth is found (fixed per case).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -621,6 +622,10 @@ mod tests {
     use crate::model::bearing::ContactObserver;
     use crate::model::defect::DefectProfile;
     use crate::model::params::{CaseParams, CaseSpec};
+
+    /// The lanes of the model-level tests (the recording's tests cover 2, 4
+    /// and 8).
+    const LANES: usize = 4;
 
     fn lane_params() -> [CaseParams; LANES] {
         let mk = |rpm: f64, amp_um: f64, load_n: f64, profile: DefectProfile, e_um: f64| {

@@ -593,6 +593,7 @@ impl OdeSystem for InertialBearing {
         self.common.layout(2 * self.common.n_balls()).2
     }
 
+    #[inline(always)]
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
         dispatch::<Self, false>(self, t_s, y, dy);
     }
@@ -618,6 +619,7 @@ pub trait ContactObserver: OdeSystem {
 }
 
 impl ContactObserver for InertialBearing {
+    #[inline(always)]
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
         dispatch::<Self, true>(self, t_s, y, dy)
     }

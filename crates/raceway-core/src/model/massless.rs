@@ -94,12 +94,14 @@ impl OdeSystem for MasslessBearing {
         self.common.layout(0).2
     }
 
+    #[inline(always)]
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
         dispatch::<Self, false>(self, t_s, y, dy);
     }
 }
 
 impl ContactObserver for MasslessBearing {
+    #[inline(always)]
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
         dispatch::<Self, true>(self, t_s, y, dy)
     }

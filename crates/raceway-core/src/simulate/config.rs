@@ -76,7 +76,7 @@ impl SolverConfig {
     /// Bytes a worker's [`crate::Workspace`] holds while it runs one batch
     /// of cases with these settings (for a memory estimate before a sweep
     /// runs). With N = [`SolverConfig::record_len`] and q N internal samples:
-    /// each case of the batch (L = [`crate::LANES`] for RK4, which is batched;
+    /// each case of the batch (L = [`crate::lanes`] for RK4, which is batched;
     /// 1 for the adaptive method) records ÿ and ẍ at q N samples (16 q N
     /// bytes each), and the decimator's real FFT of length q N holds its
     /// input and half-spectrum (16 q N); the inverse of length N, the
@@ -89,7 +89,7 @@ impl SolverConfig {
         let n = self.record_len() as u64;
         let internal = n * self.oversample as u64;
         let lanes = match self.method {
-            Method::Rk4 { .. } => crate::LANES as u64,
+            Method::Rk4 { .. } => crate::lanes() as u64,
             Method::Adaptive { .. } => 1,
         };
         16 * internal * (lanes + 1) + 96 * n
@@ -270,11 +270,63 @@ pub(super) fn steps_per_period(
     })
 }
 
-/// Which instructions batched cases may use.
+/// Which instructions the recording loops may use. Every level does the
+/// same IEEE operations in the same order (no FMA contraction), so results
+/// do not depend on it; only speed and the batch width do.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Simd {
-    /// The widest this CPU has (AVX2 on x86-64 when present).
+    /// The widest this CPU has (detected at run time).
     Best,
-    /// The build's baseline only (SSE2 on x86-64), for comparisons.
+    /// AVX-512F where the CPU has it (8 cases per batch), else the next
+    /// level down.
+    Avx512,
+    /// AVX2 where the CPU has it (4 cases per batch), else the baseline.
+    Avx2,
+    /// The build's baseline only (SSE2 on x86-64; 2 cases per batch).
     Baseline,
+}
+
+impl Simd {
+    /// The level that runs: the one asked for, capped by what this CPU has
+    /// (never [`Simd::Best`]).
+    pub fn resolve(self) -> Simd {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let avx512 = || std::arch::is_x86_feature_detected!("avx512f");
+            let avx2 = || std::arch::is_x86_feature_detected!("avx2");
+            match self {
+                Simd::Best | Simd::Avx512 if avx512() => Simd::Avx512,
+                Simd::Best | Simd::Avx512 | Simd::Avx2 if avx2() => Simd::Avx2,
+                _ => Simd::Baseline,
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = self;
+            Simd::Baseline
+        }
+    }
+
+    /// Cases per batch at [`Simd::resolve`]'s level: one per f64 lane of a
+    /// register (8 with AVX-512F, 4 with AVX2, 2 on the baseline).
+    pub fn lanes(self) -> usize {
+        match self.resolve() {
+            Simd::Avx512 => 8,
+            Simd::Avx2 => 4,
+            _ => 2,
+        }
+    }
+
+    /// The levels this CPU has, widest first (for tests and benchmarks).
+    pub fn available() -> Vec<Simd> {
+        let mut levels = vec![Simd::Best.resolve()];
+        while *levels.last().expect("one") != Simd::Baseline {
+            let below = match levels.last() {
+                Some(Simd::Avx512) => Simd::Avx2,
+                _ => Simd::Baseline,
+            };
+            levels.push(below.resolve());
+        }
+        levels
+    }
 }

@@ -19,7 +19,7 @@ use realfft::RealFftPlanner;
 use rustfft::FftPlanner;
 
 use crate::error::CaseError;
-use crate::model::batch::{InertialBatch, LANES};
+use crate::model::batch::InertialBatch;
 use crate::model::bearing::{ContactObserver, InertialBearing, state_scales};
 use crate::model::massless::MasslessBearing;
 use crate::model::params::{BallModel, CaseParams};
@@ -31,8 +31,8 @@ use crate::solve::ode::OdeSystem;
 
 pub use config::{Method, Simd, SolverConfig};
 use record::{
-    Prepared, RecordJob, Recording, Sink, prepare, record_adaptive, record_rk4,
-    record_rk4_batch_dispatch,
+    Prepared, RecordJob, Recording, Sink, prepare, record_adaptive, record_rk4_batch_dispatch,
+    record_rk4_dispatch,
 };
 pub use result::{CaseResult, EquilibriumSummary, RecordedSignals, SolverStats, SpectrumOutput};
 
@@ -107,8 +107,9 @@ impl Workspace {
     /// Runs several cases with one solver configuration and returns their
     /// results in order: each exactly as [`Workspace::simulate`] would
     /// (bitwise the same features), but fixed-step cases of the inertial
-    /// model with the same ball count go through the integrator
-    /// [`LANES`] (or, for a remainder, two) at a time, one per SIMD lane
+    /// model with the same ball count and state layout go through the
+    /// integrator [`Simd::lanes`] at a time (8 with AVX-512F, 4 with AVX2,
+    /// 2 on the baseline; a remainder in halves), one per SIMD lane
     /// ([`crate::model::batch`]), which is
     /// several times cheaper per case. Whatever cannot be batched (the
     /// adaptive method, massless balls, a short group) runs one by one.
@@ -152,18 +153,27 @@ impl Workspace {
                 None => groups.push((shape, vec![i])),
             }
         }
+        // Full batches of the level's width, then the remainder in halves
+        // (a part-filled register is still cheaper per case than one case
+        // at a time), then at most one case alone.
+        let width = self.simd.lanes();
         for (_, ids) in groups {
-            let mut chunks = ids.chunks_exact(LANES);
-            for chunk in &mut chunks {
-                self.record_lanes::<LANES>(chunk, cases, config, &prepared, &mut out);
+            let mut rest = &ids[..];
+            for lanes in [8, 4, 2] {
+                if lanes > width {
+                    continue;
+                }
+                let mut chunks = rest.chunks_exact(lanes);
+                for chunk in &mut chunks {
+                    match lanes {
+                        8 => self.record_lanes::<8>(chunk, cases, config, &prepared, &mut out),
+                        4 => self.record_lanes::<4>(chunk, cases, config, &prepared, &mut out),
+                        _ => self.record_lanes::<2>(chunk, cases, config, &prepared, &mut out),
+                    }
+                }
+                rest = chunks.remainder();
             }
-            // A remainder of two or three: two lanes (half a register, still
-            // cheaper per case than one at a time), then at most one alone.
-            let mut pairs = chunks.remainder().chunks_exact(2);
-            for pair in &mut pairs {
-                self.record_lanes::<2>(pair, cases, config, &prepared, &mut out);
-            }
-            single.extend_from_slice(pairs.remainder());
+            single.extend_from_slice(rest);
         }
         for i in single {
             let p = prepared[i].as_ref().expect("prepared");
@@ -398,7 +408,9 @@ impl Workspace {
             model.sensor_gain(),
         );
         let stats = match (config.method, steps_per_sample) {
-            (Method::Rk4 { .. }, Some(m)) => record_rk4(model, y0, m, plan, guard, &mut sink)?,
+            (Method::Rk4 { .. }, Some(m)) => {
+                record_rk4_dispatch(self.simd, model, y0, m, plan, guard, &mut sink)?
+            }
             (Method::Adaptive { rtol }, _) => {
                 let atol = state_scales(params).into_iter().map(|s| s * rtol).collect();
                 record_adaptive(model, y0, Tolerances { rtol, atol }, plan, guard, &mut sink)?
@@ -462,9 +474,11 @@ mod tests {
         }
     }
 
-    /// Batched cases are bitwise the cases run alone, on both instruction
-    /// sets, for lanes that differ in speed, defect, load and profile, with
-    /// a short tail, a massless case and a case that cannot start.
+    /// Batched cases are bitwise the cases run alone, on every instruction
+    /// set this CPU has (each with its own width: 8, 4, 2 lanes, and the
+    /// remainder in halves), for lanes that differ in speed, defect, load
+    /// and profile, with a massless case, a nine-ball case and a case that
+    /// cannot start; a case alone is bitwise the same on every set.
     #[test]
     fn a_batch_is_bitwise_its_cases_run_alone() {
         let mut flat = CaseSpec::paper_table1(700.0);
@@ -483,16 +497,41 @@ mod tests {
             CaseParams::new(nine).unwrap(),
             case(2500.0, 5.0, 1500.0),
             case(600.0, 10.0, 800.0),
+            // Enough seven-ball rigid cases for 8 + 4 + 2 + 1 (AVX-512),
+            // 4 + 4 + 4 + 2 + 1 (AVX2), 2 × 7 + 1 (baseline).
+            case(450.0, 10.0, 1000.0),
+            case(750.0, 15.0, 1200.0),
+            case(1050.0, 0.0, 700.0),
+            case(1350.0, 25.0, 1000.0),
+            case(1500.0, 10.0, 3000.0),
+            case(1650.0, 5.0, 900.0),
+            case(1800.0, 30.0, 1000.0),
+            case(2000.0, 10.0, 400.0),
+            case(350.0, 20.0, 1000.0),
         ];
         let refs: Vec<&CaseParams> = cases.iter().collect();
         let config = short_config();
-        let alone: Vec<_> = cases.iter().map(|p| simulate(p, &config)).collect();
-        for simd in [Simd::Best, Simd::Baseline] {
+        let alone_on = |simd: Simd| -> Vec<_> {
+            let mut ws = Workspace::new();
+            ws.set_simd(simd);
+            cases.iter().map(|p| ws.simulate(p, &config)).collect()
+        };
+        let alone = alone_on(Simd::Baseline);
+        let levels = Simd::available();
+        assert_eq!(levels.last(), Some(&Simd::Baseline));
+        for simd in levels {
+            for (i, (a, b)) in alone.iter().zip(&alone_on(simd)).enumerate() {
+                assert_same(a, b, &format!("case {i} alone with {simd:?}"));
+            }
             let mut ws = Workspace::new();
             ws.set_simd(simd);
             let batched = ws.simulate_batch(&refs, &config);
             for (i, (a, b)) in alone.iter().zip(&batched).enumerate() {
-                assert_same(a, b, &format!("case {i} with {simd:?}"));
+                assert_same(
+                    a,
+                    b,
+                    &format!("case {i} with {simd:?} ({} lanes)", simd.lanes()),
+                );
             }
         }
         // Samples reuse k1: one evaluation per sample and three per

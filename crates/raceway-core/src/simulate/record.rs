@@ -294,6 +294,9 @@ impl Guard {
     }
 }
 
+/// The RK4 recording loop of one case (inlined into each instruction set's
+/// build, see [`record_rk4_dispatch`]).
+#[inline(always)]
 pub(super) fn record_rk4<M: OdeSystem + ContactObserver>(
     model: &M,
     y0: &[f64],
@@ -455,7 +458,7 @@ pub(super) fn record_rk4_batch<const L: usize>(
 /// [`record_rk4_batch`] compiled for AVX2 (four lanes fill a register).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-pub(super) fn record_rk4_batch_avx2<const L: usize>(
+fn record_rk4_batch_avx2<const L: usize>(
     batch: &InertialBatch<L>,
     preps: [&Prepared; L],
     steps_per_sample: u64,
@@ -464,10 +467,22 @@ pub(super) fn record_rk4_batch_avx2<const L: usize>(
     record_rk4_batch(batch, preps, steps_per_sample, sinks)
 }
 
-/// [`record_rk4_batch`] with AVX2 where the CPU has it (detected at run
-/// time; the build targets the x86-64 baseline) and `simd` allows it, else
-/// the baseline code. Both do the same IEEE operations (no FMA
-/// contraction), so the results do not depend on which runs.
+/// [`record_rk4_batch`] compiled for AVX-512F (eight lanes fill a register).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn record_rk4_batch_avx512<const L: usize>(
+    batch: &InertialBatch<L>,
+    preps: [&Prepared; L],
+    steps_per_sample: u64,
+    sinks: &mut [Sink<'_>],
+) -> [Result<IntegratorStats, CaseError>; L] {
+    record_rk4_batch(batch, preps, steps_per_sample, sinks)
+}
+
+/// [`record_rk4_batch`] built for `simd`'s level on this CPU (detected at
+/// run time; the build targets the x86-64 baseline). Every level does the
+/// same IEEE operations (no FMA contraction), so the results do not depend
+/// on which runs.
 pub(super) fn record_rk4_batch_dispatch<const L: usize>(
     simd: Simd,
     batch: &InertialBatch<L>,
@@ -475,15 +490,72 @@ pub(super) fn record_rk4_batch_dispatch<const L: usize>(
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
 ) -> [Result<IntegratorStats, CaseError>; L] {
-    #[cfg(target_arch = "x86_64")]
-    if simd == Simd::Best && std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: `record_rk4_batch_avx2` only requires AVX2, which the
-        // CPU was just found to support.
+    match simd.resolve() {
+        // SAFETY: `resolve` returns Avx512 only when the CPU has AVX-512F.
+        #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        return unsafe { record_rk4_batch_avx2(batch, preps, steps_per_sample, sinks) };
+        Simd::Avx512 => unsafe { record_rk4_batch_avx512(batch, preps, steps_per_sample, sinks) },
+        // SAFETY: `resolve` returns Avx2 only when the CPU has AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unsafe_code)]
+        Simd::Avx2 => unsafe { record_rk4_batch_avx2(batch, preps, steps_per_sample, sinks) },
+        _ => record_rk4_batch(batch, preps, steps_per_sample, sinks),
     }
-    let _ = simd;
-    record_rk4_batch(batch, preps, steps_per_sample, sinks)
+}
+
+/// [`record_rk4`] compiled for AVX2: a lone case's ball loops (structure of
+/// arrays over 16-element buffers) vectorise four wide.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn record_rk4_avx2<M: OdeSystem + ContactObserver>(
+    model: &M,
+    y0: &[f64],
+    steps_per_sample: u64,
+    plan: &RecordPlan,
+    guard: &Guard,
+    sink: &mut Sink<'_>,
+) -> Result<IntegratorStats, CaseError> {
+    record_rk4(model, y0, steps_per_sample, plan, guard, sink)
+}
+
+/// [`record_rk4`] compiled for AVX-512F (ball loops eight wide).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn record_rk4_avx512<M: OdeSystem + ContactObserver>(
+    model: &M,
+    y0: &[f64],
+    steps_per_sample: u64,
+    plan: &RecordPlan,
+    guard: &Guard,
+    sink: &mut Sink<'_>,
+) -> Result<IntegratorStats, CaseError> {
+    record_rk4(model, y0, steps_per_sample, plan, guard, sink)
+}
+
+/// [`record_rk4`] built for `simd`'s level on this CPU, as
+/// [`record_rk4_batch_dispatch`]; the results do not depend on the level.
+pub(super) fn record_rk4_dispatch<M: OdeSystem + ContactObserver>(
+    simd: Simd,
+    model: &M,
+    y0: &[f64],
+    steps_per_sample: u64,
+    plan: &RecordPlan,
+    guard: &Guard,
+    sink: &mut Sink<'_>,
+) -> Result<IntegratorStats, CaseError> {
+    match simd.resolve() {
+        // SAFETY: `resolve` returns Avx512 only when the CPU has AVX-512F.
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unsafe_code)]
+        Simd::Avx512 => unsafe {
+            record_rk4_avx512(model, y0, steps_per_sample, plan, guard, sink)
+        },
+        // SAFETY: `resolve` returns Avx2 only when the CPU has AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unsafe_code)]
+        Simd::Avx2 => unsafe { record_rk4_avx2(model, y0, steps_per_sample, plan, guard, sink) },
+        _ => record_rk4(model, y0, steps_per_sample, plan, guard, sink),
+    }
 }
 
 pub(super) fn record_adaptive<M: OdeSystem + ContactObserver>(

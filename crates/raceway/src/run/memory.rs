@@ -11,7 +11,6 @@
 //! [`Workspace`]: raceway_core::Workspace
 
 use anyhow::{Result, bail};
-use raceway_core::LANES;
 
 use crate::run::schedule::reorder_window;
 use crate::sweep::Sweep;
@@ -41,7 +40,7 @@ pub struct MemoryEstimate {
 pub fn estimate(sweep: &Sweep, threads: usize) -> MemoryEstimate {
     let threads = threads.max(1).min(sweep.case_count.max(1));
     let results_in_flight =
-        (reorder_window(threads) + threads * LANES).min(sweep.case_count) as u64;
+        (reorder_window(threads) + threads * raceway_core::lanes()).min(sweep.case_count) as u64;
     let workspace_bytes = sweep.memory.workspace_bytes;
     let result_bytes = sweep.memory.result_bytes;
     let peak_bytes = BASE_BYTES

@@ -9,7 +9,7 @@
 //!
 //! Scheduling: each worker (one per pool thread, each with its own solver
 //! [`Workspace`] so FFT plans are reused) takes the next batch of the
-//! schedule (see `schedule::batches`: `LANES` consecutive cases, fewer in the
+//! schedule (see `schedule::batches`: `raceway_core::lanes()` consecutive cases, fewer in the
 //! tail) from a shared counter and runs it with
 //! [`Workspace::simulate_batch`] (fixed-step cases share SIMD lanes), so
 //! cases start in id order and a worker that finishes early starts the next
@@ -160,7 +160,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         .build()
         .context("starting the worker threads")?;
     let schedule = Schedule {
-        batches: batches(total, threads),
+        batches: batches(total, threads, raceway_core::lanes()),
         next: AtomicUsize::new(0),
         abort: AtomicBool::new(false),
         written: Mutex::new(0),

@@ -4,24 +4,24 @@
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Condvar, Mutex};
 
-use raceway_core::LANES;
-
 /// Most cases a worker may be ahead of the oldest unwritten one.
 pub fn reorder_window(threads: usize) -> usize {
     (16 * threads).max(64)
 }
 
 /// The batches of a run of `total` cases on `threads` threads, as
-/// (start, end) positions in the to-do list: full batches of [`LANES`],
-/// then the tail (what is left of a whole round of `LANES × threads`) split
+/// (start, end) positions in the to-do list: full batches of `lanes` (the
+/// CPU's batch width, [`raceway_core::lanes`]), then the tail (what is left
+/// of a whole round of `lanes × threads`) split
 /// into one near-equal batch per thread, so that the last cases spread
 /// over every thread instead of leaving one to finish alone.
-pub(super) fn batches(total: usize, threads: usize) -> Vec<(usize, usize)> {
-    let round = LANES * threads.max(1);
+pub(super) fn batches(total: usize, threads: usize, lanes: usize) -> Vec<(usize, usize)> {
+    let lanes = lanes.max(1);
+    let round = lanes * threads.max(1);
     let tail = total % round;
     let full = total - tail;
-    let mut out: Vec<(usize, usize)> = (0..full / LANES)
-        .map(|b| (b * LANES, (b + 1) * LANES))
+    let mut out: Vec<(usize, usize)> = (0..full / lanes)
+        .map(|b| (b * lanes, (b + 1) * lanes))
         .collect();
     let parts = threads.max(1).min(tail);
     let mut start = full;
@@ -79,35 +79,41 @@ mod tests {
     /// the tail are full; the tail has one batch per thread (or per case).
     #[test]
     fn batches_cover_the_ids_and_split_the_tail_over_the_threads() {
-        for (total, threads) in [
-            (0, 2),
-            (1, 2),
-            (7, 2),
-            (36, 2),
-            (37, 3),
-            (1000, 8),
-            (5, 16),
-            (36, 1),
-        ] {
-            let b = batches(total, threads);
-            let mut next = 0;
-            for &(start, end) in &b {
-                assert_eq!(start, next, "{total} on {threads}: {b:?}");
-                assert!(end > start && end - start <= LANES, "{b:?}");
-                next = end;
+        for lanes in [2, 4, 8] {
+            for (total, threads) in [
+                (0, 2),
+                (1, 2),
+                (7, 2),
+                (36, 2),
+                (37, 3),
+                (1000, 8),
+                (5, 16),
+                (36, 1),
+            ] {
+                let b = batches(total, threads, lanes);
+                let mut next = 0;
+                for &(start, end) in &b {
+                    assert_eq!(start, next, "{total} on {threads}: {b:?}");
+                    assert!(end > start && end - start <= lanes, "{b:?}");
+                    next = end;
+                }
+                assert_eq!(next, total);
+                let tail = total % (lanes * threads);
+                let full = b
+                    .iter()
+                    .filter(|(s, e)| e - s == lanes && *e <= total - tail)
+                    .count();
+                assert_eq!(full, (total - tail) / lanes);
+                assert_eq!(b.len() - full, threads.min(tail));
             }
-            assert_eq!(next, total);
-            let tail = total % (LANES * threads);
-            let full = b
-                .iter()
-                .filter(|(s, e)| e - s == LANES && *e <= total - tail)
-                .count();
-            assert_eq!(full, (total - tail) / LANES);
-            assert_eq!(b.len() - full, threads.min(tail));
         }
-        let sizes: Vec<usize> = batches(36, 2).iter().map(|(s, e)| e - s).collect();
+        let sizes: Vec<usize> = batches(36, 2, 4).iter().map(|(s, e)| e - s).collect();
         assert_eq!(sizes, [4, 4, 4, 4, 4, 4, 4, 4, 2, 2]);
-        let sizes: Vec<usize> = batches(41, 3).iter().map(|(s, e)| e - s).collect();
+        let sizes: Vec<usize> = batches(41, 3, 4).iter().map(|(s, e)| e - s).collect();
         assert_eq!(sizes, [4, 4, 4, 4, 4, 4, 4, 4, 4, 2, 2, 1]);
+        let sizes: Vec<usize> = batches(64, 2, 8).iter().map(|(s, e)| e - s).collect();
+        assert_eq!(sizes, [8; 8]);
+        let sizes: Vec<usize> = batches(36, 2, 8).iter().map(|(s, e)| e - s).collect();
+        assert_eq!(sizes, [8, 8, 8, 8, 2, 2]);
     }
 }
