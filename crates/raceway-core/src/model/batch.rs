@@ -15,9 +15,10 @@
 
 use std::cell::Cell;
 
-use crate::model::bearing::{ContactObserver, InertialBearing, SMALL_BALLS, pos_pow15};
+use crate::model::bearing::{ContactObserver, InertialBearing, SMALL_BALLS};
 use crate::model::defect::DefectProfile;
 use crate::model::defect_path::ContactDepth;
+use crate::model::lanes::V;
 use crate::solve::ode::OdeSystem;
 
 /// The widest batch: eight lanes fill an AVX-512 register. The width a CPU
@@ -519,100 +520,6 @@ impl<const L: usize> OdeSystem for InertialBatch<L> {
     #[inline(always)]
     fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
         self.evaluate::<false>(t_s, y, dy);
-    }
-}
-
-/// L lanes of f64 with element-wise IEEE arithmetic: each operation is one
-/// short loop, which the compiler turns into SIMD instructions.
-#[derive(Clone, Copy, Debug)]
-struct V<const L: usize>([f64; L]);
-
-macro_rules! lane_op {
-    ($trait:ident, $method:ident, $op:tt) => {
-        impl<const L: usize> std::ops::$trait for V<L> {
-            type Output = V<L>;
-            #[inline(always)]
-            fn $method(self, other: V<L>) -> V<L> {
-                self.zip_with(other, |a, b| a $op b)
-            }
-        }
-    };
-}
-lane_op!(Add, add, +);
-lane_op!(Sub, sub, -);
-lane_op!(Mul, mul, *);
-
-impl<const L: usize> std::ops::Neg for V<L> {
-    type Output = V<L>;
-    /// IEEE negation (a sign flip, as the scalar `-x`).
-    #[inline(always)]
-    fn neg(self) -> V<L> {
-        self.map(|x| -x)
-    }
-}
-
-impl<const L: usize> V<L> {
-    /// `x` in every lane.
-    #[inline(always)]
-    fn splat(x: f64) -> V<L> {
-        V([x; L])
-    }
-
-    /// `f` of each lane: one short loop, which the compiler vectorises.
-    #[inline(always)]
-    fn map(self, f: impl Fn(f64) -> f64) -> V<L> {
-        let mut out = self.0;
-        for o in &mut out {
-            *o = f(*o);
-        }
-        V(out)
-    }
-
-    /// `f` of each pair of lanes.
-    #[inline(always)]
-    fn zip_with(self, other: V<L>, f: impl Fn(f64, f64) -> f64) -> V<L> {
-        let mut out = self.0;
-        for (o, &b) in out.iter_mut().zip(&other.0) {
-            *o = f(*o, b);
-        }
-        V(out)
-    }
-
-    /// Element-wise division.
-    #[inline(always)]
-    fn div(self, other: V<L>) -> V<L> {
-        self.zip_with(other, |a, b| a / b)
-    }
-
-    /// Element-wise [`crate::trig::round_small`].
-    #[inline(always)]
-    fn round_small(self) -> V<L> {
-        self.map(crate::trig::round_small)
-    }
-
-    /// `self` where `a == b`, else 0, element-wise.
-    #[inline(always)]
-    fn where_equal(self, a: V<L>, b: V<L>) -> V<L> {
-        let equal = a.zip_with(b, |a, b| if a == b { 1.0 } else { 0.0 });
-        self.zip_with(equal, |v, e| if e == 1.0 { v } else { 0.0 })
-    }
-
-    /// Element-wise |x|.
-    #[inline(always)]
-    fn abs(self) -> V<L> {
-        self.map(f64::abs)
-    }
-
-    /// Element-wise [`f64::max`].
-    #[inline(always)]
-    fn max(self, other: V<L>) -> V<L> {
-        self.zip_with(other, f64::max)
-    }
-
-    /// Element-wise ⟨δ⟩^{3/2}, as [`pos_pow15`].
-    #[inline(always)]
-    fn pos_pow15(self) -> V<L> {
-        self.map(pos_pow15)
     }
 }
 

@@ -9,6 +9,7 @@
 //! `[u_1 … u_n]` and `[u̇_1 … u̇_n]`; x, y locate the inner-ring centre, u_j is
 //! ball j's radial displacement outwards from its centred position.
 
+pub(crate) use crate::model::lanes::pos_pow15;
 use std::cell::Cell;
 use std::f64::consts::PI;
 
@@ -244,16 +245,6 @@ impl BearingCommon {
         };
         self.trig_cache.set((f64::NAN, [0.0; 4]));
     }
-}
-
-/// ⟨δ⟩^{3/2}: δ√δ for δ > 0, else 0. Branch-free: contacts open and close
-/// unpredictably, and a mispredicted branch costs more than the sqrt. The
-/// select `δ > 0 ? δ : 0` is one `maxpd` (NaN gives 0, as `f64::max` does,
-/// and so does −0, whose square-root product is +0 either way).
-#[inline(always)]
-pub(crate) fn pos_pow15(delta_m: f64) -> f64 {
-    let d = if delta_m > 0.0 { delta_m } else { 0.0 };
-    d * d.sqrt()
 }
 
 /// The 2 + n_b DOF model with ball inertia (MODEL.md §5).

@@ -6,7 +6,8 @@
 //! trait it implements), [`crate::error`], the private `trig` kernels.
 //! Knows nothing of integrators, sampling or spectra.
 //!
-//! Inside, imports run one way: `kinematics`, `hertz`, `defect` are leaves;
+//! Inside, imports run one way: `kinematics`, `hertz`, `defect`, `lanes` (element-wise SIMD values) are
+//! leaves;
 //! `defect_path` tabulates a `defect`'s ball-centre path; `housing` (the
 //! mount and the sensor's laws) is a leaf; `defect_site` places the defect
 //! of a case; `invariants` (energy, momentum) reads `bearing`;
@@ -23,6 +24,7 @@ pub mod hertz;
 pub mod housing;
 mod invariants;
 pub mod kinematics;
+pub(crate) mod lanes;
 mod literal_tests;
 pub mod massless;
 pub mod params;

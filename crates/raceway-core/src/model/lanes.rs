@@ -1,0 +1,110 @@
+//! L lanes of f64 as one value, with element-wise IEEE arithmetic that
+//! the compiler turns into SIMD: the cases of a batch
+//! ([`crate::model::batch`]) or the balls of one case
+//! ([`crate::model::bearing`]). Each lane does exactly the scalar
+//! operation, so lane l of a result is bitwise the scalar result on lane l
+//! of the inputs. A leaf.
+
+/// ⟨δ⟩^{3/2}: δ√δ for δ > 0, else 0. Branch-free: contacts open and close
+/// unpredictably, and a mispredicted branch costs more than the sqrt. The
+/// select `δ > 0 ? δ : 0` is one `maxpd` (NaN gives 0, as `f64::max` does,
+/// and so does −0, whose square-root product is +0 either way).
+#[inline(always)]
+pub(crate) fn pos_pow15(delta_m: f64) -> f64 {
+    let d = if delta_m > 0.0 { delta_m } else { 0.0 };
+    d * d.sqrt()
+}
+
+/// L lanes of f64 with element-wise IEEE arithmetic: each operation is one
+/// short loop, which the compiler turns into SIMD instructions.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct V<const L: usize>(pub(crate) [f64; L]);
+
+macro_rules! lane_op {
+    ($trait:ident, $method:ident, $op:tt) => {
+        impl<const L: usize> std::ops::$trait for V<L> {
+            type Output = V<L>;
+            #[inline(always)]
+            fn $method(self, other: V<L>) -> V<L> {
+                self.zip_with(other, |a, b| a $op b)
+            }
+        }
+    };
+}
+lane_op!(Add, add, +);
+lane_op!(Sub, sub, -);
+lane_op!(Mul, mul, *);
+
+impl<const L: usize> std::ops::Neg for V<L> {
+    type Output = V<L>;
+    /// IEEE negation (a sign flip, as the scalar `-x`).
+    #[inline(always)]
+    fn neg(self) -> V<L> {
+        self.map(|x| -x)
+    }
+}
+
+impl<const L: usize> V<L> {
+    /// `x` in every lane.
+    #[inline(always)]
+    pub(crate) fn splat(x: f64) -> V<L> {
+        V([x; L])
+    }
+
+    /// `f` of each lane: one short loop, which the compiler vectorises.
+    #[inline(always)]
+    pub(crate) fn map(self, f: impl Fn(f64) -> f64) -> V<L> {
+        let mut out = self.0;
+        for o in &mut out {
+            *o = f(*o);
+        }
+        V(out)
+    }
+
+    /// `f` of each pair of lanes.
+    #[inline(always)]
+    pub(crate) fn zip_with(self, other: V<L>, f: impl Fn(f64, f64) -> f64) -> V<L> {
+        let mut out = self.0;
+        for (o, &b) in out.iter_mut().zip(&other.0) {
+            *o = f(*o, b);
+        }
+        V(out)
+    }
+
+    /// Element-wise division.
+    #[inline(always)]
+    pub(crate) fn div(self, other: V<L>) -> V<L> {
+        self.zip_with(other, |a, b| a / b)
+    }
+
+    /// Element-wise [`crate::trig::round_small`].
+    #[inline(always)]
+    pub(crate) fn round_small(self) -> V<L> {
+        self.map(crate::trig::round_small)
+    }
+
+    /// `self` where `a == b`, else 0, element-wise.
+    #[inline(always)]
+    pub(crate) fn where_equal(self, a: V<L>, b: V<L>) -> V<L> {
+        let equal = a.zip_with(b, |a, b| if a == b { 1.0 } else { 0.0 });
+        self.zip_with(equal, |v, e| if e == 1.0 { v } else { 0.0 })
+    }
+
+    /// Element-wise |x|.
+    #[inline(always)]
+    pub(crate) fn abs(self) -> V<L> {
+        self.map(f64::abs)
+    }
+
+    /// Element-wise [`f64::max`].
+    #[inline(always)]
+    pub(crate) fn max(self, other: V<L>) -> V<L> {
+        self.zip_with(other, f64::max)
+    }
+
+    /// Element-wise ⟨δ⟩^{3/2}, as [`pos_pow15`].
+    #[inline(always)]
+    pub(crate) fn pos_pow15(self) -> V<L> {
+        self.map(pos_pow15)
+    }
+}
