@@ -293,7 +293,8 @@ pub(crate) const SMALL_BALLS: usize = 16;
 /// Balls per chunk of a lone case's contact loop: eight f64 fill an
 /// AVX-512 register. Both capacities are multiples of it.
 const BALL_LANES: usize = 8;
-const _: () = assert!(SMALL_BALLS % BALL_LANES == 0 && MAX_BALLS % BALL_LANES == 0);
+const _: () =
+    assert!(SMALL_BALLS.is_multiple_of(BALL_LANES) && MAX_BALLS.is_multiple_of(BALL_LANES));
 
 /// One evaluation's per-ball scratch on the stack: directions, defect
 /// depths and the contact force components on the ring (and, with a
