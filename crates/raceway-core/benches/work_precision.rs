@@ -10,18 +10,19 @@
 //! Then the cost of the default case against `record_s` (0.25, 0.5, 1,
 //! 2 s; settle 0.1 s), which must grow linearly.
 //!
-//! Then the cost per case of fixed-step cases run four at a time
-//! (`Workspace::simulate_batch`, one case per SIMD lane: 1200, 300, 900 and
-//! 600 rpm), with the widest instructions the CPU has and with the x86-64
-//! baseline, against the same four run one by one. Batched results are
-//! bitwise the one-by-one results, so the error columns above hold.
+//! Then the cost per case of eight fixed-step cases (`BATCH_SPEEDS_RPM`)
+//! batched (`Workspace::simulate_batch`, one case per SIMD lane) at each
+//! instruction set the CPU has (AVX-512F: 8 lanes, AVX2: 4, baseline: 2),
+//! and one by one with the same instructions. Batched results are bitwise
+//! the one-by-one results, so the error columns above hold.
 //!
-//! Then the cost of the signal path (MODEL.md §9) and of each defect
-//! location (§4), batched at the contract's 1 µs step: the same four speeds
-//! on a rigid housing recording the inner ring, on the default pedestal
-//! recording the housing, and on the pedestal through a 5 kHz sensor; and
-//! an outer-race, inner-ring and ball defect on the ball-centre path
-//! against the paper's literal profile.
+//! Then the cost of the signal path (MODEL.md §9), of each defect location
+//! (§4) and of the other ball models, batched with the best instructions
+//! at the default 2.5 µs step: the same eight speeds on a rigid housing
+//! recording the inner ring, on the default pedestal recording the housing,
+//! and on the pedestal through a 5 kHz sensor; an outer-race, inner-ring
+//! and ball defect on the ball-centre path against the paper's literal
+//! profile; massless balls; 20 balls.
 //!
 //! Arguments: `--quick` (one repeat), `batch` (only the batch table),
 //! `signal` (only the signal-path table).
@@ -97,7 +98,7 @@ type Variant = fn(&mut CaseSpec);
 fn signal_path_table(repeats: usize) {
     use raceway_core::model::defect::{DefectLocation, DefectPath};
     use raceway_core::model::params::{Housing, Pedestal, RecordedBody, Sensor};
-    let variants: [(&str, Variant); 7] = [
+    let variants: [(&str, Variant); 9] = [
         (
             "rigid housing, inner-ring signal (outer defect, ball path)",
             |_| {},
@@ -124,13 +125,16 @@ fn signal_path_table(repeats: usize) {
             s.defect_location = DefectLocation::Ball
         }),
         ("healthy", |s| s.defect_amplitude_m = 0.0),
+        ("massless balls", |s| {
+            s.balls = raceway_core::BallModel::Massless
+        }),
+        ("20 balls", |s| s.n_balls = 20),
     ];
-    let mut cfg = SolverConfig::contract_defaults();
-    cfg.method = Method::Rk4 { step_s: 1e-6 };
+    let cfg = SolverConfig::contract_defaults();
     let cases: Vec<Vec<CaseParams>> = variants
         .iter()
         .map(|(_, change)| {
-            [1200.0, 300.0, 900.0, 600.0]
+            BATCH_SPEEDS_RPM
                 .iter()
                 .map(|&rpm| {
                     let mut s = CaseSpec::paper_table1(rpm);
@@ -167,7 +171,8 @@ fn signal_path_table(repeats: usize) {
     };
     println!();
     println!(
-        "| case (1200, 300, 900, 600 rpm; RK4 1 µs; median of {rounds} interleaved rounds) | batch of 4 (best SIMD), ms per case | × the first | one by one, ms per case | × the first |"
+        "| case (8 speeds, 300–1350 rpm; RK4 2.5 µs; median of {rounds} interleaved rounds) | batched ({} lanes), ms per case | × the first | one by one, ms per case | × the first |",
+        Simd::Best.lanes()
     );
     println!("|---|---|---|---|---|");
     for (v, (name, _)) in variants.iter().enumerate() {
@@ -181,116 +186,60 @@ fn signal_path_table(repeats: usize) {
     }
 }
 
-/// Cost per case of four fixed-step cases run as one batch.
+/// The eight speeds of the batch tables: one full AVX-512 batch, two AVX2
+/// batches, four baseline ones.
+const BATCH_SPEEDS_RPM: [f64; 8] = [1200.0, 300.0, 900.0, 600.0, 1050.0, 450.0, 750.0, 1350.0];
+
+/// Cost per case of eight fixed-step cases run batched at each instruction
+/// set this CPU has (8, 4 or 2 lanes) and one by one (a lone case, with the
+/// same instructions), rounds interleaved.
 fn batch_table(repeats: usize) {
-    let cases: Vec<CaseParams> = [1200.0, 300.0, 900.0, 600.0]
+    let cases: Vec<CaseParams> = BATCH_SPEEDS_RPM
         .iter()
         .map(|&rpm| CaseParams::new(CaseSpec::paper_table1(rpm)).expect("defaults are valid"))
         .collect();
     let refs: Vec<&CaseParams> = cases.iter().collect();
+    let rounds = repeats.max(3);
     println!();
     println!(
-        "| RK4 step | rhs evals per case | one by one, ms per case | batch of 4 (best SIMD), ms per case | batch of 4 (baseline), ms per case | speed-up (best) | ns per case-evaluation, one by one / batched (best) |"
+        "| RK4 step | instructions | lanes | batched, ms per case | one by one, ms per case | one by one ÷ batched | ns per case-evaluation, batched / one by one |"
     );
     println!("|---|---|---|---|---|---|---|");
-    for step_s in [1e-6, 1.25e-6, 2.5e-6] {
+    for step_s in [1e-6, 2.5e-6] {
         let mut cfg = SolverConfig::contract_defaults();
         cfg.method = Method::Rk4 { step_s };
-        let time = |f: &mut dyn FnMut()| {
-            let mut times = Vec::new();
-            for _ in 0..repeats {
-                let t = Instant::now();
-                f();
-                times.push(t.elapsed().as_secs_f64() / refs.len() as f64);
-            }
-            median(times) * 1e3
-        };
-        let mut ws = Workspace::new();
-        let alone = time(&mut || {
-            for p in &refs {
-                ws.simulate(p, &cfg).expect("case runs");
-            }
-        });
-        let mut best = Workspace::new();
+        let levels = Simd::available();
+        let mut batched = vec![Vec::new(); levels.len()];
+        let mut alone = vec![Vec::new(); levels.len()];
         let mut evals = 0;
-        let batched = time(&mut || {
-            let r = best.simulate_batch(&refs, &cfg);
-            evals = r[0].as_ref().expect("case runs").stats.rhs_evals;
-        });
-        let mut base = Workspace::new();
-        base.set_simd(Simd::Baseline);
-        let baseline = time(&mut || {
-            base.simulate_batch(&refs, &cfg);
-        });
+        for _ in 0..rounds {
+            for (k, &simd) in levels.iter().enumerate() {
+                let mut ws = Workspace::new();
+                ws.set_simd(simd);
+                let t = Instant::now();
+                let r = ws.simulate_batch(&refs, &cfg);
+                batched[k].push(t.elapsed().as_secs_f64() * 1e3 / refs.len() as f64);
+                evals = r[0].as_ref().expect("case runs").stats.rhs_evals;
+                let t = Instant::now();
+                for p in &refs {
+                    ws.simulate(p, &cfg).expect("case runs");
+                }
+                alone[k].push(t.elapsed().as_secs_f64() * 1e3 / refs.len() as f64);
+            }
+        }
         // Everything a case costs (integrator, sampling, features) per
         // right-hand-side evaluation.
         let ns = |ms: f64| ms * 1e6 / evals as f64;
-        println!(
-            "| {:.2} µs | {evals} | {alone:.1} | {batched:.1} | {baseline:.1} | {:.2}× | {:.1} / {:.1} |",
-            step_s * 1e6,
-            alone / batched,
-            ns(alone),
-            ns(batched)
-        );
-    }
-}
-
-fn tables(ws: &mut Workspace, methods: &[Method], repeats: usize) {
-    println!(
-        "| case | method | setting | median ms | rhs evals | rel err rms | rel err kurtosis | rel err env_bpfo |"
-    );
-    println!("|---|---|---|---|---|---|---|---|");
-    for rpm in [1200.0, 300.0] {
-        let params = CaseParams::new(CaseSpec::paper_table1(rpm)).expect("defaults are valid");
-        let (reference, _, _) = run(ws, &params, Method::Rk4 { step_s: 0.25e-6 }, 1);
-        for &method in methods {
-            let (f, secs, evals) =
-                match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    run(ws, &params, method, repeats)
-                })) {
-                    Ok(r) => r,
-                    Err(_) => {
-                        println!(
-                            "| {rpm} rpm | {} | {method:?} | failed | | | | |",
-                            method.name()
-                        );
-                        continue;
-                    }
-                };
-            let rel = |a: f64, b: f64| ((a - b) / b).abs();
-            let setting = match method {
-                Method::Rk4 { step_s } => format!("step {:.2} µs", step_s * 1e6),
-                Method::Adaptive { rtol } => format!("rtol {rtol:.0e}"),
-            };
+        for (k, simd) in levels.iter().enumerate() {
+            let (b, a) = (median(batched[k].clone()), median(alone[k].clone()));
             println!(
-                "| {rpm} rpm | {} | {setting} | {:.1} | {evals} | {:.1e} | {:.1e} | {:.1e} |",
-                method.name(),
-                secs * 1e3,
-                rel(f.rms_ms2, reference.rms_ms2),
-                rel(f.kurtosis, reference.kurtosis),
-                rel(f.env_bpfo_amp_ms2sq, reference.env_bpfo_amp_ms2sq),
+                "| {:.2} µs | {simd:?} | {} | {b:.1} | {a:.1} | {:.2}× | {:.1} / {:.1} |",
+                step_s * 1e6,
+                simd.lanes(),
+                a / b,
+                ns(b),
+                ns(a)
             );
         }
-    }
-
-    println!();
-    println!("| record_s | simulated s | median ms | ms per simulated s |");
-    println!("|---|---|---|---|");
-    let params = CaseParams::new(CaseSpec::paper_table1(1200.0)).expect("defaults are valid");
-    for record_s in [0.25, 0.5, 1.0, 2.0] {
-        let mut cfg = SolverConfig::contract_defaults();
-        cfg.record_s = record_s;
-        let mut times = Vec::new();
-        for _ in 0..repeats {
-            let t = Instant::now();
-            ws.simulate(&params, &cfg).expect("case runs");
-            times.push(t.elapsed().as_secs_f64());
-        }
-        let ms = median(times) * 1e3;
-        let simulated = record_s + cfg.settle_s;
-        println!(
-            "| {record_s} | {simulated} | {ms:.1} | {:.1} |",
-            ms / simulated
-        );
     }
 }

@@ -87,8 +87,9 @@ impl Workspace {
         }
     }
 
-    /// Restricts the instructions batched cases may use (the default is
-    /// [`Simd::Best`]); results are the same either way.
+    /// Restricts the instructions the recording loops may use, and so the
+    /// batch width (the default is [`Simd::Best`]); results are bitwise the
+    /// same at every level.
     pub fn set_simd(&mut self, simd: Simd) {
         self.simd = simd;
     }
