@@ -243,3 +243,63 @@ fn batch_table(repeats: usize) {
         }
     }
 }
+
+fn tables(ws: &mut Workspace, methods: &[Method], repeats: usize) {
+    println!(
+        "| case | method | setting | median ms | rhs evals | rel err rms | rel err kurtosis | rel err env_bpfo |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for rpm in [1200.0, 300.0] {
+        let params = CaseParams::new(CaseSpec::paper_table1(rpm)).expect("defaults are valid");
+        let (reference, _, _) = run(ws, &params, Method::Rk4 { step_s: 0.25e-6 }, 1);
+        for &method in methods {
+            let (f, secs, evals) =
+                match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    run(ws, &params, method, repeats)
+                })) {
+                    Ok(r) => r,
+                    Err(_) => {
+                        println!(
+                            "| {rpm} rpm | {} | {method:?} | failed | | | | |",
+                            method.name()
+                        );
+                        continue;
+                    }
+                };
+            let rel = |a: f64, b: f64| ((a - b) / b).abs();
+            let setting = match method {
+                Method::Rk4 { step_s } => format!("step {:.2} µs", step_s * 1e6),
+                Method::Adaptive { rtol } => format!("rtol {rtol:.0e}"),
+            };
+            println!(
+                "| {rpm} rpm | {} | {setting} | {:.1} | {evals} | {:.1e} | {:.1e} | {:.1e} |",
+                method.name(),
+                secs * 1e3,
+                rel(f.rms_ms2, reference.rms_ms2),
+                rel(f.kurtosis, reference.kurtosis),
+                rel(f.env_bpfo_amp_ms2sq, reference.env_bpfo_amp_ms2sq),
+            );
+        }
+    }
+
+    println!();
+    println!("| record_s | simulated s | median ms | ms per simulated s |");
+    println!("|---|---|---|---|");
+    let params = CaseParams::new(CaseSpec::paper_table1(1200.0)).expect("defaults are valid");
+    for record_s in [0.25, 0.5, 1.0, 2.0] {
+        let mut cfg = SolverConfig::contract_defaults();
+        cfg.record_s = record_s;
+        let mut times = Vec::new();
+        for _ in 0..repeats {
+            let t = Instant::now();
+            ws.simulate(&params, &cfg).expect("case runs");
+            times.push(t.elapsed().as_secs_f64());
+        }
+        let ms = median(times) * 1e3;
+        let simulated = record_s + cfg.settle_s;
+        println!(
+            "| {record_s} | {simulated} | {ms:.1} | {:.1} |",
+            ms / simulated
+        );
+    }
+}
