@@ -3,8 +3,12 @@
 //! and a 2 000-case memory sweep instead of 20 000).
 //!
 //! Prints, as medians over repeated runs:
-//! - throughput (cases/s) of `sweeps/doe-example.toml` on 1 thread and on
-//!   all threads, and the parallel efficiency (speed-up / threads);
+//! - the wall time of a `raceway run` process on a one-case sweep at the
+//!   defaults (the paper's case at 1200 rpm, RK4 2.5 µs, 1 s record);
+//! - throughput (cases/s) of a 64-case sweep at the default solver
+//!   settings (8 speeds × 8 loads) and of `sweeps/doe-example.toml`, on 1
+//!   thread and on all threads, and the parallel efficiency (speed-up /
+//!   threads);
 //! - the peak resident memory (`peak_rss_mib` of summary.json) of a
 //!   200-, a 20 000- and a 40 000-case sweep with short records, which must
 //!   not grow with the case count.
@@ -86,22 +90,54 @@ fn main() {
     let dir = tempfile::tempdir().expect("temp dir");
     let doe = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../sweeps/doe-example.toml");
 
-    println!("## Sweep throughput: sweeps/doe-example.toml (36 cases), median of {repeats}\n");
-    println!("| threads | wall s | cases/s |");
-    println!("|---|---|---|");
-    let mut rate = Vec::new();
-    for threads in [1, all_threads] {
-        let walls: Vec<f64> = (0..repeats)
-            .map(|_| run_in_process(&doe, &dir.path().join("doe"), threads))
-            .collect();
-        let wall = median(walls);
-        rate.push(36.0 / wall);
-        println!("| {threads} | {wall:.2} | {:.2} |", 36.0 / wall);
-    }
+    let one = dir.path().join("one-case.toml");
+    std::fs::write(&one, "name = \"one-case\"\n[model]\nspeed_rpm = 1200\n").expect("write");
+    let walls: Vec<f64> = (0..repeats.max(3))
+        .map(|_| run(&one, &dir.path().join("one"), 1).0)
+        .collect();
     println!(
-        "\nparallel efficiency on {all_threads} threads: {:.1} %\n",
-        100.0 * rate[1] / rate[0] / all_threads as f64
+        "## One case: `raceway run` on a one-case sweep at the defaults, whole process, median of {}\n\n{:.1} ms\n",
+        walls.len(),
+        median(walls) * 1e3
     );
+
+    let default_64 = dir.path().join("default-64.toml");
+    std::fs::write(
+        &default_64,
+        "name = \"default-64\"\n[grid]\n\
+         speed_rpm = { start = 300, stop = 1350, num = 8 }\n\
+         load_n = { start = 500, stop = 2250, num = 8 }\n",
+    )
+    .expect("write");
+    for (label, sweep, cases) in [
+        (
+            "a 64-case sweep at the default solver settings",
+            &default_64,
+            64.0,
+        ),
+        ("sweeps/doe-example.toml (36 cases)", &doe, 36.0),
+    ] {
+        println!("## Sweep throughput: {label}, median of {repeats}\n");
+        println!("| threads | wall s | cases/s | ms per case-thread |");
+        println!("|---|---|---|---|");
+        let mut rate = Vec::new();
+        for threads in [1, all_threads] {
+            let walls: Vec<f64> = (0..repeats)
+                .map(|_| run_in_process(sweep, &dir.path().join("tp"), threads))
+                .collect();
+            let wall = median(walls);
+            rate.push(cases / wall);
+            println!(
+                "| {threads} | {wall:.2} | {:.2} | {:.1} |",
+                cases / wall,
+                wall * 1e3 * threads as f64 / cases
+            );
+        }
+        println!(
+            "\nparallel efficiency on {all_threads} threads: {:.1} %\n",
+            100.0 * rate[1] / rate[0] / all_threads as f64
+        );
+    }
 
     // Full: 200, 20 000 and 40 000 cases (the last shows the plateau:
     // the final spectra file buffers one row group of at most 262 144 rows,

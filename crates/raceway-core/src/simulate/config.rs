@@ -330,3 +330,34 @@ impl Simd {
         levels
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn levels_resolve_down_and_widths_follow() {
+        let levels = Simd::available();
+        assert_eq!(levels[0], Simd::Best.resolve());
+        assert_eq!(levels.last(), Some(&Simd::Baseline));
+        // Widest first, each level its own width, none twice.
+        let widths: Vec<usize> = levels.iter().map(|l| l.lanes()).collect();
+        assert!(
+            widths.windows(2).all(|w| w[0] > w[1]),
+            "{levels:?}: {widths:?}"
+        );
+        for level in &levels {
+            assert_eq!(level.resolve(), *level);
+            let expected = match level {
+                Simd::Avx512 => 8,
+                Simd::Avx2 => 4,
+                _ => 2,
+            };
+            assert_eq!(level.lanes(), expected);
+        }
+        assert_eq!(Simd::Baseline.resolve(), Simd::Baseline);
+        assert_eq!(crate::lanes(), Simd::Best.lanes());
+        // Asking for more than the CPU has gives what it has.
+        assert!(Simd::Avx512.lanes() <= Simd::Best.lanes());
+    }
+}
