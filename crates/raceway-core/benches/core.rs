@@ -128,7 +128,7 @@ fn full_case(c: &mut Criterion) {
     let config = SolverConfig::contract_defaults();
     let mut group = c.benchmark_group("case");
     group.sample_size(10);
-    group.bench_function("default_rk4_1us_1.1s_simulated", |b| {
+    group.bench_function("default_rk4_2.5us_1.1s_simulated", |b| {
         b.iter(|| simulate(black_box(&params), &config).unwrap())
     });
     group.finish();
