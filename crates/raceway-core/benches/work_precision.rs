@@ -22,7 +22,7 @@
 //! recording the inner ring, on the default pedestal recording the housing,
 //! and on the pedestal through a 5 kHz sensor; an outer-race, inner-ring
 //! and ball defect on the ball-centre path against the paper's literal
-//! profile; massless balls; 20 balls.
+//! profile; massless balls (not batched: one by one either way); 10 balls.
 //!
 //! Arguments: `--quick` (one repeat), `batch` (only the batch table),
 //! `signal` (only the signal-path table).
@@ -128,7 +128,7 @@ fn signal_path_table(repeats: usize) {
         ("massless balls", |s| {
             s.balls = raceway_core::BallModel::Massless
         }),
-        ("20 balls", |s| s.n_balls = 20),
+        ("10 balls (the most that fit)", |s| s.n_balls = 10),
     ];
     let cfg = SolverConfig::contract_defaults();
     let cases: Vec<Vec<CaseParams>> = variants

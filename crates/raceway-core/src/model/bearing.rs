@@ -9,7 +9,6 @@
 //! `[u_1 … u_n]` and `[u̇_1 … u̇_n]`; x, y locate the inner-ring centre, u_j is
 //! ball j's radial displacement outwards from its centred position.
 
-use crate::model::lanes::V;
 pub(crate) use crate::model::lanes::pos_pow15;
 use std::cell::Cell;
 use std::f64::consts::PI;
@@ -110,9 +109,8 @@ impl BearingCommon {
         if t_cached == t_s {
             return values;
         }
-        // Both angles in two lanes: the same results as two scalar calls.
-        let ([sc, ss], [cc, cs]) =
-            crate::trig::sin_cos_lanes([self.cage_speed_rad_s * t_s, self.shaft_speed_rad_s * t_s]);
+        let (sc, cc) = crate::trig::sin_cos(self.cage_speed_rad_s * t_s);
+        let (ss, cs) = crate::trig::sin_cos(self.shaft_speed_rad_s * t_s);
         let values = [sc, cc, ss, cs];
         self.trig_cache.set((t_s, values));
         values
@@ -289,12 +287,6 @@ impl InertialBearing {
 /// (nearly all deep-groove sizes) use 16-element buffers, larger ones 64.
 /// Zeroing 64-element buffers costs a quarter of an evaluation, measured.
 pub(crate) const SMALL_BALLS: usize = 16;
-
-/// Balls per chunk of a lone case's contact loop: eight f64 fill an
-/// AVX-512 register. Both capacities are multiples of it.
-const BALL_LANES: usize = 8;
-const _: () =
-    assert!(SMALL_BALLS.is_multiple_of(BALL_LANES) && MAX_BALLS.is_multiple_of(BALL_LANES));
 
 /// One evaluation's per-ball scratch on the stack: directions, defect
 /// depths and the contact force components on the ring (and, with a
@@ -539,53 +531,34 @@ impl ShapedModel for InertialBearing {
         let inv_mb = 1.0 / self.ball_mass_kg;
         let (ki, ko, g4) = (self.inner_k, self.outer_k, self.quarter_clearance_m);
         let (fc, cb) = (self.centrifugal_force_n, self.ball_damping_ns_per_m);
-        // The balls in lanes: chunks of BALL_LANES balls (the seven of the
-        // paper's bearing fill one chunk), each one element-wise V
-        // operation per step of the scalar law, which the compiler turns
-        // into one SIMD instruction per step at AVX-512 (two at AVX2, four
-        // at SSE2). The buffers are zero beyond n (CAP is a multiple of
-        // BALL_LANES), where the contacts are open (δ = −G_r/4 < 0) and
-        // whatever is computed is not read: the sums below run over the n
-        // balls only, in ball order.
-        let mut u_pad = [0.0; CAP];
-        let mut v_pad = [0.0; CAP];
-        let mut dv_pad = [0.0; CAP];
-        u_pad[..n].copy_from_slice(u);
-        v_pad[..n].copy_from_slice(v);
-        let (x, yy) = (V::<BALL_LANES>::splat(x), V::splat(yy));
-        let (ki, ko, g4) = (V::splat(ki), V::splat(ko), V::splat(g4));
-        let (fc, cb, inv_mb) = (V::splat(fc), V::splat(cb), V::splat(inv_mb));
-        let mut q_maxv = V::<BALL_LANES>::splat(0.0);
-        for s in (0..n).step_by(BALL_LANES) {
-            let lanes = s..s + BALL_LANES;
-            let at = |a: &[f64]| V::<BALL_LANES>(a[lanes.clone()].try_into().expect("a chunk"));
-            let (ct, st) = (at(&frame.cos_t), at(&frame.sin_t));
-            let (uj, vj) = (at(&u_pad), at(&v_pad));
+        let mut q_max = 0.0f64;
+        // Equal lengths up front, so the indexed loop has no bounds checks
+        // and vectorises.
+        let (cos_t, sin_t, depth) = (&frame.cos_t[..n], &frame.sin_t[..n], &frame.depth[..n]);
+        let inner_depth = &frame.inner_depth[..if ICAP > 0 { n } else { 0 }];
+        let (fx_j, fy_j) = (&mut frame.fx[..n], &mut frame.fy[..n]);
+        let hn = if HCAP > 0 { n } else { 0 };
+        let (hx_j, hy_j) = (&mut frame.hx[..hn], &mut frame.hy[..hn]);
+        let (u, v, dv) = (&u[..n], &v[..n], &mut dv[..n]);
+        for j in 0..n {
+            let (ct, st) = (cos_t[j], sin_t[j]);
             let r = x * ct + yy * st;
-            let di = r - uj - g4;
-            let di = if ICAP > 0 {
-                di - at(&frame.inner_depth)
-            } else {
-                di
-            };
-            let qi = ki * di.pos_pow15();
-            let qo = ko * (uj - g4 - at(&frame.depth)).pos_pow15();
-            dv_pad[lanes.clone()].copy_from_slice(&((qi - qo + fc - cb * vj) * inv_mb).0);
-            frame.fx[lanes.clone()].copy_from_slice(&(qi * ct).0);
-            frame.fy[lanes.clone()].copy_from_slice(&(qi * st).0);
+            let di = r - u[j] - g4;
+            let di = if ICAP > 0 { di - inner_depth[j] } else { di };
+            let qi = ki * pos_pow15(di);
+            let qo = ko * pos_pow15(u[j] - g4 - depth[j]);
+            dv[j] = (qi - qo + fc - cb * v[j]) * inv_mb;
+            fx_j[j] = qi * ct;
+            fy_j[j] = qi * st;
             if HCAP > 0 {
-                let on_housing = qo + cb * vj;
-                frame.hx[lanes.clone()].copy_from_slice(&(on_housing * ct).0);
-                frame.hy[lanes.clone()].copy_from_slice(&(on_housing * st).0);
+                let on_housing = qo + cb * v[j];
+                hx_j[j] = on_housing * ct;
+                hy_j[j] = on_housing * st;
             }
             if TRACK_FORCE {
-                q_maxv = q_maxv.max(qi).max(qo);
+                q_max = q_max.max(qi).max(qo);
             }
         }
-        // The largest of all Q and 0, as the scalar fold (no Q is NaN:
-        // ⟨NaN⟩^{3/2} is 0).
-        let q_max = q_maxv.0.iter().fold(0.0f64, |m, &q| m.max(q));
-        dv.copy_from_slice(&dv_pad[..n]);
         du.copy_from_slice(v);
         if HCAP > 0 {
             let mount = c.housing.as_ref().expect("HCAP > 0 only with a housing");

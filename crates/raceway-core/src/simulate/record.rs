@@ -482,7 +482,10 @@ fn record_rk4_batch_avx512<const L: usize>(
 /// [`record_rk4_batch`] built for `simd`'s level on this CPU (detected at
 /// run time; the build targets the x86-64 baseline). Every level does the
 /// same IEEE operations (no FMA contraction), so the results do not depend
-/// on which runs.
+/// on which runs. The AVX-512F build runs only full eight-lane batches: a
+/// batch of four in it cost 67–93 ms per case against 58 in the AVX2 build
+/// (`examples/batch_case 2.5e-6 1.0 4 avx512|avx2`), so narrower batches
+/// take the AVX2 build.
 pub(super) fn record_rk4_batch_dispatch<const L: usize>(
     simd: Simd,
     batch: &InertialBatch<L>,
@@ -494,17 +497,22 @@ pub(super) fn record_rk4_batch_dispatch<const L: usize>(
         // SAFETY: `resolve` returns Avx512 only when the CPU has AVX-512F.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Simd::Avx512 => unsafe { record_rk4_batch_avx512(batch, preps, steps_per_sample, sinks) },
-        // SAFETY: `resolve` returns Avx2 only when the CPU has AVX2.
+        Simd::Avx512 if L == 8 => unsafe {
+            record_rk4_batch_avx512(batch, preps, steps_per_sample, sinks)
+        },
+        // SAFETY: `resolve` returns Avx2 or Avx512 only when the CPU has
+        // AVX2 (AVX-512F implies it).
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Simd::Avx2 => unsafe { record_rk4_batch_avx2(batch, preps, steps_per_sample, sinks) },
+        Simd::Avx512 | Simd::Avx2 => unsafe {
+            record_rk4_batch_avx2(batch, preps, steps_per_sample, sinks)
+        },
         _ => record_rk4_batch(batch, preps, steps_per_sample, sinks),
     }
 }
 
-/// [`record_rk4`] compiled for AVX2: a lone case's ball loops (structure of
-/// arrays over 16-element buffers) vectorise four wide.
+/// [`record_rk4`] compiled for AVX2 (the scalar model's structure-of-arrays
+/// ball loops vectorise four wide).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn record_rk4_avx2<M: OdeSystem + ContactObserver>(
@@ -518,22 +526,11 @@ fn record_rk4_avx2<M: OdeSystem + ContactObserver>(
     record_rk4(model, y0, steps_per_sample, plan, guard, sink)
 }
 
-/// [`record_rk4`] compiled for AVX-512F (ball loops eight wide).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn record_rk4_avx512<M: OdeSystem + ContactObserver>(
-    model: &M,
-    y0: &[f64],
-    steps_per_sample: u64,
-    plan: &RecordPlan,
-    guard: &Guard,
-    sink: &mut Sink<'_>,
-) -> Result<IntegratorStats, CaseError> {
-    record_rk4(model, y0, steps_per_sample, plan, guard, sink)
-}
-
-/// [`record_rk4`] built for `simd`'s level on this CPU, as
-/// [`record_rk4_batch_dispatch`]; the results do not depend on the level.
+/// [`record_rk4`] in the AVX2 build where the CPU has AVX2 and `simd`
+/// allows it, else the baseline; the results do not depend on which. A lone
+/// default case (`examples/batch_case 2.5e-6 1.0 1 LEVEL`) took 140 ms in
+/// the AVX2 build, 150 ms in the baseline's and 168 ms in an AVX-512F
+/// build, which is therefore not made.
 pub(super) fn record_rk4_dispatch<M: OdeSystem + ContactObserver>(
     simd: Simd,
     model: &M,
@@ -544,16 +541,13 @@ pub(super) fn record_rk4_dispatch<M: OdeSystem + ContactObserver>(
     sink: &mut Sink<'_>,
 ) -> Result<IntegratorStats, CaseError> {
     match simd.resolve() {
-        // SAFETY: `resolve` returns Avx512 only when the CPU has AVX-512F.
+        // SAFETY: `resolve` returns Avx2 or Avx512 only when the CPU has
+        // AVX2 (AVX-512F implies it).
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Simd::Avx512 => unsafe {
-            record_rk4_avx512(model, y0, steps_per_sample, plan, guard, sink)
+        Simd::Avx512 | Simd::Avx2 => unsafe {
+            record_rk4_avx2(model, y0, steps_per_sample, plan, guard, sink)
         },
-        // SAFETY: `resolve` returns Avx2 only when the CPU has AVX2.
-        #[cfg(target_arch = "x86_64")]
-        #[allow(unsafe_code)]
-        Simd::Avx2 => unsafe { record_rk4_avx2(model, y0, steps_per_sample, plan, guard, sink) },
         _ => record_rk4(model, y0, steps_per_sample, plan, guard, sink),
     }
 }
