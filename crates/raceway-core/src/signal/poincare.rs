@@ -155,10 +155,13 @@ impl SectionSampler {
         let pts = &self.points;
         let spread_y_m = pts.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max)
             - pts.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
-        let response_period = (1..=MAX_PERIOD)
-            .map_while(|p| self.repeat_error(p).map(|e| (p, e)))
-            .find(|&(_, e)| e <= self.tolerance_relative)
-            .map_or(0, |(p, _)| p as u32);
+        // NaN where the section is too short, which no tolerance accepts.
+        let repeat_errors: [f64; MAX_PERIOD] =
+            std::array::from_fn(|i| self.repeat_error(i + 1).unwrap_or(f64::NAN));
+        let response_period = repeat_errors
+            .iter()
+            .position(|&e| e <= self.tolerance_relative)
+            .map_or(0, |i| i as u32 + 1);
         Periodicity {
             response_period,
             poincare_spread_um: if pts.is_empty() {
@@ -167,7 +170,7 @@ impl SectionSampler {
                 spread_y_m * 1e6
             },
             section_points: pts.len(),
-            repeat_errors: std::array::from_fn(|i| self.repeat_error(i + 1).unwrap_or(f64::NAN)),
+            repeat_errors,
         }
     }
 }

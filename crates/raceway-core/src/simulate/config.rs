@@ -319,14 +319,10 @@ impl Simd {
 
     /// The levels this CPU has, widest first (for tests and benchmarks).
     pub fn available() -> Vec<Simd> {
-        let mut levels = vec![Simd::Best.resolve()];
-        while *levels.last().expect("one") != Simd::Baseline {
-            let below = match levels.last() {
-                Some(Simd::Avx512) => Simd::Avx2,
-                _ => Simd::Baseline,
-            };
-            levels.push(below.resolve());
-        }
+        let mut levels: Vec<Simd> = [Simd::Avx512, Simd::Avx2, Simd::Baseline]
+            .map(Simd::resolve)
+            .to_vec();
+        levels.dedup();
         levels
     }
 }
