@@ -32,13 +32,13 @@ pub use model::batch::MAX_LANES;
 pub use model::defect::DefectProfile;
 pub use model::params::{BallModel, CaseParams, CaseSpec, MAX_BALLS};
 pub use signal::features::{FEATURE_COLUMNS, Features};
+pub use simulate::{
+    CaseResult, EquilibriumSummary, Method, RecordedSignals, Simd, SolverConfig, SolverStats,
+    SpectrumOutput, Workspace, simulate,
+};
+
 /// Cases per batch on this CPU: [`Simd::lanes`] of [`Simd::Best`] (8 with
 /// AVX-512F, 4 with AVX2, 2 on the baseline).
 pub fn lanes() -> usize {
     Simd::Best.lanes()
 }
-
-pub use simulate::{
-    CaseResult, EquilibriumSummary, Method, RecordedSignals, Simd, SolverConfig, SolverStats,
-    SpectrumOutput, Workspace, simulate,
-};

@@ -9,13 +9,13 @@
 //! `[u_1 … u_n]` and `[u̇_1 … u̇_n]`; x, y locate the inner-ring centre, u_j is
 //! ball j's radial displacement outwards from its centred position.
 
-pub(crate) use crate::model::lanes::pos_pow15;
 use std::cell::Cell;
 use std::f64::consts::PI;
 
 use crate::model::defect::DefectLocation;
 use crate::model::defect_site::{DefectHit, DefectSite};
 use crate::model::housing::{HousingMount, SensorDynamics};
+use crate::model::lanes::pos_pow15;
 use crate::model::params::{BallModel, CaseParams, Housing, MAX_BALLS, RecordedBody};
 use crate::solve::ode::OdeSystem;
 

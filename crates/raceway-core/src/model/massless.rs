@@ -4,9 +4,8 @@
 //! the inertial model. Shares [`BearingCommon`] and the per-ball scratch of
 //! [`crate::model::bearing`].
 
-use crate::model::bearing::{
-    BallFrame, BearingCommon, ContactObserver, ShapedModel, dispatch, pos_pow15,
-};
+use crate::model::bearing::{BallFrame, BearingCommon, ContactObserver, ShapedModel, dispatch};
+use crate::model::lanes::pos_pow15;
 use crate::model::params::CaseParams;
 use crate::solve::ode::OdeSystem;
 
