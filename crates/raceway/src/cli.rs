@@ -152,8 +152,10 @@ enum Command {
 #[derive(Debug, clap::Args)]
 #[command(
     after_help = "Compared: status and error exactly; every feature column and steps, \
-rejected_steps, rhs_evals within |a-b| <= atol + rtol*max(|a|,|b|) (NaN equals NaN). \
-Not compared: case_id, wall_s.\nExit status: 0 same within tolerance; 1 values moved or cases \
+rejected_steps, rhs_evals within |a-b| <= atol + rtol*max(|a|,|b|) (NaN equals NaN and a \
+missing value). Not compared: case_id, wall_s. Cases are matched on every parameter but the \
+--ignore keys, e.g. `raceway diff A B --ignore step_s --rtol 1e-4`: did halving the step move \
+anything beyond 1e-4?\nExit status: 0 same within tolerance; 1 values moved or cases \
 appeared/vanished; 2 the inputs cannot be read or compared."
 )]
 struct DiffArgs {
@@ -170,6 +172,10 @@ struct DiffArgs {
     /// Relative tolerance of one column, e.g. --column kurtosis=1e-6 (repeatable).
     #[arg(long = "column", value_name = "COL=RTOL")]
     columns: Vec<String>,
+    /// Match cases on every parameter except these sweep keys, e.g. --ignore step_s
+    /// to compare two runs at two steps; their values are shown side by side.
+    #[arg(long, value_name = "KEY", num_args = 1..)]
+    ignore: Vec<String>,
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -242,7 +248,8 @@ pub fn emit(text: &str) -> Result<()> {
 /// Runs `raceway diff`: 0 same, 1 different (errors are 2, from main).
 fn diff_command(args: &DiffArgs) -> Result<ExitCode> {
     let tol = diff::Tolerances::new(args.rtol, args.atol, &args.columns)?;
-    let report = diff::diff(&args.baseline, &args.new, tol)?;
+    let ignore = diff::ignored_keys(&args.ignore)?;
+    let report = diff::diff(&args.baseline, &args.new, tol, &ignore)?;
     let out = if args.json {
         format!("{}\n", serde_json::to_string_pretty(&diff::json(&report))?)
     } else {

@@ -145,6 +145,7 @@ fn check_cases_bytes(dir: &Path, bytes: &[u8]) -> Result<(), TestCaseError> {
             &path,
             &path,
             crate::analysis::diff::Tolerances::new(0.0, 0.0, &[]).unwrap(),
+            &[],
         )
         .map(|_| ())
     });

@@ -44,7 +44,7 @@ fn a_sweep_loads_runs_reads_back_and_diffs_identical() {
     assert_eq!(spectra.len(), 4);
 
     let tol = Tolerances::new(diff::DEFAULT_RTOL, diff::DEFAULT_ATOL, &[]).unwrap();
-    let report = diff::diff(&folders[0], &folders[1], tol).unwrap();
+    let report = diff::diff(&folders[0], &folders[1], tol, &[]).unwrap();
     assert!(report.same(), "{}", diff::text(&report));
 }
 

@@ -1,13 +1,16 @@
 //! `raceway diff BASELINE NEW`: compare two results folders for regression.
 //!
 //! Cases are matched by their parameters (every key column of
-//! `cases.parquet`, exactly), not by `case_id`, so a reordered or extended
-//! grid still lines up. For each matched pair, `status` and `error` must be
-//! equal exactly, and every feature and solver statistic must agree within
-//! `|a - b| <= atol + rtol * max(|a|, |b|)` (NaN equals NaN, nulls equal
-//! nulls, infinities equal themselves). `wall_s` and `case_id` are not
-//! compared. Exit 0: within tolerance; 1: something moved, appeared or
-//! vanished; 2: the inputs cannot be compared.
+//! `cases.parquet`, exactly, except the keys given to `--ignore`), not by
+//! `case_id`, so a reordered or extended grid still lines up, and two runs
+//! that differ in one setting (`--ignore step_s`) pair case by case, the
+//! ignored keys' values shown side by side. For each matched pair, `status`
+//! and `error` must be equal exactly, and every feature and solver statistic
+//! must agree within `|a - b| <= atol + rtol * max(|a|, |b|)` (NaN equals NaN
+//! and a missing value, since pandas writes NaN as null; nulls equal nulls;
+//! infinities equal themselves). `wall_s` and `case_id` are not compared.
+//! Exit 0: within tolerance; 1: something moved, appeared or vanished; 2:
+//! the inputs cannot be compared.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -85,10 +88,37 @@ impl Tolerances {
     }
 }
 
-/// Whether two optional numbers agree.
+/// The keys given to `--ignore`, as indices into [`KEYS`]: each must be a
+/// parameter (a sweep key), named once.
+pub fn ignored_keys(names: &[String]) -> Result<Vec<usize>> {
+    let mut out = Vec::new();
+    for name in names {
+        let Some(k) = KEYS.iter().position(|k| k.name == name.as_str()) else {
+            let hint = if compared_columns().contains(&name.as_str()) {
+                format!("; it is a compared column: loosen its tolerance with --column {name}=RTOL")
+            } else {
+                crate::text::closest(name, KEYS.iter().map(|k| k.name))
+                    .map(|s| format!("; did you mean `{s}`?"))
+                    .unwrap_or_default()
+            };
+            bail!(
+                "--ignore {name}: `{name}` is not a parameter (a sweep key such as step_s or speed_rpm){hint}"
+            );
+        };
+        if out.contains(&k) {
+            bail!("--ignore {name}: given twice");
+        }
+        out.push(k);
+    }
+    Ok(out)
+}
+
+/// Whether two optional numbers agree (a missing value equals NaN: pandas
+/// writes NaN as null).
 pub fn close(a: Option<f64>, b: Option<f64>, rtol: f64, atol: f64) -> bool {
     match (a, b) {
         (None, None) => true,
+        (None, Some(x)) | (Some(x), None) => x.is_nan(),
         (Some(a), Some(b)) => {
             if a.is_nan() || b.is_nan() {
                 return a.is_nan() && b.is_nan();
@@ -101,7 +131,6 @@ pub fn close(a: Option<f64>, b: Option<f64>, rtol: f64, atol: f64) -> bool {
             }
             (a - b).abs() <= atol + rtol * a.abs().max(b.abs())
         }
-        _ => false,
     }
 }
 
@@ -122,6 +151,34 @@ pub struct Moved {
     pub rel: Option<f64>,
     /// The relative tolerance applied (None for exact columns).
     pub rtol: Option<f64>,
+    /// The ignored keys' values of the pair: (key, baseline, new).
+    pub ignored: Vec<(String, String, String)>,
+}
+
+/// The values an ignored key takes on each side.
+#[derive(Clone, Debug)]
+pub struct Ignored {
+    /// The key.
+    pub key: String,
+    /// Its unit.
+    pub unit: String,
+    /// Its distinct values in the baseline, as text, first-seen order.
+    pub baseline: Vec<String>,
+    /// Its distinct values in new.
+    pub new: Vec<String>,
+}
+
+/// One column that moved, over all matched cases.
+#[derive(Clone, Debug)]
+pub struct ColumnMoved {
+    /// The column.
+    pub column: String,
+    /// How many matched cases it moved in.
+    pub cases: usize,
+    /// Its largest relative change (None when only nulls or words moved).
+    pub max_rel: Option<f64>,
+    /// The case of that change.
+    pub max_rel_case: String,
 }
 
 /// The result of a diff.
@@ -145,12 +202,45 @@ pub struct DiffReport {
     pub vanished: Vec<String>,
     /// The tolerances.
     pub tol: Tolerances,
+    /// Keys left out of the matching, with their values.
+    pub ignored: Vec<Ignored>,
+    /// Rows that share their matching parameters with another row of the
+    /// same side (once ignored keys are set aside), paired in case order.
+    pub ambiguous: usize,
 }
 
 impl DiffReport {
     /// True when nothing moved, appeared or vanished.
     pub fn same(&self) -> bool {
         self.moved.is_empty() && self.appeared.is_empty() && self.vanished.is_empty()
+    }
+
+    /// Each column that moved, with its largest relative change, in the
+    /// order of the compared columns.
+    pub fn columns_moved(&self) -> Vec<ColumnMoved> {
+        let mut out: Vec<ColumnMoved> = Vec::new();
+        for m in &self.moved {
+            let c = match out.iter_mut().find(|c| c.column == m.column) {
+                Some(c) => c,
+                None => {
+                    out.push(ColumnMoved {
+                        column: m.column.clone(),
+                        cases: 0,
+                        max_rel: None,
+                        max_rel_case: m.case.clone(),
+                    });
+                    out.last_mut().expect("just pushed")
+                }
+            };
+            c.cases += 1;
+            if let Some(r) = m.rel
+                && c.max_rel.is_none_or(|x| r > x)
+            {
+                c.max_rel = Some(r);
+                c.max_rel_case = m.case.clone();
+            }
+        }
+        out
     }
 }
 
@@ -187,29 +277,53 @@ fn side(path: &Path) -> Result<Side> {
     })
 }
 
-/// Parameter key of each row: the exact text of every parameter, plus an
-/// occurrence number so that repeated parameter sets pair up in order.
-fn row_keys(s: &Side) -> Vec<String> {
+/// Parameter key of each row: the exact text of every parameter not in
+/// `ignore`, plus an occurrence number so that repeated parameter sets pair
+/// up in order; and how many rows repeat an earlier row's parameters.
+fn row_keys(s: &Side, ignore: &[usize]) -> (Vec<String>, usize) {
     let mut seen: BTreeMap<String, usize> = BTreeMap::new();
-    (0..s.rows)
+    let mut repeats = 0;
+    let keys = (0..s.rows)
         .map(|i| {
-            let base: Vec<String> = s.params.iter().map(|c| c.text(i)).collect();
+            let base: Vec<String> = (0..s.params.len())
+                .filter(|k| !ignore.contains(k))
+                .map(|k| s.params[k].text(i))
+                .collect();
             let base = base.join("\u{1f}");
             let n = seen.entry(base.clone()).or_insert(0);
             *n += 1;
+            if *n > 1 {
+                repeats += 1;
+            }
             format!("{base}\u{1f}#{n}")
         })
-        .collect()
+        .collect();
+    (keys, repeats)
 }
 
-/// Compares two results folders (or cases.parquet files).
-pub fn diff(baseline: &Path, new: &Path, tol: Tolerances) -> Result<DiffReport> {
+/// The distinct values of column `c`, first-seen order.
+fn distinct(c: &Col, rows: usize) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for i in 0..rows {
+        let v = c.text(i);
+        if !out.contains(&v) {
+            out.push(v);
+        }
+    }
+    out
+}
+
+/// Compares two results folders (or cases.parquet files), matching cases
+/// on every parameter except the keys `ignore` (indices into [`KEYS`], from
+/// [`ignored_keys`]).
+pub fn diff(baseline: &Path, new: &Path, tol: Tolerances, ignore: &[usize]) -> Result<DiffReport> {
     let a = side(baseline)?;
     let b = side(new)?;
-    let ka = row_keys(&a);
-    let kb = row_keys(&b);
-    // Parameters that vary over both tables describe a case.
+    let (ka, repeats_a) = row_keys(&a, ignore);
+    let (kb, repeats_b) = row_keys(&b, ignore);
+    // Matching parameters that vary over both tables describe a case.
     let varying: Vec<usize> = (0..KEYS.len())
+        .filter(|k| !ignore.contains(k))
         .filter(|&k| {
             let mut vals = (0..a.rows)
                 .map(|i| a.params[k].text(i))
@@ -249,6 +363,16 @@ pub fn diff(baseline: &Path, new: &Path, tol: Tolerances) -> Result<DiffReport> 
         };
         matched += 1;
         let case = describe(&a, i);
+        let ignored: Vec<(String, String, String)> = ignore
+            .iter()
+            .map(|&k| {
+                (
+                    KEYS[k].name.to_string(),
+                    a.params[k].text(i),
+                    b.params[k].text(j),
+                )
+            })
+            .collect();
         for (name, ca, cb) in [
             ("status", &a.status, &b.status),
             ("error", &a.error, &b.error),
@@ -262,6 +386,7 @@ pub fn diff(baseline: &Path, new: &Path, tol: Tolerances) -> Result<DiffReport> 
                     abs: None,
                     rel: None,
                     rtol: None,
+                    ignored: ignored.clone(),
                 });
             }
         }
@@ -284,6 +409,7 @@ pub fn diff(baseline: &Path, new: &Path, tol: Tolerances) -> Result<DiffReport> 
                     abs,
                     rel,
                     rtol: Some(rtol),
+                    ignored: ignored.clone(),
                 });
             }
         }
@@ -304,7 +430,32 @@ pub fn diff(baseline: &Path, new: &Path, tol: Tolerances) -> Result<DiffReport> 
         appeared,
         vanished,
         tol,
+        ignored: ignore
+            .iter()
+            .map(|&k| Ignored {
+                key: KEYS[k].name.to_string(),
+                unit: KEYS[k].unit.to_string(),
+                baseline: distinct(&a.params[k], a.rows),
+                new: distinct(&b.params[k], b.rows),
+            })
+            .collect(),
+        ambiguous: repeats_a + repeats_b,
     })
+}
+
+/// Up to six values, then how many more.
+fn values_text(values: &[String]) -> String {
+    const SHOWN: usize = 6;
+    let mut t = values
+        .iter()
+        .take(SHOWN)
+        .cloned()
+        .collect::<Vec<_>>()
+        .join(", ");
+    if values.len() > SHOWN {
+        t.push_str(&format!(" ... ({} more)", values.len() - SHOWN));
+    }
+    t
 }
 
 fn num(x: Option<f64>) -> String {
@@ -328,11 +479,31 @@ pub fn text(r: &DiffReport) -> String {
         s.push_str(&format!(", {c} rtol {t:e}"));
     }
     s.push('\n');
+    for ig in &r.ignored {
+        let unit = if ig.unit.is_empty() || ig.unit == "1" {
+            String::new()
+        } else {
+            format!(" [{}]", ig.unit)
+        };
+        s.push_str(&format!(
+            "ignored when matching: {}{unit}: baseline {}, new {}\n",
+            ig.key,
+            values_text(&ig.baseline),
+            values_text(&ig.new)
+        ));
+    }
+    if r.ambiguous > 0 {
+        s.push_str(&format!(
+            "note: {} share their matching parameters with an earlier row of the same table; \
+             such rows are paired in case order\n",
+            crate::text::count(r.ambiguous, "row", "rows")
+        ));
+    }
     if !r.moved.is_empty() {
         let header = [
-            "case", "column", "baseline", "new", "abs diff", "rel diff", "rtol",
+            "case", "column", "baseline", "new", "abs diff", "rel diff", "rtol", "ignored",
         ];
-        let rows: Vec<[String; 7]> = r
+        let rows: Vec<[String; 8]> = r
             .moved
             .iter()
             .map(|m| {
@@ -344,6 +515,11 @@ pub fn text(r: &DiffReport) -> String {
                     num(m.abs),
                     num(m.rel),
                     m.rtol.map_or("exact".into(), |t| format!("{t:e}")),
+                    m.ignored
+                        .iter()
+                        .map(|(k, a, b)| format!("{k} {a} -> {b}"))
+                        .collect::<Vec<_>>()
+                        .join(", "),
                 ]
             })
             .collect();
@@ -364,9 +540,20 @@ pub fn text(r: &DiffReport) -> String {
             }
             l.trim_end().to_string() + "\n"
         };
-        s.push_str(&line(&header.map(String::from)));
+        let shown = if r.ignored.is_empty() { 7 } else { 8 };
+        s.push_str(&line(&header.map(String::from)[..shown]));
         for row in &rows {
-            s.push_str(&line(row));
+            s.push_str(&line(&row[..shown]));
+        }
+        s.push_str("\ncolumns that moved (largest relative change):\n");
+        for c in r.columns_moved() {
+            s.push_str(&format!(
+                "  {}: {}, largest {} ({})\n",
+                c.column,
+                crate::text::count(c.cases, "case", "cases"),
+                c.max_rel.map_or("-".into(), |x| format!("{x:.3e}")),
+                c.max_rel_case
+            ));
         }
     }
     for (what, list) in [
@@ -394,11 +581,31 @@ pub fn json(r: &DiffReport) -> serde_json::Value {
         .moved
         .iter()
         .map(|m| {
+            let ignored: serde_json::Map<String, serde_json::Value> = m
+                .ignored
+                .iter()
+                .map(|(k, a, b)| (k.clone(), json!([a, b])))
+                .collect();
             json!({
                 "case": m.case, "column": m.column, "baseline": m.baseline, "new": m.new,
-                "abs_diff": m.abs, "rel_diff": m.rel, "rtol": m.rtol,
+                "abs_diff": m.abs, "rel_diff": m.rel, "rtol": m.rtol, "ignored": ignored,
             })
         })
+        .collect();
+    let columns: Vec<serde_json::Value> = r
+        .columns_moved()
+        .iter()
+        .map(|c| {
+            json!({
+                "column": c.column, "cases": c.cases,
+                "max_rel_diff": c.max_rel, "max_rel_diff_case": c.max_rel_case,
+            })
+        })
+        .collect();
+    let ignored: Vec<serde_json::Value> = r
+        .ignored
+        .iter()
+        .map(|i| json!({"key": i.key, "unit": i.unit, "baseline": i.baseline, "new": i.new}))
         .collect();
     json!({
         "baseline": r.baseline.display().to_string(),
@@ -410,6 +617,9 @@ pub fn json(r: &DiffReport) -> serde_json::Value {
         "atol": r.tol.atol,
         "column_rtol": r.tol.per_column,
         "same": r.same(),
+        "ignored": ignored,
+        "ambiguous_rows": r.ambiguous,
+        "columns_moved": columns,
         "moved": moved,
         "appeared": r.appeared,
         "vanished": r.vanished,
@@ -426,6 +636,8 @@ mod tests {
         assert!(!close(Some(f64::NAN), Some(1.0), 1.0, 1.0));
         assert!(close(None, None, 0.0, 0.0));
         assert!(!close(None, Some(0.0), 1.0, 1.0));
+        assert!(close(None, Some(f64::NAN), 0.0, 0.0));
+        assert!(close(Some(f64::NAN), None, 0.0, 0.0));
         assert!(close(Some(f64::INFINITY), Some(f64::INFINITY), 0.0, 0.0));
         assert!(!close(
             Some(f64::INFINITY),
@@ -436,6 +648,21 @@ mod tests {
         assert!(close(Some(1.0), Some(1.0 + 1e-10), 1e-9, 0.0));
         assert!(!close(Some(1.0), Some(1.0 + 1e-8), 1e-9, 0.0));
         assert!(close(Some(0.0), Some(1e-13), 0.0, 1e-12));
+    }
+
+    #[test]
+    fn ignored_keys_must_be_parameters() {
+        let k = ignored_keys(&["step_s".into(), "speed_rpm".into()]).unwrap();
+        assert_eq!(KEYS[k[0]].name, "step_s");
+        assert_eq!(KEYS[k[1]].name, "speed_rpm");
+        let e = ignored_keys(&["step".into()]).unwrap_err().to_string();
+        assert!(
+            e.contains("not a parameter") && e.contains("`step_s`"),
+            "{e}"
+        );
+        let e = ignored_keys(&["kurtosis".into()]).unwrap_err().to_string();
+        assert!(e.contains("--column kurtosis=RTOL"), "{e}");
+        assert!(ignored_keys(&["step_s".into(), "step_s".into()]).is_err());
     }
 
     #[test]

@@ -4,14 +4,13 @@
 //! folders `raceway merge` is given), the values copied as written.
 
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use arrow::array::{Array, AsArray, RecordBatch};
-use arrow::datatypes::Int64Type;
+use arrow::datatypes::{Int64Type, SchemaRef};
 use parquet::arrow::ArrowWriter;
-use parquet::arrow::arrow_reader::{ParquetRecordBatchReader, ParquetRecordBatchReaderBuilder};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReader;
 use raceway_core::FEATURE_COLUMNS;
 
 use crate::store::output::{
@@ -48,6 +47,7 @@ pub fn id_ranges(ids: &[i64]) -> String {
 /// of sorted case ids from one source.
 struct SpectraStream {
     table: LongTable,
+    schema: SchemaRef,
     path: PathBuf,
     reader: ParquetRecordBatchReader,
     batch: Option<RecordBatch>,
@@ -60,27 +60,15 @@ impl SpectraStream {
     }
 
     fn open_unguarded(path: &Path, table: LongTable) -> Result<SpectraStream> {
-        let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-        let builder = ParquetRecordBatchReaderBuilder::try_new(file)
-            .with_context(|| format!("{}: not a readable Parquet file", path.display()))?;
-        let schema = table.schema();
-        for f in schema.fields() {
-            match builder.schema().field_with_name(f.name()) {
-                Ok(h) if h.data_type() == f.data_type() => {}
-                _ => bail!(
-                    "{}: not a raceway {} table: column `{}` missing or of the wrong type",
-                    path.display(),
-                    table.name(),
-                    f.name()
-                ),
-            }
-        }
+        let builder = results::open_parquet(path)?;
+        results::check_fields(path, builder.schema(), &table.schema(), table.name())?;
         let reader = builder
             .with_batch_size(8192)
             .build()
-            .with_context(|| format!("{}: not a readable Parquet file", path.display()))?;
+            .map_err(|e| results::parquet_error(path, &e, true))?;
         Ok(SpectraStream {
             table,
+            schema: table.schema(),
             path: path.to_path_buf(),
             reader,
             batch: None,
@@ -101,9 +89,13 @@ impl SpectraStream {
                 match next {
                     None => return Ok(()),
                     Some(b) => {
-                        self.batch = Some(b.with_context(|| {
-                            format!("{}: corrupt Parquet data", self.path.display())
-                        })?);
+                        let b = b.map_err(|e| results::arrow_error(&path, &e))?;
+                        self.batch = Some(results::conform(
+                            &path,
+                            &b,
+                            &self.schema,
+                            self.table.name(),
+                        )?);
                         self.offset = 0;
                         continue;
                     }

@@ -3,14 +3,14 @@
 //! (from `summary.json`), and the long tables grouped by case.
 
 use std::collections::{BTreeMap, HashMap};
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use arrow::array::{Array, AsArray, RecordBatch};
 use arrow::datatypes::{DataType, Float64Type, Int64Type};
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
+use crate::store::output::LongTable;
+use crate::store::results;
 use crate::sweep::keys::{self, KEYS};
 
 /// A column of `cases.parquet`, as read.
@@ -43,18 +43,6 @@ pub struct Results {
     pub log_sampled: Vec<String>,
 }
 
-fn read_parquet(path: &Path) -> Result<RecordBatch> {
-    let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new(file)
-        .with_context(|| format!("reading {}", path.display()))?;
-    let schema = builder.schema().clone();
-    let batches: Vec<RecordBatch> = builder
-        .build()?
-        .collect::<std::result::Result<_, _>>()
-        .with_context(|| format!("reading {}", path.display()))?;
-    Ok(arrow::compute::concat_batches(&schema, &batches)?)
-}
-
 fn num_column(batch: &RecordBatch, name: &str) -> Option<Vec<Option<f64>>> {
     let a = batch.column_by_name(name)?;
     match a.data_type() {
@@ -80,7 +68,7 @@ impl Results {
                 dir.display()
             );
         }
-        let batch = read_parquet(&cases)?;
+        let batch = results::read_cases(&cases)?.file.batch;
         let summary = match std::fs::read_to_string(dir.join("summary.json")) {
             Ok(text) => serde_json::from_str(&text).context("reading summary.json")?,
             Err(_) => serde_json::Value::Null,
@@ -311,8 +299,12 @@ pub struct CaseSpectrum {
 }
 
 /// Reads a long table (`case_id` + numeric columns) grouped by case.
-fn read_long(path: &Path, cols: &[&str]) -> Result<HashMap<usize, Vec<Vec<f64>>>> {
-    let batch = read_parquet(path)?;
+fn read_long(
+    path: &Path,
+    table: LongTable,
+    cols: &[&str],
+) -> Result<HashMap<usize, Vec<Vec<f64>>>> {
+    let batch = results::read_long_table(path, table)?;
     let ids = num_column(&batch, "case_id").context("no case_id column")?;
     let data: Vec<Vec<Option<f64>>> = cols
         .iter()
@@ -338,7 +330,11 @@ pub fn read_spectra(dir: &Path) -> Result<Option<HashMap<usize, CaseSpectrum>>> 
     if !path.exists() {
         return Ok(None);
     }
-    let long = read_long(&path, &["freq_hz", "amp_ms2", "env_amp_ms2sq"])?;
+    let long = read_long(
+        &path,
+        LongTable::Spectra,
+        &["freq_hz", "amp_ms2", "env_amp_ms2sq"],
+    )?;
     Ok(Some(
         long.into_iter()
             .map(|(id, mut v)| {
@@ -367,7 +363,7 @@ pub fn read_waveforms(dir: &Path) -> Result<Option<Waveforms>> {
     if !path.exists() {
         return Ok(None);
     }
-    let long = read_long(&path, &["t_s", "accel_y_ms2"])?;
+    let long = read_long(&path, LongTable::Waveforms, &["t_s", "accel_y_ms2"])?;
     Ok(Some(
         long.into_iter()
             .map(|(id, mut v)| {
@@ -385,7 +381,7 @@ pub fn read_sections(dir: &Path) -> Result<Option<HashMap<usize, Vec<f64>>>> {
     if !path.exists() {
         return Ok(None);
     }
-    let long = read_long(&path, &["y_um"])?;
+    let long = read_long(&path, LongTable::Poincare, &["y_um"])?;
     Ok(Some(
         long.into_iter()
             .map(|(id, mut v)| (id, v.pop().unwrap_or_default()))

@@ -477,7 +477,7 @@ fn verify_part(
         if !long_path.exists() {
             bail!("its {} is missing", long_path.display());
         }
-        let ids = results::long_table_ids(&long_path)?;
+        let ids = results::long_table_ids(&long_path, t)?;
         if let Some(id) = ids.iter().find(|id| !own.contains(id)) {
             bail!(
                 "{} holds case {id}, which its cases file does not",
