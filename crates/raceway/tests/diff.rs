@@ -153,3 +153,100 @@ fn diff_reports_moves_tolerances_and_membership() {
         text(&o)
     );
 }
+
+#[test]
+fn diff_ignoring_the_step_pairs_two_runs_at_two_steps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    run_sweep(dir, SWEEP, "coarse");
+    run_sweep(
+        dir,
+        &SWEEP.replace("step_s = 5e-6", "step_s = 2.5e-6"),
+        "fine",
+    );
+
+    // Matched on every parameter, the two runs share no case.
+    let o = raceway(dir, &["diff", "coarse", "fine", "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["matched"], 0);
+    assert_eq!(j["appeared"].as_array().unwrap().len(), 4);
+
+    // With the step set aside, every case pairs; what moved is named with
+    // its largest relative change, and the steps are shown side by side.
+    let o = raceway(
+        dir,
+        &["diff", "coarse", "fine", "--ignore", "step_s", "--json"],
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["matched"], 4, "{j}");
+    assert!(j["appeared"].as_array().unwrap().is_empty());
+    assert!(j["vanished"].as_array().unwrap().is_empty());
+    assert_eq!(j["ignored"][0]["key"], "step_s");
+    assert_eq!(j["ignored"][0]["baseline"], serde_json::json!(["5e-6"]));
+    assert_eq!(j["ignored"][0]["new"], serde_json::json!(["2.5e-6"]));
+    let columns = j["columns_moved"].as_array().unwrap();
+    // Halving the step doubles the steps taken: that column moves in every case.
+    let steps = columns.iter().find(|c| c["column"] == "steps").unwrap();
+    assert_eq!(steps["cases"], 4);
+    assert!(
+        (steps["max_rel_diff"].as_f64().unwrap() - 0.5).abs() < 1e-3,
+        "{steps}"
+    );
+    for c in columns {
+        assert!(c["max_rel_diff"].as_f64().is_some_and(|x| x > 1e-9), "{c}");
+    }
+    let moved = j["moved"].as_array().unwrap();
+    assert!(
+        moved
+            .iter()
+            .all(|m| m["ignored"]["step_s"] == serde_json::json!(["5e-6", "2.5e-6"])),
+        "{j}"
+    );
+
+    // "Did halving the step move a feature beyond 1e-4?" is one command: the
+    // solver statistics are loosened, the features held to 1e-4.
+    let o = raceway(
+        dir,
+        &[
+            "diff",
+            "coarse",
+            "fine",
+            "--ignore",
+            "step_s",
+            "--rtol",
+            "1e-4",
+            "--column",
+            "steps=1",
+            "--column",
+            "rhs_evals=1",
+        ],
+    );
+    let t = text(&o);
+    assert!(
+        t.contains("ignored when matching: step_s [s]: baseline 5e-6, new 2.5e-6"),
+        "{t}"
+    );
+    let features_moved = moved
+        .iter()
+        .filter(|m| !["steps", "rhs_evals"].contains(&m["column"].as_str().unwrap()))
+        .any(|m| m["rel_diff"].as_f64().is_some_and(|r| r > 1e-4));
+    assert_eq!(
+        o.status.code(),
+        Some(if features_moved { 1 } else { 0 }),
+        "{t}"
+    );
+
+    // A key that is not a parameter is an error naming the fix.
+    let o = raceway(dir, &["diff", "coarse", "fine", "--ignore", "kurtosis"]);
+    assert_eq!(o.status.code(), Some(2));
+    let t = text(&o);
+    assert!(
+        t.contains("`kurtosis` is not a parameter") && t.contains("--column kurtosis=RTOL"),
+        "{t}"
+    );
+    let o = raceway(dir, &["diff", "coarse", "fine", "--ignore", "step"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("did you mean `step_s`?"), "{}", text(&o));
+}
