@@ -57,14 +57,17 @@ pub enum ParamError {
         value: f64,
     },
     /// The value violates a bound.
-    #[error("{field} = {value} is out of range: {requirement}")]
+    #[error("{field} = {value} is out of range: {requirement}{note}")]
     OutOfRange {
         /// Field name as spelled in the spec struct.
         field: &'static str,
-        /// The offending value.
+        /// The offending value, in the field's SI unit.
         value: f64,
-        /// The bound, in words.
-        requirement: String,
+        /// The bound, with its values in SI units (so that a caller can
+        /// state it in its own units).
+        requirement: Requirement,
+        /// Why, in words (" (0 is a healthy bearing)"), or "".
+        note: &'static str,
     },
     /// The value of one setting needs another setting that is not there.
     #[error("{field} conflicts with {other}: {requirement}")]
@@ -76,6 +79,93 @@ pub enum ParamError {
         /// What is needed, in words.
         requirement: String,
     },
+}
+
+/// What a parameter must satisfy. Bounds are in the SI unit of the field
+/// they bound (radians for angles).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Requirement {
+    /// value > bound.
+    Above(f64),
+    /// value >= bound.
+    AtLeast(f64),
+    /// value <= bound.
+    AtMost(f64),
+    /// value in the interval from `low` to `high`, ends included when closed.
+    Within {
+        /// Lower end.
+        low: f64,
+        /// Upper end.
+        high: f64,
+        /// Whether `low` itself is allowed.
+        low_closed: bool,
+        /// Whether `high` itself is allowed.
+        high_closed: bool,
+    },
+    /// value > the value of another field of the same unit.
+    Exceeds {
+        /// The other field, as spelled in the spec struct.
+        other: &'static str,
+        /// Its value, SI.
+        other_value: f64,
+    },
+    /// n_b balls of diameter d_b fit on the pitch circle: n_b d_b < π D_p
+    /// (the value is n_b).
+    BallsFit {
+        /// d_b, m.
+        ball_diameter_m: f64,
+        /// D_p, m.
+        pitch_diameter_m: f64,
+    },
+    /// With the ball-centre path, the defect arc widened by the path's
+    /// margins must be no wider than the ball spacing 2π/n_b.
+    ArcWithPathMargins {
+        /// The widened arc, rad.
+        window_rad: f64,
+        /// 2π/n_b, rad.
+        spacing_rad: f64,
+    },
+}
+
+impl fmt::Display for Requirement {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Requirement::Above(b) => write!(f, "must be > {b}"),
+            Requirement::AtLeast(b) => write!(f, "must be >= {b}"),
+            Requirement::AtMost(b) => write!(f, "must be <= {b}"),
+            Requirement::Within {
+                low,
+                high,
+                low_closed,
+                high_closed,
+            } => write!(
+                f,
+                "must be in {}{low}, {high}{}",
+                if *low_closed { '[' } else { '(' },
+                if *high_closed { ']' } else { ')' }
+            ),
+            Requirement::Exceeds { other, other_value } => {
+                write!(f, "must exceed {other} = {other_value}")
+            }
+            Requirement::BallsFit {
+                ball_diameter_m,
+                pitch_diameter_m,
+            } => write!(
+                f,
+                "balls of {ball_diameter_m} m do not fit on a pitch circle of {pitch_diameter_m} m \
+                 (need n_b d_b < π D_p)"
+            ),
+            Requirement::ArcWithPathMargins {
+                window_rad,
+                spacing_rad,
+            } => write!(
+                f,
+                "with defect_path = \"ball\" the arc plus the ball path's margins \
+                 ({window_rad:.4} rad) must be no wider than the ball spacing \
+                 2π/n_b = {spacing_rad:.4} rad: use a smaller arc or defect_path = \"pointwise\""
+            ),
+        }
+    }
 }
 
 impl ParamError {

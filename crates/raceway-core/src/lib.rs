@@ -27,7 +27,7 @@ pub mod solve;
 mod test_util;
 mod trig;
 
-pub use error::{CaseError, ParamError};
+pub use error::{CaseError, ParamError, Requirement};
 pub use model::batch::MAX_LANES;
 pub use model::defect::DefectProfile;
 pub use model::params::{BallModel, CaseParams, CaseSpec, MAX_BALLS};

@@ -7,7 +7,7 @@
 
 use std::f64::consts::PI;
 
-use crate::error::ParamError;
+use crate::error::{ParamError, Requirement};
 use crate::model::defect::{Defect, DefectLocation, DefectPath, DefectProfile};
 use crate::model::defect_path::{
     ContactDepth, PATH_TABLE_POINTS_PER_SPALL, PATH_TABLE_POINTS_PER_WAVE, PATH_TABLE_STEP_M,
@@ -240,11 +240,14 @@ pub struct CaseParams {
     path_table_step_scale: f64,
 }
 
+/// `Ok` when `value` is finite and `ok`; otherwise the error naming
+/// `field`, its value and the `requirement` it breaks (with `note`).
 fn check(
     field: &'static str,
     value: f64,
     ok: bool,
-    requirement: impl Into<String>,
+    requirement: Requirement,
+    note: &'static str,
 ) -> Result<(), ParamError> {
     if !value.is_finite() {
         return Err(ParamError::NotFinite { field, value });
@@ -255,9 +258,20 @@ fn check(
         Err(ParamError::OutOfRange {
             field,
             value,
-            requirement: requirement.into(),
+            requirement,
+            note,
         })
     }
+}
+
+/// [`check`] of value > 0.
+fn positive(field: &'static str, value: f64, note: &'static str) -> Result<(), ParamError> {
+    check(field, value, value > 0.0, Requirement::Above(0.0), note)
+}
+
+/// [`check`] of value >= 0.
+fn non_negative(field: &'static str, value: f64, note: &'static str) -> Result<(), ParamError> {
+    check(field, value, value >= 0.0, Requirement::AtLeast(0.0), note)
 }
 
 impl CaseParams {
@@ -270,153 +284,123 @@ impl CaseParams {
             return Err(ParamError::OutOfRange {
                 field: "n_balls",
                 value: s.n_balls as f64,
-                requirement: "at least 3 balls".into(),
+                requirement: Requirement::AtLeast(3.0),
+                note: "",
             });
         }
         if s.n_balls > MAX_BALLS {
             return Err(ParamError::OutOfRange {
                 field: "n_balls",
                 value: s.n_balls as f64,
-                requirement: "at most 64 balls".into(),
+                requirement: Requirement::AtMost(MAX_BALLS as f64),
+                note: "",
             });
         }
-        check(
-            "ball_diameter_m",
-            s.ball_diameter_m,
-            s.ball_diameter_m > 0.0,
-            "must be > 0",
-        )?;
+        positive("ball_diameter_m", s.ball_diameter_m, "")?;
         check(
             "pitch_diameter_m",
             s.pitch_diameter_m,
             s.pitch_diameter_m > s.ball_diameter_m,
-            format!("must exceed ball_diameter_m = {}", s.ball_diameter_m),
+            Requirement::Exceeds {
+                other: "ball_diameter_m",
+                other_value: s.ball_diameter_m,
+            },
+            "",
         )?;
         // Balls must fit on the pitch circle: n_b d_b < π D_p.
         check(
             "n_balls",
             s.n_balls as f64,
             (s.n_balls as f64) * s.ball_diameter_m < PI * s.pitch_diameter_m,
-            format!(
-                "{} balls of {} m do not fit on a pitch circle of {} m (need n_b d_b < π D_p)",
-                s.n_balls, s.ball_diameter_m, s.pitch_diameter_m
-            ),
+            Requirement::BallsFit {
+                ball_diameter_m: s.ball_diameter_m,
+                pitch_diameter_m: s.pitch_diameter_m,
+            },
+            "",
         )?;
         check(
             "contact_angle_rad",
             s.contact_angle_rad,
             (0.0..PI / 2.0).contains(&s.contact_angle_rad),
-            "must be in [0, π/2)",
+            Requirement::Within {
+                low: 0.0,
+                high: PI / 2.0,
+                low_closed: true,
+                high_closed: false,
+            },
+            "",
         )?;
-        check(
-            "ball_mass_kg",
-            s.ball_mass_kg,
-            s.ball_mass_kg > 0.0,
-            "must be > 0",
-        )?;
-        check(
-            "shaft_mass_kg",
-            s.shaft_mass_kg,
-            s.shaft_mass_kg > 0.0,
-            "must be > 0",
-        )?;
-        check(
-            "rotor_mass_kg",
-            s.rotor_mass_kg,
-            s.rotor_mass_kg > 0.0,
-            "must be > 0",
-        )?;
-        check("load_n", s.load_n, s.load_n >= 0.0, "must be >= 0")?;
+        positive("ball_mass_kg", s.ball_mass_kg, "")?;
+        positive("shaft_mass_kg", s.shaft_mass_kg, "")?;
+        positive("rotor_mass_kg", s.rotor_mass_kg, "")?;
+        non_negative("load_n", s.load_n, "")?;
         check(
             "groove_curvature_inner",
             s.groove_curvature_inner,
             s.groove_curvature_inner > 0.5,
-            "must be > 0.5 (groove radius larger than the ball radius)",
+            Requirement::Above(0.5),
+            " (groove radius larger than the ball radius)",
         )?;
         check(
             "groove_curvature_outer",
             s.groove_curvature_outer,
             s.groove_curvature_outer > 0.5,
-            "must be > 0.5 (groove radius larger than the ball radius)",
+            Requirement::Above(0.5),
+            " (groove radius larger than the ball radius)",
         )?;
-        check(
-            "youngs_modulus_pa",
-            s.youngs_modulus_pa,
-            s.youngs_modulus_pa > 0.0,
-            "must be > 0",
-        )?;
+        positive("youngs_modulus_pa", s.youngs_modulus_pa, "")?;
         check(
             "poisson_ratio",
             s.poisson_ratio,
             s.poisson_ratio > -1.0 && s.poisson_ratio < 0.5,
-            "must be in (-1, 0.5)",
+            Requirement::Within {
+                low: -1.0,
+                high: 0.5,
+                low_closed: false,
+                high_closed: false,
+            },
+            "",
         )?;
-        check(
-            "radial_clearance_m",
-            s.radial_clearance_m,
-            s.radial_clearance_m >= 0.0,
-            "must be >= 0",
-        )?;
-        check(
-            "inner_damping_ns_per_m",
-            s.inner_damping_ns_per_m,
-            s.inner_damping_ns_per_m >= 0.0,
-            "must be >= 0",
-        )?;
-        check(
-            "ball_damping_ns_per_m",
-            s.ball_damping_ns_per_m,
-            s.ball_damping_ns_per_m >= 0.0,
-            "must be >= 0",
-        )?;
-        check(
-            "unbalance_eccentricity_m",
-            s.unbalance_eccentricity_m,
-            s.unbalance_eccentricity_m >= 0.0,
-            "must be >= 0",
-        )?;
-        check("speed_rpm", s.speed_rpm, s.speed_rpm > 0.0, "must be > 0")?;
-        check(
+        non_negative("radial_clearance_m", s.radial_clearance_m, "")?;
+        non_negative("inner_damping_ns_per_m", s.inner_damping_ns_per_m, "")?;
+        non_negative("ball_damping_ns_per_m", s.ball_damping_ns_per_m, "")?;
+        non_negative("unbalance_eccentricity_m", s.unbalance_eccentricity_m, "")?;
+        positive("speed_rpm", s.speed_rpm, "")?;
+        non_negative(
             "defect_amplitude_m",
             s.defect_amplitude_m,
-            s.defect_amplitude_m >= 0.0,
-            "must be >= 0 (0 is a healthy bearing)",
+            " (0 is a healthy bearing)",
         )?;
         let ball_spacing_rad = 2.0 * PI / s.n_balls as f64;
         check(
             "defect_arc_rad",
             s.defect_arc_rad,
             s.defect_arc_rad > 0.0 && s.defect_arc_rad <= ball_spacing_rad,
-            format!(
-                "must be in (0, {ball_spacing_rad}] rad: no wider than the ball spacing 2π/n_b"
-            ),
+            Requirement::Within {
+                low: 0.0,
+                high: ball_spacing_rad,
+                low_closed: false,
+                high_closed: true,
+            },
+            " (no wider than the ball spacing, a full turn over n_balls)",
         )?;
-        check(
-            "defect_waves",
-            s.defect_waves,
-            s.defect_waves > 0.0,
-            "must be > 0",
-        )?;
-        check("defect_center_rad", s.defect_center_rad, true, "")?;
+        positive("defect_waves", s.defect_waves, "")?;
+        if !s.defect_center_rad.is_finite() {
+            return Err(ParamError::NotFinite {
+                field: "defect_center_rad",
+                value: s.defect_center_rad,
+            });
+        }
         if let Housing::Pedestal(h) = &s.housing {
-            check("housing_mass_kg", h.mass_kg, h.mass_kg > 0.0, "must be > 0")?;
-            check(
-                "housing_stiffness_n_per_m",
-                h.stiffness_n_per_m,
-                h.stiffness_n_per_m >= 0.0,
-                "must be >= 0",
-            )?;
-            check(
-                "housing_damping_ns_per_m",
-                h.damping_ns_per_m,
-                h.damping_ns_per_m >= 0.0,
-                "must be >= 0",
-            )?;
+            positive("housing_mass_kg", h.mass_kg, "")?;
+            non_negative("housing_stiffness_n_per_m", h.stiffness_n_per_m, "")?;
+            non_negative("housing_damping_ns_per_m", h.damping_ns_per_m, "")?;
             if h.stiffness_n_per_m == 0.0 && s.load_n != 0.0 {
                 return Err(ParamError::OutOfRange {
                     field: "housing_stiffness_n_per_m",
                     value: 0.0,
-                    requirement: "must be > 0 under a load (the mount carries W)".into(),
+                    requirement: Requirement::Above(0.0),
+                    note: " under a load (the mount carries the load)",
                 });
             }
         }
@@ -430,25 +414,14 @@ impl CaseParams {
             });
         }
         if let Some(sensor) = &s.sensor {
-            check(
+            positive(
                 "sensor_resonance_hz",
                 sensor.resonance_hz,
-                sensor.resonance_hz > 0.0,
-                "must be > 0 (leave it out for no sensor resonance)",
+                " (leave it out for no sensor resonance)",
             )?;
-            check(
-                "sensor_damping_ratio",
-                sensor.damping_ratio,
-                sensor.damping_ratio > 0.0,
-                "must be > 0",
-            )?;
+            positive("sensor_damping_ratio", sensor.damping_ratio, "")?;
         }
-        check(
-            "sensor_gain",
-            s.sensor_gain,
-            s.sensor_gain > 0.0,
-            "must be > 0",
-        )?;
+        positive("sensor_gain", s.sensor_gain, "")?;
         if s.defect_path == DefectPath::Ball && s.defect_location != DefectLocation::Ball {
             // At most one ball may be inside the window where the path
             // differs from 0: the arc widened by the margins of its table.
@@ -466,12 +439,11 @@ impl CaseParams {
                 "defect_arc_rad",
                 s.defect_arc_rad,
                 window_rad <= ball_spacing_rad,
-                format!(
-                    "with defect_path = \"ball\" the arc plus the ball path's margins \
-                     ({window_rad:.4} rad) must be no wider than the ball spacing \
-                     2π/n_b = {ball_spacing_rad:.4} rad: use a smaller arc or \
-                     defect_path = \"pointwise\""
-                ),
+                Requirement::ArcWithPathMargins {
+                    window_rad,
+                    spacing_rad: ball_spacing_rad,
+                },
+                "",
             )?;
         }
         let hertz = HertzConstants::from_geometry(

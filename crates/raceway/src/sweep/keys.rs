@@ -301,6 +301,122 @@ pub fn to_si(name: &str, x: f64) -> f64 {
     }
 }
 
+/// Converts an SI value of the [`CaseSpec`] field set by the key `name` to
+/// the key's file unit: the inverse of [`to_si`], rounded by [`tidy`].
+pub fn from_si(name: &str, x: f64) -> f64 {
+    tidy(match name {
+        "defect_amplitude_um" | "radial_clearance_um" | "unbalance_eccentricity_um" => x * 1e6,
+        "ball_diameter_mm" | "pitch_diameter_mm" => x * 1e3,
+        "defect_arc_deg" | "defect_center_deg" | "contact_angle_deg" => x.to_degrees(),
+        "youngs_modulus_gpa" => x / 1e9,
+        _ => x,
+    })
+}
+
+/// The core's parameter error stated in the sweep file's words: each field
+/// named by its sweep key (unit in the name), each value as the case has it
+/// in the file's unit (`written(i)` gives key `i`'s value as text, marked
+/// when it is a default), each bound converted to that unit. E.g.
+/// "pitch_diameter_mm = 57.5 (default) is out of range: must exceed
+/// ball_diameter_mm = 70" where the core says "pitch_diameter_m = 0.0575 ...
+/// must exceed ball_diameter_m = 0.07".
+pub fn param_error_in_file_terms(
+    e: &raceway_core::ParamError,
+    written: &dyn Fn(usize) -> String,
+) -> String {
+    use raceway_core::{ParamError, Requirement};
+    let key = |field: &str| key_of_spec_field(field);
+    let name = |field: &'static str| key(field).map_or(field, |i| KEYS[i].name);
+    let named = |field: &'static str| match key(field) {
+        Some(i) => format!("{} = {}", KEYS[i].name, written(i)),
+        None => field.to_string(),
+    };
+    let bound = |field: &'static str, si: f64| fmt_real(from_si(name(field), si));
+    let unit = |field: &'static str| match key(field).map(|i| KEYS[i].unit) {
+        Some("deg") => " deg",
+        _ => "",
+    };
+    match e {
+        ParamError::NotFinite { field, .. } => {
+            format!("{} is not a finite number", named(field))
+        }
+        ParamError::Conflict {
+            field,
+            other,
+            requirement,
+        } => format!(
+            "{} conflicts with {}: {requirement}",
+            named(field),
+            named(other)
+        ),
+        ParamError::OutOfRange {
+            field,
+            requirement,
+            note,
+            ..
+        } => {
+            let what = match requirement {
+                Requirement::Above(b) => format!("must be > {}", bound(field, *b)),
+                Requirement::AtLeast(b) => format!("must be >= {}", bound(field, *b)),
+                Requirement::AtMost(b) => format!("must be <= {}", bound(field, *b)),
+                Requirement::Within {
+                    low,
+                    high,
+                    low_closed,
+                    high_closed,
+                } => format!(
+                    "must be in {}{}, {}{}{}",
+                    if *low_closed { '[' } else { '(' },
+                    bound(field, *low),
+                    bound(field, *high),
+                    if *high_closed { ']' } else { ')' },
+                    unit(field)
+                ),
+                Requirement::Exceeds { other, .. } => format!("must exceed {}", named(other)),
+                Requirement::BallsFit { .. } => format!(
+                    "that many balls of {} do not fit on a pitch circle of {} \
+                     (need n_balls × ball_diameter_mm < π × pitch_diameter_mm)",
+                    named("ball_diameter_m"),
+                    named("pitch_diameter_m")
+                ),
+                Requirement::ArcWithPathMargins {
+                    window_rad,
+                    spacing_rad,
+                } => format!(
+                    "with defect_path = \"ball\" the arc plus the ball path's margins \
+                     ({:.2} deg) must be no wider than the ball spacing 360/n_balls = {:.2} deg: \
+                     use a smaller defect_arc_deg or defect_path = \"pointwise\"",
+                    window_rad.to_degrees(),
+                    spacing_rad.to_degrees()
+                ),
+            };
+            format!("{} is out of range: {what}{note}", named(field))
+        }
+    }
+}
+
+/// The sweep keys a parameter error is about: the offending field's first,
+/// then the fields its bound names (the other diameter, the housing).
+pub fn param_error_keys(e: &raceway_core::ParamError) -> Vec<usize> {
+    use raceway_core::{ParamError, Requirement};
+    let others: &[&str] = match e {
+        ParamError::Conflict { other, .. } => &[other],
+        ParamError::OutOfRange {
+            requirement: Requirement::Exceeds { other, .. },
+            ..
+        } => &[other],
+        ParamError::OutOfRange {
+            requirement: Requirement::BallsFit { .. },
+            ..
+        } => &["ball_diameter_m", "pitch_diameter_m"],
+        _ => &[],
+    };
+    std::iter::once(e.field())
+        .chain(others.iter().copied())
+        .filter_map(key_of_spec_field)
+        .collect()
+}
+
 /// The sweep key that sets the [`CaseSpec`] field `field`.
 pub fn key_of_spec_field(field: &str) -> Option<usize> {
     KEYS.iter()

@@ -317,27 +317,29 @@ impl Sweep {
                 }
             },
             Err(e) => {
-                let key = keys::key_of_spec_field(e.field());
-                let detail = match key {
-                    // Same name, same unit: the core's message says it all.
-                    Some(i) if KEYS[i].name == e.field() => e.to_string(),
-                    Some(i) => {
-                        let shown = match &values[i] {
-                            Value::Real(x) => keys::fmt_real(*x),
-                            other => other.to_string(),
-                        };
-                        let note = if self.origin[i] == Origin::Default {
-                            " (default)"
-                        } else {
-                            ""
-                        };
-                        format!(
-                            "invalid {} = {shown}{note}; the solver says (SI units): {e}",
-                            KEYS[i].name
-                        )
+                // In the file's words: sweep keys, the values as written,
+                // bounds in the keys' units.
+                let written = |i: usize| {
+                    let shown = match &values[i] {
+                        Value::Real(x) => keys::fmt_real(*x),
+                        other => other.to_string(),
+                    };
+                    if self.origin[i] == Origin::Default {
+                        format!("{shown} (default)")
+                    } else {
+                        shown
                     }
-                    None => e.to_string(),
                 };
+                let detail = keys::param_error_in_file_terms(&e, &written);
+                // The place: the offending key where the file sets it, else
+                // a key its bound names that the file sets (the 70 mm balls
+                // that a default pitch cannot hold).
+                let involved = keys::param_error_keys(&e);
+                let key = involved
+                    .iter()
+                    .copied()
+                    .find(|&i| self.key_at(i).is_some())
+                    .or(involved.first().copied());
                 Err(problem(key, detail))
             }
         }

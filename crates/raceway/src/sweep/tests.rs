@@ -348,7 +348,8 @@ fn invalid_physics_names_case_parameter_and_line() {
     // one problem, reported once with its first case and a count.
     assert_eq!(e.problems.len(), 1, "{text}");
     assert!(text.contains("(and 1 more case)"), "{text}");
-    assert_eq!(e.problems[0].at, None, "the offending key is a default");
+    // The offending pitch is a default: the place is the balls' axis.
+    assert_eq!(e.problems[0].at, Some((5, 1)), "{text}");
     assert!(
         text.contains("case 2 (ball_diameter_mm = 70, load_n = 1000)"),
         "{text}"
@@ -370,6 +371,57 @@ fn invalid_physics_names_case_parameter_and_line() {
     assert!(
         e.to_string()
             .contains("case 1 (load_n = -2): load_n = -2 is out of range: must be >= 0"),
+        "{e}"
+    );
+}
+
+#[test]
+fn physics_errors_speak_the_file_keys_units_and_written_values() {
+    // The core checks SI fields (pitch_diameter_m = 0.0575 must exceed
+    // ball_diameter_m = 0.07); the file is told in its own keys and units.
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\nball_diameter_mm = 70\n");
+    let text = e.to_string();
+    assert!(
+        text.contains(
+            "pitch_diameter_mm = 57.5 (default) is out of range: must exceed ball_diameter_mm = 70"
+        ),
+        "{text}"
+    );
+    assert!(!text.contains("_m ") && !text.contains("0.0575"), "{text}");
+    assert_eq!(e.problems[0].at, Some((4, 1)), "{text}");
+    // Bounds of angles in degrees, of lengths in the key's unit.
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\ncontact_angle_deg = 95\n");
+    assert!(
+        e.to_string()
+            .contains("contact_angle_deg = 95 is out of range: must be in [0, 90) deg"),
+        "{e}"
+    );
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\ndefect_arc_deg = 60\n");
+    assert!(
+        e.to_string().contains(
+            "defect_arc_deg = 60 is out of range: must be in (0, 51.4285714286] deg (no wider than the ball spacing"
+        ),
+        "{e}"
+    );
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\nn_balls = 12\nball_diameter_mm = 17\n");
+    let text = e.to_string();
+    assert!(
+        text.contains(
+            "n_balls = 12 is out of range: that many balls of ball_diameter_mm = 17 do not fit on a \
+             pitch circle of pitch_diameter_mm = 57.5 (default)"
+        ),
+        "{text}"
+    );
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\nyoungs_modulus_gpa = -200\n");
+    assert!(
+        e.to_string()
+            .contains("youngs_modulus_gpa = -200 is out of range: must be > 0"),
+        "{e}"
+    );
+    let e = err("name = \"x\"\n[model]\nspeed_rpm = 600\nradial_clearance_um = -3\n");
+    assert!(
+        e.to_string()
+            .contains("radial_clearance_um = -3 is out of range: must be >= 0"),
         "{e}"
     );
 }
