@@ -138,6 +138,10 @@ enum Command {
     /// Compare two results folders case by case (matched by parameters);
     /// exit 0 same within tolerance, 1 different, 2 not comparable.
     Diff(DiffArgs),
+    /// Global sensitivity indices of a Saltelli or Morris design's results:
+    /// writes sensitivity.json, sensitivity.parquet and
+    /// plots/sensitivity-<feature>.png.
+    Sensitivity(SensitivityArgs),
     /// Validate a sweep and list its cases without running them.
     Plan {
         /// The sweep file; without it, the embedded paper speed sweep.
@@ -173,6 +177,68 @@ struct DiffArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+}
+
+/// `raceway sensitivity` arguments.
+#[derive(Debug, clap::Args)]
+#[command(
+    after_help = "Saltelli designs: first-order (Saltelli 2010) and total (Jansen) Sobol indices, \
+second order when sampled; Morris designs: mu, mu* and sigma of the elementary effects. \
+Intervals: percentile bootstrap over base points (trajectories), 95 %, seeded. \
+Base points (trajectories) with a failed or missing case are left out, with a warning.\n\
+Exit status: 0 written; 2 not a sensitivity design, or the folder cannot be read."
+)]
+struct SensitivityArgs {
+    /// The results folder of `raceway run` (or `raceway merge`).
+    results: PathBuf,
+    /// A feature column to analyse (repeatable) [default: bpfo_peak_amp_ms2,
+    /// env_bpfo_amp_ms2sq, kurtosis, rms_ms2].
+    #[arg(long = "feature", value_name = "COL", value_delimiter = ',')]
+    features: Vec<String>,
+    /// Bootstrap resamples for the intervals (0: none).
+    #[arg(long, value_name = "N", default_value_t = crate::analysis::sensitivity::DEFAULT_BOOTSTRAP)]
+    bootstrap: usize,
+    /// The bootstrap's seed.
+    #[arg(long, value_name = "N", default_value_t = crate::analysis::sensitivity::DEFAULT_SEED)]
+    seed: u64,
+    /// Print JSON (sensitivity.json's content) instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Where the files go [default: the results folder].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+/// Runs `raceway sensitivity`: writes the files, prints the indices.
+fn sensitivity_command(args: &SensitivityArgs) -> Result<ExitCode> {
+    use crate::analysis::sensitivity;
+    let analysis = sensitivity::analyse(&sensitivity::Options {
+        dir: args.results.clone(),
+        features: args.features.clone(),
+        bootstrap: args.bootstrap,
+        seed: args.seed,
+    })?;
+    for w in &analysis.warnings {
+        say!("raceway sensitivity: warning: {w}");
+    }
+    let out = args.out.clone().unwrap_or_else(|| args.results.clone());
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let _lock = crate::store::lock::FolderLock::acquire(&out)?;
+    let sweep = sensitivity::folder_sweep(&args.results)?;
+    let files = sensitivity::output::write(&out, &sweep, &analysis)?;
+    let mut text = if args.json {
+        format!("{}\n", serde_json::to_string_pretty(&analysis)?)
+    } else {
+        analysis.text()
+    };
+    if !args.json {
+        text.push_str(&format!("\nraceway sensitivity: {}:\n", count(files.len(), "file", "files")));
+        for f in &files {
+            text.push_str(&format!("  {}\n", f.display()));
+        }
+    }
+    emit(&text)?;
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `raceway merge` arguments.
@@ -361,6 +427,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Merge(args) => merge_command(&args),
+        Command::Sensitivity(args) => sensitivity_command(&args),
         Command::Calibrate { file, out, threads } => calibrate_command(&file, out, threads),
         Command::Run {
             sweep: sweep_path,

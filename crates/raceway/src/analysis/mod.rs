@@ -1,7 +1,9 @@
 //! What is made of a finished results folder: comparison with another one
 //! ([`diff`]), figures ([`figures`] as data, [`render`] to PNG/SVG, [`plot`]
 //! to files) and the self-contained HTML [`report`]; and the report of a
-//! calibration folder ([`calibration_report`], from its JSON and figure).
+//! calibration folder ([`calibration_report`], from its JSON and figure);
+//! global sensitivity indices of a Saltelli or Morris design
+//! ([`sensitivity`]).
 //!
 //! Imports: [`crate::store`] (to read the folder), [`crate::sweep`] (key
 //! names and units) and [`crate::text`]; never [`crate::run`] or
@@ -13,3 +15,4 @@ pub mod figures;
 pub mod plot;
 pub mod render;
 pub mod report;
+pub mod sensitivity;

@@ -373,13 +373,18 @@ pub fn render_png(fig: &Figure, size: (u32, u32)) -> Result<Vec<u8>> {
         let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
         draw(&root, fig)?;
     }
+    encode_png(&rgb, size)
+}
+
+/// PNG bytes of an RGB buffer.
+fn encode_png(rgb: &[u8], size: (u32, u32)) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, size.0, size.1);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         let mut w = enc.write_header().context("encoding PNG")?;
-        w.write_image_data(&rgb).context("encoding PNG")?;
+        w.write_image_data(rgb).context("encoding PNG")?;
     }
     Ok(out)
 }
@@ -390,6 +395,150 @@ pub fn render_svg(fig: &Figure, size: (u32, u32)) -> Result<String> {
     {
         let root = SVGBackend::with_string(&mut out, size).into_drawing_area();
         draw(&root, fig)?;
+    }
+    Ok(out)
+}
+
+/// One group of bars (e.g. the first-order indices), one bar per category.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BarGroup {
+    /// Legend text.
+    pub label: String,
+    /// Per category: the value and its interval (None: no bar).
+    pub bars: Vec<Option<(f64, Option<(f64, f64)>)>>,
+}
+
+/// A grouped bar chart with interval whiskers, as data.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BarChart {
+    /// Title.
+    pub title: String,
+    /// y-axis label.
+    pub y_label: String,
+    /// The categories along x (e.g. parameters).
+    pub categories: Vec<String>,
+    /// The groups, side by side within each category.
+    pub groups: Vec<BarGroup>,
+}
+
+/// Draws `chart` on `root`.
+pub fn draw_bars<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, chart: &BarChart) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    register_font();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
+    let n = chart.categories.len().max(1);
+    let values = chart.groups.iter().flat_map(|g| g.bars.iter().flatten()).flat_map(
+        |(v, ci)| [Some(*v), ci.map(|c| c.0), ci.map(|c| c.1)].into_iter().flatten(),
+    );
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((0.0f64, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
+    let hi = if hi <= lo { lo + 1.0 } else { hi };
+    let pad = 0.06 * (hi - lo);
+    let (y0, y1) = (lo - if lo < 0.0 { pad } else { 0.0 }, hi + pad);
+    let mut c = ChartBuilder::on(root)
+        .caption(&chart.title, (FONT, 22))
+        .margin(14)
+        .x_label_area_size(60)
+        .y_label_area_size(80)
+        .build_cartesian_2d(-0.5..(n as f64 - 0.5), y0..y1)
+        .map_err(err)?;
+    let y_fmt = |v: &f64| short_number(*v);
+    c.configure_mesh()
+        .disable_x_mesh()
+        .x_labels(0)
+        .y_desc(chart.y_label.as_str())
+        .y_labels(8)
+        .y_label_formatter(&y_fmt)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    let groups = chart.groups.len().max(1);
+    let width = 0.8 / groups as f64;
+    for (g, group) in chart.groups.iter().enumerate() {
+        let color = PALETTE[g % PALETTE.len()];
+        let left = |i: usize| i as f64 - 0.4 + g as f64 * width;
+        let anno = c
+            .draw_series(group.bars.iter().enumerate().filter_map(|(i, b)| {
+                let (v, _) = (*b)?;
+                v.is_finite().then(|| {
+                    Rectangle::new(
+                        [(left(i) + 0.1 * width, 0.0), (left(i) + 0.9 * width, v)],
+                        color.mix(0.8).filled(),
+                    )
+                })
+            }))
+            .map_err(err)?;
+        anno.label(group.label.as_str()).legend(move |(x, y)| {
+            Rectangle::new([(x, y - 5), (x + 16, y + 5)], color.mix(0.8).filled())
+        });
+        for (i, b) in group.bars.iter().enumerate() {
+            let Some((_, Some((a, b)))) = *b else { continue };
+            if !(a.is_finite() && b.is_finite()) {
+                continue;
+            }
+            let x = left(i) + 0.5 * width;
+            let cap = 0.15 * width;
+            let black = BLACK.stroke_width(2);
+            c.draw_series([
+                PathElement::new(vec![(x, a), (x, b)], black),
+                PathElement::new(vec![(x - cap, a), (x + cap, a)], black),
+                PathElement::new(vec![(x - cap, b), (x + cap, b)], black),
+            ])
+            .map_err(err)?;
+        }
+    }
+    c.draw_series(std::iter::once(PathElement::new(
+        vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)],
+        BLACK.stroke_width(1),
+    )))
+    .map_err(err)?;
+    // Category names under the axis, at each category's centre.
+    for (i, name) in chart.categories.iter().enumerate() {
+        let (px, py) = c.backend_coord(&(i as f64, y0));
+        let style = TextStyle::from((FONT, 15).into_font())
+            .color(&BLACK)
+            .pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Center,
+                plotters::style::text_anchor::VPos::Top,
+            ));
+        root.draw(&Text::new(name.clone(), (px, py + 8), style))
+            .map_err(err)?;
+    }
+    if !chart.groups.is_empty() {
+        c.configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .label_font((FONT, 14))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(err)?;
+    }
+    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+/// Renders a bar chart to PNG bytes of `size`.
+pub fn render_bars_png(chart: &BarChart, size: (u32, u32)) -> Result<Vec<u8>> {
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw_bars(&root, chart)?;
+    }
+    encode_png(&rgb, size)
+}
+
+/// Renders a bar chart to an SVG document.
+pub fn render_bars_svg(chart: &BarChart, size: (u32, u32)) -> Result<String> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, size).into_drawing_area();
+        draw_bars(&root, chart)?;
     }
     Ok(out)
 }
@@ -443,6 +592,35 @@ mod tests {
             .count();
         // The title alone inks a few hundred pixels.
         assert!(differ > 200, "{differ} pixels differ");
+    }
+
+    #[test]
+    fn bar_charts_render_with_whiskers_and_names() {
+        let chart = BarChart {
+            title: "kurtosis".into(),
+            y_label: "Sobol index".into(),
+            categories: vec!["speed_rpm".into(), "load_n".into()],
+            groups: vec![
+                BarGroup {
+                    label: "first order".into(),
+                    bars: vec![Some((0.6, Some((0.5, 0.7)))), Some((-0.01, None))],
+                },
+                BarGroup {
+                    label: "total".into(),
+                    bars: vec![Some((0.8, Some((0.7, 0.9)))), None],
+                },
+            ],
+        };
+        let png = render_bars_png(&chart, (400, 300)).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        let svg = render_bars_svg(&chart, (400, 300)).unwrap();
+        assert!(svg.contains("speed_rpm") && svg.contains("first order"));
+        let empty = BarChart {
+            categories: Vec::new(),
+            groups: Vec::new(),
+            ..chart
+        };
+        render_bars_png(&empty, (300, 200)).unwrap();
     }
 
     #[test]

@@ -131,7 +131,7 @@ pub fn write_text(sweep: &Sweep, memory: &PlanMemory, w: &mut dyn Write) -> io::
         .map(|a| format!("{} ({})", KEYS[a.key].name, a.values.len()))
         .collect();
     if let Some(s) = &sweep.sample {
-        dims.push(format!("{} sample ({})", s.method.as_str(), s.n));
+        dims.push(s.describe());
     }
     out.push_str(&format!(
         "{} case{}{}\n\nparameters:\n",
@@ -197,7 +197,10 @@ pub fn write_text(sweep: &Sweep, memory: &PlanMemory, w: &mut dyn Write) -> io::
         out.push_str(&format!(
             "sample: {}, n = {}{}{}\n",
             s.method.as_str(),
-            s.n,
+            match &s.design {
+                crate::sweep::sample::Design::Points => s.n.to_string(),
+                _ => format!("{} ({})", s.n_file, s.describe()),
+            },
             match s.seed {
                 Some(seed) => format!(", seed = {seed}"),
                 None => String::new(),

@@ -24,6 +24,25 @@
 //! Joe–Kuo `new-joe-kuo-6.21201` direction numbers; the first point (the
 //! origin, i.e. every parameter at its `min`) is **not** skipped, so n = 2^k
 //! points keep the sequence's balance properties.
+//!
+//! Two designs for global sensitivity analysis (`raceway sensitivity`):
+//!
+//! - `saltelli`: Saltelli's scheme on the Sobol sequence. `n` = N base
+//!   points (a power of two, required: the Sobol balance), k parameters; the
+//!   2k-dimensional Sobol point j gives A_j (its first k coordinates) and B_j
+//!   (its last k). The points, for each base point j in turn, are
+//!   `A_j, B_j, AB_j^1..AB_j^k` and, with `second_order = true`,
+//!   `BA_j^1..BA_j^k`, where AB_j^i is A_j with coordinate i from B_j and
+//!   BA_j^i is B_j with coordinate i from A_j: N (k + 2) points, or
+//!   N (2k + 2) with second order. Point `j · (k + 2) + 2 + i` is AB_j^i
+//!   (stride 2k + 2 with second order). [`SaltelliLayout`] names the roles.
+//! - `morris`: elementary effects, `n` = r trajectories of k + 1 points on a
+//!   p-level grid (`levels`, even, default 4) of the unit cube, step
+//!   Δ = p / (2 (p − 1)). Trajectory t's points are `t (k + 1) .. (t + 1)
+//!   (k + 1)`; each start coordinate is a uniformly drawn level, the
+//!   parameters move one at a time in a random order, each by +Δ from the
+//!   lower half of the levels and −Δ from the upper half. [`MorrisStep`]
+//!   records which parameter each step moves and by how much.
 
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -36,11 +55,13 @@ use crate::sweep::keys::{self, KEYS, Kind};
 pub const MAX_POINTS: usize = 1_000_000;
 
 /// Keys of `[sample]` that are not parameters.
-pub const SAMPLE_SETTINGS: &[&str] = &["method", "n", "seed"];
+pub const SAMPLE_SETTINGS: &[&str] = &["method", "n", "seed", "second_order", "levels"];
 /// Keys of a sampled parameter's table.
 const PARAM_KEYS: &[&str] = &["min", "max", "scale"];
 /// Words of `method`.
-pub const METHODS: &[&str] = &["latin-hypercube", "sobol", "random"];
+pub const METHODS: &[&str] = &["latin-hypercube", "sobol", "random", "saltelli", "morris"];
+/// Default `levels` of a Morris design.
+pub const MORRIS_DEFAULT_LEVELS: usize = 4;
 
 /// How the unit cube is filled.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,6 +72,10 @@ pub enum SampleMethod {
     Sobol,
     /// Independent uniform points.
     Random,
+    /// Saltelli's A, B, AB_i (and BA_i) blocks on the Sobol sequence.
+    Saltelli,
+    /// Morris trajectories (elementary effects) on a p-level grid.
+    Morris,
 }
 
 impl SampleMethod {
@@ -60,6 +85,8 @@ impl SampleMethod {
             SampleMethod::LatinHypercube => "latin-hypercube",
             SampleMethod::Sobol => "sobol",
             SampleMethod::Random => "random",
+            SampleMethod::Saltelli => "saltelli",
+            SampleMethod::Morris => "morris",
         }
     }
 }
@@ -96,13 +123,110 @@ pub struct SampledParam {
     pub scale: Scale,
 }
 
+/// What a sensitivity design's points are, beyond their values.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Design {
+    /// Latin hypercube, Sobol or random: points, nothing more.
+    Points,
+    /// Saltelli's scheme (see the module's documentation for the order).
+    Saltelli(SaltelliLayout),
+    /// Morris trajectories.
+    Morris(MorrisLayout),
+}
+
+/// The layout of a Saltelli design's points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SaltelliLayout {
+    /// N, the base points.
+    pub base: usize,
+    /// k, the parameters.
+    pub k: usize,
+    /// Whether the BA_i blocks (second-order indices) are there.
+    pub second_order: bool,
+}
+
+impl SaltelliLayout {
+    /// Points per base point: k + 2, or 2k + 2 with second order.
+    pub fn stride(&self) -> usize {
+        if self.second_order {
+            2 * self.k + 2
+        } else {
+            self.k + 2
+        }
+    }
+
+    /// Points in all.
+    pub fn points(&self) -> usize {
+        self.base * self.stride()
+    }
+
+    /// Index of A_j.
+    pub fn a(&self, j: usize) -> usize {
+        j * self.stride()
+    }
+
+    /// Index of B_j.
+    pub fn b(&self, j: usize) -> usize {
+        j * self.stride() + 1
+    }
+
+    /// Index of AB_j^i (A_j with coordinate i from B_j).
+    pub fn ab(&self, j: usize, i: usize) -> usize {
+        j * self.stride() + 2 + i
+    }
+
+    /// Index of BA_j^i (B_j with coordinate i from A_j); second order only.
+    pub fn ba(&self, j: usize, i: usize) -> Option<usize> {
+        self.second_order
+            .then(|| j * self.stride() + 2 + self.k + i)
+    }
+}
+
+/// One step of a Morris trajectory: the parameter it moves and by how much
+/// (unit-cube coordinates, ±Δ).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MorrisStep {
+    /// The parameter (index into [`Sample::params`]).
+    pub param: usize,
+    /// The step in its unit coordinate.
+    pub delta: f64,
+}
+
+/// The layout of a Morris design's points.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MorrisLayout {
+    /// r, the trajectories.
+    pub trajectories: usize,
+    /// p, the grid's levels.
+    pub levels: usize,
+    /// k, the parameters.
+    pub k: usize,
+    /// Step s (1..=k) of trajectory t at `steps[t * k + s - 1]`: from point
+    /// `t (k + 1) + s − 1` to point `t (k + 1) + s`.
+    pub steps: Vec<MorrisStep>,
+}
+
+impl MorrisLayout {
+    /// Points in all: r (k + 1).
+    pub fn points(&self) -> usize {
+        self.trajectories * (self.k + 1)
+    }
+}
+
 /// A validated `[sample]` with its points.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sample {
     /// The method.
     pub method: SampleMethod,
-    /// Number of points.
+    /// Number of points (cases per grid point): `n` for latin-hypercube,
+    /// sobol and random; N (k + 2) or N (2k + 2) for saltelli; r (k + 1)
+    /// for morris.
     pub n: usize,
+    /// The file's `n` (base points N for saltelli, trajectories r for
+    /// morris; the points otherwise).
+    pub n_file: usize,
+    /// The design's structure (Saltelli blocks, Morris trajectories).
+    pub design: Design,
     /// The seed (None: not given; Sobol does not use one).
     pub seed: Option<u64>,
     /// Parameters, in file order (= Sobol dimension order).
@@ -117,11 +241,49 @@ impl Sample {
         self.values[i * self.params.len() + j]
     }
 
+    /// "saltelli sample (N = 8 base points × (2·3 + 2) = 64 points)".
+    pub fn describe(&self) -> String {
+        match &self.design {
+            Design::Points => format!("{} sample ({})", self.method.as_str(), self.n),
+            Design::Saltelli(l) => format!(
+                "saltelli sample (N = {} base points × ({}{} + 2) = {} points{})",
+                l.base,
+                if l.second_order { "2·" } else { "" },
+                l.k,
+                self.n,
+                if l.second_order {
+                    ", second order"
+                } else {
+                    ""
+                }
+            ),
+            Design::Morris(l) => format!(
+                "morris sample (r = {} trajectories × ({} + 1) = {} points, {} levels)",
+                l.trajectories, l.k, self.n, l.levels
+            ),
+        }
+    }
+
     /// For `plan --json` and `summary.json`.
     pub fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({
+        let mut extra = serde_json::Map::new();
+        match &self.design {
+            Design::Points => {}
+            Design::Saltelli(l) => {
+                extra.insert("base_points".into(), l.base.into());
+                extra.insert("second_order".into(), l.second_order.into());
+            }
+            Design::Morris(l) => {
+                extra.insert("trajectories".into(), l.trajectories.into());
+                extra.insert("levels".into(), l.levels.into());
+            }
+        }
+        if !extra.is_empty() {
+            extra.insert("points".into(), self.n.into());
+        }
+        let mut json = serde_json::json!({
             "method": self.method.as_str(),
-            "n": self.n,
+            "n": self.n_file,
             "seed": self.seed,
             "parameters": self.params.iter().map(|p| serde_json::json!({
                 "key": KEYS[p.key].name,
@@ -130,7 +292,11 @@ impl Sample {
                 "max": p.max,
                 "scale": p.scale.as_str(),
             })).collect::<Vec<_>>(),
-        })
+        });
+        if let Some(obj) = json.as_object_mut() {
+            obj.extend(extra);
+        }
+        json
     }
 }
 
@@ -149,6 +315,8 @@ pub fn parse(
     let mut method = None;
     let mut n = None;
     let mut seed = None;
+    let mut second_order: Option<(bool, Option<Range<usize>>)> = None;
+    let mut levels: Option<(usize, Option<Range<usize>>)> = None;
     let mut params: Vec<(usize, SampledParam, Range<usize>)> = Vec::new();
     for (k, v) in table {
         let name = k.get_ref().as_str();
@@ -159,10 +327,12 @@ pub fn parse(
                     "latin-hypercube" => method = Some(SampleMethod::LatinHypercube),
                     "sobol" => method = Some(SampleMethod::Sobol),
                     "random" => method = Some(SampleMethod::Random),
+                    "saltelli" => method = Some(SampleMethod::Saltelli),
+                    "morris" => method = Some(SampleMethod::Morris),
                     other => problems.push((
                         at,
                         format!(
-                            "[sample] `method` must be one of \"latin-hypercube\", \"sobol\", \"random\", not \"{other}\"{}",
+                            "[sample] `method` must be one of \"latin-hypercube\", \"sobol\", \"random\", \"saltelli\", \"morris\", not \"{other}\"{}",
                             match crate::text::closest(other, METHODS.iter().copied()) {
                                 Some(c) => format!("; did you mean \"{c}\"?"),
                                 None => String::new(),
@@ -173,7 +343,7 @@ pub fn parse(
                 other => problems.push((
                     at,
                     format!(
-                        "[sample] `method` must be a word (\"latin-hypercube\", \"sobol\" or \"random\"), not {} `{other}`",
+                        "[sample] `method` must be a word (\"latin-hypercube\", \"sobol\", \"random\", \"saltelli\" or \"morris\"), not {} `{other}`",
                         other.type_str()
                     ),
                 )),
@@ -194,6 +364,24 @@ pub fn parse(
                     format!("[sample] `seed` must be a whole number >= 0, not `{other}`"),
                 )),
             },
+            "second_order" => match v.get_ref() {
+                toml::Value::Boolean(b) => second_order = Some((*b, at)),
+                other => problems.push((
+                    at,
+                    format!("[sample] `second_order` must be true or false, not `{other}`"),
+                )),
+            },
+            "levels" => match v.get_ref() {
+                toml::Value::Integer(i) if *i >= 2 && *i <= 1000 && i % 2 == 0 => {
+                    levels = Some((*i as usize, at))
+                }
+                other => problems.push((
+                    at,
+                    format!(
+                        "[sample] `levels` (the Morris grid's p) must be an even whole number in 2..=1000, not `{other}` (4 is usual)"
+                    ),
+                )),
+            },
             _ => match parse_param(name, v.get_ref()) {
                 Ok(p) => params.push((k.span().start, p, k.span())),
                 Err(msg) => {
@@ -210,7 +398,41 @@ pub fn parse(
     if method.is_none() && !table.keys().any(|k| k.get_ref() == "method") {
         problems.push((
             table_span.clone(),
-            "[sample] needs `method` = \"latin-hypercube\", \"sobol\" or \"random\"".into(),
+            "[sample] needs `method` = \"latin-hypercube\", \"sobol\", \"random\", \"saltelli\" or \"morris\"".into(),
+        ));
+    }
+    if let (Some(m), Some((_, at))) = (method, &second_order)
+        && m != SampleMethod::Saltelli
+    {
+        problems.push((
+            at.clone(),
+            format!(
+                "[sample] `second_order` applies only to method = \"saltelli\", not \"{}\"; remove it",
+                m.as_str()
+            ),
+        ));
+    }
+    if let (Some(m), Some((_, at))) = (method, &levels)
+        && m != SampleMethod::Morris
+    {
+        problems.push((
+            at.clone(),
+            format!(
+                "[sample] `levels` applies only to method = \"morris\", not \"{}\"; remove it",
+                m.as_str()
+            ),
+        ));
+    }
+    if let (Some(SampleMethod::Saltelli), Some(n)) = (method, n)
+        && !n.is_power_of_two()
+    {
+        let below = 1usize << (usize::BITS - 1 - n.leading_zeros());
+        problems.push((
+            table.iter().find(|(k, _)| k.get_ref() == "n").map(|(_, v)| v.span()),
+            format!(
+                "[sample] method = \"saltelli\" needs `n` (the base points N) a power of two, for the Sobol sequence's balance: not {n}; take {below} or {}",
+                below * 2
+            ),
         ));
     }
     if n.is_none() && !table.keys().any(|k| k.get_ref() == "n") {
@@ -223,17 +445,18 @@ pub fn parse(
         && !table.keys().any(|k| k.get_ref() == "seed")
         && matches!(
             method,
-            Some(SampleMethod::LatinHypercube | SampleMethod::Random)
+            Some(SampleMethod::LatinHypercube | SampleMethod::Random | SampleMethod::Morris)
         )
     {
         problems.push((
             table_span.clone(),
-            "[sample] needs `seed` (a whole number) for latin-hypercube and random sampling".into(),
+            "[sample] needs `seed` (a whole number) for latin-hypercube, random and morris sampling"
+                .into(),
         ));
     }
     if params.is_empty() && problems.is_empty() {
         problems.push((
-            table_span,
+            table_span.clone(),
             "[sample] samples no parameter: add e.g. `speed_rpm = { min = 300, max = 1200 }`"
                 .into(),
         ));
@@ -247,18 +470,71 @@ pub fn parse(
             ),
         ));
     }
+    let k = params.len();
+    if method == Some(SampleMethod::Saltelli) && 2 * k > SOBOL_MAX_DIMS {
+        problems.push((
+            None,
+            format!(
+                "[sample] method = \"saltelli\" takes at most {} parameters (its Sobol points have 2k dimensions, at most {SOBOL_MAX_DIMS}), not {k}",
+                SOBOL_MAX_DIMS / 2
+            ),
+        ));
+    }
+    if let (Some(m @ (SampleMethod::Saltelli | SampleMethod::Morris)), Some(n)) = (method, n)
+        && k > 0
+    {
+        let so = second_order.as_ref().is_some_and(|(b, _)| *b);
+        let (per, formula) = match m {
+            SampleMethod::Saltelli if so => (2 * k + 2, format!("N × (2k + 2) = {n} × {}", 2 * k + 2)),
+            SampleMethod::Saltelli => (k + 2, format!("N × (k + 2) = {n} × {}", k + 2)),
+            _ => (k + 1, format!("r × (k + 1) = {n} × {}", k + 1)),
+        };
+        let points = (n as u128) * per as u128;
+        if points > MAX_POINTS as u128 {
+            problems.push((
+                table_span.clone(),
+                format!(
+                    "[sample] method = \"{}\" with {k} parameters has {formula} = {points} points, at most {MAX_POINTS} allowed: lower `n`",
+                    m.as_str()
+                ),
+            ));
+        }
+    }
     if !problems.is_empty() {
         return Err(problems);
     }
-    let (Some(method), Some(n)) = (method, n) else {
+    let (Some(method), Some(n_file)) = (method, n) else {
         unreachable!("checked above")
     };
     params.sort_by_key(|(start, _, _)| *start);
     let spans: Vec<(usize, Range<usize>)> =
         params.iter().map(|(_, p, s)| (p.key, s.clone())).collect();
     let params: Vec<SampledParam> = params.into_iter().map(|(_, p, _)| p).collect();
-    let unit = unit_points(method, n, params.len(), seed.unwrap_or(0));
     let d = params.len();
+    let (unit, design) = match method {
+        SampleMethod::Saltelli => {
+            let layout = SaltelliLayout {
+                base: n_file,
+                k: d,
+                second_order: second_order.is_some_and(|(b, _)| b),
+            };
+            (saltelli_points(&layout), Design::Saltelli(layout))
+        }
+        SampleMethod::Morris => {
+            let (unit, layout) = morris_points(
+                n_file,
+                d,
+                levels.map_or(MORRIS_DEFAULT_LEVELS, |(p, _)| p),
+                seed.unwrap_or(0),
+            );
+            (unit, Design::Morris(layout))
+        }
+        _ => (
+            unit_points(method, n_file, d, seed.unwrap_or(0)),
+            Design::Points,
+        ),
+    };
+    let n = unit.len() / d;
     let values = unit
         .iter()
         .enumerate()
@@ -268,6 +544,8 @@ pub fn parse(
         Sample {
             method,
             n,
+            n_file,
+            design,
             seed,
             params,
             values,
@@ -279,7 +557,7 @@ pub fn parse(
 fn parse_param(name: &str, v: &toml::Value) -> Result<SampledParam, String> {
     let Some(i) = keys::index(name) else {
         return Err(format!(
-            "unknown key `{name}` in [sample] (it takes `method`, `n`, `seed` and parameters as `{{ min, max, scale }}`){}",
+            "unknown key `{name}` in [sample] (it takes `method`, `n`, `seed`, `second_order` (saltelli), `levels` (morris) and parameters as `{{ min, max, scale }}`){}",
             match crate::text::closest(
                 name,
                 KEYS.iter()
@@ -391,7 +669,77 @@ pub fn unit_points(method: SampleMethod, n: usize, d: usize, seed: u64) -> Vec<f
             out
         }
         SampleMethod::Sobol => sobol_points(n, d),
+        SampleMethod::Saltelli | SampleMethod::Morris => {
+            unreachable!("saltelli and morris points are built by saltelli_points, morris_points")
+        }
     }
+}
+
+/// The unit-cube points of a Saltelli design, row-major, in the order of
+/// the module's documentation (A_j, B_j, AB_j^1..k, [BA_j^1..k] for each j).
+pub fn saltelli_points(layout: &SaltelliLayout) -> Vec<f64> {
+    let k = layout.k;
+    let sobol = sobol_points(layout.base, 2 * k);
+    let mut out = Vec::with_capacity(layout.points() * k);
+    for j in 0..layout.base {
+        let row = &sobol[j * 2 * k..(j + 1) * 2 * k];
+        let (a, b) = row.split_at(k);
+        out.extend_from_slice(a);
+        out.extend_from_slice(b);
+        for i in 0..k {
+            out.extend((0..k).map(|c| if c == i { b[c] } else { a[c] }));
+        }
+        if layout.second_order {
+            for i in 0..k {
+                out.extend((0..k).map(|c| if c == i { a[c] } else { b[c] }));
+            }
+        }
+    }
+    out
+}
+
+/// The unit-cube points of r Morris trajectories in k parameters on a
+/// p-level grid (p even), row-major, and their steps (see the module's
+/// documentation).
+pub fn morris_points(r: usize, k: usize, p: usize, seed: u64) -> (Vec<f64>, MorrisLayout) {
+    assert!(p >= 2 && p % 2 == 0);
+    let mut rng = Rng::new(seed);
+    let half = p / 2;
+    let step = half as f64 / (p - 1) as f64;
+    let level = |l: usize| l as f64 / (p - 1) as f64;
+    let mut out = Vec::with_capacity(r * (k + 1) * k);
+    let mut steps = Vec::with_capacity(r * k);
+    let mut order: Vec<usize> = Vec::with_capacity(k);
+    for _ in 0..r {
+        let mut at: Vec<usize> = (0..k).map(|_| rng.below(p as u64) as usize).collect();
+        order.clear();
+        order.extend(0..k);
+        for i in (1..k).rev() {
+            let s = rng.below(i as u64 + 1) as usize;
+            order.swap(i, s);
+        }
+        out.extend(at.iter().map(|&l| level(l)));
+        for &i in &order {
+            let delta = if at[i] < half {
+                at[i] += half;
+                step
+            } else {
+                at[i] -= half;
+                -step
+            };
+            steps.push(MorrisStep { param: i, delta });
+            out.extend(at.iter().map(|&l| level(l)));
+        }
+    }
+    (
+        out,
+        MorrisLayout {
+            trajectories: r,
+            levels: p,
+            k,
+            steps,
+        },
+    )
 }
 
 /// A small, fully specified generator: xoshiro256** (Blackman & Vigna)
@@ -679,6 +1027,77 @@ mod tests {
         let lhs = unit_points(SampleMethod::LatinHypercube, 4, 2, 42);
         assert_eq!(lhs, unit_points(SampleMethod::LatinHypercube, 4, 2, 42));
         assert_ne!(lhs, unit_points(SampleMethod::LatinHypercube, 4, 2, 43));
+    }
+
+    #[test]
+    fn saltelli_blocks_are_a_b_and_a_with_one_column_of_b() {
+        for second_order in [false, true] {
+            let layout = SaltelliLayout {
+                base: 16,
+                k: 3,
+                second_order,
+            };
+            let pts = saltelli_points(&layout);
+            let stride = if second_order { 8 } else { 5 };
+            assert_eq!(layout.stride(), stride);
+            assert_eq!(pts.len(), 16 * stride * 3);
+            let sobol = sobol_points(16, 6);
+            let row = |p: usize| &pts[p * 3..p * 3 + 3];
+            for j in 0..16 {
+                let (a, b) = (&sobol[j * 6..j * 6 + 3], &sobol[j * 6 + 3..j * 6 + 6]);
+                assert_eq!(row(layout.a(j)), a);
+                assert_eq!(row(layout.b(j)), b);
+                for i in 0..3 {
+                    let ab = row(layout.ab(j, i));
+                    for c in 0..3 {
+                        assert_eq!(ab[c], if c == i { b[c] } else { a[c] }, "AB{i} j {j}");
+                    }
+                    match layout.ba(j, i) {
+                        Some(p) => {
+                            let ba = row(p);
+                            for c in 0..3 {
+                                assert_eq!(ba[c], if c == i { a[c] } else { b[c] });
+                            }
+                        }
+                        None => assert!(!second_order),
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn morris_trajectories_move_one_parameter_at_a_time_on_the_grid() {
+        let (k, p) = (4, 6);
+        let (pts, layout) = morris_points(10, k, p, 3);
+        assert_eq!(pts.len(), 10 * (k + 1) * k);
+        assert_eq!(layout.points(), 10 * (k + 1));
+        let delta = 3.0 / 5.0;
+        for t in 0..10 {
+            let mut moved = Vec::new();
+            for s in 1..=k {
+                let (before, after) = (
+                    &pts[(t * (k + 1) + s - 1) * k..(t * (k + 1) + s) * k],
+                    &pts[(t * (k + 1) + s) * k..(t * (k + 1) + s + 1) * k],
+                );
+                let step = layout.steps[t * k + s - 1];
+                assert_eq!(step.delta.abs(), delta);
+                for c in 0..k {
+                    let level = after[c] * (p - 1) as f64;
+                    assert!((level - level.round()).abs() < 1e-12 && (0.0..=1.0).contains(&after[c]));
+                    if c == step.param {
+                        assert!((after[c] - before[c] - step.delta).abs() < 1e-12);
+                    } else {
+                        assert_eq!(after[c], before[c]);
+                    }
+                }
+                moved.push(step.param);
+            }
+            moved.sort_unstable();
+            assert_eq!(moved, (0..k).collect::<Vec<_>>(), "each parameter once");
+        }
+        assert_eq!(morris_points(10, k, p, 3), morris_points(10, k, p, 3));
+        assert_ne!(morris_points(10, k, p, 3).0, morris_points(10, k, p, 4).0);
     }
 
     #[test]

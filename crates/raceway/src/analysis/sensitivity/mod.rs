@@ -1,0 +1,575 @@
+//! `raceway sensitivity RESULTS`: global sensitivity indices of a results
+//! folder whose sweep is a Saltelli or Morris design (`[sample] method =
+//! "saltelli"` or `"morris"`, see [`crate::sweep::sample`]).
+//!
+//! The design is read from the folder itself: the manifest carries the
+//! sweep file's text, which is parsed again, so the sampler's documented
+//! point order maps each `case_id` to its role (A_j, B_j, AB_j^i, BA_j^i;
+//! or trajectory t, step s). Nothing else of the run is needed, so a folder
+//! merged from shards gives the same indices as one run.
+//!
+//! A base point (or trajectory) is used for a feature only when every one
+//! of its cases is in the folder, ok, and has a finite value of the
+//! feature; the others are left out, and said so with their count. The
+//! estimators are in [`estimate`] (no bearings, no files); [`output`]
+//! writes `sensitivity.json`, `sensitivity.parquet` and the bar charts.
+
+pub mod estimate;
+pub mod output;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use raceway_core::FEATURE_COLUMNS;
+use serde::{Deserialize, Serialize};
+
+use crate::store::folder::Results;
+use crate::store::manifest::Manifest;
+use crate::sweep::Sweep;
+use crate::sweep::keys::KEYS;
+use crate::sweep::sample::{Design, MorrisLayout, SaltelliLayout};
+
+use estimate::{Blocks, pairs};
+
+/// The features analysed when none is named: the BPFO line, the envelope
+/// line, kurtosis and rms.
+pub const DEFAULT_FEATURES: [&str; 4] = [
+    "bpfo_peak_amp_ms2",
+    "env_bpfo_amp_ms2sq",
+    "kurtosis",
+    "rms_ms2",
+];
+/// Bootstrap resamples when not given.
+pub const DEFAULT_BOOTSTRAP: usize = 1000;
+/// The intervals' confidence level.
+pub const CONFIDENCE: f64 = 0.95;
+/// The bootstrap's seed when not given.
+pub const DEFAULT_SEED: u64 = 0;
+
+/// What `raceway sensitivity` is asked.
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// The results folder.
+    pub dir: PathBuf,
+    /// The features (empty: [`DEFAULT_FEATURES`]).
+    pub features: Vec<String>,
+    /// Bootstrap resamples (0: no intervals).
+    pub bootstrap: usize,
+    /// The bootstrap's seed.
+    pub seed: u64,
+}
+
+/// One index of one feature, as written to `sensitivity.json` and
+/// `sensitivity.parquet`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IndexRow {
+    /// The parameter (sweep key).
+    pub parameter: String,
+    /// The second parameter of a second-order index.
+    pub parameter_2: Option<String>,
+    /// `S1`, `ST`, `S2` (Sobol) or `mu`, `mu_star`, `sigma` (Morris).
+    pub kind: String,
+    /// The estimate (None: not defined, e.g. the feature does not vary).
+    pub value: Option<f64>,
+    /// Lower bound of the bootstrap interval.
+    pub ci_low: Option<f64>,
+    /// Upper bound.
+    pub ci_high: Option<f64>,
+}
+
+/// The indices of one feature.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FeatureIndices {
+    /// The feature column.
+    pub feature: String,
+    /// Its unit.
+    pub unit: String,
+    /// Base points (or trajectories) used.
+    pub groups_used: usize,
+    /// Base points (or trajectories) left out (a case failed, missing, or
+    /// its value not finite).
+    pub groups_excluded: usize,
+    /// Why there are no indices, when there are none.
+    pub note: Option<String>,
+    /// The indices.
+    pub indices: Vec<IndexRow>,
+}
+
+/// `sensitivity.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sensitivity {
+    /// The sweep's name.
+    pub sweep_name: String,
+    /// sha256 of the sweep file.
+    pub sweep_sha256: String,
+    /// `saltelli` or `morris`.
+    pub method: String,
+    /// The sample's settings (`summary.json`'s `sample`).
+    pub design: serde_json::Value,
+    /// The parameters, in the design's order.
+    pub parameters: Vec<String>,
+    /// Bootstrap resamples (0: no intervals).
+    pub bootstrap: usize,
+    /// The intervals' confidence level.
+    pub confidence: f64,
+    /// The bootstrap's seed.
+    pub seed: u64,
+    /// Cases of the design.
+    pub cases: usize,
+    /// Of those, failed.
+    pub failed_cases: usize,
+    /// Of those, not in the folder.
+    pub missing_cases: usize,
+    /// Base points (Saltelli) or trajectories (Morris).
+    pub groups: usize,
+    /// Per feature.
+    pub features: Vec<FeatureIndices>,
+    /// Warnings (left-out cases), one line each.
+    pub warnings: Vec<String>,
+}
+
+/// The sweep a results folder was run from, parsed again from its manifest.
+pub fn folder_sweep(dir: &Path) -> Result<Sweep> {
+    let m = Manifest::read(dir)?.with_context(|| {
+        format!(
+            "{} has no manifest.json: is it a results folder of `raceway run`?",
+            dir.display()
+        )
+    })?;
+    Sweep::parse(&m.sweep_file, &m.sweep_text)
+        .with_context(|| format!("parsing the sweep recorded in {}", dir.display()))
+}
+
+/// Whether the folder's sweep is a Saltelli or Morris design (false when it
+/// cannot be read).
+pub fn is_design(dir: &Path) -> bool {
+    folder_sweep(dir).is_ok_and(|s| {
+        s.sample
+            .as_ref()
+            .is_some_and(|s| !matches!(s.design, Design::Points))
+    })
+}
+
+/// The design's error for a sweep that is not one.
+fn not_a_design(dir: &Path, sweep: &Sweep) -> anyhow::Error {
+    let fix = "sensitivity indices need a design sampled for them: `[sample] method = \"saltelli\"` \
+               (Sobol indices; N base points, N × (k + 2) cases, or N × (2k + 2) with \
+               `second_order = true`) or `method = \"morris\"` (elementary effects, r × (k + 1) cases)";
+    match &sweep.sample {
+        None => anyhow::anyhow!(
+            "{} holds sweep {}, a grid with no [sample]: {fix}",
+            dir.display(),
+            sweep.name
+        ),
+        Some(s) => anyhow::anyhow!(
+            "{} holds sweep {}, sampled with method = \"{}\": its points are not a \
+             sensitivity design (note: {fix}; the same parameters and ranges can be kept)",
+            dir.display(),
+            sweep.name,
+            s.method.as_str()
+        ),
+    }
+}
+
+/// Analyses the folder (nothing is written).
+pub fn analyse(opts: &Options) -> Result<Sensitivity> {
+    let dir = &opts.dir;
+    let sweep = folder_sweep(dir)?;
+    let Some(sample) = sweep.sample.as_ref() else {
+        return Err(not_a_design(dir, &sweep));
+    };
+    if matches!(sample.design, Design::Points) {
+        return Err(not_a_design(dir, &sweep));
+    }
+    if sweep.case_count != sample.n {
+        bail!(
+            "sweep {} has [grid] axes besides its {}: {} grid points × {} points; \
+             `raceway sensitivity` takes a design without grid axes (fix the axes' keys in \
+             [model], or run one sweep file per grid point)",
+            sweep.name,
+            sample.describe(),
+            sweep.case_count / sample.n.max(1),
+            sample.n
+        );
+    }
+    let results = crate::store::read(dir)?;
+    let features: Vec<String> = if opts.features.is_empty() {
+        DEFAULT_FEATURES.iter().map(|s| (*s).to_string()).collect()
+    } else {
+        opts.features.clone()
+    };
+    for f in &features {
+        let is_number = matches!(
+            results.columns.get(f),
+            Some(crate::store::folder::Column::Num(_))
+        );
+        if !is_number {
+            bail!(
+                "unknown feature `{f}`: --feature takes a numeric column of cases.parquet, \
+                 e.g. one of {}{}",
+                DEFAULT_FEATURES.join(", "),
+                crate::text::closest(f, FEATURE_COLUMNS.iter().map(|(n, _)| *n))
+                    .map(|c| format!("; did you mean `{c}`?"))
+                    .unwrap_or_default()
+            );
+        }
+    }
+    let parameters: Vec<String> = sample
+        .params
+        .iter()
+        .map(|p| KEYS[p.key].name.to_string())
+        .collect();
+    let rows: HashMap<usize, usize> = results
+        .ids
+        .iter()
+        .enumerate()
+        .map(|(row, &id)| (id, row))
+        .collect();
+    let row_of = |id: usize| rows.get(&id).copied();
+    let failed_cases = (0..sample.n)
+        .filter(|&id| row_of(id).is_some_and(|r| !results.ok(r)))
+        .count();
+    let missing_cases = (0..sample.n).filter(|&id| row_of(id).is_none()).count();
+    let mut warnings = Vec::new();
+    let (groups, per_feature): (usize, Vec<FeatureIndices>) = match &sample.design {
+        Design::Saltelli(layout) => (
+            layout.base,
+            features
+                .iter()
+                .map(|f| saltelli_feature(&results, &row_of, layout, &parameters, f, opts))
+                .collect(),
+        ),
+        Design::Morris(layout) => (
+            layout.trajectories,
+            features
+                .iter()
+                .map(|f| morris_feature(&results, &row_of, layout, &parameters, f, opts))
+                .collect(),
+        ),
+        Design::Points => unreachable!("refused above"),
+    };
+    let what = match sample.design {
+        Design::Morris(_) => "trajectories",
+        _ => "base points",
+    };
+    if failed_cases > 0 || missing_cases > 0 {
+        let excluded = per_feature
+            .iter()
+            .map(|f| f.groups_excluded)
+            .max()
+            .unwrap_or(0);
+        warnings.push(format!(
+            "{}{}{}: the {what} that contain them are left out ({excluded} of {groups} at most, per feature below)",
+            if failed_cases > 0 {
+                crate::text::count(failed_cases, "failed case", "failed cases")
+            } else {
+                String::new()
+            },
+            if failed_cases > 0 && missing_cases > 0 { " and " } else { "" },
+            if missing_cases > 0 {
+                format!(
+                    "{} not in the folder (a shard? merge the shards first)",
+                    crate::text::count(missing_cases, "case", "cases")
+                )
+            } else {
+                String::new()
+            },
+        ));
+    }
+    for f in &per_feature {
+        if f.groups_excluded > 0 {
+            warnings.push(format!(
+                "{}: {} of {groups} {what} left out (a case failed, is missing or its value is not finite)",
+                f.feature, f.groups_excluded
+            ));
+        }
+    }
+    Ok(Sensitivity {
+        sweep_name: sweep.name.clone(),
+        sweep_sha256: sweep.sha256.clone(),
+        method: sample.method.as_str().to_string(),
+        design: sample.to_json(),
+        parameters,
+        bootstrap: opts.bootstrap,
+        confidence: CONFIDENCE,
+        seed: opts.seed,
+        cases: sample.n,
+        failed_cases,
+        missing_cases,
+        groups,
+        features: per_feature,
+        warnings,
+    })
+}
+
+/// The feature's value at case `id` when the case is there, ok and finite.
+fn value_at(
+    results: &Results,
+    row_of: &dyn Fn(usize) -> Option<usize>,
+    feature: &str,
+    id: usize,
+) -> Option<f64> {
+    let row = row_of(id)?;
+    if !results.ok(row) {
+        return None;
+    }
+    results.num(feature, row).filter(|v| v.is_finite())
+}
+
+fn row(parameter: &str, kind: &str, e: Option<estimate::Estimate>) -> IndexRow {
+    IndexRow {
+        parameter: parameter.to_string(),
+        parameter_2: None,
+        kind: kind.to_string(),
+        value: e.map(|e| e.value).filter(|v| v.is_finite()),
+        ci_low: e.and_then(|e| e.lo),
+        ci_high: e.and_then(|e| e.hi),
+    }
+}
+
+fn saltelli_feature(
+    results: &Results,
+    row_of: &dyn Fn(usize) -> Option<usize>,
+    layout: &SaltelliLayout,
+    parameters: &[String],
+    feature: &str,
+    opts: &Options,
+) -> FeatureIndices {
+    let k = layout.k;
+    let mut blocks = Blocks {
+        a: Vec::new(),
+        b: Vec::new(),
+        ab: vec![Vec::new(); k],
+        ba: if layout.second_order {
+            vec![Vec::new(); k]
+        } else {
+            Vec::new()
+        },
+    };
+    let mut excluded = 0;
+    for j in 0..layout.base {
+        let at = |id: usize| value_at(results, row_of, feature, id);
+        let group = (|| {
+            let a = at(layout.a(j))?;
+            let b = at(layout.b(j))?;
+            let ab: Option<Vec<f64>> = (0..k).map(|i| at(layout.ab(j, i))).collect();
+            let ba: Option<Vec<f64>> = (0..k)
+                .filter_map(|i| layout.ba(j, i))
+                .map(at)
+                .collect();
+            Some((a, b, ab?, ba?))
+        })();
+        let Some((a, b, ab, ba)) = group else {
+            excluded += 1;
+            continue;
+        };
+        blocks.a.push(a);
+        blocks.b.push(b);
+        for (col, v) in blocks.ab.iter_mut().zip(ab) {
+            col.push(v);
+        }
+        for (col, v) in blocks.ba.iter_mut().zip(ba) {
+            col.push(v);
+        }
+    }
+    let used = blocks.len();
+    let result = if used >= 2 {
+        estimate::sobol(&blocks, opts.bootstrap, CONFIDENCE, opts.seed)
+    } else {
+        None
+    };
+    let note = match (&result, used) {
+        (Some(_), _) => None,
+        (None, 0 | 1) => Some(format!(
+            "{used} usable base point{}: no indices",
+            if used == 1 { "" } else { "s" }
+        )),
+        (None, _) => Some("the feature does not vary over the design: no indices".into()),
+    };
+    let mut indices = Vec::new();
+    for (i, p) in parameters.iter().enumerate() {
+        indices.push(row(p, "S1", result.as_ref().map(|r| r.first[i])));
+        indices.push(row(p, "ST", result.as_ref().map(|r| r.total[i])));
+    }
+    if layout.second_order {
+        for (n, (i, j)) in pairs(k).into_iter().enumerate() {
+            let mut r = row(
+                &parameters[i],
+                "S2",
+                result.as_ref().map(|r| r.second[n]),
+            );
+            r.parameter_2 = Some(parameters[j].clone());
+            indices.push(r);
+        }
+    }
+    FeatureIndices {
+        feature: feature.to_string(),
+        unit: results.units.get(feature).cloned().unwrap_or_default(),
+        groups_used: used,
+        groups_excluded: excluded,
+        note,
+        indices,
+    }
+}
+
+fn morris_feature(
+    results: &Results,
+    row_of: &dyn Fn(usize) -> Option<usize>,
+    layout: &MorrisLayout,
+    parameters: &[String],
+    feature: &str,
+    opts: &Options,
+) -> FeatureIndices {
+    let k = layout.k;
+    let mut effects = vec![Vec::new(); k];
+    let mut excluded = 0;
+    for t in 0..layout.trajectories {
+        let first = t * (k + 1);
+        let ys: Option<Vec<f64>> = (first..first + k + 1)
+            .map(|id| value_at(results, row_of, feature, id))
+            .collect();
+        let Some(ys) = ys else {
+            excluded += 1;
+            continue;
+        };
+        for s in 1..=k {
+            let step = layout.steps[t * k + s - 1];
+            effects[step.param].push((ys[s] - ys[s - 1]) / step.delta);
+        }
+    }
+    let used = layout.trajectories - excluded;
+    let note = (used == 0).then(|| "no usable trajectory: no indices".to_string());
+    let m = if used > 0 {
+        estimate::morris(&effects, opts.bootstrap, CONFIDENCE, opts.seed)
+    } else {
+        Vec::new()
+    };
+    let mut indices = Vec::new();
+    for (i, p) in parameters.iter().enumerate() {
+        let e = m.get(i);
+        let plain = |v: Option<f64>| {
+            v.map(|value| estimate::Estimate {
+                value,
+                lo: None,
+                hi: None,
+            })
+        };
+        indices.push(row(p, "mu", plain(e.map(|e| e.mu))));
+        indices.push(row(p, "mu_star", e.map(|e| e.mu_star)));
+        indices.push(row(p, "sigma", plain(e.map(|e| e.sigma))));
+    }
+    FeatureIndices {
+        feature: feature.to_string(),
+        unit: results.units.get(feature).cloned().unwrap_or_default(),
+        groups_used: used,
+        groups_excluded: excluded,
+        note,
+        indices,
+    }
+}
+
+impl Sensitivity {
+    /// The row of `kind` for `parameter` in `feature`.
+    pub fn get(&self, feature: &str, parameter: &str, kind: &str) -> Option<&IndexRow> {
+        self.features
+            .iter()
+            .find(|f| f.feature == feature)?
+            .indices
+            .iter()
+            .find(|r| r.parameter == parameter && r.kind == kind && r.parameter_2.is_none())
+    }
+
+    /// The text `raceway sensitivity` prints: per feature, a table of the
+    /// parameters' indices with their intervals.
+    pub fn text(&self) -> String {
+        let mut out = format!(
+            "sweep {}: {} design, {} parameters, {} cases ({} failed, {} missing); bootstrap {} ({:.0} % intervals, seed {})\n",
+            self.sweep_name,
+            self.method,
+            self.parameters.len(),
+            self.cases,
+            self.failed_cases,
+            self.missing_cases,
+            self.bootstrap,
+            100.0 * self.confidence,
+            self.seed
+        );
+        let kinds: &[&str] = if self.method == "morris" {
+            &["mu_star", "mu", "sigma"]
+        } else {
+            &["S1", "ST"]
+        };
+        let width = self
+            .parameters
+            .iter()
+            .map(String::len)
+            .max()
+            .unwrap_or(9)
+            .max(9);
+        let cell = |r: Option<&IndexRow>| -> String {
+            match r {
+                Some(IndexRow {
+                    value: Some(v),
+                    ci_low: Some(lo),
+                    ci_high: Some(hi),
+                    ..
+                }) => format!("{} [{}, {}]", fmt(*v), fmt(*lo), fmt(*hi)),
+                Some(IndexRow { value: Some(v), .. }) => fmt(*v),
+                _ => "-".into(),
+            }
+        };
+        for f in &self.features {
+            out.push_str(&format!(
+                "\n{} ({}): {} of {} {} used\n",
+                f.feature,
+                if f.unit.is_empty() { "1" } else { &f.unit },
+                f.groups_used,
+                self.groups,
+                if self.method == "morris" {
+                    "trajectories"
+                } else {
+                    "base points"
+                }
+            ));
+            if let Some(n) = &f.note {
+                out.push_str(&format!("  {n}\n"));
+                continue;
+            }
+            out.push_str(&format!("  {:width$}", "parameter"));
+            for k in kinds {
+                out.push_str(&format!("  {k:<28}"));
+            }
+            out.push('\n');
+            for p in &self.parameters {
+                out.push_str(&format!("  {p:width$}"));
+                for k in kinds {
+                    out.push_str(&format!("  {:<28}", cell(self.get(&f.feature, p, k))));
+                }
+                out.push('\n');
+            }
+            let second: Vec<&IndexRow> = f.indices.iter().filter(|r| r.kind == "S2").collect();
+            if !second.is_empty() {
+                out.push_str("  second order:\n");
+                for r in second {
+                    out.push_str(&format!(
+                        "    {} × {}: {}\n",
+                        r.parameter,
+                        r.parameter_2.as_deref().unwrap_or(""),
+                        cell(Some(r))
+                    ));
+                }
+            }
+        }
+        out
+    }
+}
+
+/// A compact number for the text table.
+fn fmt(x: f64) -> String {
+    if x != 0.0 && !(1e-3..1e4).contains(&x.abs()) {
+        format!("{x:.3e}")
+    } else {
+        format!("{x:.4}")
+    }
+}

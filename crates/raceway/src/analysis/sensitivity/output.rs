@@ -1,0 +1,180 @@
+//! The files of `raceway sensitivity`: `sensitivity.json` (everything),
+//! `sensitivity.parquet` (one row per index: feature, parameter,
+//! parameter_2, kind, value, ci_low, ci_high) and one bar chart per feature,
+//! `plots/sensitivity-<feature>.png` (first-order and total indices with
+//! their intervals; μ* and σ for a Morris design). Each file is written
+//! under a temporary name, fsync'd and renamed into place.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use arrow::array::{ArrayRef, Float64Array, RecordBatch, StringArray};
+use arrow::datatypes::{DataType, Field, Schema};
+use parquet::arrow::ArrowWriter;
+
+use crate::analysis::render::{BarChart, BarGroup, FIGURE_SIZE, render_bars_png};
+use crate::analysis::sensitivity::{FeatureIndices, Sensitivity};
+use crate::store::output::{self, PendingFile};
+use crate::sweep::Sweep;
+
+/// The JSON file's name.
+pub const JSON_FILE: &str = "sensitivity.json";
+/// The Parquet file's name.
+pub const PARQUET_FILE: &str = "sensitivity.parquet";
+
+/// `sensitivity.parquet`'s rows.
+pub fn batch(s: &Sensitivity) -> Result<RecordBatch> {
+    let rows: Vec<(&str, &super::IndexRow)> = s
+        .features
+        .iter()
+        .flat_map(|f| f.indices.iter().map(move |r| (f.feature.as_str(), r)))
+        .collect();
+    let fields = vec![
+        Field::new("feature", DataType::Utf8, false),
+        Field::new("parameter", DataType::Utf8, false),
+        Field::new("parameter_2", DataType::Utf8, true),
+        Field::new("kind", DataType::Utf8, false),
+        Field::new("value", DataType::Float64, true),
+        Field::new("ci_low", DataType::Float64, true),
+        Field::new("ci_high", DataType::Float64, true),
+    ];
+    let columns: Vec<ArrayRef> = vec![
+        Arc::new(StringArray::from_iter_values(rows.iter().map(|(f, _)| *f))),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|(_, r)| r.parameter.as_str()),
+        )),
+        Arc::new(StringArray::from_iter(
+            rows.iter().map(|(_, r)| r.parameter_2.as_deref()),
+        )),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|(_, r)| r.kind.as_str()),
+        )),
+        Arc::new(Float64Array::from_iter(rows.iter().map(|(_, r)| r.value))),
+        Arc::new(Float64Array::from_iter(rows.iter().map(|(_, r)| r.ci_low))),
+        Arc::new(Float64Array::from_iter(rows.iter().map(|(_, r)| r.ci_high))),
+    ];
+    RecordBatch::try_new(Arc::new(Schema::new(fields)), columns)
+        .context("building the sensitivity table")
+}
+
+/// The bar chart of one feature: S1 and ST (Saltelli) or μ* and σ
+/// (Morris) per parameter, with the bootstrap intervals.
+pub fn chart(s: &Sensitivity, f: &FeatureIndices) -> BarChart {
+    let (kinds, labels, y_label): (&[&str], &[&str], String) = if s.method == "morris" {
+        (
+            &["mu_star", "sigma"],
+            &["μ* (mean |elementary effect|)", "σ"],
+            format!(
+                "elementary effect ({} per unit range)",
+                if f.unit.is_empty() { "1" } else { &f.unit }
+            ),
+        )
+    } else {
+        (
+            &["S1", "ST"],
+            &["first order S1", "total ST"],
+            "Sobol index".to_string(),
+        )
+    };
+    let groups = kinds
+        .iter()
+        .zip(labels)
+        .map(|(kind, label)| BarGroup {
+            label: format!(
+                "{label}{}",
+                if s.bootstrap > 0 {
+                    format!(" ({:.0} % interval)", 100.0 * s.confidence)
+                } else {
+                    String::new()
+                }
+            ),
+            bars: s
+                .parameters
+                .iter()
+                .map(|p| {
+                    let r = f
+                        .indices
+                        .iter()
+                        .find(|r| &r.parameter == p && r.kind == *kind)?;
+                    Some((r.value?, r.ci_low.zip(r.ci_high)))
+                })
+                .collect(),
+        })
+        .collect();
+    BarChart {
+        title: format!(
+            "{}: {} sensitivity of {} ({} of {} {} used)",
+            s.sweep_name,
+            s.method,
+            f.feature,
+            f.groups_used,
+            s.groups,
+            if s.method == "morris" {
+                "trajectories"
+            } else {
+                "base points"
+            }
+        ),
+        y_label,
+        categories: s.parameters.clone(),
+        groups,
+    }
+}
+
+/// A figure's file name.
+pub fn figure_name(feature: &str) -> String {
+    format!("sensitivity-{feature}.png")
+}
+
+fn durable(dir: &Path, name: &str, write: impl FnOnce(&mut std::fs::File) -> Result<()>) -> Result<PathBuf> {
+    let (pending, mut f) = PendingFile::create(dir, name)?;
+    write(&mut f).with_context(|| format!("writing {}", dir.join(name).display()))?;
+    f.sync_all()
+        .with_context(|| format!("writing {}", dir.join(name).display()))?;
+    drop(f);
+    pending.commit()
+}
+
+/// Writes the files to `dir` (figures to `dir/plots`); returns them.
+pub fn write(dir: &Path, sweep: &Sweep, s: &Sensitivity) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    files.push(durable(dir, JSON_FILE, |f| {
+        serde_json::to_writer_pretty(&mut *f, s)?;
+        f.write_all(b"\n")?;
+        Ok(())
+    })?);
+    files.push(durable(dir, PARQUET_FILE, |f| {
+        let b = batch(s)?;
+        let props = output::properties(sweep, "sensitivity", 65_536)?;
+        let mut w = ArrowWriter::try_new(f.try_clone()?, b.schema(), Some(props))?;
+        w.write(&b)?;
+        w.close()?;
+        Ok(())
+    })?);
+    output::sync_dir(dir)?;
+    let plots = dir.join("plots");
+    std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
+    for f in s.features.iter().filter(|f| f.note.is_none()) {
+        let png = render_bars_png(&chart(s, f), FIGURE_SIZE)?;
+        files.push(durable(&plots, &figure_name(&f.feature), |out| {
+            out.write_all(&png)?;
+            Ok(())
+        })?);
+    }
+    output::sync_dir(&plots)?;
+    Ok(files)
+}
+
+/// Reads `dir/sensitivity.json` (None when absent).
+pub fn read(dir: &Path) -> Result<Option<Sensitivity>> {
+    let path = dir.join(JSON_FILE);
+    match std::fs::read_to_string(&path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+        Ok(text) => serde_json::from_str(&text)
+            .map(Some)
+            .with_context(|| format!("{}: not a raceway sensitivity.json", path.display())),
+    }
+}
