@@ -232,7 +232,10 @@ fn sensitivity_command(args: &SensitivityArgs) -> Result<ExitCode> {
         analysis.text()
     };
     if !args.json {
-        text.push_str(&format!("\nraceway sensitivity: {}:\n", count(files.len(), "file", "files")));
+        text.push_str(&format!(
+            "\nraceway sensitivity: {}:\n",
+            count(files.len(), "file", "files")
+        ));
         for f in &files {
             text.push_str(&format!("  {}\n", f.display()));
         }
@@ -711,6 +714,11 @@ mod tests {
                 "doe-lhs.toml",
                 include_str!("../../../sweeps/doe-lhs.toml"),
                 16,
+            ),
+            (
+                "sensitivity-example.toml",
+                include_str!("../../../sweeps/sensitivity-example.toml"),
+                1792,
             ),
         ] {
             let s = Sweep::parse(file, text).unwrap_or_else(|e| panic!("{e}"));

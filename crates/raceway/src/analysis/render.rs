@@ -430,9 +430,15 @@ where
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
     let n = chart.categories.len().max(1);
-    let values = chart.groups.iter().flat_map(|g| g.bars.iter().flatten()).flat_map(
-        |(v, ci)| [Some(*v), ci.map(|c| c.0), ci.map(|c| c.1)].into_iter().flatten(),
-    );
+    let values = chart
+        .groups
+        .iter()
+        .flat_map(|g| g.bars.iter().flatten())
+        .flat_map(|(v, ci)| {
+            [Some(*v), ci.map(|c| c.0), ci.map(|c| c.1)]
+                .into_iter()
+                .flatten()
+        });
     let (lo, hi) = values
         .filter(|v| v.is_finite())
         .fold((0.0f64, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
@@ -478,7 +484,9 @@ where
             Rectangle::new([(x, y - 5), (x + 16, y + 5)], color.mix(0.8).filled())
         });
         for (i, b) in group.bars.iter().enumerate() {
-            let Some((_, Some((a, b)))) = *b else { continue };
+            let Some((_, Some((a, b)))) = *b else {
+                continue;
+            };
             if !(a.is_finite() && b.is_finite()) {
                 continue;
             }
@@ -501,12 +509,12 @@ where
     // Category names under the axis, at each category's centre.
     for (i, name) in chart.categories.iter().enumerate() {
         let (px, py) = c.backend_coord(&(i as f64, y0));
-        let style = TextStyle::from((FONT, 15).into_font())
-            .color(&BLACK)
-            .pos(plotters::style::text_anchor::Pos::new(
+        let style = TextStyle::from((FONT, 15).into_font()).color(&BLACK).pos(
+            plotters::style::text_anchor::Pos::new(
                 plotters::style::text_anchor::HPos::Center,
                 plotters::style::text_anchor::VPos::Top,
-            ));
+            ),
+        );
         root.draw(&Text::new(name.clone(), (px, py + 8), style))
             .map_err(err)?;
     }

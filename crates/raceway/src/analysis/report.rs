@@ -74,6 +74,63 @@ pub fn base64(bytes: &[u8]) -> String {
     out
 }
 
+/// The sensitivity section: the bar charts of `sensitivity.json` when
+/// `raceway sensitivity` wrote one, else (for a Saltelli or Morris design)
+/// the indices computed with the defaults; nothing for other sweeps.
+fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
+    use crate::analysis::sensitivity;
+    let (analysis, origin) = match sensitivity::output::read(dir)? {
+        Some(a) => (
+            a,
+            "from sensitivity.json, as <code>raceway sensitivity</code> wrote it",
+        ),
+        None if sensitivity::is_design(dir) => (
+            sensitivity::analyse(&sensitivity::Options {
+                dir: dir.to_path_buf(),
+                features: Vec::new(),
+                bootstrap: sensitivity::DEFAULT_BOOTSTRAP,
+                seed: sensitivity::DEFAULT_SEED,
+            })?,
+            "computed for this report with the defaults (<code>raceway sensitivity DIR</code> writes them as files, with other features and settings)",
+        ),
+        None => return Ok(()),
+    };
+    let _ = writeln!(
+        h,
+        "<h2 id=\"sensitivity\">Sensitivity</h2>\n<p class=\"note\">{} design, {} cases ({} failed, {} missing); {}; bootstrap {} ({:.0} % intervals).</p>",
+        esc(&analysis.method),
+        analysis.cases,
+        analysis.failed_cases,
+        analysis.missing_cases,
+        origin,
+        analysis.bootstrap,
+        100.0 * analysis.confidence
+    );
+    for w in &analysis.warnings {
+        let _ = writeln!(h, "<p class=\"note\">Warning: {}</p>", esc(w));
+    }
+    for f in &analysis.features {
+        match &f.note {
+            Some(n) => {
+                let _ = writeln!(h, "<p class=\"note\">{}: {}</p>", esc(&f.feature), esc(n));
+            }
+            None => {
+                let chart = sensitivity::output::chart(&analysis, f);
+                let png = render::render_bars_png(&chart, FIGURE_SIZE)?;
+                let _ = writeln!(
+                    h,
+                    "<img width=\"{}\" height=\"{}\" alt=\"{}\" src=\"data:image/png;base64,{}\">",
+                    FIGURE_SIZE.0,
+                    FIGURE_SIZE.1,
+                    esc(&chart.title),
+                    base64(&png)
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
 fn img(fig: &render::Figure, alt: &str) -> Result<String> {
     let png = render::render_png(fig, FIGURE_SIZE)?;
     Ok(format!(
@@ -379,6 +436,8 @@ pub fn html(dir: &Path) -> Result<String> {
             ),
         }
     }
+
+    sensitivity_section(dir, &mut h)?;
 
     // Each case's figures.
     h.push_str("<h2 id=\"case-figures\">Case figures</h2>\n");

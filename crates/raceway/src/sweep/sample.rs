@@ -251,11 +251,7 @@ impl Sample {
                 if l.second_order { "2·" } else { "" },
                 l.k,
                 self.n,
-                if l.second_order {
-                    ", second order"
-                } else {
-                    ""
-                }
+                if l.second_order { ", second order" } else { "" }
             ),
             Design::Morris(l) => format!(
                 "morris sample (r = {} trajectories × ({} + 1) = {} points, {} levels)",
@@ -485,7 +481,9 @@ pub fn parse(
     {
         let so = second_order.as_ref().is_some_and(|(b, _)| *b);
         let (per, formula) = match m {
-            SampleMethod::Saltelli if so => (2 * k + 2, format!("N × (2k + 2) = {n} × {}", 2 * k + 2)),
+            SampleMethod::Saltelli if so => {
+                (2 * k + 2, format!("N × (2k + 2) = {n} × {}", 2 * k + 2))
+            }
             SampleMethod::Saltelli => (k + 2, format!("N × (k + 2) = {n} × {}", k + 2)),
             _ => (k + 1, format!("r × (k + 1) = {n} × {}", k + 1)),
         };
@@ -1084,7 +1082,9 @@ mod tests {
                 assert_eq!(step.delta.abs(), delta);
                 for c in 0..k {
                     let level = after[c] * (p - 1) as f64;
-                    assert!((level - level.round()).abs() < 1e-12 && (0.0..=1.0).contains(&after[c]));
+                    assert!(
+                        (level - level.round()).abs() < 1e-12 && (0.0..=1.0).contains(&after[c])
+                    );
                     if c == step.param {
                         assert!((after[c] - before[c] - step.delta).abs() < 1e-12);
                     } else {

@@ -106,7 +106,13 @@ impl Blocks {
         let total: Vec<f64> = self
             .ab
             .iter()
-            .map(|ab| idx.iter().map(|&j| (self.a[j] - ab[j]).powi(2)).sum::<f64>() / n / (2.0 * v))
+            .map(|ab| {
+                idx.iter()
+                    .map(|&j| (self.a[j] - ab[j]).powi(2))
+                    .sum::<f64>()
+                    / n
+                    / (2.0 * v)
+            })
             .collect();
         let second = if self.ba.is_empty() {
             Vec::new()
@@ -116,9 +122,7 @@ impl Blocks {
                 .map(|(i, k)| {
                     let vik = idx
                         .iter()
-                        .map(|&j| {
-                            c(self.ba[i][j]) * c(self.ab[k][j]) - c(self.a[j]) * c(self.b[j])
-                        })
+                        .map(|&j| c(self.ba[i][j]) * c(self.ab[k][j]) - c(self.a[j]) * c(self.b[j]))
                         .sum::<f64>()
                         / n
                         / v;
@@ -320,10 +324,7 @@ mod tests {
         let v2 = a * a / 8.0;
         let v13 = b * b * PI.powi(8) * (1.0 / 18.0 - 1.0 / 50.0);
         let v = v1 + v2 + v13;
-        (
-            [v1 / v, v2 / v, 0.0],
-            [(v1 + v13) / v, v2 / v, v13 / v],
-        )
+        ([v1 / v, v2 / v, 0.0], [(v1 + v13) / v, v2 / v, v13 / v])
     }
 
     /// The Ishigami function on a Saltelli design of N base points, as the
@@ -379,7 +380,10 @@ mod tests {
                     e.value
                 );
                 let (lo, hi) = (e.lo.unwrap(), e.hi.unwrap());
-                assert!(lo <= truth && truth <= hi, "{what}{i}: {truth} not in [{lo}, {hi}]");
+                assert!(
+                    lo <= truth && truth <= hi,
+                    "{what}{i}: {truth} not in [{lo}, {hi}]"
+                );
                 assert!(hi - lo < 0.1, "{what}{i}: interval [{lo}, {hi}] too wide");
             }
         }

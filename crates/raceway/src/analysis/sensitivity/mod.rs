@@ -354,10 +354,7 @@ fn saltelli_feature(
             let a = at(layout.a(j))?;
             let b = at(layout.b(j))?;
             let ab: Option<Vec<f64>> = (0..k).map(|i| at(layout.ab(j, i))).collect();
-            let ba: Option<Vec<f64>> = (0..k)
-                .filter_map(|i| layout.ba(j, i))
-                .map(at)
-                .collect();
+            let ba: Option<Vec<f64>> = (0..k).filter_map(|i| layout.ba(j, i)).map(at).collect();
             Some((a, b, ab?, ba?))
         })();
         let Some((a, b, ab, ba)) = group else {
@@ -394,11 +391,7 @@ fn saltelli_feature(
     }
     if layout.second_order {
         for (n, (i, j)) in pairs(k).into_iter().enumerate() {
-            let mut r = row(
-                &parameters[i],
-                "S2",
-                result.as_ref().map(|r| r.second[n]),
-            );
+            let mut r = row(&parameters[i], "S2", result.as_ref().map(|r| r.second[n]));
             r.parameter_2 = Some(parameters[j].clone());
             indices.push(r);
         }

@@ -128,7 +128,11 @@ pub fn figure_name(feature: &str) -> String {
     format!("sensitivity-{feature}.png")
 }
 
-fn durable(dir: &Path, name: &str, write: impl FnOnce(&mut std::fs::File) -> Result<()>) -> Result<PathBuf> {
+fn durable(
+    dir: &Path,
+    name: &str,
+    write: impl FnOnce(&mut std::fs::File) -> Result<()>,
+) -> Result<PathBuf> {
     let (pending, mut f) = PendingFile::create(dir, name)?;
     write(&mut f).with_context(|| format!("writing {}", dir.join(name).display()))?;
     f.sync_all()

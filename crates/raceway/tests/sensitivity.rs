@@ -1,0 +1,275 @@
+//! `raceway sensitivity` end to end: a tiny Saltelli design on the bearing
+//! (short records), an input the feature does not use gets indices whose
+//! interval holds 0, a design merged from shards gives the same indices, a
+//! shard alone is reported as missing cases, a Morris design ranks the
+//! unused input last, and a design that is not one is refused clearly.
+
+mod common;
+
+use common::*;
+use serde_json::Value;
+
+/// Short records (as the shard tests'): the kinematic BPFO depends on the
+/// speed only (MODEL.md §2: BPFO = n_b/2 · f_s (1 − d_b/D_p cos α)), so
+/// `load_n` and `ball_damping_ns_per_m` do not enter `bpfo_hz` at all.
+const SOLVER: &str = "[solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\n\
+record_s = 0.05\nsample_rate_hz = 5000\noversample = 4\n";
+
+fn saltelli(second_order: bool) -> String {
+    format!(
+        "name = \"sa\"\n[model]\ndefect_amplitude_um = 10\n[sample]\nmethod = \"saltelli\"\n\
+n = 32\nsecond_order = {second_order}\nspeed_rpm = {{ min = 600, max = 1200 }}\n\
+load_n = {{ min = 500, max = 1500 }}\nball_damping_ns_per_m = {{ min = 10, max = 100 }}\n{SOLVER}"
+    )
+}
+
+fn sensitivity_json(dir: &std::path::Path, results: &str) -> Value {
+    let o = raceway(
+        dir,
+        &[
+            "sensitivity",
+            results,
+            "--feature",
+            "bpfo_hz,kurtosis",
+            "--bootstrap",
+            "200",
+            "--json",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn index<'a>(s: &'a Value, feature: &str, parameter: &str, kind: &str) -> &'a Value {
+    let f = s["features"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["feature"] == feature)
+        .unwrap_or_else(|| panic!("no feature {feature}"));
+    f["indices"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["parameter"] == parameter && r["kind"] == kind && r["parameter_2"].is_null())
+        .unwrap_or_else(|| panic!("no {kind} of {parameter}"))
+}
+
+fn interval(r: &Value) -> (f64, f64, f64) {
+    (
+        r["value"].as_f64().unwrap(),
+        r["ci_low"].as_f64().unwrap(),
+        r["ci_high"].as_f64().unwrap(),
+    )
+}
+
+#[test]
+fn saltelli_design_unused_input_is_zero_and_shards_merge_to_the_same_indices() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "sa.toml", &saltelli(false));
+    // The plan states the design's case count, N × (k + 2).
+    let o = raceway(dir, &["plan", "sa.toml"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plan = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        plan.contains("160 cases = saltelli sample (N = 32 base points × (3 + 2) = 160 points)"),
+        "{plan}"
+    );
+    let o = raceway(dir, &["run", "sa.toml", "--out", "one"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let one = sensitivity_json(dir, "one");
+    assert_eq!(one["method"], "saltelli");
+    assert_eq!(one["cases"], 160);
+    assert_eq!(one["failed_cases"], 0);
+    for p in ["ball_damping_ns_per_m", "load_n"] {
+        for kind in ["S1", "ST"] {
+            let (v, lo, hi) = interval(index(&one, "bpfo_hz", p, kind));
+            assert!(lo <= 0.0 && 0.0 <= hi, "{p} {kind}: [{lo}, {hi}]");
+            assert!(v.abs() < 1e-9, "{p} {kind}: {v}");
+        }
+    }
+    // The speed drives BPFO alone: its total index is near 1 and its
+    // interval is far from 0.
+    let (st, lo, _) = interval(index(&one, "bpfo_hz", "speed_rpm", "ST"));
+    assert!(st > 0.9 && lo > 0.5, "speed ST {st}, low {lo}");
+    // The files.
+    for f in [
+        "one/sensitivity.json",
+        "one/sensitivity.parquet",
+        "one/plots/sensitivity-bpfo_hz.png",
+        "one/plots/sensitivity-kurtosis.png",
+    ] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+    let table = read(&dir.join("one/sensitivity.parquet"));
+    assert_eq!(
+        table.num_rows(),
+        2 * 3 * 2,
+        "2 features × 3 parameters × (S1, ST)"
+    );
+    let on_disk: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("one/sensitivity.json")).unwrap())
+            .unwrap();
+    assert_eq!(on_disk, one);
+    // Same folder, same indices (the bootstrap is seeded).
+    assert_eq!(sensitivity_json(dir, "one")["features"], one["features"]);
+
+    // Two shards merged: the same indices.
+    for k in ["0/2", "1/2"] {
+        let o = raceway(dir, &["run", "sa.toml", "--shard", k]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let o = raceway(
+        dir,
+        &[
+            "merge",
+            "results/sa/shard-0-of-2",
+            "results/sa/shard-1-of-2",
+            "--out",
+            "merged",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let merged = sensitivity_json(dir, "merged");
+    assert_eq!(merged["features"], one["features"]);
+    assert_eq!(merged["missing_cases"], 0);
+
+    // A shard alone: its missing cases are counted and their base points
+    // left out, with a warning.
+    let o = raceway(
+        dir,
+        &[
+            "sensitivity",
+            "results/sa/shard-0-of-2",
+            "--feature",
+            "bpfo_hz",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("not in the folder") && stderr(&o).contains("left out"),
+        "{}",
+        stderr(&o)
+    );
+    let shard: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("results/sa/shard-0-of-2/sensitivity.json")).unwrap(),
+    )
+    .unwrap();
+    let missing = shard["missing_cases"].as_u64().unwrap();
+    assert!(missing > 0 && missing < 160, "{missing}");
+    let f = &shard["features"][0];
+    assert_eq!(
+        f["groups_used"].as_u64().unwrap() + f["groups_excluded"].as_u64().unwrap(),
+        32
+    );
+    assert!(f["groups_excluded"].as_u64().unwrap() > 0);
+
+    // The report includes the sensitivity charts.
+    let o = raceway(dir, &["report", "one"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let html = std::fs::read_to_string(dir.join("one/report.html")).unwrap();
+    assert!(html.contains("id=\"sensitivity\"") && html.contains("sensitivity of bpfo_hz"));
+}
+
+#[test]
+fn second_order_and_morris_designs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "s2.toml", &saltelli(true));
+    let o = raceway(dir, &["run", "s2.toml", "--out", "s2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = sensitivity_json(dir, "s2");
+    assert_eq!(s["cases"], 32 * 8);
+    let second: Vec<&Value> = s["features"][0]["indices"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["kind"] == "S2")
+        .collect();
+    assert_eq!(second.len(), 3, "three pairs");
+    // load × damping: neither enters bpfo_hz.
+    let ld = second
+        .iter()
+        .find(|r| r["parameter"] == "load_n" && r["parameter_2"] == "ball_damping_ns_per_m")
+        .unwrap();
+    assert_eq!(ld["value"].as_f64().unwrap(), 0.0);
+
+    let morris = format!(
+        "name = \"mo\"\n[model]\ndefect_amplitude_um = 10\n[sample]\nmethod = \"morris\"\n\
+n = 8\nlevels = 4\nseed = 3\nspeed_rpm = {{ min = 600, max = 1200 }}\n\
+load_n = {{ min = 500, max = 1500 }}\nball_damping_ns_per_m = {{ min = 10, max = 100 }}\n{SOLVER}"
+    );
+    write(dir, "mo.toml", &morris);
+    let o = raceway(dir, &["plan", "mo.toml"]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains(
+            "32 cases = morris sample (r = 8 trajectories × (3 + 1) = 32 points, 4 levels)"
+        ),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let o = raceway(dir, &["run", "mo.toml", "--out", "mo"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m = sensitivity_json(dir, "mo");
+    assert_eq!(m["method"], "morris");
+    let mu_star = |p: &str| {
+        index(&m, "bpfo_hz", p, "mu_star")["value"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(mu_star("speed_rpm") > 1.0, "{}", mu_star("speed_rpm"));
+    assert_eq!(mu_star("ball_damping_ns_per_m"), 0.0);
+    assert_eq!(mu_star("load_n"), 0.0);
+}
+
+#[test]
+fn designs_that_are_not_sensitivity_designs_and_bad_keys_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let lhs = format!(
+        "name = \"l\"\n[sample]\nmethod = \"latin-hypercube\"\nn = 4\nseed = 1\n\
+speed_rpm = {{ min = 600, max = 1200 }}\n{SOLVER}"
+    );
+    write(dir, "l.toml", &lhs);
+    let o = raceway(dir, &["run", "l.toml", "--out", "l"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = raceway(dir, &["sensitivity", "l"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("method = \"latin-hypercube\"")
+            && e.contains("method = \"saltelli\"")
+            && e.contains("note"),
+        "{e}"
+    );
+    assert!(!dir.join("l/sensitivity.json").exists());
+
+    for (sample, want) in [
+        (
+            "method = \"latin-hypercube\"\nn = 4\nseed = 1\nsecond_order = true",
+            "`second_order` applies only to method = \"saltelli\"",
+        ),
+        (
+            "method = \"sobol\"\nn = 4\nlevels = 4",
+            "`levels` applies only to method = \"morris\"",
+        ),
+        (
+            "method = \"morris\"\nn = 4\nseed = 1\nlevels = 1",
+            "`levels` (the Morris grid's p) must be an even whole number",
+        ),
+        (
+            "method = \"saltelli\"\nn = 48",
+            "needs `n` (the base points N) a power of two",
+        ),
+        ("method = \"morris\"\nn = 4", "needs `seed`"),
+    ] {
+        let text = format!(
+            "name = \"b\"\n[sample]\n{sample}\nspeed_rpm = {{ min = 600, max = 1200 }}\n{SOLVER}"
+        );
+        write(dir, "b.toml", &text);
+        let o = raceway(dir, &["plan", "b.toml"]);
+        assert_eq!(o.status.code(), Some(2), "{sample}");
+        assert!(stderr(&o).contains(want), "{sample}: {}", stderr(&o));
+    }
+}
