@@ -399,13 +399,16 @@ pub fn render_svg(fig: &Figure, size: (u32, u32)) -> Result<String> {
     Ok(out)
 }
 
+/// One bar: its value and its interval (whisker), data units.
+pub type Bar = (f64, Option<(f64, f64)>);
+
 /// One group of bars (e.g. the first-order indices), one bar per category.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BarGroup {
     /// Legend text.
     pub label: String,
-    /// Per category: the value and its interval (None: no bar).
-    pub bars: Vec<Option<(f64, Option<(f64, f64)>)>>,
+    /// Per category: the bar (None: no bar).
+    pub bars: Vec<Option<Bar>>,
 }
 
 /// A grouped bar chart with interval whiskers, as data.

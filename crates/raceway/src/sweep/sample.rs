@@ -700,7 +700,7 @@ pub fn saltelli_points(layout: &SaltelliLayout) -> Vec<f64> {
 /// p-level grid (p even), row-major, and their steps (see the module's
 /// documentation).
 pub fn morris_points(r: usize, k: usize, p: usize, seed: u64) -> (Vec<f64>, MorrisLayout) {
-    assert!(p >= 2 && p % 2 == 0);
+    assert!(p >= 2 && p.is_multiple_of(2));
     let mut rng = Rng::new(seed);
     let half = p / 2;
     let step = half as f64 / (p - 1) as f64;
