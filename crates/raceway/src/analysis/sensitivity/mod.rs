@@ -566,3 +566,138 @@ fn fmt(x: f64) -> String {
         format!("{x:.4}")
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::folder::Column;
+    use crate::sweep::sample::{SaltelliLayout, morris_points, saltelli_points};
+    use std::collections::BTreeMap;
+
+    /// A results table of `y` at the design's points, with the cases in
+    /// `failed` failed (their feature null) and those in `missing` absent.
+    fn results(y: &[f64], failed: &[usize], missing: &[usize]) -> Results {
+        let ids: Vec<usize> = (0..y.len()).filter(|i| !missing.contains(i)).collect();
+        let mut columns = BTreeMap::new();
+        columns.insert(
+            "status".to_string(),
+            Column::Text(
+                ids.iter()
+                    .map(|i| Some(if failed.contains(i) { "failed" } else { "ok" }.into()))
+                    .collect(),
+            ),
+        );
+        columns.insert(
+            "f".to_string(),
+            Column::Num(
+                ids.iter()
+                    .map(|&i| (!failed.contains(&i)).then_some(y[i]))
+                    .collect(),
+            ),
+        );
+        Results {
+            dir: PathBuf::new(),
+            summary: serde_json::Value::Null,
+            ids,
+            columns,
+            units: BTreeMap::new(),
+            varying: Vec::new(),
+            sampled: Vec::new(),
+            log_sampled: Vec::new(),
+        }
+    }
+
+    fn opts() -> Options {
+        Options {
+            dir: PathBuf::new(),
+            features: Vec::new(),
+            bootstrap: 100,
+            seed: 1,
+        }
+    }
+
+    #[test]
+    fn a_failed_or_missing_case_leaves_out_its_whole_base_point() {
+        let layout = SaltelliLayout {
+            base: 16,
+            k: 2,
+            second_order: true,
+        };
+        let y: Vec<f64> = saltelli_points(&layout)
+            .chunks(2)
+            .map(|u| u[0] + u[0] * u[1])
+            .collect();
+        let params = ["x".to_string(), "z".to_string()];
+        let analyse = |failed: &[usize], missing: &[usize]| {
+            let r = results(&y, failed, missing);
+            let rows: HashMap<usize, usize> = r
+                .ids
+                .iter()
+                .enumerate()
+                .map(|(row, &id)| (id, row))
+                .collect();
+            saltelli_feature(
+                &r,
+                &|id| rows.get(&id).copied(),
+                &layout,
+                &params,
+                "f",
+                &opts(),
+            )
+        };
+        let all = analyse(&[], &[]);
+        assert_eq!((all.groups_used, all.groups_excluded), (16, 0));
+        assert_eq!(all.indices.len(), 2 * 2 + 1);
+        // Base point 3's AB^1 failed, base point 5's BA^0 is missing: both
+        // points go, and the indices are those of the other 14.
+        let some = analyse(&[layout.ab(3, 1)], &[layout.ba(5, 0).unwrap()]);
+        assert_eq!((some.groups_used, some.groups_excluded), (14, 2));
+        assert_ne!(some.indices, all.indices);
+        assert!(some.note.is_none());
+        // Every base point broken: no indices, and the note says why.
+        let failed: Vec<usize> = (0..16).map(|j| layout.a(j)).collect();
+        let none = analyse(&failed, &[]);
+        assert_eq!(none.groups_used, 0);
+        assert!(
+            none.note
+                .as_deref()
+                .unwrap()
+                .contains("0 usable base points")
+        );
+        assert!(none.indices.iter().all(|r| r.value.is_none()));
+    }
+
+    #[test]
+    fn a_failed_case_leaves_out_its_morris_trajectory() {
+        let (unit, layout) = morris_points(6, 2, 4, 9);
+        let y: Vec<f64> = unit.chunks(2).map(|u| 3.0 * u[0]).collect();
+        let r = results(&y, &[4], &[]);
+        let rows: HashMap<usize, usize> = r
+            .ids
+            .iter()
+            .enumerate()
+            .map(|(row, &id)| (id, row))
+            .collect();
+        let params = ["x".to_string(), "z".to_string()];
+        let f = morris_feature(
+            &r,
+            &|id| rows.get(&id).copied(),
+            &layout,
+            &params,
+            "f",
+            &opts(),
+        );
+        // Case 4 is trajectory 1's (3 cases per trajectory).
+        assert_eq!((f.groups_used, f.groups_excluded), (5, 1));
+        let mu_star = |p: &str| {
+            f.indices
+                .iter()
+                .find(|r| r.parameter == p && r.kind == "mu_star")
+                .unwrap()
+                .value
+                .unwrap()
+        };
+        assert!((mu_star("x") - 3.0).abs() < 1e-12);
+        assert_eq!(mu_star("z"), 0.0);
+    }
+}
