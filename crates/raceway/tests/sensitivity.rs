@@ -1,6 +1,7 @@
 //! `raceway sensitivity` end to end: a tiny Saltelli design on the bearing
 //! (short records), an input the feature does not use gets indices whose
-//! interval holds 0, a design merged from shards gives the same indices, a
+//! interval holds 0, a design merged from shards or resumed after an
+//! interruption gives the same indices, a
 //! shard alone is reported as missing cases, a Morris design ranks the
 //! unused input last, and a design that is not one is refused clearly.
 
@@ -134,6 +135,27 @@ fn saltelli_design_unused_input_is_zero_and_shards_merge_to_the_same_indices() {
     let merged = sensitivity_json(dir, "merged");
     assert_eq!(merged["features"], one["features"]);
     assert_eq!(merged["missing_cases"], 0);
+
+    // Interrupted after the first part (an injected full disk), refused
+    // while unfinished, then resumed: the same indices.
+    let o = raceway_env(
+        dir,
+        &["run", "sa.toml", "--out", "resumed"],
+        &[
+            ("RACEWAY_PART_CASES", "16"),
+            ("RACEWAY_FAIL_COMMIT_AFTER", "1"),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let o = raceway(dir, &["sensitivity", "resumed"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("unfinished run"), "{}", stderr(&o));
+    let o = raceway(dir, &["run", "sa.toml", "--out", "resumed"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        sensitivity_json(dir, "resumed")["features"],
+        one["features"]
+    );
 
     // A shard alone: its missing cases are counted and their base points
     // left out, with a warning.
