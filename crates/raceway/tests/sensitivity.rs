@@ -243,6 +243,17 @@ load_n = {{ min = 500, max = 1500 }}\nball_damping_ns_per_m = {{ min = 10, max =
     assert!(mu_star("speed_rpm") > 1.0, "{}", mu_star("speed_rpm"));
     assert_eq!(mu_star("ball_damping_ns_per_m"), 0.0);
     assert_eq!(mu_star("load_n"), 0.0);
+    // Without sensitivity.json the report computes the indices of a
+    // design with the defaults.
+    std::fs::remove_file(dir.join("mo/sensitivity.json")).unwrap();
+    let o = raceway(dir, &["report", "mo"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let html = std::fs::read_to_string(dir.join("mo/report.html")).unwrap();
+    assert!(
+        html.contains("computed for this report")
+            && html.contains("morris sensitivity of kurtosis"),
+        "no computed sensitivity section"
+    );
 }
 
 #[test]

@@ -84,15 +84,29 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
             a,
             "from sensitivity.json, as <code>raceway sensitivity</code> wrote it",
         ),
-        None if sensitivity::is_design(dir) => (
-            sensitivity::analyse(&sensitivity::Options {
+        None if sensitivity::is_design(dir) => {
+            let computed = sensitivity::analyse(&sensitivity::Options {
                 dir: dir.to_path_buf(),
                 features: Vec::new(),
                 bootstrap: sensitivity::DEFAULT_BOOTSTRAP,
                 seed: sensitivity::DEFAULT_SEED,
-            })?,
-            "computed for this report with the defaults (<code>raceway sensitivity DIR</code> writes them as files, with other features and settings)",
-        ),
+            });
+            match computed {
+                Ok(a) => (
+                    a,
+                    "computed for this report with the defaults (<code>raceway sensitivity DIR</code> writes them as files, with other features and settings)",
+                ),
+                // E.g. a design run times a grid: the report still goes out.
+                Err(e) => {
+                    let _ = writeln!(
+                        h,
+                        "<h2 id=\"sensitivity\">Sensitivity</h2>\n<p class=\"note\">No indices: {}</p>",
+                        esc(&format!("{e:#}"))
+                    );
+                    return Ok(());
+                }
+            }
+        }
         None => return Ok(()),
     };
     let _ = writeln!(
