@@ -79,7 +79,15 @@ pub fn base64(bytes: &[u8]) -> String {
 /// the indices computed with the defaults; nothing for other sweeps.
 fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
     use crate::analysis::sensitivity;
-    let (analysis, origin) = match sensitivity::output::read(dir)? {
+    // A sensitivity.json of another sweep (the folder was run again with
+    // --force from another file since) is stale: left aside.
+    let recorded = crate::store::manifest::Manifest::read(dir)
+        .ok()
+        .flatten()
+        .map(|m| m.sweep_sha256);
+    let written = sensitivity::output::read(dir)?
+        .filter(|a| recorded.as_deref().is_none_or(|sha| sha == a.sweep_sha256));
+    let (analysis, origin) = match written {
         Some(a) => (
             a,
             "from sensitivity.json, as <code>raceway sensitivity</code> wrote it",
