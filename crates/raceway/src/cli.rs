@@ -146,6 +146,45 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    // Files to start from and tools for editors and shells (issue 14).
+    /// Print the JSON Schema (draft 2020-12) of the sweep file or the
+    /// calibration file (shipped as sweeps/raceway.schema.json and
+    /// sweeps/raceway-calibration.schema.json), for editors and validators.
+    Schema {
+        /// Which file format.
+        #[arg(value_enum, default_value = "sweep")]
+        format: SchemaFormat,
+    },
+    /// Write a commented sweep file to start from: every key at its
+    /// default, commented out, with its unit and range (or a copy of a
+    /// shipped sweep with --from). Never overwrites a file.
+    Init {
+        /// The sweep's name, written to NAME.toml (or a path ending in
+        /// .toml, named by its stem) [default: sweep, or SHIPPED's name]
+        name: Option<String>,
+        /// Copy the shipped sweep SHIPPED instead (a file of sweeps/, e.g.
+        /// paper-speed, faults, paper-calibration).
+        #[arg(long, value_name = "SHIPPED")]
+        from: Option<String>,
+    },
+    /// Print the completion script of a shell, e.g.
+    /// `raceway completions bash > ~/.local/share/bash-completion/completions/raceway`.
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff), e.g. `raceway man > raceway.1; man ./raceway.1`.
+    Man,
+}
+
+/// `raceway schema`'s file formats.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum SchemaFormat {
+    /// A sweep file (`raceway run`, `raceway plan`).
+    Sweep,
+    /// A calibration file (`raceway calibrate`).
+    Calibration,
 }
 
 /// `raceway diff` arguments.
@@ -280,6 +319,10 @@ fn merge_command(args: &MergeArgs) -> Result<ExitCode> {
 
 fn dispatch(cli: Cli) -> Result<ExitCode> {
     match cli.command {
+        Command::Schema { format } => schema_command(format),
+        Command::Init { name, from } => init_command(name.as_deref(), from.as_deref()),
+        Command::Completions { shell } => completions_command(shell),
+        Command::Man => man_command(),
         Command::Diff(args) => diff_command(&args),
         Command::Plan { sweep, json } => {
             let sweep = load(sweep.as_ref())?;
@@ -541,6 +584,72 @@ fn calibrate_command(
         );
         return Ok(ExitCode::from(128 + signal as u8));
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Prints the JSON Schema of a file format.
+fn schema_command(format: SchemaFormat) -> Result<ExitCode> {
+    let schema = match format {
+        SchemaFormat::Sweep => sweep::schema::sweep_schema(),
+        SchemaFormat::Calibration => crate::calibrate::schema::calibration_schema(),
+    };
+    emit(&sweep::schema::to_text(&schema))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Writes the file `raceway init` makes, after checking that it parses.
+fn init_command(name: Option<&str>, from: Option<&str>) -> Result<ExitCode> {
+    let (text, default_name) = match from {
+        Some(f) => {
+            let text = sweep::init::shipped(f)?;
+            let stem = f.strip_suffix(".toml").unwrap_or(f);
+            let stem = stem.rsplit('/').next().unwrap_or(stem);
+            (text.to_string(), stem.to_string())
+        }
+        None => (String::new(), "sweep".to_string()),
+    };
+    let (path, sweep_name) = sweep::init::target(name.unwrap_or(&default_name));
+    let text = match (from, name) {
+        (None, _) => sweep::init::template(&sweep_name),
+        (Some(_), Some(_)) => sweep::init::renamed(&text, &sweep_name),
+        (Some(_), None) => text,
+    };
+    let shown = path.display().to_string();
+    let what = if text.contains("\n[[measured]]") {
+        let cal = crate::calibrate::file::Calibration::parse(&shown, &text)?;
+        format!(
+            "a calibration file ({}); run it with `raceway calibrate {shown}`",
+            count(cal.rows.len(), "measured row", "measured rows")
+        )
+    } else {
+        let s = Sweep::parse(&shown, &text)?;
+        format!(
+            "a sweep file ({}); list them with `raceway plan {shown}`, run them with `raceway run {shown}`",
+            count(s.case_count, "case", "cases")
+        )
+    };
+    sweep::init::write_new(&path, &text)?;
+    emit(&format!("raceway init: wrote {shown}, {what}\n"))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Prints a shell's completion script.
+fn completions_command(shell: clap_complete::Shell) -> Result<ExitCode> {
+    use clap::CommandFactory;
+    let mut out = Vec::new();
+    clap_complete::generate(shell, &mut Cli::command(), "raceway", &mut out);
+    emit(&String::from_utf8_lossy(&out))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Prints the man page.
+fn man_command() -> Result<ExitCode> {
+    use clap::CommandFactory;
+    let mut out = Vec::new();
+    clap_mangen::Man::new(Cli::command())
+        .render(&mut out)
+        .context("rendering the man page")?;
+    emit(&String::from_utf8_lossy(&out))?;
     Ok(ExitCode::SUCCESS)
 }
 

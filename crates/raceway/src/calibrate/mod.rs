@@ -20,6 +20,7 @@
 
 pub mod file;
 pub mod output;
+pub mod schema;
 pub mod search;
 
 use std::path::{Path, PathBuf};

@@ -69,6 +69,92 @@ pub struct Key {
     pub spec_field: &'static str,
     /// What the key is.
     pub doc: &'static str,
+    /// The lowest value the solver's validation accepts on its own (file
+    /// units), whatever the other keys are; `None`: no lower bound.
+    pub min: Option<Bound>,
+    /// The highest, likewise.
+    pub max: Option<Bound>,
+    /// A rule that ties the key to others (checked per case by the solver),
+    /// or "".
+    pub rule: &'static str,
+}
+
+/// One end of a key's range, in the key's unit. Not the parser's own check
+/// (the core validates every case's physics, `CaseParams::new` and
+/// `SolverConfig::check`), but what those checks reject whatever the other
+/// keys are: the schema (`sweep::schema`) and `raceway init` state it, and
+/// a test checks that the core rejects every value beyond it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Bound {
+    /// The value itself is allowed.
+    Inclusive(f64),
+    /// The value itself is not.
+    Exclusive(f64),
+}
+
+impl Key {
+    /// Values > x.
+    const fn above(mut self, x: f64) -> Key {
+        self.min = Some(Bound::Exclusive(x));
+        self
+    }
+
+    /// Values >= x.
+    const fn at_least(mut self, x: f64) -> Key {
+        self.min = Some(Bound::Inclusive(x));
+        self
+    }
+
+    /// Values < x.
+    const fn below(mut self, x: f64) -> Key {
+        self.max = Some(Bound::Exclusive(x));
+        self
+    }
+
+    /// Values <= x.
+    const fn at_most(mut self, x: f64) -> Key {
+        self.max = Some(Bound::Inclusive(x));
+        self
+    }
+
+    /// A rule that ties the key to others.
+    const fn rule(mut self, rule: &'static str) -> Key {
+        self.rule = rule;
+        self
+    }
+
+    /// The range as text: "> 0", "[0, 90)", "3..=64", "any", with the
+    /// rule after it ("(0, 120]; at most 360/n_balls").
+    pub fn range_text(&self) -> String {
+        let n = |x: f64| fmt_real(x);
+        let range = match (self.kind, self.min, self.max) {
+            (Kind::Choice(_), _, _) => String::new(),
+            (Kind::Count, Some(Bound::Inclusive(a)), Some(Bound::Inclusive(b))) => {
+                format!("{}..={}", n(a), n(b))
+            }
+            (_, None, None) => "any".into(),
+            (_, Some(Bound::Exclusive(a)), None) => format!("> {}", n(a)),
+            (_, Some(Bound::Inclusive(a)), None) => format!(">= {}", n(a)),
+            (_, None, Some(Bound::Exclusive(b))) => format!("< {}", n(b)),
+            (_, None, Some(Bound::Inclusive(b))) => format!("<= {}", n(b)),
+            (_, Some(a), Some(b)) => {
+                let (open, a) = match a {
+                    Bound::Inclusive(a) => ('[', a),
+                    Bound::Exclusive(a) => ('(', a),
+                };
+                let (close, b) = match b {
+                    Bound::Inclusive(b) => (']', b),
+                    Bound::Exclusive(b) => (')', b),
+                };
+                format!("{open}{}, {}{close}", n(a), n(b))
+            }
+        };
+        match (range.is_empty(), self.rule.is_empty()) {
+            (_, true) => range,
+            (true, false) => self.rule.to_string(),
+            (false, false) => format!("{range}; {}", self.rule),
+        }
+    }
 }
 
 const PROFILES: &[&str] = &[
@@ -112,6 +198,9 @@ const fn key(
         unit,
         spec_field,
         doc,
+        min: None,
+        max: None,
+        rule: "",
     }
 }
 
@@ -121,46 +210,46 @@ use Section::{Model, Solver};
 /// Every key, in output-column order.
 #[rustfmt::skip]
 pub const KEYS: &[Key] = &[
-    key("speed_rpm", Model, Real, "rpm", "speed_rpm", "shaft speed N"),
-    key("load_n", Model, Real, "N", "load_n", "radial load W along +y"),
-    key("defect_amplitude_um", Model, Real, "um", "defect_amplitude_m", "defect amplitude R_a (0 = healthy)"),
-    key("defect_arc_deg", Model, Real, "deg", "defect_arc_rad", "angular extent of the defect"),
-    key("defect_waves", Model, Real, "1", "defect_waves", "number of sine waves in the arc"),
+    key("speed_rpm", Model, Real, "rpm", "speed_rpm", "shaft speed N").above(0.0),
+    key("load_n", Model, Real, "N", "load_n", "radial load W along +y").at_least(0.0),
+    key("defect_amplitude_um", Model, Real, "um", "defect_amplitude_m", "defect amplitude R_a (0 = healthy)").at_least(0.0),
+    key("defect_arc_deg", Model, Real, "deg", "defect_arc_rad", "angular extent of the defect").above(0.0).at_most(120.0).rule("at most 360/n_balls, and with defect_path = \"ball\" the arc plus the path's margins within the ball spacing"),
+    key("defect_waves", Model, Real, "1", "defect_waves", "number of sine waves in the arc").above(0.0),
     key("defect_center_deg", Model, Real, "deg", "defect_center_rad", "defect centre angle from +x towards +y"),
     key("defect_profile", Model, Choice(PROFILES), "", "defect_profile", "defect shape"),
     key("defect_location", Model, Choice(LOCATIONS), "", "defect_location", "surface that carries the defect"),
     key("defect_path", Model, Choice(PATHS), "", "defect_path", "what a contact sees: the ball-centre path or the raw profile"),
-    key("radial_clearance_um", Model, Real, "um", "radial_clearance_m", "radial internal clearance G_r (total play)"),
-    key("n_balls", Model, Count, "1", "n_balls", "number of balls"),
-    key("ball_diameter_mm", Model, Real, "mm", "ball_diameter_m", "ball diameter d_b"),
-    key("pitch_diameter_mm", Model, Real, "mm", "pitch_diameter_m", "pitch diameter D_p"),
-    key("contact_angle_deg", Model, Real, "deg", "contact_angle_rad", "contact angle"),
-    key("ball_mass_kg", Model, Real, "kg", "ball_mass_kg", "mass of one ball"),
-    key("shaft_mass_kg", Model, Real, "kg", "shaft_mass_kg", "moving mass of the inner ring m_s"),
-    key("rotor_mass_kg", Model, Real, "kg", "rotor_mass_kg", "rotor mass carrying the unbalance"),
-    key("unbalance_eccentricity_um", Model, Real, "um", "unbalance_eccentricity_m", "unbalance eccentricity e"),
-    key("inner_damping_ns_per_m", Model, Real, "N*s/m", "inner_damping_ns_per_m", "inner-ring damping c_s"),
-    key("ball_damping_ns_per_m", Model, Real, "N*s/m", "ball_damping_ns_per_m", "ball radial damping c_b"),
-    key("groove_curvature_inner", Model, Real, "1", "groove_curvature_inner", "inner groove curvature ratio f_i"),
-    key("groove_curvature_outer", Model, Real, "1", "groove_curvature_outer", "outer groove curvature ratio f_o"),
-    key("youngs_modulus_gpa", Model, Real, "GPa", "youngs_modulus_pa", "Young's modulus E"),
-    key("poisson_ratio", Model, Real, "1", "poisson_ratio", "Poisson ratio"),
+    key("radial_clearance_um", Model, Real, "um", "radial_clearance_m", "radial internal clearance G_r (total play)").at_least(0.0),
+    key("n_balls", Model, Count, "1", "n_balls", "number of balls").at_least(3.0).at_most(64.0).rule("n_balls × ball_diameter_mm < π × pitch_diameter_mm"),
+    key("ball_diameter_mm", Model, Real, "mm", "ball_diameter_m", "ball diameter d_b").above(0.0),
+    key("pitch_diameter_mm", Model, Real, "mm", "pitch_diameter_m", "pitch diameter D_p").above(0.0).rule("> ball_diameter_mm"),
+    key("contact_angle_deg", Model, Real, "deg", "contact_angle_rad", "contact angle").at_least(0.0).below(90.0),
+    key("ball_mass_kg", Model, Real, "kg", "ball_mass_kg", "mass of one ball").above(0.0),
+    key("shaft_mass_kg", Model, Real, "kg", "shaft_mass_kg", "moving mass of the inner ring m_s").above(0.0),
+    key("rotor_mass_kg", Model, Real, "kg", "rotor_mass_kg", "rotor mass carrying the unbalance").above(0.0),
+    key("unbalance_eccentricity_um", Model, Real, "um", "unbalance_eccentricity_m", "unbalance eccentricity e").at_least(0.0),
+    key("inner_damping_ns_per_m", Model, Real, "N*s/m", "inner_damping_ns_per_m", "inner-ring damping c_s").at_least(0.0),
+    key("ball_damping_ns_per_m", Model, Real, "N*s/m", "ball_damping_ns_per_m", "ball radial damping c_b").at_least(0.0),
+    key("groove_curvature_inner", Model, Real, "1", "groove_curvature_inner", "inner groove curvature ratio f_i").above(0.5),
+    key("groove_curvature_outer", Model, Real, "1", "groove_curvature_outer", "outer groove curvature ratio f_o").above(0.5),
+    key("youngs_modulus_gpa", Model, Real, "GPa", "youngs_modulus_pa", "Young's modulus E").above(0.0),
+    key("poisson_ratio", Model, Real, "1", "poisson_ratio", "Poisson ratio").above(-1.0).below(0.5),
     key("balls", Model, Choice(BALLS), "", "balls", "ball model"),
     key("housing", Model, Choice(HOUSINGS), "", "housing", "what holds the outer ring"),
-    key("housing_mass_kg", Model, Real, "kg", "housing_mass_kg", "housing mass m_h (pedestal only)"),
-    key("housing_stiffness_n_per_m", Model, Real, "N/m", "housing_stiffness_n_per_m", "mount stiffness k_h (pedestal only)"),
-    key("housing_damping_ns_per_m", Model, Real, "N*s/m", "housing_damping_ns_per_m", "mount damping c_h (pedestal only)"),
+    key("housing_mass_kg", Model, Real, "kg", "housing_mass_kg", "housing mass m_h (pedestal only)").above(0.0),
+    key("housing_stiffness_n_per_m", Model, Real, "N/m", "housing_stiffness_n_per_m", "mount stiffness k_h (pedestal only)").at_least(0.0).rule("> 0 under a load"),
+    key("housing_damping_ns_per_m", Model, Real, "N*s/m", "housing_damping_ns_per_m", "mount damping c_h (pedestal only)").at_least(0.0),
     key("signal", Model, Choice(SIGNALS), "", "signal", "body whose acceleration is recorded"),
-    key("sensor_resonance_hz", Model, Real, "Hz", "sensor_resonance_hz", "mounted accelerometer's resonance f_r (0 = none)"),
-    key("sensor_damping_ratio", Model, Real, "1", "sensor_damping_ratio", "accelerometer damping ratio (with a resonance)"),
-    key("sensor_gain", Model, Real, "1", "sensor_gain", "factor on the recorded signal"),
+    key("sensor_resonance_hz", Model, Real, "Hz", "sensor_resonance_hz", "mounted accelerometer's resonance f_r (0 = none)").at_least(0.0),
+    key("sensor_damping_ratio", Model, Real, "1", "sensor_damping_ratio", "accelerometer damping ratio (with a resonance)").above(0.0),
+    key("sensor_gain", Model, Real, "1", "sensor_gain", "factor on the recorded signal").above(0.0),
     key("method", Solver, Choice(METHODS), "", "", "integrator"),
-    key("step_s", Solver, Real, "s", "", "RK4 step (rk4 only)"),
-    key("rtol", Solver, Real, "1", "", "relative tolerance (adaptive only)"),
-    key("settle_s", Solver, Real, "s", "", "settling time integrated and discarded"),
-    key("record_s", Solver, Real, "s", "", "record length"),
-    key("sample_rate_hz", Solver, Real, "Hz", "", "recorded sample rate"),
-    key("oversample", Solver, Count, "1", "", "internal oversampling factor q"),
+    key("step_s", Solver, Real, "s", "", "RK4 step (rk4 only)").above(0.0).rule("dividing 1/(oversample × sample_rate_hz), below the RK4 stability limit"),
+    key("rtol", Solver, Real, "1", "", "relative tolerance (adaptive only)").at_least(1e-14).at_most(0.1),
+    key("settle_s", Solver, Real, "s", "", "settling time integrated and discarded").at_least(0.0),
+    key("record_s", Solver, Real, "s", "", "record length").above(0.0).rule("record_s × sample_rate_hz in 64..=5e7 samples"),
+    key("sample_rate_hz", Solver, Real, "Hz", "", "recorded sample rate").above(0.0),
+    key("oversample", Solver, Count, "1", "", "internal oversampling factor q").at_least(1.0).at_most(1000.0),
 ];
 
 /// Index of `name` in [`KEYS`].

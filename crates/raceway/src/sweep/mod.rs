@@ -19,10 +19,12 @@
 //! Imports: only [`crate::text`] and raceway-core; nothing else of the crate.
 
 pub mod compare;
+pub mod init;
 pub mod keys;
 pub(crate) mod parse;
 pub mod plan;
 pub mod sample;
+pub mod schema;
 pub mod shard;
 #[cfg(test)]
 mod tests;
