@@ -373,9 +373,10 @@ fn malformed_toml_is_rejected_with_its_position() {
 
 #[test]
 fn misspelled_key_is_rejected_with_a_suggestion() {
+    // The same file .ci/schema-check gives check-jsonschema.
     let err = rejected(
         "typo.toml",
-        &format!("name = \"typo\"\n[model]\nspeed_rpm = 600\ndefect_amplitud_um = 20\n{FAST}"),
+        include_str!("../../../tests/schema/rejected/misspelled-key.toml"),
     );
     assert!(err.contains("typo.toml:4:1"), "{err}");
     assert!(
