@@ -601,7 +601,7 @@ fn schema_command(format: SchemaFormat) -> Result<ExitCode> {
 fn init_command(name: Option<&str>, from: Option<&str>) -> Result<ExitCode> {
     let (text, default_name) = match from {
         Some(f) => {
-            let text = sweep::init::shipped(f)?;
+            let text = sweep::init::copied(sweep::init::shipped(f)?);
             let stem = f.strip_suffix(".toml").unwrap_or(f);
             let stem = stem.rsplit('/').next().unwrap_or(stem);
             (text.to_string(), stem.to_string())

@@ -143,6 +143,7 @@ fn init_writes_a_runnable_file_and_never_overwrites() {
     assert!(stdout(&out).contains("4 cases"), "{}", stdout(&out));
     let rig = std::fs::read_to_string(tmp.path().join("rig.toml")).unwrap();
     assert!(rig.contains("name = \"rig\""), "{rig}");
+    assert!(!rig.contains("#:schema"), "{rig}");
     let plan = raceway(tmp.path(), &["plan", "rig.toml"]);
     assert!(plan.status.success(), "{}", stderr(&plan));
     let out = raceway(tmp.path(), &["init", "--from", "paper-calibration"]);

@@ -56,6 +56,15 @@ pub fn shipped(name: &str) -> Result<&'static str> {
     )
 }
 
+/// A shipped file as `raceway init --from` writes it: without its
+/// `#:schema` line, which names the schema next to the shipped file.
+pub fn copied(text: &str) -> &str {
+    match text.split_once('\n') {
+        Some((first, rest)) if first.starts_with("#:schema") => rest,
+        _ => text,
+    }
+}
+
 /// The file `raceway init NAME` writes and the sweep name in it: `NAME`
 /// ending in `.toml` is the file (its stem the name), else `NAME.toml`.
 pub fn target(name: &str) -> (PathBuf, String) {
@@ -295,6 +304,12 @@ mod tests {
         assert!(shipped("sweeps/faults.toml").is_ok());
         let e = shipped("paper-sped").unwrap_err().to_string();
         assert!(e.contains("did you mean `paper-speed`?"), "{e}");
+        assert!(
+            shipped("faults")
+                .unwrap()
+                .starts_with("#:schema ./raceway.schema.json\n")
+        );
+        assert!(copied(shipped("faults").unwrap()).starts_with("# The three classic faults"));
         let text = renamed(shipped("paper-speed").unwrap(), "mine");
         let s = Sweep::parse("mine.toml", &text).unwrap();
         assert_eq!(s.name, "mine");
