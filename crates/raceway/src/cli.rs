@@ -609,12 +609,12 @@ fn init_command(name: Option<&str>, from: Option<&str>) -> Result<ExitCode> {
         None => (String::new(), "sweep".to_string()),
     };
     let (path, sweep_name) = sweep::init::target(name.unwrap_or(&default_name));
+    let shown = path.display().to_string();
     let text = match (from, name) {
-        (None, _) => sweep::init::template(&sweep_name),
+        (None, _) => sweep::init::template(&sweep_name, &shown),
         (Some(_), Some(_)) => sweep::init::renamed(&text, &sweep_name),
         (Some(_), None) => text,
     };
-    let shown = path.display().to_string();
     let what = if text.contains("\n[[measured]]") {
         let cal = crate::calibrate::file::Calibration::parse(&shown, &text)?;
         format!(

@@ -114,8 +114,9 @@ fn key_lines(out: &mut String, section: Section, defaults: &[Value]) {
     }
 }
 
-/// The commented sweep file `raceway init` writes for the sweep `name`.
-pub fn template(name: &str) -> String {
+/// The commented sweep file `raceway init` writes for the sweep `name`, to
+/// the file `file` (as named in its comments).
+pub fn template(name: &str, file: &str) -> String {
     let defaults = keys::defaults();
     let mut out = format!(
         "# {name}: a raceway sweep file, written by `raceway init`.\n\
@@ -123,8 +124,8 @@ pub fn template(name: &str) -> String {
          # Every key is here at its default, commented out, with its unit, its range\n\
          # and what it is: uncomment a line to fix the key, or move it to [grid] as a\n\
          # list (or a range) to sweep it. `speed_rpm` has no default; it is set to\n\
-         # 600 rpm so that the file runs as it is: `raceway plan {name}.toml`, then\n\
-         # `raceway run {name}.toml`. sweeps/README.md explains every key.\n\
+         # 600 rpm so that the file runs as it is: `raceway plan {file}`, then\n\
+         # `raceway run {file}`. sweeps/README.md explains every key.\n\
          #\n\
          # For checks and completion in an editor (taplo, Even Better TOML): write\n\
          # `raceway schema > raceway.schema.json` and make the first line of this\n\
@@ -217,7 +218,7 @@ mod tests {
 
     #[test]
     fn the_template_parses_and_has_one_case_at_the_defaults() {
-        let text = template("start");
+        let text = template("start", "start.toml");
         let s = Sweep::parse("start.toml", &text).unwrap_or_else(|e| panic!("{e}\n{text}"));
         assert_eq!(s.name, "start");
         assert_eq!(s.case_count, 1);
@@ -230,7 +231,7 @@ mod tests {
     #[test]
     fn every_commented_key_uncommented_still_parses() {
         // Each default, written as init writes it, is a valid value.
-        let text = template("all");
+        let text = template("all", "all.toml");
         let mut examples = false;
         let uncommented: String = text
             .lines()
@@ -269,7 +270,7 @@ mod tests {
 
     #[test]
     fn every_key_is_in_the_template_with_its_unit_and_range() {
-        let text = template("t");
+        let text = template("t", "t.toml");
         for k in KEYS {
             assert!(text.contains(&format!("{} =", k.name)), "{}", k.name);
             let range = k.range_text();
