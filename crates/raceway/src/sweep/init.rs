@@ -37,6 +37,10 @@ pub const SHIPPED: &[(&str, &str)] = &[
         "rig-pedestal",
         include_str!("../../../../sweeps/rig-pedestal.toml"),
     ),
+    (
+        "sensitivity-example",
+        include_str!("../../../../sweeps/sensitivity-example.toml"),
+    ),
 ];
 
 /// The shipped file named `name` (with or without `.toml`), or an error
@@ -154,9 +158,13 @@ pub fn template(name: &str, file: &str) -> String {
             "method" => format!("\"{}\"", crate::sweep::sample::METHODS[0]),
             "n" => "16".into(),
             "seed" => "1".into(),
+            "second_order" => "false".into(),
+            "levels" => "4".into(),
             _ => "…".into(),
         };
-        let choices = if s.kind == "string" {
+        let choices = if s.kind == "boolean" {
+            ": true or false".into()
+        } else if s.kind == "string" {
             format!(
                 ": {}",
                 crate::sweep::sample::METHODS

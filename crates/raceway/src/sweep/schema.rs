@@ -33,6 +33,8 @@ pub enum Needed {
     Always,
     /// These methods (others accept it and ignore it).
     By(&'static [&'static str]),
+    /// Optional, and allowed only with these methods.
+    OnlyWith(&'static [&'static str]),
 }
 
 /// One setting of `[sample]` (not a sampled parameter).
@@ -40,11 +42,13 @@ pub enum Needed {
 pub struct SampleSetting {
     /// The key in `[sample]`.
     pub name: &'static str,
-    /// Its JSON type: "string" (then one of [`sample::METHODS`]) or
-    /// "integer".
+    /// Its JSON type: "string" (then one of [`sample::METHODS`]),
+    /// "integer" or "boolean".
     pub kind: &'static str,
     /// Smallest and largest whole number (integers only).
     pub range: (u64, Option<u64>),
+    /// The integer must be a multiple of this (1: any).
+    pub multiple_of: u64,
     /// Which methods need it.
     pub needed: Needed,
     /// What it is.
@@ -60,6 +64,7 @@ pub const SAMPLE_SETTINGS: &[SampleSetting] = &[
         name: "method",
         kind: "string",
         range: (0, None),
+        multiple_of: 1,
         needed: Needed::Always,
         doc: "the sampling method (not the solver's `method`)",
     },
@@ -67,15 +72,33 @@ pub const SAMPLE_SETTINGS: &[SampleSetting] = &[
         name: "n",
         kind: "integer",
         range: (1, Some(sample::MAX_POINTS as u64)),
+        multiple_of: 1,
         needed: Needed::Always,
-        doc: "number of points",
+        doc: "number of points (saltelli: base points N, a power of two; morris: trajectories r)",
     },
     SampleSetting {
         name: "seed",
         kind: "integer",
         range: (0, None),
-        needed: Needed::By(&["latin-hypercube", "random"]),
-        doc: "seed of the generator (not used by sobol)",
+        multiple_of: 1,
+        needed: Needed::By(&["latin-hypercube", "random", "morris"]),
+        doc: "seed of the generator (not used by sobol and saltelli)",
+    },
+    SampleSetting {
+        name: "second_order",
+        kind: "boolean",
+        range: (0, None),
+        multiple_of: 1,
+        needed: Needed::OnlyWith(&["saltelli"]),
+        doc: "saltelli: also the BA_i blocks, for second-order indices (N × (2k + 2) cases, else N × (k + 2)); default false",
+    },
+    SampleSetting {
+        name: "levels",
+        kind: "integer",
+        range: (2, Some(1000)),
+        multiple_of: 2,
+        needed: Needed::OnlyWith(&["morris"]),
+        doc: "morris: the grid's levels p, even; default 4",
     },
 ];
 
@@ -300,13 +323,20 @@ fn sample_table() -> Json {
         let mut obj = Map::new();
         obj.insert("description".into(), json!(s.doc));
         obj.insert("type".into(), json!(s.kind));
-        if s.kind == "string" {
-            obj.insert("enum".into(), json!(sample::METHODS));
-        } else {
-            obj.insert("minimum".into(), json!(s.range.0));
-            if let Some(max) = s.range.1 {
-                obj.insert("maximum".into(), json!(max));
+        match s.kind {
+            "string" => {
+                obj.insert("enum".into(), json!(sample::METHODS));
             }
+            "integer" => {
+                obj.insert("minimum".into(), json!(s.range.0));
+                if let Some(max) = s.range.1 {
+                    obj.insert("maximum".into(), json!(max));
+                }
+                if s.multiple_of > 1 {
+                    obj.insert("multipleOf".into(), json!(s.multiple_of));
+                }
+            }
+            _ => {}
         }
         properties.insert(s.name.into(), Json::Object(obj));
         match s.needed {
@@ -314,6 +344,10 @@ fn sample_table() -> Json {
             Needed::By(methods) => conditions.push(json!({
                 "if": { "properties": { "method": { "enum": methods } }, "required": ["method"] },
                 "then": { "required": [s.name] },
+            })),
+            Needed::OnlyWith(methods) => conditions.push(json!({
+                "if": { "required": [s.name] },
+                "then": { "properties": { "method": { "enum": methods } } },
             })),
         }
     }
@@ -460,7 +494,7 @@ mod tests {
             "[sample]'s settings changed: update schema::SAMPLE_SETTINGS"
         );
         for s in SAMPLE_SETTINGS {
-            if let Needed::By(methods) = s.needed {
+            if let Needed::By(methods) | Needed::OnlyWith(methods) = s.needed {
                 for m in methods {
                     assert!(sample::METHODS.contains(m), "{}: no method {m}", s.name);
                 }
