@@ -28,9 +28,11 @@
 //! Two designs for global sensitivity analysis (`raceway sensitivity`):
 //!
 //! - `saltelli`: Saltelli's scheme on the Sobol sequence. `n` = N base
-//!   points (a power of two, required: the Sobol balance), k parameters; the
-//!   2k-dimensional Sobol point j gives A_j (its first k coordinates) and B_j
-//!   (its last k). The points, for each base point j in turn, are
+//!   points (a power of two, required: the Sobol balance; at least
+//!   [`SALTELLI_MIN_BASE`]), k parameters; the 2k-dimensional Sobol point
+//!   N + j (points N..2N−1, skipping the first N as SALib does: points 0 and
+//!   1 would have A = B) gives A_j (its first k coordinates) and B_j (its
+//!   last k). The points, for each base point j in turn, are
 //!   `A_j, B_j, AB_j^1..AB_j^k` and, with `second_order = true`,
 //!   `BA_j^1..BA_j^k`, where AB_j^i is A_j with coordinate i from B_j and
 //!   BA_j^i is B_j with coordinate i from A_j: N (k + 2) points, or
@@ -53,6 +55,9 @@ use crate::sweep::keys::{self, KEYS, Kind};
 
 /// Most points a sample may have.
 pub const MAX_POINTS: usize = 1_000_000;
+
+/// Fewest base points N of a saltelli design.
+pub const SALTELLI_MIN_BASE: usize = 4;
 
 /// Keys of `[sample]` that are not parameters.
 pub const SAMPLE_SETTINGS: &[&str] = &["method", "n", "seed", "second_order", "levels"];
@@ -431,6 +436,17 @@ pub fn parse(
             ),
         ));
     }
+    if let (Some(SampleMethod::Saltelli), Some(n)) = (method, n)
+        && n.is_power_of_two()
+        && n < SALTELLI_MIN_BASE
+    {
+        problems.push((
+            table.iter().find(|(k, _)| k.get_ref() == "n").map(|(_, v)| v.span()),
+            format!(
+                "[sample] method = \"saltelli\" needs `n` (the base points N) at least {SALTELLI_MIN_BASE}, not {n}: with fewer the bootstrap and the estimators have too little to work on (take 64 or more for indices worth reading)"
+            ),
+        ));
+    }
     if n.is_none() && !table.keys().any(|k| k.get_ref() == "n") {
         problems.push((
             table_span.clone(),
@@ -677,7 +693,11 @@ pub fn unit_points(method: SampleMethod, n: usize, d: usize, seed: u64) -> Vec<f
 /// the module's documentation (A_j, B_j, AB_j^1..k, [BA_j^1..k] for each j).
 pub fn saltelli_points(layout: &SaltelliLayout) -> Vec<f64> {
     let k = layout.k;
-    let sobol = sobol_points(layout.base, 2 * k);
+    // Points N..2N−1, not 0..N−1: the sequence's first points are the
+    // origin and (½, …, ½) in every dimension, which would give A_j = B_j
+    // (nothing for the estimators, but counted in V and 1/N); a block of
+    // 2^m points starting at a multiple of 2^m is still a (t, m, s)-net.
+    let sobol = sobol_points_from(layout.base, layout.base, 2 * k);
     let mut out = Vec::with_capacity(layout.points() * k);
     for j in 0..layout.base {
         let row = &sobol[j * 2 * k..(j + 1) * 2 * k];
@@ -873,12 +893,29 @@ fn directions(dim: usize) -> [u32; 33] {
 /// The first n points of the d-dimensional Sobol sequence (Gray-code order,
 /// starting with the origin), row-major.
 pub fn sobol_points(n: usize, d: usize) -> Vec<f64> {
-    assert!(d <= SOBOL_MAX_DIMS && n as u64 <= u64::from(u32::MAX));
+    sobol_points_from(0, n, d)
+}
+
+/// Points `start .. start + n` of the d-dimensional Sobol sequence
+/// (Gray-code order), row-major: `sobol_points_from(s, n, d)` is the tail
+/// of `sobol_points(s + n, d)` from point s.
+pub fn sobol_points_from(start: usize, n: usize, d: usize) -> Vec<f64> {
+    assert!(d <= SOBOL_MAX_DIMS && (start + n) as u64 <= u64::from(u32::MAX));
     let dirs: Vec<[u32; 33]> = (0..d).map(directions).collect();
-    let mut x = vec![0u32; d];
+    // Point i is the XOR of the direction numbers V_{b+1} over the set
+    // bits b of its Gray code i ^ (i >> 1).
+    let gray = start ^ (start >> 1);
+    let mut x: Vec<u32> = dirs
+        .iter()
+        .map(|dir| {
+            (0..32)
+                .filter(|b| (gray >> b) & 1 == 1)
+                .fold(0u32, |acc, b| acc ^ dir[b + 1])
+        })
+        .collect();
     let mut out = Vec::with_capacity(n * d);
-    for i in 0..n {
-        if i > 0 {
+    for i in start..start + n {
+        if i > start {
             // Index (1-based) of the lowest zero bit of i − 1.
             let c = ((i - 1).trailing_ones() + 1) as usize;
             for (xj, dir) in x.iter_mut().zip(&dirs) {
@@ -1039,7 +1076,7 @@ mod tests {
             let stride = if second_order { 8 } else { 5 };
             assert_eq!(layout.stride(), stride);
             assert_eq!(pts.len(), 16 * stride * 3);
-            let sobol = sobol_points(16, 6);
+            let sobol = sobol_points_from(16, 16, 6);
             let row = |p: usize| &pts[p * 3..p * 3 + 3];
             for j in 0..16 {
                 let (a, b) = (&sobol[j * 6..j * 6 + 3], &sobol[j * 6 + 3..j * 6 + 6]);
@@ -1062,6 +1099,77 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn sobol_points_from_is_the_tail_of_the_sequence() {
+        let all = sobol_points(64, 7);
+        for start in [0, 1, 5, 16, 32, 63] {
+            let n = 64 - start;
+            assert_eq!(sobol_points_from(start, n, 7), all[start * 7..]);
+        }
+    }
+
+    /// Base points with A_j = B_j in at least one coordinate, and in all.
+    fn coincident_base_points(sobol: &[f64], base: usize, k: usize) -> (usize, usize) {
+        let (mut some, mut all) = (0, 0);
+        for j in 0..base {
+            let row = &sobol[j * 2 * k..(j + 1) * 2 * k];
+            let same = (0..k).filter(|&c| row[c] == row[k + c]).count();
+            some += usize::from(same > 0);
+            all += usize::from(same == k);
+        }
+        (some, all)
+    }
+
+    #[test]
+    fn saltelli_base_points_are_a_equal_to_b_only_with_one_parameter() {
+        // Sobol points N..2N−1 (what saltelli_points takes): for k ≥ 2 no
+        // base point has A_j = B_j outright, for every N = 4..4096 and
+        // k = 2..8. With k = 1 the sequence's dimensions 0 and 1 still
+        // agree at √N of the points when N is a power of 4. A shared
+        // coordinate in a few base points remains (the unscrambled
+        // sequence), far fewer than with points 0..N−1, where base points
+        // 0 and 1 are wholly A = B for every k.
+        let mut whole = Vec::new();
+        for m in 2..=12 {
+            for k in 1..=SOBOL_MAX_DIMS / 2 {
+                let base = 1usize << m;
+                let layout = SaltelliLayout {
+                    base,
+                    k,
+                    second_order: false,
+                };
+                let pts = saltelli_points(&layout);
+                let sobol = sobol_points_from(base, base, 2 * k);
+                for j in 0..base {
+                    assert_eq!(&pts[layout.a(j) * k..][..k], &sobol[j * 2 * k..][..k]);
+                    assert_eq!(&pts[layout.b(j) * k..][..k], &sobol[j * 2 * k + k..][..k]);
+                }
+                let (_, all) = coincident_base_points(&sobol, base, k);
+                if all > 0 {
+                    whole.push((base, k, all));
+                }
+                let (_, all0) = coincident_base_points(&sobol_points(base, 2 * k), base, k);
+                assert!(all0 >= 2, "N {base}, k {k}: points 0 and 1");
+            }
+        }
+        assert_eq!(
+            whole,
+            [
+                (4, 1, 2),
+                (16, 1, 4),
+                (64, 1, 8),
+                (256, 1, 16),
+                (1024, 1, 32),
+                (4096, 1, 64)
+            ]
+        );
+        // The shipped example's N = 256, k = 5: 8 base points share a
+        // coordinate between A and B, none all (from point 0: 28, and 2).
+        let skipped = coincident_base_points(&sobol_points_from(256, 256, 10), 256, 5);
+        let first = coincident_base_points(&sobol_points(256, 10), 256, 5);
+        assert_eq!((skipped, first), ((8, 0), (28, 2)));
     }
 
     #[test]
