@@ -75,12 +75,10 @@ fn save(
         Format::Png => render_png(fig, FIGURE_SIZE)?,
         Format::Svg => render_svg(fig, FIGURE_SIZE)?.into_bytes(),
     };
-    // Written under a temporary name and renamed, like the results.
-    let (pending, mut f) = crate::store::output::PendingFile::create(dir, &file_name)?;
-    f.write_all(&bytes)
-        .with_context(|| format!("writing {}", dir.join(&file_name).display()))?;
-    drop(f);
-    files.push(pending.commit()?);
+    // Written under a temporary name, synced and renamed, like the results.
+    files.push(crate::store::output::write_durably(dir, &file_name, |f| {
+        Ok(f.write_all(&bytes)?)
+    })?);
     Ok(())
 }
 

@@ -5,13 +5,13 @@
 //! temporary name and renamed into place.
 
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use arrow::array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
 use arrow::datatypes::{DataType, Field, Schema};
-use parquet::arrow::ArrowWriter;
 use raceway_core::FEATURE_COLUMNS;
 use serde_json::json;
 
@@ -345,13 +345,6 @@ pub fn figure(cal: &Calibration, outcome: &CalibrationOutcome) -> Figure {
     }
 }
 
-fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    write(&tmp)?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
-}
-
 /// Writes the results folder `dir` (created if missing); returns the files.
 pub fn write(
     dir: &Path,
@@ -360,31 +353,21 @@ pub fn write(
     file_text: &str,
 ) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let json_path = dir.join("calibration.json");
-    write_atomically(&json_path, |p| {
+    let json_path = output::write_durably(dir, "calibration.json", |f| {
         let text = serde_json::to_string_pretty(&calibration_json(cal, outcome, file_text))?;
-        std::fs::write(p, text + "\n").with_context(|| format!("writing {}", p.display()))
+        Ok(f.write_all((text + "\n").as_bytes())?)
     })?;
-    let trace_path = dir.join("trace.parquet");
-    write_atomically(&trace_path, |p| {
-        let batch = trace_batch(cal, outcome)?;
-        let file = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
-        let props = output::properties(&cal.base, "trace", 65_536)?;
-        let mut w = ArrowWriter::try_new(file, batch.schema(), Some(props))?;
-        w.write(&batch)?;
-        w.close()?;
-        Ok(())
+    let trace_path = output::write_parquet_batch(
+        dir,
+        "trace.parquet",
+        &trace_batch(cal, outcome)?,
+        output::properties(&cal.base, "trace", 65_536)?,
+    )?;
+    let toml_path = output::write_durably(dir, "calibrated.toml", |f| {
+        Ok(f.write_all(calibrated_toml(cal, outcome).as_bytes())?)
     })?;
-    let toml_path = dir.join("calibrated.toml");
-    write_atomically(&toml_path, |p| {
-        std::fs::write(p, calibrated_toml(cal, outcome))
-            .with_context(|| format!("writing {}", p.display()))
-    })?;
-    let png_path = dir.join("calibration.png");
-    write_atomically(&png_path, |p| {
-        let png = render_png(&figure(cal, outcome), (1000, 600))?;
-        std::fs::write(p, png).with_context(|| format!("writing {}", p.display()))
-    })?;
+    let png = render_png(&figure(cal, outcome), (1000, 600))?;
+    let png_path = output::write_durably(dir, "calibration.png", |f| Ok(f.write_all(&png)?))?;
     output::sync_dir(dir)?;
     Ok(vec![json_path, trace_path, toml_path, png_path])
 }

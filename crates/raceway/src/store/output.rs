@@ -122,6 +122,39 @@ impl Drop for PendingFile {
     }
 }
 
+/// Writes `dir/name` atomically and durably: `write` fills a
+/// [`PendingFile`], which is synced to disk and renamed into place; a failed
+/// write leaves the old file (if any) and no temporary. Returns the path.
+/// The caller syncs `dir` ([`sync_dir`]) once its files are all written.
+pub fn write_durably(
+    dir: &Path,
+    name: &str,
+    write: impl FnOnce(&mut File) -> Result<()>,
+) -> Result<PathBuf> {
+    let (pending, mut f) = PendingFile::create(dir, name)?;
+    write(&mut f)
+        .and_then(|()| Ok(f.sync_all()?))
+        .with_context(|| format!("writing {}", dir.join(name).display()))?;
+    drop(f);
+    pending.commit()
+}
+
+/// Writes one record batch as the Parquet file `dir/name` with `props`,
+/// atomically and durably ([`write_durably`]).
+pub fn write_parquet_batch(
+    dir: &Path,
+    name: &str,
+    batch: &RecordBatch,
+    props: WriterProperties,
+) -> Result<PathBuf> {
+    write_durably(dir, name, |f| {
+        let mut w = ArrowWriter::try_new(f.try_clone()?, batch.schema(), Some(props))?;
+        w.write(batch)?;
+        w.close()?;
+        Ok(())
+    })
+}
+
 /// sha256 of the file at `path`, lower-case hex (read in 1 MiB blocks).
 pub fn file_sha256(path: &Path) -> Result<String> {
     use sha2::{Digest, Sha256};

@@ -12,11 +12,10 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use arrow::array::{ArrayRef, Float64Array, RecordBatch, StringArray};
 use arrow::datatypes::{DataType, Field, Schema};
-use parquet::arrow::ArrowWriter;
 
 use crate::analysis::render::{BarChart, BarGroup, FIGURE_SIZE, render_bars_png};
 use crate::analysis::sensitivity::{FeatureIndices, Sensitivity};
-use crate::store::output::{self, PendingFile};
+use crate::store::output;
 use crate::sweep::Sweep;
 
 /// The JSON file's name.
@@ -128,44 +127,33 @@ pub fn figure_name(feature: &str) -> String {
     format!("sensitivity-{feature}.png")
 }
 
-fn durable(
-    dir: &Path,
-    name: &str,
-    write: impl FnOnce(&mut std::fs::File) -> Result<()>,
-) -> Result<PathBuf> {
-    let (pending, mut f) = PendingFile::create(dir, name)?;
-    write(&mut f).with_context(|| format!("writing {}", dir.join(name).display()))?;
-    f.sync_all()
-        .with_context(|| format!("writing {}", dir.join(name).display()))?;
-    drop(f);
-    pending.commit()
-}
-
 /// Writes the files to `dir` (figures to `dir/plots`); returns them.
 pub fn write(dir: &Path, sweep: &Sweep, s: &Sensitivity) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
-    files.push(durable(dir, JSON_FILE, |f| {
+    files.push(output::write_durably(dir, JSON_FILE, |f| {
         serde_json::to_writer_pretty(&mut *f, s)?;
         f.write_all(b"\n")?;
         Ok(())
     })?);
-    files.push(durable(dir, PARQUET_FILE, |f| {
-        let b = batch(s)?;
-        let props = output::properties(sweep, "sensitivity", 65_536)?;
-        let mut w = ArrowWriter::try_new(f.try_clone()?, b.schema(), Some(props))?;
-        w.write(&b)?;
-        w.close()?;
-        Ok(())
-    })?);
+    files.push(output::write_parquet_batch(
+        dir,
+        PARQUET_FILE,
+        &batch(s)?,
+        output::properties(sweep, "sensitivity", 65_536)?,
+    )?);
     output::sync_dir(dir)?;
     let plots = dir.join("plots");
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
     for f in s.features.iter().filter(|f| f.note.is_none()) {
         let png = render_bars_png(&chart(s, f), FIGURE_SIZE)?;
-        files.push(durable(&plots, &figure_name(&f.feature), |out| {
-            out.write_all(&png)?;
-            Ok(())
-        })?);
+        files.push(output::write_durably(
+            &plots,
+            &figure_name(&f.feature),
+            |out| {
+                out.write_all(&png)?;
+                Ok(())
+            },
+        )?);
     }
     output::sync_dir(&plots)?;
     Ok(files)
