@@ -257,7 +257,20 @@ struct SensitivityArgs {
 /// Runs `raceway sensitivity`: writes the files, prints the indices.
 fn sensitivity_command(args: &SensitivityArgs) -> Result<ExitCode> {
     use crate::analysis::sensitivity;
-    let analysis = sensitivity::analyse(&sensitivity::Options {
+    let out = args.out.clone().unwrap_or_else(|| args.results.clone());
+    // The lock first: written into the results folder, the files must be
+    // of what was read under the same lock (no run or merge in between).
+    // (A results folder that does not exist is not created: analyse says
+    // what is wrong with it.)
+    if args.out.is_some() {
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    }
+    let _lock = if out.is_dir() {
+        Some(crate::store::lock::FolderLock::acquire(&out)?)
+    } else {
+        None
+    };
+    let (analysis, sweep) = sensitivity::analyse(&sensitivity::Options {
         dir: args.results.clone(),
         features: args.features.clone(),
         bootstrap: args.bootstrap,
@@ -266,10 +279,6 @@ fn sensitivity_command(args: &SensitivityArgs) -> Result<ExitCode> {
     for w in &analysis.warnings {
         say!("raceway sensitivity: warning: {w}");
     }
-    let out = args.out.clone().unwrap_or_else(|| args.results.clone());
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let _lock = crate::store::lock::FolderLock::acquire(&out)?;
-    let sweep = sensitivity::folder_sweep(&args.results)?;
     let files = sensitivity::output::write(&out, &sweep, &analysis)?;
     let mut text = if args.json {
         format!("{}\n", serde_json::to_string_pretty(&analysis)?)

@@ -12,15 +12,18 @@ use serde_json::Value;
 
 /// Short records (as the shard tests'): the kinematic BPFO depends on the
 /// speed only (MODEL.md §2: BPFO = n_b/2 · f_s (1 − d_b/D_p cos α)), so
-/// `load_n` and `ball_damping_ns_per_m` do not enter `bpfo_hz` at all.
+/// `load_n` and `rotor_mass_kg` do not enter `bpfo_hz` at all. With no
+/// unbalance (`unbalance_eccentricity_um = 0`) the rotor mass enters
+/// nothing the solver computes (it appears only in the unbalance force
+/// M e ω², exactly 0): the simulated features are bit-identical across it.
 const SOLVER: &str = "[solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\n\
 record_s = 0.05\nsample_rate_hz = 5000\noversample = 4\n";
 
 fn saltelli(second_order: bool) -> String {
     format!(
-        "name = \"sa\"\n[model]\ndefect_amplitude_um = 10\n[sample]\nmethod = \"saltelli\"\n\
+        "name = \"sa\"\n[model]\ndefect_amplitude_um = 10\nunbalance_eccentricity_um = 0\n[sample]\nmethod = \"saltelli\"\n\
 n = 32\nsecond_order = {second_order}\nspeed_rpm = {{ min = 600, max = 1200 }}\n\
-load_n = {{ min = 500, max = 1500 }}\nball_damping_ns_per_m = {{ min = 10, max = 100 }}\n{SOLVER}"
+load_n = {{ min = 500, max = 1500 }}\nrotor_mass_kg = {{ min = 1, max = 5 }}\n{SOLVER}"
     )
 }
 
@@ -31,7 +34,7 @@ fn sensitivity_json(dir: &std::path::Path, results: &str) -> Value {
             "sensitivity",
             results,
             "--feature",
-            "bpfo_hz,kurtosis",
+            "bpfo_hz,kurtosis,rms_ms2",
             "--bootstrap",
             "200",
             "--json",
@@ -83,17 +86,30 @@ fn saltelli_design_unused_input_is_zero_and_shards_merge_to_the_same_indices() {
     assert_eq!(one["method"], "saltelli");
     assert_eq!(one["cases"], 160);
     assert_eq!(one["failed_cases"], 0);
-    for p in ["ball_damping_ns_per_m", "load_n"] {
+    for (feature, p) in [
+        ("bpfo_hz", "rotor_mass_kg"),
+        ("bpfo_hz", "load_n"),
+        // A simulated feature: the rotor mass is not used without unbalance.
+        ("rms_ms2", "rotor_mass_kg"),
+        ("kurtosis", "rotor_mass_kg"),
+    ] {
         for kind in ["S1", "ST"] {
-            let (v, lo, hi) = interval(index(&one, "bpfo_hz", p, kind));
-            assert!(lo <= 0.0 && 0.0 <= hi, "{p} {kind}: [{lo}, {hi}]");
-            assert!(v.abs() < 1e-9, "{p} {kind}: {v}");
+            let (v, lo, hi) = interval(index(&one, feature, p, kind));
+            assert!(lo <= 0.0 && 0.0 <= hi, "{feature} {p} {kind}: [{lo}, {hi}]");
+            assert!(v.abs() < 1e-9, "{feature} {p} {kind}: {v}");
         }
     }
-    // The speed drives BPFO alone: its total index is near 1 and its
-    // interval is far from 0.
-    let (st, lo, _) = interval(index(&one, "bpfo_hz", "speed_rpm", "ST"));
-    assert!(st > 0.9 && lo > 0.5, "speed ST {st}, low {lo}");
+    // The speed drives BPFO alone: S1 and ST near 1, intervals far from 0.
+    for kind in ["S1", "ST"] {
+        let (v, lo, _) = interval(index(&one, "bpfo_hz", "speed_rpm", kind));
+        assert!(
+            (v - 1.0).abs() < 0.05 && lo > 0.5,
+            "speed {kind} {v}, low {lo}"
+        );
+    }
+    // The load does drive the simulated rms.
+    let (st, _, _) = interval(index(&one, "rms_ms2", "load_n", "ST"));
+    assert!(st > 0.01, "load ST of rms {st}");
     // The files.
     for f in [
         "one/sensitivity.json",
@@ -106,8 +122,8 @@ fn saltelli_design_unused_input_is_zero_and_shards_merge_to_the_same_indices() {
     let table = read(&dir.join("one/sensitivity.parquet"));
     assert_eq!(
         table.num_rows(),
-        2 * 3 * 2,
-        "2 features × 3 parameters × (S1, ST)"
+        3 * 3 * 2,
+        "3 features × 3 parameters × (S1, ST)"
     );
     let on_disk: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("one/sensitivity.json")).unwrap())
@@ -178,20 +194,35 @@ fn saltelli_design_unused_input_is_zero_and_shards_merge_to_the_same_indices() {
         &std::fs::read_to_string(dir.join("results/sa/shard-0-of-2/sensitivity.json")).unwrap(),
     )
     .unwrap();
-    let missing = shard["missing_cases"].as_u64().unwrap();
-    assert!(missing > 0 && missing < 160, "{missing}");
+    // Every case costs the same, so the split deals them in turn: shard 0
+    // has the even case ids, and every base point (5 consecutive ids) has
+    // a case in each shard.
+    assert_eq!(shard["missing_cases"], 80);
     let f = &shard["features"][0];
-    assert_eq!(
-        f["groups_used"].as_u64().unwrap() + f["groups_excluded"].as_u64().unwrap(),
-        32
-    );
-    assert!(f["groups_excluded"].as_u64().unwrap() > 0);
+    assert_eq!(f["groups_used"], 0);
+    assert_eq!(f["groups_excluded"], 32);
 
     // The report includes the sensitivity charts.
     let o = raceway(dir, &["report", "one"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let html = std::fs::read_to_string(dir.join("one/report.html")).unwrap();
     assert!(html.contains("id=\"sensitivity\"") && html.contains("sensitivity of bpfo_hz"));
+
+    // A folder whose sampled values are not the design this raceway
+    // builds from its sweep text (here: the recorded range changed, as a
+    // different design generator would place the points) is refused.
+    let manifest = dir.join("one/manifest.json");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    assert!(text.contains("max = 1200"));
+    std::fs::write(&manifest, text.replacen("max = 1200", "max = 1300", 1)).unwrap();
+    let o = raceway(dir, &["sensitivity", "one", "--feature", "bpfo_hz"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("has speed_rpm = ")
+            && e.contains("sampled by a different raceway design generator: re-run it"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -210,10 +241,10 @@ fn second_order_and_morris_designs() {
         .filter(|r| r["kind"] == "S2")
         .collect();
     assert_eq!(second.len(), 3, "three pairs");
-    // load × damping: neither enters bpfo_hz.
+    // load × rotor mass: neither enters bpfo_hz.
     let ld = second
         .iter()
-        .find(|r| r["parameter"] == "load_n" && r["parameter_2"] == "ball_damping_ns_per_m")
+        .find(|r| r["parameter"] == "load_n" && r["parameter_2"] == "rotor_mass_kg")
         .unwrap();
     assert_eq!(ld["value"].as_f64().unwrap(), 0.0);
 
@@ -273,7 +304,7 @@ speed_rpm = {{ min = 600, max = 1200 }}\n{SOLVER}"
     assert!(
         e.contains("method = \"latin-hypercube\"")
             && e.contains("method = \"saltelli\"")
-            && e.contains("note"),
+            && e.contains("to fix it, sample"),
         "{e}"
     );
     assert!(!dir.join("l/sensitivity.json").exists());
@@ -294,6 +325,10 @@ speed_rpm = {{ min = 600, max = 1200 }}\n{SOLVER}"
         (
             "method = \"saltelli\"\nn = 48",
             "needs `n` (the base points N) a power of two",
+        ),
+        (
+            "method = \"saltelli\"\nn = 2",
+            "needs `n` (the base points N) at least 4, not 2",
         ),
         ("method = \"morris\"\nn = 4", "needs `seed`"),
     ] {

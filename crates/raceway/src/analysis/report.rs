@@ -92,7 +92,28 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
             a,
             "from sensitivity.json, as <code>raceway sensitivity</code> wrote it",
         ),
-        None if sensitivity::is_design(dir) => {
+        None => {
+            let no_indices = |h: &mut String, why: String| {
+                let _ = writeln!(
+                    h,
+                    "<h2 id=\"sensitivity\">Sensitivity</h2>\n<p class=\"note\">No indices: {}</p>",
+                    esc(&why)
+                );
+            };
+            match sensitivity::is_design(dir) {
+                Ok(false) => return Ok(()),
+                // Said, not dropped: the folder's sweep could not be read.
+                Err(e) => {
+                    no_indices(
+                        h,
+                        format!(
+                            "cannot tell whether this folder's sweep is a sensitivity design: {e:#}"
+                        ),
+                    );
+                    return Ok(());
+                }
+                Ok(true) => {}
+            }
             let computed = sensitivity::analyse(&sensitivity::Options {
                 dir: dir.to_path_buf(),
                 features: Vec::new(),
@@ -100,22 +121,17 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
                 seed: sensitivity::DEFAULT_SEED,
             });
             match computed {
-                Ok(a) => (
+                Ok((a, _)) => (
                     a,
                     "computed for this report with the defaults (<code>raceway sensitivity DIR</code> writes them as files, with other features and settings)",
                 ),
                 // E.g. a design run times a grid: the report still goes out.
                 Err(e) => {
-                    let _ = writeln!(
-                        h,
-                        "<h2 id=\"sensitivity\">Sensitivity</h2>\n<p class=\"note\">No indices: {}</p>",
-                        esc(&format!("{e:#}"))
-                    );
+                    no_indices(h, format!("{e:#}"));
                     return Ok(());
                 }
             }
         }
-        None => return Ok(()),
     };
     let _ = writeln!(
         h,
@@ -510,12 +526,7 @@ pub fn write_html(text: &str, out: &Path) -> Result<()> {
         .file_name()
         .and_then(|n| n.to_str())
         .context("the report's file name")?;
-    let (pending, mut f) = crate::store::output::PendingFile::create(parent, name)?;
-    f.write_all(text.as_bytes())
-        .and_then(|()| f.sync_all())
-        .with_context(|| format!("writing {}", out.display()))?;
-    drop(f);
-    pending.commit()?;
+    crate::store::output::write_durably(parent, name, |f| Ok(f.write_all(text.as_bytes())?))?;
     Ok(())
 }
 

@@ -165,6 +165,9 @@ pub struct SobolResult {
     pub total: Vec<Estimate>,
     /// S_ij, [`pairs`] order.
     pub second: Vec<Estimate>,
+    /// Bootstrap resamples left out of the intervals: no variance (every
+    /// draw the same base point, or base points with one output value).
+    pub dropped: usize,
 }
 
 /// The q-quantile (0..=1) of sorted finite values, linear between order
@@ -226,6 +229,7 @@ pub fn sobol(blocks: &Blocks, rounds: usize, level: f64, seed: u64) -> Option<So
     let mut first = Vec::with_capacity(rounds);
     let mut total = Vec::with_capacity(rounds);
     let mut second = Vec::with_capacity(rounds);
+    let mut dropped = 0;
     for idx in resamples(blocks.len(), rounds, seed) {
         // A resample with no variance (all one point) counts as NaN.
         match blocks.indices(&idx, centre) {
@@ -235,6 +239,7 @@ pub fn sobol(blocks: &Blocks, rounds: usize, level: f64, seed: u64) -> Option<So
                 second.push(r.second);
             }
             None => {
+                dropped += 1;
                 first.push(vec![f64::NAN; est.first.len()]);
                 total.push(vec![f64::NAN; est.total.len()]);
                 second.push(vec![f64::NAN; est.second.len()]);
@@ -245,6 +250,7 @@ pub fn sobol(blocks: &Blocks, rounds: usize, level: f64, seed: u64) -> Option<So
         first: with_intervals(&est.first, &first, level),
         total: with_intervals(&est.total, &total, level),
         second: with_intervals(&est.second, &second, level),
+        dropped,
     })
 }
 
@@ -447,8 +453,43 @@ mod tests {
         assert_eq!(r.first[2].value, 0.0);
         assert_eq!(r.total[2].value, 0.0);
         assert_eq!((r.total[2].lo, r.total[2].hi), (Some(0.0), Some(0.0)));
-        // Linear, additive: S_i = ST_i = 1/5, 4/5 (to Monte Carlo error).
-        assert!((r.total[1].value - 0.8).abs() < 0.1, "{:?}", r.total[1]);
+        // Linear, additive, uniform inputs: V = 1/12 + 4/12 = 5/12, so
+        // S_0 = ST_0 = (1/12) / V = 1/5 and S_1 = ST_1 = 4/5 (to the
+        // design's error at N = 32).
+        for (i, truth) in [(0, 0.2), (1, 0.8)] {
+            for (what, e) in [("S", r.first[i]), ("ST", r.total[i])] {
+                assert!(
+                    (e.value - truth).abs() < 0.02,
+                    "{what}{i}: {e:?} vs {truth}"
+                );
+            }
+        }
+        // Same indices on every machine: the design, the sums and the
+        // bootstrap are basic arithmetic (no libm), so the numbers are
+        // pinned bit for bit.
+        let bits: Vec<String> = [r.first[0], r.first[1], r.total[0], r.total[1]]
+            .iter()
+            .map(|e| format!("{:?}", (e.value, e.lo, e.hi)))
+            .collect();
+        assert_eq!(
+            bits.join(" "),
+            "(0.20267909143855561, Some(0.011775585335077844), Some(0.41324111851148315)) \
+             (0.7967384973791497, Some(0.49737947092090173), Some(1.1702060369290914)) \
+             (0.19801980198019803, Some(0.12747537678514673), Some(0.30411031669836913)) \
+             (0.7920792079207921, Some(0.5075672095269801), Some(1.1855197809059046))"
+        );
+        // Two base points, the first with one output value: about a
+        // quarter of the resamples draw it twice (no variance) and are
+        // counted as dropped.
+        let two = Blocks {
+            a: vec![1.0, 0.0],
+            b: vec![1.0, 3.0],
+            ab: vec![vec![1.0, 2.0]],
+            ba: Vec::new(),
+        };
+        let r = sobol(&two, 40, 0.95, 1).unwrap();
+        assert!(r.dropped > 0 && r.dropped < 40, "{}", r.dropped);
+        assert_eq!(sobol(&two, 0, 0.95, 1).unwrap().dropped, 0);
         let flat = Blocks {
             a: vec![1.0; 4],
             b: vec![1.0; 4],

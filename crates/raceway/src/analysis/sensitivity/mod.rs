@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::store::folder::Results;
 use crate::store::manifest::Manifest;
 use crate::sweep::Sweep;
-use crate::sweep::keys::KEYS;
+use crate::sweep::keys::{KEYS, Value};
 use crate::sweep::sample::{Design, MorrisLayout, SaltelliLayout};
 
 use estimate::{Blocks, pairs};
@@ -90,6 +90,10 @@ pub struct FeatureIndices {
     /// Base points (or trajectories) left out (a case failed, missing, or
     /// its value not finite).
     pub groups_excluded: usize,
+    /// Bootstrap resamples left out of the intervals (Saltelli: a resample
+    /// with no variance).
+    #[serde(default)]
+    pub bootstrap_dropped: usize,
     /// Why there are no indices, when there are none.
     pub note: Option<String>,
     /// The indices.
@@ -141,30 +145,35 @@ pub fn folder_sweep(dir: &Path) -> Result<Sweep> {
         .with_context(|| format!("parsing the sweep recorded in {}", dir.display()))
 }
 
-/// Whether the folder's sweep is a Saltelli or Morris design (false when it
-/// cannot be read).
-pub fn is_design(dir: &Path) -> bool {
-    folder_sweep(dir).is_ok_and(|s| {
-        s.sample
-            .as_ref()
-            .is_some_and(|s| !matches!(s.design, Design::Points))
-    })
+/// Whether the folder's sweep is a Saltelli or Morris design (false when
+/// the folder has no manifest; an error when its manifest or the sweep in
+/// it cannot be read).
+pub fn is_design(dir: &Path) -> Result<bool> {
+    if Manifest::read(dir)?.is_none() {
+        return Ok(false);
+    }
+    Ok(folder_sweep(dir)?
+        .sample
+        .as_ref()
+        .is_some_and(|s| !matches!(s.design, Design::Points)))
 }
 
 /// The design's error for a sweep that is not one.
 fn not_a_design(dir: &Path, sweep: &Sweep) -> anyhow::Error {
-    let fix = "sensitivity indices need a design sampled for them: `[sample] method = \"saltelli\"` \
+    let fix = "`[sample] method = \"saltelli\"` \
                (Sobol indices; N base points, N × (k + 2) cases, or N × (2k + 2) with \
                `second_order = true`) or `method = \"morris\"` (elementary effects, r × (k + 1) cases)";
     match &sweep.sample {
         None => anyhow::anyhow!(
-            "{} holds sweep {}, a grid with no [sample]: {fix}",
+            "{} holds sweep {}, a grid with no [sample]: sensitivity indices need a design \
+             sampled for them; to fix it, sample {fix}, and run it",
             dir.display(),
             sweep.name
         ),
         Some(s) => anyhow::anyhow!(
             "{} holds sweep {}, sampled with method = \"{}\": its points are not a \
-             sensitivity design (note: {fix}; the same parameters and ranges can be kept)",
+             sensitivity design; to fix it, sample {fix}, keeping the same parameters and \
+             ranges, and run it",
             dir.display(),
             sweep.name,
             s.method.as_str()
@@ -172,8 +181,9 @@ fn not_a_design(dir: &Path, sweep: &Sweep) -> anyhow::Error {
     }
 }
 
-/// Analyses the folder (nothing is written).
-pub fn analyse(opts: &Options) -> Result<Sensitivity> {
+/// Analyses the folder (nothing is written); also gives the folder's sweep,
+/// parsed from its manifest.
+pub fn analyse(opts: &Options) -> Result<(Sensitivity, Sweep)> {
     let dir = &opts.dir;
     let sweep = folder_sweep(dir)?;
     let Some(sample) = sweep.sample.as_ref() else {
@@ -194,11 +204,14 @@ pub fn analyse(opts: &Options) -> Result<Sensitivity> {
         );
     }
     let results = crate::store::read(dir)?;
-    let features: Vec<String> = if opts.features.is_empty() {
+    let mut features: Vec<String> = if opts.features.is_empty() {
         DEFAULT_FEATURES.iter().map(|s| (*s).to_string()).collect()
     } else {
         opts.features.clone()
     };
+    // `--feature a,a` (or a repeated --feature): once each, first order kept.
+    let mut seen = std::collections::HashSet::new();
+    features.retain(|f| seen.insert(f.clone()));
     for f in &features {
         let is_number = matches!(
             results.columns.get(f),
@@ -220,6 +233,21 @@ pub fn analyse(opts: &Options) -> Result<Sensitivity> {
         .iter()
         .map(|p| KEYS[p.key].name.to_string())
         .collect();
+    // The roles come from the design rebuilt by this raceway: refuse a
+    // folder whose sampled values are not that design's.
+    let expected = |id: usize, j: usize| match sweep.case_values(id)[sample.params[j].key] {
+        Value::Real(x) => Some(x),
+        _ => None,
+    };
+    let actual = |row: usize, name: &str| results.num(name, row);
+    if let Some(m) = design_mismatch(&results.ids, sample.n, &parameters, &expected, &actual) {
+        bail!(
+            "{}: {m}: this folder was sampled by a different raceway design generator: \
+             re-run it (`raceway run` on its sweep file, into a new folder) before \
+             `raceway sensitivity` (or its cases.parquet was changed)",
+            dir.display()
+        );
+    }
     let rows: HashMap<usize, usize> = results
         .ids
         .iter()
@@ -278,6 +306,12 @@ pub fn analyse(opts: &Options) -> Result<Sensitivity> {
         ));
     }
     for f in &per_feature {
+        if f.bootstrap_dropped > 0 {
+            warnings.push(format!(
+                "{}: {} of {} bootstrap resamples dropped (no variance in the resample): the intervals are of the others",
+                f.feature, f.bootstrap_dropped, opts.bootstrap
+            ));
+        }
         if f.groups_excluded > 0 {
             warnings.push(format!(
                 "{}: {} of {groups} {what} left out (a case failed, is missing or its value is not finite)",
@@ -285,7 +319,7 @@ pub fn analyse(opts: &Options) -> Result<Sensitivity> {
             ));
         }
     }
-    Ok(Sensitivity {
+    let sensitivity = Sensitivity {
         sweep_name: sweep.name.clone(),
         sweep_sha256: sweep.sha256.clone(),
         method: sample.method.as_str().to_string(),
@@ -300,6 +334,53 @@ pub fn analyse(opts: &Options) -> Result<Sensitivity> {
         groups,
         features: per_feature,
         warnings,
+    };
+    Ok((sensitivity, sweep))
+}
+
+/// How the folder's sampled values differ from the design, if they do:
+/// `ids` the folder's case_id per row, `n` the design's cases, `expected(id,
+/// j)` the design's value of parameter j at case id (None: blank),
+/// `actual(row, name)` the folder's. Values must match bit for bit: the
+/// runner writes the design's values (already rounded by `keys::tidy`) as
+/// they are.
+fn design_mismatch(
+    ids: &[usize],
+    n: usize,
+    parameters: &[String],
+    expected: &dyn Fn(usize, usize) -> Option<f64>,
+    actual: &dyn Fn(usize, &str) -> Option<f64>,
+) -> Option<String> {
+    let mut first = None;
+    let mut count = 0usize;
+    for (row, &id) in ids.iter().enumerate() {
+        if id >= n {
+            count += 1;
+            first.get_or_insert_with(|| format!("case {id} is not in the design of {n} cases"));
+            continue;
+        }
+        for (j, name) in parameters.iter().enumerate() {
+            let (want, got) = (expected(id, j), actual(row, name));
+            if want.map(f64::to_bits) != got.map(f64::to_bits) {
+                count += 1;
+                let show = |v: Option<f64>| v.map_or("nothing".to_string(), |x| x.to_string());
+                first.get_or_insert_with(|| {
+                    format!(
+                        "case {id} has {name} = {} in cases.parquet, the design gives {}",
+                        show(got),
+                        show(want)
+                    )
+                });
+                break;
+            }
+        }
+    }
+    first.map(|f| {
+        if count > 1 {
+            format!("{f} ({count} cases differ)")
+        } else {
+            f
+        }
     })
 }
 
@@ -401,6 +482,7 @@ fn saltelli_feature(
         unit: results.units.get(feature).cloned().unwrap_or_default(),
         groups_used: used,
         groups_excluded: excluded,
+        bootstrap_dropped: result.as_ref().map_or(0, |r| r.dropped),
         note,
         indices,
     }
@@ -457,6 +539,7 @@ fn morris_feature(
         unit: results.units.get(feature).cloned().unwrap_or_default(),
         groups_used: used,
         groups_excluded: excluded,
+        bootstrap_dropped: 0,
         note,
         indices,
     }
@@ -573,6 +656,49 @@ mod tests {
     use crate::store::folder::Column;
     use crate::sweep::sample::{SaltelliLayout, morris_points, saltelli_points};
     use std::collections::BTreeMap;
+
+    #[test]
+    fn a_folder_whose_sampled_values_are_not_the_design_is_found() {
+        let sweep = Sweep::parse(
+            "s.toml",
+            "name = \"s\"\n[sample]\nmethod = \"saltelli\"\nn = 4\n\
+             speed_rpm = { min = 600, max = 1200 }\nload_n = { min = 500, max = 1500 }\n",
+        )
+        .unwrap();
+        let sample = sweep.sample.as_ref().unwrap();
+        let parameters = vec!["speed_rpm".to_string(), "load_n".to_string()];
+        let expected = |id: usize, j: usize| match sweep.case_values(id)[sample.params[j].key] {
+            Value::Real(x) => Some(x),
+            _ => None,
+        };
+        let ids: Vec<usize> = (0..sample.n).rev().collect();
+        let column = |id: usize, j: usize, tamper: Option<usize>| {
+            let x = sample.value(id, j);
+            if Some(id) == tamper && j == 1 {
+                Some(f64::from_bits(x.to_bits() + 1))
+            } else {
+                Some(x)
+            }
+        };
+        let names = |n: &str| usize::from(n == "load_n");
+        let same = |row: usize, n: &str| column(ids[row], names(n), None);
+        assert_eq!(
+            design_mismatch(&ids, sample.n, &parameters, &expected, &same),
+            None
+        );
+        let one_ulp = |row: usize, n: &str| column(ids[row], names(n), Some(5));
+        let m = design_mismatch(&ids, sample.n, &parameters, &expected, &one_ulp).unwrap();
+        assert!(m.starts_with("case 5 has load_n = "), "{m}");
+        assert!(!m.contains("cases differ"), "{m}");
+        let blank = |_: usize, _: &str| None;
+        let m = design_mismatch(&ids, sample.n, &parameters, &expected, &blank).unwrap();
+        assert!(
+            m.contains("has speed_rpm = nothing") && m.contains("(16 cases differ)"),
+            "{m}"
+        );
+        let m = design_mismatch(&[16], sample.n, &parameters, &expected, &same).unwrap();
+        assert_eq!(m, "case 16 is not in the design of 16 cases");
+    }
 
     /// A results table of `y` at the design's points, with the cases in
     /// `failed` failed (their feature null) and those in `missing` absent.
