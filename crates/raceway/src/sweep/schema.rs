@@ -74,7 +74,7 @@ pub const SAMPLE_SETTINGS: &[SampleSetting] = &[
         range: (1, Some(sample::MAX_POINTS as u64)),
         multiple_of: 1,
         needed: Needed::Always,
-        doc: "number of points (saltelli: base points N, a power of two; morris: trajectories r)",
+        doc: "number of points (saltelli: base points N, a power of two, at least 4; morris: trajectories r)",
     },
     SampleSetting {
         name: "seed",
