@@ -30,6 +30,15 @@ pub fn count(n: usize, one: &str, many: &str) -> String {
     }
 }
 
+/// Words in double quotes, comma-separated: `"sine", "flat", "dent"`.
+pub fn quoted(words: &[&str]) -> String {
+    words
+        .iter()
+        .map(|w| format!("\"{w}\""))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// A size in the unit that reads best: "512 MiB", "1.5 GiB".
 pub fn fmt_bytes(bytes: u64) -> String {
     let b = bytes as f64;

@@ -165,14 +165,7 @@ pub fn template(name: &str, file: &str) -> String {
         let choices = if s.kind == "boolean" {
             ": true or false".into()
         } else if s.kind == "string" {
-            format!(
-                ": {}",
-                crate::sweep::sample::METHODS
-                    .iter()
-                    .map(|m| format!("\"{m}\""))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
+            format!(": {}", crate::text::quoted(crate::sweep::sample::METHODS))
         } else {
             match s.range.1 {
                 Some(max) => format!(", {}..={max}", s.range.0),

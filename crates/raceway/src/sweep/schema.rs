@@ -105,14 +105,7 @@ pub const SAMPLE_SETTINGS: &[SampleSetting] = &[
 /// The unit as a reader says it.
 fn unit_words(key: &Key) -> String {
     match (key.kind, key.unit) {
-        (Kind::Choice(words), _) => format!(
-            "one of {}",
-            words
-                .iter()
-                .map(|w| format!("\"{w}\""))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
+        (Kind::Choice(words), _) => format!("one of {}", crate::text::quoted(words)),
         (_, "1") => "dimensionless".into(),
         (_, u) => u.to_string(),
     }

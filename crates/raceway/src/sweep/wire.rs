@@ -91,14 +91,7 @@ pub(super) fn allowed(key: &keys::Key) -> String {
         Kind::Real if key.unit == "1" => "a number".into(),
         Kind::Real => format!("a number in {}", key.unit),
         Kind::Count => "a whole number".into(),
-        Kind::Choice(words) => format!(
-            "one of {}",
-            words
-                .iter()
-                .map(|w| format!("\"{w}\""))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
+        Kind::Choice(words) => format!("one of {}", crate::text::quoted(words)),
     }
 }
 
