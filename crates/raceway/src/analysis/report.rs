@@ -100,8 +100,8 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
                     esc(&why)
                 );
             };
-            match sensitivity::is_design(dir) {
-                Ok(false) => return Ok(()),
+            let sweep = match sensitivity::design_sweep(dir) {
+                Ok(None) => return Ok(()),
                 // Said, not dropped: the folder's sweep could not be read.
                 Err(e) => {
                     no_indices(
@@ -112,14 +112,17 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
                     );
                     return Ok(());
                 }
-                Ok(true) => {}
-            }
-            let computed = sensitivity::analyse(&sensitivity::Options {
-                dir: dir.to_path_buf(),
-                features: Vec::new(),
-                bootstrap: sensitivity::DEFAULT_BOOTSTRAP,
-                seed: sensitivity::DEFAULT_SEED,
-            });
+                Ok(Some(sweep)) => sweep,
+            };
+            let computed = sensitivity::analyse_sweep(
+                &sensitivity::Options {
+                    dir: dir.to_path_buf(),
+                    features: Vec::new(),
+                    bootstrap: sensitivity::DEFAULT_BOOTSTRAP,
+                    seed: sensitivity::DEFAULT_SEED,
+                },
+                sweep,
+            );
             match computed {
                 Ok((a, _)) => (
                     a,

@@ -141,21 +141,28 @@ pub fn folder_sweep(dir: &Path) -> Result<Sweep> {
             dir.display()
         )
     })?;
+    recorded_sweep(dir, &m)
+}
+
+/// The sweep the manifest `m` of the folder `dir` records.
+fn recorded_sweep(dir: &Path, m: &Manifest) -> Result<Sweep> {
     Sweep::parse(&m.sweep_file, &m.sweep_text)
         .with_context(|| format!("parsing the sweep recorded in {}", dir.display()))
 }
 
-/// Whether the folder's sweep is a Saltelli or Morris design (false when
-/// the folder has no manifest; an error when its manifest or the sweep in
-/// it cannot be read).
-pub fn is_design(dir: &Path) -> Result<bool> {
-    if Manifest::read(dir)?.is_none() {
-        return Ok(false);
-    }
-    Ok(folder_sweep(dir)?
+/// The folder's sweep when it is a Saltelli or Morris design (None when it
+/// is not, or the folder has no manifest; an error when its manifest or the
+/// sweep in it cannot be read), for [`analyse_sweep`].
+pub fn design_sweep(dir: &Path) -> Result<Option<Sweep>> {
+    let Some(m) = Manifest::read(dir)? else {
+        return Ok(None);
+    };
+    let sweep = recorded_sweep(dir, &m)?;
+    let is_design = sweep
         .sample
         .as_ref()
-        .is_some_and(|s| !matches!(s.design, Design::Points)))
+        .is_some_and(|s| !matches!(s.design, Design::Points));
+    Ok(is_design.then_some(sweep))
 }
 
 /// The design's error for a sweep that is not one.
@@ -184,8 +191,13 @@ fn not_a_design(dir: &Path, sweep: &Sweep) -> anyhow::Error {
 /// Analyses the folder (nothing is written); also gives the folder's sweep,
 /// parsed from its manifest.
 pub fn analyse(opts: &Options) -> Result<(Sensitivity, Sweep)> {
+    analyse_sweep(opts, folder_sweep(&opts.dir)?)
+}
+
+/// [`analyse`] with the folder's sweep already parsed (from
+/// [`design_sweep`]), so that it is not parsed again.
+pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep)> {
     let dir = &opts.dir;
-    let sweep = folder_sweep(dir)?;
     let Some(sample) = sweep.sample.as_ref() else {
         return Err(not_a_design(dir, &sweep));
     };
