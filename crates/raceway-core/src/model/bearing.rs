@@ -15,7 +15,7 @@ use std::f64::consts::PI;
 use crate::model::defect::DefectLocation;
 use crate::model::defect_site::{DefectHit, DefectSite};
 use crate::model::housing::{HousingMount, SensorDynamics};
-use crate::model::lanes::pos_pow15;
+use crate::model::lanes::V;
 use crate::model::params::{BallModel, CaseParams, Housing, MAX_BALLS, RecordedBody};
 use crate::solve::ode::OdeSystem;
 
@@ -29,9 +29,10 @@ pub const Y_ACCEL: usize = 3;
 #[derive(Clone, Debug)]
 pub struct BearingCommon {
     /// cos(θ_d + 2π(j−1)/n_b): ball j's direction at t = 0 (structure of
-    /// arrays, so that the per-ball passes vectorise).
+    /// arrays, so that the per-ball passes vectorise), then zeros up to a
+    /// multiple of [`BALL_CHUNK`] (the padding lanes of the ball passes).
     pub(crate) ball_cos0: Vec<f64>,
-    /// sin(θ_d + 2π(j−1)/n_b).
+    /// sin(θ_d + 2π(j−1)/n_b), padded as `ball_cos0`.
     pub(crate) ball_sin0: Vec<f64>,
     /// 2π(j−1)/n_b, rad: ball j's angle from the defect centre at t = 0.
     pub(crate) ball_offset_rad: Vec<f64>,
@@ -68,9 +69,15 @@ impl BearingCommon {
         let n = s.n_balls;
         let ball_offset_rad: Vec<f64> = (0..n).map(|j| 2.0 * PI * j as f64 / n as f64).collect();
         let theta0 = |j: usize| s.defect_center_rad + ball_offset_rad[j];
+        let padded = n.div_ceil(BALL_CHUNK) * BALL_CHUNK;
+        let padded_table = |f: fn(f64) -> f64| -> Vec<f64> {
+            (0..padded)
+                .map(|j| if j < n { f(theta0(j)) } else { 0.0 })
+                .collect()
+        };
         BearingCommon {
-            ball_cos0: (0..n).map(|j| theta0(j).cos()).collect(),
-            ball_sin0: (0..n).map(|j| theta0(j).sin()).collect(),
+            ball_cos0: padded_table(f64::cos),
+            ball_sin0: padded_table(f64::sin),
             ball_offset_rad,
             cage_speed_rad_s: params.kinematics().cage_speed_rad_s,
             shaft_speed_rad_s: params.kinematics().shaft_speed_rad_s,
@@ -104,7 +111,7 @@ impl BearingCommon {
     /// [sin ω_c t, cos ω_c t, sin ω_s t, cos ω_s t], from the one-entry cache
     /// when `t_s` repeats.
     #[inline(always)]
-    fn trig_at(&self, t_s: f64) -> [f64; 4] {
+    pub(crate) fn trig_at(&self, t_s: f64) -> [f64; 4] {
         let (t_cached, values) = self.trig_cache.get();
         if t_cached == t_s {
             return values;
@@ -222,7 +229,7 @@ impl BearingCommon {
     /// Inner-ring accelerations from the summed contact force (fx, fy) on the
     /// ring: m_s ẍ = f_x − c_s ẋ + F_u cos ω_s t; m_s ÿ = f_y − c_s ẏ + W + F_u sin ω_s t.
     #[inline]
-    fn ring_accel(&self, t_s: f64, fx: f64, fy: f64, vx: f64, vy: f64) -> (f64, f64) {
+    pub(crate) fn ring_accel(&self, t_s: f64, fx: f64, fy: f64, vx: f64, vy: f64) -> (f64, f64) {
         let [_, _, su, cu] = self.trig_at(t_s);
         let inv_m = 1.0 / self.shaft_mass_kg;
         let c = self.inner_damping_ns_per_m;
@@ -288,12 +295,19 @@ impl InertialBearing {
 /// Zeroing 64-element buffers costs a quarter of an evaluation, measured.
 pub(crate) const SMALL_BALLS: usize = 16;
 
-/// One evaluation's per-ball scratch on the stack: directions, defect
-/// depths and the contact force components on the ring (and, with a
-/// pedestal, on the housing). `ICAP` is `CAP` when the defect can touch the
-/// inner contact, else 0; `HCAP` is `CAP` with a pedestal, else 0: the
-/// buffers a case does not need have no length and cost nothing.
-pub(crate) struct BallFrame<const CAP: usize, const ICAP: usize, const HCAP: usize> {
+/// Balls per pass of the lone inertial case's ball loop: 8 lanes (one
+/// AVX-512 vector, two AVX2 ones, four SSE2 ones); 7 balls fill one pass.
+pub(crate) const BALL_CHUNK: usize = 8;
+
+/// Lane l's offset in a pass: the ball index within the pass, as f64.
+const CHUNK_LANE: [f64; BALL_CHUNK] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+
+/// One evaluation's per-ball scratch on the stack for the massless model
+/// (the inertial one works in ball passes, without it): directions, defect
+/// depths and the contact force components on the ring. `ICAP` is `CAP`
+/// when the defect can touch the inner contact, else 0: a buffer a case
+/// does not need has no length and costs nothing.
+pub(crate) struct BallFrame<const CAP: usize, const ICAP: usize> {
     pub(crate) n: usize,
     pub(crate) cos_t: [f64; CAP],
     pub(crate) sin_t: [f64; CAP],
@@ -301,11 +315,9 @@ pub(crate) struct BallFrame<const CAP: usize, const ICAP: usize, const HCAP: usi
     pub(crate) inner_depth: [f64; ICAP],
     pub(crate) fx: [f64; CAP],
     pub(crate) fy: [f64; CAP],
-    hx: [f64; HCAP],
-    hy: [f64; HCAP],
 }
 
-impl<const CAP: usize, const ICAP: usize, const HCAP: usize> BallFrame<CAP, ICAP, HCAP> {
+impl<const CAP: usize, const ICAP: usize> BallFrame<CAP, ICAP> {
     /// Empty scratch for `n` balls.
     #[inline(always)]
     pub(crate) fn new(n: usize) -> Self {
@@ -317,8 +329,6 @@ impl<const CAP: usize, const ICAP: usize, const HCAP: usize> BallFrame<CAP, ICAP
             inner_depth: [0.0; ICAP],
             fx: [0.0; CAP],
             fy: [0.0; CAP],
-            hx: [0.0; HCAP],
-            hy: [0.0; HCAP],
         }
     }
 
@@ -502,8 +512,18 @@ impl ShapedModel for InertialBearing {
     /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force
     /// (else 0). One body serves the integrator and the observer, chosen at
     /// compile time, as are the inner-contact depths (`ICAP` > 0) and the
-    /// pedestal (`HCAP` > 0). Per-ball work is in passes over stack arrays,
-    /// which the compiler vectorises.
+    /// pedestal (`HCAP` > 0); `CAP` is not used (the balls need no buffer).
+    ///
+    /// The balls go in passes of [`BALL_CHUNK`] lanes (ball `base + l` in
+    /// lane l), each operation one fixed-length loop that vectorises at the
+    /// instruction set's width: θ_j's rotation, δ_i, δ_o, the Hertz roots.
+    /// Then, ball by ball in order, what reads u̇_j (kept out of the lanes:
+    /// the state's u̇ block may end mid-pass) and the sequential sums. Each
+    /// value is the scalar model's operations in the scalar model's order,
+    /// so the result is bitwise that of the per-ball loop (and of a lane of
+    /// [`crate::model::batch::InertialBatch`]). A padding lane (past n_b)
+    /// has cos θ = sin θ = 0 and whatever u its window holds; nothing of it
+    /// is stored or summed.
     ///
     /// With a pedestal (MODEL.md §9) r_j uses the ring's position relative
     /// to the housing, the ball damping's reaction and Q_o act on the
@@ -516,63 +536,99 @@ impl ShapedModel for InertialBearing {
         y: &[f64],
         dy: &mut [f64],
     ) -> f64 {
+        type B = V<BALL_CHUNK>;
         let c = &self.common;
-        let mut frame = BallFrame::<CAP, ICAP, HCAP>::new(c.n_balls());
-        frame.fill(c, t_s);
-        let n = frame.n;
+        let n = c.n_balls();
         let h0 = 4 + 2 * n;
+        let [sr, cr, _, _] = c.trig_at(t_s);
+        // The one ball that can meet the defect and its contacts' depths;
+        // every other ball's depth is +0 (as a zeroed buffer's).
+        let (hit_ball, hit_outer_m, hit_inner_m) = match c.defect_depth(t_s) {
+            Some(h) => (h.ball as f64, h.outer_m, h.inner_m),
+            None => (-1.0, 0.0, 0.0),
+        };
         let (x, yy) = if HCAP > 0 {
             (y[0] - y[h0], y[1] - y[h0 + 1])
         } else {
             (y[0], y[1])
         };
-        let (u, v) = y[4..4 + 2 * n].split_at(n);
-        let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
         let inv_mb = 1.0 / self.ball_mass_kg;
-        let (ki, ko, g4) = (self.inner_k, self.outer_k, self.quarter_clearance_m);
-        let (fc, cb) = (self.centrifugal_force_n, self.ball_damping_ns_per_m);
+        let cb = self.ball_damping_ns_per_m;
+        let (xv, yv, crv, srv) = (B::splat(x), B::splat(yy), B::splat(cr), B::splat(sr));
+        let (ki, ko, g4) = (
+            B::splat(self.inner_k),
+            B::splat(self.outer_k),
+            B::splat(self.quarter_clearance_m),
+        );
+        let fc = B::splat(self.centrifugal_force_n);
+        let (hit_v, hit_outer, hit_inner) = (
+            B::splat(hit_ball),
+            B::splat(hit_outer_m),
+            B::splat(hit_inner_m),
+        );
+        // −0.0 is the identity of IEEE addition, as in the scalar `sum`.
+        let (mut sx, mut sy, mut hx, mut hy) = (-0.0f64, -0.0f64, -0.0f64, -0.0f64);
         let mut q_max = 0.0f64;
-        // Equal lengths up front, so the indexed loop has no bounds checks
-        // and vectorises.
-        let (cos_t, sin_t, depth) = (&frame.cos_t[..n], &frame.sin_t[..n], &frame.depth[..n]);
-        let inner_depth = &frame.inner_depth[..if ICAP > 0 { n } else { 0 }];
-        let (fx_j, fy_j) = (&mut frame.fx[..n], &mut frame.fy[..n]);
-        let hn = if HCAP > 0 { n } else { 0 };
-        let (hx_j, hy_j) = (&mut frame.hx[..hn], &mut frame.hy[..hn]);
-        let (u, v, dv) = (&u[..n], &v[..n], &mut dv[..n]);
-        for j in 0..n {
-            let (ct, st) = (cos_t[j], sin_t[j]);
-            let r = x * ct + yy * st;
-            let di = r - u[j] - g4;
-            let di = if ICAP > 0 { di - inner_depth[j] } else { di };
-            let qi = ki * pos_pow15(di);
-            let qo = ko * pos_pow15(u[j] - g4 - depth[j]);
-            dv[j] = (qi - qo + fc - cb * v[j]) * inv_mb;
-            fx_j[j] = qi * ct;
-            fy_j[j] = qi * st;
-            if HCAP > 0 {
-                let on_housing = qo + cb * v[j];
-                hx_j[j] = on_housing * ct;
-                hy_j[j] = on_housing * st;
-            }
-            if TRACK_FORCE {
-                q_max = q_max.max(qi).max(qo);
+        let state_v = &y[4 + n..4 + 2 * n];
+        let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
+        du.copy_from_slice(state_v);
+        for pass in 0..n.div_ceil(BALL_CHUNK) {
+            let base = pass * BALL_CHUNK;
+            let m = (n - base).min(BALL_CHUNK);
+            let ball = V(CHUNK_LANE) + B::splat(base as f64);
+            let c0 = B::load(&c.ball_cos0[base..]);
+            let s0 = B::load(&c.ball_sin0[base..]);
+            let ct = c0 * crv - s0 * srv;
+            let st = s0 * crv + c0 * srv;
+            // u's window from the state: past n_b it reads u̇ (or zeros at
+            // the state's end), for padding lanes only.
+            let uj = B::load_padded(&y[4 + base..]);
+            let wo = hit_outer.where_equal(ball, hit_v);
+            let di = xv * ct + yv * st - uj - g4;
+            let di = if ICAP > 0 {
+                di - hit_inner.where_equal(ball, hit_v)
+            } else {
+                di
+            };
+            let qi = ki * di.pos_pow15();
+            let qo = ko * (uj - g4 - wo).pos_pow15();
+            let net = qi - qo + fc;
+            let (fx, fy) = (qi * ct, qi * st);
+            for l in 0..m {
+                let vj = state_v[base + l];
+                dv[base + l] = (net.0[l] - cb * vj) * inv_mb;
+                sx += fx.0[l];
+                sy += fy.0[l];
+                if HCAP > 0 {
+                    let on_housing = qo.0[l] + cb * vj;
+                    hx += on_housing * ct.0[l];
+                    hy += on_housing * st.0[l];
+                }
+                if TRACK_FORCE {
+                    q_max = q_max.max(qi.0[l]).max(qo.0[l]);
+                }
             }
         }
-        du.copy_from_slice(v);
+        let (vx, vy) = if HCAP > 0 {
+            (y[2] - y[h0 + 2], y[3] - y[h0 + 3])
+        } else {
+            (y[2], y[3])
+        };
+        let (ax, ay) = c.ring_accel(t_s, -sx, -sy, vx, vy);
+        dy[0] = y[2];
+        dy[1] = y[3];
+        dy[2] = ax;
+        dy[3] = ay;
         if HCAP > 0 {
             let mount = c.housing.as_ref().expect("HCAP > 0 only with a housing");
-            frame.finish_ring(c, t_s, y, dy, Some(h0));
-            let hx = frame.hx[..n].iter().sum::<f64>();
-            let hy = frame.hy[..n].iter().sum::<f64>();
             let (ax_h, ay_h) = c.finish_housing(mount, h0, hx, hy, y, dy);
             let dv = &mut dy[4 + n..4 + 2 * n];
-            for ((d, &ct), &st) in dv.iter_mut().zip(&frame.cos_t[..n]).zip(&frame.sin_t[..n]) {
+            for ((d, &c0), &s0) in dv.iter_mut().zip(&c.ball_cos0).zip(&c.ball_sin0) {
+                let (ct, st) = (c0 * cr - s0 * sr, s0 * cr + c0 * sr);
                 *d -= ax_h * ct + ay_h * st;
             }
             c.finish_sensor(h0 + 4, h0, y, dy);
         } else {
-            frame.finish_ring(c, t_s, y, dy, None);
             c.finish_sensor(h0, h0, y, dy);
         }
         q_max

@@ -51,6 +51,24 @@ impl<const L: usize> V<L> {
         V([x; L])
     }
 
+    /// The first L values of `src` (at least L long).
+    #[inline(always)]
+    pub(crate) fn load(src: &[f64]) -> V<L> {
+        V(src[..L].try_into().expect("a slice of L values"))
+    }
+
+    /// The first L values of `src`, zeros past its end when it is shorter.
+    #[inline(always)]
+    pub(crate) fn load_padded(src: &[f64]) -> V<L> {
+        if src.len() >= L {
+            return V::load(src);
+        }
+        let mut out = [0.0; L];
+        let m = src.len().min(L);
+        out[..m].copy_from_slice(&src[..m]);
+        V(out)
+    }
+
     /// `f` of each lane: one short loop, which the compiler vectorises.
     #[inline(always)]
     pub(crate) fn map(self, f: impl Fn(f64) -> f64) -> V<L> {

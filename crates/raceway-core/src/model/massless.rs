@@ -50,7 +50,7 @@ impl ShapedModel for MasslessBearing {
         dy: &mut [f64],
     ) -> f64 {
         let c = &self.common;
-        let mut frame = BallFrame::<CAP, ICAP, 0>::new(c.n_balls());
+        let mut frame = BallFrame::<CAP, ICAP>::new(c.n_balls());
         frame.fill(c, t_s);
         let n = frame.n;
         let h0 = 4;
