@@ -130,7 +130,17 @@ impl BearingCommon {
     /// sit W/k_h from the origin (1.7 mm at 1000 N and 5.8e5 N/m) without
     /// anything diverging.
     pub(crate) fn guard_displacement_m(&self, y: &[f64], balls: &[f64], ball_states: usize) -> f64 {
-        let largest = balls.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        // In four lanes, then across them: f64::max ignores NaN and is
+        // otherwise exact, so the order does not change the result.
+        let (chunks, rest) = balls.as_chunks::<4>();
+        let mut lanes = V::<4>::splat(0.0);
+        for c in chunks {
+            lanes = lanes.max(V(*c).abs());
+        }
+        let largest = rest
+            .iter()
+            .chain(&lanes.0)
+            .fold(0.0f64, |m, v| m.max(v.abs()));
         match &self.housing {
             None => largest.max(y[0].abs()).max(y[1].abs()),
             Some(h) => {
@@ -594,9 +604,10 @@ impl ShapedModel for InertialBearing {
             let qo = ko * (uj - g4 - wo).pos_pow15();
             let net = qi - qo + fc;
             let (fx, fy) = (qi * ct, qi * st);
+            let (v_pass, dv_pass) = (&state_v[base..base + m], &mut dv[base..base + m]);
             for l in 0..m {
-                let vj = state_v[base + l];
-                dv[base + l] = (net.0[l] - cb * vj) * inv_mb;
+                let vj = v_pass[l];
+                dv_pass[l] = (net.0[l] - cb * vj) * inv_mb;
                 sx += fx.0[l];
                 sy += fy.0[l];
                 if HCAP > 0 {

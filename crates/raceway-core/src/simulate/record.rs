@@ -7,6 +7,7 @@
 use crate::error::CaseError;
 use crate::model::batch::InertialBatch;
 use crate::model::bearing::ContactObserver;
+use crate::model::lanes::V;
 use crate::signal::poincare::{Periodicity, SectionSampler, period_tolerance_relative};
 use crate::solve::integrate::{AdaptiveError, Dopri5, IntegratorStats, Rk4, Tolerances};
 use crate::solve::ode::OdeSystem;
@@ -272,7 +273,7 @@ impl Guard {
         step_s: f64,
     ) -> Result<(), CaseError> {
         let d = model.max_displacement_m(y);
-        let reason = if !y.iter().all(|v| v.is_finite()) {
+        let reason = if !all_finite(y) {
             "the state became non-finite".to_string()
         } else if d > self.bound_m {
             format!(
@@ -292,6 +293,19 @@ impl Guard {
             advice,
         })
     }
+}
+
+/// Whether every component of `y` is finite, in four lanes: x·0 is 0 for
+/// finite x and NaN for ±∞ and NaN, and a NaN survives the sums.
+#[inline(always)]
+fn all_finite(y: &[f64]) -> bool {
+    let (chunks, rest) = y.as_chunks::<4>();
+    let mut poison = V::<4>::splat(0.0);
+    for c in chunks {
+        poison = poison + V(*c) * V::splat(0.0);
+    }
+    let p = rest.iter().chain(&poison.0).fold(0.0, |p, v| p + v * 0.0);
+    p == 0.0
 }
 
 /// The RK4 recording loop of one case (inlined into each instruction set's
@@ -616,6 +630,22 @@ mod tests {
             stability_limit_s,
             period_s: 1e-4,
         }
+    }
+
+    #[test]
+    fn all_finite_finds_any_non_finite_component_wherever_it_is() {
+        for len in [0, 1, 3, 4, 5, 18, 27] {
+            let y: Vec<f64> = (0..len).map(|i| (i as f64 - 7.5) * 1e-4).collect();
+            assert!(all_finite(&y), "len {len}");
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                for at in 0..len {
+                    let mut z = y.clone();
+                    z[at] = bad;
+                    assert!(!all_finite(&z), "len {len}, {bad} at {at}");
+                }
+            }
+        }
+        assert!(all_finite(&[f64::MAX, -f64::MAX, f64::MIN_POSITIVE, -0.0]));
     }
 
     #[test]
