@@ -1,10 +1,11 @@
 //! Runs default cases (1200, 300, 900, 600 rpm, repeated) as one batch, for
 //! profilers and quick timings: `cargo build --release -p raceway-core
 //! --example batch_case && valgrind --tool=callgrind
-//! target/release/examples/batch_case [STEP_S] [RECORD_S] [CASES] [best|avx512|avx2|baseline]`.
-//! CASES = 1 times a lone case.
+//! target/release/examples/batch_case [STEP_S] [RECORD_S] [CASES] [best|avx512|avx2|baseline]
+//! [N_BALLS] [inertial|massless]`. CASES = 1 times a lone case; N_BALLS (default
+//! the paper's 7) and the ball model (default inertial) time the other shapes.
 use raceway_core::simulate::Workspace;
-use raceway_core::{CaseParams, CaseSpec, Method, Simd, SolverConfig};
+use raceway_core::{BallModel, CaseParams, CaseSpec, Method, Simd, SolverConfig};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -18,6 +19,12 @@ fn main() {
         Some("baseline") => Simd::Baseline,
         Some(other) => panic!("unknown level {other}: best, avx512, avx2 or baseline"),
     };
+    let n_balls: Option<usize> = args.get(4).map(|s| s.parse().unwrap());
+    let balls = match args.get(5).map(String::as_str) {
+        None | Some("inertial") => BallModel::Inertial,
+        Some("massless") => BallModel::Massless,
+        Some(other) => panic!("unknown ball model {other}: inertial or massless"),
+    };
     let mut config = SolverConfig::contract_defaults();
     config.method = Method::Rk4 { step_s };
     config.record_s = record_s;
@@ -26,7 +33,20 @@ fn main() {
         .iter()
         .cycle()
         .take(count)
-        .map(|&rpm| CaseParams::new(CaseSpec::paper_table1(rpm)).unwrap())
+        .map(|&rpm| {
+            let mut spec = CaseSpec::paper_table1(rpm);
+            if let Some(n) = n_balls {
+                // Small balls and a narrow arc, so that many fit.
+                spec.n_balls = n;
+                spec.defect_arc_rad = (std::f64::consts::TAU / n as f64).min(spec.defect_arc_rad);
+                spec.defect_path = raceway_core::model::defect::DefectPath::Pointwise;
+                if n > 10 {
+                    spec.ball_diameter_m = 4e-3;
+                }
+            }
+            spec.balls = balls;
+            CaseParams::new(spec).unwrap()
+        })
         .collect();
     let refs: Vec<&CaseParams> = cases.iter().collect();
     let mut ws = Workspace::new();
