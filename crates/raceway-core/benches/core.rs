@@ -5,7 +5,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use raceway_core::model::batch::InertialBatch;
+use raceway_core::model::batch::BearingBatch;
 
 /// The batch the rhs benchmark evaluates (an AVX2 register's width).
 const LANES: usize = 4;
@@ -71,8 +71,8 @@ fn rhs(c: &mut Criterion) {
         CaseParams::new(spec).unwrap()
     })
     .collect();
-    let batch = InertialBatch::<LANES>::new(std::array::from_fn(|l| {
-        InertialBearing::new(&lane_params[l])
+    let batch = BearingBatch::<LANES>::new(std::array::from_fn(|l| {
+        InertialBearing::new(&lane_params[l]).into()
     }))
     .unwrap();
     let mut yb = vec![0.0; batch.dim()];

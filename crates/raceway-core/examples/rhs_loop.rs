@@ -5,7 +5,7 @@
 use std::hint::black_box;
 
 use raceway_core::model::InertialBearing;
-use raceway_core::model::batch::InertialBatch;
+use raceway_core::model::batch::BearingBatch;
 
 /// Cases per batch call (an AVX2 register's width).
 const LANES: usize = 4;
@@ -23,9 +23,10 @@ fn main() {
     let y = eq.initial_state(BallModel::Inertial);
     let t0 = std::time::Instant::now();
     let (per_case, last) = if batched {
-        let batch =
-            InertialBatch::<LANES>::new(std::array::from_fn(|_| InertialBearing::new(&params)))
-                .unwrap();
+        let batch = BearingBatch::<LANES>::new(std::array::from_fn(|_| {
+            InertialBearing::new(&params).into()
+        }))
+        .unwrap();
         let mut yb = vec![0.0; batch.dim()];
         for l in 0..LANES {
             batch.insert_lane(&mut yb, l, &y);

@@ -1,29 +1,124 @@
 //! Several cases of one shape integrated together, one case per SIMD lane.
 //!
-//! [`InertialBatch`] is L copies of the inertial model (MODEL.md §5), each
-//! with its own parameters (speed, load, defect, masses, …) but the same
-//! ball count, as one [`OdeSystem`] of dimension L·(4 + 2n_b). Its state is
-//! lane-minor: component i of lane l is `y[i·L + l]`, so that every pass
-//! (ball angles, contacts, the ring, the integrator's vector updates) works
-//! on L neighbouring values and the compiler turns it into SIMD.
+//! [`BearingBatch`] is L copies of one ball model (MODEL.md §5), inertial
+//! or massless, each with its own parameters (speed, load, defect, masses,
+//! …) but the same ball count (any, up to [`MAX_BALLS`]) and state layout
+//! (a pedestal, a sensor), as one [`OdeSystem`] of
+//! dimension L·(4 + 2n_b) (inertial) or L·4 (massless), + 4 per lane with a
+//! pedestal, + 4 with a sensor. Its state is lane-minor: component i of
+//! lane l is `y[i·L + l]`, so that every pass (ball angles, contacts, the
+//! ring, the integrator's vector updates) works on L neighbouring values
+//! and the compiler turns it into SIMD.
 //!
 //! Invariant: each lane does exactly the arithmetic of the scalar
-//! [`InertialBearing`] on that case (same operations in the same order), so
-//! a batched case is bitwise the case run alone. The integrators know
-//! nothing of this: the generic [`crate::solve::integrate::Rk4`] steps the batch as
-//! one system.
+//! [`InertialBearing`] or [`MasslessBearing`] on that case (same operations
+//! in the same order), so a batched case is bitwise the case run alone. The
+//! integrators know nothing of this: the generic
+//! [`crate::solve::integrate::Rk4`] steps the batch as one system.
 
 use std::cell::Cell;
 
-use crate::model::bearing::{ContactObserver, InertialBearing, SMALL_BALLS};
+use crate::model::bearing::{BearingCommon, ContactObserver, InertialBearing};
 use crate::model::defect::DefectProfile;
 use crate::model::defect_path::ContactDepth;
 use crate::model::lanes::V;
+use crate::model::massless::MasslessBearing;
+use crate::model::params::{BallModel, CaseParams, MAX_BALLS};
 use crate::solve::ode::OdeSystem;
 
 /// The widest batch: eight lanes fill an AVX-512 register. The width a CPU
 /// runs is [`crate::Simd::lanes`] (8, 4 or 2).
 pub const MAX_LANES: usize = 8;
+
+/// One lane's own (scalar) model: what the recording loop asks of a lane
+/// alone (the divergence guard, the Poincaré section's partial steps), by
+/// delegation, off the hot path.
+#[derive(Clone, Debug)]
+pub enum LaneModel {
+    Inertial(InertialBearing),
+    Massless(MasslessBearing),
+}
+
+impl LaneModel {
+    /// The model of `params`, as its `balls` says.
+    pub fn new(params: &CaseParams) -> LaneModel {
+        match params.spec().balls {
+            BallModel::Inertial => LaneModel::Inertial(InertialBearing::new(params)),
+            BallModel::Massless => LaneModel::Massless(MasslessBearing::new(params)),
+        }
+    }
+
+    /// Shared geometry and forcing.
+    pub(crate) fn common(&self) -> &BearingCommon {
+        match self {
+            LaneModel::Inertial(m) => &m.common,
+            LaneModel::Massless(m) => &m.common,
+        }
+    }
+
+    /// The ball model.
+    pub fn balls(&self) -> BallModel {
+        match self {
+            LaneModel::Inertial(_) => BallModel::Inertial,
+            LaneModel::Massless(_) => BallModel::Massless,
+        }
+    }
+}
+
+impl From<InertialBearing> for LaneModel {
+    fn from(m: InertialBearing) -> LaneModel {
+        LaneModel::Inertial(m)
+    }
+}
+
+impl From<MasslessBearing> for LaneModel {
+    fn from(m: MasslessBearing) -> LaneModel {
+        LaneModel::Massless(m)
+    }
+}
+
+impl OdeSystem for LaneModel {
+    fn dim(&self) -> usize {
+        match self {
+            LaneModel::Inertial(m) => m.dim(),
+            LaneModel::Massless(m) => m.dim(),
+        }
+    }
+
+    fn rhs(&self, t_s: f64, y: &[f64], dy: &mut [f64]) {
+        match self {
+            LaneModel::Inertial(m) => m.rhs(t_s, y, dy),
+            LaneModel::Massless(m) => m.rhs(t_s, y, dy),
+        }
+    }
+}
+
+impl ContactObserver for LaneModel {
+    fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64 {
+        match self {
+            LaneModel::Inertial(m) => m.rhs_and_max_contact_force_n(t_s, y, dy),
+            LaneModel::Massless(m) => m.rhs_and_max_contact_force_n(t_s, y, dy),
+        }
+    }
+
+    fn max_displacement_m(&self, y: &[f64]) -> f64 {
+        match self {
+            LaneModel::Inertial(m) => m.max_displacement_m(y),
+            LaneModel::Massless(m) => m.max_displacement_m(y),
+        }
+    }
+
+    fn signal_index(&self) -> (usize, usize) {
+        match self {
+            LaneModel::Inertial(m) => m.signal_index(),
+            LaneModel::Massless(m) => m.signal_index(),
+        }
+    }
+
+    fn sensor_gain(&self) -> f64 {
+        self.common().sensor_gain
+    }
+}
 
 /// How a lane's defect depth is found (fixed per case).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,21 +137,29 @@ enum LaneDefect {
     OnBall,
 }
 
-/// L inertial bearings of the same ball count and state layout (housing,
-/// sensor) as one system.
+/// L bearings of the same ball model, ball count and state layout
+/// (housing, sensor) as one system, of any ball count up to
+/// [`MAX_BALLS`]: the per-ball arrays are inline at that capacity (one
+/// storage for every batch; the loops read the first n_b entries, so the
+/// capacity costs no work, and one type keeps a single set of recording
+/// loops: a second capacity as a const generic doubled them and the core
+/// crate's build time).
 #[derive(Clone, Debug)]
-pub struct InertialBatch<const L: usize> {
-    lanes: [InertialBearing; L],
+pub struct BearingBatch<const L: usize> {
+    lanes: [LaneModel; L],
     n_balls: usize,
+    /// The lanes' balls are massless (all or none): 2 DOF, no ball states.
+    massless: bool,
     /// Whether the lanes have a pedestal (all or none).
     housing: bool,
     /// Whether the lanes have a sensor resonance (all or none).
     sensor: bool,
-    /// cos, sin of each ball's direction at t = 0, per ball per lane.
-    ball_cos0: [[f64; L]; SMALL_BALLS],
-    ball_sin0: [[f64; L]; SMALL_BALLS],
+    /// cos, sin of each ball's direction at t = 0, per ball per lane (the
+    /// first n_b entries).
+    ball_cos0: [[f64; L]; MAX_BALLS],
+    ball_sin0: [[f64; L]; MAX_BALLS],
     /// j as a float, in every lane, per ball.
-    ball_index: [[f64; L]; SMALL_BALLS],
+    ball_index: [[f64; L]; MAX_BALLS],
     defect: [LaneDefect; L],
     /// The depth goes to the inner contact (an inner-ring defect).
     defect_on_inner: [bool; L],
@@ -84,6 +187,10 @@ pub struct InertialBatch<const L: usize> {
     ball_mass_kg: [f64; L],
     ball_damping_ns_per_m: [f64; L],
     centrifugal_force_n: [f64; L],
+    /// Massless lanes: the series Hertz constant K and G_r/2 (zeros for
+    /// inertial lanes, whose constants above are zeros for massless ones).
+    series_k: [f64; L],
+    half_clearance_m: [f64; L],
     /// Pedestal per lane (zeros without one).
     housing_inv_mass_per_kg: [f64; L],
     housing_stiffness_n_per_m: [f64; L],
@@ -100,49 +207,53 @@ pub struct InertialBatch<const L: usize> {
     trig_cache: Cell<(f64, [[f64; L]; 4])>,
 }
 
-impl<const L: usize> InertialBatch<L> {
+impl<const L: usize> BearingBatch<L> {
     /// The batch of `lanes`, or `None` when they cannot share one: different
-    /// ball counts or state layouts (a pedestal, a sensor), or more balls
-    /// than the stack buffers hold.
-    pub fn new(lanes: [InertialBearing; L]) -> Option<InertialBatch<L>> {
-        let first = &lanes[0].common;
+    /// ball models, ball counts or state layouts (a pedestal, a sensor).
+    pub fn new(lanes: [LaneModel; L]) -> Option<BearingBatch<L>> {
+        let first = lanes[0].common();
+        let balls = lanes[0].balls();
         let n_balls = first.n_balls();
         let housing = first.housing.is_some();
         let sensor = first.sensor.is_some();
-        if n_balls > SMALL_BALLS
-            || lanes.iter().any(|m| {
-                m.common.n_balls() != n_balls
-                    || m.common.housing.is_some() != housing
-                    || m.common.sensor.is_some() != sensor
-            })
-        {
+        if lanes.iter().any(|m| {
+            m.balls() != balls
+                || m.common().n_balls() != n_balls
+                || m.common().housing.is_some() != housing
+                || m.common().sensor.is_some() != sensor
+        }) {
             return None;
         }
-        let per_lane = |f: &dyn Fn(&InertialBearing) -> f64| -> [f64; L] {
-            std::array::from_fn(|l| f(&lanes[l]))
+        let massless = balls == BallModel::Massless;
+        let per_lane = |f: &dyn Fn(&BearingCommon) -> f64| -> [f64; L] {
+            std::array::from_fn(|l| f(lanes[l].common()))
         };
-        let mut ball_cos0 = [[0.0; L]; SMALL_BALLS];
-        let mut ball_sin0 = [[0.0; L]; SMALL_BALLS];
-        for j in 0..n_balls {
-            for l in 0..L {
-                ball_cos0[j][l] = lanes[l].common.ball_cos0[j];
-                ball_sin0[j][l] = lanes[l].common.ball_sin0[j];
+        let inertial = |f: &dyn Fn(&InertialBearing) -> f64| -> [f64; L] {
+            std::array::from_fn(|l| match &lanes[l] {
+                LaneModel::Inertial(m) => f(m),
+                LaneModel::Massless(_) => 0.0,
+            })
+        };
+        let per_ball = |f: &dyn Fn(&BearingCommon, usize) -> f64| -> [[f64; L]; MAX_BALLS] {
+            let mut out = [[0.0; L]; MAX_BALLS];
+            for (j, ball) in out.iter_mut().enumerate().take(n_balls) {
+                *ball = std::array::from_fn(|l| f(lanes[l].common(), j));
             }
-        }
-        let mut ball_index = [[0.0; L]; SMALL_BALLS];
-        for (j, index) in ball_index.iter_mut().enumerate().take(n_balls) {
-            *index = [j as f64; L];
-        }
+            out
+        };
+        let ball_cos0 = per_ball(&|c, j| c.ball_cos0[j]);
+        let ball_sin0 = per_ball(&|c, j| c.ball_sin0[j]);
+        let ball_index = per_ball(&|_, j| j as f64);
         // The race defect's one contact depth, if any.
-        let race_depth = |m: &InertialBearing| -> Option<ContactDepth> {
-            let site = &m.common.defect;
+        let race_depth = |m: &LaneModel| -> Option<ContactDepth> {
+            let site = &m.common().defect;
             match site.location {
                 crate::model::defect::DefectLocation::Ball => None,
                 _ => site.outer.clone().or_else(|| site.inner.clone()),
             }
         };
         let defect: [LaneDefect; L] = std::array::from_fn(|l| {
-            let site = &lanes[l].common.defect;
+            let site = &lanes[l].common().defect;
             if site.is_healthy() {
                 return LaneDefect::Healthy;
             }
@@ -166,15 +277,22 @@ impl<const L: usize> InertialBatch<L> {
         let profile_value = |l: usize, f: &dyn Fn(&crate::model::defect::Defect) -> f64| {
             race_depth(&lanes[l]).map_or(0.0, |c| f(c.defect()))
         };
-        let (h0, _, _) = first.layout(2 * n_balls);
+        let (h0, _, _) = first.layout(if massless { 0 } else { 2 * n_balls });
         let housing_value = |f: &dyn Fn(&crate::model::housing::HousingMount) -> f64| {
-            per_lane(&|m| m.common.housing.as_ref().map_or(0.0, f))
+            per_lane(&|c| c.housing.as_ref().map_or(0.0, f))
         };
         let sensor_value = |f: &dyn Fn(&crate::model::housing::SensorDynamics) -> f64| {
-            per_lane(&|m| m.common.sensor.as_ref().map_or(0.0, f))
+            per_lane(&|c| c.sensor.as_ref().map_or(0.0, f))
         };
-        Some(InertialBatch {
+        let massless_value = |f: &dyn Fn(&MasslessBearing) -> f64| -> [f64; L] {
+            std::array::from_fn(|l| match &lanes[l] {
+                LaneModel::Massless(m) => f(m),
+                LaneModel::Inertial(_) => 0.0,
+            })
+        };
+        Some(BearingBatch {
             n_balls,
+            massless,
             housing,
             sensor,
             ball_cos0,
@@ -182,7 +300,7 @@ impl<const L: usize> InertialBatch<L> {
             ball_index,
             defect,
             defect_on_inner: std::array::from_fn(|l| {
-                let site = &lanes[l].common.defect;
+                let site = &lanes[l].common().defect;
                 site.location == crate::model::defect::DefectLocation::Inner
             }),
             defect_amplitude_m: std::array::from_fn(|l| profile_value(l, &|d| d.amplitude_m)),
@@ -192,32 +310,33 @@ impl<const L: usize> InertialBatch<L> {
                 profile_value(l, &|d| d.wavenumber_per_rad)
             }),
             defect_half_arc_rad: std::array::from_fn(|l| profile_value(l, &|d| 0.5 * d.arc_rad)),
-            defect_rate_rad_s: per_lane(&|m| m.common.defect.rate_rad_s),
-            cage_speed_rad_s: per_lane(&|m| m.common.cage_speed_rad_s),
-            shaft_speed_rad_s: per_lane(&|m| m.common.shaft_speed_rad_s),
-            unbalance_force_n: per_lane(&|m| m.common.unbalance_force_n),
-            load_n: per_lane(&|m| m.common.load_n),
-            shaft_mass_kg: per_lane(&|m| m.common.shaft_mass_kg),
-            inner_damping_ns_per_m: per_lane(&|m| m.common.inner_damping_ns_per_m),
-            inner_k: per_lane(&|m| m.inner_k),
-            outer_k: per_lane(&|m| m.outer_k),
-            quarter_clearance_m: per_lane(&|m| m.quarter_clearance_m),
-            ball_mass_kg: per_lane(&|m| m.ball_mass_kg),
-            ball_damping_ns_per_m: per_lane(&|m| m.ball_damping_ns_per_m),
-            centrifugal_force_n: per_lane(&|m| m.centrifugal_force_n),
+            defect_rate_rad_s: per_lane(&|c| c.defect.rate_rad_s),
+            cage_speed_rad_s: per_lane(&|c| c.cage_speed_rad_s),
+            shaft_speed_rad_s: per_lane(&|c| c.shaft_speed_rad_s),
+            unbalance_force_n: per_lane(&|c| c.unbalance_force_n),
+            load_n: per_lane(&|c| c.load_n),
+            shaft_mass_kg: per_lane(&|c| c.shaft_mass_kg),
+            inner_damping_ns_per_m: per_lane(&|c| c.inner_damping_ns_per_m),
+            inner_k: inertial(&|m| m.inner_k),
+            outer_k: inertial(&|m| m.outer_k),
+            quarter_clearance_m: inertial(&|m| m.quarter_clearance_m),
+            ball_mass_kg: inertial(&|m| m.ball_mass_kg),
+            ball_damping_ns_per_m: inertial(&|m| m.ball_damping_ns_per_m),
+            centrifugal_force_n: inertial(&|m| m.centrifugal_force_n),
+            series_k: massless_value(&|m| m.series_k),
+            half_clearance_m: massless_value(&|m| m.half_clearance_m),
             housing_inv_mass_per_kg: housing_value(&|h| h.inv_mass_per_kg),
             housing_stiffness_n_per_m: housing_value(&|h| h.stiffness_n_per_m),
-            housing_static_y_m: per_lane(&|m| {
-                m.common
-                    .housing
+            housing_static_y_m: per_lane(&|c| {
+                c.housing
                     .as_ref()
-                    .map_or(0.0, |h| h.static_deflection_m(m.common.load_n))
+                    .map_or(0.0, |h| h.static_deflection_m(c.load_n))
             }),
             housing_damping_ns_per_m: housing_value(&|h| h.damping_ns_per_m),
             sensor_omega_sq_per_s2: sensor_value(&|s| s.omega_sq_per_s2),
             sensor_two_zeta_omega_per_s: sensor_value(&|s| s.two_zeta_omega_per_s),
             sensor_body_index: std::array::from_fn(|l| {
-                if lanes[l].common.record_housing {
+                if lanes[l].common().record_housing {
                     h0
                 } else {
                     0
@@ -229,12 +348,12 @@ impl<const L: usize> InertialBatch<L> {
     }
 
     /// Lane `l`'s own (scalar) model.
-    pub fn lane(&self, l: usize) -> &InertialBearing {
+    pub fn lane(&self, l: usize) -> &LaneModel {
         &self.lanes[l]
     }
 
-    /// Dimension of one lane's state: 4 + 2n_b, + 4 with a pedestal, + 4
-    /// with a sensor.
+    /// Dimension of one lane's state: 4 (+ 2n_b with inertial balls), + 4
+    /// with a pedestal, + 4 with a sensor.
     pub fn lane_dim(&self) -> usize {
         self.lanes[0].dim()
     }
@@ -319,7 +438,7 @@ impl<const L: usize> InertialBatch<L> {
             match self.defect[l] {
                 LaneDefect::Healthy => {}
                 LaneDefect::OnBall => {
-                    let hit = self.lanes[l].common.defect.ball_defect_depths(t_s);
+                    let hit = self.lanes[l].common().defect.ball_defect_depths(t_s);
                     ball.0[l] = hit.ball as f64;
                     outer[l] = hit.outer_m;
                     inner[l] = hit.inner_m;
@@ -332,7 +451,7 @@ impl<const L: usize> InertialBatch<L> {
                 }
                 LaneDefect::Flat => depth[l] = self.defect_amplitude_m[l],
                 LaneDefect::Table => {
-                    let site = &self.lanes[l].common.defect;
+                    let site = &self.lanes[l].common().defect;
                     let table = match site.outer.as_ref().or(site.inner.as_ref()) {
                         Some(ContactDepth::Path(t)) => t,
                         _ => unreachable!("a Table lane has a path table"),
@@ -351,18 +470,24 @@ impl<const L: usize> InertialBatch<L> {
 
     /// f(t, y) of every lane into `dy`; with `TRACK_FORCE` also each lane's
     /// largest contact force (else zeros). The equations are those of
-    /// [`InertialBearing`], lane by lane, with the same operations in the
-    /// same order: δ_i = r_j − u_j − G_r/4 (− w_i), δ_o = u_j − G_r/4 − w_o,
+    /// [`InertialBearing`] and [`MasslessBearing`], lane by lane, with the
+    /// same operations in the same order. Inertial:
+    /// δ_i = r_j − u_j − G_r/4 (− w_i), δ_o = u_j − G_r/4 − w_o,
     /// m_b ü_j = K_i⟨δ_i⟩^{3/2} − K_o⟨δ_o⟩^{3/2} + F_c − c_b u̇_j,
-    /// m_s ẍ = −Σ Q_i,j cos θ_j − c_s ẋ + F_u cos ω_s t,
-    /// m_s ÿ = −Σ Q_i,j sin θ_j − c_s ẏ + W + F_u sin ω_s t; with
-    /// the pedestal of MODEL.md §9 when the lanes have one (one predictable
-    /// branch, outside the ball loop), and the sensor likewise.
+    /// Q_i,j = K_i⟨δ_i⟩^{3/2}; massless: δ_j = r_j − G_r/2 (− w_i) − w_o,
+    /// Q_j = K⟨δ_j⟩^{3/2}; then m_s ẍ = −Σ Q_j cos θ_j − c_s ẋ + F_u cos ω_s t,
+    /// m_s ÿ = −Σ Q_j sin θ_j − c_s ẏ + W + F_u sin ω_s t; with the pedestal
+    /// of MODEL.md §9 when the lanes have one, and the sensor likewise. The
+    /// ball model, the pedestal and the sensor are each one predictable
+    /// branch per call (all lanes share them), outside the ball loop; the
+    /// rest of the body is one code for both ball models (a const generic
+    /// per model would compile every recording loop's evaluations twice).
     #[inline(always)]
     fn evaluate<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> [f64; L] {
         let n = self.n_balls;
         let housing = self.housing;
-        let h0 = 4 + 2 * n;
+        let massless = self.massless;
+        let h0 = if massless { 4 } else { 4 + 2 * n };
         let (y, _) = y.as_chunks::<L>();
         let (dy, _) = dy.as_chunks_mut::<L>();
         let [sr, cr, su, cu] = self.trig_at(t_s);
@@ -374,50 +499,70 @@ impl<const L: usize> InertialBatch<L> {
         } else {
             (V(y[0]), V(y[1]))
         };
-        let (u, v) = y[4..4 + 2 * n].split_at(n);
-        let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
-        let inv_mb: [f64; L] = std::array::from_fn(|l| 1.0 / self.ball_mass_kg[l]);
-        let (ki, ko, g4) = (self.inner_k, self.outer_k, self.quarter_clearance_m);
-        let (fc, cb) = (self.centrifugal_force_n, self.ball_damping_ns_per_m);
         let (cr, sr) = (V(cr), V(sr));
-        let (ki, ko, g4, fc, cb, inv_mb) = (V(ki), V(ko), V(g4), V(fc), V(cb), V(inv_mb));
-        // −0.0 is the identity of IEEE addition, as in the scalar `sum`.
-        let (mut fxv, mut fyv) = (V::splat(-0.0), V::splat(-0.0));
-        // The force on the housing, Σ (Q_o + c_b u̇_j)(cos θ_j, sin θ_j), in
-        // the same pass (its own sums, in ball order, as the scalar model's).
-        let (mut hxv, mut hyv) = (V::splat(-0.0), V::splat(-0.0));
-        let mut q_maxv = V::splat(0.0);
-        for ((((((c0, s0), ball), uj), vj), duj), dvj) in self.ball_cos0[..n]
+        let balls = self.ball_cos0[..n]
             .iter()
             .zip(&self.ball_sin0[..n])
-            .zip(&self.ball_index[..n])
-            .zip(u)
-            .zip(v)
-            .zip(du.iter_mut())
-            .zip(dv.iter_mut())
-        {
-            *duj = *vj;
-            let (c0, s0, uj, vj) = (V(*c0), V(*s0), V(*uj), V(*vj));
-            let wo = V(outer_depth).where_equal(V(defect_ball), V(*ball));
-            let ct = c0 * cr - s0 * sr;
-            let st = s0 * cr + c0 * sr;
-            let r = x * ct + yy * st;
-            // w_i is +0 in lanes whose defect is off the inner contact, and
-            // x − (+0) is x exactly: those lanes match the scalar model,
-            // which has no such subtraction.
-            let wi = V(inner_depth).where_equal(V(defect_ball), V(*ball));
-            let qi = ki * (r - uj - g4 - wi).pos_pow15();
-            let qo = ko * (uj - g4 - wo).pos_pow15();
-            *dvj = ((qi - qo + fc - cb * vj) * inv_mb).0;
-            fxv = fxv + qi * ct;
-            fyv = fyv + qi * st;
-            if housing {
-                let on_housing = qo + cb * vj;
-                hxv = hxv + on_housing * ct;
-                hyv = hyv + on_housing * st;
+            .zip(&self.ball_index[..n]);
+        // −0.0 is the identity of IEEE addition, as in the scalar `sum`.
+        let (mut fxv, mut fyv) = (V::splat(-0.0), V::splat(-0.0));
+        // The force on the housing: for inertial balls
+        // Σ (Q_o + c_b u̇_j)(cos θ_j, sin θ_j), in the same pass (its own
+        // sums, in ball order, as the scalar model's); for massless ones
+        // Σ Q_j (cos θ_j, sin θ_j), the ring's sums.
+        let (mut hxv, mut hyv) = (V::splat(-0.0), V::splat(-0.0));
+        let mut q_maxv = V::splat(0.0);
+        if massless {
+            let (k, g2) = (V(self.series_k), V(self.half_clearance_m));
+            for ((c0, s0), ball) in balls {
+                let (c0, s0) = (V(*c0), V(*s0));
+                let ct = c0 * cr - s0 * sr;
+                let st = s0 * cr + c0 * sr;
+                // As for the inertial w_i: x − (+0) is x exactly, so lanes
+                // whose scalar model has no such subtraction match it.
+                let wi = V(inner_depth).where_equal(V(defect_ball), V(*ball));
+                let wo = V(outer_depth).where_equal(V(defect_ball), V(*ball));
+                let q = k * (x * ct + yy * st - g2 - wi - wo).pos_pow15();
+                fxv = fxv + q * ct;
+                fyv = fyv + q * st;
+                if TRACK_FORCE {
+                    q_maxv = q_maxv.max(q);
+                }
             }
-            if TRACK_FORCE {
-                q_maxv = q_maxv.max(qi).max(qo);
+            (hxv, hyv) = (fxv, fyv);
+        } else {
+            let (u, v) = y[4..4 + 2 * n].split_at(n);
+            let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
+            let inv_mb: [f64; L] = std::array::from_fn(|l| 1.0 / self.ball_mass_kg[l]);
+            let (ki, ko, g4) = (self.inner_k, self.outer_k, self.quarter_clearance_m);
+            let (fc, cb) = (self.centrifugal_force_n, self.ball_damping_ns_per_m);
+            let (ki, ko, g4, fc, cb, inv_mb) = (V(ki), V(ko), V(g4), V(fc), V(cb), V(inv_mb));
+            for ((((((c0, s0), ball), uj), vj), duj), dvj) in
+                balls.zip(u).zip(v).zip(du.iter_mut()).zip(dv.iter_mut())
+            {
+                *duj = *vj;
+                let (c0, s0, uj, vj) = (V(*c0), V(*s0), V(*uj), V(*vj));
+                let wo = V(outer_depth).where_equal(V(defect_ball), V(*ball));
+                let ct = c0 * cr - s0 * sr;
+                let st = s0 * cr + c0 * sr;
+                let r = x * ct + yy * st;
+                // w_i is +0 in lanes whose defect is off the inner contact, and
+                // x − (+0) is x exactly: those lanes match the scalar model,
+                // which has no such subtraction.
+                let wi = V(inner_depth).where_equal(V(defect_ball), V(*ball));
+                let qi = ki * (r - uj - g4 - wi).pos_pow15();
+                let qo = ko * (uj - g4 - wo).pos_pow15();
+                *dvj = ((qi - qo + fc - cb * vj) * inv_mb).0;
+                fxv = fxv + qi * ct;
+                fyv = fyv + qi * st;
+                if housing {
+                    let on_housing = qo + cb * vj;
+                    hxv = hxv + on_housing * ct;
+                    hyv = hyv + on_housing * st;
+                }
+                if TRACK_FORCE {
+                    q_maxv = q_maxv.max(qi).max(qo);
+                }
             }
         }
         let (vx, vy) = if housing {
@@ -445,15 +590,18 @@ impl<const L: usize> InertialBatch<L> {
             dy[h0 + 1] = y[h0 + 3];
             dy[h0 + 2] = ax_h.0;
             dy[h0 + 3] = ay_h.0;
-            for ((c0, s0), dvj) in self.ball_cos0[..n]
-                .iter()
-                .zip(&self.ball_sin0[..n])
-                .zip(dy[4 + n..4 + 2 * n].iter_mut())
-            {
-                let (c0, s0) = (V(*c0), V(*s0));
-                let ct = c0 * cr - s0 * sr;
-                let st = s0 * cr + c0 * sr;
-                *dvj = (V(*dvj) - (ax_h * ct + ay_h * st)).0;
+            if !massless {
+                // ü_j −= ẍ_h cos θ_j + ÿ_h sin θ_j.
+                for ((c0, s0), dvj) in self.ball_cos0[..n]
+                    .iter()
+                    .zip(&self.ball_sin0[..n])
+                    .zip(dy[4 + n..4 + 2 * n].iter_mut())
+                {
+                    let (c0, s0) = (V(*c0), V(*s0));
+                    let ct = c0 * cr - s0 * sr;
+                    let st = s0 * cr + c0 * sr;
+                    *dvj = (V(*dvj) - (ax_h * ct + ay_h * st)).0;
+                }
             }
             h0 + 4
         } else {
@@ -480,6 +628,12 @@ impl<const L: usize> InertialBatch<L> {
     #[inline(always)]
     pub fn lanes_beyond(&self, y: &[f64], bound_m: [f64; L]) -> [bool; L] {
         let n = self.n_balls;
+        // The balls' displacements u_j (none when massless) and the housing's index.
+        let (balls, h0) = if self.massless {
+            (0, 4)
+        } else {
+            (n, 4 + 2 * n)
+        };
         let (y, _) = y.as_chunks::<L>();
         // x·0 is 0 for finite x and NaN for ±∞ and NaN.
         let mut poison = V::splat(0.0);
@@ -487,8 +641,7 @@ impl<const L: usize> InertialBatch<L> {
             poison = poison + V(*c) * V::splat(0.0);
         }
         let mut largest = V::splat(0.0);
-        let h0 = 4 + 2 * n;
-        for c in &y[4..4 + n] {
+        for c in &y[4..4 + balls] {
             largest = largest.max(V(*c).abs());
         }
         if self.housing {
@@ -512,7 +665,7 @@ impl<const L: usize> InertialBatch<L> {
     }
 }
 
-impl<const L: usize> OdeSystem for InertialBatch<L> {
+impl<const L: usize> OdeSystem for BearingBatch<L> {
     fn dim(&self) -> usize {
         L * self.lane_dim()
     }
@@ -528,7 +681,7 @@ mod tests {
     use super::*;
     use crate::model::bearing::ContactObserver;
     use crate::model::defect::DefectProfile;
-    use crate::model::params::{CaseParams, CaseSpec};
+    use crate::model::params::{BallModel, CaseParams, CaseSpec};
 
     /// The lanes of the model-level tests (the recording's tests cover 2, 4
     /// and 8).
@@ -558,9 +711,8 @@ mod tests {
 
     /// Every lane bitwise its scalar case, for `lanes` of one shape.
     fn assert_bitwise(params: &[CaseParams; LANES], seed: u64) {
-        let batch =
-            InertialBatch::<LANES>::new(std::array::from_fn(|l| InertialBearing::new(&params[l])))
-                .unwrap();
+        let lanes = std::array::from_fn(|l| LaneModel::new(&params[l]));
+        let batch = BearingBatch::<LANES>::new(lanes).unwrap();
         let d = batch.lane_dim();
         let mut rand = crate::test_util::uniform(seed);
         let mut y = vec![0.0; batch.dim()];
@@ -591,6 +743,31 @@ mod tests {
     /// a sensor and either recorded body.
     #[test]
     fn every_defect_housing_and_sensor_option_is_bitwise_the_scalar_model() {
+        assert_every_option_bitwise(BallModel::Inertial, 7);
+    }
+
+    /// The same options with massless balls (MODEL.md §5's 2-DOF model).
+    #[test]
+    fn massless_lanes_are_bitwise_the_scalar_model() {
+        assert_every_option_bitwise(BallModel::Massless, 7);
+        assert_every_option_bitwise(BallModel::Massless, 16);
+    }
+
+    /// More balls than the lone case's small buffers hold (up to
+    /// `MAX_BALLS`), either ball model.
+    #[test]
+    fn more_than_16_balls_are_bitwise_the_scalar_model() {
+        assert_every_option_bitwise(BallModel::Inertial, 17);
+        assert_every_option_bitwise(BallModel::Inertial, 40);
+        assert_every_option_bitwise(BallModel::Massless, 20);
+        assert_every_option_bitwise(BallModel::Inertial, crate::MAX_BALLS);
+    }
+
+    /// Every defect location, profile and path, the pedestal (with and
+    /// without a sensor, either recorded body) and a sensor on a rigid
+    /// housing, in lanes of `balls` with `n_balls` balls (small ones and a
+    /// narrow arc when many, so that they fit).
+    fn assert_every_option_bitwise(balls: BallModel, n_balls: usize) {
         use crate::model::defect::{DefectLocation, DefectPath};
         use crate::model::params::{Housing, Pedestal, RecordedBody, Sensor};
         let mk = |rpm: f64,
@@ -603,6 +780,15 @@ mod tests {
             spec.defect_location = location;
             spec.defect_profile = profile;
             spec.defect_path = path;
+            spec.balls = balls;
+            spec.n_balls = n_balls;
+            if n_balls > 7 {
+                spec.ball_diameter_m =
+                    (0.8 * std::f64::consts::PI * spec.pitch_diameter_m / n_balls as f64).min(4e-3);
+                spec.defect_arc_rad = spec
+                    .defect_arc_rad
+                    .min(0.5 * std::f64::consts::TAU / n_balls as f64);
+            }
             spec
         };
         use DefectLocation::{Ball, Inner, Outer};
@@ -621,10 +807,19 @@ mod tests {
                 mk(1100.0, 12.0, Outer, Flat, Path),
                 mk(800.0, 3.0, Ball, Dent, Path),
             ],
+            // Outer race defects and a healthy lane: the scalar model has no
+            // inner-contact depths (the lanes subtract +0).
+            [
+                mk(1300.0, 10.0, Outer, Sine, Path),
+                mk(400.0, 0.0, Outer, Sine, Path),
+                mk(2500.0, 25.0, Outer, Dent, Path),
+                mk(1000.0, 15.0, Outer, Sine, Pointwise),
+            ],
         ];
+        let seed = 0x51ed_270b_27b4_a11d ^ ((n_balls as u64) << 8);
         for (g, specs) in groups.iter().enumerate() {
             let params = std::array::from_fn(|l| CaseParams::new(specs[l].clone()).unwrap());
-            assert_bitwise(&params, 0x51ed_270b_27b4_a11d ^ g as u64);
+            assert_bitwise(&params, seed ^ g as u64);
         }
         // Pedestal lanes: all with a sensor or none, either body recorded.
         for sensor in [
@@ -634,18 +829,19 @@ mod tests {
                 damping_ratio: 0.05,
             }),
         ] {
-            let specs = &groups[0];
-            let params = std::array::from_fn(|l| {
-                let mut s = specs[l].clone();
-                let mut p = Pedestal::model_defaults();
-                p.mass_kg *= 1.0 + l as f64;
-                s.housing = Housing::Pedestal(p);
-                s.signal = RecordedBody::ALL[l % 2];
-                s.sensor = sensor;
-                s.sensor_gain = 1.0 + 0.5 * l as f64;
-                CaseParams::new(s).unwrap()
-            });
-            assert_bitwise(&params, 0x2545_f491_4f6c_dd1d);
+            for specs in &groups {
+                let params = std::array::from_fn(|l| {
+                    let mut s = specs[l].clone();
+                    let mut p = Pedestal::model_defaults();
+                    p.mass_kg *= 1.0 + l as f64;
+                    s.housing = Housing::Pedestal(p);
+                    s.signal = RecordedBody::ALL[l % 2];
+                    s.sensor = sensor;
+                    s.sensor_gain = 1.0 + 0.5 * l as f64;
+                    CaseParams::new(s).unwrap()
+                });
+                assert_bitwise(&params, seed ^ 0x2545_f491_4f6c_dd1d);
+            }
         }
         // A rigid housing with a sensor on the inner ring.
         let params = std::array::from_fn(|l| {
@@ -656,15 +852,14 @@ mod tests {
             });
             CaseParams::new(s).unwrap()
         });
-        assert_bitwise(&params, 0x9e37_79b9_7f4a_7c15);
+        assert_bitwise(&params, seed ^ 0x9e37_79b9_7f4a_7c15);
     }
 
     #[test]
     fn lanes_round_trip_and_shapes_must_match() {
         let params = lane_params();
-        let batch =
-            InertialBatch::<LANES>::new(std::array::from_fn(|l| InertialBearing::new(&params[l])))
-                .unwrap();
+        let batch = BearingBatch::<LANES>::new(std::array::from_fn(|l| LaneModel::new(&params[l])))
+            .unwrap();
         let d = batch.lane_dim();
         let mut y = vec![0.0; batch.dim()];
         let state: Vec<f64> = (0..d).map(|i| i as f64).collect();
@@ -679,8 +874,8 @@ mod tests {
         spec.n_balls = 9;
         let nine = CaseParams::new(spec).unwrap();
         let mixed =
-            std::array::from_fn(|l| InertialBearing::new(if l == 1 { &nine } else { &params[l] }));
-        assert!(InertialBatch::<LANES>::new(mixed).is_none());
+            std::array::from_fn(|l| LaneModel::new(if l == 1 { &nine } else { &params[l] }));
+        assert!(BearingBatch::<LANES>::new(mixed).is_none());
 
         // A pedestal lane cannot share a batch with rigid ones.
         let mut spec = CaseSpec::paper_table1(600.0);
@@ -688,9 +883,36 @@ mod tests {
             crate::model::params::Pedestal::model_defaults(),
         );
         let pedestal = CaseParams::new(spec).unwrap();
-        let mixed = std::array::from_fn(|l| {
-            InertialBearing::new(if l == 3 { &pedestal } else { &params[l] })
-        });
-        assert!(InertialBatch::<LANES>::new(mixed).is_none());
+        let mixed =
+            std::array::from_fn(|l| LaneModel::new(if l == 3 { &pedestal } else { &params[l] }));
+        assert!(BearingBatch::<LANES>::new(mixed).is_none());
+
+        // Nor a massless lane with inertial ones.
+        let mut spec = CaseSpec::paper_table1(600.0);
+        spec.balls = BallModel::Massless;
+        let massless = CaseParams::new(spec).unwrap();
+        let mixed =
+            std::array::from_fn(|l| LaneModel::new(if l == 0 { &massless } else { &params[l] }));
+        assert!(BearingBatch::<LANES>::new(mixed).is_none());
+        let alike = std::array::from_fn(|_| LaneModel::new(&massless));
+        assert_eq!(BearingBatch::<LANES>::new(alike).unwrap().lane_dim(), 4);
+
+        // More balls than a lone case's small buffers (16), inertial and
+        // massless: the state has the ball count's layout.
+        let mut spec = CaseSpec::paper_table1(600.0);
+        spec.n_balls = 17;
+        spec.ball_diameter_m = 4e-3;
+        spec.defect_arc_rad = 10f64.to_radians();
+        let many = CaseParams::new(spec.clone()).unwrap();
+        let batch = BearingBatch::<LANES>::new(std::array::from_fn(|_| LaneModel::new(&many)));
+        assert_eq!(batch.unwrap().lane_dim(), 4 + 2 * 17);
+        spec.balls = BallModel::Massless;
+        let many_massless = CaseParams::new(spec).unwrap();
+        let mixed =
+            std::array::from_fn(|l| LaneModel::new(if l == 2 { &many_massless } else { &many }));
+        assert!(BearingBatch::<LANES>::new(mixed).is_none());
+        let batch =
+            BearingBatch::<LANES>::new(std::array::from_fn(|_| LaneModel::new(&many_massless)));
+        assert_eq!(batch.unwrap().lane_dim(), 4);
     }
 }

@@ -13,9 +13,9 @@ use crate::solve::ode::OdeSystem;
 /// Q_j = K⟨δ_j⟩^{3/2} with the series constant K.
 #[derive(Clone, Debug)]
 pub struct MasslessBearing {
-    common: BearingCommon,
-    series_k: f64,
-    half_clearance_m: f64,
+    pub(crate) common: BearingCommon,
+    pub(crate) series_k: f64,
+    pub(crate) half_clearance_m: f64,
 }
 
 impl MasslessBearing {

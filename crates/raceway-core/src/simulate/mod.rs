@@ -19,7 +19,7 @@ use realfft::RealFftPlanner;
 use rustfft::FftPlanner;
 
 use crate::error::CaseError;
-use crate::model::batch::InertialBatch;
+use crate::model::batch::{BearingBatch, LaneModel};
 use crate::model::bearing::{ContactObserver, InertialBearing, state_scales};
 use crate::model::massless::MasslessBearing;
 use crate::model::params::{BallModel, CaseParams};
@@ -50,6 +50,9 @@ pub struct Workspace {
     /// Internal buffers (ÿ, ẍ) of each lane of a batch.
     lane_buffers: Vec<(Vec<f64>, Vec<f64>)>,
     simd: Simd,
+    /// Cases recorded in SIMD lanes so far (the tests check the grouping).
+    #[cfg(test)]
+    batched_cases: usize,
 }
 
 impl std::fmt::Debug for Workspace {
@@ -84,6 +87,8 @@ impl Workspace {
             recorded_x: Vec::new(),
             lane_buffers: Vec::new(),
             simd: Simd::Best,
+            #[cfg(test)]
+            batched_cases: 0,
         }
     }
 
@@ -107,13 +112,17 @@ impl Workspace {
 
     /// Runs several cases with one solver configuration and returns their
     /// results in order: each exactly as [`Workspace::simulate`] would
-    /// (bitwise the same features), but fixed-step cases of the inertial
-    /// model with the same ball count and state layout go through the
+    /// (bitwise the same features), but every fixed-step case shares a
+    /// batch with the others of its shape: the same ball model (inertial or
+    /// massless), ball count (any, up to [`crate::MAX_BALLS`]) and state
+    /// layout (a pedestal, a sensor); cases that differ in anything else
+    /// (speed, load, defect, masses, the pedestal's or sensor's constants,
+    /// the recorded body, …) share one. Each batch goes through the
     /// integrator [`Simd::lanes`] at a time (8 with AVX-512F, 4 with AVX2,
     /// 2 on the baseline; a remainder in halves), one per SIMD lane
-    /// ([`crate::model::batch`]), which is
-    /// several times cheaper per case. Whatever cannot be batched (the
-    /// adaptive method, massless balls, a short group) runs one by one.
+    /// ([`crate::model::batch`]), which is several times cheaper per case.
+    /// Only adaptive-method cases and the last case of an odd-sized group
+    /// run one by one.
     pub fn simulate_batch(
         &mut self,
         cases: &[&CaseParams],
@@ -130,21 +139,25 @@ impl Workspace {
                 }
             }
         }
-        // Batchable cases, grouped by ball count, in case order.
-        let mut groups: Vec<((usize, bool, bool), Vec<usize>)> = Vec::new();
+        // Batchable cases, grouped by shape, in case order.
+        // What the lanes of a batch share: the ball model, the ball count
+        // (the state's layout; any count fits the batch's ball arrays),
+        // a pedestal, a sensor.
+        type Shape = (BallModel, usize, bool, bool);
+        let mut groups: Vec<(Shape, Vec<usize>)> = Vec::new();
         let mut single: Vec<usize> = Vec::new();
         for (i, p) in prepared.iter().enumerate() {
             let Some(p) = p else { continue };
             let spec = cases[i].spec();
-            let batchable = p.steps_per_sample.is_some()
-                && spec.balls == BallModel::Inertial
-                && spec.n_balls <= crate::model::bearing::SMALL_BALLS;
-            if !batchable {
+            // Every fixed-step case can share a batch (the adaptive method
+            // steps each case at its own times).
+            if p.steps_per_sample.is_none() {
                 single.push(i);
                 continue;
             }
-            // Lanes of a batch share the state layout.
+            // Lanes of a batch share the ball model and state layout.
             let shape = (
+                spec.balls,
                 spec.n_balls,
                 spec.housing != crate::model::params::Housing::Rigid,
                 spec.sensor.is_some(),
@@ -206,6 +219,10 @@ impl Workspace {
         for (&i, result) in ids.iter().zip(results) {
             out[i] = Some(result);
         }
+        #[cfg(test)]
+        {
+            self.batched_cases += L;
+        }
     }
 
     /// Records one case into `internal_y`, `internal_x`.
@@ -233,8 +250,8 @@ impl Workspace {
         }
     }
 
-    /// Records L fixed-step inertial cases of one ball count
-    /// together, then finishes each.
+    /// Records L fixed-step cases of one ball model, ball count and state
+    /// layout together, then finishes each.
     fn record_batch<const L: usize>(
         &mut self,
         params: [&CaseParams; L],
@@ -248,29 +265,9 @@ impl Workspace {
             by.resize(internal_len, 0.0);
             bx.resize(internal_len, 0.0);
         }
-        let batch =
-            InertialBatch::<L>::new(std::array::from_fn(|l| InertialBearing::new(params[l])))
-                .expect("one ball count and state layout, within the stack buffers");
-        let steps_per_sample = preps[0].steps_per_sample.expect("fixed step");
-        let recordings = {
-            let mut sinks: Vec<Sink<'_>> = self
-                .lane_buffers
-                .iter_mut()
-                .zip(preps)
-                .enumerate()
-                .map(|(l, ((by, bx), p))| {
-                    let gain = batch.lane(l).sensor_gain();
-                    Sink::new(&p.plan, by, bx, batch.lane_dim(), gain)
-                })
-                .collect();
-            let stats =
-                record_rk4_batch_dispatch(self.simd, &batch, preps, steps_per_sample, &mut sinks);
-            let mut sinks = sinks.into_iter();
-            stats.map(|st| {
-                let sink = sinks.next().expect("one sink per lane");
-                st.map(|st| sink.into_recording(st))
-            })
-        };
+        let batch = BearingBatch::<L>::new(std::array::from_fn(|l| LaneModel::new(params[l])))
+            .expect("one ball model, ball count and state layout");
+        let recordings = self.record_lanes_of(&batch, preps);
         let mut results = recordings.into_iter().enumerate().map(|(l, rec)| {
             rec.map(|rec| {
                 std::mem::swap(&mut self.internal_y, &mut self.lane_buffers[l].0);
@@ -282,6 +279,32 @@ impl Workspace {
             })
         });
         std::array::from_fn(|_| results.next().expect("one result per lane"))
+    }
+
+    /// Records the lanes of `batch` into `lane_buffers`.
+    fn record_lanes_of<const L: usize>(
+        &mut self,
+        batch: &BearingBatch<L>,
+        preps: [&Prepared; L],
+    ) -> [Result<Recording, CaseError>; L] {
+        let steps_per_sample = preps[0].steps_per_sample.expect("fixed step");
+        let mut sinks: Vec<Sink<'_>> = self
+            .lane_buffers
+            .iter_mut()
+            .zip(preps)
+            .enumerate()
+            .map(|(l, ((by, bx), p))| {
+                let gain = batch.lane(l).sensor_gain();
+                Sink::new(&p.plan, by, bx, batch.lane_dim(), gain)
+            })
+            .collect();
+        let stats =
+            record_rk4_batch_dispatch(self.simd, batch, preps, steps_per_sample, &mut sinks);
+        let mut sinks = sinks.into_iter();
+        stats.map(|st| {
+            let sink = sinks.next().expect("one sink per lane");
+            st.map(|st| sink.into_recording(st))
+        })
     }
 
     /// Anti-aliases and decimates the recording in `internal_y`,
@@ -527,6 +550,8 @@ mod tests {
             let mut ws = Workspace::new();
             ws.set_simd(simd);
             let batched = ws.simulate_batch(&refs, &config);
+            // Fifteen seven-ball rigid cases: all but one in lanes.
+            assert_eq!(ws.batched_cases, 14, "cases in lanes with {simd:?}");
             for (i, (a, b)) in alone.iter().zip(&batched).enumerate() {
                 assert_same(
                     a,
@@ -550,6 +575,144 @@ mod tests {
             4 * stats.steps - (samples - 1) + samples,
             "{stats:?}"
         );
+    }
+
+    /// A case of `balls` with `n_balls` balls (small ones and a narrow arc
+    /// when many, so that they fit) and the given defect.
+    fn shaped(
+        balls: BallModel,
+        n_balls: usize,
+        rpm: f64,
+        amp_um: f64,
+        load_n: f64,
+        location: crate::model::defect::DefectLocation,
+        profile: DefectProfile,
+    ) -> CaseSpec {
+        let mut spec = CaseSpec::paper_table1(rpm);
+        spec.balls = balls;
+        spec.n_balls = n_balls;
+        spec.defect_amplitude_m = amp_um * 1e-6;
+        spec.load_n = load_n;
+        spec.defect_location = location;
+        spec.defect_profile = profile;
+        if n_balls > 7 {
+            spec.ball_diameter_m = 4e-3;
+            spec.defect_arc_rad = spec
+                .defect_arc_rad
+                .min(0.5 * std::f64::consts::TAU / n_balls as f64);
+        }
+        spec
+    }
+
+    /// Massless cases (rigid, on a pedestal, with a sensor), cases of 17,
+    /// 20 and 40 balls and default cases, interleaved in one call, form
+    /// batches of 8, 4 and 2 (as wide as each instruction set goes, the
+    /// remainder in halves; only an odd group's last case runs alone), and
+    /// each is bitwise the case run alone, for outer, inner, ball and no
+    /// defect, on every instruction set this CPU has.
+    #[test]
+    fn massless_and_many_ball_batches_are_bitwise_their_cases_run_alone() {
+        use crate::model::defect::DefectLocation::{Ball, Inner, Outer};
+        use crate::model::params::{Housing, Pedestal, RecordedBody, Sensor};
+        use BallModel::{Inertial, Massless};
+        use DefectProfile::{Dent, Flat, Sine};
+        let mix = [
+            (1200.0, 10.0, 1000.0, Outer, Sine),
+            (300.0, 0.0, 500.0, Outer, Sine),
+            (700.0, 20.0, 1500.0, Inner, Flat),
+            (900.0, 15.0, 2000.0, Ball, Dent),
+            (2500.0, 5.0, 800.0, Inner, Sine),
+            (600.0, 10.0, 1200.0, Ball, Sine),
+            (1500.0, 30.0, 1000.0, Outer, Flat),
+            (450.0, 8.0, 700.0, Outer, Dent),
+            (1800.0, 12.0, 900.0, Inner, Dent),
+            (1050.0, 0.0, 1000.0, Inner, Sine),
+            (1350.0, 25.0, 3000.0, Ball, Flat),
+            (750.0, 10.0, 400.0, Outer, Sine),
+            (2000.0, 6.0, 1100.0, Inner, Flat),
+            (350.0, 20.0, 600.0, Ball, Sine),
+            (1650.0, 10.0, 1000.0, Outer, Sine),
+        ];
+        let group = |balls: BallModel, n_balls: usize, count: usize| -> Vec<CaseSpec> {
+            mix.iter()
+                .cycle()
+                .skip(n_balls)
+                .take(count)
+                .map(|&(rpm, amp, load, location, profile)| {
+                    shaped(balls, n_balls, rpm, amp, load, location, profile)
+                })
+                .collect()
+        };
+        let on_pedestal = |mut specs: Vec<CaseSpec>, sensor: bool| -> Vec<CaseSpec> {
+            for (l, s) in specs.iter_mut().enumerate() {
+                let mut p = Pedestal::model_defaults();
+                p.mass_kg *= 1.0 + 0.5 * l as f64;
+                s.housing = Housing::Pedestal(p);
+                s.signal = RecordedBody::ALL[l % 2];
+                s.sensor = sensor.then_some(Sensor {
+                    resonance_hz: 4000.0 + 500.0 * l as f64,
+                    damping_ratio: 0.05,
+                });
+                s.sensor_gain = 1.0 + 0.25 * l as f64;
+            }
+            specs
+        };
+        // 15 = 8 + 4 + 2 + 1 (AVX-512), 4 + 4 + 4 + 2 + 1 (AVX2), 2 × 7 + 1
+        // (baseline); 14 without the one alone; 7 = 4 + 2 + 1 or 2 × 3 + 1.
+        let mut specs = group(Massless, 7, 15);
+        specs.extend(on_pedestal(group(Massless, 7, 7), true));
+        specs.extend(on_pedestal(group(Massless, 9, 3), false));
+        specs.extend(group(Inertial, 20, 14));
+        specs.extend(group(Massless, 40, 3));
+        specs.extend(on_pedestal(group(Inertial, 40, 2), true));
+        specs.extend(group(Inertial, 17, 5));
+        // Default cases (the paper's seven inertial balls) at other speeds.
+        specs.extend((0..6).map(|k| CaseSpec::paper_table1(400.0 + 310.0 * k as f64)));
+        // The groups of odd size (massless 7 rigid, 7 on a pedestal, 9 and
+        // 40; 17 balls) each leave one case alone.
+        let alone_count = 5;
+        // Interleaved, so that the grouping (not the order) makes the batches.
+        specs.sort_by(|a, b| a.speed_rpm.total_cmp(&b.speed_rpm));
+        let cases: Vec<CaseParams> = specs
+            .into_iter()
+            .map(|s| CaseParams::new(s).unwrap())
+            .collect();
+        let refs: Vec<&CaseParams> = cases.iter().collect();
+        let config = short_config();
+        let mut ws = Workspace::new();
+        ws.set_simd(Simd::Baseline);
+        let alone: Vec<_> = cases.iter().map(|p| ws.simulate(p, &config)).collect();
+        let ok = alone.iter().filter(|r| r.is_ok()).count();
+        assert_eq!(ok, alone.len(), "every case runs");
+        for simd in Simd::available() {
+            let mut ws = Workspace::new();
+            ws.set_simd(simd);
+            for (i, (a, p)) in alone.iter().zip(&cases).enumerate() {
+                assert_same(
+                    a,
+                    &ws.simulate(p, &config),
+                    &format!("case {i} alone, {simd:?}"),
+                );
+            }
+            let batched = ws.simulate_batch(&refs, &config);
+            assert_eq!(
+                ws.batched_cases,
+                cases.len() - alone_count,
+                "cases in lanes with {simd:?}"
+            );
+            for (i, (a, b)) in alone.iter().zip(&batched).enumerate() {
+                let s = cases[i].spec();
+                let what = format!(
+                    "case {i} ({:?}, {} balls, {:?} {:?}) with {simd:?} ({} lanes)",
+                    s.balls,
+                    s.n_balls,
+                    s.housing,
+                    s.defect_location,
+                    simd.lanes()
+                );
+                assert_same(a, b, &what);
+            }
+        }
     }
 
     /// One lane that diverges fails alone, with the error its case gets

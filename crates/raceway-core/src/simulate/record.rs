@@ -5,7 +5,7 @@
 //! divergence [`Guard`] fails a case that runs away.
 
 use crate::error::CaseError;
-use crate::model::batch::InertialBatch;
+use crate::model::batch::BearingBatch;
 use crate::model::bearing::ContactObserver;
 use crate::signal::poincare::{Periodicity, SectionSampler, period_tolerance_relative};
 use crate::solve::integrate::{AdaptiveError, Dopri5, IntegratorStats, Rk4, Tolerances};
@@ -361,7 +361,7 @@ pub(super) fn record_rk4<M: OdeSystem + ContactObserver>(
 /// reset to its start (so that it stays finite) and ignored from then on.
 #[inline(always)]
 pub(super) fn record_rk4_batch<const L: usize>(
-    batch: &InertialBatch<L>,
+    batch: &BearingBatch<L>,
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
@@ -459,7 +459,7 @@ pub(super) fn record_rk4_batch<const L: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn record_rk4_batch_avx2<const L: usize>(
-    batch: &InertialBatch<L>,
+    batch: &BearingBatch<L>,
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
@@ -471,7 +471,7 @@ fn record_rk4_batch_avx2<const L: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn record_rk4_batch_avx512<const L: usize>(
-    batch: &InertialBatch<L>,
+    batch: &BearingBatch<L>,
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
@@ -488,7 +488,7 @@ fn record_rk4_batch_avx512<const L: usize>(
 /// take the AVX2 build.
 pub(super) fn record_rk4_batch_dispatch<const L: usize>(
     simd: Simd,
-    batch: &InertialBatch<L>,
+    batch: &BearingBatch<L>,
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
