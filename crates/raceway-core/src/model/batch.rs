@@ -484,9 +484,41 @@ impl<const L: usize> BearingBatch<L> {
     /// per model would compile every recording loop's evaluations twice).
     #[inline(always)]
     fn evaluate<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> [f64; L] {
+        if self.massless {
+            self.evaluate_massless::<TRACK_FORCE>(t_s, y, dy)
+        } else {
+            self.evaluate_balls::<TRACK_FORCE, false>(t_s, y, dy)
+        }
+    }
+
+    /// [`Self::evaluate`] of massless lanes, out of line: one copy per
+    /// width, built for the baseline (an out-of-line function does not
+    /// inherit the recording loop's `target_feature`; the IEEE operations,
+    /// and so the results, are the same). Inlined like the inertial body,
+    /// it cost the recording loops 77 % more code (and the core crate's
+    /// build that much time); sharing the inertial body behind a runtime
+    /// branch cost the default seven-ball batch 9 % more instructions.
+    #[inline(never)]
+    fn evaluate_massless<const TRACK_FORCE: bool>(
+        &self,
+        t_s: f64,
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> [f64; L] {
+        self.evaluate_balls::<TRACK_FORCE, true>(t_s, y, dy)
+    }
+
+    /// [`Self::evaluate`] for the ball model `MASSLESS`.
+    #[inline(always)]
+    fn evaluate_balls<const TRACK_FORCE: bool, const MASSLESS: bool>(
+        &self,
+        t_s: f64,
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> [f64; L] {
         let n = self.n_balls;
         let housing = self.housing;
-        let massless = self.massless;
+        let massless = MASSLESS;
         let h0 = if massless { 4 } else { 4 + 2 * n };
         let (y, _) = y.as_chunks::<L>();
         let (dy, _) = dy.as_chunks_mut::<L>();
