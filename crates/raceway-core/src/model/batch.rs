@@ -479,9 +479,9 @@ impl<const L: usize> BearingBatch<L> {
     /// m_s ÿ = −Σ Q_j sin θ_j − c_s ẏ + W + F_u sin ω_s t; with the pedestal
     /// of MODEL.md §9 when the lanes have one, and the sensor likewise. The
     /// ball model, the pedestal and the sensor are each one predictable
-    /// branch per call (all lanes share them), outside the ball loop; the
-    /// rest of the body is one code for both ball models (a const generic
-    /// per model would compile every recording loop's evaluations twice).
+    /// branch per call (all lanes share them), outside the ball loop: the
+    /// inertial body inlined, the massless one out of line
+    /// ([`Self::evaluate_massless`]).
     #[inline(always)]
     fn evaluate<const TRACK_FORCE: bool>(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> [f64; L] {
         if self.massless {
@@ -508,7 +508,8 @@ impl<const L: usize> BearingBatch<L> {
         self.evaluate_balls::<TRACK_FORCE, true>(t_s, y, dy)
     }
 
-    /// [`Self::evaluate`] for the ball model `MASSLESS`.
+    /// [`Self::evaluate`] for the ball model `MASSLESS` (the equations
+    /// above).
     #[inline(always)]
     fn evaluate_balls<const TRACK_FORCE: bool, const MASSLESS: bool>(
         &self,
@@ -518,8 +519,7 @@ impl<const L: usize> BearingBatch<L> {
     ) -> [f64; L] {
         let n = self.n_balls;
         let housing = self.housing;
-        let massless = MASSLESS;
-        let h0 = if massless { 4 } else { 4 + 2 * n };
+        let h0 = if MASSLESS { 4 } else { 4 + 2 * n };
         let (y, _) = y.as_chunks::<L>();
         let (dy, _) = dy.as_chunks_mut::<L>();
         let [sr, cr, su, cu] = self.trig_at(t_s);
@@ -544,7 +544,7 @@ impl<const L: usize> BearingBatch<L> {
         // Σ Q_j (cos θ_j, sin θ_j), the ring's sums.
         let (mut hxv, mut hyv) = (V::splat(-0.0), V::splat(-0.0));
         let mut q_maxv = V::splat(0.0);
-        if massless {
+        if MASSLESS {
             let (k, g2) = (V(self.series_k), V(self.half_clearance_m));
             for ((c0, s0), ball) in balls {
                 let (c0, s0) = (V(*c0), V(*s0));
@@ -622,7 +622,7 @@ impl<const L: usize> BearingBatch<L> {
             dy[h0 + 1] = y[h0 + 3];
             dy[h0 + 2] = ax_h.0;
             dy[h0 + 3] = ay_h.0;
-            if !massless {
+            if !MASSLESS {
                 // ü_j −= ẍ_h cos θ_j + ÿ_h sin θ_j.
                 for ((c0, s0), dvj) in self.ball_cos0[..n]
                     .iter()
