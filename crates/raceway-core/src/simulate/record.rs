@@ -5,7 +5,7 @@
 //! divergence [`Guard`] fails a case that runs away.
 
 use crate::error::CaseError;
-use crate::model::batch::InertialBatch;
+use crate::model::batch::BearingBatch;
 use crate::model::bearing::ContactObserver;
 use crate::model::lanes::V;
 use crate::signal::poincare::{Periodicity, SectionSampler, period_tolerance_relative};
@@ -375,7 +375,7 @@ pub(super) fn record_rk4<M: OdeSystem + ContactObserver>(
 /// reset to its start (so that it stays finite) and ignored from then on.
 #[inline(always)]
 pub(super) fn record_rk4_batch<const L: usize>(
-    batch: &InertialBatch<L>,
+    batch: &BearingBatch<L>,
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
@@ -473,7 +473,7 @@ pub(super) fn record_rk4_batch<const L: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn record_rk4_batch_avx2<const L: usize>(
-    batch: &InertialBatch<L>,
+    batch: &BearingBatch<L>,
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
@@ -485,7 +485,7 @@ fn record_rk4_batch_avx2<const L: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn record_rk4_batch_avx512<const L: usize>(
-    batch: &InertialBatch<L>,
+    batch: &BearingBatch<L>,
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
@@ -502,7 +502,7 @@ fn record_rk4_batch_avx512<const L: usize>(
 /// take the AVX2 build.
 pub(super) fn record_rk4_batch_dispatch<const L: usize>(
     simd: Simd,
-    batch: &InertialBatch<L>,
+    batch: &BearingBatch<L>,
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
