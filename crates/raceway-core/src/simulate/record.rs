@@ -542,9 +542,11 @@ fn record_rk4_avx2<M: OdeSystem + ContactObserver>(
 
 /// [`record_rk4`] in the AVX2 build where the CPU has AVX2 and `simd`
 /// allows it, else the baseline; the results do not depend on which. A lone
-/// default case (`examples/batch_case 2.5e-6 1.0 1 LEVEL`) took 140 ms in
-/// the AVX2 build, 150 ms in the baseline's and 168 ms in an AVX-512F
-/// build, which is therefore not made.
+/// default case (`examples/batch_case 2.5e-6 1.0 1 LEVEL`, its balls in
+/// passes of eight lanes) took 113 ms in the AVX2 build against 146 ms in
+/// an AVX-512F build (medians of 7 interleaved runs), which is therefore
+/// not made; 104.6 and 116.1 ms in the AVX2 and baseline builds in
+/// BENCHMARKS.md's batch table.
 pub(super) fn record_rk4_dispatch<M: OdeSystem + ContactObserver>(
     simd: Simd,
     model: &M,

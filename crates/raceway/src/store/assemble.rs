@@ -295,9 +295,8 @@ pub fn assemble(
     };
     let summary = summary(&finished);
     let (summary_file, mut f) = PendingFile::create(dir, "summary.json")?;
-    serde_json::to_writer_pretty(&mut f, &summary).context("writing summary.json")?;
-    use std::io::Write;
-    writeln!(f).context("writing summary.json")?;
+    crate::store::output::write_json(&mut f, &summary, crate::store::output::JsonLayout::Pretty)
+        .context("writing summary.json")?;
     f.sync_all().context("writing summary.json")?;
     drop(f);
     let mut files = Vec::new();

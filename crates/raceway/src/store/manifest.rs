@@ -105,7 +105,8 @@ impl Manifest {
     /// Writes `dir/manifest.json` durably.
     pub fn write(&self, dir: &Path) -> Result<()> {
         let (pending, mut f) = PendingFile::create(dir, MANIFEST)?;
-        serde_json::to_writer_pretty(&mut f, self).context("writing manifest.json")?;
+        crate::store::output::write_json(&mut f, self, crate::store::output::JsonLayout::Pretty)
+            .context("writing manifest.json")?;
         f.sync_all().context("writing manifest.json")?;
         drop(f);
         pending.commit()?;

@@ -139,6 +139,33 @@ pub fn write_durably(
     pending.commit()
 }
 
+/// How [`write_json`] lays the JSON out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JsonLayout {
+    /// One line, no trailing newline.
+    Compact,
+    /// Indented, ending in a newline.
+    Pretty,
+}
+
+/// Serialises `value` into `f` through a buffer, flushed before it
+/// returns (the caller syncs): serde_json writes token by token, and
+/// unbuffered that was one `write` call per token (1 849 for a one-case
+/// summary.json).
+pub fn write_json(f: &mut File, value: &impl serde::Serialize, layout: JsonLayout) -> Result<()> {
+    use std::io::Write;
+    let mut w = std::io::BufWriter::new(f);
+    match layout {
+        JsonLayout::Compact => serde_json::to_writer(&mut w, value)?,
+        JsonLayout::Pretty => {
+            serde_json::to_writer_pretty(&mut w, value)?;
+            w.write_all(b"\n")?;
+        }
+    }
+    w.flush()?;
+    Ok(())
+}
+
 /// Writes one record batch as the Parquet file `dir/name` with `props`,
 /// atomically and durably ([`write_durably`]).
 pub fn write_parquet_batch(
@@ -739,6 +766,22 @@ pub fn rfc3339(t: std::time::SystemTime) -> String {
 mod tests {
     use super::*;
     use std::time::{Duration, UNIX_EPOCH};
+
+    #[test]
+    fn write_json_writes_the_whole_value_in_either_layout() {
+        let dir = tempfile::tempdir().unwrap();
+        let value = serde_json::json!({"a": [1, 2, 3], "b": {"c": "d"}, "e": 1.5});
+        for (layout, text) in [
+            (JsonLayout::Compact, value.to_string()),
+            (JsonLayout::Pretty, format!("{:#}\n", value)),
+        ] {
+            let path = dir.path().join("v.json");
+            let mut f = File::create(&path).unwrap();
+            write_json(&mut f, &value, layout).unwrap();
+            drop(f);
+            assert_eq!(std::fs::read_to_string(&path).unwrap(), text, "{layout:?}");
+        }
+    }
 
     #[test]
     fn rfc3339_known_instants() {

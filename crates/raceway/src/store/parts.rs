@@ -612,7 +612,8 @@ impl PartWriter<'_> {
         sums.insert(format!("{stem}.cases.parquet"), cases_sum);
         let (pending, mut f) = PendingFile::create(&self.dir, &format!("{stem}{CHECKSUMS_SUFFIX}"))
             .with_context(|| hint.clone())?;
-        serde_json::to_writer(&mut f, &sums).context("writing the part's checksums")?;
+        crate::store::output::write_json(&mut f, &sums, crate::store::output::JsonLayout::Compact)
+            .context("writing the part's checksums")?;
         f.sync_all().with_context(|| hint.clone())?;
         drop(f);
         pending.commit().with_context(|| hint.clone())?;
@@ -640,8 +641,12 @@ impl PartWriter<'_> {
     fn record(&self) -> Result<()> {
         let name = format!("{INVOCATION_PREFIX}{}.json", self.session);
         let (pending, mut f) = crate::store::output::PendingFile::create(&self.dir, &name)?;
-        serde_json::to_writer(&mut f, &self.invocation())
-            .with_context(|| format!("writing {name}"))?;
+        crate::store::output::write_json(
+            &mut f,
+            &self.invocation(),
+            crate::store::output::JsonLayout::Compact,
+        )
+        .with_context(|| format!("writing {name}"))?;
         drop(f);
         pending.commit()?;
         Ok(())

@@ -131,9 +131,7 @@ pub fn figure_name(feature: &str) -> String {
 pub fn write(dir: &Path, sweep: &Sweep, s: &Sensitivity) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     files.push(output::write_durably(dir, JSON_FILE, |f| {
-        serde_json::to_writer_pretty(&mut *f, s)?;
-        f.write_all(b"\n")?;
-        Ok(())
+        output::write_json(f, s, output::JsonLayout::Pretty)
     })?);
     files.push(output::write_parquet_batch(
         dir,
