@@ -531,7 +531,7 @@ impl ShapedModel for InertialBearing {
     /// the state's u̇ block may end mid-pass) and the sequential sums. Each
     /// value is the scalar model's operations in the scalar model's order,
     /// so the result is bitwise that of the per-ball loop (and of a lane of
-    /// [`crate::model::batch::InertialBatch`]). A padding lane (past n_b)
+    /// [`crate::model::batch::BearingBatch`]). A padding lane (past n_b)
     /// has cos θ = sin θ = 0 and whatever u its window holds; nothing of it
     /// is stored or summed.
     ///
