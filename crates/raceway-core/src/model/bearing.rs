@@ -459,6 +459,10 @@ impl BearingCommon {
 /// ball buffers' capacity `CAP`, the inner-contact depths (`ICAP` > 0) and
 /// the pedestal (`HCAP` > 0).
 pub(crate) trait ShapedModel {
+    /// Whether [`ShapedModel::evaluate`] uses the capacity `CAP` (per-ball
+    /// stack buffers); a model that does not is built at the small one only.
+    const BALL_BUFFERS: bool;
+
     /// Shared geometry and forcing.
     fn common(&self) -> &BearingCommon;
 
@@ -484,7 +488,8 @@ pub(crate) fn dispatch<M: ShapedModel, const TRACK_FORCE: bool>(
     dy: &mut [f64],
 ) -> f64 {
     let c = model.common();
-    if c.n_balls() <= SMALL_BALLS && !c.defect.has_inner() && c.housing.is_none() {
+    let small = !M::BALL_BUFFERS || c.n_balls() <= SMALL_BALLS;
+    if small && !c.defect.has_inner() && c.housing.is_none() {
         model.evaluate::<TRACK_FORCE, SMALL_BALLS, 0, 0>(t_s, y, dy)
     } else {
         dispatch_other::<M, TRACK_FORCE>(model, t_s, y, dy)
@@ -502,7 +507,8 @@ fn dispatch_other<M: ShapedModel, const TRACK_FORCE: bool>(
     const S: usize = SMALL_BALLS;
     const L: usize = MAX_BALLS;
     let c = model.common();
-    match (c.n_balls() <= S, c.defect.has_inner(), c.housing.is_some()) {
+    let small = !M::BALL_BUFFERS || c.n_balls() <= S;
+    match (small, c.defect.has_inner(), c.housing.is_some()) {
         (true, false, false) => model.evaluate::<TRACK_FORCE, S, 0, 0>(t_s, y, dy),
         (true, true, false) => model.evaluate::<TRACK_FORCE, S, S, 0>(t_s, y, dy),
         (true, false, true) => model.evaluate::<TRACK_FORCE, S, 0, S>(t_s, y, dy),
@@ -515,6 +521,9 @@ fn dispatch_other<M: ShapedModel, const TRACK_FORCE: bool>(
 }
 
 impl ShapedModel for InertialBearing {
+    /// The ball passes need no buffers: one build serves any ball count.
+    const BALL_BUFFERS: bool = false;
+
     fn common(&self) -> &BearingCommon {
         &self.common
     }
@@ -522,7 +531,8 @@ impl ShapedModel for InertialBearing {
     /// f(t, y) into `dy`; with `TRACK_FORCE` also the largest contact force
     /// (else 0). One body serves the integrator and the observer, chosen at
     /// compile time, as are the inner-contact depths (`ICAP` > 0) and the
-    /// pedestal (`HCAP` > 0); `CAP` is not used (the balls need no buffer).
+    /// pedestal (`HCAP` > 0); `CAP` is not used (the balls need no buffer,
+    /// and [`dispatch`] builds this at the small capacity only).
     ///
     /// The balls go in passes of [`BALL_CHUNK`] lanes (ball `base + l` in
     /// lane l), each operation one fixed-length loop that vectorises at the

@@ -35,6 +35,8 @@ impl MasslessBearing {
 }
 
 impl ShapedModel for MasslessBearing {
+    const BALL_BUFFERS: bool = true;
+
     fn common(&self) -> &BearingCommon {
         &self.common
     }
