@@ -260,12 +260,18 @@ fn sensitivity_command(args: &SensitivityArgs) -> Result<ExitCode> {
     let out = args.out.clone().unwrap_or_else(|| args.results.clone());
     // The lock first: written into the results folder, the files must be
     // of what was read under the same lock (no run or merge in between).
-    // (A results folder that does not exist is not created: analyse says
-    // what is wrong with it.)
-    if args.out.is_some() {
-        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    }
-    let _lock = if out.is_dir() {
+    // --out is claimed (new, empty, or raceway's; one it created and the
+    // analysis refused is removed again); a results folder that does not
+    // exist is not created: analyse says what is wrong with it.
+    let _claim = if args.out.is_some() {
+        Some(crate::store::ownership::claim(
+            &out,
+            &sensitivity::output::SENSITIVITY_FOLDER,
+        )?)
+    } else {
+        None
+    };
+    let _lock = if args.out.is_none() && out.is_dir() {
         Some(crate::store::lock::FolderLock::acquire(&out)?)
     } else {
         None
@@ -603,6 +609,10 @@ fn calibrate_command(
     let (cal, text) = crate::calibrate::load(file)?;
     let out_dir = out.unwrap_or_else(|| crate::calibrate::default_out_dir(&cal));
     let threads = thread_count(threads);
+    // The folder is claimed before the search (new, empty or a raceway
+    // calibration folder; its lock held to the end): a second calibration
+    // or a run into it is refused at once, not after the search.
+    let claim = crate::store::ownership::claim(&out_dir, &crate::store::ownership::CALIBRATION)?;
     let (stop, which) = run::signals()?;
     say!(
         "raceway: calibrating {} ({}{}, {}, at most {}) on {} -> {}",
@@ -626,7 +636,7 @@ fn calibrate_command(
         },
         &stop,
     )?;
-    let files = crate::calibrate::output::write(&out_dir, &cal, &outcome, &text)?;
+    let files = crate::calibrate::output::write(&claim, &cal, &outcome, &text)?;
     let best = &outcome.trace[outcome.best];
     let mut summary = format!(
         "raceway: objective {:.4e} after {} in {:.1} s ({:.1} evaluations/s)\n",

@@ -371,3 +371,192 @@ fn sigint_keeps_the_best_point_and_the_trace() {
     // Interrupted before the probes: nothing is claimed determined.
     assert!(json["parameters"][0]["determined"].is_null());
 }
+
+/// A calibration of one parameter on one row, in a handful of
+/// evaluations (`rms` the measured rms): well under a second.
+fn tiny(rms: f64) -> String {
+    format!(
+        "name = \"tiny\"\n[model]\nload_n = 1000\n{FAST}[fit]\nstarts = 2\nrefine = 1\nbudget = 10\n\
+         inner_damping_ns_per_m = {{ min = 300, max = 8000, scale = \"log\" }}\n\
+         [[measured]]\nspeed_rpm = 600\nrms_ms2 = {rms}\n"
+    )
+}
+
+fn json_file(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The folder's set is complete and is of its calibration.json's run.
+fn assert_one_complete_set(dir: &Path) {
+    let set = json_file(&dir.join("calibration-set.json"));
+    assert_eq!(set["state"], "complete");
+    let cal = json_file(&dir.join("calibration.json"));
+    assert_eq!(cal["run_id"], set["run_id"]);
+    let names: Vec<&str> = set["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["calibration.json", "trace.parquet", "calibrated.toml", "calibration.png"]
+    );
+}
+
+/// Issue 23: calibrate wrote its four files one by one and took no lock.
+/// Now a calibration's files are one set (calibration-set.json written
+/// first, running, and last, complete with each file's sha256): run twice
+/// into one folder, it holds one complete set; a calibration.png that is
+/// not the set's (another calibration's) and a set left incomplete by a
+/// failure at its last file are refused by the report, naming them.
+#[test]
+fn calibrations_into_one_folder_leave_one_complete_set() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    std::fs::write(dir.join("a.toml"), tiny(20.0)).unwrap();
+    std::fs::write(dir.join("b.toml"), tiny(40.0)).unwrap();
+    for file in ["a.toml", "a.toml"] {
+        let o = raceway(dir, &["calibrate", file, "--out", "c"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let c = dir.join("c");
+    assert_one_complete_set(&c);
+    let first_run = json_file(&c.join("calibration.json"))["run_id"].clone();
+    let o = raceway(dir, &["report", "c"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let html = std::fs::read_to_string(c.join("report.html")).unwrap();
+    assert!(html.contains(&format!(
+        "<meta name=\"raceway-run\" content=\"{}\">",
+        first_run.as_str().unwrap()
+    )));
+
+    // Another calibration's figure beside this one's data.
+    let o = raceway(dir, &["calibrate", "b.toml", "--out", "other"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::copy(dir.join("other/calibration.png"), c.join("calibration.png")).unwrap();
+    let o = raceway(dir, &["report", "c", "--out", "again.html"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("c/calibration.png is not the file of the calibration a.toml")
+            && err.contains("raceway calibrate a.toml --out c"),
+        "{err}"
+    );
+    assert!(!dir.join("again.html").exists());
+
+    // A failure at the last file (calibration.png cannot be replaced):
+    // the set stays incomplete and the report refuses it.
+    std::fs::remove_file(c.join("calibration.png")).unwrap();
+    std::fs::create_dir(c.join("calibration.png")).unwrap();
+    std::fs::write(c.join("calibration.png/x"), "x").unwrap();
+    let o = raceway(dir, &["calibrate", "b.toml", "--out", "c"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let o = raceway(dir, &["report", "c", "--out", "again.html"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("c holds an incomplete calibration")
+            && err.contains("run it again with `raceway calibrate b.toml --out c`"),
+        "{err}"
+    );
+    // Run again once the cause is gone: one complete set, of b.
+    std::fs::remove_dir_all(c.join("calibration.png")).unwrap();
+    let o = raceway(dir, &["calibrate", "b.toml", "--out", "c"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_one_complete_set(&c);
+    assert_eq!(json_file(&c.join("calibration.json"))["file"], "b.toml");
+}
+
+/// Two calibrations into one folder at once: the second is refused by the
+/// folder lock at once (not after its search), as is a run into it; and a
+/// calibration into a folder a run holds is refused. Each folder ends with
+/// one writer's complete files.
+#[test]
+fn a_second_writer_is_refused_while_a_calibration_or_a_run_holds_the_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    std::fs::write(dir.join("a.toml"), tiny(20.0)).unwrap();
+    // A design of 4000 points, a few ms each: seconds.
+    let long = format!(
+        "name = \"long\"\n[model]\nload_n = 1000\n{FAST}[fit]\nstarts = 4000\nrefine = 1\nbudget = 4100\n\
+         inner_damping_ns_per_m = {{ min = 300, max = 8000, scale = \"log\" }}\n\
+         [[measured]]\nspeed_rpm = 600\nrms_ms2 = 20\n"
+    );
+    std::fs::write(dir.join("long.toml"), long).unwrap();
+    let child = Command::new(bin())
+        .args(["calibrate", "long.toml", "--out", "c", "--threads", "1"])
+        .current_dir(dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut polls = 0;
+    while !dir.join("c/.raceway.lock").exists() {
+        polls += 1;
+        assert!(polls < 30_000, "the calibration never took its lock");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    std::fs::write(
+        dir.join("run.toml"),
+        format!("name = \"r\"\n[grid]\nspeed_rpm = [600, 900]\n{FAST}"),
+    )
+    .unwrap();
+    for args in [
+        vec!["calibrate", "a.toml", "--out", "c"],
+        vec!["run", "run.toml", "--out", "c"],
+    ] {
+        let o = raceway(dir, &args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("c is in use by raceway (pid "), "{args:?}: {err}");
+    }
+    // Past its first evaluations (as the SIGINT test waits), then stopped.
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_one_complete_set(&dir.join("c"));
+    assert_eq!(json_file(&dir.join("c/calibration.json"))["file"], "long.toml");
+    assert!(!dir.join("c/manifest.json").exists(), "no run's file in it");
+
+    // A run holds a folder: a calibration into it is refused, and mixes
+    // nothing in.
+    let many = format!(
+        "name = \"many\"\n[grid]\nspeed_rpm = [600, 700, 800, 900, 1000, 1100, 1200, 1300]\n\
+         {}",
+        FAST.replace("record_s = 0.05", "record_s = 0.5")
+    );
+    std::fs::write(dir.join("many.toml"), many).unwrap();
+    let run = Command::new(bin())
+        .args(["run", "many.toml", "--out", "r", "--threads", "1"])
+        .env("RACEWAY_PART_CASES", "1")
+        .current_dir(dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut polls = 0;
+    while !dir.join("r/manifest.json").exists() {
+        polls += 1;
+        assert!(polls < 30_000, "the run never wrote its manifest");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let o = raceway(dir, &["calibrate", "a.toml", "--out", "r"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("r is in use by raceway")
+            || err.contains("r is not empty and is not a raceway calibration folder"),
+        "{err}"
+    );
+    let out = run.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in ["calibration.json", "trace.parquet", "calibrated.toml", "calibration.png", "calibration-set.json"] {
+        assert!(!dir.join("r").join(f).exists(), "{f}");
+    }
+}

@@ -587,3 +587,250 @@ fn settings_that_need_another_name_both_keys() {
         }
     }
 }
+
+/// Two short cases with spectra: the smallest sweep that has case figures.
+const SMALL: &str = "name = \"small\"\n[grid]\nspeed_rpm = [600, 1200]\n\
+[output]\nspectra = true\nspectra_max_hz = 400\n";
+
+/// A user's project folder: `proj/parts/bracket.step` and `proj/notes.txt`.
+fn users_project(dir: &Path) -> PathBuf {
+    let proj = dir.join("proj");
+    std::fs::create_dir_all(proj.join("parts")).unwrap();
+    std::fs::write(proj.join("parts/bracket.step"), "x").unwrap();
+    std::fs::write(proj.join("notes.txt"), "mine").unwrap();
+    proj
+}
+
+/// Issue 23: `raceway run --out proj` into a user's folder adopted it and
+/// removed `proj/parts/` at the end. Now a non-empty folder that is not a
+/// raceway results folder is refused (exit 2) naming what it holds, with
+/// `--force` too and for `--out .`, and nothing in it changes (not even a
+/// lock file). An empty folder, or one with only raceway's debris, is fine.
+#[test]
+fn run_refuses_a_users_folder_and_leaves_it_untouched() {
+    let tmp = tempfile::tempdir().unwrap();
+    write(tmp.path(), "small.toml", &format!("{SMALL}{FAST}"));
+    let proj = users_project(tmp.path());
+    for args in [
+        vec!["run", "small.toml", "--out", "proj"],
+        vec!["run", "small.toml", "--out", "proj", "--force"],
+        vec!["run", "small.toml", "--out", "proj", "--resume"],
+    ] {
+        let out = raceway(tmp.path(), &args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(
+                "proj is not empty and is not a raceway results folder (it holds notes.txt, parts/): \
+                 raceway writes only into a new or empty folder, or one it wrote; give another --out \
+                 (nothing was changed)"
+            ),
+            "{args:?}: {err}"
+        );
+        assert_eq!(files_in(&proj), ["notes.txt", "parts"], "{args:?}");
+        assert_eq!(files_in(&proj.join("parts")), ["bracket.step"], "{args:?}");
+    }
+    // `--out .` in the project folder.
+    std::fs::copy(tmp.path().join("small.toml"), proj.join("small.toml")).unwrap();
+    let out = raceway(&proj, &["run", "small.toml", "--out", "."]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains(". is not empty and is not a raceway results folder (it holds notes.txt, parts/, small.toml)"), "{}", stderr(&out));
+    assert_eq!(files_in(&proj.join("parts")), ["bracket.step"]);
+    // Many entries: a few named, the rest counted.
+    for i in 0..6 {
+        std::fs::write(proj.join(format!("f{i}.txt")), "x").unwrap();
+    }
+    let out = raceway(&proj, &["run", "small.toml", "--out", "."]);
+    assert!(stderr(&out).contains("(it holds f0.txt, f1.txt, f2.txt, f3.txt and 5 more)"), "{}", stderr(&out));
+    // An empty folder, and one holding only a stale lock file, are taken.
+    std::fs::create_dir_all(tmp.path().join("empty")).unwrap();
+    std::fs::write(tmp.path().join("empty/.raceway.lock"), "pid 1").unwrap();
+    let out = raceway(tmp.path(), &["run", "small.toml", "--out", "empty"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
+/// Every command that writes a folder refuses a user's non-empty one:
+/// merge --out, calibrate --out, sensitivity --out and plot --out, and
+/// report --out refuses to replace a file raceway did not write. Nothing in
+/// the folder changes.
+#[test]
+fn every_writing_command_refuses_a_users_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "small.toml", &format!("{SMALL}{FAST}"));
+    let out = raceway(dir, &["run", "small.toml", "--out", "r"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    write(
+        dir,
+        "cal.toml",
+        &format!(
+            "name = \"c\"\n{FAST}[fit]\nstarts = 2\nrefine = 1\nbudget = 10\n\
+             inner_damping_ns_per_m = {{ min = 300, max = 8000 }}\n\
+             [[measured]]\nspeed_rpm = 600\nrms_ms2 = 20\n"
+        ),
+    );
+    let proj = users_project(dir);
+    let refusal = "proj is not empty and is not a raceway";
+    for (args, what) in [
+        (vec!["merge", "r", "--out", "proj"], "results folder"),
+        (vec!["merge", "r", "--out", "proj", "--force"], "results folder"),
+        (vec!["calibrate", "cal.toml", "--out", "proj"], "calibration folder"),
+        (vec!["sensitivity", "r", "--out", "proj"], "results or sensitivity folder"),
+        (vec!["plot", "r", "--out", "proj"], "plots folder"),
+    ] {
+        let out = raceway(dir, &args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(&format!("{refusal} {what} (it holds notes.txt, parts/)"))
+                && err.contains("give another --out (nothing was changed)"),
+            "{args:?}: {err}"
+        );
+        assert_eq!(files_in(&proj), ["notes.txt", "parts"], "{args:?}");
+    }
+    // report --out over a user's file, or onto a folder.
+    for (target, says) in [
+        ("proj/notes.txt", "proj/notes.txt exists and is not a report raceway wrote"),
+        ("proj", "proj is a folder: --out takes the report's file name"),
+    ] {
+        let out = raceway(dir, &["report", "r", "--out", target]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{target}: {err}");
+        assert!(err.contains(says), "{target}: {err}");
+    }
+    assert_eq!(std::fs::read_to_string(proj.join("notes.txt")).unwrap(), "mine");
+    assert_eq!(files_in(&proj), ["notes.txt", "parts"]);
+    // A report raceway wrote is replaced; a new file is written.
+    for _ in 0..2 {
+        let out = raceway(dir, &["report", "r", "--out", "mine.html"]);
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    let html = std::fs::read_to_string(dir.join("mine.html")).unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("r/manifest.json")).unwrap())
+            .unwrap();
+    let run_id = manifest["run_id"].as_str().expect("the manifest's run_id");
+    assert!(
+        html.contains(&format!("<meta name=\"raceway-run\" content=\"{run_id}\">")),
+        "the report names its run"
+    );
+}
+
+/// The old run's derived outputs (report.html, plots/ figures,
+/// sensitivity files) of a results folder, and a user's files beside them.
+fn derived_outputs_and_users_files(dir: &Path, results: &str) {
+    let r = dir.join(results);
+    for args in [
+        vec!["plot", results],
+        vec!["report", results],
+        vec!["sensitivity", results],
+    ] {
+        let out = raceway(dir, &args);
+        assert!(out.status.success(), "{args:?}: {}", stderr(&out));
+    }
+    assert!(r.join("report.html").exists() && r.join("sensitivity.json").exists());
+    assert!(r.join("sensitivity.parquet").exists());
+    assert!(r.join("plots/case-3-spectrum.png").exists());
+    assert!(
+        files_in(&r.join("plots")).iter().any(|f| f.starts_with("sensitivity-")),
+        "{:?}",
+        files_in(&r.join("plots"))
+    );
+    std::fs::write(r.join("notes.txt"), "mine").unwrap();
+    std::fs::write(r.join("plots/mine.png"), "mine").unwrap();
+}
+
+/// After a forced rerun, the folder holds the new run's files and the
+/// user's, no file of the old run.
+fn only_the_new_run_and_the_users_files(r: &Path) {
+    assert_eq!(
+        files_in(r),
+        ["cases.parquet", "manifest.json", "notes.txt", "plots", "spectra.parquet", "summary.json"]
+    );
+    assert_eq!(files_in(&r.join("plots")), ["mine.png"]);
+    assert_eq!(std::fs::read_to_string(r.join("notes.txt")).unwrap(), "mine");
+}
+
+/// A Saltelli design of 2 inputs and 4 base points: 16 short cases.
+const DESIGN: &str = "name = \"design\"\n[model]\nunbalance_eccentricity_um = 0\n\
+[sample]\nmethod = \"saltelli\"\nn = 4\nspeed_rpm = { min = 600, max = 1200 }\n\
+load_n = { min = 500, max = 1500 }\n[output]\nspectra = true\nspectra_max_hz = 400\n";
+
+/// Issue 23: `run --force` and `merge --force` left the old run's
+/// report.html, plots/ and sensitivity files, so the report showed cases
+/// that no longer existed. Now --force removes everything raceway wrote
+/// there, derived outputs included, and nothing else.
+#[test]
+fn force_removes_every_file_of_the_old_run_and_only_those() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "design.toml", &format!("{DESIGN}{FAST}"));
+    write(dir, "small.toml", &format!("{SMALL}{FAST}"));
+    let out = raceway(dir, &["run", "design.toml", "--out", "r"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    derived_outputs_and_users_files(dir, "r");
+    let out = raceway(dir, &["run", "small.toml", "--out", "r", "--force"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--force: discarded the earlier run in r"), "{}", stderr(&out));
+    only_the_new_run_and_the_users_files(&dir.join("r"));
+
+    // merge --force likewise.
+    let out = raceway(dir, &["run", "design.toml", "--out", "d"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = raceway(dir, &["merge", "d", "--out", "m"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    derived_outputs_and_users_files(dir, "m");
+    let out = raceway(dir, &["merge", "r", "--out", "m", "--force"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    only_the_new_run_and_the_users_files(&dir.join("m"));
+}
+
+/// A derived output of another run is stale: `report` of a folder whose
+/// sensitivity.json was made from an earlier run (here put back from a
+/// copy) says so and computes the indices again instead of showing it;
+/// `plot --out` into a folder of another run's figures removes those
+/// (its plots.json names them) before writing, and says so.
+#[test]
+fn stale_derived_outputs_are_said_and_made_again() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "design.toml", &format!("{DESIGN}{FAST}"));
+    write(dir, "small.toml", &format!("{SMALL}{FAST}"));
+    let out = raceway(dir, &["run", "design.toml", "--out", "r"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = raceway(dir, &["sensitivity", "r"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let old = std::fs::read(dir.join("r/sensitivity.json")).unwrap();
+    let out = raceway(dir, &["run", "design.toml", "--out", "r", "--force"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    std::fs::write(dir.join("r/sensitivity.json"), old).unwrap();
+    let out = raceway(dir, &["report", "r"]);
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("r/sensitivity.json was made from another run of this folder")
+            && err.contains("the indices are computed again"),
+        "{err}"
+    );
+    let html = std::fs::read_to_string(dir.join("r/report.html")).unwrap();
+    assert!(!html.contains("from sensitivity.json, as"), "the stale file is not shown");
+    assert!(html.contains("computed for this report"));
+
+    // Re-plot into one figures folder: no case figure of the old run stays.
+    let out = raceway(dir, &["plot", "r", "--out", "figs"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(dir.join("figs/case-15-spectrum.png").exists());
+    std::fs::write(dir.join("figs/mine.txt"), "mine").unwrap();
+    let out = raceway(dir, &["run", "small.toml", "--out", "s"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = raceway(dir, &["plot", "s", "--out", "figs"]);
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("figs held the figures of another run"), "{err}");
+    let left = files_in(&dir.join("figs"));
+    assert!(
+        !left.iter().any(|f| f.starts_with("case-") && !f.starts_with("case-0-") && !f.starts_with("case-1-")),
+        "{left:?}"
+    );
+    assert!(left.contains(&"case-1-spectrum.png".to_string()) && left.contains(&"mine.txt".to_string()), "{left:?}");
+}

@@ -756,3 +756,48 @@ fn the_summary_of_a_resumed_run_reports_the_whole_run() {
         committed_first
     );
 }
+
+/// Issue 23: a failed `run --resume` into a new path left an empty folder.
+/// A command that fails before writing anything removes the folders it
+/// created (and only those: an empty folder the user made stays).
+#[test]
+fn a_failed_resume_into_a_new_path_leaves_no_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "k.toml", SWEEP);
+    let o = raceway(dir, &["run", "k.toml", "--out", "new/r", "--resume"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("holds no partial run to resume"), "{}", stderr(&o));
+    assert!(!dir.join("new").exists(), "{:?}", files_in(dir));
+    std::fs::create_dir(dir.join("mine")).unwrap();
+    let o = raceway(dir, &["run", "k.toml", "--out", "mine", "--resume"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(dir.join("mine").is_dir() && files_in(&dir.join("mine")).is_empty());
+}
+
+/// The manifest is the folder's marker and comes first: a run stopped
+/// right after its first commit is a raceway folder (its manifest is
+/// there, `running`), which the next run resumes rather than refuses.
+#[test]
+fn a_stopped_run_leaves_a_marked_folder_that_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "k.toml", SWEEP);
+    let o = raceway_env(
+        dir,
+        &["run", "k.toml", "--out", "r"],
+        &[("RACEWAY_PART_CASES", "4"), ("RACEWAY_FAIL_COMMIT_AFTER", "0")],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("r/manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(m["state"], "running");
+    assert!(m["run_id"].is_string());
+    let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let done: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("r/manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(done["run_id"], m["run_id"], "a resumed run keeps its id");
+}

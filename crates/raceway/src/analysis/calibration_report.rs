@@ -9,7 +9,8 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use crate::analysis::report::{STYLE, base64, esc, write_html};
+use crate::analysis::report::{STYLE, base64, check_target, esc, run_meta, write_html};
+use crate::store::ownership::{self, CalibrationSet};
 
 fn num(v: &serde_json::Value) -> String {
     match v.as_f64() {
@@ -21,22 +22,55 @@ fn num(v: &serde_json::Value) -> String {
 
 /// Whether `dir` is a calibration folder.
 pub fn is_calibration(dir: &Path) -> bool {
-    dir.join("calibration.json").is_file() && !dir.join("summary.json").is_file()
+    (dir.join("calibration.json").is_file() || dir.join(ownership::CALIBRATION_SET).is_file())
+        && !dir.join("summary.json").is_file()
+}
+
+/// The calibration's run id, after checking that the folder's files are one
+/// complete set ([`CalibrationSet::verify`]): an incomplete set (the
+/// calibration stopped while writing) or a file of another calibration
+/// (calibration.png of an earlier run beside new data) is refused, naming
+/// it. A folder of raceway before the set has none to check (None).
+fn verified_run(dir: &Path, json: &serde_json::Value) -> Result<Option<String>> {
+    let Some(set) = CalibrationSet::read(dir)? else {
+        return Ok(None);
+    };
+    set.verify(dir)?;
+    if json["run_id"].as_str() != Some(set.run_id.as_str()) {
+        anyhow::bail!(
+            "{} is not of the calibration its {} records (run {}, the file says {}): run \
+             `raceway calibrate {} --out {}` again",
+            dir.join("calibration.json").display(),
+            ownership::CALIBRATION_SET,
+            set.run_id,
+            json["run_id"].as_str().unwrap_or("none"),
+            set.file,
+            dir.display()
+        );
+    }
+    Ok(Some(set.run_id))
 }
 
 /// The report's HTML.
 pub fn html(dir: &Path) -> Result<String> {
+    if let Some(set) = CalibrationSet::read(dir)?
+        && set.state != "complete"
+    {
+        set.verify(dir)?; // says what is wrong and how to fix it
+    }
     let path = dir.join("calibration.json");
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let j: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let run_id = verified_run(dir, &j)?;
     let name = j["name"].as_str().unwrap_or("calibration");
     let mut h = String::new();
     let _ = write!(
         h,
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>raceway calibration: {0}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n<h1>raceway calibration: {0}</h1>\n",
-        esc(name)
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n{1}<title>raceway calibration: {0}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n<h1>raceway calibration: {0}</h1>\n",
+        esc(name),
+        run_meta(run_id.as_deref())
     );
     h.push_str("<h2 id=\"summary\">Summary</h2>\n<dl>\n");
     let mut dd = |k: &str, v: String| {
@@ -149,5 +183,6 @@ pub fn html(dir: &Path) -> Result<String> {
 
 /// Writes the calibration report of `dir` to `out` (atomically).
 pub fn write(dir: &Path, out: &Path) -> Result<()> {
+    check_target(dir, out)?;
     write_html(&html(dir)?, out)
 }

@@ -1,9 +1,9 @@
 //! `raceway plot`: the figures of a results folder ([`crate::analysis::figures`]),
 //! for every selected case and the sweep, written as PNG or SVG files.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 
 use crate::analysis::figures::{
     DEFAULT_FEATURES, SweepLayout, bifurcation_figure, envelope_figure, spectrum_figure,
@@ -11,6 +11,8 @@ use crate::analysis::figures::{
 };
 use crate::analysis::render::{FIGURE_SIZE, Figure, Format, render_png, render_svg};
 use crate::store::folder::{Results, read_sections, read_spectra, read_waveforms};
+use crate::store::manifest::Manifest;
+use crate::store::ownership::{self, PlotsRecord};
 
 /// What `raceway plot` was asked for.
 #[derive(Clone, Debug)]
@@ -62,8 +64,14 @@ impl std::fmt::Display for NothingToPlot {
 
 impl std::error::Error for NothingToPlot {}
 
+/// The folder figures go to, with the record of what raceway wrote there.
+struct Target {
+    dir: PathBuf,
+    record: PlotsRecord,
+}
+
 fn save(
-    dir: &Path,
+    target: &mut Target,
     name: &str,
     fig: &Figure,
     format: Format,
@@ -71,6 +79,8 @@ fn save(
 ) -> Result<()> {
     use std::io::Write;
     let file_name = format!("{name}.{}", format.ext());
+    let dir = target.dir.as_path();
+    target.record.add(dir, &file_name)?;
     let bytes = match format {
         Format::Png => render_png(fig, FIGURE_SIZE)?,
         Format::Svg => render_svg(fig, FIGURE_SIZE)?.into_bytes(),
@@ -97,9 +107,22 @@ pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
         }
         .into());
     }
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let mut files = Vec::new();
+    // New, empty, or raceway's figures folder (its plots.json, or the
+    // plots/ of a results folder); a folder of another run's figures has
+    // those removed first (the record names them), and it is said.
+    let _claim = ownership::claim(&out, &ownership::PLOTS)?;
+    let run_id = Manifest::read(&opts.dir).ok().flatten().and_then(|m| m.run_id);
+    let (record, removed) = PlotsRecord::open(&out, run_id.as_deref())?;
     let mut notes = Vec::new();
+    if !removed.is_empty() {
+        notes.push(format!(
+            "{} held the figures of another run ({} removed, as its plots.json named them)",
+            out.display(),
+            crate::text::count(removed.len(), "figure", "figures")
+        ));
+    }
+    let out = &mut Target { dir: out, record };
+    let mut files = Vec::new();
     let log = !opts.linear;
 
     let spectra = read_spectra(&opts.dir)?;
@@ -120,14 +143,14 @@ pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
         }
         if let Some(s) = spectra.as_ref().and_then(|m| m.get(&id)) {
             save(
-                &out,
+                out,
                 &format!("case-{id}-spectrum"),
                 &spectrum_figure(&results, row, s, log),
                 opts.format,
                 &mut files,
             )?;
             save(
-                &out,
+                out,
                 &format!("case-{id}-envelope"),
                 &envelope_figure(&results, row, s, log),
                 opts.format,
@@ -136,7 +159,7 @@ pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
         }
         if let Some((t, a)) = waveforms.as_ref().and_then(|m| m.get(&id)) {
             save(
-                &out,
+                out,
                 &format!("case-{id}-waveform"),
                 &waveform_figure(&results, row, t, a),
                 opts.format,
@@ -161,12 +184,12 @@ pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
                 };
                 for f in &features {
                     let fig = sweep_figure(&results, &layout, f)?;
-                    save(&out, &format!("sweep-{f}"), &fig, opts.format, &mut files)?;
+                    save(out, &format!("sweep-{f}"), &fig, opts.format, &mut files)?;
                 }
                 match read_sections(&opts.dir)? {
                     Some(sections) => {
                         let fig = bifurcation_figure(&results, &layout, &sections);
-                        save(&out, "bifurcation", &fig, opts.format, &mut files)?;
+                        save(out, "bifurcation", &fig, opts.format, &mut files)?;
                     }
                     None => notes.push(
                         "no poincare.parquet (output.poincare = false): no bifurcation diagram"

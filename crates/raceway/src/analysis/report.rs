@@ -16,6 +16,7 @@ use anyhow::{Context, Result};
 use crate::analysis::figures;
 use crate::analysis::render::{self, FIGURE_SIZE};
 use crate::store::folder::{self, Results};
+use crate::store::ownership;
 
 /// Cases whose figures are inlined (the table lists every case): about
 /// 0.3 MB of PNG per case keeps the file under ~30 MB.
@@ -79,18 +80,39 @@ pub fn base64(bytes: &[u8]) -> String {
 /// the indices computed with the defaults; nothing for other sweeps.
 fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
     use crate::analysis::sensitivity;
-    // A sensitivity.json of another sweep (the folder was run again with
-    // --force from another file since) is stale: left aside.
-    let recorded = crate::store::manifest::Manifest::read(dir)
-        .ok()
-        .flatten()
-        .map(|m| m.sweep_sha256);
-    let written = sensitivity::output::read(dir)?
-        .filter(|a| recorded.as_deref().is_none_or(|sha| sha == a.sweep_sha256));
+    // A sensitivity.json of another run (the folder was run again since,
+    // or of another sweep) is stale: said, and the indices computed again.
+    let manifest = crate::store::manifest::Manifest::read(dir).ok().flatten();
+    let mut stale = String::new();
+    let written = match sensitivity::output::read(dir)? {
+        Some(a)
+            if manifest.as_ref().is_some_and(|m| {
+                m.sweep_sha256 != a.sweep_sha256 || (m.run_id.is_some() && m.run_id != a.run_id)
+            }) =>
+        {
+            let why = format!(
+                "{} was made from another run of this folder (run {}; the folder holds run {} now)",
+                dir.join(sensitivity::output::JSON_FILE).display(),
+                a.run_id.as_deref().unwrap_or("of an older raceway"),
+                manifest
+                    .as_ref()
+                    .and_then(|m| m.run_id.as_deref())
+                    .unwrap_or("?"),
+            );
+            say!(
+                "raceway report: {why}: it is left out and the indices are computed again for the \
+                 report (`raceway sensitivity {}` writes them anew)",
+                dir.display()
+            );
+            stale = format!("{}: left out; ", esc(&why));
+            None
+        }
+        other => other,
+    };
     let (analysis, origin) = match written {
         Some(a) => (
             a,
-            "from sensitivity.json, as <code>raceway sensitivity</code> wrote it",
+            "from sensitivity.json, as <code>raceway sensitivity</code> wrote it".to_string(),
         ),
         None => {
             let no_indices = |h: &mut String, why: String| {
@@ -126,7 +148,7 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
             match computed {
                 Ok((a, _)) => (
                     a,
-                    "computed for this report with the defaults (<code>raceway sensitivity DIR</code> writes them as files, with other features and settings)",
+                    format!("{stale}computed for this report with the defaults (<code>raceway sensitivity DIR</code> writes them as files, with other features and settings)"),
                 ),
                 // E.g. a design run times a grid: the report still goes out.
                 Err(e) => {
@@ -275,7 +297,14 @@ pub fn html(dir: &Path) -> Result<String> {
     let mut h = String::new();
     let _ = write!(
         h,
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>raceway report: {}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n<h1>raceway report: {}</h1>\n",
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n{}<title>raceway report: {}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n<h1>raceway report: {}</h1>\n",
+        run_meta(
+            crate::store::manifest::Manifest::read(dir)
+                .ok()
+                .flatten()
+                .and_then(|m| m.run_id)
+                .as_deref()
+        ),
         esc(&name),
         esc(&name)
     );
@@ -514,9 +543,48 @@ pub fn html(dir: &Path) -> Result<String> {
     Ok(h)
 }
 
-/// Writes the report of `dir` to `out` (atomically).
+/// Writes the report of `dir` to `out` (atomically); `out` must not be a
+/// file raceway did not write ([`check_target`]).
 pub fn write(dir: &Path, out: &Path) -> Result<()> {
+    check_target(dir, out)?;
     write_html(&html(dir)?, out)
+}
+
+/// The report's marker, first in its `<head>`: raceway wrote the file, of
+/// run `run_id` (the folder's manifest's, or the calibration's).
+pub(crate) fn run_meta(run_id: Option<&str>) -> String {
+    format!(
+        "<meta name=\"generator\" content=\"raceway {}\">\n<meta name=\"{}\" content=\"{}\">\n",
+        crate::store::output::VERSION,
+        ownership::REPORT_RUN_META,
+        esc(run_id.unwrap_or("unknown"))
+    )
+}
+
+/// Refuses to write the report of `dir` over `out` when `out` is a folder
+/// or a file raceway did not write (one without the report's marker; in
+/// the default place, `DIR/report.html`, a report of raceway before the
+/// marker is known by its title).
+pub fn check_target(dir: &Path, out: &Path) -> Result<()> {
+    let Ok(meta) = std::fs::metadata(out) else {
+        return Ok(());
+    };
+    if meta.is_dir() {
+        anyhow::bail!(
+            "{} is a folder: --out takes the report's file name, e.g. {} (nothing was changed)",
+            out.display(),
+            out.join(ownership::REPORT_FILE).display()
+        );
+    }
+    let default_place = out == dir.join(ownership::REPORT_FILE);
+    if !ownership::is_raceway_report(out, default_place) {
+        anyhow::bail!(
+            "{} exists and is not a report raceway wrote: raceway does not overwrite a file it \
+             did not write; give another --out or move that file (nothing was changed)",
+            out.display()
+        );
+    }
+    Ok(())
 }
 
 /// Writes `text` to `out` atomically.

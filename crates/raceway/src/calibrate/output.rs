@@ -6,7 +6,7 @@
 
 use std::fmt::Write as _;
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
@@ -18,6 +18,7 @@ use serde_json::json;
 use crate::analysis::render::{Figure, Series, Style, render_png};
 use crate::calibrate::{Calibration, CalibrationOutcome, determined_threshold};
 use crate::store::output::{self, VERSION};
+use crate::store::ownership::{self, CalibrationSet, Claim, SetFile};
 use crate::sweep::keys::{self, KEYS, Value};
 
 /// The fitted value of every searched parameter, file units.
@@ -345,16 +346,34 @@ pub fn figure(cal: &Calibration, outcome: &CalibrationOutcome) -> Figure {
     }
 }
 
-/// Writes the results folder `dir` (created if missing); returns the files.
+/// Writes the calibration's files into the folder of `claim` (taken
+/// before the search: [`crate::store::ownership::claim`] with
+/// [`ownership::CALIBRATION`]) as one set: `calibration-set.json` first
+/// (running, a new run id), then calibration.json (with the run id),
+/// trace.parquet, calibrated.toml and calibration.png, then the set again
+/// (complete, each file with its sha256). A failure in between leaves a
+/// set the report refuses, never a figure of another run beside new data.
 pub fn write(
-    dir: &Path,
+    claim: &Claim,
     cal: &Calibration,
     outcome: &CalibrationOutcome,
     file_text: &str,
 ) -> Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let dir = claim.dir();
+    let mut set = CalibrationSet {
+        state: "running".into(),
+        run_id: ownership::new_run_id(),
+        file: cal.base.file.clone(),
+        raceway_version: VERSION.into(),
+        files: Vec::new(),
+    };
+    set.write(dir)?;
+    let mut json = calibration_json(cal, outcome, file_text);
+    if let Some(o) = json.as_object_mut() {
+        o.insert("run_id".into(), set.run_id.clone().into());
+    }
     let json_path = output::write_durably(dir, "calibration.json", |f| {
-        let text = serde_json::to_string_pretty(&calibration_json(cal, outcome, file_text))?;
+        let text = serde_json::to_string_pretty(&json)?;
         Ok(f.write_all((text + "\n").as_bytes())?)
     })?;
     let trace_path = output::write_parquet_batch(
@@ -369,5 +388,17 @@ pub fn write(
     let png = render_png(&figure(cal, outcome), (1000, 600))?;
     let png_path = output::write_durably(dir, "calibration.png", |f| Ok(f.write_all(&png)?))?;
     output::sync_dir(dir)?;
-    Ok(vec![json_path, trace_path, toml_path, png_path])
+    let files = vec![json_path, trace_path, toml_path, png_path];
+    for p in &files {
+        set.files.push(SetFile {
+            name: p
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            sha256: output::file_sha256(p)?,
+        });
+    }
+    set.state = "complete".into();
+    set.write(dir)?;
+    Ok(files)
 }

@@ -51,6 +51,12 @@ pub struct Manifest {
     pub shard: Option<Shard>,
     /// Cases this run (or shard) has.
     pub cases: usize,
+    /// This run's id: new each time a run starts, is forced, or a merge
+    /// writes the folder (kept on resume). Derived outputs (plots, report,
+    /// sensitivity) record it, so that a reader can tell one made from an
+    /// earlier run of the folder. Absent in folders of raceway before it.
+    #[serde(default)]
+    pub run_id: Option<String>,
 }
 
 impl Manifest {
@@ -68,6 +74,7 @@ impl Manifest {
             git_commit: output::GIT_COMMIT.into(),
             shard,
             cases,
+            run_id: Some(new_run_id()),
         }
     }
 
@@ -170,6 +177,16 @@ impl Manifest {
         }
         d
     }
+}
+
+/// A new id for a run (a start, a `--force`, a merge, a calibration):
+/// the time in ns and the process id, in hex.
+pub fn new_run_id() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::SystemTime::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    format!("{nanos:x}-{:x}", std::process::id())
 }
 
 fn short(s: &str) -> &str {

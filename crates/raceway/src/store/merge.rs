@@ -16,7 +16,7 @@ use anyhow::{Context, Result, bail};
 use crate::store::assemble::{self, Assembled, check_coverage};
 use crate::store::manifest::{self, Manifest};
 use crate::store::output::LongTable;
-use crate::store::output::remove_if_exists;
+use crate::store::ownership;
 use crate::store::parts::Source;
 use crate::store::{results, summary};
 use crate::sweep::Sweep;
@@ -134,11 +134,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         .collect();
     have.sort_unstable();
     check_coverage(&have, &(0..sweep.case_count).collect::<Vec<_>>())?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let _lock = crate::store::lock::FolderLock::acquire(out)?;
-    crate::store::output::remove_stale_temporaries(out)?;
-    let existing =
-        Manifest::read(out).ok().flatten().is_some() || out.join("cases.parquet").exists();
+    // New, empty or a raceway results folder (checked before and under
+    // the lock); a folder this created and the merge left empty goes.
+    let _claim = ownership::claim(out, &ownership::RESULTS)?;
+    let existing = Manifest::read(out).ok().flatten().is_some();
     if existing && !force {
         bail!(
             "{} already holds results; raceway does not overwrite them: use --force, or another --out",
@@ -146,10 +145,15 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         );
     }
     if force {
-        for f in std::iter::once(manifest::MANIFEST).chain(manifest::FINAL_FILES) {
-            remove_if_exists(&out.join(f))?;
-        }
+        // What raceway wrote there, derived outputs included; nothing else.
+        ownership::remove_raceway_outputs(out)?;
     }
+    // The manifest first (running, with a new run id): it marks the folder
+    // as raceway's while the tables are assembled.
+    let mut manifest = Manifest::new(&sweep, &m0.sweep_text, None, sweep.case_count);
+    manifest.raceway_version = m0.raceway_version.clone();
+    manifest.git_commit = m0.git_commit.clone();
+    manifest.write(out)?;
 
     let sources: Vec<Source> = inputs.iter().map(|i| i.source.clone()).collect();
     let all: Vec<usize> = (0..sweep.case_count).collect();
@@ -186,9 +190,6 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         }
         s
     })?;
-    let mut manifest = Manifest::new(&sweep, &m0.sweep_text, None, sweep.case_count);
-    manifest.raceway_version = m0.raceway_version.clone();
-    manifest.git_commit = m0.git_commit.clone();
     manifest.state = "complete".into();
     manifest.write(out)?;
     Ok(Merged {

@@ -12,6 +12,9 @@
 //! - [`results`]: cases tables read back and checked against the schema
 //!   (diff, merge, resume); [`folder`]: a whole folder read back for
 //!   analysis ([`read`]).
+//! - [`ownership`]: what raceway owns on disk: the output folder claimed
+//!   (new, empty, or raceway's), what `--force` removes, which run a
+//!   derived output was made from.
 //!
 //! Imports: [`crate::sweep`] (what a folder holds follows from the sweep)
 //! and [`crate::text`]; never [`crate::run`], [`crate::analysis`] or
@@ -28,6 +31,7 @@ pub mod lock;
 pub mod manifest;
 pub mod merge;
 pub mod output;
+pub mod ownership;
 pub mod parts;
 pub mod results;
 pub mod summary;

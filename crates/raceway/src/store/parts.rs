@@ -9,7 +9,7 @@
 //! cases of its uncommitted part; when every case is committed, the parts
 //! are assembled into the final files ([`crate::store::assemble`]).
 
-use crate::store::lock::FolderLock;
+use crate::store::ownership::{self, Claim};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime};
@@ -19,19 +19,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::store::manifest::{FINAL_FILES, MANIFEST, Manifest};
 use crate::store::output::{
-    LongTable, Outcome, PendingFile, ResultsWriter, file_sha256, remove_if_exists,
-    remove_stale_temporaries, sync_dir,
+    LongTable, Outcome, PendingFile, ResultsWriter, file_sha256, remove_if_exists, sync_dir,
 };
 use crate::store::results;
 use crate::sweep::Sweep;
 use crate::sweep::shard::Shard;
 
 /// The folder of committed parts.
-pub const PARTS: &str = "parts";
+pub const PARTS: &str = ownership::PARTS_DIR;
 /// Cases per part (override with RACEWAY_PART_CASES).
 const PART_CASES: usize = 32;
 /// Where bad committed parts are moved on resume.
-pub const SET_ASIDE: &str = "set-aside";
+pub const SET_ASIDE: &str = ownership::SET_ASIDE_DIR;
 /// How a part's checksum record (file name → sha256, JSON) is named:
 /// `part-…{CHECKSUMS_SUFFIX}`, written just before its cases file.
 const CHECKSUMS_SUFFIX: &str = ".sha256.json";
@@ -76,9 +75,10 @@ pub struct Session {
     pub all: Vec<usize>,
     /// The folder already holds this run, finished.
     pub finished: bool,
-    /// This process's exclusive lock on the folder, held as long as the
-    /// session (see [`crate::store::lock`]).
-    pub lock: Option<FolderLock>,
+    /// This process's claim on the folder (its exclusive lock, see
+    /// [`crate::store::lock`], and the folders it created), held as long
+    /// as the session.
+    pub lock: Option<Claim>,
     /// The earlier invocations of this run (a resumed run's), oldest first.
     pub earlier: Vec<Invocation>,
     /// The committed parts found bad and set aside, with why.
@@ -98,8 +98,10 @@ pub struct Source {
 }
 
 impl Session {
-    /// Takes the folder's lock (another writer: an error, nothing touched),
-    /// then inspects `dir` and decides: start, resume, or refuse.
+    /// Claims the folder ([`ownership::claim`]: new, empty or a raceway
+    /// results folder; another writer: an error, nothing touched), then
+    /// inspects `dir` and decides: start, resume, or refuse. Refused after
+    /// the claim created the folder, it leaves no folder.
     pub fn open(
         sweep: &Sweep,
         text: &str,
@@ -108,12 +110,9 @@ impl Session {
         all: Vec<usize>,
         mode: Mode,
     ) -> Result<Session> {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("creating results folder {}", dir.display()))?;
-        let lock = FolderLock::acquire(dir)?;
-        remove_stale_temporaries(dir)?;
+        let claim = ownership::claim(dir, &ownership::RESULTS)?;
         let mut session = Session::open_locked(sweep, text, dir, shard, all, mode)?;
-        session.lock = Some(lock);
+        session.lock = Some(claim);
         Ok(session)
     }
 
@@ -137,21 +136,14 @@ impl Session {
         let finished_files = FINAL_FILES.iter().any(|f| dir.join(f).exists());
         let parts_dir = dir.join(PARTS);
         if mode == Mode::Force {
-            if old.is_some() || finished_files || parts_dir.exists() {
+            // Only what raceway wrote goes (derived outputs too); a file
+            // of the user's beside them stays.
+            if ownership::remove_raceway_outputs(dir)? {
                 say!(
-                    "raceway: --force: discarding the earlier run in {}",
+                    "raceway: --force: discarded the earlier run in {} (its results, parts, report, \
+                     sensitivity files and figures)",
                     dir.display()
                 );
-            }
-            for f in FINAL_FILES {
-                remove_if_exists(&dir.join(f))?;
-            }
-            remove_if_exists(&dir.join(MANIFEST))?;
-            for sub in [&parts_dir, &dir.join(SET_ASIDE)] {
-                if sub.exists() {
-                    std::fs::remove_dir_all(sub)
-                        .with_context(|| format!("removing {}", sub.display()))?;
-                }
             }
             return Session::start(dir, now, all);
         }
@@ -204,6 +196,11 @@ impl Session {
                 let m = if m.sweep_sha256 == now.sweep_sha256 {
                     m
                 } else {
+                    // The same run resumed: its id stays.
+                    let now = Manifest {
+                        run_id: m.run_id.clone(),
+                        ..now
+                    };
                     say!(
                         "raceway: the sweep file changed since the run started ({} then, {} now) but \
                          not its cases (only comments, layout, number forms or the description): resuming",
@@ -227,10 +224,12 @@ impl Session {
     }
 
     fn start(dir: &Path, manifest: Manifest, all: Vec<usize>) -> Result<Session> {
+        // The manifest first: it marks the folder as raceway's, so a kill
+        // never leaves an unmarked one (which the next run would refuse).
+        manifest.write(dir)?;
         let parts = dir.join(PARTS);
         std::fs::create_dir_all(&parts).with_context(|| format!("creating {}", parts.display()))?;
         sync_dir(dir)?;
-        manifest.write(dir)?;
         Ok(Session::empty(dir, manifest, all.clone(), all, false))
     }
 

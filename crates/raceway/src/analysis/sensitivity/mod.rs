@@ -107,6 +107,11 @@ pub struct Sensitivity {
     pub sweep_name: String,
     /// sha256 of the sweep file.
     pub sweep_sha256: String,
+    /// The run the indices were computed from (the results folder's
+    /// manifest `run_id`): a reader that finds another run's file knows it
+    /// is stale. Absent in files of raceway before run ids.
+    #[serde(default)]
+    pub run_id: Option<String>,
     /// `saltelli` or `morris`.
     pub method: String,
     /// The sample's settings (`summary.json`'s `sample`).
@@ -334,6 +339,7 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
     let sensitivity = Sensitivity {
         sweep_name: sweep.name.clone(),
         sweep_sha256: sweep.sha256.clone(),
+        run_id: Manifest::read(dir).ok().flatten().and_then(|m| m.run_id),
         method: sample.method.as_str().to_string(),
         design: sample.to_json(),
         parameters,

@@ -15,7 +15,7 @@ use arrow::datatypes::{DataType, Field, Schema};
 
 use crate::analysis::render::{BarChart, BarGroup, FIGURE_SIZE, render_bars_png};
 use crate::analysis::sensitivity::{FeatureIndices, Sensitivity};
-use crate::store::output;
+use crate::store::{output, ownership};
 use crate::sweep::Sweep;
 
 /// The JSON file's name.
@@ -127,7 +127,16 @@ pub fn figure_name(feature: &str) -> String {
     format!("sensitivity-{feature}.png")
 }
 
-/// Writes the files to `dir` (figures to `dir/plots`); returns them.
+/// A folder `raceway sensitivity --out` may write into: a results folder,
+/// or one that holds a sensitivity.json of raceway's.
+pub const SENSITIVITY_FOLDER: ownership::FolderKind = ownership::FolderKind {
+    what: "a raceway results or sensitivity folder",
+    is_ours: |dir| ownership::is_results_folder(dir) || matches!(read(dir), Ok(Some(_))),
+};
+
+/// Writes the files to `dir` (figures to `dir/plots`, recorded in its
+/// `plots.json`: figures there of another run are removed first, and said);
+/// returns them.
 pub fn write(dir: &Path, sweep: &Sweep, s: &Sensitivity) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     files.push(output::write_durably(dir, JSON_FILE, |f| {
@@ -140,9 +149,19 @@ pub fn write(dir: &Path, sweep: &Sweep, s: &Sensitivity) -> Result<Vec<PathBuf>>
         output::properties(sweep, "sensitivity", 65_536)?,
     )?);
     output::sync_dir(dir)?;
-    let plots = dir.join("plots");
+    let plots = dir.join(ownership::PLOTS_DIR);
+    ownership::check(&plots, &ownership::PLOTS)?;
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
+    let (mut record, removed) = ownership::PlotsRecord::open(&plots, s.run_id.as_deref())?;
+    if !removed.is_empty() {
+        say!(
+            "raceway sensitivity: removed {} of an earlier run from {} (its plots.json named them)",
+            crate::text::count(removed.len(), "figure", "figures"),
+            plots.display()
+        );
+    }
     for f in s.features.iter().filter(|f| f.note.is_none()) {
+        record.add(&plots, &figure_name(&f.feature))?;
         let png = render_bars_png(&chart(s, f), FIGURE_SIZE)?;
         files.push(output::write_durably(
             &plots,
