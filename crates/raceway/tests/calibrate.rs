@@ -400,7 +400,12 @@ fn assert_one_complete_set(dir: &Path) {
         .collect();
     assert_eq!(
         names,
-        ["calibration.json", "trace.parquet", "calibrated.toml", "calibration.png"]
+        [
+            "calibration.json",
+            "trace.parquet",
+            "calibrated.toml",
+            "calibration.png"
+        ]
     );
 }
 
@@ -509,7 +514,10 @@ fn a_second_writer_is_refused_while_a_calibration_or_a_run_holds_the_folder() {
         let o = raceway(dir, &args);
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains("c is in use by raceway (pid "), "{args:?}: {err}");
+        assert!(
+            err.contains("c is in use by raceway (pid "),
+            "{args:?}: {err}"
+        );
     }
     // Past its first evaluations (as the SIGINT test waits), then stopped.
     std::thread::sleep(std::time::Duration::from_millis(1500));
@@ -519,9 +527,17 @@ fn a_second_writer_is_refused_while_a_calibration_or_a_run_holds_the_folder() {
         .unwrap();
     assert!(st.success());
     let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_one_complete_set(&dir.join("c"));
-    assert_eq!(json_file(&dir.join("c/calibration.json"))["file"], "long.toml");
+    assert_eq!(
+        json_file(&dir.join("c/calibration.json"))["file"],
+        "long.toml"
+    );
     assert!(!dir.join("c/manifest.json").exists(), "no run's file in it");
 
     // A run holds a folder: a calibration into it is refused, and mixes
@@ -555,8 +571,18 @@ fn a_second_writer_is_refused_while_a_calibration_or_a_run_holds_the_folder() {
         "{err}"
     );
     let out = run.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    for f in ["calibration.json", "trace.parquet", "calibrated.toml", "calibration.png", "calibration-set.json"] {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "calibration.json",
+        "trace.parquet",
+        "calibrated.toml",
+        "calibration.png",
+        "calibration-set.json",
+    ] {
         assert!(!dir.join("r").join(f).exists(), "{f}");
     }
 }

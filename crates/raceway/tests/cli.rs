@@ -641,7 +641,11 @@ fn run_refuses_a_users_folder_and_leaves_it_untouched() {
         std::fs::write(proj.join(format!("f{i}.txt")), "x").unwrap();
     }
     let out = raceway(&proj, &["run", "small.toml", "--out", "."]);
-    assert!(stderr(&out).contains("(it holds f0.txt, f1.txt, f2.txt, f3.txt and 5 more)"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("(it holds f0.txt, f1.txt, f2.txt, f3.txt and 5 more)"),
+        "{}",
+        stderr(&out)
+    );
     // An empty folder, and one holding only a stale lock file, are taken.
     std::fs::create_dir_all(tmp.path().join("empty")).unwrap();
     std::fs::write(tmp.path().join("empty/.raceway.lock"), "pid 1").unwrap();
@@ -673,9 +677,18 @@ fn every_writing_command_refuses_a_users_folder() {
     let refusal = "proj is not empty and is not a raceway";
     for (args, what) in [
         (vec!["merge", "r", "--out", "proj"], "results folder"),
-        (vec!["merge", "r", "--out", "proj", "--force"], "results folder"),
-        (vec!["calibrate", "cal.toml", "--out", "proj"], "calibration folder"),
-        (vec!["sensitivity", "r", "--out", "proj"], "results or sensitivity folder"),
+        (
+            vec!["merge", "r", "--out", "proj", "--force"],
+            "results folder",
+        ),
+        (
+            vec!["calibrate", "cal.toml", "--out", "proj"],
+            "calibration folder",
+        ),
+        (
+            vec!["sensitivity", "r", "--out", "proj"],
+            "results or sensitivity folder",
+        ),
         (vec!["plot", "r", "--out", "proj"], "plots folder"),
     ] {
         let out = raceway(dir, &args);
@@ -690,15 +703,24 @@ fn every_writing_command_refuses_a_users_folder() {
     }
     // report --out over a user's file, or onto a folder.
     for (target, says) in [
-        ("proj/notes.txt", "proj/notes.txt exists and is not a report raceway wrote"),
-        ("proj", "proj is a folder: --out takes the report's file name"),
+        (
+            "proj/notes.txt",
+            "proj/notes.txt exists and is not a report raceway wrote",
+        ),
+        (
+            "proj",
+            "proj is a folder: --out takes the report's file name",
+        ),
     ] {
         let out = raceway(dir, &["report", "r", "--out", target]);
         let err = stderr(&out);
         assert_eq!(out.status.code(), Some(2), "{target}: {err}");
         assert!(err.contains(says), "{target}: {err}");
     }
-    assert_eq!(std::fs::read_to_string(proj.join("notes.txt")).unwrap(), "mine");
+    assert_eq!(
+        std::fs::read_to_string(proj.join("notes.txt")).unwrap(),
+        "mine"
+    );
     assert_eq!(files_in(&proj), ["notes.txt", "parts"]);
     // A report raceway wrote is replaced; a new file is written.
     for _ in 0..2 {
@@ -732,7 +754,9 @@ fn derived_outputs_and_users_files(dir: &Path, results: &str) {
     assert!(r.join("sensitivity.parquet").exists());
     assert!(r.join("plots/case-3-spectrum.png").exists());
     assert!(
-        files_in(&r.join("plots")).iter().any(|f| f.starts_with("sensitivity-")),
+        files_in(&r.join("plots"))
+            .iter()
+            .any(|f| f.starts_with("sensitivity-")),
         "{:?}",
         files_in(&r.join("plots"))
     );
@@ -745,10 +769,20 @@ fn derived_outputs_and_users_files(dir: &Path, results: &str) {
 fn only_the_new_run_and_the_users_files(r: &Path) {
     assert_eq!(
         files_in(r),
-        ["cases.parquet", "manifest.json", "notes.txt", "plots", "spectra.parquet", "summary.json"]
+        [
+            "cases.parquet",
+            "manifest.json",
+            "notes.txt",
+            "plots",
+            "spectra.parquet",
+            "summary.json"
+        ]
     );
     assert_eq!(files_in(&r.join("plots")), ["mine.png"]);
-    assert_eq!(std::fs::read_to_string(r.join("notes.txt")).unwrap(), "mine");
+    assert_eq!(
+        std::fs::read_to_string(r.join("notes.txt")).unwrap(),
+        "mine"
+    );
 }
 
 /// A Saltelli design of 2 inputs and 4 base points: 16 short cases.
@@ -771,7 +805,11 @@ fn force_removes_every_file_of_the_old_run_and_only_those() {
     derived_outputs_and_users_files(dir, "r");
     let out = raceway(dir, &["run", "small.toml", "--out", "r", "--force"]);
     assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stderr(&out).contains("--force: discarded the earlier run in r"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("--force: discarded the earlier run in r"),
+        "{}",
+        stderr(&out)
+    );
     only_the_new_run_and_the_users_files(&dir.join("r"));
 
     // merge --force likewise.
@@ -813,7 +851,10 @@ fn stale_derived_outputs_are_said_and_made_again() {
         "{err}"
     );
     let html = std::fs::read_to_string(dir.join("r/report.html")).unwrap();
-    assert!(!html.contains("from sensitivity.json, as"), "the stale file is not shown");
+    assert!(
+        !html.contains("from sensitivity.json, as"),
+        "the stale file is not shown"
+    );
     assert!(html.contains("computed for this report"));
 
     // Re-plot into one figures folder: no case figure of the old run stays.
@@ -826,11 +867,19 @@ fn stale_derived_outputs_are_said_and_made_again() {
     let out = raceway(dir, &["plot", "s", "--out", "figs"]);
     let err = stderr(&out);
     assert!(out.status.success(), "{err}");
-    assert!(err.contains("figs held the figures of another run"), "{err}");
+    assert!(
+        err.contains("figs held the figures of another run"),
+        "{err}"
+    );
     let left = files_in(&dir.join("figs"));
     assert!(
-        !left.iter().any(|f| f.starts_with("case-") && !f.starts_with("case-0-") && !f.starts_with("case-1-")),
+        !left.iter().any(|f| f.starts_with("case-")
+            && !f.starts_with("case-0-")
+            && !f.starts_with("case-1-")),
         "{left:?}"
     );
-    assert!(left.contains(&"case-1-spectrum.png".to_string()) && left.contains(&"mine.txt".to_string()), "{left:?}");
+    assert!(
+        left.contains(&"case-1-spectrum.png".to_string()) && left.contains(&"mine.txt".to_string()),
+        "{left:?}"
+    );
 }

@@ -767,7 +767,11 @@ fn a_failed_resume_into_a_new_path_leaves_no_folder() {
     write(dir, "k.toml", SWEEP);
     let o = raceway(dir, &["run", "k.toml", "--out", "new/r", "--resume"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("holds no partial run to resume"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("holds no partial run to resume"),
+        "{}",
+        stderr(&o)
+    );
     assert!(!dir.join("new").exists(), "{:?}", files_in(dir));
     std::fs::create_dir(dir.join("mine")).unwrap();
     let o = raceway(dir, &["run", "k.toml", "--out", "mine", "--resume"]);
@@ -786,7 +790,10 @@ fn a_stopped_run_leaves_a_marked_folder_that_resumes() {
     let o = raceway_env(
         dir,
         &["run", "k.toml", "--out", "r"],
-        &[("RACEWAY_PART_CASES", "4"), ("RACEWAY_FAIL_COMMIT_AFTER", "0")],
+        &[
+            ("RACEWAY_PART_CASES", "4"),
+            ("RACEWAY_FAIL_COMMIT_AFTER", "0"),
+        ],
     );
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let m: serde_json::Value =

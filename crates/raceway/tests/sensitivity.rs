@@ -311,7 +311,10 @@ speed_rpm = {{ min = 600, max = 1200 }}\n{SOLVER}"
     // Refused with --out a new path: the folder it created is removed.
     let o = raceway(dir, &["sensitivity", "l", "--out", "new/s"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(!dir.join("new").exists(), "a refused sensitivity leaves no folder");
+    assert!(
+        !dir.join("new").exists(),
+        "a refused sensitivity leaves no folder"
+    );
 
     for (sample, want) in [
         (

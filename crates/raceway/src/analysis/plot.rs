@@ -111,7 +111,10 @@ pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
     // plots/ of a results folder); a folder of another run's figures has
     // those removed first (the record names them), and it is said.
     let _claim = ownership::claim(&out, &ownership::PLOTS)?;
-    let run_id = Manifest::read(&opts.dir).ok().flatten().and_then(|m| m.run_id);
+    let run_id = Manifest::read(&opts.dir)
+        .ok()
+        .flatten()
+        .and_then(|m| m.run_id);
     let (record, removed) = PlotsRecord::open(&out, run_id.as_deref())?;
     let mut notes = Vec::new();
     if !removed.is_empty() {

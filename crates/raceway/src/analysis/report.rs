@@ -148,7 +148,9 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
             match computed {
                 Ok((a, _)) => (
                     a,
-                    format!("{stale}computed for this report with the defaults (<code>raceway sensitivity DIR</code> writes them as files, with other features and settings)"),
+                    format!(
+                        "{stale}computed for this report with the defaults (<code>raceway sensitivity DIR</code> writes them as files, with other features and settings)"
+                    ),
                 ),
                 // E.g. a design run times a grid: the report still goes out.
                 Err(e) => {

@@ -70,7 +70,13 @@ fn is_plots_folder(dir: &Path) -> bool {
     dir.file_name().is_some_and(|n| n == PLOTS_DIR)
         && dir
             .parent()
-            .map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p })
+            .map(|p| {
+                if p.as_os_str().is_empty() {
+                    Path::new(".")
+                } else {
+                    p
+                }
+            })
             .is_some_and(is_results_folder)
 }
 
@@ -524,7 +530,10 @@ mod tests {
             err.contains("is not empty and is not a raceway results folder (it holds a.txt, b.txt, c.txt, notes.txt and 1 more)"),
             "{err}"
         );
-        assert!(err.contains("give another --out (nothing was changed)"), "{err}");
+        assert!(
+            err.contains("give another --out (nothing was changed)"),
+            "{err}"
+        );
         assert!(!proj.join(LOCK_FILE).exists(), "refused before the lock");
     }
 
@@ -545,13 +554,19 @@ mod tests {
         let c = claim(&new, &RESULTS).unwrap();
         assert!(c.created() && new.join(LOCK_FILE).exists());
         drop(c);
-        assert!(!tmp.path().join("x").exists(), "every folder it created, removed");
+        assert!(
+            !tmp.path().join("x").exists(),
+            "every folder it created, removed"
+        );
 
         let kept = tmp.path().join("k");
         let c = claim(&kept, &RESULTS).unwrap();
         std::fs::write(kept.join("cases.parquet"), "x").unwrap();
         drop(c);
-        assert!(kept.join("cases.parquet").exists(), "a written folder stays");
+        assert!(
+            kept.join("cases.parquet").exists(),
+            "a written folder stays"
+        );
     }
 
     #[test]
@@ -637,10 +652,21 @@ mod tests {
 
     #[test]
     fn raceway_figure_names() {
-        for n in ["case-12-spectrum.png", "case-0-waveform.svg", "bifurcation.png", "sweep-kurtosis.svg", "sensitivity-rms_ms2.png"] {
+        for n in [
+            "case-12-spectrum.png",
+            "case-0-waveform.svg",
+            "bifurcation.png",
+            "sweep-kurtosis.svg",
+            "sensitivity-rms_ms2.png",
+        ] {
             assert!(raceway_figure_name(n), "{n}");
         }
-        for n in ["case-x-spectrum.png", "case-1-photo.png", "holiday.png", "bifurcation.jpg"] {
+        for n in [
+            "case-x-spectrum.png",
+            "case-1-photo.png",
+            "holiday.png",
+            "bifurcation.jpg",
+        ] {
             assert!(!raceway_figure_name(n), "{n}");
         }
     }
