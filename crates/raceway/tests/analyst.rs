@@ -241,6 +241,8 @@ fn plot_writes_every_figure_as_a_valid_non_blank_png() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     written.sort();
+    // And the record of the figures raceway wrote there (issue 23).
+    expect.push("plots.json".into());
     expect.sort();
     assert_eq!(written, expect);
 }
@@ -273,7 +275,8 @@ fn plot_where_selects_a_case_and_svg_has_its_elements() {
         [
             "case-14-envelope.svg",
             "case-14-spectrum.svg",
-            "case-14-waveform.svg"
+            "case-14-waveform.svg",
+            "plots.json"
         ]
     );
     let svg = std::fs::read_to_string(out_dir.join("case-14-spectrum.svg")).unwrap();
