@@ -481,3 +481,190 @@ fn figures_mark_the_lines_of_each_defect_location_and_the_report_names_it() {
         );
     }
 }
+
+mod common;
+
+/// Runs `raceway` with `args` in `dir`; its exit status and stderr.
+fn status_and_stderr(dir: &Path, args: &[&str]) -> (Option<i32>, String) {
+    let o = raceway(dir, args);
+    (o.status.code(), stderr(&o))
+}
+
+/// Every reader of a finished folder, as (name, arguments) for the folder
+/// `bad` (`clean` a whole copy, `sweep` its sweep file).
+fn readers<'a>(sweep: &'a str, clean: &'a str, bad: &'a str) -> Vec<(&'static str, Vec<&'a str>)> {
+    vec![
+        ("diff", vec!["diff", clean, bad]),
+        ("plot", vec!["plot", bad]),
+        ("report", vec!["report", bad]),
+        ("merge", vec!["merge", bad, "--out", "merged"]),
+        ("run", vec!["run", sweep, "--out", bad]),
+        ("sensitivity", vec!["sensitivity", bad, "--bootstrap", "20"]),
+    ]
+}
+
+#[test]
+fn a_flipped_byte_in_any_final_file_is_named_by_every_reader() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    common::write(dir, "design.toml", common::DESIGN);
+    let (code, err) = status_and_stderr(dir, &["run", "design.toml", "--out", "clean"]);
+    assert_eq!(code, Some(0), "{err}");
+    // The manifest records every final file.
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("clean/manifest.json")).unwrap()).unwrap();
+    for f in common::FINAL_FILES {
+        let record = &manifest["files"][f];
+        assert_eq!(
+            record["bytes"].as_u64(),
+            Some(std::fs::metadata(dir.join("clean").join(f)).unwrap().len()),
+            "{f}: {manifest}"
+        );
+        assert_eq!(record["xxh3_128"].as_str().map(str::len), Some(32), "{f}");
+    }
+    // Every reader takes the whole folder.
+    for (reader, args) in readers("design.toml", "clean", "clean") {
+        if reader == "diff" || reader == "merge" {
+            continue;
+        }
+        let (code, err) = status_and_stderr(dir, &args);
+        assert_eq!(code, Some(0), "{reader} of the whole folder: {err}");
+    }
+    for f in common::FINAL_FILES {
+        let bad = format!("bad-{f}");
+        common::copy_folder(&dir.join("clean"), &dir.join(&bad));
+        common::flip_middle_byte(&dir.join(&bad).join(f));
+        for (reader, args) in readers("design.toml", "clean", &bad) {
+            let (code, err) = status_and_stderr(dir, &args);
+            assert_eq!(code, Some(2), "{reader} with a byte of {f} flipped: {err}");
+            assert!(
+                err.contains(&format!("{bad}/{f} changed after the run (xxh3 recorded"))
+                    && err.contains("it is damaged; restore it")
+                    && err.contains("--force"),
+                "{reader} with a byte of {f} flipped: {err}"
+            );
+        }
+        assert!(!dir.join("merged").exists() || !dir.join("merged/cases.parquet").exists());
+    }
+}
+
+#[test]
+fn tables_of_another_sweep_are_refused_by_plot_report_and_merge() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    common::write(dir, "design.toml", common::DESIGN);
+    common::write(dir, "other.toml", common::OTHER_SWEEP);
+    for (sweep, out) in [("design.toml", "clean"), ("other.toml", "other")] {
+        let (code, err) = status_and_stderr(dir, &["run", sweep, "--out", out]);
+        assert_eq!(code, Some(0), "{err}");
+    }
+    for f in [
+        "cases.parquet",
+        "spectra.parquet",
+        "waveforms.parquet",
+        "poincare.parquet",
+    ] {
+        let mixed = format!("mixed-{f}");
+        common::copy_folder(&dir.join("clean"), &dir.join(&mixed));
+        std::fs::copy(dir.join("other").join(f), dir.join(&mixed).join(f)).unwrap();
+        let merged = format!("merged-{f}");
+        for args in [
+            vec!["plot", mixed.as_str()],
+            vec!["report", mixed.as_str()],
+            vec!["merge", mixed.as_str(), "--out", merged.as_str()],
+        ] {
+            let (code, err) = status_and_stderr(dir, &args);
+            assert_eq!(code, Some(2), "{args:?}: {err}");
+            assert!(
+                err.contains(&format!(
+                    "{mixed}/{f} belongs to another sweep (other, sha256"
+                )) && err.contains("than its folder's (sweep design"),
+                "{args:?}: {err}"
+            );
+        }
+        assert!(!dir.join(&merged).join("cases.parquet").exists());
+    }
+}
+
+#[test]
+fn a_table_rewritten_by_another_writer_is_read_with_a_note_unless_it_is_not_the_folders() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    common::write(dir, "design.toml", common::DESIGN);
+    let (code, err) = status_and_stderr(dir, &["run", "design.toml", "--out", "clean"]);
+    assert_eq!(code, Some(0), "{err}");
+    let sha = serde_json::from_slice::<serde_json::Value>(
+        &std::fs::read(dir.join("clean/manifest.json")).unwrap(),
+    )
+    .unwrap()["sweep_sha256"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    // Rewritten with the same rows by another writer, which drops
+    // raceway's metadata (cases) or keeps it (spectra).
+    common::copy_folder(&dir.join("clean"), &dir.join("rewritten"));
+    common::rewrite_parquet(
+        &dir.join("rewritten/cases.parquet"),
+        "parquet-cpp-arrow version 18.1.0",
+        None,
+        |b| b,
+    );
+    common::rewrite_parquet(
+        &dir.join("rewritten/spectra.parquet"),
+        "Polars",
+        Some(vec![("raceway.sweep_sha256", sha.as_str())]),
+        |b| b,
+    );
+    for args in [
+        vec!["diff", "clean", "rewritten"],
+        vec!["plot", "rewritten"],
+        vec!["report", "rewritten"],
+        vec!["sensitivity", "rewritten", "--bootstrap", "20"],
+    ] {
+        let (code, err) = status_and_stderr(dir, &args);
+        assert_eq!(code, Some(0), "{args:?}: {err}");
+        assert!(
+            err.contains(
+                "rewritten/cases.parquet was rewritten by parquet-cpp-arrow version 18.1.0 since \
+                 the run (its checksum is not the run's): read as a rewritten copy"
+            ) && err.contains("rewritten/spectra.parquet was rewritten by Polars"),
+            "{args:?}: {err}"
+        );
+    }
+    // A rewritten copy that names another sweep is refused.
+    common::copy_folder(&dir.join("clean"), &dir.join("foreign"));
+    common::rewrite_parquet(
+        &dir.join("foreign/spectra.parquet"),
+        "DuckDB version v1.1.3",
+        Some(vec![("raceway.sweep_sha256", &"0".repeat(64))]),
+        |b| b,
+    );
+    let (code, err) = status_and_stderr(dir, &["plot", "foreign"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("foreign/spectra.parquet belongs to another sweep (?, sha256 000000000000)"),
+        "{err}"
+    );
+    // A rewritten long table holding cases the folder does not have.
+    common::copy_folder(&dir.join("clean"), &dir.join("shifted"));
+    common::rewrite_parquet(&dir.join("shifted/spectra.parquet"), "Polars", None, |b| {
+        common::with_column(b, "case_id", |ids| {
+            let ids = ids.as_primitive::<Int64Type>();
+            std::sync::Arc::new(arrow::array::Int64Array::from_iter_values(
+                ids.values().iter().map(|id| id + 1000),
+            ))
+        })
+    });
+    for args in [
+        vec!["plot", "shifted"],
+        vec!["report", "shifted"],
+        vec!["merge", "shifted", "--out", "shifted-merged"],
+    ] {
+        let (code, err) = status_and_stderr(dir, &args);
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("shifted/spectra.parquet: holds spectra rows of case 1000, which"),
+            "{args:?}: {err}"
+        );
+    }
+}

@@ -756,3 +756,55 @@ fn the_summary_of_a_resumed_run_reports_the_whole_run() {
         committed_first
     );
 }
+
+#[test]
+fn run_on_a_finished_folder_with_a_file_missing_or_truncated_is_an_error_naming_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "design.toml", DESIGN);
+    let o = raceway(dir, &["run", "design.toml", "--out", "done"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Whole: the same command has nothing to do; --resume has nothing to resume.
+    let o = raceway(dir, &["run", "design.toml", "--out", "done"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).contains("nothing to do"), "{}", stderr(&o));
+    let o = raceway(dir, &["run", "design.toml", "--out", "done", "--resume"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--resume: done holds the finished run of this sweep (16 cases): there is nothing to resume"),
+        "{}",
+        stderr(&o)
+    );
+    for broken in ["deleted", "truncated"] {
+        copy_folder(&dir.join("done"), &dir.join(broken));
+        let cases = dir.join(broken).join("cases.parquet");
+        if broken == "deleted" {
+            std::fs::remove_file(&cases).unwrap();
+        } else {
+            let bytes = std::fs::read(&cases).unwrap();
+            std::fs::write(&cases, &bytes[..bytes.len() - 100]).unwrap();
+        }
+        for extra in [None, Some("--resume")] {
+            let mut args = vec!["run", "design.toml", "--out", broken];
+            args.extend(extra);
+            let o = raceway(dir, &args);
+            let err = stderr(&o);
+            assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+            assert!(!err.contains("nothing to do"), "{args:?}: {err}");
+            let named = if broken == "deleted" {
+                format!("{broken}/cases.parquet is missing: the run wrote it")
+            } else {
+                format!("{broken}/cases.parquet changed after the run (xxh3 recorded")
+            };
+            assert!(
+                err.contains(&named) && err.contains("--force"),
+                "{args:?}: {err}"
+            );
+        }
+        // --force runs it again, whole.
+        let o = raceway(dir, &["run", "design.toml", "--out", broken, "--force"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = raceway(dir, &["diff", "done", broken]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    }
+}

@@ -207,3 +207,124 @@ fn shard_auto_errors_are_clear() {
         "nothing is written on a shard error"
     );
 }
+
+/// Runs `raceway` with `args` in `dir`, with `env`; its exit status and stderr.
+fn code_and_stderr(
+    dir: &std::path::Path,
+    args: &[&str],
+    env: &[(&str, &str)],
+) -> (Option<i32>, String) {
+    let o = raceway_env(dir, args, env);
+    (o.status.code(), stderr(&o))
+}
+
+#[test]
+fn merge_refuses_a_shard_whose_spectra_come_from_another_sweep() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "design.toml", DESIGN);
+    write(dir, "other.toml", OTHER_SWEEP);
+    for args in [
+        ["run", "design.toml", "--shard", "0/2", "--out", "s0"],
+        ["run", "design.toml", "--shard", "1/2", "--out", "s1"],
+        ["run", "other.toml", "--shard", "0/1", "--out", "other"],
+    ] {
+        let (code, err) = code_and_stderr(dir, &args, &[]);
+        assert_eq!(code, Some(0), "{args:?}: {err}");
+    }
+    std::fs::copy(
+        dir.join("other/spectra.parquet"),
+        dir.join("s1/spectra.parquet"),
+    )
+    .unwrap();
+    let (code, err) = code_and_stderr(dir, &["merge", "s0", "s1", "--out", "merged"], &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("s1/spectra.parquet belongs to another sweep (other, sha256")
+            && err.contains("put back the file this run wrote"),
+        "{err}"
+    );
+    assert!(!dir.join("merged/cases.parquet").exists());
+}
+
+#[test]
+fn a_merge_stopped_before_its_manifest_is_refused_by_every_reader_and_done_again() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "design.toml", DESIGN);
+    for args in [
+        vec!["run", "design.toml", "--out", "clean"],
+        vec!["run", "design.toml", "--shard", "0/2", "--out", "s0"],
+        vec!["run", "design.toml", "--shard", "1/2", "--out", "s1"],
+    ] {
+        let (code, err) = code_and_stderr(dir, &args, &[]);
+        assert_eq!(code, Some(0), "{args:?}: {err}");
+    }
+    let merge = ["merge", "s0", "s1", "--out", "merged"];
+    let (code, err) = code_and_stderr(dir, &merge, &[("RACEWAY_FAIL_MERGE_BEFORE_COMMIT", "1")]);
+    assert_eq!(code, Some(2), "{err}");
+    // Every final file is there, but the manifest says the merge is not done.
+    for f in FINAL_FILES {
+        assert!(dir.join("merged").join(f).exists(), "{f}");
+    }
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("merged/manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["state"], "merging", "{manifest}");
+    for args in [
+        vec!["diff", "clean", "merged"],
+        vec!["plot", "merged"],
+        vec!["report", "merged"],
+        vec!["merge", "merged", "--out", "again"],
+        vec!["sensitivity", "merged", "--bootstrap", "20"],
+        vec!["run", "design.toml", "--out", "merged"],
+    ] {
+        let (code, err) = code_and_stderr(dir, &args, &[]);
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("merged holds an unfinished merge of sweep design")
+                && err.contains("run the same merge again, `raceway merge s0 s1 --out merged`"),
+            "{args:?}: {err}"
+        );
+    }
+    // The same merge again completes it, without --force.
+    let (code, err) = code_and_stderr(dir, &merge, &[]);
+    assert_eq!(code, Some(0), "{err}");
+    let (code, err) = code_and_stderr(dir, &["diff", "clean", "merged"], &[]);
+    assert_eq!(code, Some(0), "{err}");
+    let (code, err) = code_and_stderr(dir, &["sensitivity", "merged", "--bootstrap", "20"], &[]);
+    assert_eq!(code, Some(0), "{err}");
+    // A complete merged folder is not overwritten without --force.
+    let (code, err) = code_and_stderr(dir, &merge, &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("already holds results"), "{err}");
+}
+
+#[test]
+fn a_merge_of_one_folder_refuses_a_parameter_that_is_not_a_number() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "design.toml", DESIGN);
+    let (code, err) = code_and_stderr(dir, &["run", "design.toml", "--out", "edited"], &[]);
+    assert_eq!(code, Some(0), "{err}");
+    // An analyst's tool wrote a NaN into case 3's speed.
+    rewrite_parquet(&dir.join("edited/cases.parquet"), "pandas", None, |b| {
+        with_column(b, "speed_rpm", |speeds| {
+            let speeds =
+                arrow::array::AsArray::as_primitive::<arrow::datatypes::Float64Type>(speeds);
+            std::sync::Arc::new(arrow::array::Float64Array::from_iter_values(
+                speeds
+                    .values()
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &v)| if i == 3 { f64::NAN } else { v }),
+            ))
+        })
+    });
+    let (code, err) = code_and_stderr(dir, &["merge", "edited", "--out", "merged"], &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("edited/cases.parquet: case 3 has speed_rpm = NaN: a parameter is always a finite number"),
+        "{err}"
+    );
+    assert!(!dir.join("merged/cases.parquet").exists());
+}

@@ -255,7 +255,7 @@ struct Side {
 
 fn side(path: &Path) -> Result<Side> {
     if path.is_dir() {
-        crate::store::manifest::Manifest::require_complete(path)?;
+        crate::store::integrity::check_folder(path)?;
     }
     let path = results::cases_path(path);
     let cases = results::read_cases(&path)?;

@@ -311,7 +311,8 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         )
     })?;
     let mut manifest = session.manifest.clone();
-    manifest.state = "complete".into();
+    manifest.state = crate::store::manifest::COMPLETE.into();
+    manifest.files = assembled.records.clone();
     manifest.write(dir)?;
     let parts = dir.join(parts::PARTS);
     std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;

@@ -13,6 +13,7 @@ use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReader;
 use raceway_core::FEATURE_COLUMNS;
 
+use crate::store::integrity::FileRecord;
 use crate::store::output::{
     self, FeatureRange, FinishedTables, LongTable, PendingFile, remove_if_exists, sync_dir,
 };
@@ -131,11 +132,48 @@ impl SpectraStream {
     }
 }
 
+impl SpectraStream {
+    /// Fails when rows are left once the source's last case is taken: a
+    /// long table holding a case its cases file does not (`ids`) is not
+    /// that folder's.
+    fn require_exhausted(&mut self, ids: &[i64]) -> Result<()> {
+        // Every case of the source is taken: load what follows, if anything
+        // (no row has an id below i64::MIN, so nothing is taken).
+        self.take(i64::MIN, &mut Vec::new())?;
+        let left = match &self.batch {
+            Some(b) if self.offset < b.num_rows() => b.slice(self.offset, 1),
+            _ => return Ok(()),
+        };
+        if left.num_rows() == 0 {
+            return Ok(());
+        }
+        let id = results::case_ids(&self.path, &left)?
+            .first()
+            .copied()
+            .unwrap_or(-1);
+        bail!(
+            "{}: holds {} rows of case {id}, which is not one of its folder's cases ({}): it is \
+             not this folder's {} file; put back the one its run wrote, or run that shard again",
+            self.path.display(),
+            self.table.name(),
+            id_ranges(&{
+                let mut sorted = ids.to_vec();
+                sorted.sort_unstable();
+                sorted
+            }),
+            self.table.name()
+        )
+    }
+}
+
 /// What [`assemble`] wrote.
 #[derive(Debug)]
 pub struct Assembled {
     /// Final files.
     pub files: Vec<PathBuf>,
+    /// Each final file's length and xxh3-128 by name, for
+    /// [`crate::store::manifest::Manifest::files`].
+    pub records: BTreeMap<String, FileRecord>,
     /// Cases written.
     pub total: usize,
     /// Failed cases.
@@ -299,10 +337,26 @@ pub fn assemble(
         .context("writing summary.json")?;
     f.sync_all().context("writing summary.json")?;
     drop(f);
+    // Each file's length and checksum, from the file as written (for the
+    // manifest that commits the folder: see `store::integrity`).
+    let mut records = BTreeMap::new();
+    let mut record = |name: &str, pending: &PendingFile| -> Result<()> {
+        records.insert(
+            name.to_string(),
+            FileRecord::of(pending.temporary_path())
+                .with_context(|| format!("checksumming {name}"))?,
+        );
+        Ok(())
+    };
+    record("cases.parquet", &finished.cases)?;
+    record("summary.json", &summary_file)?;
     let mut files = Vec::new();
     for t in LongTable::ALL {
         match finished.take(t) {
-            Some(s) => files.push(s.commit()?),
+            Some(s) => {
+                record(t.file(), &s)?;
+                files.push(s.commit()?);
+            }
             None => remove_if_exists(&dir.join(t.file()))?,
         }
     }
@@ -311,6 +365,7 @@ pub fn assemble(
     sync_dir(dir)?;
     Ok(Assembled {
         files,
+        records,
         total: order.len(),
         failed: finished.failed,
     })
@@ -357,8 +412,10 @@ fn write_long(
             .iter()
             .map(RecordBatch::num_rows)
             .sum::<usize>();
-        if last[si] == Some(id) {
-            open.remove(&si);
+        if last[si] == Some(id)
+            && let Some(mut done) = open.remove(&si)
+        {
+            done.require_exhausted(&sources[si].ids)?;
         }
         if buf_rows >= 65_536 {
             let b = arrow::compute::concat_batches(&schema, &buf)?;

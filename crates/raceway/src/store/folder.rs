@@ -9,6 +9,7 @@ use anyhow::{Context, Result, bail};
 use arrow::array::{Array, AsArray, RecordBatch};
 use arrow::datatypes::{DataType, Float64Type, Int64Type};
 
+use crate::store::integrity;
 use crate::store::output::LongTable;
 use crate::store::results;
 use crate::sweep::keys::{self, KEYS};
@@ -58,9 +59,11 @@ fn num_column(batch: &RecordBatch, name: &str) -> Option<Vec<Option<f64>>> {
 }
 
 impl Results {
-    /// Reads `dir/cases.parquet` and `dir/summary.json`.
+    /// Reads `dir/cases.parquet` and `dir/summary.json`, once the folder
+    /// is found finished and whole ([`integrity::check_folder`]: every final
+    /// file of its sweep and as its run wrote it).
     pub fn read(dir: &Path) -> Result<Results> {
-        crate::store::manifest::Manifest::require_complete(dir)?;
+        integrity::check_folder(dir)?;
         let cases = dir.join("cases.parquet");
         if !cases.exists() {
             bail!(
@@ -298,14 +301,34 @@ pub struct CaseSpectrum {
     pub env_amp_ms2sq: Vec<f64>,
 }
 
-/// Reads a long table (`case_id` + numeric columns) grouped by case.
-fn read_long(
-    path: &Path,
-    table: LongTable,
-    cols: &[&str],
-) -> Result<HashMap<usize, Vec<Vec<f64>>>> {
+/// Reads the long table `table` of the folder `dir` (`case_id` + numeric
+/// columns) grouped by case, once the folder is checked
+/// ([`integrity::check_folder`], done once per process); a row of a case
+/// the folder's `cases.parquet` does not hold is refused.
+fn read_long(dir: &Path, table: LongTable, cols: &[&str]) -> Result<HashMap<usize, Vec<Vec<f64>>>> {
+    integrity::check_folder(dir)?;
+    let path = &dir.join(table.file());
     let batch = results::read_long_table(path, table)?;
     let ids = num_column(&batch, "case_id").context("no case_id column")?;
+    let cases_path = dir.join("cases.parquet");
+    let folder_ids: std::collections::BTreeSet<i64> =
+        results::case_id_column(&cases_path)?.into_iter().collect();
+    if let Some(foreign) = ids
+        .iter()
+        .flatten()
+        .map(|&id| id as i64)
+        .find(|id| !folder_ids.contains(id))
+    {
+        bail!(
+            "{}: holds {} rows of case {foreign}, which {} does not have: it is not this \
+             folder's {} file; put back the one its run wrote, or run the sweep again into this \
+             folder with --force",
+            path.display(),
+            table.name(),
+            cases_path.display(),
+            table.name()
+        );
+    }
     let data: Vec<Vec<Option<f64>>> = cols
         .iter()
         .map(|c| {
@@ -331,7 +354,7 @@ pub fn read_spectra(dir: &Path) -> Result<Option<HashMap<usize, CaseSpectrum>>> 
         return Ok(None);
     }
     let long = read_long(
-        &path,
+        dir,
         LongTable::Spectra,
         &["freq_hz", "amp_ms2", "env_amp_ms2sq"],
     )?;
@@ -363,7 +386,7 @@ pub fn read_waveforms(dir: &Path) -> Result<Option<Waveforms>> {
     if !path.exists() {
         return Ok(None);
     }
-    let long = read_long(&path, LongTable::Waveforms, &["t_s", "accel_y_ms2"])?;
+    let long = read_long(dir, LongTable::Waveforms, &["t_s", "accel_y_ms2"])?;
     Ok(Some(
         long.into_iter()
             .map(|(id, mut v)| {
@@ -381,7 +404,7 @@ pub fn read_sections(dir: &Path) -> Result<Option<HashMap<usize, Vec<f64>>>> {
     if !path.exists() {
         return Ok(None);
     }
-    let long = read_long(&path, LongTable::Poincare, &["y_um"])?;
+    let long = read_long(dir, LongTable::Poincare, &["y_um"])?;
     Ok(Some(
         long.into_iter()
             .map(|(id, mut v)| (id, v.pop().unwrap_or_default()))

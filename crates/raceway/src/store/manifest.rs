@@ -1,12 +1,15 @@
 //! The results folder's layout and its `manifest.json`: which sweep (its
-//! hash and text), which raceway (version and git commit), which shard, and
-//! whether the run is complete.
+//! hash and text), which raceway (version and git commit), which shard,
+//! whether the run is complete, and (once it is) each final file's length
+//! and checksum ([`Manifest::files`], verified by [`crate::store::integrity`]).
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
+use crate::store::integrity::FileRecord;
 use crate::store::output::{self, PendingFile, sync_dir};
 use crate::sweep::Sweep;
 use crate::sweep::shard::Shard;
@@ -22,12 +25,21 @@ pub const FINAL_FILES: [&str; 5] = [
     "summary.json",
 ];
 
+/// [`Manifest::state`] of a finished run or merge.
+pub const COMPLETE: &str = "complete";
+/// [`Manifest::state`] while a run is running (or was stopped).
+pub const RUNNING: &str = "running";
+/// [`Manifest::state`] while `raceway merge` writes the final files (or
+/// after it was stopped before it finished): written before the first
+/// final file, replaced by the complete manifest after the last.
+pub const MERGING: &str = "merging";
+
 /// `manifest.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
     /// Layout version of the results folder.
     pub format: u32,
-    /// "running" or "complete".
+    /// [`RUNNING`], [`MERGING`] or [`COMPLETE`].
     pub state: String,
     /// The sweep's name.
     pub sweep_name: String,
@@ -51,6 +63,16 @@ pub struct Manifest {
     pub shard: Option<Shard>,
     /// Cases this run (or shard) has.
     pub cases: usize,
+    /// Each final file's length and xxh3-128 (file name → record), written
+    /// with the complete manifest once the final files are; empty while
+    /// running, and in folders of raceway before issue 23 (then only the
+    /// sweep named in each Parquet file is checked).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub files: BTreeMap<String, FileRecord>,
+    /// The folders a merge reads (in its [`MERGING`] manifest, so that an
+    /// unfinished merge can say how to run it again).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub merged_from: Vec<String>,
 }
 
 impl Manifest {
@@ -68,14 +90,40 @@ impl Manifest {
             git_commit: output::GIT_COMMIT.into(),
             shard,
             cases,
+            files: BTreeMap::new(),
+            merged_from: Vec::new(),
         }
     }
 
-    /// Refuses a folder whose run is not finished (its manifest says
-    /// `running`): the readers (diff, plot, report) see only whole runs.
+    /// The error for a merge into `dir` that did not finish (its manifest
+    /// `m` says [`MERGING`]), with the command that finishes it.
+    pub fn unfinished_merge(&self, dir: &Path) -> anyhow::Error {
+        let inputs = if self.merged_from.is_empty() {
+            "SHARD_DIR...".to_string()
+        } else {
+            self.merged_from.join(" ")
+        };
+        anyhow::anyhow!(
+            "{} holds an unfinished merge of sweep {} (raceway merge stopped before it wrote \
+             the complete manifest; its files are not to be trusted): run the same merge again, \
+             `raceway merge {inputs} --out {}`",
+            dir.display(),
+            self.sweep_name,
+            dir.display()
+        )
+    }
+
+    /// Refuses a folder whose run or merge is not finished (its manifest
+    /// says [`RUNNING`] or [`MERGING`]): the readers (diff, plot, report,
+    /// sensitivity, merge) see only whole runs.
     pub fn require_complete(dir: &Path) -> Result<()> {
         if let Ok(Some(m)) = Manifest::read(dir)
-            && m.state != "complete"
+            && m.state == MERGING
+        {
+            return Err(m.unfinished_merge(dir));
+        }
+        if let Ok(Some(m)) = Manifest::read(dir)
+            && m.state != COMPLETE
         {
             anyhow::bail!(
                 "{} holds an unfinished run of sweep {} ({} cases): finish it first with \

@@ -4,7 +4,12 @@
 //! Checks: every folder is a finished raceway run (a complete manifest)
 //! of the same sweep file (sha256) by the same raceway (version and git
 //! commit), and the folders together hold every case of the sweep exactly
-//! once (missing and duplicated case_ids are named). The merged folder is
+//! once (missing and duplicated case_ids are named); every input file is
+//! verified ([`integrity::verify_folder`]: of this sweep, as its run wrote
+//! it or rewritten by another writer) and every parameter is a finite
+//! number. The manifest commits the merged folder: a [`manifest::MERGING`]
+//! one is written before the first final file and the complete one, with
+//! the files' checksums, after the last. The merged folder is
 //! assembled like a single run's (rows in case_id order, values copied), with
 //! a summary whose counts and wall time add up the shards'.
 
@@ -18,8 +23,9 @@ use crate::store::manifest::{self, Manifest};
 use crate::store::output::LongTable;
 use crate::store::output::remove_if_exists;
 use crate::store::parts::Source;
-use crate::store::{results, summary};
+use crate::store::{integrity, results, summary};
 use crate::sweep::Sweep;
+use crate::sweep::keys::KEYS;
 
 struct Input {
     dir: PathBuf,
@@ -41,7 +47,10 @@ fn read_manifest(dir: &Path) -> Result<Manifest> {
 
 fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
     let manifest = read_manifest(dir)?;
-    if manifest.state != "complete" {
+    if manifest.state == manifest::MERGING {
+        return Err(manifest.unfinished_merge(dir));
+    }
+    if manifest.state != manifest::COMPLETE {
         bail!(
             "{} holds an unfinished run ({}): finish it first with `raceway run ... --resume` on that folder",
             dir.display(),
@@ -50,9 +59,13 @@ fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
                 .map_or("the whole sweep".into(), |s| format!("shard {s}"))
         );
     }
+    // Every file as the shard's run wrote it (or rewritten by another
+    // writer), of this sweep.
+    integrity::verify_folder(dir, &manifest)?;
     let summary = results::read_summary(dir)?;
     let cases_path = dir.join("cases.parquet");
     let cases = results::read_cases(&cases_path)?;
+    require_finite_keys(&cases_path, &cases)?;
     if let Some(sha) = cases.file.kv.get("raceway.sweep_sha256")
         && sha != &manifest.sweep_sha256
     {
@@ -78,6 +91,45 @@ fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
         manifest,
         summary,
     })
+}
+
+/// Refuses a cases table with a parameter that is not a finite number
+/// (NaN, ±inf: raceway never writes one, and cases are matched and merged
+/// by their parameters), naming the case and the column.
+fn require_finite_keys(path: &Path, cases: &results::Cases) -> Result<()> {
+    for key in KEYS {
+        let Some(results::Col::F64(values)) = results::column(&cases.file.batch, key.name) else {
+            continue;
+        };
+        if let Some((row, v)) = values
+            .iter()
+            .enumerate()
+            .find_map(|(row, v)| v.filter(|x| !x.is_finite()).map(|x| (row, x)))
+        {
+            bail!(
+                "{}: case {} has {} = {v}: a parameter is always a finite number in a run's \
+                 results, so the file was altered; put back the cases.parquet its run wrote, \
+                 or run that folder's sweep again",
+                path.display(),
+                cases.ids.get(row).copied().unwrap_or(-1),
+                key.name
+            );
+        }
+    }
+    Ok(())
+}
+
+/// RACEWAY_FAIL_MERGE_BEFORE_COMMIT=1 (testing only): `merge` fails after
+/// writing every final file, before its complete manifest, as a kill there
+/// would leave the folder.
+fn merge_fault_injection() -> Result<()> {
+    if std::env::var_os("RACEWAY_FAIL_MERGE_BEFORE_COMMIT").is_some_and(|v| v == "1") {
+        bail!(
+            "stopped before the complete manifest was written \
+             [injected by RACEWAY_FAIL_MERGE_BEFORE_COMMIT]"
+        );
+    }
+    Ok(())
 }
 
 /// What [`merge`] wrote.
@@ -137,19 +189,34 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let _lock = crate::store::lock::FolderLock::acquire(out)?;
     crate::store::output::remove_stale_temporaries(out)?;
-    let existing =
-        Manifest::read(out).ok().flatten().is_some() || out.join("cases.parquet").exists();
-    if existing && !force {
+    let mut merging = Manifest::new(&sweep, &m0.sweep_text, None, sweep.case_count);
+    merging.raceway_version = m0.raceway_version.clone();
+    merging.git_commit = m0.git_commit.clone();
+    merging.state = manifest::MERGING.into();
+    merging.merged_from = dirs.iter().map(|d| d.display().to_string()).collect();
+    let there = Manifest::read(out).ok().flatten();
+    // The same merge stopped before it finished: done again, no --force.
+    let unfinished_same_merge = there
+        .as_ref()
+        .is_some_and(|m| m.state == manifest::MERGING && m.differences(&merging).is_empty());
+    let existing = there.is_some() || out.join("cases.parquet").exists();
+    if existing && !force && !unfinished_same_merge {
         bail!(
             "{} already holds results; raceway does not overwrite them: use --force, or another --out",
             out.display()
         );
     }
-    if force {
+    if force || unfinished_same_merge {
         for f in std::iter::once(manifest::MANIFEST).chain(manifest::FINAL_FILES) {
             remove_if_exists(&out.join(f))?;
         }
     }
+    // The manifest is the commit: first the folder is marked raceway's and
+    // unfinished, then the final files are written, then the complete
+    // manifest with their checksums; a merge killed anywhere leaves either
+    // no final file or a folder every reader refuses until the same merge
+    // is run again.
+    merging.write(out)?;
 
     let sources: Vec<Source> = inputs.iter().map(|i| i.source.clone()).collect();
     let all: Vec<usize> = (0..sweep.case_count).collect();
@@ -186,10 +253,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         }
         s
     })?;
-    let mut manifest = Manifest::new(&sweep, &m0.sweep_text, None, sweep.case_count);
-    manifest.raceway_version = m0.raceway_version.clone();
-    manifest.git_commit = m0.git_commit.clone();
-    manifest.state = "complete".into();
+    merge_fault_injection()?;
+    let mut manifest = merging;
+    manifest.state = manifest::COMPLETE.into();
+    manifest.merged_from = Vec::new();
+    manifest.files = assembled.records.clone();
     manifest.write(out)?;
     Ok(Merged {
         shards: inputs.len(),

@@ -9,6 +9,8 @@
 //!   [`manifest`]: `manifest.json` and the folder's final file names.
 //! - [`assemble`]: the final files from the parts (or from shard folders);
 //!   [`summary`]: `summary.json`; [`merge`]: shard folders into one.
+//! - [`integrity`]: every final file checked against the manifest (its
+//!   sweep, its length and checksum) before a reader trusts it.
 //! - [`results`]: cases tables read back and checked against the schema
 //!   (diff, merge, resume); [`folder`]: a whole folder read back for
 //!   analysis ([`read`]).
@@ -24,6 +26,7 @@ use anyhow::Result;
 
 pub mod assemble;
 pub mod folder;
+pub mod integrity;
 pub mod lock;
 pub mod manifest;
 pub mod merge;

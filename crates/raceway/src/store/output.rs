@@ -227,10 +227,13 @@ fn unit_field(name: &str, data_type: DataType, nullable: bool, unit: &str) -> Fi
     }
 }
 
-/// Writer properties of a raceway table (zstd, row groups, metadata).
+/// Writer properties of a raceway table (zstd, row groups, metadata, and
+/// raceway as the footer's `created_by`: a file another writer rewrote
+/// names that writer instead, see [`crate::store::integrity`]).
 pub fn properties(sweep: &Sweep, table: &str, row_group_rows: usize) -> Result<WriterProperties> {
     let kv = |k: &str, v: &str| KeyValue::new(format!("raceway.{k}"), v.to_string());
     Ok(WriterProperties::builder()
+        .set_created_by(crate::store::integrity::created_by())
         .set_compression(Compression::ZSTD(ZstdLevel::try_new(3)?))
         .set_max_row_group_row_count(Some(row_group_rows))
         .set_key_value_metadata(Some(vec![

@@ -164,8 +164,29 @@ impl Session {
             std::fs::remove_dir_all(&parts_dir)
                 .with_context(|| format!("removing {}", parts_dir.display()))?;
         }
+        if let Some(m) = &old
+            && m.state == crate::store::manifest::MERGING
+        {
+            return Err(m.unfinished_merge(dir));
+        }
         match old {
             Some(m) if m.state == "complete" && m.differences(&now).is_empty() => {
+                // "Nothing to do" only for a folder whose files are all
+                // there and as the run wrote them.
+                crate::store::integrity::verify_folder(dir, &m).with_context(|| {
+                    format!(
+                        "{} holds the finished run of this sweep, but not whole",
+                        dir.display()
+                    )
+                })?;
+                if mode == Mode::Resume {
+                    bail!(
+                        "--resume: {} holds the finished run of this sweep ({} cases): there is \
+                         nothing to resume (its files are whole; --force runs it again)",
+                        dir.display(),
+                        m.cases
+                    );
+                }
                 say!(
                     "raceway: {} already holds the finished run of this sweep ({} cases); nothing to do \
                      (it is not overwritten; --force runs it again)",

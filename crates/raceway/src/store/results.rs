@@ -339,6 +339,33 @@ pub fn case_ids(path: &Path, batch: &RecordBatch) -> Result<Vec<i64>> {
     Ok(ids.values().to_vec())
 }
 
+/// The `case_id` column alone of the cases table at `path` (the other
+/// columns are not decoded), for checking a long table's cases.
+pub fn case_id_column(path: &Path) -> Result<Vec<i64>> {
+    guard_reader(path, || {
+        let builder = open_parquet(path)?;
+        let mask = parquet::arrow::ProjectionMask::columns(
+            builder.parquet_schema(),
+            std::iter::once("case_id"),
+        );
+        let reader = builder
+            .with_projection(mask)
+            .build()
+            .map_err(|e| parquet_error(path, &e, true))?;
+        let mut ids = Vec::new();
+        for b in reader {
+            let b = b.map_err(|e| arrow_error(path, &e))?;
+            let column = b
+                .column_by_name("case_id")
+                .with_context(|| format!("{}: no case_id column", path.display()))?;
+            let column = arrow::compute::cast(column, &DataType::Int64)
+                .with_context(|| format!("{}: case_id is not an integer", path.display()))?;
+            ids.extend(column.as_primitive::<Int64Type>().iter().flatten());
+        }
+        Ok(ids)
+    })
+}
+
 /// A checked cases table.
 #[derive(Debug)]
 pub struct Cases {

@@ -136,3 +136,96 @@ impl Rng {
         (self.next() >> 11) as f64 / (1u64 << 53) as f64
     }
 }
+
+/// A tiny Saltelli design (N = 4 base points × (2 + 2) = 16 short cases)
+/// writing every long table: every reader takes it (diff, plot, report,
+/// merge, run, sensitivity), for the integrity tests.
+pub const DESIGN: &str = "name = \"design\"\n[model]\ndefect_amplitude_um = 10\n\
+[sample]\nmethod = \"saltelli\"\nn = 4\nspeed_rpm = { min = 600, max = 1200 }\n\
+load_n = { min = 500, max = 1500 }\n\
+[solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\nrecord_s = 0.05\n\
+sample_rate_hz = 5000\noversample = 4\n\
+[output]\nspectra = true\nspectra_max_hz = 500\nwaveforms = true\npoincare = true\n";
+
+/// Another sweep (its own sha256) with every long table: its files are
+/// foreign in a folder of [`DESIGN`].
+pub const OTHER_SWEEP: &str = "name = \"other\"\n[model]\ndefect_amplitude_um = 10\n\
+[grid]\nspeed_rpm = [600, 900, 1200]\n\
+[solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\nrecord_s = 0.05\n\
+sample_rate_hz = 5000\noversample = 4\n\
+[output]\nspectra = true\nspectra_max_hz = 500\nwaveforms = true\npoincare = true\n";
+
+/// The final files of a folder of [`DESIGN`].
+pub const FINAL_FILES: [&str; 5] = [
+    "cases.parquet",
+    "spectra.parquet",
+    "waveforms.parquet",
+    "poincare.parquet",
+    "summary.json",
+];
+
+/// Copies the files (not the subfolders) of `from` into a new folder `to`.
+pub fn copy_folder(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_file() {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
+/// Flips the low bit of the byte in the middle of the file at `path`.
+pub fn flip_middle_byte(path: &Path) {
+    let mut bytes = std::fs::read(path).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 1;
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// Rewrites the Parquet file at `path` as another writer would: the rows
+/// through `change`, the footer's `created_by` set to `created_by`, and its
+/// key-value metadata replaced by `metadata` (a dataframe library may keep
+/// raceway's or drop it).
+pub fn rewrite_parquet(
+    path: &Path,
+    created_by: &str,
+    metadata: Option<Vec<(&str, &str)>>,
+    change: impl FnOnce(RecordBatch) -> RecordBatch,
+) {
+    use parquet::arrow::ArrowWriter;
+    use parquet::file::metadata::KeyValue;
+    use parquet::file::properties::WriterProperties;
+    let batch = change(read(path));
+    let schema = std::sync::Arc::new(
+        batch
+            .schema()
+            .as_ref()
+            .clone()
+            .with_metadata(std::collections::HashMap::new()),
+    );
+    let batch = RecordBatch::try_new(schema.clone(), batch.columns().to_vec()).unwrap();
+    let props = WriterProperties::builder()
+        .set_created_by(created_by.to_string())
+        .set_key_value_metadata(metadata.map(|kvs| {
+            kvs.into_iter()
+                .map(|(k, v)| KeyValue::new(k.to_string(), v.to_string()))
+                .collect()
+        }))
+        .build();
+    let mut w = ArrowWriter::try_new(File::create(path).unwrap(), schema, Some(props)).unwrap();
+    w.write(&batch).unwrap();
+    w.close().unwrap();
+}
+
+/// `batch` with column `name` replaced by `f` of it.
+pub fn with_column(
+    batch: RecordBatch,
+    name: &str,
+    f: impl FnOnce(&arrow::array::ArrayRef) -> arrow::array::ArrayRef,
+) -> RecordBatch {
+    let i = batch.schema().index_of(name).unwrap();
+    let mut columns = batch.columns().to_vec();
+    columns[i] = f(&columns[i]);
+    RecordBatch::try_new(batch.schema(), columns).unwrap()
+}
