@@ -27,7 +27,7 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::store::lock::{FolderLock, LOCK_FILE};
-use crate::store::manifest::{FINAL_FILES, MANIFEST, Manifest};
+use crate::store::manifest::{FINAL_FILES, Manifest};
 use crate::store::output::{self, PendingFile, TEMP_SUFFIX, remove_if_exists};
 
 /// Entries named in a refusal before "and N more".
@@ -374,13 +374,17 @@ fn remove_figures(plots: &Path) -> Result<usize> {
 }
 
 /// `--force`: removes from the results folder `dir` everything raceway
-/// wrote there (the final files, the manifest, `parts/`, `set-aside/`, a
-/// raceway `report.html`, `sensitivity.json` and `.parquet`, the figures
-/// of `plots/`) and nothing else. Call it holding the folder's [`Claim`].
-/// Returns whether anything was removed.
+/// wrote there but its manifest (the final files, `parts/`, `set-aside/`,
+/// a raceway `report.html`, `sensitivity.json` and `.parquet`, the figures
+/// of `plots/`) and nothing else. Call it holding the folder's [`Claim`],
+/// after replacing the manifest with the new run's (not complete): the
+/// folder stays marked raceway's and unfinished throughout, so a kill in
+/// the middle leaves neither an unmarked folder (which the next command
+/// would refuse as not raceway's) nor a `complete` manifest over missing
+/// files. Returns whether anything was removed.
 pub fn remove_raceway_outputs(dir: &Path) -> Result<bool> {
     let mut removed = false;
-    for f in FINAL_FILES.iter().chain(&DERIVED_FILES).chain([&MANIFEST]) {
+    for f in FINAL_FILES.iter().chain(&DERIVED_FILES) {
         let p = dir.join(f);
         if p.is_file() {
             remove_if_exists(&p)?;
@@ -582,7 +586,11 @@ mod tests {
     fn force_removes_only_what_raceway_wrote() {
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path();
-        for f in FINAL_FILES.iter().chain(&DERIVED_FILES).chain([&MANIFEST]) {
+        for f in FINAL_FILES
+            .iter()
+            .chain(&DERIVED_FILES)
+            .chain([&crate::store::manifest::MANIFEST])
+        {
             std::fs::write(dir.join(f), "x").unwrap();
         }
         std::fs::write(
@@ -610,7 +618,8 @@ mod tests {
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
         left.sort();
-        assert_eq!(left, ["notes.txt", "plots"]);
+        // The manifest stays: the caller has replaced it with the new run's.
+        assert_eq!(left, ["manifest.json", "notes.txt", "plots"]);
         let plots_left: Vec<String> = std::fs::read_dir(&plots)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
