@@ -140,8 +140,8 @@ impl Session {
             // of the user's beside them stays.
             if ownership::remove_raceway_outputs(dir)? {
                 say!(
-                    "raceway: --force: discarded the earlier run in {} (its results, parts, report, \
-                     sensitivity files and figures)",
+                    "raceway: --force: discarded the earlier run in {} (what raceway wrote there; \
+                     any other file stays)",
                     dir.display()
                 );
             }
