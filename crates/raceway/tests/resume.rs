@@ -72,7 +72,15 @@ fn sigkill_at_random_points_then_resume_gives_the_clean_run() {
         );
     }
     if !finished {
-        let o = raceway(dir, &["run", "k.toml", "--out", "r", "--resume"]);
+        // Killed after its complete manifest (before exiting), the run is
+        // finished: --resume would then be an error (nothing to resume).
+        let complete = std::fs::read_to_string(dir.join("r/manifest.json"))
+            .is_ok_and(|t| t.contains("\"state\": \"complete\""));
+        let mut args = vec!["run", "k.toml", "--out", "r"];
+        if !complete {
+            args.push("--resume");
+        }
+        let o = raceway(dir, &args);
         assert!(o.status.success(), "{}", stderr(&o));
     }
     assert!(kills >= 2, "only {kills} kill(s) hit a running process");
