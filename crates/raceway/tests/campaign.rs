@@ -36,16 +36,16 @@ use arrow::array::RecordBatch;
 use common::{Rng, bin};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
-/// 16 short cases: a Saltelli design (N = 4, two parameters), so that
+/// 32 short cases: a Saltelli design (N = 8, two parameters), so that
 /// `raceway sensitivity` applies too; spectra on.
 const SWEEP: &str = "name = \"camp\"\n[model]\ndefect_amplitude_um = 10\n\
-[sample]\nmethod = \"saltelli\"\nn = 4\nspeed_rpm = { min = 600, max = 1200 }\n\
+[sample]\nmethod = \"saltelli\"\nn = 8\nspeed_rpm = { min = 600, max = 1200 }\n\
 load_n = { min = 500, max = 1500 }\n\
 [solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\nrecord_s = 0.03\n\
 sample_rate_hz = 5000\noversample = 4\n[output]\nspectra = true\nspectra_max_hz = 500\n";
 const SWEEP_FILE: &str = "small.toml";
 /// Cases per part: several parts per run, so kills land between commits.
-const PART_CASES: &str = "4";
+const PART_CASES: &str = "8";
 const TIMEOUT: Duration = Duration::from_secs(30);
 const DEFAULT_TRIALS: usize = 240;
 const DEFAULT_BUDGET: Duration = Duration::from_secs(150);
@@ -206,56 +206,68 @@ fn execute(root: &Path, logs: &Path, specs: &[Spec]) -> Vec<Done> {
         }
     }
     events.sort_by_key(|&(t, i, k)| (t, k, i));
+    let mut events = events.into_iter().peekable();
     let t0 = Instant::now();
     let mut running: Vec<Option<Running>> = specs.iter().map(|_| None).collect();
-    for (at, i, is_kill) in events {
-        let due = t0 + Duration::from_millis(at);
-        if let Some(wait) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        }
-        if is_kill {
-            let r = running[i].as_mut().unwrap();
-            if r.child.try_wait().unwrap().is_none() {
-                let sig = specs[i].kill.unwrap().1;
-                signal_group(r.child.id(), sig);
-                r.sent = Some(sig);
+    let mut ends: Vec<Option<(End, f64)>> = specs.iter().map(|_| None).collect();
+    // One loop: the events when they are due, and every process polled in
+    // turn, so that each one's end is seen when it happens.
+    while events.peek().is_some() || ends.iter().any(Option::is_none) {
+        while let Some(&(at, i, is_kill)) = events.peek() {
+            if t0.elapsed() < Duration::from_millis(at) {
+                break;
             }
-        } else {
-            let log = logs.join(format!("{i}.stderr"));
-            running[i] = Some(Running {
-                child: spawn(root, &log, &specs[i].args),
-                started: Instant::now(),
-                sent: None,
-                log,
-            });
+            events.next();
+            if is_kill {
+                let r = running[i].as_mut().unwrap();
+                if ends[i].is_none() && r.child.try_wait().unwrap().is_none() {
+                    let sig = specs[i].kill.unwrap().1;
+                    signal_group(r.child.id(), sig);
+                    r.sent = Some(sig);
+                }
+            } else {
+                let log = logs.join(format!("{i}.stderr"));
+                running[i] = Some(Running {
+                    child: spawn(root, &log, &specs[i].args),
+                    started: Instant::now(),
+                    sent: None,
+                    log,
+                });
+            }
         }
+        for (r, end) in running.iter_mut().zip(ends.iter_mut()) {
+            let Some(r) = r.as_mut() else { continue };
+            if end.is_some() {
+                continue;
+            }
+            if let Some(st) = r.child.try_wait().unwrap() {
+                let e = match (st.code(), st.signal()) {
+                    (Some(c), _) => End::Code(c),
+                    (None, Some(s)) => End::Signal(s),
+                    _ => End::Code(-1),
+                };
+                *end = Some((e, r.started.elapsed().as_secs_f64()));
+            } else if r.started.elapsed() > TIMEOUT {
+                signal_group(r.child.id(), Sig::Kill);
+                let _ = r.child.wait();
+                *end = Some((End::Hung, r.started.elapsed().as_secs_f64()));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
     }
     running
         .into_iter()
         .zip(specs)
-        .map(|(r, spec)| {
-            let mut r = r.unwrap();
-            let end = loop {
-                if let Some(st) = r.child.try_wait().unwrap() {
-                    break match (st.code(), st.signal()) {
-                        (Some(c), _) => End::Code(c),
-                        (None, Some(s)) => End::Signal(s),
-                        _ => End::Code(-1),
-                    };
-                }
-                if r.started.elapsed() > TIMEOUT {
-                    signal_group(r.child.id(), Sig::Kill);
-                    let _ = r.child.wait();
-                    break End::Hung;
-                }
-                std::thread::sleep(Duration::from_millis(3));
-            };
+        .zip(ends)
+        .map(|((r, spec), end)| {
+            let r = r.unwrap();
+            let (end, secs) = end.unwrap();
             Done {
                 spec: spec.clone(),
                 end,
                 sent: r.sent,
                 stderr: std::fs::read_to_string(&r.log).unwrap_or_default(),
-                secs: r.started.elapsed().as_secs_f64(),
+                secs,
             }
         })
         .collect()
@@ -395,6 +407,10 @@ struct Campaign {
     root_entries: Vec<String>,
     refs: BTreeMap<&'static str, Reference>,
     trial: usize,
+    /// How far into a trial its events fall: about a clean run's time
+    /// here, 50 to 300 ms.
+    horizon_ms: u64,
+    verbose: bool,
     lane_user_file: BTreeMap<&'static str, Tree>,
 }
 
@@ -411,6 +427,15 @@ impl Campaign {
         }
         eprintln!("VIOLATION {key}: {text}");
         self.violations.push((key.to_string(), text));
+    }
+
+    fn log(&self, done: &[Done]) {
+        if self.verbose {
+            eprintln!("trial {}:", self.trial);
+            for d in done {
+                eprintln!("  {}", d.describe());
+            }
+        }
     }
 
     fn reference(&self, name: &str) -> &Reference {
@@ -488,6 +513,7 @@ impl Campaign {
                             "already holds results",
                             "holds an unfinished run",
                             "holds the results of an earlier run",
+                            "is not a raceway results folder",
                         ]
                         .iter()
                         .any(|m| err.contains(m))
@@ -542,53 +568,56 @@ impl Campaign {
         }
     }
 
-    /// (a) for one folder after its trial: complete and equal, or refused
-    /// by the readers and completed by the plain command. `recover` is that
-    /// command with `{OUT}` for the folder. Returns whether it held.
-    fn check_folder(
-        &mut self,
-        lane: &str,
-        reference: &str,
-        recover: &[String],
-        done: &[Done],
-    ) -> bool {
+    /// (a) for one folder after its trial: complete (its manifest says so)
+    /// and equal to the clean run, or clearly incomplete: refused by the
+    /// readers and completed by the plain command. `recover` is that
+    /// command with `{OUT}` for the folder.
+    fn check_folder(&mut self, lane: &str, reference: &str, recover: &[String], done: &[Done]) {
         let dir = self.root.join(lane);
         let state = manifest_state(&dir);
         if state.as_deref() == Some("complete") {
-            let ok = self.check_complete(lane, reference, done, "");
-            if ok {
-                self.counts.complete += 1;
-                if dir.join("parts").exists()
-                    || common::files_in(&dir)
-                        .iter()
-                        .any(|f| f.ends_with(".partial"))
-                {
-                    self.counts.complete_with_leftovers += 1;
+            match self.whole(lane, reference) {
+                Ok(()) => {
+                    self.counts.complete += 1;
+                    if dir.join("parts").exists()
+                        || common::files_in(&dir)
+                            .iter()
+                            .any(|f| f.ends_with(".partial"))
+                    {
+                        self.counts.complete_with_leftovers += 1;
+                    }
+                    return;
                 }
+                Err(why) => self.violation(
+                    "(a) the manifest says complete but the folder is not the clean run",
+                    format!("{lane}: {why}"),
+                    done,
+                ),
             }
-            return ok;
         }
         if dir.exists() {
             self.counts.incomplete += 1;
         } else {
             self.counts.absent += 1;
         }
-        // Clearly incomplete: the readers refuse it, saying why.
-        let mut ok = true;
-        let reference_dir = reference.to_string();
+        let files = listing(&dir);
+        // Clearly incomplete: the readers refuse it (diff: 2, not
+        // comparable; plot: nonzero), saying why.
         for args in [
-            strings(&["diff", &reference_dir, lane]),
+            strings(&["diff", reference, lane]),
             strings(&["plot", lane, "--case", "0"]),
         ] {
             let d = once(&self.root, &self.logs, &args);
-            let refused = matches!(d.end, End::Code(c) if c != 0) && !d.stderr.trim().is_empty();
+            let refused = match d.end {
+                End::Code(c) if args[0] == "diff" => c == 2,
+                End::Code(c) => c != 0,
+                _ => false,
+            } && !d.stderr.trim().is_empty();
             if !refused {
-                ok = false;
-                let listing = listing(&dir);
                 self.violation(
                     "(a) a reader accepted an incomplete folder",
                     format!(
-                        "{lane} (manifest state {state:?}; files {listing}): `{}` gave {:?} {}",
+                        "{lane} (manifest state {state:?}; files {files}): `{}` gave {:?} {}",
                         d.spec.line(),
                         d.end,
                         d.stderr.trim()
@@ -598,7 +627,7 @@ impl Campaign {
             }
         }
         // The plain command completes it: on a copy (the original stays
-        // partial for the next trial) or in place.
+        // as it is for the next trial) or in place.
         let target = if dir.exists() && self.rng.chance(0.7) {
             let copy = self.root.join("recover");
             let _ = std::fs::remove_dir_all(&copy);
@@ -617,66 +646,54 @@ impl Campaign {
             .iter()
             .map(|a| a.replace("{OUT}", &target))
             .collect();
-        let listing_before = listing(&self.root.join(&target));
         let d = once(&self.root, &self.logs, &args);
-        if d.end != End::Code(0) {
-            ok = false;
+        let result = if d.end == End::Code(0) {
+            self.whole(&target, reference)
+        } else {
+            Err(format!("it gave {:?}: {}", d.end, d.stderr.trim()))
+        };
+        if let Err(why) = result {
             self.violation(
                 "(a) the plain command again does not complete an incomplete folder",
                 format!(
-                    "{lane} (manifest state {state:?}; files {listing_before}): `{}` gave {:?}: {}",
-                    d.spec.line(),
-                    d.end,
-                    d.stderr.trim()
+                    "{lane} (manifest state {state:?}; files {files}): `{}`: {why}",
+                    d.spec.line()
                 ),
                 done,
             );
-        } else if !self.check_complete(
-            &target,
-            reference,
-            done,
-            &format!(" after `{}`", d.spec.line()),
-        ) {
-            ok = false;
         }
         let _ = std::fs::remove_dir_all(self.root.join("recover"));
-        ok
     }
 
-    fn check_complete(&mut self, lane: &str, reference: &str, done: &[Done], after: &str) -> bool {
+    /// Whether `lane` is a finished run equal to the clean one: its
+    /// manifest says complete, `raceway diff REF DIR` exits 0, and the
+    /// values of cases.parquet and spectra.parquet are the clean run's.
+    fn whole(&mut self, lane: &str, reference: &str) -> Result<(), String> {
         let dir = self.root.join(lane);
-        if manifest_state(&dir).as_deref() != Some("complete") {
-            self.violation(
-                "(a) not complete after the plain command",
-                format!("{lane}{after}: manifest state {:?}", manifest_state(&dir)),
-                done,
-            );
-            return false;
+        let state = manifest_state(&dir);
+        if state.as_deref() != Some("complete") {
+            return Err(format!("manifest state {state:?}"));
         }
         let d = once(&self.root, &self.logs, &strings(&["diff", reference, lane]));
-        let same = self.reference(reference).values.clone();
         let vals = values(&dir);
-        let equal = vals.as_ref().is_ok_and(|v| *v == same);
-        if d.end != End::Code(0) || !equal {
-            let why = match &vals {
+        let equal = vals
+            .as_ref()
+            .is_ok_and(|v| *v == self.reference(reference).values);
+        if d.end == End::Code(0) && equal {
+            return Ok(());
+        }
+        Err(format!(
+            "files {}: `{}` gave {:?} {}; {}",
+            listing(&dir),
+            d.spec.line(),
+            d.end,
+            d.stderr.trim(),
+            match &vals {
                 Err(e) => e.clone(),
                 Ok(_) if !equal => "the values differ from the clean run's".into(),
-                Ok(_) => String::new(),
-            };
-            self.violation(
-                "(a) a complete folder differs from the clean run",
-                format!(
-                    "{lane}{after} (files {}): `{}` gave {:?} {}; {why}",
-                    listing(&dir),
-                    d.spec.line(),
-                    d.end,
-                    d.stderr.trim()
-                ),
-                done,
-            );
-            return false;
-        }
-        true
+                Ok(_) => "the values are the clean run's".into(),
+            }
+        ))
     }
 
     /// A user's file in a raceway folder: added once the lane holds a
@@ -717,20 +734,25 @@ impl Campaign {
                 Spec {
                     kind: Kind::Reader,
                     args,
-                    start_ms: self.rng.below(300),
-                    kill: self
-                        .rng
-                        .chance(0.25)
-                        .then(|| (self.rng.below(200), Sig::draw(&mut self.rng))),
+                    start_ms: self.rng.below(self.horizon_ms),
+                    kill: self.rng.chance(0.25).then(|| {
+                        (
+                            self.rng.below(self.horizon_ms * 2 / 3),
+                            Sig::draw(&mut self.rng),
+                        )
+                    }),
                 }
             })
             .collect()
     }
 
     fn kill(&mut self, p: f64) -> Option<(u64, Sig)> {
-        self.rng
-            .chance(p)
-            .then(|| (self.rng.below(301), Sig::draw(&mut self.rng)))
+        self.rng.chance(p).then(|| {
+            (
+                self.rng.below(self.horizon_ms + 1),
+                Sig::draw(&mut self.rng),
+            )
+        })
     }
 
     fn run_args(&mut self, out: &str, shard: Option<&str>, partial: bool) -> Vec<String> {
@@ -773,6 +795,7 @@ impl Campaign {
         reference: &str,
         recover: &[String],
     ) {
+        self.log(done);
         let before = self.violations.len();
         self.check_processes(done, false);
         self.check_folder(lane, reference, recover, done);
@@ -810,7 +833,7 @@ impl Campaign {
             specs.push(Spec {
                 kind,
                 args,
-                start_ms: self.rng.below(200),
+                start_ms: self.rng.below(self.horizon_ms * 2 / 3),
                 kill: self.kill(0.5),
             });
         }
@@ -859,7 +882,7 @@ impl Campaign {
             specs.push(Spec {
                 kind,
                 args,
-                start_ms: self.rng.below(200),
+                start_ms: self.rng.below(self.horizon_ms * 2 / 3),
                 kill: self.kill(0.5),
             });
         }
@@ -918,7 +941,7 @@ impl Campaign {
             specs.push(Spec {
                 kind: Kind::Run,
                 args,
-                start_ms: self.rng.below(200),
+                start_ms: self.rng.below(self.horizon_ms * 2 / 3),
                 kill: self.kill(0.5),
             });
         }
@@ -958,6 +981,7 @@ impl Campaign {
         };
         let d = once(&self.root, &self.logs, &args);
         let done = [d];
+        self.log(&done);
         self.check_processes(&done, true);
         let changes = tree_changes(&before, &tree(&dir));
         let refused = done[0].end == End::Code(2);
@@ -1044,6 +1068,7 @@ fn runs_merges_and_readers_raced_and_killed_leave_whole_or_clearly_incomplete_fo
 
     // The clean runs, once.
     let mut refs = BTreeMap::new();
+    let mut t_run = Duration::ZERO;
     for (name, shard) in [
         ("ref", None),
         ("ref-s0", Some("0/2")),
@@ -1055,6 +1080,9 @@ fn runs_merges_and_readers_raced_and_killed_leave_whole_or_clearly_incomplete_fo
         }
         let d = once(&root, &logs, &args);
         assert_eq!(d.end, End::Code(0), "{}", d.describe());
+        if shard.is_none() {
+            t_run = Duration::from_secs_f64(d.secs);
+        }
         let values = values(&root.join(name)).unwrap();
         assert!(values.0.num_rows() > 0 && values.1.num_rows() > 0);
         refs.insert(name, Reference { values });
@@ -1064,6 +1092,7 @@ fn runs_merges_and_readers_raced_and_killed_leave_whole_or_clearly_incomplete_fo
         refs["ref"].values.0.num_rows()
     );
     let t_refs = t_start.elapsed();
+    let horizon_ms = (t_run.as_millis() as u64 * 13 / 10).clamp(50, 300);
     // A user's file in the merged shards and the reference (raceway folders
     // only read), and sentinels beside the folders.
     for dir in ["ref", "ref-s0", "ref-s1"] {
@@ -1095,8 +1124,10 @@ fn runs_merges_and_readers_raced_and_killed_leave_whole_or_clearly_incomplete_fo
         .and_then(|s| s.parse::<usize>().ok());
     let trials = trials_given.unwrap_or(DEFAULT_TRIALS);
     eprintln!(
-        "campaign: seed {seed} (replay: RACEWAY_CAMPAIGN_SEED={seed}), {trials} trials; references in {:.1} s",
-        t_refs.as_secs_f64()
+        "campaign: seed {seed} (replay: RACEWAY_CAMPAIGN_SEED={seed}), {trials} trials; references in {:.1} s \
+         (a clean run {:.0} ms: events within {horizon_ms} ms)",
+        t_refs.as_secs_f64(),
+        t_run.as_secs_f64() * 1e3
     );
     let mut c = Campaign {
         root: root.clone(),
@@ -1126,6 +1157,8 @@ fn runs_merges_and_readers_raced_and_killed_leave_whole_or_clearly_incomplete_fo
         .collect(),
         refs,
         trial: 0,
+        horizon_ms,
+        verbose: std::env::var_os("RACEWAY_CAMPAIGN_VERBOSE").is_some(),
         lane_user_file: BTreeMap::new(),
     };
     let t_campaign = Instant::now();
