@@ -19,9 +19,12 @@
 //!   exit says why, and a writer's exit 2 is a documented refusal;
 //! - (d) no process hangs (30 s each).
 //!
-//! `RACEWAY_CAMPAIGN_SEED=N` replays a campaign (the seed is printed), and
+//! `RACEWAY_CAMPAIGN_SEED=N` replays a campaign's schedule (the seed is
+//! printed: the same scenarios, commands, start and kill times; where a
+//! kill lands in a process still depends on the machine),
 //! `RACEWAY_CAMPAIGN_TRIALS=N` sets the number of trials (default 240, cut
-//! short after 150 s unless the count is given).
+//! short after 150 s unless the count is given) and
+//! `RACEWAY_CAMPAIGN_VERBOSE=1` prints every trial's processes.
 
 mod common;
 
@@ -397,7 +400,10 @@ struct Counts {
 struct Campaign {
     root: PathBuf,
     logs: PathBuf,
+    /// The schedule's draws (the same for a seed whatever the outcomes).
     rng: Rng,
+    /// The checks' own draws (made only for some outcomes).
+    check_rng: Rng,
     seed: u64,
     counts: Counts,
     violations: Vec<(String, String)>,
@@ -628,7 +634,7 @@ impl Campaign {
         }
         // The plain command completes it: on a copy (the original stays
         // as it is for the next trial) or in place.
-        let target = if dir.exists() && self.rng.chance(0.7) {
+        let target = if dir.exists() && self.check_rng.chance(0.7) {
             let copy = self.root.join("recover");
             let _ = std::fs::remove_dir_all(&copy);
             let st = Command::new("cp")
@@ -700,9 +706,10 @@ impl Campaign {
     /// finished run, and guarded from then on.
     fn maybe_add_user_file(&mut self, lane: &'static str) {
         let dir = self.root.join(lane);
-        if manifest_state(&dir).as_deref() == Some("complete")
+        // Drawn first: the schedule's draws do not depend on outcomes.
+        if self.rng.chance(0.5)
+            && manifest_state(&dir).as_deref() == Some("complete")
             && !dir.join(USER_FILE).exists()
-            && self.rng.chance(0.5)
         {
             std::fs::write(dir.join(USER_FILE), "the rig's notes, not raceway's\n").unwrap();
             self.lane_user_file.insert(lane, user_file_tree(&dir));
@@ -1133,6 +1140,7 @@ fn runs_merges_and_readers_raced_and_killed_leave_whole_or_clearly_incomplete_fo
         root: root.clone(),
         logs: logs.clone(),
         rng: Rng(seed),
+        check_rng: Rng(seed ^ 0x5eed_c4ec_0000_0001),
         seed,
         counts: Counts::default(),
         violations: Vec::new(),
