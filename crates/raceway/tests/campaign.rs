@@ -416,6 +416,8 @@ struct Campaign {
     /// How far into a trial its events fall: about a clean run's time
     /// here, 50 to 300 ms.
     horizon_ms: u64,
+    /// The same for a merge (shorter: it copies, it computes nothing).
+    merge_horizon_ms: u64,
     verbose: bool,
     lane_user_file: BTreeMap<&'static str, Tree>,
 }
@@ -753,13 +755,16 @@ impl Campaign {
             .collect()
     }
 
-    fn kill(&mut self, p: f64) -> Option<(u64, Sig)> {
-        self.rng.chance(p).then(|| {
-            (
-                self.rng.below(self.horizon_ms + 1),
-                Sig::draw(&mut self.rng),
-            )
-        })
+    /// A signal for a writer of `kind`, within its command's time.
+    fn kill(&mut self, p: f64, kind: Kind) -> Option<(u64, Sig)> {
+        let horizon = if kind == Kind::Merge {
+            self.merge_horizon_ms
+        } else {
+            self.horizon_ms
+        };
+        self.rng
+            .chance(p)
+            .then(|| (self.rng.below(horizon + 1), Sig::draw(&mut self.rng)))
     }
 
     fn run_args(&mut self, out: &str, shard: Option<&str>, partial: bool) -> Vec<String> {
@@ -826,7 +831,7 @@ impl Campaign {
             kind: Kind::Run,
             args: self.run_args(LANE, None, partial),
             start_ms: 0,
-            kill: self.kill(0.65),
+            kill: self.kill(0.65, Kind::Run),
         }];
         if self.rng.chance(0.3) {
             let (kind, args) = if self.rng.chance(0.7) {
@@ -841,7 +846,7 @@ impl Campaign {
                 kind,
                 args,
                 start_ms: self.rng.below(self.horizon_ms * 2 / 3),
-                kill: self.kill(0.5),
+                kill: self.kill(0.5, kind),
             });
         }
         specs.extend(self.readers(LANE, "ref", true));
@@ -876,7 +881,7 @@ impl Campaign {
             kind: Kind::Merge,
             args: first.clone(),
             start_ms: 0,
-            kill: self.kill(0.65),
+            kill: self.kill(0.65, Kind::Merge),
         }];
         if self.rng.chance(0.3) {
             let (kind, args) = if self.rng.chance(0.7) {
@@ -890,7 +895,7 @@ impl Campaign {
                 kind,
                 args,
                 start_ms: self.rng.below(self.horizon_ms * 2 / 3),
-                kill: self.kill(0.5),
+                kill: self.kill(0.5, kind),
             });
         }
         specs.extend(self.readers(LANE, "ref", true));
@@ -941,7 +946,7 @@ impl Campaign {
             kind: Kind::Run,
             args: self.run_args(lane, Some(shard), partial),
             start_ms: 0,
-            kill: self.kill(0.7),
+            kill: self.kill(0.7, Kind::Run),
         }];
         if self.rng.chance(0.25) {
             let args = self.run_args(lane, Some(shard), partial);
@@ -949,7 +954,7 @@ impl Campaign {
                 kind: Kind::Run,
                 args,
                 start_ms: self.rng.below(self.horizon_ms * 2 / 3),
-                kill: self.kill(0.5),
+                kill: self.kill(0.5, Kind::Run),
             });
         }
         specs.extend(self.readers(lane, reference, false));
@@ -1100,6 +1105,14 @@ fn runs_merges_and_readers_raced_and_killed_leave_whole_or_clearly_incomplete_fo
     );
     let t_refs = t_start.elapsed();
     let horizon_ms = (t_run.as_millis() as u64 * 13 / 10).clamp(50, 300);
+    // A clean merge, timed: the merge lane starts with it.
+    let d = once(
+        &root,
+        &logs,
+        &strings(&["merge", "ref-s0", "ref-s1", "--out", "m"]),
+    );
+    assert_eq!(d.end, End::Code(0), "{}", d.describe());
+    let merge_horizon_ms = ((d.secs * 1.3e3) as u64).clamp(20, 300);
     // A user's file in the merged shards and the reference (raceway folders
     // only read), and sentinels beside the folders.
     for dir in ["ref", "ref-s0", "ref-s1"] {
@@ -1132,7 +1145,7 @@ fn runs_merges_and_readers_raced_and_killed_leave_whole_or_clearly_incomplete_fo
     let trials = trials_given.unwrap_or(DEFAULT_TRIALS);
     eprintln!(
         "campaign: seed {seed} (replay: RACEWAY_CAMPAIGN_SEED={seed}), {trials} trials; references in {:.1} s \
-         (a clean run {:.0} ms: events within {horizon_ms} ms)",
+         (a clean run {:.0} ms: events within {horizon_ms} ms, a merge's kills within {merge_horizon_ms} ms)",
         t_refs.as_secs_f64(),
         t_run.as_secs_f64() * 1e3
     );
@@ -1166,6 +1179,7 @@ fn runs_merges_and_readers_raced_and_killed_leave_whole_or_clearly_incomplete_fo
         refs,
         trial: 0,
         horizon_ms,
+        merge_horizon_ms,
         verbose: std::env::var_os("RACEWAY_CAMPAIGN_VERBOSE").is_some(),
         lane_user_file: BTreeMap::new(),
     };
