@@ -800,17 +800,40 @@ impl Campaign {
         a
     }
 
+    /// `recover`: the lane's own plain command (with `{OUT}` for the
+    /// folder), unless the folder holds a partial run (then the plain run
+    /// of `shard`) or a writer was stopped by a signal (then the last one
+    /// stopped again: a run as the plain run, a merge as the same merge).
     fn finish_trial(
         &mut self,
         done: &[Done],
         lane: &'static str,
         reference: &str,
         recover: &[String],
+        shard: Option<&str>,
     ) {
         self.log(done);
         let before = self.violations.len();
         self.check_processes(done, false);
-        self.check_folder(lane, reference, recover, done);
+        let mut plain_run = strings(&["run", SWEEP_FILE, "--out", "{OUT}"]);
+        if let Some(s) = shard {
+            plain_run.extend(strings(&["--shard", s]));
+        }
+        let stopped = done
+            .iter()
+            .filter(|d| d.spec.kind != Kind::Reader && d.sent.is_some())
+            .filter(|d| matches!(d.end, End::Signal(_) | End::Code(130 | 143)))
+            .max_by_key(|d| d.spec.start_ms + d.spec.kill.map_or(0, |k| k.0));
+        let recover = if manifest_state(&self.root.join(lane)).as_deref() == Some("running") {
+            plain_run
+        } else {
+            match stopped {
+                Some(d) if d.spec.kind == Kind::Merge => merge_again(&d.spec.args, lane),
+                Some(_) => plain_run,
+                None => recover.to_vec(),
+            }
+        };
+        self.check_folder(lane, reference, &recover, done);
         self.check_untouched(done);
         if self.violations.len() > before {
             // Start the lane over: one fault, one report (not a cascade).
@@ -852,7 +875,7 @@ impl Campaign {
         specs.extend(self.readers(LANE, "ref", true));
         let done = execute(&self.root, &self.logs, &specs);
         let recover = strings(&["run", SWEEP_FILE, "--out", "{OUT}"]);
-        self.finish_trial(&done, LANE, "ref", &recover);
+        self.finish_trial(&done, LANE, "ref", &recover, None);
     }
 
     /// `merge` of the shards into a new or the same --out, sometimes raced
@@ -911,23 +934,8 @@ impl Campaign {
                 }
             }
         }
-        // The same merge again (of the finished shards: an unfinished
-        // input cannot complete anything), or the run that left a partial
-        // run there.
-        let recover = if manifest_state(&self.root.join(LANE)).as_deref() == Some("running") {
-            strings(&["run", SWEEP_FILE, "--out", "{OUT}"])
-        } else {
-            first
-                .iter()
-                .map(|a| match a.as_str() {
-                    "s0" => "ref-s0".to_string(),
-                    "s1" => "ref-s1".to_string(),
-                    LANE => "{OUT}".to_string(),
-                    _ => a.clone(),
-                })
-                .collect()
-        };
-        self.finish_trial(&done, LANE, "ref", &recover);
+        let recover = merge_again(&first, LANE);
+        self.finish_trial(&done, LANE, "ref", &recover, None);
     }
 
     /// `run --shard K/2` into its own folder, sometimes two at once, with
@@ -960,7 +968,7 @@ impl Campaign {
         specs.extend(self.readers(lane, reference, false));
         let done = execute(&self.root, &self.logs, &specs);
         let recover = strings(&["run", SWEEP_FILE, "--out", "{OUT}", "--shard", shard]);
-        self.finish_trial(&done, lane, reference, &recover);
+        self.finish_trial(&done, lane, reference, &recover, Some(shard));
     }
 
     /// A user's folder that is not raceway's, given as --out: refused,
@@ -1025,6 +1033,19 @@ impl Campaign {
         self.check_untouched(&done);
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+/// The same merge into `{OUT}` for `lane`, of the finished shards (an
+/// unfinished input cannot complete anything).
+fn merge_again(args: &[String], lane: &str) -> Vec<String> {
+    args.iter()
+        .map(|a| match a.as_str() {
+            "s0" => "ref-s0".to_string(),
+            "s1" => "ref-s1".to_string(),
+            a if a == lane => "{OUT}".to_string(),
+            a => a.to_string(),
+        })
+        .collect()
 }
 
 /// A folder's tree, or a file as a one-entry tree (empty when absent).
