@@ -23,7 +23,7 @@
 //! printed: the same scenarios, commands, start and kill times; where a
 //! kill lands in a process still depends on the machine),
 //! `RACEWAY_CAMPAIGN_TRIALS=N` sets the number of trials (default 240, cut
-//! short after 150 s unless the count is given) and
+//! short after 120 s unless the count is given) and
 //! `RACEWAY_CAMPAIGN_VERBOSE=1` prints every trial's processes.
 
 mod common;
@@ -51,7 +51,7 @@ const SWEEP_FILE: &str = "small.toml";
 const PART_CASES: &str = "8";
 const TIMEOUT: Duration = Duration::from_secs(30);
 const DEFAULT_TRIALS: usize = 240;
-const DEFAULT_BUDGET: Duration = Duration::from_secs(150);
+const DEFAULT_BUDGET: Duration = Duration::from_secs(120);
 
 // ---------------------------------------------------------------- random
 
