@@ -280,6 +280,19 @@ pub enum CaseError {
         /// Simulated time, s.
         time_s: f64,
     },
+    /// The caller's stop flag was set while the case was integrating
+    /// ([`crate::Workspace::set_stop`]): the case has no result and is not
+    /// a failure (run again, it gives its result).
+    #[error(
+        "stopped at t = {time_s:.6} s of {end_s:.6} s simulated (a stop was asked for; \
+         the case has no result)"
+    )]
+    Stopped {
+        /// Simulated time reached, s.
+        time_s: f64,
+        /// The case's last sample time, s (settle and record).
+        end_s: f64,
+    },
 }
 
 #[cfg(test)]

@@ -15,6 +15,9 @@ mod config;
 mod record;
 mod result;
 
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
 use realfft::RealFftPlanner;
 use rustfft::FftPlanner;
 
@@ -36,6 +39,9 @@ use record::{
 };
 pub use result::{CaseResult, EquilibriumSummary, RecordedSignals, SolverStats, SpectrumOutput};
 
+/// The flag the recording loops poll when the workspace has none: never set.
+static NEVER_STOP: AtomicBool = AtomicBool::new(false);
+
 /// Reusable FFT plans and buffers: one per thread, reused across cases, so
 /// that a sweep plans each transform length once.
 pub struct Workspace {
@@ -50,6 +56,8 @@ pub struct Workspace {
     /// Internal buffers (ÿ, ẍ) of each lane of a batch.
     lane_buffers: Vec<(Vec<f64>, Vec<f64>)>,
     simd: Simd,
+    /// The caller's stop flag ([`Workspace::set_stop`]).
+    stop: Option<Arc<AtomicBool>>,
     /// Cases recorded in SIMD lanes so far (the tests check the grouping).
     #[cfg(test)]
     batched_cases: usize,
@@ -87,6 +95,7 @@ impl Workspace {
             recorded_x: Vec::new(),
             lane_buffers: Vec::new(),
             simd: Simd::Best,
+            stop: None,
             #[cfg(test)]
             batched_cases: 0,
         }
@@ -97,6 +106,17 @@ impl Workspace {
     /// same at every level.
     pub fn set_simd(&mut self, simd: Simd) {
         self.simd = simd;
+    }
+
+    /// Gives the workspace a stop flag: once it is set, a case integrating
+    /// (in the settle or the record, one case, a batch or adaptive) ends
+    /// within a few thousand steps (about a millisecond at the default
+    /// settings) with [`CaseError::Stopped`], and so does every case
+    /// started after; a lane of a batch that had already failed keeps its
+    /// own error. Cases that finished are unaffected: the results of the
+    /// others do not change whether a flag is given or not.
+    pub fn set_stop(&mut self, stop: Arc<AtomicBool>) {
+        self.stop = Some(stop);
     }
 
     /// Runs one case (see the module docs), reusing plans and buffers.
@@ -298,8 +318,9 @@ impl Workspace {
                 Sink::new(&p.plan, by, bx, batch.lane_dim(), gain)
             })
             .collect();
+        let stop = self.stop.as_deref().unwrap_or(&NEVER_STOP);
         let stats =
-            record_rk4_batch_dispatch(self.simd, batch, preps, steps_per_sample, &mut sinks);
+            record_rk4_batch_dispatch(self.simd, batch, preps, steps_per_sample, &mut sinks, stop);
         let mut sinks = sinks.into_iter();
         stats.map(|st| {
             let sink = sinks.next().expect("one sink per lane");
@@ -431,13 +452,15 @@ impl Workspace {
             model.dim(),
             model.sensor_gain(),
         );
+        let stop = self.stop.as_deref().unwrap_or(&NEVER_STOP);
         let stats = match (config.method, steps_per_sample) {
             (Method::Rk4 { .. }, Some(m)) => {
-                record_rk4_dispatch(self.simd, model, y0, m, plan, guard, &mut sink)?
+                record_rk4_dispatch(self.simd, model, y0, m, plan, guard, &mut sink, stop)?
             }
             (Method::Adaptive { rtol }, _) => {
                 let atol = state_scales(params).into_iter().map(|s| s * rtol).collect();
-                record_adaptive(model, y0, Tolerances { rtol, atol }, plan, guard, &mut sink)?
+                let tol = Tolerances { rtol, atol };
+                record_adaptive(model, y0, tol, plan, guard, &mut sink, stop)?
             }
             (Method::Rk4 { .. }, None) => unreachable!("RK4 steps are checked before recording"),
         };
@@ -712,6 +735,181 @@ mod tests {
                 );
                 assert_same(a, b, &what);
             }
+        }
+    }
+
+    /// Asserts that every result is [`CaseError::Stopped`], at `at` (None:
+    /// anywhere strictly inside the case, after its start and before
+    /// `before_s`), with the case's end `end_s`.
+    fn assert_stopped(
+        results: &[Result<CaseResult, CaseError>],
+        at: Option<f64>,
+        before_s: f64,
+        end_s: f64,
+        what: &str,
+    ) {
+        assert!(!results.is_empty(), "{what}");
+        for (i, r) in results.iter().enumerate() {
+            match r {
+                Err(CaseError::Stopped { time_s, end_s: e }) => {
+                    assert!(
+                        (e - end_s).abs() < 1e-9 * end_s,
+                        "{what}, case {i}: end {e} vs {end_s}"
+                    );
+                    match at {
+                        Some(t) => assert_eq!(*time_s, t, "{what}, case {i}"),
+                        None => assert!(
+                            *time_s > 0.0 && *time_s < before_s,
+                            "{what}, case {i}: stopped at {time_s} s"
+                        ),
+                    }
+                }
+                other => panic!(
+                    "{what}, case {i}: {:?}, not stopped",
+                    other.as_ref().map(|_| "a result")
+                ),
+            }
+        }
+    }
+
+    /// The last sample time of a case run with `config`, s.
+    fn end_s(config: &SolverConfig) -> f64 {
+        let period_s = config.internal_period_s();
+        let settle = (config.settle_s / period_s - 1e-9).ceil();
+        (settle + (config.record_len() * config.oversample) as f64 - 1.0) * period_s
+    }
+
+    /// A stop flag set before the cases start stops each at t = 0, alone
+    /// (RK4 and adaptive) and in lanes, on every instruction set; cleared,
+    /// the same workspace gives exactly the results of one without a flag.
+    #[test]
+    fn a_stop_set_before_integrating_stops_one_case_a_batch_and_an_adaptive_case() {
+        let config = short_config();
+        let adaptive = SolverConfig {
+            method: Method::Adaptive { rtol: 1e-5 },
+            ..short_config()
+        };
+        let cases = [
+            case(1200.0, 10.0, 1000.0),
+            case(600.0, 10.0, 800.0),
+            case(900.0, 20.0, 1500.0),
+            case(300.0, 5.0, 500.0),
+            case(1500.0, 10.0, 1000.0),
+        ];
+        let refs: Vec<&CaseParams> = cases.iter().collect();
+        let clean = Workspace::new().simulate_batch(&refs, &config);
+        for simd in Simd::available() {
+            let stop = Arc::new(AtomicBool::new(true));
+            let mut ws = Workspace::new();
+            ws.set_simd(simd);
+            ws.set_stop(Arc::clone(&stop));
+            let what = format!("{simd:?}");
+            let end = end_s(&config);
+            assert_stopped(
+                &[ws.simulate(&cases[0], &config)],
+                Some(0.0),
+                0.0,
+                end,
+                &what,
+            );
+            let batched = ws.simulate_batch(&refs, &config);
+            assert_eq!(ws.batched_cases, 4, "{what}: cases in lanes");
+            assert_stopped(&batched, Some(0.0), 0.0, end, &format!("{what}, batch"));
+            let lone = ws.simulate(&cases[1], &adaptive);
+            let end = end_s(&adaptive);
+            assert_stopped(&[lone], Some(0.0), 0.0, end, &format!("{what}, adaptive"));
+            stop.store(false, std::sync::atomic::Ordering::Relaxed);
+            for (i, (a, b)) in clean
+                .iter()
+                .zip(&ws.simulate_batch(&refs, &config))
+                .enumerate()
+            {
+                assert_same(a, b, &format!("{what}: case {i} after the flag is cleared"));
+            }
+        }
+    }
+
+    /// A stop flag set while long cases integrate (20 s of settle, seconds
+    /// of work) ends them within milliseconds, mid-settle, with the time
+    /// reached: one case in the settle and in the record, four in lanes,
+    /// one adaptive case.
+    #[test]
+    fn a_stop_set_while_integrating_ends_the_cases_where_they_are() {
+        let long_settle = SolverConfig {
+            settle_s: 20.0,
+            ..short_config()
+        };
+        let long_record = SolverConfig {
+            settle_s: 0.01,
+            record_s: 10.0,
+            sample_rate_hz: 5000.0,
+            oversample: 4,
+            ..short_config()
+        };
+        let adaptive = SolverConfig {
+            method: Method::Adaptive { rtol: 1e-5 },
+            ..long_settle.clone()
+        };
+        let cases = [
+            case(1200.0, 10.0, 1000.0),
+            case(600.0, 10.0, 800.0),
+            case(900.0, 20.0, 1500.0),
+            case(300.0, 5.0, 500.0),
+        ];
+        let refs: Vec<&CaseParams> = cases.iter().collect();
+        type Run<'a> = Box<dyn Fn(&mut Workspace) -> Vec<Result<CaseResult, CaseError>> + 'a>;
+        let runs: [(&str, &SolverConfig, f64, f64, Run<'_>); 4] = [
+            (
+                "one case, settle",
+                &long_settle,
+                0.0,
+                long_settle.settle_s,
+                Box::new(|ws| vec![ws.simulate(&cases[0], &long_settle)]),
+            ),
+            (
+                "one case, record",
+                &long_record,
+                long_record.settle_s,
+                end_s(&long_record),
+                Box::new(|ws| vec![ws.simulate(&cases[0], &long_record)]),
+            ),
+            (
+                "four in lanes",
+                &long_settle,
+                0.0,
+                long_settle.settle_s,
+                Box::new(|ws| ws.simulate_batch(&refs, &long_settle)),
+            ),
+            (
+                "adaptive",
+                &adaptive,
+                0.0,
+                adaptive.settle_s,
+                Box::new(|ws| vec![ws.simulate(&cases[1], &adaptive)]),
+            ),
+        ];
+        for (what, config, after_s, before_s, run) in runs {
+            let stop = Arc::new(AtomicBool::new(false));
+            let mut ws = Workspace::new();
+            ws.set_stop(Arc::clone(&stop));
+            let setter = {
+                let stop = Arc::clone(&stop);
+                std::thread::spawn(move || {
+                    std::thread::sleep(std::time::Duration::from_millis(40));
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                })
+            };
+            let start = std::time::Instant::now();
+            let results = run(&mut ws);
+            let took = start.elapsed();
+            setter.join().unwrap();
+            assert_stopped(&results, None, before_s, end_s(config), what);
+            for r in &results {
+                if let Err(CaseError::Stopped { time_s, .. }) = r {
+                    assert!(*time_s > after_s, "{what}: stopped at {time_s} s");
+                }
+            }
+            assert!(took.as_secs_f64() < 2.0, "{what}: took {took:?}");
         }
     }
 

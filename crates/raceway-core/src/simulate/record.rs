@@ -2,7 +2,10 @@
 //! (q·f_sr) and hand the samples, contact forces and section points to a
 //! [`Sink`]; one loop per method (RK4 one case, RK4 L cases in SIMD lanes,
 //! adaptive with dense output), each a monomorphised generic function. The
-//! divergence [`Guard`] fails a case that runs away.
+//! divergence [`Guard`] fails a case that runs away; the stop flag
+//! ([`StopPoll`]) ends one early, in the settle and the record alike.
+
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::error::CaseError;
 use crate::model::batch::BearingBatch;
@@ -19,6 +22,43 @@ use super::config::{
     Method, Simd, SolverConfig, displacement_bound_m, stability_limit_s, steps_per_period,
 };
 use super::result::SolverStats;
+
+/// How many integration steps the recording loops take between two looks
+/// at the stop flag (RK4 steps; an adaptive step, of six evaluations,
+/// counts four): about 1 ms of a lone default case, 0.5 ms of a batch.
+pub(super) const STOP_POLL_STEPS: u64 = 4096;
+
+/// The stop flag, looked at on the first sample period and then once every
+/// `every` periods (about [`STOP_POLL_STEPS`] steps): a countdown and a
+/// branch per period in the loop, the atomic load only when it runs out.
+pub(super) struct StopPoll<'a> {
+    flag: &'a AtomicBool,
+    every: u64,
+    left: u64,
+}
+
+impl<'a> StopPoll<'a> {
+    /// A poll of `flag` for a loop of `steps_per_period` steps per period.
+    pub(super) fn new(flag: &'a AtomicBool, steps_per_period: u64) -> StopPoll<'a> {
+        StopPoll {
+            flag,
+            every: (STOP_POLL_STEPS / steps_per_period.max(1)).max(1),
+            left: 1,
+        }
+    }
+
+    /// Counts one period: true when it is a period to look and the flag is
+    /// set.
+    #[inline(always)]
+    pub(super) fn stopped(&mut self) -> bool {
+        self.left -= 1;
+        if self.left != 0 {
+            return false;
+        }
+        self.left = self.every;
+        self.flag.load(Ordering::Relaxed)
+    }
+}
 
 /// What the recording loop hands back.
 pub(super) struct Recording {
@@ -318,6 +358,7 @@ pub(super) fn record_rk4<M: OdeSystem + ContactObserver>(
     plan: &RecordPlan,
     guard: &Guard,
     sink: &mut Sink<'_>,
+    stop: &AtomicBool,
 ) -> Result<IntegratorStats, CaseError> {
     // The exact step that divides the period.
     let h = plan.period_s / steps_per_sample as f64;
@@ -329,8 +370,15 @@ pub(super) fn record_rk4<M: OdeSystem + ContactObserver>(
     let record_end_s = (total - 1) as f64 * plan.period_s;
     let mut section_state = y.clone();
     let (ix, iy) = model.signal_index();
+    let mut poll = StopPoll::new(stop, steps_per_sample);
     for p in 0..total {
         let t = p as f64 * plan.period_s;
+        if poll.stopped() {
+            return Err(CaseError::Stopped {
+                time_s: t,
+                end_s: record_end_s,
+            });
+        }
         guard.check(model, t, &y, h)?;
         // A sample's evaluation f(t, y) is the next step's k1.
         let observed = p >= plan.settle_periods;
@@ -379,6 +427,7 @@ pub(super) fn record_rk4_batch<const L: usize>(
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
+    stop: &AtomicBool,
 ) -> [Result<IntegratorStats, CaseError>; L] {
     let plan = &preps[0].plan;
     let h = plan.period_s / steps_per_sample as f64;
@@ -396,8 +445,20 @@ pub(super) fn record_rk4_batch<const L: usize>(
     let total = plan.settle_periods + plan.internal_len as u64;
     let record_end_s = (total - 1) as f64 * plan.period_s;
     let signal_index = batch.signal_index();
+    let mut poll = StopPoll::new(stop, steps_per_sample);
     for p in 0..total {
         let t = p as f64 * plan.period_s;
+        if poll.stopped() {
+            // A lane that failed keeps its error (its case's result); the
+            // others are stopped.
+            let mut failed = failed.into_iter();
+            return std::array::from_fn(|_| {
+                Err(failed.next().flatten().unwrap_or(CaseError::Stopped {
+                    time_s: t,
+                    end_s: record_end_s,
+                }))
+            });
+        }
         let suspect = batch.lanes_beyond(&y, bound_m);
         for l in 0..L {
             if failed[l].is_some() || !suspect[l] {
@@ -477,8 +538,9 @@ fn record_rk4_batch_avx2<const L: usize>(
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
+    stop: &AtomicBool,
 ) -> [Result<IntegratorStats, CaseError>; L] {
-    record_rk4_batch(batch, preps, steps_per_sample, sinks)
+    record_rk4_batch(batch, preps, steps_per_sample, sinks, stop)
 }
 
 /// [`record_rk4_batch`] compiled for AVX-512F (eight lanes fill a register).
@@ -489,8 +551,9 @@ fn record_rk4_batch_avx512<const L: usize>(
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
+    stop: &AtomicBool,
 ) -> [Result<IntegratorStats, CaseError>; L] {
-    record_rk4_batch(batch, preps, steps_per_sample, sinks)
+    record_rk4_batch(batch, preps, steps_per_sample, sinks, stop)
 }
 
 /// [`record_rk4_batch`] built for `simd`'s level on this CPU (detected at
@@ -506,22 +569,23 @@ pub(super) fn record_rk4_batch_dispatch<const L: usize>(
     preps: [&Prepared; L],
     steps_per_sample: u64,
     sinks: &mut [Sink<'_>],
+    stop: &AtomicBool,
 ) -> [Result<IntegratorStats, CaseError>; L] {
     match simd.resolve() {
         // SAFETY: `resolve` returns Avx512 only when the CPU has AVX-512F.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
         Simd::Avx512 if L == 8 => unsafe {
-            record_rk4_batch_avx512(batch, preps, steps_per_sample, sinks)
+            record_rk4_batch_avx512(batch, preps, steps_per_sample, sinks, stop)
         },
         // SAFETY: `resolve` returns Avx2 or Avx512 only when the CPU has
         // AVX2 (AVX-512F implies it).
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
         Simd::Avx512 | Simd::Avx2 => unsafe {
-            record_rk4_batch_avx2(batch, preps, steps_per_sample, sinks)
+            record_rk4_batch_avx2(batch, preps, steps_per_sample, sinks, stop)
         },
-        _ => record_rk4_batch(batch, preps, steps_per_sample, sinks),
+        _ => record_rk4_batch(batch, preps, steps_per_sample, sinks, stop),
     }
 }
 
@@ -536,8 +600,9 @@ fn record_rk4_avx2<M: OdeSystem + ContactObserver>(
     plan: &RecordPlan,
     guard: &Guard,
     sink: &mut Sink<'_>,
+    stop: &AtomicBool,
 ) -> Result<IntegratorStats, CaseError> {
-    record_rk4(model, y0, steps_per_sample, plan, guard, sink)
+    record_rk4(model, y0, steps_per_sample, plan, guard, sink, stop)
 }
 
 /// [`record_rk4`] in the AVX2 build where the CPU has AVX2 and `simd`
@@ -547,6 +612,7 @@ fn record_rk4_avx2<M: OdeSystem + ContactObserver>(
 /// an AVX-512F build (medians of 7 interleaved runs), which is therefore
 /// not made; 104.6 and 116.1 ms in the AVX2 and baseline builds in
 /// BENCHMARKS.md's batch table.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn record_rk4_dispatch<M: OdeSystem + ContactObserver>(
     simd: Simd,
     model: &M,
@@ -555,6 +621,7 @@ pub(super) fn record_rk4_dispatch<M: OdeSystem + ContactObserver>(
     plan: &RecordPlan,
     guard: &Guard,
     sink: &mut Sink<'_>,
+    stop: &AtomicBool,
 ) -> Result<IntegratorStats, CaseError> {
     match simd.resolve() {
         // SAFETY: `resolve` returns Avx2 or Avx512 only when the CPU has
@@ -562,9 +629,9 @@ pub(super) fn record_rk4_dispatch<M: OdeSystem + ContactObserver>(
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
         Simd::Avx512 | Simd::Avx2 => unsafe {
-            record_rk4_avx2(model, y0, steps_per_sample, plan, guard, sink)
+            record_rk4_avx2(model, y0, steps_per_sample, plan, guard, sink, stop)
         },
-        _ => record_rk4(model, y0, steps_per_sample, plan, guard, sink),
+        _ => record_rk4(model, y0, steps_per_sample, plan, guard, sink, stop),
     }
 }
 
@@ -575,6 +642,7 @@ pub(super) fn record_adaptive<M: OdeSystem + ContactObserver>(
     plan: &RecordPlan,
     guard: &Guard,
     sink: &mut Sink<'_>,
+    stop: &AtomicBool,
 ) -> Result<IntegratorStats, CaseError> {
     const H0_S: f64 = 1e-7;
     // Cap the step so that no defect wave (≥ ~0.1 ms at the speeds of
@@ -586,9 +654,17 @@ pub(super) fn record_adaptive<M: OdeSystem + ContactObserver>(
     let mut section_state = y0.to_vec();
     let total = plan.settle_periods + plan.internal_len as u64;
     let record_end_s = (total - 1) as f64 * plan.period_s;
+    // An adaptive step (six evaluations) counts as four RK4 steps.
+    let mut poll = StopPoll::new(stop, 4);
     for p in 0..total {
         let t = p as f64 * plan.period_s;
         while solver.t() < t {
+            if poll.stopped() {
+                return Err(CaseError::Stopped {
+                    time_s: solver.t(),
+                    end_s: record_end_s,
+                });
+            }
             solver.step(model).map_err(|e| match e {
                 AdaptiveError::StepSizeUnderflow { time_s, step_s } => {
                     CaseError::StepSizeUnderflow { time_s, step_s }
