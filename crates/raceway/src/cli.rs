@@ -521,6 +521,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 _ => Mode::Default,
             };
             let threads = thread_count(threads);
+            let (stop, which) = run::signals()?;
             let report = run::run(
                 &sweep,
                 &run::RunOptions {
@@ -530,9 +531,11 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                     mode,
                     shard,
                     max_memory_bytes: max_memory,
+                    stop: Some(stop),
                 },
             )?;
-            if let Some((signal, committed)) = report.interrupted {
+            let signal = which.load(std::sync::atomic::Ordering::Relaxed) as i32;
+            if let Some(committed) = report.interrupted {
                 let mut again = String::from("raceway run");
                 if let Some(p) = &sweep_path {
                     again.push_str(&format!(" {}", p.display()));
@@ -570,6 +573,14 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 text.push_str(&format!("  {}\n", f.display()));
             }
             emit(&text)?;
+            if signal != 0 {
+                // The signal came after the last look at it: the run is complete.
+                say!(
+                    "raceway: signal {signal} came as the run finished: the results in {} are complete",
+                    out_dir.display()
+                );
+                return Ok(ExitCode::from(128 + signal as u8));
+            }
             if report.failed > 0 {
                 say!(
                     "raceway: {} failed; see status/error in cases.parquet and failures in summary.json",

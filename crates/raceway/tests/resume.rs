@@ -134,6 +134,14 @@ fn signal_stops_and_commits(signal: &str, code: i32) {
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(code), "{err}");
+    // Answered at once: what stops and what is kept.
+    assert!(
+        err.contains("raceway: stopping: ")
+            && err.contains("no new case starts")
+            && err.contains("of 60 cases done are kept (committed now)")
+            && err.contains("a second signal exits at once"),
+        "{err}"
+    );
     assert!(err.contains("stopped by signal"), "{err}");
     assert!(err.contains("raceway run k.toml --out r --resume"), "{err}");
     let parts = committed_parts(&dir.join("r"));
@@ -755,4 +763,255 @@ fn the_summary_of_a_resumed_run_reports_the_whole_run() {
         s["resumed_cases"].as_u64().unwrap() as usize,
         committed_first
     );
+}
+
+/// A `raceway` process whose stderr is read line by line as it comes.
+struct Watched {
+    child: std::process::Child,
+    lines: std::sync::mpsc::Receiver<String>,
+    seen: Vec<String>,
+}
+
+impl Watched {
+    fn spawn(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Watched {
+        let mut child = Command::new(bin())
+            .args(args)
+            .envs(env.iter().copied())
+            .current_dir(dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stderr = child.stderr.take().unwrap();
+        let (tx, lines) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        Watched {
+            child,
+            lines,
+            seen: Vec::new(),
+        }
+    }
+
+    /// Waits (at most 60 s) for a stderr line containing `needle`.
+    fn wait_for(&mut self, needle: &str) -> String {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(line) => {
+                    self.seen.push(line.clone());
+                    if line.contains(needle) {
+                        return line;
+                    }
+                }
+                Err(_) => panic!("no line with {needle:?}; stderr:\n{}", self.seen.join("\n")),
+            }
+        }
+    }
+
+    fn signal(&self, signal: &str) {
+        let st = Command::new("kill")
+            .args([&format!("-{signal}"), &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(st.success());
+    }
+
+    /// Waits for the exit: its status code and all of stderr.
+    fn finish(mut self) -> (Option<i32>, String) {
+        let status = self.child.wait().unwrap();
+        // The reader ends when the pipe closes.
+        self.seen.extend(self.lines.iter());
+        (status.code(), self.seen.join("\n"))
+    }
+}
+
+/// SWEEP's solver with one case at 1200 rpm, RK4 at 1 µs and `settle_s`.
+fn one_case_sweep(name: &str, settle_s: f64) -> String {
+    format!(
+        "name = \"{name}\"\n[model]\nload_n = 1000\nspeed_rpm = 1200\ndefect_amplitude_um = 10\n\
+         [solver]\nmethod = \"rk4\"\nstep_s = 1e-6\nsettle_s = {settle_s}\nrecord_s = 0.05\n\
+         sample_rate_hz = 5000\noversample = 4\n[output]\nspectra = true\nspectra_max_hz = 500\n"
+    )
+}
+
+fn manifest_state(dir: &Path) -> String {
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    m["state"].as_str().unwrap().to_string()
+}
+
+/// A case of 60 s simulated settle (about 20 s of work) ignored the first
+/// signal for as long as it ran: now SIGINT stops it inside the
+/// integration, at once, saying which case stops; nothing is committed
+/// or failed, and a resume runs it again (and SIGTERM stops that one too).
+#[test]
+fn sigint_stops_a_long_case_inside_its_integration() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(dir, "long.toml", &one_case_sweep("long", 60.0));
+    for (attempt, (signal, code)) in [("INT", 130), ("TERM", 143)].into_iter().enumerate() {
+        let mut args = vec!["run", "long.toml", "--out", "r", "--threads", "1"];
+        if attempt > 0 {
+            args.push("--resume");
+        }
+        let mut run = Watched::spawn(dir, &args, &[]);
+        run.wait_for("1 case to run");
+        // Inside the integration (the start-up takes milliseconds).
+        std::thread::sleep(Duration::from_millis(300));
+        let t = Instant::now();
+        run.signal(signal);
+        let line = run.wait_for("raceway: stopping:");
+        let answered = t.elapsed();
+        let (status, err) = run.finish();
+        let exited = t.elapsed();
+        eprintln!("SIG{signal}: answered after {answered:?}, exited after {exited:?}");
+        assert_eq!(status, Some(code), "{err}");
+        assert!(
+            exited < Duration::from_secs(5),
+            "exited {exited:?} after SIG{signal}: {err}"
+        );
+        assert!(
+            line.contains("the case in flight (case_id 0) stops and runs again on resume")
+                && line.contains("0 of 1 case done are kept")
+                && line.contains("a second signal exits at once"),
+            "{line}"
+        );
+        assert!(err.contains("stopped by signal"), "{err}");
+        assert!(
+            err.contains("raceway run long.toml --out r --resume"),
+            "{err}"
+        );
+        if attempt > 0 {
+            assert!(
+                err.contains("found a partial run in r: 0 of 1 cases committed"),
+                "{err}"
+            );
+        }
+        assert_eq!(
+            committed_parts(&dir.join("r")),
+            0,
+            "the stopped case is not committed"
+        );
+        assert_eq!(manifest_state(&dir.join("r")), "running");
+        assert!(!dir.join("r/cases.parquet").exists());
+    }
+}
+
+/// A case stopped in flight runs again on resume, to the clean run's
+/// result; the stop comes well before the case could have finished (a
+/// third of a clean run of it, measured beside it).
+#[test]
+fn a_case_stopped_in_flight_resumes_to_the_clean_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // 8 s simulated at 1 µs: about 3 s of work.
+    write(dir, "m.toml", &one_case_sweep("m", 8.0));
+    let clean_started = Instant::now();
+    let mut clean = Command::new(bin())
+        .args(["run", "m.toml", "--out", "clean", "--threads", "1"])
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut run = Watched::spawn(dir, &["run", "m.toml", "--out", "r", "--threads", "1"], &[]);
+    run.wait_for("1 case to run");
+    std::thread::sleep(Duration::from_millis(300));
+    let t = Instant::now();
+    run.signal("INT");
+    let line = run.wait_for("raceway: stopping:");
+    let (status, err) = run.finish();
+    let exited = t.elapsed();
+    assert!(clean.wait().unwrap().success());
+    let clean_s = clean_started.elapsed();
+    eprintln!("exited {exited:?} after SIGINT; the clean run took {clean_s:?}");
+    assert_eq!(status, Some(130), "{err}");
+    assert!(exited < Duration::from_secs(5), "{err}");
+    assert!(
+        exited < clean_s / 3,
+        "exited {exited:?} after SIGINT, the case takes {clean_s:?}"
+    );
+    assert!(line.contains("the case in flight (case_id 0)"), "{line}");
+    assert_eq!(committed_parts(&dir.join("r")), 0);
+    let o = raceway(dir, &["run", "m.toml", "--out", "r", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("found a partial run in r: 0 of 1 cases committed"),
+        "{}",
+        stderr(&o)
+    );
+    assert_same_results(&dir.join("clean"), &dir.join("r"));
+    let o = raceway(dir, &["diff", "clean", "r"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
+
+/// A signal that lands inside the final assembly (held there by the
+/// RACEWAY_ASSEMBLY_PAUSE hook, at `stage`) rolls it back: exit 128 +
+/// signal, the final files gone (and only those: a file of the user's
+/// stays), every part and the running manifest kept, readers refuse the
+/// folder; the same command then assembles it to the clean run's result.
+fn signal_during_assembly(signal: &str, code: i32, stage: &str) {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    clean_run(dir);
+    let mut run = Watched::spawn(
+        dir,
+        &["run", "k.toml", "--out", "r"],
+        &[("RACEWAY_ASSEMBLY_PAUSE", stage)],
+    );
+    run.wait_for(&format!("the assembly waits (at {stage})"));
+    std::fs::write(dir.join("r/notes.txt"), "the user's").unwrap();
+    if stage == "renamed" {
+        assert!(dir.join("r/cases.parquet").exists(), "renamed into place");
+    }
+    run.signal(signal);
+    let (status, err) = run.finish();
+    assert_eq!(status, Some(code), "{err}");
+    assert!(err.contains("stopped during the final assembly"), "{err}");
+    assert!(err.contains("all 60 cases stay committed"), "{err}");
+    assert!(err.contains("raceway run k.toml --out r --resume"), "{err}");
+    let r = dir.join("r");
+    assert_eq!(manifest_state(&r), "running");
+    assert_eq!(
+        files_in(&r),
+        ["manifest.json", "notes.txt", "parts"],
+        "the final files and the temporaries are gone, the rest stays"
+    );
+    assert_eq!(committed_parts(&r), 2, "60 cases in parts of 32");
+    let o = raceway(dir, &["report", "r"]);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(
+        stderr(&o).contains("holds an unfinished run"),
+        "{}",
+        stderr(&o)
+    );
+    let o = raceway(dir, &["run", "k.toml", "--out", "r"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("found a partial run in r: 60 of 60 cases committed"),
+        "{}",
+        stderr(&o)
+    );
+    assert_same_results(&dir.join("clean"), &r);
+    assert_eq!(manifest_state(&r), "complete");
+    assert!(r.join("notes.txt").exists());
+}
+
+#[test]
+fn sigterm_during_the_assembly_rolls_it_back_and_exits_143() {
+    signal_during_assembly("TERM", 143, "cases");
+}
+
+#[test]
+fn sigint_after_the_final_files_are_renamed_rolls_them_back_and_exits_130() {
+    signal_during_assembly("INT", 130, "renamed");
 }

@@ -2,7 +2,7 @@
 //! disk in `case_id` order, committed in parts and assembled at the end.
 //!
 //! Owns the schedule ([`schedule`]), the workers ([`worker`]), the progress
-//! display ([`progress`]), signals, and choosing this process's shard
+//! display ([`progress`]), stopping, and choosing this process's shard
 //! ([`shard`]). Imports: [`crate::store`] (where the results go),
 //! [`crate::sweep`] (what to run) and [`crate::text`]; never
 //! [`crate::analysis`] or [`crate::cli`].
@@ -20,6 +20,18 @@
 //! ahead of the oldest unwritten one, which bounds the buffer (memory stays
 //! flat however many cases the sweep has); it waits only in the rare case
 //! where one case runs for longer than that many others together.
+//!
+//! Stopping: the caller's stop flag ([`RunOptions::stop`]; the CLI's
+//! SIGINT/SIGTERM handlers, [`signals`], set it) is answered within
+//! [`STOP_POLL`]: the writer says what stops, no new case starts, and each
+//! worker's [`Workspace`] polls the same flag inside the integration, so a
+//! case in flight ends within a few thousand steps
+//! ([`raceway_core::CaseError::Stopped`]); it is neither committed nor
+//! failed, and runs again on resume. Everything finished is committed. A
+//! stop during the final assembly rolls it back
+//! ([`assemble::assemble_unless_stopped`]): the final files it wrote are
+//! removed, the parts and the running manifest stay, and the same command
+//! assembles again.
 
 pub mod memory;
 mod progress;
@@ -61,6 +73,12 @@ pub struct RunOptions {
     /// Refuse to start when the estimated peak memory is above this many
     /// bytes (None: [`memory::default_limit_bytes`]).
     pub max_memory_bytes: Option<u64>,
+    /// Stop when this flag is set (within [`STOP_POLL`]): finished cases
+    /// are committed, the cases in flight end early and run again on
+    /// resume, a final assembly is rolled back; the report says
+    /// `interrupted`. `run` installs no signal handler: the CLI sets this
+    /// flag from SIGINT and SIGTERM ([`signals`]). None: never stopped.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 impl RunOptions {
@@ -75,9 +93,13 @@ impl RunOptions {
             mode: Mode::Default,
             shard: None,
             max_memory_bytes: None,
+            stop: None,
         }
     }
 }
+
+/// How often the writer looks at the stop flag while it waits for cases.
+pub const STOP_POLL: Duration = Duration::from_millis(50);
 
 /// What a run did.
 #[derive(Clone, Debug)]
@@ -93,12 +115,14 @@ pub struct RunReport {
     pub earlier: (f64, usize),
     /// Files written.
     pub files: Vec<PathBuf>,
-    /// Stopped by this signal, with this many cases committed.
-    pub interrupted: Option<(i32, usize)>,
+    /// Stopped by [`RunOptions::stop`] (before the end, or during the final
+    /// assembly, which was rolled back), with this many cases committed.
+    pub interrupted: Option<usize>,
 }
 
 /// Registers SIGINT and SIGTERM: the first sets the returned flag (and
 /// records which signal came); a second one exits at once (128 + signal).
+/// For the CLI: the library installs no handler.
 pub(crate) fn signals() -> Result<(Arc<AtomicBool>, Arc<AtomicUsize>)> {
     use signal_hook::consts::{SIGINT, SIGTERM};
     let stop = Arc::new(AtomicBool::new(false));
@@ -152,7 +176,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         dir.display()
     );
 
-    let (stop, which) = signals()?;
+    let stop: Arc<AtomicBool> = opts.stop.clone().unwrap_or_default();
     let mut writer = session.part_writer(sweep, threads);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -166,6 +190,8 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         written: Mutex::new(0),
         advanced: Condvar::new(),
         window: reorder_window(threads),
+        running: Mutex::new(Vec::new()),
+        stopped: Mutex::new(Vec::new()),
     };
     let mut progress = Progress::new(total);
 
@@ -179,6 +205,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
                     let tx = tx.clone();
                     s.spawn(move |_| {
                         let mut ws = Workspace::new();
+                        ws.set_stop(Arc::clone(stop));
                         loop {
                             let b = schedule.next.fetch_add(1, Ordering::Relaxed);
                             let Some(&(idx, end)) = schedule.batches.get(b) else {
@@ -190,7 +217,9 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
                             {
                                 break;
                             }
-                            let outcomes = run_batch(sweep, &todo[idx..end], &mut ws);
+                            schedule.begin((idx, end));
+                            let outcomes = run_batch(sweep, &todo[idx..end], &mut ws, stop);
+                            schedule.end((idx, end), &todo[idx..end], &outcomes);
                             if outcomes.into_iter().any(|o| tx.send(o).is_err()) {
                                 break;
                             }
@@ -205,9 +234,29 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         let mut written = 0usize;
         let mut done = 0usize;
         let mut failed_seen = 0usize;
+        let mut told = false;
+        // Answered at once: what stops, what is kept. Workers waiting for
+        // the reorder window are woken to stop.
+        let tell = |done: usize, progress: &Progress| {
+            schedule.abort();
+            let in_flight: Vec<i64> = schedule
+                .in_flight()
+                .into_iter()
+                .map(|at| todo[at] as i64)
+                .collect();
+            progress.say(&stop_message(
+                &in_flight,
+                session.committed + done,
+                session.all.len(),
+            ));
+        };
         let result = (|| -> Result<usize> {
             loop {
-                match rx.recv_timeout(Duration::from_secs(1)) {
+                if !told && stop.load(Ordering::Relaxed) {
+                    told = true;
+                    tell(done, &progress);
+                }
+                match rx.recv_timeout(STOP_POLL) {
                     Ok(outcome) => {
                         done += 1;
                         if outcome.result.is_err() {
@@ -231,7 +280,13 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
                         writer.tick()?;
                         progress.update(done, failed_seen, false);
                     }
-                    Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                    Err(mpsc::RecvTimeoutError::Disconnected) => {
+                        // The cases in flight stopped before the next look.
+                        if !told && stop.load(Ordering::Relaxed) {
+                            tell(done, &progress);
+                        }
+                        break;
+                    }
                 }
             }
             // Stopped by a signal: keep the cases that finished out of order
@@ -257,22 +312,23 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     let written = write_result?;
     let committed = session.committed + written;
 
+    let stopped = |committed: usize| RunReport {
+        total: session.all.len(),
+        failed: 0,
+        wall_s: start.elapsed().as_secs_f64(),
+        earlier: (0.0, 0),
+        files: Vec::new(),
+        interrupted: Some(committed),
+    };
     if stop.load(Ordering::Relaxed) && written < total {
-        return Ok(RunReport {
-            total: session.all.len(),
-            failed: 0,
-            wall_s: start.elapsed().as_secs_f64(),
-            earlier: (0.0, 0),
-            files: Vec::new(),
-            interrupted: Some((which.load(Ordering::Relaxed) as i32, committed)),
-        });
+        return Ok(stopped(committed));
     }
 
     let mut sources = session.parts.clone();
     sources.extend(writer.committed.iter().cloned());
     let resumed = session.committed;
     let shard = opts.shard;
-    let assembled = assemble::assemble(sweep, dir, &sources, &session.all, &|tables| {
+    let summary = |tables: &crate::store::output::FinishedTables| {
         // The whole run's figures: every invocation's wall time (a resumed
         // run's earlier ones from their records), the most threads any used.
         let this = writer.invocation();
@@ -302,14 +358,28 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
             o.insert("set_aside_parts".into(), session.set_aside.clone().into());
         }
         s
-    })
-    .with_context(|| {
-        format!(
-            "assembling the final results in {} (the committed parts are kept: \
-             fix the cause, e.g. free disk space, and run the same command again)",
-            dir.display()
-        )
-    })?;
+    };
+    let assembly =
+        assemble::assemble_unless_stopped(sweep, dir, &sources, &session.all, &summary, &stop)
+            .with_context(|| {
+                format!(
+                    "assembling the final results in {} (the committed parts are kept: \
+                     fix the cause, e.g. free disk space, and run the same command again)",
+                    dir.display()
+                )
+            })?;
+    let assembled = match assembly {
+        assemble::Assembly::Done(a) => a,
+        assemble::Assembly::Stopped => {
+            say!(
+                "raceway: stopped during the final assembly: the final files it had written \
+                 are removed; all {} stay committed in {}, which the same command assembles again",
+                crate::text::count(committed, "case", "cases"),
+                dir.join(parts::PARTS).display()
+            );
+            return Ok(stopped(committed));
+        }
+    };
     let mut manifest = session.manifest.clone();
     manifest.state = "complete".into();
     manifest.write(dir)?;
@@ -326,6 +396,29 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         files: assembled.files,
         interrupted: None,
     })
+}
+
+/// The first answer to a stop: the cases in flight (their case_ids), that
+/// they run again on resume, how many of the `total` are done (`done`:
+/// committed, or finished and committed now), and that a second signal
+/// exits at once.
+fn stop_message(in_flight: &[i64], done: usize, total: usize) -> String {
+    let flight = match in_flight.len() {
+        0 => "no case is in flight".to_string(),
+        1 => format!(
+            "the case in flight (case_id {}) stops and runs again on resume",
+            in_flight[0]
+        ),
+        n => format!(
+            "the {n} cases in flight (case_id {}) stop and run again on resume",
+            assemble::id_ranges(in_flight)
+        ),
+    };
+    format!(
+        "raceway: stopping: {flight}; no new case starts; {done} of {} done are kept \
+         (committed now); a second signal exits at once",
+        crate::text::count(total, "case", "cases")
+    )
 }
 
 /// The report of a run found finished: its files and failure count.

@@ -66,6 +66,14 @@ impl Progress {
         }
     }
 
+    /// Prints a line on stderr (above the bar on a terminal).
+    pub(super) fn say(&self, line: &str) {
+        match self {
+            Progress::Bar(bar) => bar.suspend(|| say!("{line}")),
+            Progress::Log { .. } => say!("{line}"),
+        }
+    }
+
     pub(super) fn finish(&self) {
         if let Progress::Bar(bar) = self {
             bar.finish();

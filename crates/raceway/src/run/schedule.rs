@@ -4,6 +4,8 @@
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Condvar, Mutex};
 
+use crate::store::output::Outcome;
+
 /// Most cases a worker may be ahead of the oldest unwritten one.
 pub fn reorder_window(threads: usize) -> usize {
     (16 * threads).max(64)
@@ -43,6 +45,10 @@ pub(super) struct Schedule {
     pub(super) written: Mutex<usize>,
     pub(super) advanced: Condvar,
     pub(super) window: usize,
+    /// The batches being run, as (start, end) positions in the to-do list.
+    pub(super) running: Mutex<Vec<(usize, usize)>>,
+    /// Positions of the cases a stop ended (they have no outcome).
+    pub(super) stopped: Mutex<Vec<usize>>,
 }
 
 impl Schedule {
@@ -62,6 +68,48 @@ impl Schedule {
     pub(super) fn set_written(&self, n: usize) {
         *self.written.lock().unwrap_or_else(|e| e.into_inner()) = n;
         self.advanced.notify_all();
+    }
+
+    /// Records that a worker runs the batch `batch` now.
+    pub(super) fn begin(&self, batch: (usize, usize)) {
+        self.running
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(batch);
+    }
+
+    /// Records that the batch `batch` (the cases `ids`) is done, with
+    /// `outcomes`: the cases without one were stopped.
+    pub(super) fn end(&self, batch: (usize, usize), ids: &[usize], outcomes: &[Outcome]) {
+        if outcomes.len() < ids.len() {
+            let have: std::collections::BTreeSet<usize> = outcomes.iter().map(|o| o.id).collect();
+            let mut stopped = self.stopped.lock().unwrap_or_else(|e| e.into_inner());
+            stopped.extend(
+                ids.iter()
+                    .enumerate()
+                    .filter(|(_, id)| !have.contains(id))
+                    .map(|(k, _)| batch.0 + k),
+            );
+        }
+        let mut running = self.running.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(i) = running.iter().position(|&b| b == batch) {
+            running.swap_remove(i);
+        }
+    }
+
+    /// The positions (in the to-do list) of the cases being run or
+    /// stopped, ascending.
+    pub(super) fn in_flight(&self) -> Vec<usize> {
+        let mut at: Vec<usize> = self
+            .stopped
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone();
+        let running = self.running.lock().unwrap_or_else(|e| e.into_inner());
+        at.extend(running.iter().flat_map(|&(s, e)| s..e));
+        at.sort_unstable();
+        at.dedup();
+        at
     }
 
     pub(super) fn abort(&self) {

@@ -1,6 +1,6 @@
 //! A worker's batch: consecutive cases on one solver workspace, grouped by
 //! solver settings and run in SIMD lanes; a solver panic fails its group's
-//! cases, not the sweep.
+//! cases, not the sweep; a case the stop flag ended has no outcome.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::time::Instant;
@@ -17,8 +17,15 @@ use crate::text::panic_message;
 /// several at a time in SIMD lanes (bitwise the results of running them one
 /// by one); each case's `wall_s` is then an equal share of its group's wall
 /// time. A panic in the solver fails the cases of its group (and gets a
-/// fresh workspace) instead of the sweep.
-pub(super) fn run_batch(sweep: &Sweep, ids: &[usize], ws: &mut Workspace) -> Vec<Outcome> {
+/// fresh workspace, given `stop` again) instead of the sweep. A case that
+/// the stop flag ended ([`raceway_core::CaseError::Stopped`]) is left out:
+/// it is neither committed nor failed, and runs again on resume.
+pub(super) fn run_batch(
+    sweep: &Sweep,
+    ids: &[usize],
+    ws: &mut Workspace,
+    stop: &std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> Vec<Outcome> {
     let mut outcomes: Vec<Option<Outcome>> = ids.iter().map(|_| None).collect();
     let mut groups: Vec<(
         raceway_core::SolverConfig,
@@ -45,39 +52,41 @@ pub(super) fn run_batch(sweep: &Sweep, ids: &[usize], ws: &mut Workspace) -> Vec
         let params: Vec<&raceway_core::CaseParams> = group.iter().map(|(_, p)| p).collect();
         let results = catch_unwind(AssertUnwindSafe(|| ws.simulate_batch(&params, &config)));
         let share_s = start.elapsed().as_secs_f64() / group.len() as f64;
-        let results: Vec<Result<raceway_core::CaseResult, String>> = match results {
+        // None: stopped.
+        let results: Vec<Option<Result<raceway_core::CaseResult, String>>> = match results {
             Ok(results) => results
                 .into_iter()
-                .map(|result| {
-                    result
-                        .map(|mut r| {
-                            if let Some(s) = &mut r.spectrum {
-                                output::truncate_spectrum(s, sweep.output.spectra_max_hz);
-                            }
-                            r
-                        })
-                        .map_err(|e| e.to_string())
+                .map(|result| match result {
+                    Err(raceway_core::CaseError::Stopped { .. }) => None,
+                    result => Some(
+                        result
+                            .map(|mut r| {
+                                if let Some(s) = &mut r.spectrum {
+                                    output::truncate_spectrum(s, sweep.output.spectra_max_hz);
+                                }
+                                r
+                            })
+                            .map_err(|e| e.to_string()),
+                    ),
                 })
                 .collect(),
             Err(panic) => {
                 *ws = Workspace::new();
+                ws.set_stop(std::sync::Arc::clone(stop));
                 let what = panic_message(&*panic).unwrap_or_else(|| "unknown panic".into());
                 group
                     .iter()
-                    .map(|_| Err(format!("internal error: the solver panicked: {what}")))
+                    .map(|_| Some(Err(format!("internal error: the solver panicked: {what}"))))
                     .collect()
             }
         };
         for ((slot, _), result) in group.iter().zip(results) {
-            outcomes[*slot] = Some(Outcome {
+            outcomes[*slot] = result.map(|result| Outcome {
                 id: ids[*slot],
                 wall_s: share_s,
                 result,
             });
         }
     }
-    outcomes
-        .into_iter()
-        .map(|o| o.expect("every case has an outcome"))
-        .collect()
+    outcomes.into_iter().flatten().collect()
 }

@@ -2,9 +2,17 @@
 //! results folder, streamed in `case_id` order from sources that together
 //! hold every case exactly once (a run's committed parts, or the shard
 //! folders `raceway merge` is given), the values copied as written.
+//!
+//! [`assemble_unless_stopped`] looks at a stop flag between the tables
+//! (and between chunks of one): a stopped assembly removes what it wrote
+//! (its temporaries, or the final files it had renamed into place) and
+//! nothing else, so the folder is as it was before, parts and manifest
+//! included, and assembles again later.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use arrow::array::{Array, AsArray, RecordBatch};
@@ -187,6 +195,15 @@ pub fn check_coverage(have: &[i64], expected: &[usize]) -> Result<()> {
     Ok(())
 }
 
+/// How an [`assemble_unless_stopped`] ended.
+#[derive(Debug)]
+pub enum Assembly {
+    /// Every final file is written.
+    Done(Assembled),
+    /// The stop flag was set: the files this assembly wrote are removed.
+    Stopped,
+}
+
 /// Writes `dir/cases.parquet`, `spectra.parquet` and `summary.json` from the
 /// sources, which together must hold each id of `expected` exactly once.
 /// `summary` builds the summary from the final tables.
@@ -197,6 +214,46 @@ pub fn assemble(
     expected: &[usize],
     summary: &dyn Fn(&FinishedTables) -> serde_json::Value,
 ) -> Result<Assembled> {
+    let never = AtomicBool::new(false);
+    match assemble_unless_stopped(sweep, dir, sources, expected, summary, &never)? {
+        Assembly::Done(a) => Ok(a),
+        Assembly::Stopped => bail!("internal error: an assembly without a stop flag stopped"),
+    }
+}
+
+/// The test hook RACEWAY_ASSEMBLY_PAUSE=STAGE (`cases`: after the cases
+/// table is written, before the long tables; `renamed`: after the final
+/// files are renamed into place, before the last look at the flag): says
+/// so on stderr and waits there until `stop` is set (at most 60 s), so
+/// that a test can land a signal inside the assembly.
+fn pause_for_tests(stage: &str, stop: &AtomicBool) {
+    if std::env::var("RACEWAY_ASSEMBLY_PAUSE").is_ok_and(|v| v == stage) {
+        say!("raceway: RACEWAY_ASSEMBLY_PAUSE: the assembly waits (at {stage}) for a stop");
+        let start = Instant::now();
+        while !stop.load(Ordering::Relaxed) && start.elapsed() < Duration::from_secs(60) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+/// [`assemble`], looking at `stop` before it starts, between chunks of
+/// rows, between the tables and once after the final files are renamed:
+/// once it is set, the temporaries are dropped (removed), or the final
+/// files this assembly renamed into place are removed (and the folder
+/// synced), and [`Assembly::Stopped`] is returned. The parts, the
+/// manifest and every other file stay as they were.
+pub fn assemble_unless_stopped(
+    sweep: &Sweep,
+    dir: &Path,
+    sources: &[Source],
+    expected: &[usize],
+    summary: &dyn Fn(&FinishedTables) -> serde_json::Value,
+    stop: &AtomicBool,
+) -> Result<Assembly> {
+    let stopped = || stop.load(Ordering::Relaxed);
+    if stopped() {
+        return Ok(Assembly::Stopped);
+    }
     // Every case in case_id order, streamed: a source (a part or a shard)
     // is read when its first case comes and dropped once its last is
     // written, and rows go to the file a chunk at a time, so memory holds
@@ -268,6 +325,9 @@ pub fn assemble(
             w.write(&rows).context("writing cases.parquet")?;
             merge_stats(&mut stats, stats_of(&rows));
             chunk.clear();
+            if stopped() {
+                return Ok(Assembly::Stopped);
+            }
             // Every case up to `id` is written: sources that end there are done.
             open.retain(|&si, _| last[si].is_some_and(|l| l > id));
         }
@@ -276,10 +336,17 @@ pub fn assemble(
         .context("writing cases.parquet")?
         .sync_all()
         .context("writing cases.parquet")?;
+    pause_for_tests("cases", stop);
 
     let mut long_files: [Option<PendingFile>; 3] = [None, None, None];
     for t in LongTable::ALL.into_iter().filter(|t| t.enabled(sweep)) {
-        long_files[t.index()] = Some(write_long(sweep, dir, sources, &order, &last, t)?);
+        if stopped() {
+            return Ok(Assembly::Stopped);
+        }
+        match write_long(sweep, dir, sources, &order, &last, t, stop)? {
+            Some(f) => long_files[t.index()] = Some(f),
+            None => return Ok(Assembly::Stopped),
+        }
     }
 
     let [spectra_file, waveforms_file, poincare_file] = long_files;
@@ -299,6 +366,9 @@ pub fn assemble(
         .context("writing summary.json")?;
     f.sync_all().context("writing summary.json")?;
     drop(f);
+    if stopped() {
+        return Ok(Assembly::Stopped);
+    }
     let mut files = Vec::new();
     for t in LongTable::ALL {
         match finished.take(t) {
@@ -309,14 +379,23 @@ pub fn assemble(
     files.insert(0, finished.cases.commit()?);
     files.push(summary_file.commit()?);
     sync_dir(dir)?;
-    Ok(Assembled {
+    pause_for_tests("renamed", stop);
+    if stopped() {
+        for f in &files {
+            remove_if_exists(f)?;
+        }
+        sync_dir(dir)?;
+        return Ok(Assembly::Stopped);
+    }
+    Ok(Assembly::Done(Assembled {
         files,
         total: order.len(),
         failed: finished.failed,
-    })
+    }))
 }
 
-/// Writes `dir/<table>.parquet` from the sources' part files, in case order.
+/// Writes `dir/<table>.parquet` from the sources' part files, in case
+/// order; None (the temporary removed) when `stop` is set between chunks.
 fn write_long(
     sweep: &Sweep,
     dir: &Path,
@@ -324,7 +403,8 @@ fn write_long(
     order: &[(i64, usize, usize)],
     last: &[Option<i64>],
     table: LongTable,
-) -> Result<PendingFile> {
+    stop: &AtomicBool,
+) -> Result<Option<PendingFile>> {
     let schema = table.schema();
     let (pending, f) = PendingFile::create(dir, table.file())?;
     let mut w = ArrowWriter::try_new(
@@ -365,6 +445,9 @@ fn write_long(
             w.write(&RecordBatch::try_new(schema.clone(), b.columns().to_vec())?)?;
             buf.clear();
             buf_rows = 0;
+            if stop.load(Ordering::Relaxed) {
+                return Ok(None);
+            }
         }
     }
     if !buf.is_empty() {
@@ -375,7 +458,7 @@ fn write_long(
         .with_context(|| format!("writing {}", table.file()))?
         .sync_all()
         .with_context(|| format!("writing {}", table.file()))?;
-    Ok(pending)
+    Ok(Some(pending))
 }
 
 type Stats = (usize, Vec<(usize, String)>, Vec<Option<FeatureRange>>);
