@@ -93,6 +93,11 @@ enum Command {
         /// (e.g. 8G, 512M) [default: 75% of the machine's memory]
         #[arg(long, value_name = "SIZE", value_parser = run::memory::parse_size)]
         max_memory: Option<u64>,
+        /// Run even when the estimated run time is above a week of wall
+        /// time on the chosen threads (without it such a run is refused:
+        /// usually a slip such as settle_s = 1e9).
+        #[arg(long)]
+        allow_long: bool,
     },
     /// Figures of a results folder (written to DIR/plots/): each case's
     /// spectrum, envelope spectrum and waveform; sweep charts; bifurcation diagram.
@@ -142,13 +147,18 @@ enum Command {
     /// writes sensitivity.json, sensitivity.parquet and
     /// plots/sensitivity-<feature>.png.
     Sensitivity(SensitivityArgs),
-    /// Validate a sweep and list its cases without running them.
+    /// Validate a sweep and list its cases without running them, with the
+    /// run's estimated peak memory and run time.
     Plan {
         /// The sweep file; without it, the embedded paper speed sweep.
         sweep: Option<PathBuf>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        /// Threads to validate on, and to estimate the run's memory and
+        /// time for [default: all cores]
+        #[arg(long, value_name = "N")]
+        threads: Option<NonZeroUsize>,
     },
     // Files to start from and tools for editors and shells (issue 14).
     /// Print the JSON Schema (draft 2020-12) of the sweep file or the
@@ -215,9 +225,10 @@ struct DiffArgs {
     /// Relative tolerance of one column, e.g. --column kurtosis=1e-6 (repeatable).
     #[arg(long = "column", value_name = "COL=RTOL")]
     columns: Vec<String>,
-    /// Match cases on every parameter except these sweep keys, e.g. --ignore step_s
-    /// to compare two runs at two steps; their values are shown side by side.
-    #[arg(long, value_name = "KEY", num_args = 1..)]
+    /// Match cases on every parameter except this sweep key, e.g. --ignore step_s
+    /// to compare two runs at two steps (repeatable, or comma-separated:
+    /// --ignore step_s,record_s); their values are shown side by side.
+    #[arg(long, value_name = "KEY", value_delimiter = ',')]
     ignore: Vec<String>,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -230,8 +241,12 @@ struct DiffArgs {
     after_help = "Saltelli designs: first-order (Saltelli 2010) and total (Jansen) Sobol indices, \
 second order when sampled; Morris designs: mu, mu* and sigma of the elementary effects. \
 Intervals: percentile bootstrap over base points (trajectories), 95 %, seeded. \
-Base points (trajectories) with a failed or missing case are left out, with a warning.\n\
-Exit status: 0 written; 2 not a sensitivity design, or the folder cannot be read."
+Base points (trajectories) with a failed or missing case are left out, with a warning. \
+The bootstrap is bounded: at most 1 GiB of replicates (resamples × indices × 8 bytes) and \
+about 10 min by its estimate; beyond, it is refused with the --bootstrap that fits.\n\
+Exit status: 0 written; 1 written, but a feature has no indices for want of usable base points \
+(trajectories), the reason printed; 2 not a sensitivity design, the bootstrap above its bound, \
+or the folder cannot be read."
 )]
 struct SensitivityArgs {
     /// The results folder of `raceway run` (or `raceway merge`).
@@ -240,7 +255,8 @@ struct SensitivityArgs {
     /// env_bpfo_amp_ms2sq, kurtosis, rms_ms2].
     #[arg(long = "feature", value_name = "COL", value_delimiter = ',')]
     features: Vec<String>,
-    /// Bootstrap resamples for the intervals (0: none).
+    /// Bootstrap resamples for the intervals (0: none); bounded by 1 GiB
+    /// of replicates and about 10 min.
     #[arg(long, value_name = "N", default_value_t = crate::analysis::sensitivity::DEFAULT_BOOTSTRAP)]
     bootstrap: usize,
     /// The bootstrap's seed.
@@ -295,7 +311,17 @@ fn sensitivity_command(args: &SensitivityArgs) -> Result<ExitCode> {
         }
     }
     emit(&text)?;
-    Ok(ExitCode::SUCCESS)
+    // A feature with no usable base point (trajectory) has no indices: the
+    // files say so, and so does the exit status.
+    let unusable = analysis.unusable_features();
+    for (feature, why) in &unusable {
+        say!("raceway sensitivity: no indices of {feature}: {why}");
+    }
+    if unusable.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        Ok(ExitCode::from(EXIT_CASES_FAILED))
+    }
 }
 
 /// `raceway merge` arguments.
@@ -316,20 +342,21 @@ struct MergeArgs {
     force: bool,
 }
 
-/// Reads and validates the sweep (the embedded one when `path` is None).
-fn load(path: Option<&PathBuf>) -> Result<Sweep> {
-    Ok(load_with_text(path)?.0)
-}
-
-/// The sweep and its file's text.
-fn load_with_text(path: Option<&PathBuf>) -> Result<(Sweep, String)> {
-    match path {
+/// The sweep and its file's text, its cases validated on at most
+/// `threads` threads (`--threads` limits the validation too).
+fn load_with_text(path: Option<&PathBuf>, threads: usize) -> Result<(Sweep, String)> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .thread_name(|i| format!("raceway-validate-{i}"))
+        .build()
+        .context("starting the validation threads")?;
+    pool.install(|| match path {
         Some(p) => sweep::load_with_progress(p, &validation_progress),
         None => Ok((
             Sweep::parse(EMBEDDED_NAME, EMBEDDED_SWEEP)?,
             EMBEDDED_SWEEP.to_string(),
         )),
-    }
+    })
 }
 
 /// One line on stderr about the validation of a big sweep's cases.
@@ -409,17 +436,29 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Completions { shell } => completions_command(shell),
         Command::Man => man_command(),
         Command::Diff(args) => diff_command(&args),
-        Command::Plan { sweep, json } => {
-            let sweep = load(sweep.as_ref())?;
+        Command::Plan {
+            sweep,
+            json,
+            threads,
+        } => {
+            let threads = thread_count(threads);
+            let sweep = load_with_text(sweep.as_ref(), threads)?.0;
             if let Some(note) = plan::unresolved_lines_note(&sweep) {
                 say!("raceway: {note}");
             }
-            let estimate = run::memory::estimate(&sweep, thread_count(None));
+            let estimate = run::memory::estimate(&sweep, threads);
+            let time = run::time::estimate(&sweep, sweep.case_count, threads);
             let memory = plan::PlanMemory {
                 threads: estimate.threads,
                 peak_bytes: estimate.peak_bytes,
                 workspace_bytes: estimate.workspace_bytes,
                 limit_bytes: run::memory::default_limit_bytes(),
+                cpu_s: time.cpu_s,
+                wall_s: time.wall_s,
+                time_text: time.describe(),
+                time_bound_exceeded: time
+                    .too_long()
+                    .then(|| run::time::fmt_duration(run::time::MAX_WALL_S)),
             };
             let stdout = std::io::stdout().lock();
             let mut out = std::io::BufWriter::with_capacity(1 << 16, stdout);
@@ -500,8 +539,10 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             shard,
             shards,
             max_memory,
+            allow_long,
         } => {
-            let (sweep, sweep_text) = load_with_text(sweep_path.as_ref())?;
+            let threads = thread_count(threads);
+            let (sweep, sweep_text) = load_with_text(sweep_path.as_ref(), threads)?;
             if let Some(note) = plan::unresolved_lines_note(&sweep) {
                 say!("raceway: {note}");
             }
@@ -520,7 +561,6 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 (_, true) => Mode::Force,
                 _ => Mode::Default,
             };
-            let threads = thread_count(threads);
             let report = run::run(
                 &sweep,
                 &run::RunOptions {
@@ -530,6 +570,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                     mode,
                     shard,
                     max_memory_bytes: max_memory,
+                    allow_long,
                 },
             )?;
             if let Some((signal, committed)) = report.interrupted {

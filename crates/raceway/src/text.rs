@@ -60,9 +60,40 @@ pub fn fmt_bytes(bytes: u64) -> String {
     }
 }
 
+/// A duration in words: "0.4 s", "12 s", "5.0 min", "3.2 h", "2.1 days",
+/// "1.6 years".
+pub fn fmt_duration(s: f64) -> String {
+    let (value, unit) = if s < 60.0 {
+        (s, "s")
+    } else if s < 3600.0 {
+        (s / 60.0, "min")
+    } else if s < 48.0 * 3600.0 {
+        (s / 3600.0, "h")
+    } else if s < 365.25 * 86400.0 {
+        (s / 86400.0, "days")
+    } else {
+        (s / (365.25 * 86400.0), "years")
+    };
+    if value < 10.0 {
+        format!("{value:.1} {unit}")
+    } else {
+        format!("{value:.0} {unit}")
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::count;
+    use super::{count, fmt_duration};
+
+    #[test]
+    fn durations_read_in_their_unit() {
+        assert_eq!(fmt_duration(0.42), "0.4 s");
+        assert_eq!(fmt_duration(90.0), "1.5 min");
+        assert_eq!(fmt_duration(7200.0), "2.0 h");
+        assert_eq!(fmt_duration(7.0 * 86400.0), "7.0 days");
+        assert_eq!(fmt_duration(200.0 * 86400.0), "200 days");
+        assert_eq!(fmt_duration(1e9 * 0.052), "1.6 years");
+    }
 
     #[test]
     fn count_says_one_case_and_two_cases() {

@@ -153,3 +153,105 @@ fn a_closed_stderr_does_not_stop_a_run_or_a_plan() {
     }
     assert!(dir.join("r/cases.parquet").exists());
 }
+
+/// Issue 23, point 12: `settle_s = 1e9` planned and ran with no word of
+/// its cost. The plan and the run's start line state the estimated time;
+/// beyond a week of wall time the run is refused without --allow-long,
+/// naming the estimate, the bound and the flag; a long but ordinary run
+/// (one case with settle_s = 100) is not.
+#[test]
+fn the_run_time_is_estimated_and_a_slip_in_settle_s_is_refused_without_allow_long() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write(
+        dir,
+        "slip.toml",
+        "name = \"slip\"\n[model]\nspeed_rpm = 600\n[solver]\nsettle_s = 1e9\n",
+    );
+    let o = raceway(dir, &["plan", "slip.toml", "--threads", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("time: about 1.7 years of CPU, 1.7 years on 1 thread (an estimate); above the bound of 7.0 days: `raceway run` refuses it without --allow-long"),
+        "{text}"
+    );
+    let o = raceway(dir, &["plan", "--json", "slip.toml"]);
+    let plan: serde_json::Value = serde_json::from_slice(&o.stdout).expect("valid JSON");
+    assert_eq!(plan["time"]["needs_allow_long"], true);
+    assert!(plan["time"]["cpu_s_estimate"].as_f64().unwrap() > 3e7);
+
+    let o = raceway(dir, &["run", "slip.toml", "--out", "r"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("sweep slip: this run would take about 1.7 years of CPU"),
+        "{err}"
+    );
+    for word in ["more than the bound of 7.0 days", "settle_s", "--allow-long"] {
+        assert!(err.contains(word), "{word}: {err}");
+    }
+    assert!(!dir.join("r").exists(), "nothing was created");
+
+    // 100 s of settling: long, planned and not refused.
+    write(
+        dir,
+        "settle.toml",
+        "name = \"settle\"\n[model]\nspeed_rpm = 600\n[solver]\nsettle_s = 100\n",
+    );
+    let o = raceway(dir, &["plan", "settle.toml"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("time: about 5.") && !text.contains("--allow-long"), "{text}");
+
+    // The start line of a run says its estimate.
+    write(dir, "k.toml", common::SWEEP);
+    let o = raceway(dir, &["run", "k.toml", "--out", "k", "--threads", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("on 1 thread -> k; about ") && stderr(&o).contains("(an estimate)"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+/// `--threads 1` limits the validation too (issue 23: 198 % CPU): while a
+/// big sweep validates, the process has its main thread and one worker.
+#[test]
+fn validation_uses_at_most_the_threads_asked_for() {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // 10⁶ cases: seconds of validation, far more than reading /proc takes.
+    write(
+        dir,
+        "big.toml",
+        "name = \"big\"\n[grid]\nspeed_rpm = { start = 600, stop = 1599, step = 1 }\n\
+         load_n = { start = 100, stop = 1099, step = 1 }\n",
+    );
+    let mut child = Command::new(common::bin())
+        .args(["plan", "big.toml", "--threads", "1"])
+        .env("RACEWAY_PROGRESS_AFTER_MS", "0")
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let first = lines.next().unwrap().unwrap();
+    assert!(first.contains("validating 1000000 cases"), "{first}");
+    let status = std::fs::read_to_string(format!("/proc/{}/status", child.id())).unwrap();
+    let threads: usize = status
+        .lines()
+        .find_map(|l| l.strip_prefix("Threads:"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    drop(lines);
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(
+        threads <= 2,
+        "{threads} threads while validating on --threads 1"
+    );
+}

@@ -313,12 +313,43 @@ fn bad_calibration_files_are_refused_naming_the_place() {
                 "speed_rpm = -600 is out of range",
             ],
         ),
+        // Issue 23: a misspelled section is told the calibration file's
+        // sections, not the sweep's.
+        (
+            format!("{head}[fitt]\ninner_damping_ns_per_m = {{ min = 300, max = 8000 }}\n{row}"),
+            vec!["c.toml:11:2:", "unknown field `fitt`; did you mean `fit`?"],
+        ),
+        (
+            format!("{head}[fitx_y]\nseed = 1\n{row}"),
+            vec![
+                "unknown field `fitx_y`; allowed at the top level: name, description, model, \
+                 solver, fit, measured",
+            ],
+        ),
+        // A key repeated in the third row is placed in that row.
+        (
+            format!(
+                "{head}{fit}{row}{row}[[measured]]\nspeed_rpm = 900\nspeed_rpm = 900\nrms_ms2 = 3\n"
+            ),
+            vec![
+                "c.toml:21:1: `speed_rpm` is set twice in [[measured]] (first on line 20)",
+            ],
+        ),
+        // A [fit] bound beyond the key's range.
+        (
+            format!("{head}[fit]\nload_n = {{ min = 0, max = 1e308 }}\n{row}"),
+            vec!["c.toml:12:10: `load_n` in [fit]: `max`: `load_n` = 1e308 is out of range"],
+        ),
     ];
     for (text, needles) in cases {
         let err = rejected(&text);
         for needle in needles {
             assert!(err.contains(needle), "no `{needle}` in\n{err}\nfor\n{text}");
         }
+        assert!(
+            !err.contains("grid") && !err.contains("[[measured]\n") && !err.ends_with("[[measured]"),
+            "the sweep's words in a calibration file's message:\n{err}"
+        );
     }
 }
 

@@ -250,3 +250,54 @@ fn diff_ignoring_the_step_pairs_two_runs_at_two_steps() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("did you mean `step_s`?"), "{}", text(&o));
 }
+
+/// `--ignore` takes one key per occurrence (repeatable) or a
+/// comma-separated list, and never swallows the folders after it, in any
+/// argument order (issue 23, point 4: `diff --ignore step_s A B` said the
+/// folders were missing).
+#[test]
+fn diff_ignore_works_in_every_argument_order() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    run_sweep(dir, SWEEP, "coarse");
+    run_sweep(
+        dir,
+        &SWEEP
+            .replace("step_s = 5e-6", "step_s = 2.5e-6")
+            .replace("record_s = 0.05", "record_s = 0.06"),
+        "fine",
+    );
+    let ignored = |args: &[&str]| -> Vec<String> {
+        let mut all = vec!["diff", "--json"];
+        all.extend_from_slice(args);
+        let o = raceway(dir, &all);
+        assert!(
+            matches!(o.status.code(), Some(0 | 1)),
+            "{args:?}: {}",
+            text(&o)
+        );
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(j["matched"], 4, "{args:?}: every case pairs: {j}");
+        j["ignored"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|k| k["key"].as_str().unwrap().to_string())
+            .collect()
+    };
+    let both = ["step_s", "record_s"];
+    for args in [
+        &["--ignore", "step_s", "--ignore", "record_s", "coarse", "fine"][..],
+        &["--ignore", "step_s,record_s", "coarse", "fine"],
+        &["coarse", "--ignore", "step_s", "fine", "--ignore", "record_s"],
+        &["coarse", "fine", "--ignore", "step_s,record_s"],
+        &["coarse", "--ignore=step_s,record_s", "fine"],
+    ] {
+        assert_eq!(ignored(args), both, "{args:?}");
+    }
+    // One key ignored before the folders: the record still differs, so
+    // nothing pairs, but the folders are read (not taken for keys).
+    let o = raceway(dir, &["diff", "--ignore", "step_s", "coarse", "fine"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("step_s"), "{}", text(&o));
+}

@@ -78,3 +78,151 @@ fn plot_of_a_folder_where_every_case_failed_says_so_and_exits_1() {
     );
     assert!(!dir.join("plots").exists(), "no blank charts");
 }
+
+// Issue 23, point 11: words that misled.
+
+#[test]
+fn plot_and_report_say_a_table_the_sweep_asked_for_is_missing_from_the_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    write(
+        tmp.path(),
+        "one.toml",
+        &format!("{ONE_CASE}[output]\nspectra = true\n"),
+    );
+    let out = raceway(tmp.path(), &["run", "one.toml"]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    std::fs::remove_file(tmp.path().join("results/one/spectra.parquet")).unwrap();
+    for command in ["plot", "report"] {
+        let out = raceway(tmp.path(), &[command, "results/one"]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{command}: {err}");
+        assert!(
+            err.contains(
+                "results/one has no spectra.parquet, but its sweep (one.toml) has \
+                 `spectra = true` in [output]: the results folder is damaged or incomplete"
+            ),
+            "{command}: {err}"
+        );
+        assert!(
+            err.contains("`raceway run one.toml --out results/one --force`"),
+            "the fix: {err}"
+        );
+        assert!(!err.contains("spectra = false"), "{err}");
+    }
+}
+
+#[test]
+fn a_sweep_file_given_to_calibrate_and_a_calibration_file_given_to_plan_say_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    write(
+        tmp.path(),
+        "small.toml",
+        "name = \"small\"\n[grid]\nspeed_rpm = [600, 900]\n",
+    );
+    let out = raceway(tmp.path(), &["calibrate", "small.toml"]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(
+            "small.toml:2:2: this is a sweep file (it has [grid]), not a calibration file: \
+             run it with `raceway run small.toml`"
+        ),
+        "{err}"
+    );
+    assert!(!err.contains("did you mean `grid`"), "{err}");
+
+    write(
+        tmp.path(),
+        "cal.toml",
+        "name = \"cal\"\n[fit]\nsensor_gain = { min = 0.1, max = 10 }\n\
+         [[measured]]\nspeed_rpm = 600\nbpfo_peak_amp_ms2 = 0.1\n",
+    );
+    for command in ["plan", "run"] {
+        let out = raceway(tmp.path(), &[command, "cal.toml"]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{command}: {err}");
+        assert!(
+            err.contains(
+                "cal.toml:2:2: this is a calibration file (it has [fit] or [[measured]]), not a \
+                 sweep file: run it with `raceway calibrate cal.toml`"
+            ),
+            "{command}: {err}"
+        );
+    }
+    assert!(!tmp.path().join("results").exists());
+}
+
+#[test]
+fn absurd_values_are_refused_naming_the_key_the_value_the_place_and_the_range() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (key, line, want) in [
+        (
+            "speed_rpm",
+            "speed_rpm = 1e308",
+            "x.toml:3:13: `speed_rpm` = 1e308 is out of range: allowed (0, 100000] rpm",
+        ),
+        (
+            "load_n",
+            "load_n = 1e308",
+            "x.toml:4:10: `load_n` = 1e308 is out of range: allowed [0, 1000000] N",
+        ),
+        (
+            "defect_center_deg",
+            "defect_center_deg = 1e308",
+            "x.toml:4:21: `defect_center_deg` = 1e308 is out of range: allowed [-360, 360] deg",
+        ),
+    ] {
+        let model = if key == "speed_rpm" {
+            format!("{line}\n")
+        } else {
+            format!("speed_rpm = 600\n{line}\n")
+        };
+        write(tmp.path(), "x.toml", &format!("name = \"x\"\n[model]\n{model}"));
+        for command in ["plan", "run"] {
+            let out = raceway(tmp.path(), &[command, "x.toml"]);
+            let err = stderr(&out);
+            assert_eq!(out.status.code(), Some(2), "{key} {command}: {err}");
+            assert!(err.contains(want), "{key} {command}: {err}");
+            assert!(
+                !err.contains("did not converge") && !err.contains("e.g. step_s = 0"),
+                "{err}"
+            );
+        }
+    }
+    // A sampled range beyond the key's, likewise.
+    write(
+        tmp.path(),
+        "s.toml",
+        "name = \"s\"\n[sample]\nmethod = \"random\"\nn = 4\nseed = 1\n\
+         load_n = { min = 0, max = 1e308 }\n[model]\nspeed_rpm = 600\n",
+    );
+    let out = raceway(tmp.path(), &["plan", "s.toml"]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("s.toml:6:10: sampled `load_n`: `max`: `load_n` = 1e308 is out of range"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_seed_beyond_toml_integers_names_the_key_the_place_and_the_range() {
+    let tmp = tempfile::tempdir().unwrap();
+    write(
+        tmp.path(),
+        "s.toml",
+        "name = \"s\"\n[model]\nspeed_rpm = 600\n[sample]\nmethod = \"random\"\nn = 4\n\
+         seed = 18446744073709551615\nload_n = { min = 500, max = 1000 }\n",
+    );
+    let out = raceway(tmp.path(), &["plan", "s.toml"]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("s.toml:7:8: `seed`: 18446744073709551615 is a number too large"),
+        "{err}"
+    );
+    assert!(
+        err.contains("`seed` in [sample] takes a whole number in 0..=9223372036854775807"),
+        "{err}"
+    );
+}

@@ -184,9 +184,19 @@ fn saltelli_design_unused_input_is_zero_and_shards_merge_to_the_same_indices() {
             "bpfo_hz",
         ],
     );
-    assert!(o.status.success(), "{}", stderr(&o));
+    // No usable base point: the files are written, but the command fails
+    // (exit 1, as a run with failed cases) and says why and what to do.
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(
         stderr(&o).contains("not in the folder") && stderr(&o).contains("left out"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        stderr(&o).contains(
+            "no indices of bpfo_hz: 0 of 32 base points usable (at least 2 needed): 80 cases \
+             not in the folder (a lone shard? merge the shards first"
+        ),
         "{}",
         stderr(&o)
     );
@@ -274,6 +284,34 @@ load_n = {{ min = 500, max = 1500 }}\nball_damping_ns_per_m = {{ min = 10, max =
     assert!(mu_star("speed_rpm") > 1.0, "{}", mu_star("speed_rpm"));
     assert_eq!(mu_star("ball_damping_ns_per_m"), 0.0);
     assert_eq!(mu_star("load_n"), 0.0);
+    // A bootstrap beyond its bound (issue 23: 10⁸ resamples grew to 7 GB
+    // in 20 s) is refused at once, with the figures and the --bootstrap
+    // that fits, and writes nothing.
+    for (folder, fits) in [("s2", "--bootstrap 14913080 or fewer"), ("mo", "or fewer")] {
+        let out = dir.join(format!("{folder}-big"));
+        let o = raceway(
+            dir,
+            &[
+                "sensitivity",
+                folder,
+                "--bootstrap",
+                "100000000",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        );
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        let e = stderr(&o);
+        for word in [
+            "--bootstrap 100000000: the intervals would hold about ",
+            "GiB of resampled indices",
+            "more than the bound of 1.0 GiB and 10 min; nothing was written",
+            fits,
+        ] {
+            assert!(e.contains(word), "{word}: {e}");
+        }
+        assert!(!out.join("sensitivity.json").exists(), "{e}");
+    }
     // Without sensitivity.json the report computes the indices of a
     // design with the defaults.
     std::fs::remove_file(dir.join("mo/sensitivity.json")).unwrap();

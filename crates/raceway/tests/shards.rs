@@ -140,7 +140,8 @@ fn shards_merge_to_the_single_machine_run() {
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(
-        stderr(&o).contains("`load_n`: 900 then, 1000 now"),
+        // In merge's words, in the order given (not resume's "then"/"now").
+        stderr(&o).contains("`load_n`: results/k/shard-1-of-3 says 1000, o0 says 900"),
         "{}",
         stderr(&o)
     );

@@ -82,10 +82,44 @@ fn save(
     Ok(())
 }
 
+/// Refuses a folder that lacks a long table (`spectra.parquet`,
+/// `waveforms.parquet`, `poincare.parquet`) its own sweep asked for (in
+/// the sweep text of its manifest): the folder is damaged or incomplete,
+/// and its figures would be silently missing. A table the sweep did not
+/// ask for is no error (the notes say `spectra = false`).
+pub(crate) fn check_long_tables(dir: &Path) -> Result<()> {
+    use crate::store::output::LongTable;
+    let Some(m) = crate::store::manifest::Manifest::read(dir)? else {
+        return Ok(());
+    };
+    let Ok(sweep) = crate::sweep::Sweep::parse_structure(&m.sweep_file, &m.sweep_text) else {
+        return Ok(());
+    };
+    for t in LongTable::ALL {
+        if t.enabled(&sweep) && !dir.join(t.file()).exists() {
+            bail!(
+                "{} has no {}, but its sweep ({}) has `{} = true` in [output]: the results \
+                 folder is damaged or incomplete (the file was deleted, or not copied with the \
+                 others). To fix it, restore {} from a copy of the folder, or run the sweep \
+                 again: `raceway run {} --out {} --force`",
+                dir.display(),
+                t.file(),
+                m.sweep_file,
+                t.name(),
+                t.file(),
+                m.sweep_file,
+                dir.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Writes the figures; returns the files written and notes on what was not
 /// drawn (e.g. no spectra in the results).
 pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
     let results = Results::read(&opts.dir)?;
+    check_long_tables(&opts.dir)?;
     let out = opts.out.clone().unwrap_or_else(|| opts.dir.join("plots"));
     let selected = opts.case.is_some() || opts.filter.is_some();
     let rows = results.select(opts.case, opts.filter.as_deref())?;
@@ -109,7 +143,10 @@ pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
             "{} has no spectra.parquet: run the sweep with `spectra = true` in [output]",
             opts.dir.display()
         ),
-        None => notes.push("no spectra.parquet (output.spectra = false): no case spectra".into()),
+        None => notes.push(
+            "no spectra.parquet (the sweep has `spectra = false` in [output]): no case spectra"
+                .into(),
+        ),
         Some(_) => {}
     }
     for &row in &rows {

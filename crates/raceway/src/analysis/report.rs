@@ -264,6 +264,7 @@ if (sortBy) {
 /// The report's HTML.
 pub fn html(dir: &Path) -> Result<String> {
     let results = Results::read(dir)?;
+    crate::analysis::plot::check_long_tables(dir)?;
     let spectra = folder::read_spectra(dir)?;
     let waveforms = folder::read_waveforms(dir)?;
     let sections = folder::read_sections(dir)?;

@@ -30,7 +30,7 @@ use toml::Spanned;
 use crate::sweep::keys::{self, KEYS, Kind, Section, Value};
 use crate::sweep::parse::{Problems, from_toml};
 use crate::sweep::sample::Scale;
-use crate::sweep::wire::{LineIndex, WireTable, scalar};
+use crate::sweep::wire::{FileKind, LineIndex, WireTable, scalar};
 use crate::sweep::{Origin, Problem, Sweep};
 use crate::text::closest;
 
@@ -175,7 +175,7 @@ impl Calibration {
             file: file.to_string(),
             problems,
         };
-        let wire: WireCalibration = from_toml(text, &lines).map_err(|p| fail(vec![p]))?;
+        let wire: WireCalibration = from_toml(text, &lines, file, FileKind::Calibration).map_err(|p| fail(vec![p]))?;
         let mut problems = Problems::new(&lines);
         let rows_wire = wire.measured.unwrap_or_default();
         if rows_wire.is_empty() {
@@ -319,6 +319,15 @@ impl Calibration {
                             format!("`{name}`: min = {min} must be below max = {max}"),
                         );
                         ok = false;
+                    }
+                    for (bound, x) in [("min", min), ("max", max)] {
+                        if let Err(e) = key.check_range(x) {
+                            problems.push(
+                                Some(v.span()),
+                                format!("`{name}` in [fit]: `{bound}`: {e}"),
+                            );
+                            ok = false;
+                        }
                     }
                     if scale == Scale::Log && min <= 0.0 {
                         problems.push(

@@ -25,6 +25,7 @@ pub mod memory;
 mod progress;
 mod schedule;
 pub mod shard;
+pub mod time;
 mod worker;
 
 use std::collections::BTreeMap;
@@ -61,6 +62,8 @@ pub struct RunOptions {
     /// Refuse to start when the estimated peak memory is above this many
     /// bytes (None: [`memory::default_limit_bytes`]).
     pub max_memory_bytes: Option<u64>,
+    /// Run even when the estimated run time is above [`time::MAX_WALL_S`].
+    pub allow_long: bool,
 }
 
 impl RunOptions {
@@ -75,6 +78,7 @@ impl RunOptions {
             mode: Mode::Default,
             shard: None,
             max_memory_bytes: None,
+            allow_long: false,
         }
     }
 }
@@ -129,6 +133,12 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     if let Some(limit) = limit {
         memory::check(sweep, &estimate, limit, opts.max_memory_bytes.is_some())?;
     }
+    // So is the time check: a slip such as settle_s = 1e9 is refused.
+    time::check(
+        sweep,
+        &time::estimate(sweep, all.len(), opts.threads),
+        opts.allow_long,
+    )?;
     let session = Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
     if session.finished {
         return finished_report(dir, session.all.len());
@@ -143,13 +153,14 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         .map(|s| format!(", shard {s}"))
         .unwrap_or_default();
     say!(
-        "raceway: sweep {} ({}{shard_note}): {} to run ({} already committed) on {} -> {}",
+        "raceway: sweep {} ({}{shard_note}): {} to run ({} already committed) on {} -> {}; {}",
         sweep.name,
         sweep.file,
         crate::text::count(total, "case", "cases"),
         session.committed,
         crate::text::count(threads, "thread", "threads"),
-        dir.display()
+        dir.display(),
+        time::estimate(sweep, total, threads).describe()
     );
 
     let (stop, which) = signals()?;

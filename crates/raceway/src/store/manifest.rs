@@ -113,6 +113,51 @@ impl Manifest {
         sync_dir(dir)
     }
 
+    /// What differs between two shards' manifests, in merge's words: this
+    /// one is shard `a`'s, `other` is shard `b`'s ("`load_n`: A says 1000,
+    /// B says 500"), the shard itself not compared.
+    pub fn shard_differences(&self, a: &str, other: &Manifest, b: &str) -> Vec<String> {
+        let mut d = Vec::new();
+        let same_cases = match (&self.sweep_cases_sha256, &other.sweep_cases_sha256) {
+            (Some(x), Some(y)) => x == y,
+            _ => self.sweep_sha256 == other.sweep_sha256,
+        };
+        if !same_cases {
+            let sweep = |m: &Manifest| Sweep::parse_structure(&m.sweep_file, &m.sweep_text).ok();
+            let changed = match (sweep(self), sweep(other)) {
+                (Some(x), Some(y)) => crate::sweep::compare::changes_in(&x, &y, &|what, p, q| {
+                    format!("{what}: {a} says {p}, {b} says {q}")
+                }),
+                _ => Vec::new(),
+            };
+            if changed.is_empty() {
+                d.push(format!(
+                    "the sweep files differ: {a} says sha256 {} ({}), {b} says {} ({})",
+                    short(&self.sweep_sha256),
+                    self.sweep_file,
+                    short(&other.sweep_sha256),
+                    other.sweep_file
+                ));
+            } else {
+                d.extend(changed);
+            }
+        }
+        if self.raceway_version != other.raceway_version {
+            d.push(format!(
+                "raceway version: {a} says {}, {b} says {}",
+                self.raceway_version, other.raceway_version
+            ));
+        }
+        if self.git_commit != other.git_commit {
+            d.push(format!(
+                "raceway's build commit: {a} says {}, {b} says {}",
+                short(&self.git_commit),
+                short(&other.git_commit)
+            ));
+        }
+        d
+    }
+
     /// What differs between this (on disk) and `now`, one line each.
     pub fn differences(&self, now: &Manifest) -> Vec<String> {
         let mut d = Vec::new();

@@ -109,10 +109,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
     let mut inputs = Vec::new();
     for dir in dirs {
         let input = read_input(dir, Some(&sweep))?;
-        let diffs = input.manifest.differences(&Manifest {
-            shard: input.manifest.shard,
-            ..m0.clone()
-        });
+        let diffs = m0.shard_differences(
+            &first.display().to_string(),
+            &input.manifest,
+            &dir.display().to_string(),
+        );
         if !diffs.is_empty() {
             bail!(
                 "{} and {} are not shards of one run:\n  - {}",

@@ -77,9 +77,23 @@ impl Sweep {
 /// What differs between the cases of `old` and `new`, one line each, in
 /// file units: "`load_n`: 1000 then, 500 now".
 pub fn changes(old: &Sweep, new: &Sweep) -> Vec<String> {
+    changes_in(old, new, &|what, a, b| format!("{what}: {a} then, {b} now"))
+}
+
+/// [`changes`] in other words: `say(what, old's, new's)` makes each line
+/// (merge: "`load_n`: shard-0 says 1000, shard-1 says 500").
+pub fn changes_in(
+    old: &Sweep,
+    new: &Sweep,
+    say: &dyn Fn(&str, &str, &str) -> String,
+) -> Vec<String> {
     let mut out = Vec::new();
     if old.name != new.name {
-        out.push(format!("`name`: {:?} then, {:?} now", old.name, new.name));
+        out.push(say(
+            "`name`",
+            &format!("{:?}", old.name),
+            &format!("{:?}", new.name),
+        ));
     }
     let describe = |s: &Sweep, i: usize| -> String {
         if let Some(axis) = s.axes.iter().find(|a| a.key == i) {
@@ -98,20 +112,20 @@ pub fn changes(old: &Sweep, new: &Sweep) -> Vec<String> {
     for (i, key) in KEYS.iter().enumerate() {
         let (a, b) = (describe(old, i), describe(new, i));
         if a != b {
-            out.push(format!("`{}`: {a} then, {b} now", key.name));
+            out.push(say(&format!("`{}`", key.name), &a, &b));
         }
     }
     let order = |s: &Sweep| -> Vec<&str> { s.axes.iter().map(|a| KEYS[a.key].name).collect() };
     if out.is_empty() && order(old) != order(new) {
-        out.push(format!(
-            "the order of the [grid] axes: {} then, {} now (it numbers the cases)",
-            order(old).join(", "),
-            order(new).join(", ")
+        out.push(say(
+            "the order of the [grid] axes (it numbers the cases)",
+            &order(old).join(", "),
+            &order(new).join(", "),
         ));
     }
     let mut setting = |what: &str, a: String, b: String| {
         if a != b {
-            out.push(format!("{what}: {a} then, {b} now"));
+            out.push(say(what, &a, &b));
         }
     };
     let none = || "none".to_string();

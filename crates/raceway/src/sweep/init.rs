@@ -277,7 +277,7 @@ mod tests {
             let range = k.range_text();
             assert!(text.contains(&range), "{}: {range}", k.name);
         }
-        assert!(text.contains("(rpm; > 0;"), "{text}");
+        assert!(text.contains("(rpm; (0, 100000];"), "{text}");
     }
 
     #[test]

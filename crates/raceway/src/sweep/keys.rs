@@ -70,10 +70,19 @@ pub struct Key {
     /// What the key is.
     pub doc: &'static str,
     /// The lowest value the solver's validation accepts on its own (file
-    /// units), whatever the other keys are; `None`: no lower bound.
+    /// units), whatever the other keys are; `None`: no lower bound. The
+    /// parser checks it too ([`Key::check_range`]).
     pub min: Option<Bound>,
-    /// The highest, likewise.
+    /// The highest: the solver's, or raceway's sane ceiling for a key the
+    /// solver takes any finite value of (`speed_rpm` ≤ 1e5, `load_n` ≤ 1e6,
+    /// `defect_center_deg` within ±360, ...: beyond, the equilibrium or
+    /// the step fails with no word of the key), checked by the parser.
     pub max: Option<Bound>,
+    /// Whether `max` is raceway's ceiling (which the parser checks, the
+    /// solver taking any finite value) rather than the solver's bound.
+    pub ceiling: bool,
+    /// Whether `min` is raceway's floor, likewise (`defect_center_deg`).
+    pub floor: bool,
     /// A rule that ties the key to others (checked per case by the solver),
     /// or "".
     pub rule: &'static str,
@@ -117,10 +126,59 @@ impl Key {
         self
     }
 
+    /// Values <= x, raceway's ceiling: the solver takes any finite value,
+    /// but beyond x its equilibrium or its step fails with no word of the
+    /// key, so the parser refuses it, naming the key, the value and the
+    /// range.
+    const fn ceiling(mut self, x: f64) -> Key {
+        self.max = Some(Bound::Inclusive(x));
+        self.ceiling = true;
+        self
+    }
+
+    /// Values >= x, raceway's floor (see [`Key::ceiling`]).
+    const fn floor(mut self, x: f64) -> Key {
+        self.min = Some(Bound::Inclusive(x));
+        self.floor = true;
+        self
+    }
+
     /// A rule that ties the key to others.
     const fn rule(mut self, rule: &'static str) -> Key {
         self.rule = rule;
         self
+    }
+
+    /// Whether `x` (file units) is within the key's ceiling and floor ([`Key::ceiling`];
+    /// the other bounds are the solver's, checked per case with the case
+    /// named); else the problem: the key, the value and the range, in the
+    /// key's unit.
+    pub fn check_range(&self, x: f64) -> Result<(), String> {
+        let ok_low = match (self.floor, self.min) {
+            (true, Some(Bound::Inclusive(a))) => x >= a,
+            _ => true,
+        };
+        let ok_high = match (self.ceiling, self.max) {
+            (true, Some(Bound::Inclusive(b))) => x <= b,
+            _ => true,
+        };
+        if ok_low && ok_high {
+            return Ok(());
+        }
+        let unit = match self.unit {
+            "" | "1" => String::new(),
+            u => format!(" {u}"),
+        };
+        let range = Key {
+            rule: "",
+            ..*self
+        }
+        .range_text();
+        Err(format!(
+            "`{}` = {} is out of range: allowed {range}{unit}",
+            self.name,
+            fmt_real(x)
+        ))
     }
 
     /// The range as text: "> 0", "[0, 90)", "3..=64", "any", with the
@@ -200,6 +258,8 @@ const fn key(
         doc,
         min: None,
         max: None,
+        ceiling: false,
+        floor: false,
         rule: "",
     }
 }
@@ -210,45 +270,45 @@ use Section::{Model, Solver};
 /// Every key, in output-column order.
 #[rustfmt::skip]
 pub const KEYS: &[Key] = &[
-    key("speed_rpm", Model, Real, "rpm", "speed_rpm", "shaft speed N").above(0.0),
-    key("load_n", Model, Real, "N", "load_n", "radial load W along +y").at_least(0.0),
-    key("defect_amplitude_um", Model, Real, "um", "defect_amplitude_m", "defect amplitude R_a (0 = healthy)").at_least(0.0),
+    key("speed_rpm", Model, Real, "rpm", "speed_rpm", "shaft speed N").above(0.0).ceiling(1e5),
+    key("load_n", Model, Real, "N", "load_n", "radial load W along +y").at_least(0.0).ceiling(1e6),
+    key("defect_amplitude_um", Model, Real, "um", "defect_amplitude_m", "defect amplitude R_a (0 = healthy)").at_least(0.0).ceiling(1e4),
     key("defect_arc_deg", Model, Real, "deg", "defect_arc_rad", "angular extent of the defect").above(0.0).at_most(120.0).rule("at most 360/n_balls, and with defect_path = \"ball\" the arc plus the path's margins within the ball spacing"),
-    key("defect_waves", Model, Real, "1", "defect_waves", "number of sine waves in the arc").above(0.0),
-    key("defect_center_deg", Model, Real, "deg", "defect_center_rad", "defect centre angle from +x towards +y"),
+    key("defect_waves", Model, Real, "1", "defect_waves", "number of sine waves in the arc").above(0.0).ceiling(1000.0),
+    key("defect_center_deg", Model, Real, "deg", "defect_center_rad", "defect centre angle from +x towards +y").floor(-360.0).ceiling(360.0),
     key("defect_profile", Model, Choice(PROFILES), "", "defect_profile", "defect shape"),
     key("defect_location", Model, Choice(LOCATIONS), "", "defect_location", "surface that carries the defect"),
     key("defect_path", Model, Choice(PATHS), "", "defect_path", "what a contact sees: the ball-centre path or the raw profile"),
-    key("radial_clearance_um", Model, Real, "um", "radial_clearance_m", "radial internal clearance G_r (total play)").at_least(0.0),
+    key("radial_clearance_um", Model, Real, "um", "radial_clearance_m", "radial internal clearance G_r (total play)").at_least(0.0).ceiling(1e4),
     key("n_balls", Model, Count, "1", "n_balls", "number of balls").at_least(3.0).at_most(64.0).rule("n_balls × ball_diameter_mm < π × pitch_diameter_mm"),
-    key("ball_diameter_mm", Model, Real, "mm", "ball_diameter_m", "ball diameter d_b").above(0.0),
-    key("pitch_diameter_mm", Model, Real, "mm", "pitch_diameter_m", "pitch diameter D_p").above(0.0).rule("> ball_diameter_mm"),
+    key("ball_diameter_mm", Model, Real, "mm", "ball_diameter_m", "ball diameter d_b").above(0.0).ceiling(1e4),
+    key("pitch_diameter_mm", Model, Real, "mm", "pitch_diameter_m", "pitch diameter D_p").above(0.0).ceiling(1e4).rule("> ball_diameter_mm"),
     key("contact_angle_deg", Model, Real, "deg", "contact_angle_rad", "contact angle").at_least(0.0).below(90.0),
-    key("ball_mass_kg", Model, Real, "kg", "ball_mass_kg", "mass of one ball").above(0.0),
-    key("shaft_mass_kg", Model, Real, "kg", "shaft_mass_kg", "moving mass of the inner ring m_s").above(0.0),
-    key("rotor_mass_kg", Model, Real, "kg", "rotor_mass_kg", "rotor mass carrying the unbalance").above(0.0),
-    key("unbalance_eccentricity_um", Model, Real, "um", "unbalance_eccentricity_m", "unbalance eccentricity e").at_least(0.0),
-    key("inner_damping_ns_per_m", Model, Real, "N*s/m", "inner_damping_ns_per_m", "inner-ring damping c_s").at_least(0.0),
-    key("ball_damping_ns_per_m", Model, Real, "N*s/m", "ball_damping_ns_per_m", "ball radial damping c_b").at_least(0.0),
-    key("groove_curvature_inner", Model, Real, "1", "groove_curvature_inner", "inner groove curvature ratio f_i").above(0.5),
-    key("groove_curvature_outer", Model, Real, "1", "groove_curvature_outer", "outer groove curvature ratio f_o").above(0.5),
-    key("youngs_modulus_gpa", Model, Real, "GPa", "youngs_modulus_pa", "Young's modulus E").above(0.0),
+    key("ball_mass_kg", Model, Real, "kg", "ball_mass_kg", "mass of one ball").above(0.0).ceiling(100.0),
+    key("shaft_mass_kg", Model, Real, "kg", "shaft_mass_kg", "moving mass of the inner ring m_s").above(0.0).ceiling(1e6),
+    key("rotor_mass_kg", Model, Real, "kg", "rotor_mass_kg", "rotor mass carrying the unbalance").above(0.0).ceiling(1e6),
+    key("unbalance_eccentricity_um", Model, Real, "um", "unbalance_eccentricity_m", "unbalance eccentricity e").at_least(0.0).ceiling(1e6),
+    key("inner_damping_ns_per_m", Model, Real, "N*s/m", "inner_damping_ns_per_m", "inner-ring damping c_s").at_least(0.0).ceiling(1e9),
+    key("ball_damping_ns_per_m", Model, Real, "N*s/m", "ball_damping_ns_per_m", "ball radial damping c_b").at_least(0.0).ceiling(1e9),
+    key("groove_curvature_inner", Model, Real, "1", "groove_curvature_inner", "inner groove curvature ratio f_i").above(0.5).ceiling(10.0),
+    key("groove_curvature_outer", Model, Real, "1", "groove_curvature_outer", "outer groove curvature ratio f_o").above(0.5).ceiling(10.0),
+    key("youngs_modulus_gpa", Model, Real, "GPa", "youngs_modulus_pa", "Young's modulus E").above(0.0).ceiling(1e4),
     key("poisson_ratio", Model, Real, "1", "poisson_ratio", "Poisson ratio").above(-1.0).below(0.5),
     key("balls", Model, Choice(BALLS), "", "balls", "ball model"),
     key("housing", Model, Choice(HOUSINGS), "", "housing", "what holds the outer ring"),
-    key("housing_mass_kg", Model, Real, "kg", "housing_mass_kg", "housing mass m_h (pedestal only)").above(0.0),
-    key("housing_stiffness_n_per_m", Model, Real, "N/m", "housing_stiffness_n_per_m", "mount stiffness k_h (pedestal only)").at_least(0.0).rule("> 0 under a load"),
-    key("housing_damping_ns_per_m", Model, Real, "N*s/m", "housing_damping_ns_per_m", "mount damping c_h (pedestal only)").at_least(0.0),
+    key("housing_mass_kg", Model, Real, "kg", "housing_mass_kg", "housing mass m_h (pedestal only)").above(0.0).ceiling(1e6),
+    key("housing_stiffness_n_per_m", Model, Real, "N/m", "housing_stiffness_n_per_m", "mount stiffness k_h (pedestal only)").at_least(0.0).ceiling(1e13).rule("> 0 under a load"),
+    key("housing_damping_ns_per_m", Model, Real, "N*s/m", "housing_damping_ns_per_m", "mount damping c_h (pedestal only)").at_least(0.0).ceiling(1e9),
     key("signal", Model, Choice(SIGNALS), "", "signal", "body whose acceleration is recorded"),
-    key("sensor_resonance_hz", Model, Real, "Hz", "sensor_resonance_hz", "mounted accelerometer's resonance f_r (0 = none)").at_least(0.0),
-    key("sensor_damping_ratio", Model, Real, "1", "sensor_damping_ratio", "accelerometer damping ratio (with a resonance)").above(0.0),
-    key("sensor_gain", Model, Real, "1", "sensor_gain", "factor on the recorded signal").above(0.0),
+    key("sensor_resonance_hz", Model, Real, "Hz", "sensor_resonance_hz", "mounted accelerometer's resonance f_r (0 = none)").at_least(0.0).ceiling(1e7),
+    key("sensor_damping_ratio", Model, Real, "1", "sensor_damping_ratio", "accelerometer damping ratio (with a resonance)").above(0.0).ceiling(100.0),
+    key("sensor_gain", Model, Real, "1", "sensor_gain", "factor on the recorded signal").above(0.0).ceiling(1e12),
     key("method", Solver, Choice(METHODS), "", "", "integrator"),
     key("step_s", Solver, Real, "s", "", "RK4 step (rk4 only)").above(0.0).rule("dividing 1/(oversample × sample_rate_hz), below the RK4 stability limit"),
     key("rtol", Solver, Real, "1", "", "relative tolerance (adaptive only)").at_least(1e-14).at_most(0.1),
-    key("settle_s", Solver, Real, "s", "", "settling time integrated and discarded").at_least(0.0),
+    key("settle_s", Solver, Real, "s", "", "settling time integrated and discarded").at_least(0.0).ceiling(1e10),
     key("record_s", Solver, Real, "s", "", "record length").above(0.0).rule("record_s × sample_rate_hz in 64..=5e7 samples"),
-    key("sample_rate_hz", Solver, Real, "Hz", "", "recorded sample rate").above(0.0),
+    key("sample_rate_hz", Solver, Real, "Hz", "", "recorded sample rate").above(0.0).ceiling(1e9),
     key("oversample", Solver, Count, "1", "", "internal oversampling factor q").at_least(1.0).at_most(1000.0),
 ];
 

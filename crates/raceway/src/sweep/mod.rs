@@ -156,6 +156,8 @@ pub struct Sweep {
     /// The most memory any one case needs (found when its cases were
     /// validated).
     pub memory: CaseMemory,
+    /// The cases' work (found when they were validated).
+    pub work: CaseWork,
     /// [`Sweep::cases_sha256`], once computed.
     cases_hash: std::sync::OnceLock<String>,
     /// Byte span of each key in the file, for messages.
@@ -186,6 +188,17 @@ pub struct CaseMemory {
     pub workspace_bytes: u64,
     /// One finished case waiting to be written.
     pub result_bytes: u64,
+}
+
+/// The work of a sweep's cases, in [`shard::cost`]'s units (integration
+/// steps × state size), found when its cases were validated: what the run
+/// time is estimated from (`run::time`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CaseWork {
+    /// Every case's cost, summed.
+    pub total: f64,
+    /// The largest one case's.
+    pub largest: f64,
 }
 
 /// Why one case is invalid.

@@ -13,10 +13,10 @@ use sha2::{Digest, Sha256};
 
 use crate::sweep::keys::{self, KEYS, Section, Value};
 use crate::sweep::wire::{
-    LineIndex, WireSweep, WireTable, allowed, axis_values, explain_toml_error, scalar,
+    FileKind, LineIndex, WireSweep, WireTable, allowed, axis_values, explain_toml_error, scalar,
 };
 use crate::sweep::{
-    Axis, CaseMemory, CaseProblem, MAX_CASES, Origin, OutputSettings, PROGRESS_AFTER, Problem,
+    Axis, CaseMemory, CaseProblem, CaseWork, MAX_CASES, Origin, OutputSettings, PROGRESS_AFTER, Problem,
     Sweep, SweepError, Validation,
 };
 use crate::text::closest;
@@ -53,7 +53,7 @@ fn add_distinct(distinct: &mut Vec<(CaseProblem, usize)>, p: CaseProblem, n: usi
 /// The sweep file `text` read into its wire structs (a TOML or unknown-key
 /// problem: the error, placed).
 fn read_wire(file: &str, text: &str) -> Result<WireSweep, SweepError> {
-    from_toml(text, &LineIndex::new(text)).map_err(|p| SweepError {
+    from_toml(text, &LineIndex::new(text), file, FileKind::Sweep).map_err(|p| SweepError {
         file: file.to_string(),
         problems: vec![p],
     })
@@ -64,6 +64,7 @@ struct ChunkCheck {
     distinct: Vec<(CaseProblem, usize)>,
     failed: usize,
     memory: CaseMemory,
+    work: CaseWork,
 }
 
 impl Sweep {
@@ -74,6 +75,7 @@ impl Sweep {
             distinct: Vec::new(),
             failed: 0,
             memory: CaseMemory::default(),
+            work: CaseWork::default(),
         };
         for id in ids {
             match self.case(id) {
@@ -81,6 +83,9 @@ impl Sweep {
                     let m = &mut check.memory;
                     m.workspace_bytes = m.workspace_bytes.max(case.config.workspace_bytes());
                     m.result_bytes = m.result_bytes.max(case.config.result_bytes());
+                    let cost = crate::sweep::shard::case_cost(&case);
+                    check.work.total += cost;
+                    check.work.largest = check.work.largest.max(cost);
                 }
                 Err(p) => {
                     check.failed += 1;
@@ -107,10 +112,12 @@ pub fn hex(bytes: &[u8]) -> String {
 pub(crate) fn from_toml<T: serde::de::DeserializeOwned>(
     text: &str,
     lines: &LineIndex,
+    file: &str,
+    kind: FileKind,
 ) -> Result<T, Problem> {
     toml::from_str(text).map_err(|e| Problem {
         at: e.span().map(|s| lines.at(s.start)),
-        message: explain_toml_error(e.message().trim(), text, e.span()),
+        message: explain_toml_error(e.message().trim(), text, e.span(), file, kind),
     })
 }
 
@@ -548,6 +555,7 @@ impl Sweep {
             output,
             case_count,
             memory: CaseMemory::default(),
+            work: CaseWork::default(),
             cases_hash: std::sync::OnceLock::new(),
             spans,
             text_lines: lines.clone(),
@@ -597,6 +605,8 @@ impl Sweep {
                 .workspace_bytes
                 .max(check.memory.workspace_bytes);
             sweep.memory.result_bytes = sweep.memory.result_bytes.max(check.memory.result_bytes);
+            sweep.work.total += check.work.total;
+            sweep.work.largest = sweep.work.largest.max(check.work.largest);
             for (p, n) in check.distinct {
                 add_distinct(&mut distinct, p, n, MAX_CASE_PROBLEMS);
             }

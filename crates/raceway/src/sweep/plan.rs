@@ -9,7 +9,7 @@ use crate::sweep::{Origin, Sweep};
 
 /// How much memory running the plan would take, as the runner estimates it
 /// (`raceway::run::memory`), shown with the plan.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct PlanMemory {
     /// Threads the estimate is for.
     pub threads: usize,
@@ -19,6 +19,15 @@ pub struct PlanMemory {
     pub workspace_bytes: u64,
     /// The run's default memory limit, bytes (None: unknown).
     pub limit_bytes: Option<u64>,
+    /// The estimated CPU time of the run, s (`raceway::run::time`).
+    pub cpu_s: f64,
+    /// The estimated wall time on `threads` threads, s.
+    pub wall_s: f64,
+    /// The time estimate in words, with "(an estimate)".
+    pub time_text: String,
+    /// The bound `raceway run` holds the wall time to without
+    /// `--allow-long`, in words, when the estimate is above it.
+    pub time_bound_exceeded: Option<String>,
 }
 
 /// The plan as JSON (for machines), streamed: the header, then one line
@@ -75,6 +84,12 @@ pub fn write_json(sweep: &Sweep, memory: &PlanMemory, out: &mut dyn Write) -> io
             "peak_bytes_estimate": memory.peak_bytes,
             "workspace_bytes_per_thread": memory.workspace_bytes,
             "limit_bytes": memory.limit_bytes,
+        },
+        "time": {
+            "threads": memory.threads,
+            "cpu_s_estimate": memory.cpu_s,
+            "wall_s_estimate": memory.wall_s,
+            "needs_allow_long": memory.time_bound_exceeded.is_some(),
         },
     });
     let header = serde_json::to_string_pretty(&header).map_err(io::Error::other)?;
@@ -237,6 +252,18 @@ pub fn write_text(sweep: &Sweep, memory: &PlanMemory, w: &mut dyn Write) -> io::
         }
     ));
     out.push_str(&memory_line(memory));
+    // Under the memory line's blank line: the time, then a blank line.
+    out.pop();
+    out.push_str(&format!(
+        "time: {}{}\n\n",
+        memory.time_text,
+        match &memory.time_bound_exceeded {
+            Some(bound) => format!(
+                "; above the bound of {bound}: `raceway run` refuses it without --allow-long"
+            ),
+            None => String::new(),
+        }
+    ));
     // The case table.
     let varying = sweep.varying_keys();
     let mut header = vec!["case_id".to_string()];

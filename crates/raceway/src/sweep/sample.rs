@@ -617,6 +617,10 @@ fn parse_param(name: &str, v: &toml::Value) -> Result<SampledParam, String> {
     };
     let min = num("min")?;
     let max = num("max")?;
+    for (field, x) in [("min", min), ("max", max)] {
+        key.check_range(x)
+            .map_err(|e| format!("sampled `{name}`: `{field}`: {e}"))?;
+    }
     let scale = match t.get("scale") {
         None => Scale::Linear,
         Some(toml::Value::String(s)) if s == "linear" => Scale::Linear,

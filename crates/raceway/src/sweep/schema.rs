@@ -597,13 +597,16 @@ mod tests {
     }
 
     #[test]
-    fn every_number_key_has_a_range_but_the_angle() {
+    fn every_number_key_has_a_finite_range() {
+        // Issue 23: 1e308 passed validation and failed with no word of
+        // its key. Every number key has both ends, but the two whose upper
+        // end is a rule tying them to other keys.
         for k in KEYS {
             let numeric = !matches!(k.kind, Kind::Choice(_));
-            let ranged = k.min.is_some() || k.max.is_some();
+            let ruled = matches!(k.name, "step_s" | "record_s");
             assert_eq!(
-                numeric && !ranged,
-                k.name == "defect_center_deg",
+                numeric && !ruled && (k.min.is_none() || k.max.is_none()),
+                false,
                 "{}: range {}",
                 k.name,
                 k.range_text()

@@ -61,6 +61,28 @@ pub fn cost(sweep: &Sweep, id: usize) -> f64 {
     if c.is_finite() && c > 0.0 { c } else { 1.0 }
 }
 
+/// [`cost`] of a validated case (the same units, from its parameters and
+/// solver settings rather than the sweep's values).
+pub fn case_cost(case: &crate::sweep::Case) -> f64 {
+    use raceway_core::{BallModel, Method};
+    let c = &case.config;
+    let time = c.settle_s + c.record_s;
+    let steps = match c.method {
+        Method::Rk4 { step_s } if step_s > 0.0 => time / step_s,
+        _ => time * c.sample_rate_hz * (c.oversample.max(1) as f64),
+    };
+    let spec = case.params.spec();
+    let n_balls = spec.n_balls as f64;
+    let per_step = match spec.balls {
+        BallModel::Massless => 2.0 + n_balls,
+        BallModel::Inertial => 2.0 + 3.0 * n_balls,
+    };
+    // Not clamped as `cost` is for the split: an absurd simulated time
+    // stays absurd (the run-time bound refuses it).
+    let cost = steps * per_step;
+    if cost > 0.0 { cost } else { 1.0 }
+}
+
 /// The case ids of every shard of `count`, each list ascending.
 pub fn split(sweep: &Sweep, count: usize) -> Vec<Vec<usize>> {
     let mut order: Vec<(f64, usize)> = (0..sweep.case_count)

@@ -23,10 +23,32 @@ const TOP_KEYS: &[&str] = &[
     "solver",
     "output",
 ];
+/// Top-level keys of a calibration file (`raceway calibrate`).
+const CALIBRATION_TOP_KEYS: &[&str] = &["name", "description", "model", "solver", "fit", "measured"];
 /// Keys of `[output]`.
 const OUTPUT_KEYS: &[&str] = &["spectra", "spectra_max_hz", "waveforms", "poincare"];
 /// Keys of a range axis.
 const RANGE_KEYS: &[&str] = &["start", "stop", "num", "step"];
+
+/// Which file format a TOML text is read as: the words of its messages
+/// (its own tables, and what to run when it is the other format).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum FileKind {
+    /// A sweep file (`raceway plan`, `raceway run`).
+    Sweep,
+    /// A calibration file (`raceway calibrate`).
+    Calibration,
+}
+
+impl FileKind {
+    /// The tables and keys allowed at the top level.
+    fn top_keys(self) -> &'static [&'static str] {
+        match self {
+            FileKind::Sweep => TOP_KEYS,
+            FileKind::Calibration => CALIBRATION_TOP_KEYS,
+        }
+    }
+}
 
 pub(crate) type WireTable = BTreeMap<Spanned<String>, Spanned<toml::Value>>;
 
@@ -114,14 +136,19 @@ pub(crate) fn scalar(key: &keys::Key, v: &toml::Value) -> Result<Value, String> 
                 _ => return Err(bad()),
             };
             if x.is_finite() {
+                key.check_range(x)?;
                 Ok(Value::Real(x))
             } else {
                 Err(format!("`{}` must be a finite number, not {x}", key.name))
             }
         }
         Kind::Count => match v {
-            toml::Value::Integer(i) if *i >= 0 => Ok(Value::Count(*i as u64)),
+            toml::Value::Integer(i) if *i >= 0 => {
+                key.check_range(*i as f64)?;
+                Ok(Value::Count(*i as u64))
+            }
             toml::Value::Float(x) if *x >= 0.0 && x.fract() == 0.0 && *x < 1e15 => {
+                key.check_range(*x)?;
                 Ok(Value::Count(*x as u64))
             }
             _ => Err(bad()),
@@ -303,6 +330,9 @@ fn axis_values_as_written(key: &keys::Key, v: &toml::Value) -> Result<Vec<Value>
                         .collect()
                 }
             };
+            if let Some(e) = reals.iter().find_map(|&x| key.check_range(x).err()) {
+                return Err(format!("grid axis `{}`: the range gives {e}", key.name));
+            }
             match key.kind {
                 Kind::Count => reals
                     .into_iter()
@@ -332,7 +362,13 @@ fn axis_values_as_written(key: &keys::Key, v: &toml::Value) -> Result<Vec<Value>
 /// toml's message for the problem at `span` of `text`, in the file's words:
 /// a whole number beyond i64 is "a number too large", a duplicate key is
 /// named, and an unknown field gets a suggestion ([`explain_unknown_field`]).
-pub(crate) fn explain_toml_error(message: &str, text: &str, span: Option<Range<usize>>) -> String {
+pub(crate) fn explain_toml_error(
+    message: &str,
+    text: &str,
+    span: Option<Range<usize>>,
+    file: &str,
+    kind: FileKind,
+) -> String {
     let span = span.filter(|s| s.start <= s.end && s.end <= text.len());
     let written = span
         .as_ref()
@@ -348,24 +384,54 @@ pub(crate) fn explain_toml_error(message: &str, text: &str, span: Option<Range<u
             .map(|(k, _)| k.trim().trim_matches('"').to_string())
             .filter(|k| !k.is_empty() && !k.starts_with('['))
     };
-    let table = text[..line_start]
+    // The header of the table the line is in (`[model]`, `[[measured]]`)
+    // and where that table (for an array of tables, this row) begins.
+    let header_line = text[..line_start]
         .lines()
-        .rev()
-        .map(str::trim)
-        .find(|l| l.starts_with('['))
-        .and_then(|l| l.find(']').map(|end| l[..=end].to_string()));
+        .enumerate()
+        .filter(|(_, l)| l.trim().starts_with('['))
+        .last();
+    let table = header_line.map(|(_, l)| {
+        let l = l.trim();
+        let close = if l.starts_with("[[") { "]]" } else { "]" };
+        l.find(close)
+            .map_or(l.to_string(), |end| l[..end + close.len()].to_string())
+    });
+    let table_first_line = header_line.map_or(0, |(i, _)| i + 1);
     let table_words = table
         .as_ref()
         .map_or("at the top level".to_string(), |t| format!("in {t}"));
-    if message.contains("as i128") || message.contains("number too large") {
-        let number = message.split('`').nth(1).unwrap_or(written).to_string();
-        let what = match key_of(line) {
+    if message.contains("as i128") || message.contains("too large") {
+        let number = message
+            .split('`')
+            .nth(1)
+            .filter(|n| n.trim_start_matches(['-', '+']).starts_with(|c: char| c.is_ascii_digit()))
+            .unwrap_or(written)
+            .to_string();
+        let key = key_of(line);
+        let what = match &key {
             Some(k) => format!("`{k}`: {number}"),
             None => number,
         };
+        // What the key itself allows, when it is known.
+        let allowed = match key.as_deref() {
+            Some("seed") => format!(
+                "; `seed` {table_words} takes a whole number in 0..={}",
+                i64::MAX
+            ),
+            Some(k) => keys::index(k).map_or(String::new(), |i| {
+                let key = &KEYS[i];
+                let unit = match key.unit {
+                    "" | "1" => String::new(),
+                    u => format!(" {u}"),
+                };
+                format!("; `{k}` allows {}{unit}", key.range_text())
+            }),
+            None => String::new(),
+        };
         return format!(
             "{what} is a number too large: a whole number must lie within ±{} (write a \
-             smaller value)",
+             smaller value){allowed}",
             i64::MAX
         );
     }
@@ -392,27 +458,27 @@ pub(crate) fn explain_toml_error(message: &str, text: &str, span: Option<Range<u
                 "table [{name}] appears twice: write each table once, with all its keys"
             );
         }
-        // Where it was set first: an earlier line of the same table.
-        let mut first = None;
-        let mut in_table = table.is_none();
-        for (i, l) in text[..line_start].lines().enumerate() {
-            let t = l.trim();
-            if t.starts_with('[') {
-                in_table = table.as_deref().is_some_and(|h| t.starts_with(h));
-            } else if in_table && key_of(t).as_deref() == Some(name.as_str()) {
-                first.get_or_insert(i + 1);
-            }
-        }
+        // Where it was set first: an earlier line of the same table (of
+        // the same row, for an array of tables such as [[measured]]).
+        let first = text[..line_start]
+            .lines()
+            .enumerate()
+            .skip(table_first_line)
+            .find(|(_, l)| key_of(l.trim()).as_deref() == Some(name.as_str()))
+            .map(|(i, _)| i + 1);
         let earlier = first.map_or(String::new(), |l| format!(" (first on line {l})"));
         return format!(
             "`{name}` is set twice {table_words}{earlier}: set each key once (remove one)"
         );
     }
-    explain_unknown_field(message)
+    explain_unknown_field(message, file, kind)
 }
 
-/// Adds a suggestion to serde's "unknown field" messages.
-pub(crate) fn explain_unknown_field(message: &str) -> String {
+/// Adds a suggestion to serde's "unknown field" messages, in the words of
+/// the file's format `kind`: a table of the other format says which
+/// format the file is and what to run (`raceway run`, `raceway calibrate`),
+/// and the suggestion is never the word itself.
+pub(crate) fn explain_unknown_field(message: &str, file: &str, kind: FileKind) -> String {
     let Some(rest) = message.split("unknown field `").nth(1) else {
         return message.to_string();
     };
@@ -420,19 +486,50 @@ pub(crate) fn explain_unknown_field(message: &str) -> String {
         return message.to_string();
     };
     if let Some(i) = keys::index(field) {
-        return format!(
-            "`{field}` is a parameter: fix it in {} or make it an axis in [grid]",
-            KEYS[i].section.table()
-        );
+        return match kind {
+            FileKind::Sweep => format!(
+                "`{field}` is a parameter: fix it in {} or make it an axis in [grid]",
+                KEYS[i].section.table()
+            ),
+            FileKind::Calibration => format!(
+                "`{field}` is a parameter: fix it in {}, set it in a [[measured]] row or free \
+                 it in [fit]",
+                KEYS[i].section.table()
+            ),
+        };
+    }
+    match (kind, field) {
+        (FileKind::Sweep, "fit" | "measured") => {
+            return format!(
+                "this is a calibration file (it has [fit] or [[measured]]), not a sweep file: \
+                 run it with `raceway calibrate {file}`"
+            );
+        }
+        (FileKind::Calibration, "grid" | "sample" | "output") => {
+            return format!(
+                "this is a sweep file (it has [{field}]), not a calibration file: run it with \
+                 `raceway run {file}` (a calibration file has [fit] and [[measured]] rows \
+                 instead; see sweeps/README.md, \"Calibration\")"
+            );
+        }
+        _ => {}
     }
     let head = message.split(", expected").next().unwrap_or(message);
-    let candidates = TOP_KEYS.iter().chain(OUTPUT_KEYS).copied();
+    let top = kind.top_keys();
+    let nested: &[&str] = match kind {
+        FileKind::Sweep => OUTPUT_KEYS,
+        FileKind::Calibration => &[],
+    };
+    let candidates = top.iter().chain(nested).copied().filter(|c| *c != field);
     match closest(field, candidates) {
         Some(c) => format!("{head}; did you mean `{c}`?"),
+        None if nested.is_empty() => {
+            format!("{head}; allowed at the top level: {}", top.join(", "))
+        }
         None => format!(
             "{head}; allowed at the top level: {}; in [output]: {}",
-            TOP_KEYS.join(", "),
-            OUTPUT_KEYS.join(", ")
+            top.join(", "),
+            nested.join(", ")
         ),
     }
 }

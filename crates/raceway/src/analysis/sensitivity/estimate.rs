@@ -198,17 +198,17 @@ fn resamples(n: usize, rounds: usize, seed: u64) -> impl Iterator<Item = Vec<usi
     (0..rounds).map(move |_| (0..n).map(|_| rng.below(n as u64) as usize).collect())
 }
 
-/// Combines the full-sample values with their bootstrap replicates.
-fn with_intervals(values: &[f64], replicates: &[Vec<f64>], level: f64) -> Vec<Estimate> {
+/// Combines the full-sample values with their bootstrap replicates, one
+/// column per value (`columns[i][round]`: 8 bytes per resample and value,
+/// nothing per resample besides).
+fn with_intervals(values: &[f64], columns: &[Vec<f64>], level: f64) -> Vec<Estimate> {
     values
         .iter()
         .enumerate()
         .map(|(i, &value)| {
-            let column: Vec<f64> = replicates.iter().map(|r| r[i]).collect();
-            let bounds = if replicates.is_empty() {
-                None
-            } else {
-                percentile_interval(&column, level)
+            let bounds = match columns.get(i) {
+                Some(column) if !column.is_empty() => percentile_interval(column, level),
+                _ => None,
             };
             Estimate {
                 value,
@@ -226,25 +226,25 @@ pub fn sobol(blocks: &Blocks, rounds: usize, level: f64, seed: u64) -> Option<So
     let all: Vec<usize> = (0..blocks.len()).collect();
     let (centre, _) = blocks.mean_variance(&all);
     let est = blocks.indices(&all, centre)?;
-    let mut first = Vec::with_capacity(rounds);
-    let mut total = Vec::with_capacity(rounds);
-    let mut second = Vec::with_capacity(rounds);
+    let columns = |n: usize| vec![Vec::with_capacity(rounds); n];
+    let mut first = columns(est.first.len());
+    let mut total = columns(est.total.len());
+    let mut second = columns(est.second.len());
     let mut dropped = 0;
+    let push = |cols: &mut [Vec<f64>], values: Option<&[f64]>| {
+        for (i, col) in cols.iter_mut().enumerate() {
+            col.push(values.map_or(f64::NAN, |v| v[i]));
+        }
+    };
     for idx in resamples(blocks.len(), rounds, seed) {
         // A resample with no variance (all one point) counts as NaN.
-        match blocks.indices(&idx, centre) {
-            Some(r) => {
-                first.push(r.first);
-                total.push(r.total);
-                second.push(r.second);
-            }
-            None => {
-                dropped += 1;
-                first.push(vec![f64::NAN; est.first.len()]);
-                total.push(vec![f64::NAN; est.total.len()]);
-                second.push(vec![f64::NAN; est.second.len()]);
-            }
+        let r = blocks.indices(&idx, centre);
+        if r.is_none() {
+            dropped += 1;
         }
+        push(&mut first, r.as_ref().map(|r| &r.first[..]));
+        push(&mut total, r.as_ref().map(|r| &r.total[..]));
+        push(&mut second, r.as_ref().map(|r| &r.second[..]));
     }
     Some(SobolResult {
         first: with_intervals(&est.first, &first, level),
@@ -278,22 +278,26 @@ pub fn morris(effects: &[Vec<f64>], rounds: usize, level: f64, seed: u64) -> Vec
         }
         s / n as f64
     };
-    let samples: Vec<Vec<usize>> = resamples(r, rounds, seed).collect();
+    // One pass over the resamples (none of them kept), μ* of every
+    // parameter from each: 8 bytes per resample and parameter.
+    let mut reps: Vec<Vec<f64>> = vec![Vec::with_capacity(rounds); effects.len()];
+    for idx in resamples(r, rounds, seed) {
+        for (e, col) in effects.iter().zip(reps.iter_mut()) {
+            col.push(mu_star_of(e, &mut idx.iter().copied()));
+        }
+    }
     effects
         .iter()
-        .map(|e| {
+        .zip(&reps)
+        .map(|(e, reps)| {
             let n = e.len() as f64;
             let mu = e.iter().sum::<f64>() / n;
             let sigma = (e.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
             let value = mu_star_of(e, &mut (0..e.len()));
-            let reps: Vec<f64> = samples
-                .iter()
-                .map(|idx| mu_star_of(e, &mut idx.iter().copied()))
-                .collect();
             let bounds = if rounds == 0 {
                 None
             } else {
-                percentile_interval(&reps, level)
+                percentile_interval(reps, level)
             };
             MorrisEffects {
                 mu,

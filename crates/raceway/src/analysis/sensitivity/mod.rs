@@ -47,6 +47,76 @@ pub const CONFIDENCE: f64 = 0.95;
 /// The bootstrap's seed when not given.
 pub const DEFAULT_SEED: u64 = 0;
 
+/// The most memory the bootstrap may hold: its replicates (8 bytes per
+/// resample and index of a feature), bytes.
+pub const MAX_BOOTSTRAP_BYTES: u64 = 1 << 30;
+/// The longest the bootstrap may take by its estimate, s.
+pub const MAX_BOOTSTRAP_S: f64 = 600.0;
+/// Estimated CPU time per term of a resample (one base point's outputs in
+/// one index), ns; measured on the reference machine (BENCHMARKS.md).
+const NS_PER_TERM: f64 = 1.0;
+/// The bootstrap's estimate is printed when it is above this, s.
+const SAY_BOOTSTRAP_AFTER_S: f64 = 2.0;
+
+/// What the bootstrap of `features` features of a design will hold and
+/// take: (bytes, seconds), from `rounds` resamples of `groups` base points
+/// (trajectories), `indices` indices per feature with an interval and
+/// `terms` terms per base point and resample.
+fn bootstrap_cost(
+    rounds: usize,
+    groups: usize,
+    indices: usize,
+    terms: usize,
+    features: usize,
+) -> (u64, f64) {
+    // The replicates, one column per index, and the sorted copy of one.
+    let bytes = (rounds as u64)
+        .saturating_mul(indices as u64 + 1)
+        .saturating_mul(8)
+        .saturating_add(groups as u64 * 8);
+    let seconds = rounds as f64 * groups as f64 * terms as f64 * features as f64 * NS_PER_TERM
+        / 1e9;
+    (bytes, seconds)
+}
+
+/// Refuses a bootstrap above [`MAX_BOOTSTRAP_BYTES`] or
+/// [`MAX_BOOTSTRAP_S`] by its estimate, with the figures and the largest
+/// `--bootstrap` that fits; says the estimate of a long one.
+fn check_bootstrap(
+    rounds: usize,
+    (groups, what): (usize, &str),
+    indices: usize,
+    terms: usize,
+    features: usize,
+) -> Result<()> {
+    let (bytes, seconds) = bootstrap_cost(rounds, groups, indices, terms, features);
+    if bytes > MAX_BOOTSTRAP_BYTES || seconds > MAX_BOOTSTRAP_S {
+        let (one_bytes, one_s) = bootstrap_cost(1, groups, indices, terms, features);
+        let by_memory = MAX_BOOTSTRAP_BYTES.saturating_sub(groups as u64 * 8) / one_bytes.max(1);
+        let by_time = (MAX_BOOTSTRAP_S / one_s.max(1e-300)) as u64;
+        let fits = by_memory.min(by_time);
+        bail!(
+            "--bootstrap {rounds}: the intervals would hold about {} of resampled indices              ({rounds} resamples × {} × 8 bytes) and take about {} (an estimate: {} × {groups}              {}), more than the bound of {} and {}; nothing was written. To fix it, take              --bootstrap {fits} or fewer (1000 to 10 000 resamples read a 95 % interval to              2 or 3 digits), or fewer --feature columns",
+            crate::text::fmt_bytes(bytes),
+            crate::text::count(indices + 1, "index", "indices"),
+            crate::text::fmt_duration(seconds),
+            crate::text::count(features, "feature", "features"),
+            what,
+            crate::text::fmt_bytes(MAX_BOOTSTRAP_BYTES),
+            crate::text::fmt_duration(MAX_BOOTSTRAP_S),
+        );
+    }
+    if seconds > SAY_BOOTSTRAP_AFTER_S {
+        say!(
+            "raceway sensitivity: bootstrap of {rounds} resamples × {}: about {} and {} (an estimate)",
+            crate::text::count(features, "feature", "features"),
+            crate::text::fmt_duration(seconds),
+            crate::text::fmt_bytes(bytes)
+        );
+    }
+    Ok(())
+}
+
 /// What `raceway sensitivity` is asked.
 #[derive(Clone, Debug)]
 pub struct Options {
@@ -245,6 +315,26 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
         .iter()
         .map(|p| KEYS[p.key].name.to_string())
         .collect();
+    // The bootstrap is bounded before anything is computed.
+    let (groups, indices, terms, what) = match &sample.design {
+        Design::Saltelli(l) => {
+            let second = if l.second_order {
+                l.k * (l.k - 1) / 2
+            } else {
+                0
+            };
+            (l.base, 2 * l.k + second, 4 + 2 * l.k + second, "base points")
+        }
+        Design::Morris(l) => (l.trajectories, l.k, 1 + l.k, "trajectories"),
+        Design::Points => (0, 0, 0, ""),
+    };
+    check_bootstrap(
+        opts.bootstrap,
+        (groups, what),
+        indices,
+        terms,
+        features.len(),
+    )?;
     // The roles come from the design rebuilt by this raceway: refuse a
     // folder whose sampled values are not that design's.
     let expected = |id: usize, j: usize| match sweep.case_values(id)[sample.params[j].key] {
@@ -558,6 +648,44 @@ fn morris_feature(
 }
 
 impl Sensitivity {
+    /// The features that have no indices for want of usable base points
+    /// (trajectories: every one has a failed or missing case, or a
+    /// non-finite value), each with the reason and the fix.
+    pub fn unusable_features(&self) -> Vec<(String, String)> {
+        let (needed, what) = if self.method == "morris" {
+            (1, "trajectories")
+        } else {
+            (2, "base points")
+        };
+        self.features
+            .iter()
+            .filter(|f| f.groups_used < needed)
+            .map(|f| {
+                let why = if self.missing_cases > 0 {
+                    format!(
+                        "{} not in the folder (a lone shard? merge the shards first: `raceway \
+                         merge SHARD_DIRS --out DIR`)",
+                        crate::text::count(self.missing_cases, "case", "cases")
+                    )
+                } else if self.failed_cases > 0 {
+                    format!(
+                        "{} (see status/error in cases.parquet)",
+                        crate::text::count(self.failed_cases, "failed case", "failed cases")
+                    )
+                } else {
+                    "its values are not finite".to_string()
+                };
+                (
+                    f.feature.clone(),
+                    format!(
+                        "{} of {} {what} usable (at least {needed} needed): {why}",
+                        f.groups_used, self.groups
+                    ),
+                )
+            })
+            .collect()
+    }
+
     /// The row of `kind` for `parameter` in `feature`.
     pub fn get(&self, feature: &str, parameter: &str, kind: &str) -> Option<&IndexRow> {
         self.features
