@@ -63,6 +63,9 @@ pub fn fmt_bytes(bytes: u64) -> String {
 /// A duration in words: "0.4 s", "12 s", "5.0 min", "3.2 h", "2.1 days",
 /// "1.6 years".
 pub fn fmt_duration(s: f64) -> String {
+    if s < 0.05 {
+        return "under 0.1 s".into();
+    }
     let (value, unit) = if s < 60.0 {
         (s, "s")
     } else if s < 3600.0 {
@@ -88,6 +91,7 @@ mod tests {
     #[test]
     fn durations_read_in_their_unit() {
         assert_eq!(fmt_duration(0.42), "0.4 s");
+        assert_eq!(fmt_duration(0.001), "under 0.1 s");
         assert_eq!(fmt_duration(90.0), "1.5 min");
         assert_eq!(fmt_duration(7200.0), "2.0 h");
         assert_eq!(fmt_duration(7.0 * 86400.0), "7.0 days");

@@ -187,7 +187,11 @@ fn the_run_time_is_estimated_and_a_slip_in_settle_s_is_refused_without_allow_lon
         err.contains("sweep slip: this run would take about 1.7 years of CPU"),
         "{err}"
     );
-    for word in ["more than the bound of 7.0 days", "settle_s", "--allow-long"] {
+    for word in [
+        "more than the bound of 7.0 days",
+        "settle_s",
+        "--allow-long",
+    ] {
         assert!(err.contains(word), "{word}: {err}");
     }
     assert!(!dir.join("r").exists(), "nothing was created");
@@ -200,7 +204,10 @@ fn the_run_time_is_estimated_and_a_slip_in_settle_s_is_refused_without_allow_lon
     );
     let o = raceway(dir, &["plan", "settle.toml"]);
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("time: about 5.") && !text.contains("--allow-long"), "{text}");
+    assert!(
+        text.contains("time: about 5.") && !text.contains("--allow-long"),
+        "{text}"
+    );
 
     // The start line of a run says its estimate.
     write(dir, "k.toml", common::SWEEP);

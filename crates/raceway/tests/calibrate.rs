@@ -320,9 +320,9 @@ fn bad_calibration_files_are_refused_naming_the_place() {
             vec!["c.toml:11:2:", "unknown field `fitt`; did you mean `fit`?"],
         ),
         (
-            format!("{head}[fitx_y]\nseed = 1\n{row}"),
+            format!("{head}[colour]\nseed = 1\n{row}"),
             vec![
-                "unknown field `fitx_y`; allowed at the top level: name, description, model, \
+                "unknown field `colour`; allowed at the top level: name, description, model, \
                  solver, fit, measured",
             ],
         ),
@@ -331,9 +331,7 @@ fn bad_calibration_files_are_refused_naming_the_place() {
             format!(
                 "{head}{fit}{row}{row}[[measured]]\nspeed_rpm = 900\nspeed_rpm = 900\nrms_ms2 = 3\n"
             ),
-            vec![
-                "c.toml:21:1: `speed_rpm` is set twice in [[measured]] (first on line 20)",
-            ],
+            vec!["c.toml:21:1: `speed_rpm` is set twice in [[measured]] (first on line 20)"],
         ),
         // A [fit] bound beyond the key's range.
         (
@@ -347,7 +345,9 @@ fn bad_calibration_files_are_refused_naming_the_place() {
             assert!(err.contains(needle), "no `{needle}` in\n{err}\nfor\n{text}");
         }
         assert!(
-            !err.contains("grid") && !err.contains("[[measured]\n") && !err.ends_with("[[measured]"),
+            !err.contains("grid")
+                && !err.contains("[[measured]\n")
+                && !err.ends_with("[[measured]"),
             "the sweep's words in a calibration file's message:\n{err}"
         );
     }

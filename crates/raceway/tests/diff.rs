@@ -287,9 +287,13 @@ fn diff_ignore_works_in_every_argument_order() {
     };
     let both = ["step_s", "record_s"];
     for args in [
-        &["--ignore", "step_s", "--ignore", "record_s", "coarse", "fine"][..],
+        &[
+            "--ignore", "step_s", "--ignore", "record_s", "coarse", "fine",
+        ][..],
         &["--ignore", "step_s,record_s", "coarse", "fine"],
-        &["coarse", "--ignore", "step_s", "fine", "--ignore", "record_s"],
+        &[
+            "coarse", "--ignore", "step_s", "fine", "--ignore", "record_s",
+        ],
         &["coarse", "fine", "--ignore", "step_s,record_s"],
         &["coarse", "--ignore=step_s,record_s", "fine"],
     ] {

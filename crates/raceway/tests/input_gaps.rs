@@ -177,7 +177,11 @@ fn absurd_values_are_refused_naming_the_key_the_value_the_place_and_the_range() 
         } else {
             format!("speed_rpm = 600\n{line}\n")
         };
-        write(tmp.path(), "x.toml", &format!("name = \"x\"\n[model]\n{model}"));
+        write(
+            tmp.path(),
+            "x.toml",
+            &format!("name = \"x\"\n[model]\n{model}"),
+        );
         for command in ["plan", "run"] {
             let out = raceway(tmp.path(), &[command, "x.toml"]);
             let err = stderr(&out);

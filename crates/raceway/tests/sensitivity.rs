@@ -287,7 +287,7 @@ load_n = {{ min = 500, max = 1500 }}\nball_damping_ns_per_m = {{ min = 10, max =
     // A bootstrap beyond its bound (issue 23: 10⁸ resamples grew to 7 GB
     // in 20 s) is refused at once, with the figures and the --bootstrap
     // that fits, and writes nothing.
-    for (folder, fits) in [("s2", "--bootstrap 14913080 or fewer"), ("mo", "or fewer")] {
+    for (folder, fits) in [("s2", "--bootstrap 13421769 or fewer"), ("mo", "or fewer")] {
         let out = dir.join(format!("{folder}-big"));
         let o = raceway(
             dir,

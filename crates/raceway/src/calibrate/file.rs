@@ -175,7 +175,8 @@ impl Calibration {
             file: file.to_string(),
             problems,
         };
-        let wire: WireCalibration = from_toml(text, &lines, file, FileKind::Calibration).map_err(|p| fail(vec![p]))?;
+        let wire: WireCalibration =
+            from_toml(text, &lines, file, FileKind::Calibration).map_err(|p| fail(vec![p]))?;
         let mut problems = Problems::new(&lines);
         let rows_wire = wire.measured.unwrap_or_default();
         if rows_wire.is_empty() {
@@ -218,6 +219,12 @@ impl Calibration {
                     // The base is one case: "case 0: " says nothing here.
                     if let Some(rest) = p.message.strip_prefix("case 0: ") {
                         p.message = rest.to_string();
+                    }
+                    // In the calibration file's words (it has no [grid]).
+                    if p.message.starts_with("`speed_rpm` has no default") {
+                        p.message = "`speed_rpm` has no default: set it in [model] or in every \
+                                     [[measured]] row"
+                            .into();
                     }
                     let order = p.at.map_or(usize::MAX, |(l, c)| l * 10_000 + c.min(9_999));
                     problems.list.push((order, p));

@@ -6,7 +6,9 @@
 //! largest case (`SolverConfig::workspace_bytes`), and finished cases wait
 //! for the writer in the reorder buffer, at most the reorder window plus
 //! one batch per thread (`SolverConfig::result_bytes`). The base covers the
-//! binary, thread stacks and the Parquet writers' row groups.
+//! binary, thread stacks and the Parquet writers' row groups; what grows
+//! with the case count (the run's lists of case ids, 24 bytes per case, and
+//! the sample's points, 8 bytes per point and parameter) is counted too.
 //!
 //! [`Workspace`]: raceway_core::Workspace
 
@@ -18,6 +20,11 @@ use crate::text::{count, fmt_bytes};
 
 /// The binary, stacks, and the Parquet writers' buffered row groups, bytes.
 const BASE_BYTES: u64 = 16 << 20;
+/// What a run holds per case of the sweep, bytes: its lists of case ids
+/// (every case of the run, the cases still to do, and a shard's split of
+/// the costs: 8 bytes per case each). They grow with the case count (80
+/// MB each at 10⁷ cases), so the estimate counts them.
+const PER_CASE_BYTES: u64 = 24;
 /// Share of the machine's memory a run may plan to use by default.
 const DEFAULT_SHARE: f64 = 0.75;
 
@@ -43,7 +50,15 @@ pub fn estimate(sweep: &Sweep, threads: usize) -> MemoryEstimate {
         (reorder_window(threads) + threads * raceway_core::lanes()).min(sweep.case_count) as u64;
     let workspace_bytes = sweep.memory.workspace_bytes;
     let result_bytes = sweep.memory.result_bytes;
+    // The sample's points are held for the whole run (8 bytes per point
+    // and parameter), the case lists per case.
+    let sample_bytes = sweep.sample.as_ref().map_or(0, |s| {
+        (s.n as u64).saturating_mul(s.params.len() as u64 * 8)
+    });
+    let per_case = (sweep.case_count as u64).saturating_mul(PER_CASE_BYTES);
     let peak_bytes = BASE_BYTES
+        .saturating_add(per_case)
+        .saturating_add(sample_bytes)
         .saturating_add(workspace_bytes.saturating_mul(threads as u64))
         .saturating_add(result_bytes.saturating_mul(results_in_flight));
     MemoryEstimate {
@@ -133,9 +148,14 @@ pub fn check(sweep: &Sweep, est: &MemoryEstimate, limit_bytes: u64, given: bool)
         return Ok(());
     }
     let per_thread = est.workspace_bytes.max(1);
-    let room = limit_bytes.saturating_sub(
-        BASE_BYTES.saturating_add(est.result_bytes.saturating_mul(est.results_in_flight)),
-    );
+    let workers = est.workspace_bytes.saturating_mul(est.threads as u64);
+    let in_flight = est.result_bytes.saturating_mul(est.results_in_flight);
+    // The program, its writers, the case lists and the sample's points.
+    let fixed = est
+        .peak_bytes
+        .saturating_sub(workers)
+        .saturating_sub(in_flight);
+    let room = limit_bytes.saturating_sub(fixed.saturating_add(in_flight));
     let fits_threads = room / per_thread;
     let limit_note = if given {
         format!("the limit --max-memory {}", fmt_bytes(limit_bytes))
@@ -165,12 +185,12 @@ pub fn check(sweep: &Sweep, est: &MemoryEstimate, limit_bytes: u64, given: bool)
         est.peak_bytes.div_ceil(1 << 30)
     ));
     bail!(
-        "sweep {}: this run would need about {} of memory ({} for the program and its writers, + {} × {} \
+        "sweep {}: this run would need about {} of memory ({} for the program, its writers and the case lists, + {} × {} \
          for the largest case's record, + {} in flight × {}), more than {limit_note}; nothing was run. \
          To fit it: {}",
         sweep.name,
         fmt_bytes(est.peak_bytes),
-        fmt_bytes(BASE_BYTES),
+        fmt_bytes(fixed),
         count(est.threads, "thread", "threads"),
         fmt_bytes(est.workspace_bytes),
         count(
@@ -224,5 +244,37 @@ mod tests {
             .to_string();
         assert!(err.contains("--max-memory"), "{err}");
         assert!(check(&sweep, &two, two.peak_bytes, true).is_ok());
+    }
+
+    #[test]
+    fn the_estimate_counts_what_grows_with_the_case_count() {
+        // Issue 23: 38 MB at 10⁶ cases, 200 MB at 10⁷, against an estimate
+        // that did not move. The case lists and the sample's points count.
+        let small = Sweep::parse_structure(
+            "s.toml",
+            "name = \"s\"\n[model]\nspeed_rpm = 600\n[grid]\nload_n = { start = 1, stop = 10, num = 10 }\n",
+        )
+        .unwrap();
+        let big = Sweep::parse_structure(
+            "s.toml",
+            "name = \"s\"\n[model]\nspeed_rpm = 600\n[grid]\nload_n = { start = 1, stop = 1000, num = 1000 }\n\
+             defect_waves = { start = 1, stop = 1000, num = 10000 }\n",
+        )
+        .unwrap();
+        let grow = estimate(&big, 1).peak_bytes - estimate(&small, 1).peak_bytes;
+        assert_eq!(
+            grow,
+            (big.case_count - small.case_count) as u64 * PER_CASE_BYTES
+        );
+        let sampled = Sweep::parse_structure(
+            "s.toml",
+            "name = \"s\"\n[model]\nspeed_rpm = 600\n[sample]\nmethod = \"sobol\"\nn = 1000\n\
+             load_n = { min = 1, max = 10 }\ndefect_waves = { min = 1, max = 10 }\n",
+        )
+        .unwrap();
+        assert_eq!(
+            estimate(&sampled, 1).peak_bytes - BASE_BYTES,
+            1000 * PER_CASE_BYTES + 1000 * 2 * 8
+        );
     }
 }

@@ -22,8 +22,8 @@
 use anyhow::{Result, bail};
 
 use crate::sweep::Sweep;
-pub use crate::text::fmt_duration;
 use crate::text::count;
+pub use crate::text::fmt_duration;
 
 /// CPU time per unit of work, ns (see the module docs).
 pub const NS_PER_UNIT: f64 = 5.7;
@@ -120,7 +120,13 @@ mod tests {
         assert_eq!(est.threads, 1, "one case runs on one thread");
         assert!(est.too_long(), "{est:?}");
         let e = check(&sweep, &est, false).unwrap_err().to_string();
-        for word in ["years", "7.0 days", "settle_s", "--allow-long", "an estimate"] {
+        for word in [
+            "years",
+            "7.0 days",
+            "settle_s",
+            "--allow-long",
+            "an estimate",
+        ] {
             assert!(e.contains(word), "{word}: {e}");
         }
         assert!(check(&sweep, &est, true).is_ok());

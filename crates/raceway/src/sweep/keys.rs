@@ -169,11 +169,7 @@ impl Key {
             "" | "1" => String::new(),
             u => format!(" {u}"),
         };
-        let range = Key {
-            rule: "",
-            ..*self
-        }
-        .range_text();
+        let range = Key { rule: "", ..*self }.range_text();
         Err(format!(
             "`{}` = {} is out of range: allowed {range}{unit}",
             self.name,

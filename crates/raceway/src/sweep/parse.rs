@@ -16,8 +16,8 @@ use crate::sweep::wire::{
     FileKind, LineIndex, WireSweep, WireTable, allowed, axis_values, explain_toml_error, scalar,
 };
 use crate::sweep::{
-    Axis, CaseMemory, CaseProblem, CaseWork, MAX_CASES, Origin, OutputSettings, PROGRESS_AFTER, Problem,
-    Sweep, SweepError, Validation,
+    Axis, CaseMemory, CaseProblem, CaseWork, MAX_CASES, Origin, OutputSettings, PROGRESS_AFTER,
+    Problem, Sweep, SweepError, Validation,
 };
 use crate::text::closest;
 use toml::Spanned;

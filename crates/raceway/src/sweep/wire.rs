@@ -24,7 +24,8 @@ const TOP_KEYS: &[&str] = &[
     "output",
 ];
 /// Top-level keys of a calibration file (`raceway calibrate`).
-const CALIBRATION_TOP_KEYS: &[&str] = &["name", "description", "model", "solver", "fit", "measured"];
+const CALIBRATION_TOP_KEYS: &[&str] =
+    &["name", "description", "model", "solver", "fit", "measured"];
 /// Keys of `[output]`.
 const OUTPUT_KEYS: &[&str] = &["spectra", "spectra_max_hz", "waveforms", "poincare"];
 /// Keys of a range axis.
@@ -405,7 +406,10 @@ pub(crate) fn explain_toml_error(
         let number = message
             .split('`')
             .nth(1)
-            .filter(|n| n.trim_start_matches(['-', '+']).starts_with(|c: char| c.is_ascii_digit()))
+            .filter(|n| {
+                n.trim_start_matches(['-', '+'])
+                    .starts_with(|c: char| c.is_ascii_digit())
+            })
             .unwrap_or(written)
             .to_string();
         let key = key_of(line);

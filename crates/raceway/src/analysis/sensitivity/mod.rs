@@ -53,7 +53,9 @@ pub const MAX_BOOTSTRAP_BYTES: u64 = 1 << 30;
 /// The longest the bootstrap may take by its estimate, s.
 pub const MAX_BOOTSTRAP_S: f64 = 600.0;
 /// Estimated CPU time per term of a resample (one base point's outputs in
-/// one index), ns; measured on the reference machine (BENCHMARKS.md).
+/// one index), ns: a round figure for a few floating-point operations and
+/// a random read (not calibrated; the memory bound is the one that binds
+/// for the shipped designs).
 const NS_PER_TERM: f64 = 1.0;
 /// The bootstrap's estimate is printed when it is above this, s.
 const SAY_BOOTSTRAP_AFTER_S: f64 = 2.0;
@@ -74,8 +76,8 @@ fn bootstrap_cost(
         .saturating_mul(indices as u64 + 1)
         .saturating_mul(8)
         .saturating_add(groups as u64 * 8);
-    let seconds = rounds as f64 * groups as f64 * terms as f64 * features as f64 * NS_PER_TERM
-        / 1e9;
+    let seconds =
+        rounds as f64 * groups as f64 * terms as f64 * features as f64 * NS_PER_TERM / 1e9;
     (bytes, seconds)
 }
 
@@ -91,14 +93,21 @@ fn check_bootstrap(
 ) -> Result<()> {
     let (bytes, seconds) = bootstrap_cost(rounds, groups, indices, terms, features);
     if bytes > MAX_BOOTSTRAP_BYTES || seconds > MAX_BOOTSTRAP_S {
-        let (one_bytes, one_s) = bootstrap_cost(1, groups, indices, terms, features);
-        let by_memory = MAX_BOOTSTRAP_BYTES.saturating_sub(groups as u64 * 8) / one_bytes.max(1);
+        // What one more resample adds (the resample itself is fixed).
+        let per_round = (indices as u64 + 1) * 8;
+        let (_, one_s) = bootstrap_cost(1, groups, indices, terms, features);
+        let by_memory = MAX_BOOTSTRAP_BYTES.saturating_sub(groups as u64 * 8) / per_round;
         let by_time = (MAX_BOOTSTRAP_S / one_s.max(1e-300)) as u64;
         let fits = by_memory.min(by_time);
         bail!(
-            "--bootstrap {rounds}: the intervals would hold about {} of resampled indices              ({rounds} resamples × {} × 8 bytes) and take about {} (an estimate: {} × {groups}              {}), more than the bound of {} and {}; nothing was written. To fix it, take              --bootstrap {fits} or fewer (1000 to 10 000 resamples read a 95 % interval to              2 or 3 digits), or fewer --feature columns",
+            "--bootstrap {rounds}: the intervals would hold about {} of resampled indices \
+             ({rounds} resamples × ({} + a sorted copy) × 8 bytes) and take about {} (an \
+             estimate: {} × {groups} \
+             {}), more than the bound of {} and {}; nothing was written. To fix it, take \
+             --bootstrap {fits} or fewer (1000 to 10 000 resamples read a 95 % interval to \
+             2 or 3 digits), or fewer --feature columns",
             crate::text::fmt_bytes(bytes),
-            crate::text::count(indices + 1, "index", "indices"),
+            crate::text::count(indices, "index", "indices"),
             crate::text::fmt_duration(seconds),
             crate::text::count(features, "feature", "features"),
             what,
@@ -323,7 +332,12 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
             } else {
                 0
             };
-            (l.base, 2 * l.k + second, 4 + 2 * l.k + second, "base points")
+            (
+                l.base,
+                2 * l.k + second,
+                4 + 2 * l.k + second,
+                "base points",
+            )
         }
         Design::Morris(l) => (l.trajectories, l.k, 1 + l.k, "trajectories"),
         Design::Points => (0, 0, 0, ""),
