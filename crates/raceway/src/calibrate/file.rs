@@ -30,7 +30,7 @@ use toml::Spanned;
 use crate::sweep::keys::{self, KEYS, Kind, Section, Value};
 use crate::sweep::parse::{Problems, from_toml};
 use crate::sweep::sample::Scale;
-use crate::sweep::wire::{LineIndex, WireTable, scalar};
+use crate::sweep::wire::{FileKind, LineIndex, WireTable, scalar};
 use crate::sweep::{Origin, Problem, Sweep};
 use crate::text::closest;
 
@@ -175,7 +175,8 @@ impl Calibration {
             file: file.to_string(),
             problems,
         };
-        let wire: WireCalibration = from_toml(text, &lines).map_err(|p| fail(vec![p]))?;
+        let wire: WireCalibration =
+            from_toml(text, &lines, file, FileKind::Calibration).map_err(|p| fail(vec![p]))?;
         let mut problems = Problems::new(&lines);
         let rows_wire = wire.measured.unwrap_or_default();
         if rows_wire.is_empty() {
@@ -218,6 +219,12 @@ impl Calibration {
                     // The base is one case: "case 0: " says nothing here.
                     if let Some(rest) = p.message.strip_prefix("case 0: ") {
                         p.message = rest.to_string();
+                    }
+                    // In the calibration file's words (it has no [grid]).
+                    if p.message.starts_with("`speed_rpm` has no default") {
+                        p.message = "`speed_rpm` has no default: set it in [model] or in every \
+                                     [[measured]] row"
+                            .into();
                     }
                     let order = p.at.map_or(usize::MAX, |(l, c)| l * 10_000 + c.min(9_999));
                     problems.list.push((order, p));
@@ -319,6 +326,15 @@ impl Calibration {
                             format!("`{name}`: min = {min} must be below max = {max}"),
                         );
                         ok = false;
+                    }
+                    for (bound, x) in [("min", min), ("max", max)] {
+                        if let Err(e) = key.check_range(x) {
+                            problems.push(
+                                Some(v.span()),
+                                format!("`{name}` in [fit]: `{bound}`: {e}"),
+                            );
+                            ok = false;
+                        }
                     }
                     if scale == Scale::Log && min <= 0.0 {
                         problems.push(

@@ -37,6 +37,7 @@ pub mod memory;
 mod progress;
 mod schedule;
 pub mod shard;
+pub mod time;
 mod worker;
 
 use std::collections::BTreeMap;
@@ -79,6 +80,8 @@ pub struct RunOptions {
     /// `interrupted`. `run` installs no signal handler: the CLI sets this
     /// flag from SIGINT and SIGTERM ([`signals`]). None: never stopped.
     pub stop: Option<Arc<AtomicBool>>,
+    /// Run even when the estimated run time is above [`time::MAX_WALL_S`].
+    pub allow_long: bool,
 }
 
 impl RunOptions {
@@ -94,6 +97,7 @@ impl RunOptions {
             shard: None,
             max_memory_bytes: None,
             stop: None,
+            allow_long: false,
         }
     }
 }
@@ -153,6 +157,12 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     if let Some(limit) = limit {
         memory::check(sweep, &estimate, limit, opts.max_memory_bytes.is_some())?;
     }
+    // So is the time check: a slip such as settle_s = 1e9 is refused.
+    time::check(
+        sweep,
+        &time::estimate(sweep, all.len(), opts.threads),
+        opts.allow_long,
+    )?;
     let session = Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
     if session.finished {
         return finished_report(dir, session.all.len());
@@ -167,13 +177,14 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         .map(|s| format!(", shard {s}"))
         .unwrap_or_default();
     say!(
-        "raceway: sweep {} ({}{shard_note}): {} to run ({} already committed) on {} -> {}",
+        "raceway: sweep {} ({}{shard_note}): {} to run ({} already committed) on {} -> {}; {}",
         sweep.name,
         sweep.file,
         crate::text::count(total, "case", "cases"),
         session.committed,
         crate::text::count(threads, "thread", "threads"),
-        dir.display()
+        dir.display(),
+        time::estimate(sweep, total, threads).describe()
     );
 
     let stop: Arc<AtomicBool> = opts.stop.clone().unwrap_or_default();
