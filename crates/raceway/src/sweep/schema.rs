@@ -604,9 +604,8 @@ mod tests {
         for k in KEYS {
             let numeric = !matches!(k.kind, Kind::Choice(_));
             let ruled = matches!(k.name, "step_s" | "record_s");
-            assert_eq!(
-                numeric && !ruled && (k.min.is_none() || k.max.is_none()),
-                false,
+            assert!(
+                !(numeric && !ruled && (k.min.is_none() || k.max.is_none())),
                 "{}: range {}",
                 k.name,
                 k.range_text()
