@@ -120,7 +120,7 @@ fn init_writes_a_runnable_file_and_never_overwrites() {
     assert!(text.contains("name = \"sweep\""), "{text}");
     assert!(text.contains("\nspeed_rpm = 600\n"), "{text}");
     assert!(text.contains("\n# load_n = 1000\n"), "{text}");
-    assert!(text.contains("(N; >= 0; default 1000)"), "{text}");
+    assert!(text.contains("(N; [0, 1000000]; default 1000)"), "{text}");
     let plan = raceway(tmp.path(), &["plan", "sweep.toml"]);
     assert!(plan.status.success(), "{}", stderr(&plan));
     assert!(stdout(&plan).contains("sweep sweep"), "{}", stdout(&plan));
