@@ -1,7 +1,7 @@
 //! `raceway plot`: the figures of a results folder ([`crate::analysis::figures`]),
 //! for every selected case and the sweep, written as PNG or SVG files.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
 
