@@ -31,59 +31,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::SystemTime;
 
-use anyhow::{Context, Result, bail};
-use serde::{Deserialize, Serialize};
+use anyhow::{Result, bail};
 
+pub use crate::store::manifest::FileRecord;
 use crate::store::manifest::{FINAL_FILES, Manifest};
-use crate::store::output::VERSION;
+pub use crate::store::output::{CREATED_BY_PREFIX, created_by};
 use crate::store::results;
-
-/// How the `created_by` of every Parquet file raceway writes begins.
-pub const CREATED_BY_PREFIX: &str = "raceway ";
-
-/// The `created_by` raceway writes into its Parquet files' footers, e.g.
-/// "raceway 0.1.0 (parquet-rs version 60.2.0)": a file whose footer says
-/// otherwise was rewritten by another writer.
-pub fn created_by() -> String {
-    format!(
-        "{CREATED_BY_PREFIX}{VERSION} ({})",
-        parquet::file::properties::DEFAULT_CREATED_BY
-    )
-}
-
-/// What the manifest records of one final file.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct FileRecord {
-    /// Its length, bytes.
-    pub bytes: u64,
-    /// xxh3-128 of its bytes, 32 lower-case hex digits.
-    pub xxh3_128: String,
-}
-
-impl FileRecord {
-    /// The record of the file at `path` as it is now (read in 1 MiB blocks).
-    pub fn of(path: &Path) -> Result<FileRecord> {
-        use std::io::Read;
-        let mut f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-        let mut hasher = twox_hash::XxHash3_128::new();
-        let mut buf = vec![0u8; 1 << 20];
-        let mut bytes = 0u64;
-        loop {
-            let n = f
-                .read(&mut buf)
-                .with_context(|| format!("reading {}", path.display()))?;
-            if n == 0 {
-                break;
-            }
-            hasher.write(&buf[..n]);
-            bytes += n as u64;
-        }
-        Ok(FileRecord {
-            bytes,
-            xxh3_128: format!("{:032x}", hasher.finish_128()),
-        })
-    }
-}
 
 /// "1 234 567": a byte count as people read it.
 fn grouped(n: u64) -> String {

@@ -9,7 +9,6 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::store::integrity::FileRecord;
 use crate::store::output::{self, PendingFile, sync_dir};
 use crate::sweep::Sweep;
 use crate::sweep::shard::Shard;
@@ -284,4 +283,39 @@ pub fn new_run_id() -> String {
 
 fn short(s: &str) -> &str {
     &s[..s.len().min(12)]
+}
+
+/// What the manifest records of one final file.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileRecord {
+    /// Its length, bytes.
+    pub bytes: u64,
+    /// xxh3-128 of its bytes, 32 lower-case hex digits.
+    pub xxh3_128: String,
+}
+
+impl FileRecord {
+    /// The record of the file at `path` as it is now (read in 1 MiB blocks).
+    pub fn of(path: &Path) -> Result<FileRecord> {
+        use std::io::Read;
+        let mut f =
+            std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+        let mut hasher = twox_hash::XxHash3_128::new();
+        let mut buf = vec![0u8; 1 << 20];
+        let mut bytes = 0u64;
+        loop {
+            let n = f
+                .read(&mut buf)
+                .with_context(|| format!("reading {}", path.display()))?;
+            if n == 0 {
+                break;
+            }
+            hasher.write(&buf[..n]);
+            bytes += n as u64;
+        }
+        Ok(FileRecord {
+            bytes,
+            xxh3_128: format!("{:032x}", hasher.finish_128()),
+        })
+    }
 }

@@ -233,7 +233,7 @@ fn unit_field(name: &str, data_type: DataType, nullable: bool, unit: &str) -> Fi
 pub fn properties(sweep: &Sweep, table: &str, row_group_rows: usize) -> Result<WriterProperties> {
     let kv = |k: &str, v: &str| KeyValue::new(format!("raceway.{k}"), v.to_string());
     Ok(WriterProperties::builder()
-        .set_created_by(crate::store::integrity::created_by())
+        .set_created_by(created_by())
         .set_compression(Compression::ZSTD(ZstdLevel::try_new(3)?))
         .set_max_row_group_row_count(Some(row_group_rows))
         .set_key_value_metadata(Some(vec![
@@ -762,6 +762,19 @@ pub fn rfc3339(t: std::time::SystemTime) -> String {
         rem / 3600,
         rem / 60 % 60,
         rem % 60
+    )
+}
+
+/// How the `created_by` of every Parquet file raceway writes begins.
+pub const CREATED_BY_PREFIX: &str = "raceway ";
+
+/// The `created_by` raceway writes into its Parquet files' footers, e.g.
+/// "raceway 0.1.0 (parquet-rs version 60.2.0)": a file whose footer says
+/// otherwise was rewritten by another writer.
+pub fn created_by() -> String {
+    format!(
+        "{CREATED_BY_PREFIX}{VERSION} ({})",
+        parquet::file::properties::DEFAULT_CREATED_BY
     )
 }
 
