@@ -496,7 +496,12 @@ impl Campaign {
                     }
                     if c == 130 || c == 143 {
                         self.counts.stopped += 1;
-                        if d.spec.kind == Kind::Run && !err.contains("stopped by signal") {
+                        // Stopped, or the signal came once the results were complete
+                        // (it still exits 128 + signal, saying so).
+                        if d.spec.kind == Kind::Run
+                            && !err.contains("stopped by signal")
+                            && !err.contains("came as the run finished: the results in")
+                        {
                             self.violation(
                                 "(c) a stopped run does not say so",
                                 format!("`{}` exited {c}: {err}", d.spec.line()),
@@ -522,6 +527,8 @@ impl Campaign {
                             "holds an unfinished run",
                             "holds the results of an earlier run",
                             "is not a raceway results folder",
+                            // --resume on a finished run (README: an error).
+                            "there is nothing to resume",
                         ]
                         .iter()
                         .any(|m| err.contains(m))

@@ -92,6 +92,25 @@ fn plot_and_report_say_a_table_the_sweep_asked_for_is_missing_from_the_folder() 
     let out = raceway(tmp.path(), &["run", "one.toml"]);
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
     std::fs::remove_file(tmp.path().join("results/one/spectra.parquet")).unwrap();
+    // The manifest lists the file: the integrity check names it first.
+    for command in ["plot", "report"] {
+        let out = raceway(tmp.path(), &[command, "results/one"]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{command}: {err}");
+        assert!(
+            err.contains("results/one/spectra.parquet is missing: the run wrote it ("),
+            "{command}: {err}"
+        );
+        assert!(err.contains("with --force"), "the fix: {err}");
+        assert!(!err.contains("spectra = false"), "{err}");
+    }
+    // A folder of a raceway before the checksums (no `files` in its
+    // manifest): the sweep's [output] says the table should be there.
+    let manifest_path = tmp.path().join("results/one/manifest.json");
+    let mut manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&manifest_path).unwrap()).unwrap();
+    manifest.as_object_mut().unwrap().remove("files");
+    std::fs::write(&manifest_path, manifest.to_string()).unwrap();
     for command in ["plot", "report"] {
         let out = raceway(tmp.path(), &[command, "results/one"]);
         let err = stderr(&out);
