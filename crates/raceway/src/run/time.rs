@@ -61,11 +61,13 @@ pub fn estimate(sweep: &Sweep, cases: usize, threads: usize) -> TimeEstimate {
 }
 
 impl TimeEstimate {
-    /// "about 1.2 h of CPU, 36 min on 2 threads (estimated)".
+    /// "about 1.2 h of CPU, 36 min on 2 threads (an estimate)"; "under
+    /// 0.1 s of CPU, …" for a tiny run (not "about under").
     pub fn describe(&self) -> String {
+        let cpu = fmt_duration(self.cpu_s);
+        let about = if cpu.starts_with("under") { "" } else { "about " };
         format!(
-            "about {} of CPU, {} on {} (an estimate)",
-            fmt_duration(self.cpu_s),
+            "{about}{cpu} of CPU, {} on {} (an estimate)",
             fmt_duration(self.wall_s),
             count(self.threads, "thread", "threads")
         )
