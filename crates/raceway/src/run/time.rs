@@ -65,7 +65,11 @@ impl TimeEstimate {
     /// 0.1 s of CPU, …" for a tiny run (not "about under").
     pub fn describe(&self) -> String {
         let cpu = fmt_duration(self.cpu_s);
-        let about = if cpu.starts_with("under") { "" } else { "about " };
+        let about = if cpu.starts_with("under") {
+            ""
+        } else {
+            "about "
+        };
         format!(
             "{about}{cpu} of CPU, {} on {} (an estimate)",
             fmt_duration(self.wall_s),
