@@ -297,22 +297,8 @@ pub struct FileRecord {
 impl FileRecord {
     /// The record of the file at `path` as it is now (read in 1 MiB blocks).
     pub fn of(path: &Path) -> Result<FileRecord> {
-        use std::io::Read;
-        let mut f =
-            std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
         let mut hasher = twox_hash::XxHash3_128::new();
-        let mut buf = vec![0u8; 1 << 20];
-        let mut bytes = 0u64;
-        loop {
-            let n = f
-                .read(&mut buf)
-                .with_context(|| format!("reading {}", path.display()))?;
-            if n == 0 {
-                break;
-            }
-            hasher.write(&buf[..n]);
-            bytes += n as u64;
-        }
+        let bytes = output::for_each_block(path, |block| hasher.write(block))?;
         Ok(FileRecord {
             bytes,
             xxh3_128: format!("{:032x}", hasher.finish_128()),

@@ -182,22 +182,30 @@ pub fn write_parquet_batch(
     })
 }
 
-/// sha256 of the file at `path`, lower-case hex (read in 1 MiB blocks).
-pub fn file_sha256(path: &Path) -> Result<String> {
-    use sha2::{Digest, Sha256};
+/// Feeds the bytes of the file at `path` to `consume`, in order, in
+/// blocks of 1 MiB; returns the file's length, bytes.
+pub fn for_each_block(path: &Path, mut consume: impl FnMut(&[u8])) -> Result<u64> {
     use std::io::Read;
     let mut f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let mut h = Sha256::new();
     let mut buf = vec![0u8; 1 << 20];
+    let mut bytes = 0u64;
     loop {
         let n = f
             .read(&mut buf)
             .with_context(|| format!("reading {}", path.display()))?;
         if n == 0 {
-            break;
+            return Ok(bytes);
         }
-        h.update(&buf[..n]);
+        consume(&buf[..n]);
+        bytes += n as u64;
     }
+}
+
+/// sha256 of the file at `path`, lower-case hex.
+pub fn file_sha256(path: &Path) -> Result<String> {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for_each_block(path, |block| h.update(block))?;
     Ok(crate::sweep::parse::hex(&h.finalize()))
 }
 

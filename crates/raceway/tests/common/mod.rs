@@ -155,14 +155,9 @@ pub const OTHER_SWEEP: &str = "name = \"other\"\n[model]\ndefect_amplitude_um = 
 sample_rate_hz = 5000\noversample = 4\n\
 [output]\nspectra = true\nspectra_max_hz = 500\nwaveforms = true\npoincare = true\n";
 
-/// The final files of a folder of [`DESIGN`].
-pub const FINAL_FILES: [&str; 5] = [
-    "cases.parquet",
-    "spectra.parquet",
-    "waveforms.parquet",
-    "poincare.parquet",
-    "summary.json",
-];
+/// The final files of a folder of [`DESIGN`] (it writes every table).
+#[allow(unused_imports)]
+pub use raceway::store::manifest::FINAL_FILES;
 
 /// Copies the files (not the subfolders) of `from` into a new folder `to`.
 pub fn copy_folder(from: &Path, to: &Path) {
