@@ -529,6 +529,8 @@ impl Campaign {
                             "is not a raceway results folder",
                             // --resume on a finished run (README: an error).
                             "there is nothing to resume",
+                            // A run into a folder a killed merge left.
+                            "holds an unfinished merge",
                         ]
                         .iter()
                         .any(|m| err.contains(m))
@@ -831,14 +833,24 @@ impl Campaign {
             .filter(|d| d.spec.kind != Kind::Reader && d.sent.is_some())
             .filter(|d| matches!(d.end, End::Signal(_) | End::Code(130 | 143)))
             .max_by_key(|d| d.spec.start_ms + d.spec.kill.map_or(0, |k| k.0));
-        let recover = if manifest_state(&self.root.join(lane)).as_deref() == Some("running") {
-            plain_run
-        } else {
-            match stopped {
+        let last_merge = done
+            .iter()
+            .filter(|d| d.spec.kind == Kind::Merge)
+            .max_by_key(|d| d.spec.start_ms);
+        let recover = match manifest_state(&self.root.join(lane)).as_deref() {
+            Some("running") => plain_run,
+            // An unfinished merge is finished by the same merge (a run
+            // into it is refused, naming that merge), whichever writer
+            // was stopped last.
+            Some("merging") => match last_merge {
+                Some(d) => merge_again(&d.spec.args, lane),
+                None => strings(&["merge", "ref-s0", "ref-s1", "--out", "{OUT}"]),
+            },
+            _ => match stopped {
                 Some(d) if d.spec.kind == Kind::Merge => merge_again(&d.spec.args, lane),
                 Some(_) => plain_run,
                 None => recover.to_vec(),
-            }
+            },
         };
         self.check_folder(lane, reference, &recover, done);
         self.check_untouched(done);
