@@ -146,14 +146,7 @@ impl Manifest {
 
     /// Reads `dir/manifest.json` (None when absent).
     pub fn read(dir: &Path) -> Result<Option<Manifest>> {
-        let path = dir.join(MANIFEST);
-        match std::fs::read_to_string(&path) {
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
-            Ok(text) => serde_json::from_str(&text)
-                .map(Some)
-                .with_context(|| format!("{}: not a raceway manifest", path.display())),
-        }
+        crate::store::output::read_json_if_exists(&dir.join(MANIFEST), "manifest")
     }
 
     /// Writes `dir/manifest.json` durably.
@@ -167,16 +160,21 @@ impl Manifest {
         sync_dir(dir)
     }
 
+    /// Whether `other` has the same cases: the cases' hash when both
+    /// record it ([`Sweep::cases_sha256`]), else the sweep file's.
+    fn same_cases(&self, other: &Manifest) -> bool {
+        match (&self.sweep_cases_sha256, &other.sweep_cases_sha256) {
+            (Some(x), Some(y)) => x == y,
+            _ => self.sweep_sha256 == other.sweep_sha256,
+        }
+    }
+
     /// What differs between two shards' manifests, in merge's words: this
     /// one is shard `a`'s, `other` is shard `b`'s ("`load_n`: A says 1000,
     /// B says 500"), the shard itself not compared.
     pub fn shard_differences(&self, a: &str, other: &Manifest, b: &str) -> Vec<String> {
         let mut d = Vec::new();
-        let same_cases = match (&self.sweep_cases_sha256, &other.sweep_cases_sha256) {
-            (Some(x), Some(y)) => x == y,
-            _ => self.sweep_sha256 == other.sweep_sha256,
-        };
-        if !same_cases {
+        if !self.same_cases(other) {
             let sweep = |m: &Manifest| Sweep::parse_structure(&m.sweep_file, &m.sweep_text).ok();
             let changed = match (sweep(self), sweep(other)) {
                 (Some(x), Some(y)) => crate::sweep::compare::changes_in(&x, &y, &|what, p, q| {
@@ -215,11 +213,7 @@ impl Manifest {
     /// What differs between this (on disk) and `now`, one line each.
     pub fn differences(&self, now: &Manifest) -> Vec<String> {
         let mut d = Vec::new();
-        let same_cases = match (&self.sweep_cases_sha256, &now.sweep_cases_sha256) {
-            (Some(a), Some(b)) => a == b,
-            _ => self.sweep_sha256 == now.sweep_sha256,
-        };
-        if !same_cases {
+        if !self.same_cases(now) {
             // Say which keys changed, from the text the run started with.
             let then = Sweep::parse_structure(&self.sweep_file, &self.sweep_text).ok();
             let current = Sweep::parse_structure(&now.sweep_file, &now.sweep_text).ok();

@@ -148,6 +148,21 @@ pub enum JsonLayout {
     Pretty,
 }
 
+/// Reads the JSON file at `path` into a `T` (None when it is absent); a
+/// file that does not parse is "PATH: not a raceway WHAT".
+pub fn read_json_if_exists<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    what: &str,
+) -> Result<Option<T>> {
+    match std::fs::read_to_string(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+        Ok(text) => serde_json::from_str(&text)
+            .map(Some)
+            .with_context(|| format!("{}: not a raceway {what}", path.display())),
+    }
+}
+
 /// Serialises `value` into `f` through a buffer, flushed before it
 /// returns (the caller syncs): serde_json writes token by token, and
 /// unbuffered that was one `write` call per token (1 849 for a one-case

@@ -233,14 +233,7 @@ pub struct PlotsRecord {
 impl PlotsRecord {
     /// Reads `dir/plots.json` (None when absent).
     pub fn read(dir: &Path) -> Result<Option<PlotsRecord>> {
-        let path = dir.join(PLOTS_RECORD);
-        match std::fs::read_to_string(&path) {
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
-            Ok(text) => serde_json::from_str(&text)
-                .map(Some)
-                .with_context(|| format!("{}: not a raceway plots record", path.display())),
-        }
+        crate::store::output::read_json_if_exists(&dir.join(PLOTS_RECORD), "plots record")
     }
 
     /// The record to add the figures of run `run_id` to in `dir`: the
@@ -459,14 +452,7 @@ fn is_calibration_folder(dir: &Path) -> bool {
 impl CalibrationSet {
     /// Reads `dir/calibration-set.json` (None when absent).
     pub fn read(dir: &Path) -> Result<Option<CalibrationSet>> {
-        let path = dir.join(CALIBRATION_SET);
-        match std::fs::read_to_string(&path) {
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
-            Ok(text) => serde_json::from_str(&text)
-                .map(Some)
-                .with_context(|| format!("{}: not a raceway calibration set", path.display())),
-        }
+        crate::store::output::read_json_if_exists(&dir.join(CALIBRATION_SET), "calibration set")
     }
 
     /// Writes `dir/calibration-set.json` durably (and syncs `dir`).

@@ -178,12 +178,5 @@ pub fn write(dir: &Path, sweep: &Sweep, s: &Sensitivity) -> Result<Vec<PathBuf>>
 
 /// Reads `dir/sensitivity.json` (None when absent).
 pub fn read(dir: &Path) -> Result<Option<Sensitivity>> {
-    let path = dir.join(JSON_FILE);
-    match std::fs::read_to_string(&path) {
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
-        Ok(text) => serde_json::from_str(&text)
-            .map(Some)
-            .with_context(|| format!("{}: not a raceway sensitivity.json", path.display())),
-    }
+    crate::store::output::read_json_if_exists(&dir.join(JSON_FILE), "sensitivity.json")
 }
