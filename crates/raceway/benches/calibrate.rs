@@ -5,7 +5,7 @@
 //! evaluations per second and cases per second (each evaluation runs the
 //! file's four measured rows as one batch of four cases, one per SIMD
 //! lane), the objective and the fitted values. The fit is the same on any
-//! thread count (tested in `tests/calibrate.rs`).
+//! thread count (tested in `tests/it/calibrate.rs`).
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;

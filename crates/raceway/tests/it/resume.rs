@@ -1,6 +1,6 @@
 //! Resume: SIGKILL at random points, SIGINT/SIGTERM, refusals, a full disk.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Command, Stdio};

@@ -485,7 +485,7 @@ fn figures_mark_the_lines_of_each_defect_location_and_the_report_names_it() {
     }
 }
 
-mod common;
+use crate::common;
 
 /// Runs `raceway` with `args` in `dir`; its exit status and stderr.
 fn status_and_stderr(dir: &Path, args: &[&str]) -> (Option<i32>, String) {

@@ -376,7 +376,7 @@ fn misspelled_key_is_rejected_with_a_suggestion() {
     // The same file .ci/schema-check gives check-jsonschema.
     let err = rejected(
         "typo.toml",
-        include_str!("../../../tests/schema/rejected/misspelled-key.toml"),
+        include_str!("../../../../tests/schema/rejected/misspelled-key.toml"),
     );
     assert!(err.contains("typo.toml:4:1"), "{err}");
     assert!(

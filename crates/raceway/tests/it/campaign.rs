@@ -26,7 +26,7 @@
 //! short after 120 s unless the count is given) and
 //! `RACEWAY_CAMPAIGN_VERBOSE=1` prints every trial's processes.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::fs::File;

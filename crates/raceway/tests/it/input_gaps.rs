@@ -2,7 +2,7 @@
 //! what the command line says, and the exit status, for inputs that used to
 //! slip through or read badly.
 
-mod common;
+use crate::common;
 use common::*;
 
 /// One short case.

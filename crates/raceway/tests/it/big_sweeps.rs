@@ -2,7 +2,7 @@
 //! progress, `plan` streams (text and JSON), and a run whose estimated peak
 //! memory is above the limit is refused before it touches anything.
 
-mod common;
+use crate::common;
 
 use common::{raceway, raceway_env, stderr, write};
 
@@ -52,8 +52,13 @@ fn validation_reports_progress_and_plan_streams_every_case() {
         ["19999", "1500", "1000", "20", "10"]
     );
 
-    // Without the override a fast validation says nothing.
-    let quiet = raceway(dir, &["plan", "wide.toml"]);
+    // A validation shorter than the delay says nothing (the delay raised so
+    // that a loaded machine's slow validation cannot make it speak).
+    let quiet = raceway_env(
+        dir,
+        &["plan", "wide.toml"],
+        &[("RACEWAY_PROGRESS_AFTER_MS", "600000")],
+    );
     assert!(!stderr(&quiet).contains("validating"), "{}", stderr(&quiet));
 
     let o = raceway(dir, &["plan", "--json", "wide.toml"]);

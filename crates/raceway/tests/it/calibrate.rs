@@ -11,7 +11,7 @@ use std::process::Command;
 use arrow::array::{AsArray, RecordBatch};
 use arrow::datatypes::Float64Type;
 
-mod common;
+use crate::common;
 use common::{bin, raceway, read, stderr};
 
 /// Short records (0.05 s at 5 kHz, RK4 at 5 µs): each case takes a few ms.

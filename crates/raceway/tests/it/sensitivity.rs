@@ -5,7 +5,7 @@
 //! shard alone is reported as missing cases, a Morris design ranks the
 //! unused input last, and a design that is not one is refused clearly.
 
-mod common;
+use crate::common;
 
 use common::*;
 use serde_json::Value;

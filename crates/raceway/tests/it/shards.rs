@@ -2,7 +2,7 @@
 //! `raceway merge` of the shards equals a single run; merge refuses
 //! incomplete, overlapping or foreign inputs and names the case_ids.
 
-mod common;
+use crate::common;
 
 use common::*;
 
