@@ -5,16 +5,11 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use raceway_core::model::batch::BearingBatch;
-
-/// The batch the rhs benchmark evaluates (an AVX2 register's width).
-const LANES: usize = 4;
-use raceway_core::model::equilibrium;
-use raceway_core::model::{InertialBearing, MasslessBearing};
+use raceway_core::bench_support::batch_at_equilibrium;
+use raceway_core::model::{InertialBearing, MasslessBearing, solve_static_equilibrium};
 use raceway_core::signal::features::spectral_features;
 use raceway_core::signal::spectrum::SpectrumPlan;
-use raceway_core::solve::integrate::Rk4;
-use raceway_core::solve::ode::OdeSystem;
+use raceway_core::solve::{OdeSystem, Rk4};
 use raceway_core::{BallModel, CaseParams, CaseSpec, SolverConfig, simulate};
 use realfft::RealFftPlanner;
 use rustfft::FftPlanner;
@@ -25,7 +20,7 @@ fn default_params() -> CaseParams {
 
 fn rhs(c: &mut Criterion) {
     let params = default_params();
-    let eq = equilibrium::solve(&params).unwrap();
+    let eq = solve_static_equilibrium(&params).unwrap();
     let inertial = InertialBearing::new(&params);
     let y = eq.initial_state(BallModel::Inertial);
     let mut dy = vec![0.0; y.len()];
@@ -40,7 +35,7 @@ fn rhs(c: &mut Criterion) {
     massless_spec.balls = BallModel::Massless;
     let mp = CaseParams::new(massless_spec).unwrap();
     let massless = MasslessBearing::new(&mp);
-    let ym = equilibrium::solve(&mp)
+    let ym = solve_static_equilibrium(&mp)
         .unwrap()
         .initial_state(BallModel::Massless);
     let mut dym = [0.0; 4];
@@ -57,7 +52,7 @@ fn rhs(c: &mut Criterion) {
         })
     });
     // Four cases in the lanes of one batch (speed, load, defect differ):
-    // the figure is per batch call; divide by LANES for the cost per case.
+    // the figure is per batch call; divide by 4 for the cost per case.
     let lane_params: Vec<CaseParams> = [
         (1200.0, 1000.0),
         (300.0, 500.0),
@@ -71,17 +66,7 @@ fn rhs(c: &mut Criterion) {
         CaseParams::new(spec).unwrap()
     })
     .collect();
-    let batch = BearingBatch::<LANES>::new(std::array::from_fn(|l| {
-        InertialBearing::new(&lane_params[l]).into()
-    }))
-    .unwrap();
-    let mut yb = vec![0.0; batch.dim()];
-    for (l, p) in lane_params.iter().enumerate() {
-        let y0 = equilibrium::solve(p)
-            .unwrap()
-            .initial_state(BallModel::Inertial);
-        batch.insert_lane(&mut yb, l, &y0);
-    }
+    let (batch, mut yb) = batch_at_equilibrium::<4>(std::array::from_fn(|l| &lane_params[l]));
     let mut dyb = vec![0.0; batch.dim()];
     c.bench_function("rhs/batch_of_4_inertial_7_balls_new_time", |b| {
         b.iter(|| {

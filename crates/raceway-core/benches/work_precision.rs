@@ -30,7 +30,7 @@
 use std::time::Instant;
 
 use raceway_core::{
-    CaseParams, CaseSpec, Features, Method, Simd, SolverConfig, simulate::Workspace,
+    CaseParams, CaseSpec, Features, Method, Simd, SolverConfig, Workspace,
 };
 
 const REPEATS: usize = 3;
@@ -96,8 +96,8 @@ type Variant = fn(&mut CaseSpec);
 /// the signal path's options and the defect locations, against the rigid
 /// housing's outer-race case.
 fn signal_path_table(repeats: usize) {
-    use raceway_core::model::defect::{DefectLocation, DefectPath};
-    use raceway_core::model::params::{Housing, Pedestal, RecordedBody, Sensor};
+    use raceway_core::{DefectLocation, DefectPath};
+    use raceway_core::{Housing, Pedestal, RecordedBody, Sensor};
     let variants: [(&str, Variant); 9] = [
         (
             "rigid housing, inner-ring signal (outer defect, ball path)",

@@ -4,7 +4,7 @@
 //! target/release/examples/batch_case [STEP_S] [RECORD_S] [CASES] [best|avx512|avx2|baseline]
 //! [N_BALLS] [inertial|massless]`. CASES = 1 times a lone case; N_BALLS (default
 //! the paper's 7) and the ball model (default inertial) time the other shapes.
-use raceway_core::simulate::Workspace;
+use raceway_core::Workspace;
 use raceway_core::{BallModel, CaseParams, CaseSpec, Method, Simd, SolverConfig};
 
 fn main() {
@@ -39,7 +39,7 @@ fn main() {
                 // Small balls and a narrow arc, so that many fit.
                 spec.n_balls = n;
                 spec.defect_arc_rad = (std::f64::consts::TAU / n as f64).min(spec.defect_arc_rad);
-                spec.defect_path = raceway_core::model::defect::DefectPath::Pointwise;
+                spec.defect_path = raceway_core::DefectPath::Pointwise;
                 if n > 10 {
                     spec.ball_diameter_m = 4e-3;
                 }

@@ -4,7 +4,7 @@
 //! repeat error at one period relative to the ring's range (what
 //! `PERIOD_TOLERANCE_RELATIVE` bounds), for the ball-centre path and the
 //! pointwise profile.
-use raceway_core::model::defect::DefectPath;
+use raceway_core::DefectPath;
 use raceway_core::{CaseParams, CaseSpec, Method, SolverConfig};
 
 fn main() {

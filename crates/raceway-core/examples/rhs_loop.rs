@@ -4,14 +4,13 @@
 //! printed is per case).
 use std::hint::black_box;
 
-use raceway_core::model::InertialBearing;
-use raceway_core::model::batch::BearingBatch;
+use raceway_core::bench_support::batch_at_equilibrium;
+use raceway_core::model::{InertialBearing, solve_static_equilibrium};
+use raceway_core::solve::OdeSystem;
+use raceway_core::{BallModel, CaseParams, CaseSpec};
 
 /// Cases per batch call (an AVX2 register's width).
 const LANES: usize = 4;
-use raceway_core::model::equilibrium;
-use raceway_core::solve::ode::OdeSystem;
-use raceway_core::{BallModel, CaseParams, CaseSpec};
 
 fn main() {
     let n: usize = std::env::args()
@@ -19,18 +18,11 @@ fn main() {
         .map_or(1_000_000, |s| s.parse().unwrap());
     let batched = std::env::args().nth(2).as_deref() == Some("batch");
     let params = CaseParams::new(CaseSpec::paper_table1(1200.0)).unwrap();
-    let eq = equilibrium::solve(&params).unwrap();
+    let eq = solve_static_equilibrium(&params).unwrap();
     let y = eq.initial_state(BallModel::Inertial);
     let t0 = std::time::Instant::now();
     let (per_case, last) = if batched {
-        let batch = BearingBatch::<LANES>::new(std::array::from_fn(|_| {
-            InertialBearing::new(&params).into()
-        }))
-        .unwrap();
-        let mut yb = vec![0.0; batch.dim()];
-        for l in 0..LANES {
-            batch.insert_lane(&mut yb, l, &y);
-        }
+        let (batch, yb) = batch_at_equilibrium::<LANES>([&params; LANES]);
         let mut dyb = vec![0.0; batch.dim()];
         for i in 0..n / LANES {
             batch.rhs(

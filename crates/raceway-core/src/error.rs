@@ -8,7 +8,7 @@ use thiserror::Error;
 /// notation, trailing zeros trimmed (1.6666666666666669e-6 → 1.6667e-6,
 /// 1.25e-6 → 1.25e-6), for messages.
 #[derive(Clone, Copy, Debug)]
-pub struct Short(pub f64);
+pub(crate) struct Short(pub(crate) f64);
 
 impl fmt::Display for Short {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -31,7 +31,7 @@ impl fmt::Display for Short {
 /// "1/N s" when it is the reciprocal of a whole number, as the divisors of
 /// 1/(q f_sr) are for integer rates.
 #[derive(Clone, Copy, Debug)]
-pub struct StepValue(pub f64);
+pub(crate) struct StepValue(pub(crate) f64);
 
 impl fmt::Display for StepValue {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -45,8 +45,9 @@ impl fmt::Display for StepValue {
     }
 }
 
-/// A parameter outside its physical range.
+/// A parameter outside its physical range, from [`crate::CaseParams::new`].
 #[derive(Clone, Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum ParamError {
     /// The value is NaN or infinite.
     #[error("{field} = {value} is not a finite number")]
@@ -82,8 +83,10 @@ pub enum ParamError {
 }
 
 /// What a parameter must satisfy. Bounds are in the SI unit of the field
-/// they bound (radians for angles).
+/// they bound (radians for angles). The runner states them in its own
+/// units; [`Requirement`]'s `Display` states them in SI.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Requirement {
     /// value > bound.
     Above(f64),
@@ -181,6 +184,7 @@ impl ParamError {
 
 /// Why one case could not produce a result.
 #[derive(Clone, Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum CaseError {
     /// Invalid physical parameters.
     #[error("invalid parameter: {0}")]

@@ -1,7 +1,7 @@
 //! Helpers shared by the unit tests.
 
 /// A cheap deterministic pseudo-random sequence in [0, 1) (xorshift64).
-pub fn uniform(seed: u64) -> impl FnMut() -> f64 {
+pub(crate) fn uniform(seed: u64) -> impl FnMut() -> f64 {
     let mut state = seed;
     move || {
         state ^= state << 13;

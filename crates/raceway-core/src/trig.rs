@@ -9,7 +9,7 @@
 //! is within a few ulp of the correctly rounded result (tested against libm).
 
 /// Largest |x| handled by the fast path.
-pub const FAST_LIMIT: f64 = 1.0e5;
+pub(crate) const FAST_LIMIT: f64 = 1.0e5;
 
 #[allow(clippy::excessive_precision)]
 const PIO2_1: f64 = 1.570_796_326_734_125_614_17e+00;
@@ -54,13 +54,13 @@ const ROUNDING_MAGIC: f64 = 6_755_399_441_055_744.0;
 /// `roundsd`), about 50 instructions, and `as i64` a saturating
 /// conversion; this is two additions.
 #[inline(always)]
-pub fn round_small(x: f64) -> f64 {
+pub(crate) fn round_small(x: f64) -> f64 {
     (x + ROUNDING_MAGIC) - ROUNDING_MAGIC
 }
 
 /// (sin x, cos x).
 #[inline]
-pub fn sin_cos(x: f64) -> (f64, f64) {
+pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     if x.is_nan() || x.abs() >= FAST_LIMIT {
         return x.sin_cos();
     }
@@ -79,7 +79,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 /// instead of a `match`, so that the lanes vectorise. Lanes outside the
 /// fast range, or NaN, send the whole call to the scalar path.
 #[inline(always)]
-pub fn sin_cos_lanes<const L: usize>(x: [f64; L]) -> ([f64; L], [f64; L]) {
+pub(crate) fn sin_cos_lanes<const L: usize>(x: [f64; L]) -> ([f64; L], [f64; L]) {
     let mut out_s = [0.0; L];
     let mut out_c = [0.0; L];
     if x.iter().any(|v| v.is_nan() || v.abs() >= FAST_LIMIT) {

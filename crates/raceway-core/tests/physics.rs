@@ -1,14 +1,12 @@
 //! Physics validation of the solver against analytic results and the
 //! contract's reference figures (MODEL.md §5–8). Each test can fail.
 
-use raceway_core::model::defect::DefectPath;
-use raceway_core::model::equilibrium;
-use raceway_core::model::{InertialBearing, state_scales};
+use raceway_core::model::{InertialBearing, solve_static_equilibrium, state_scales};
 use raceway_core::signal::spectrum::find_peak;
-use raceway_core::solve::integrate::{Dopri5, Rk4, Tolerances};
-use raceway_core::solve::ode::OdeSystem;
+use raceway_core::solve::{Dopri5, OdeSystem, Rk4, Tolerances};
 use raceway_core::{
-    BallModel, CaseError, CaseParams, CaseSpec, Method, SolverConfig, Workspace, simulate,
+    BallModel, CaseError, CaseParams, CaseSpec, DefectPath, Method, SolverConfig, Workspace,
+    simulate,
 };
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -27,9 +25,9 @@ fn healthy_spec(rpm: f64) -> CaseSpec {
 /// by `dy_m` along the load: a smooth autonomous test problem.
 fn still_cage_problem(spec: CaseSpec, dy_m: f64) -> (InertialBearing, Vec<f64>) {
     let params = CaseParams::new(spec).unwrap();
-    let eq = equilibrium::solve(&params).unwrap();
+    let eq = solve_static_equilibrium(&params).unwrap();
     let mut model = InertialBearing::new(&params);
-    model.common_mut().set_cage_speed_rad_s(0.0);
+    model.set_cage_speed_rad_s(0.0);
     let mut y0 = eq.initial_state(BallModel::Inertial);
     y0[1] += dy_m;
     (model, y0)
@@ -462,7 +460,7 @@ fn stroboscopic_section_separates_periodic_from_non_periodic_responses() {
 /// the defective ones.
 #[test]
 fn each_defect_location_has_its_own_envelope_line() {
-    use raceway_core::model::defect::DefectLocation;
+    use raceway_core::DefectLocation;
     let run = |location: DefectLocation, amplitude_um: f64| {
         let f = flat_spall_envelope(location, amplitude_um).0;
         [
@@ -493,10 +491,10 @@ fn each_defect_location_has_its_own_envelope_line() {
 /// ball-centre path) at `location`, `amplitude_um` deep: (features, the
 /// envelope amplitude per bin, record length, sample rate).
 fn flat_spall_envelope(
-    location: raceway_core::model::defect::DefectLocation,
+    location: raceway_core::DefectLocation,
     amplitude_um: f64,
 ) -> (raceway_core::Features, Vec<f64>, usize, f64) {
-    use raceway_core::model::defect::DefectProfile;
+    use raceway_core::DefectProfile;
     let mut s = CaseSpec::paper_table1(1200.0);
     s.unbalance_eccentricity_m = 0.0;
     s.defect_profile = DefectProfile::Flat;
@@ -519,7 +517,7 @@ fn flat_spall_envelope(
 /// bearing's envelope there is below 1 % of it.
 #[test]
 fn rotating_defects_carry_their_modulation_sidebands() {
-    use raceway_core::model::defect::DefectLocation;
+    use raceway_core::DefectLocation;
     let line =
         |env: &[f64], n: usize, rate: f64, f_hz: f64| find_peak(env, n, rate, f_hz, 1.5 / f_hz).amp;
     let median_1_to_300_hz = |env: &[f64], n: usize, rate: f64| {
@@ -561,7 +559,7 @@ fn rotating_defects_carry_their_modulation_sidebands() {
 /// line.
 #[test]
 fn a_deeper_dent_makes_a_larger_bpfo_line() {
-    use raceway_core::model::defect::DefectProfile;
+    use raceway_core::DefectProfile;
     let bpfo_line = |amplitude_um: f64| {
         let mut s = CaseSpec::paper_table1(1200.0);
         s.unbalance_eccentricity_m = 0.0;
@@ -588,14 +586,14 @@ fn a_deeper_dent_makes_a_larger_bpfo_line() {
 /// A healthy bearing on the default pedestal with its cage held still,
 /// started from `initial_state_of` (MODEL.md §9), displaced by `dy_m`.
 fn still_cage_pedestal(mut spec: CaseSpec, dy_m: f64) -> (InertialBearing, Vec<f64>) {
-    use raceway_core::model::params::{Housing, Pedestal};
-    if spec.housing == raceway_core::model::params::Housing::Rigid {
+    use raceway_core::{Housing, Pedestal};
+    if spec.housing == raceway_core::Housing::Rigid {
         spec.housing = Housing::Pedestal(Pedestal::model_defaults());
     }
     let params = CaseParams::new(spec).unwrap();
-    let eq = equilibrium::solve(&params).unwrap();
+    let eq = solve_static_equilibrium(&params).unwrap();
     let mut model = InertialBearing::new(&params);
-    model.common_mut().set_cage_speed_rad_s(0.0);
+    model.set_cage_speed_rad_s(0.0);
     let mut y0 = eq.initial_state_of(&params);
     y0[1] += dy_m;
     (model, y0)
@@ -636,7 +634,7 @@ fn pedestal_starts_static_with_the_housing_at_w_over_k() {
 /// 1e-9 of its scale.
 #[test]
 fn undamped_pedestal_conserves_energy_and_free_momentum() {
-    use raceway_core::model::params::{Housing, Pedestal};
+    use raceway_core::{Housing, Pedestal};
     let mut spec = healthy_spec(1200.0);
     spec.load_n = 0.0;
     spec.inner_damping_ns_per_m = 0.0;
@@ -691,7 +689,7 @@ fn undamped_pedestal_conserves_energy_and_free_momentum() {
 /// features to 1e-3 (the default case at 1200 rpm, RK4 at 1 µs).
 #[test]
 fn a_stiff_heavy_pedestal_is_a_rigid_housing() {
-    use raceway_core::model::params::{Housing, Pedestal};
+    use raceway_core::{Housing, Pedestal};
     let rigid_spec = CaseSpec::paper_table1(1200.0);
     let mut stiff = rigid_spec.clone();
     stiff.housing = Housing::Pedestal(Pedestal {
@@ -752,7 +750,7 @@ fn a_stiff_heavy_pedestal_is_a_rigid_housing() {
 /// features are sensitive to.
 #[test]
 fn the_path_table_is_fine_enough() {
-    use raceway_core::model::defect::{DefectLocation, DefectProfile};
+    use raceway_core::{DefectLocation, DefectProfile};
     let mut worst = 0.0f64;
     for (rpm, location) in [
         (1200.0, DefectLocation::Outer),
@@ -818,7 +816,7 @@ fn the_path_table_is_fine_enough() {
 /// by one and batched.
 #[test]
 fn a_soft_mount_is_not_a_divergence() {
-    use raceway_core::model::params::{Housing, Pedestal, RecordedBody};
+    use raceway_core::{Housing, Pedestal, RecordedBody};
     let mut s = CaseSpec::paper_table1(900.0);
     let mut mount = Pedestal::model_defaults();
     mount.stiffness_n_per_m = 4e5;
@@ -831,7 +829,7 @@ fn a_soft_mount_is_not_a_divergence() {
     let alone = simulate(&params, &cfg).unwrap();
     assert!(alone.features.rms_ms2.is_finite() && alone.features.rms_ms2 > 0.0);
     let refs = [&params, &params, &params, &params];
-    for r in raceway_core::simulate::Workspace::new().simulate_batch(&refs, &cfg) {
+    for r in raceway_core::Workspace::new().simulate_batch(&refs, &cfg) {
         assert_eq!(r.unwrap().features.rms_ms2, alone.features.rms_ms2);
     }
 }

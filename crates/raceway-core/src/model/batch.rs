@@ -26,22 +26,18 @@ use crate::model::massless::MasslessBearing;
 use crate::model::params::{BallModel, CaseParams, MAX_BALLS};
 use crate::solve::ode::OdeSystem;
 
-/// The widest batch: eight lanes fill an AVX-512 register. The width a CPU
-/// runs is [`crate::Simd::lanes`] (8, 4 or 2).
-pub const MAX_LANES: usize = 8;
-
 /// One lane's own (scalar) model: what the recording loop asks of a lane
 /// alone (the divergence guard, the Poincaré section's partial steps), by
 /// delegation, off the hot path.
 #[derive(Clone, Debug)]
-pub enum LaneModel {
+pub(crate) enum LaneModel {
     Inertial(InertialBearing),
     Massless(MasslessBearing),
 }
 
 impl LaneModel {
     /// The model of `params`, as its `balls` says.
-    pub fn new(params: &CaseParams) -> LaneModel {
+    pub(crate) fn new(params: &CaseParams) -> LaneModel {
         match params.spec().balls {
             BallModel::Inertial => LaneModel::Inertial(InertialBearing::new(params)),
             BallModel::Massless => LaneModel::Massless(MasslessBearing::new(params)),
@@ -57,7 +53,7 @@ impl LaneModel {
     }
 
     /// The ball model.
-    pub fn balls(&self) -> BallModel {
+    pub(crate) fn balls(&self) -> BallModel {
         match self {
             LaneModel::Inertial(_) => BallModel::Inertial,
             LaneModel::Massless(_) => BallModel::Massless,
@@ -145,7 +141,7 @@ enum LaneDefect {
 /// loops: a second capacity as a const generic doubled them and the core
 /// crate's build time).
 #[derive(Clone, Debug)]
-pub struct BearingBatch<const L: usize> {
+pub(crate) struct BearingBatch<const L: usize> {
     lanes: [LaneModel; L],
     n_balls: usize,
     /// The lanes' balls are massless (all or none): 2 DOF, no ball states.
@@ -210,7 +206,7 @@ pub struct BearingBatch<const L: usize> {
 impl<const L: usize> BearingBatch<L> {
     /// The batch of `lanes`, or `None` when they cannot share one: different
     /// ball models, ball counts or state layouts (a pedestal, a sensor).
-    pub fn new(lanes: [LaneModel; L]) -> Option<BearingBatch<L>> {
+    pub(crate) fn new(lanes: [LaneModel; L]) -> Option<BearingBatch<L>> {
         let first = lanes[0].common();
         let balls = lanes[0].balls();
         let n_balls = first.n_balls();
@@ -348,30 +344,30 @@ impl<const L: usize> BearingBatch<L> {
     }
 
     /// Lane `l`'s own (scalar) model.
-    pub fn lane(&self, l: usize) -> &LaneModel {
+    pub(crate) fn lane(&self, l: usize) -> &LaneModel {
         &self.lanes[l]
     }
 
     /// Dimension of one lane's state: 4 (+ 2n_b with inertial balls), + 4
     /// with a pedestal, + 4 with a sensor.
-    pub fn lane_dim(&self) -> usize {
+    pub(crate) fn lane_dim(&self) -> usize {
         self.lanes[0].dim()
     }
 
     /// Each lane's indices (x, y) of the recorded signal in its derivative.
-    pub fn signal_index(&self) -> [(usize, usize); L] {
+    pub(crate) fn signal_index(&self) -> [(usize, usize); L] {
         std::array::from_fn(|l| self.lanes[l].signal_index())
     }
 
     /// Copies lane `l` of the batch state `y` into `out` (length [`Self::lane_dim`]).
-    pub fn extract_lane(&self, y: &[f64], l: usize, out: &mut [f64]) {
+    pub(crate) fn extract_lane(&self, y: &[f64], l: usize, out: &mut [f64]) {
         for (o, chunk) in out.iter_mut().zip(y.chunks_exact(L)) {
             *o = chunk[l];
         }
     }
 
     /// Writes `state` (one lane's) into lane `l` of the batch state `y`.
-    pub fn insert_lane(&self, y: &mut [f64], l: usize, state: &[f64]) {
+    pub(crate) fn insert_lane(&self, y: &mut [f64], l: usize, state: &[f64]) {
         for (chunk, &s) in y.chunks_exact_mut(L).zip(state) {
             chunk[l] = s;
         }
@@ -658,7 +654,7 @@ impl<const L: usize> BearingBatch<L> {
     /// relative to the housing, the balls, the housing relative to W/k_h).
     /// A cheap filter before the exact per-lane check.
     #[inline(always)]
-    pub fn lanes_beyond(&self, y: &[f64], bound_m: [f64; L]) -> [bool; L] {
+    pub(crate) fn lanes_beyond(&self, y: &[f64], bound_m: [f64; L]) -> [bool; L] {
         let n = self.n_balls;
         // The balls' displacements u_j (none when massless) and the housing's index.
         let (balls, h0) = if self.massless {
@@ -692,7 +688,7 @@ impl<const L: usize> BearingBatch<L> {
     /// f(t, y) of every lane into `dy`, and each lane's largest Hertz
     /// contact force over all balls and both races, N.
     #[inline(always)]
-    pub fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> [f64; L] {
+    pub(crate) fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> [f64; L] {
         self.evaluate::<true>(t_s, y, dy)
     }
 }

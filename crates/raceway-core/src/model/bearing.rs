@@ -19,15 +19,10 @@ use crate::model::lanes::V;
 use crate::model::params::{BallModel, CaseParams, Housing, MAX_BALLS, RecordedBody};
 use crate::solve::ode::OdeSystem;
 
-/// Index of ẍ in the state derivative (and of ẋ in the state).
-pub const X_ACCEL: usize = 2;
-/// Index of ÿ in the state derivative (and of ẏ in the state).
-pub const Y_ACCEL: usize = 3;
-
 /// What both ball models share: geometry of the ball set, the defect and
 /// the inner-ring forcing.
 #[derive(Clone, Debug)]
-pub struct BearingCommon {
+pub(crate) struct BearingCommon {
     /// cos(θ_d + 2π(j−1)/n_b): ball j's direction at t = 0 (structure of
     /// arrays, so that the per-ball passes vectorise), then zeros up to a
     /// multiple of [`BALL_CHUNK`] (the padding lanes of the ball passes).
@@ -156,7 +151,7 @@ impl BearingCommon {
     }
 
     /// Number of balls.
-    pub fn n_balls(&self) -> usize {
+    pub(crate) fn n_balls(&self) -> usize {
         self.ball_offset_rad.len()
     }
 
@@ -253,7 +248,7 @@ impl BearingCommon {
     /// kinematic ω_c. With 0 the system is autonomous (no forcing moves),
     /// which energy-conservation tests need. The centrifugal force is not
     /// changed.
-    pub fn set_cage_speed_rad_s(&mut self, cage_speed_rad_s: f64) {
+    pub(crate) fn set_cage_speed_rad_s(&mut self, cage_speed_rad_s: f64) {
         self.cage_speed_rad_s = cage_speed_rad_s;
         self.defect.rate_rad_s = match self.defect.location {
             DefectLocation::Outer => cage_speed_rad_s,
@@ -294,9 +289,13 @@ impl InertialBearing {
         }
     }
 
-    /// Shared geometry and forcing.
-    pub fn common_mut(&mut self) -> &mut BearingCommon {
-        &mut self.common
+    /// Holds the ball set at `cage_speed_rad_s` instead of the kinematic
+    /// ω_c. With 0 the system is autonomous (no forcing moves), which the
+    /// energy- and momentum-conservation tests need (with no damping, no
+    /// unbalance and, for momentum, no mount stiffness or load). The
+    /// centrifugal force is not changed.
+    pub fn set_cage_speed_rad_s(&mut self, cage_speed_rad_s: f64) {
+        self.common.set_cage_speed_rad_s(cage_speed_rad_s);
     }
 }
 
@@ -556,11 +555,47 @@ impl ShapedModel for InertialBearing {
         y: &[f64],
         dy: &mut [f64],
     ) -> f64 {
+        let [sr, cr, _, _] = self.common.trig_at(t_s);
+        let sums = self.ball_passes::<TRACK_FORCE, ICAP, HCAP>(t_s, [sr, cr], y, dy);
+        self.finish_ring_housing_and_sensor::<HCAP>(t_s, [sr, cr], &sums, y, dy);
+        sums.max_contact_force_n
+    }
+}
+
+/// What the ball passes of [`InertialBearing`]'s evaluation sum, each in
+/// ball order (as the scalar model's sums).
+#[derive(Clone, Copy, Debug)]
+struct BallSums {
+    /// Σ Q_i,j cos θ_j (the ring feels its negative), N.
+    ring_x_n: f64,
+    /// Σ Q_i,j sin θ_j, N.
+    ring_y_n: f64,
+    /// Σ (Q_o,j + c_b u̇_j) cos θ_j, the force on the housing (a pedestal
+    /// only; else −0), N.
+    housing_x_n: f64,
+    /// Σ (Q_o,j + c_b u̇_j) sin θ_j, N.
+    housing_y_n: f64,
+    /// The largest contact force (`TRACK_FORCE` only; else 0), N.
+    max_contact_force_n: f64,
+}
+
+impl InertialBearing {
+    /// The ball passes of [`ShapedModel::evaluate`] at `t_s`, with
+    /// `[sin, cos]` of ω_c t in `cage_sin_cos`: each ball's u̇ and ü into
+    /// `dy` (before the pedestal's share of ü) and the sums.
+    #[inline(always)]
+    fn ball_passes<const TRACK_FORCE: bool, const ICAP: usize, const HCAP: usize>(
+        &self,
+        t_s: f64,
+        cage_sin_cos: [f64; 2],
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> BallSums {
         type B = V<BALL_CHUNK>;
         let c = &self.common;
         let n = c.n_balls();
         let h0 = 4 + 2 * n;
-        let [sr, cr, _, _] = c.trig_at(t_s);
+        let [sr, cr] = cage_sin_cos;
         // The one ball that can meet the defect and its contacts' depths;
         // every other ball's depth is +0 (as a zeroed buffer's).
         let (hit_ball, hit_outer_m, hit_inner_m) = match c.defect_depth(t_s) {
@@ -630,6 +665,32 @@ impl ShapedModel for InertialBearing {
                 }
             }
         }
+        BallSums {
+            ring_x_n: sx,
+            ring_y_n: sy,
+            housing_x_n: hx,
+            housing_y_n: hy,
+            max_contact_force_n: q_max,
+        }
+    }
+
+    /// The ring's, the housing's (with each ball's share of its
+    /// acceleration) and the sensor's parts of the derivative at `t_s` from
+    /// the ball passes' `sums`.
+    #[inline(always)]
+    fn finish_ring_housing_and_sensor<const HCAP: usize>(
+        &self,
+        t_s: f64,
+        cage_sin_cos: [f64; 2],
+        sums: &BallSums,
+        y: &[f64],
+        dy: &mut [f64],
+    ) {
+        let c = &self.common;
+        let n = c.n_balls();
+        let h0 = 4 + 2 * n;
+        let [sr, cr] = cage_sin_cos;
+        let (sx, sy) = (sums.ring_x_n, sums.ring_y_n);
         let (vx, vy) = if HCAP > 0 {
             (y[2] - y[h0 + 2], y[3] - y[h0 + 3])
         } else {
@@ -642,7 +703,7 @@ impl ShapedModel for InertialBearing {
         dy[3] = ay;
         if HCAP > 0 {
             let mount = c.housing.as_ref().expect("HCAP > 0 only with a housing");
-            let (ax_h, ay_h) = c.finish_housing(mount, h0, hx, hy, y, dy);
+            let (ax_h, ay_h) = c.finish_housing(mount, h0, sums.housing_x_n, sums.housing_y_n, y, dy);
             let dv = &mut dy[4 + n..4 + 2 * n];
             for ((d, &c0), &s0) in dv.iter_mut().zip(&c.ball_cos0).zip(&c.ball_sin0) {
                 let (ct, st) = (c0 * cr - s0 * sr, s0 * cr + c0 * sr);
@@ -652,7 +713,6 @@ impl ShapedModel for InertialBearing {
         } else {
             c.finish_sensor(h0, h0, y, dy);
         }
-        q_max
     }
 }
 
@@ -668,7 +728,7 @@ impl OdeSystem for InertialBearing {
 }
 
 /// Observables beyond the state derivative.
-pub trait ContactObserver: OdeSystem {
+pub(crate) trait ContactObserver: OdeSystem {
     /// Writes f(t, y) into `dy` (as [`OdeSystem::rhs`]) and returns the
     /// largest Hertz contact force over all balls and both races, N.
     fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> f64;

@@ -113,7 +113,7 @@ impl DefectPath {
 /// w = R_a sin²(π n_w φ / θ_arc), `flat` w = R_a; w = 0 outside the arc.
 /// Positive w is material removed.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Defect {
+pub(crate) struct Defect {
     pub(crate) profile: DefectProfile,
     pub(crate) amplitude_m: f64,
     pub(crate) arc_rad: f64,
@@ -125,7 +125,7 @@ pub struct Defect {
 impl Defect {
     /// A defect of `profile` with amplitude R_a (`amplitude_m`), arc
     /// `arc_rad` (0 < θ_arc ≤ 2π/3 in practice) and `waves` n_w.
-    pub fn new(profile: DefectProfile, amplitude_m: f64, arc_rad: f64, waves: f64) -> Defect {
+    pub(crate) fn new(profile: DefectProfile, amplitude_m: f64, arc_rad: f64, waves: f64) -> Defect {
         let wavenumber_per_rad = match profile {
             DefectProfile::Dent => PI * waves / arc_rad,
             DefectProfile::Sine | DefectProfile::Flat => 2.0 * PI * waves / arc_rad,
@@ -139,13 +139,13 @@ impl Defect {
     }
 
     /// True for a healthy surface (R_a = 0).
-    pub fn is_healthy(&self) -> bool {
+    pub(crate) fn is_healthy(&self) -> bool {
         self.amplitude_m == 0.0
     }
 
     /// The profile's period in φ, rad: 2π/k (`sine`), π/k (`dent`, a
     /// sine squared), the arc (`flat`).
-    pub fn period_rad(&self) -> f64 {
+    pub(crate) fn period_rad(&self) -> f64 {
         match self.profile {
             DefectProfile::Sine => TAU / self.wavenumber_per_rad,
             DefectProfile::Dent => PI / self.wavenumber_per_rad,
@@ -156,7 +156,7 @@ impl Defect {
     /// The lowest w over the arc, m (negative where material stands proud):
     /// −R_a for a sine of at least ¾ wave, R_a min(0, sin 2π n_w) for fewer,
     /// 0 for `dent` and `flat`.
-    pub fn min_depth_m(&self) -> f64 {
+    pub(crate) fn min_depth_m(&self) -> f64 {
         match self.profile {
             DefectProfile::Sine => {
                 let waves = self.wavenumber_per_rad * self.arc_rad / (2.0 * PI);
@@ -190,7 +190,7 @@ impl Defect {
     /// wrapped here), m: α is wrapped to (−π, π], φ = α + θ_arc/2, and the
     /// sine is the fast kernel of the hot loop.
     #[inline]
-    pub fn depth_at(&self, alpha_rad: f64) -> f64 {
+    pub(crate) fn depth_at(&self, alpha_rad: f64) -> f64 {
         let a = alpha_rad - TAU * crate::trig::round_small(alpha_rad / TAU);
         let phi = a + 0.5 * self.arc_rad;
         if !(0.0..self.arc_rad).contains(&phi) {
@@ -201,7 +201,7 @@ impl Defect {
 
     /// w at φ from the leading edge (any real φ; 0 outside [0, θ_arc)), m,
     /// with libm's sine: the literal formula, for tables, tests and plots.
-    pub fn depth_at_phi(&self, phi_rad: f64) -> f64 {
+    pub(crate) fn depth_at_phi(&self, phi_rad: f64) -> f64 {
         if !(0.0..self.arc_rad).contains(&phi_rad) {
             return 0.0;
         }
@@ -210,7 +210,7 @@ impl Defect {
 
     /// The profile's formula at any φ, ignoring the arc's bounds (so at
     /// φ = θ_arc it is the limit from inside), m, with libm's sine.
-    pub fn formula_at(&self, phi_rad: f64) -> f64 {
+    pub(crate) fn formula_at(&self, phi_rad: f64) -> f64 {
         match self.profile {
             DefectProfile::Sine => self.amplitude_m * (self.wavenumber_per_rad * phi_rad).sin(),
             DefectProfile::Dent => {
@@ -221,8 +221,9 @@ impl Defect {
     }
 
     /// w at angle `theta_rad` for a defect centred at `center_rad`, m. The
-    /// literal formula of MODEL.md §4, for tests and plots.
-    pub fn depth_at_angle(&self, theta_rad: f64, center_rad: f64) -> f64 {
+    /// literal formula of MODEL.md §4, for the tests.
+    #[cfg(test)]
+    pub(crate) fn depth_at_angle(&self, theta_rad: f64, center_rad: f64) -> f64 {
         let phi = (theta_rad - center_rad + 0.5 * self.arc_rad).rem_euclid(2.0 * PI);
         self.depth_at_phi(phi)
     }

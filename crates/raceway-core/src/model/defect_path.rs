@@ -25,15 +25,15 @@ use crate::model::defect::Defect;
 /// 4e-6 of a 10 µm defect); where it bridges, the parabolas are exact.
 /// Halving it moves the features of the paper's case by the amounts
 /// `tests/physics.rs::the_path_table_is_fine_enough` bounds.
-pub const PATH_TABLE_STEP_M: f64 = 2e-6;
+pub(crate) const PATH_TABLE_STEP_M: f64 = 2e-6;
 
 /// Fewest grid points per period of a wavy profile: where the waves are
 /// short (a ball's surface), the step is finer than [`PATH_TABLE_STEP_M`]
 /// (see [`crate::model::params::path_table_step_m`]).
-pub const PATH_TABLE_POINTS_PER_WAVE: f64 = 500.0;
+pub(crate) const PATH_TABLE_POINTS_PER_WAVE: f64 = 500.0;
 
 /// Fewest grid points across a `flat` spall.
-pub const PATH_TABLE_POINTS_PER_SPALL: f64 = 1000.0;
+pub(crate) const PATH_TABLE_POINTS_PER_SPALL: f64 = 1000.0;
 
 /// Largest number of grid intervals across the arc (a 120° spall on a
 /// 100 mm race at the default step needs about 52 000).
@@ -45,7 +45,7 @@ const MAX_TABLE_INTERVALS: usize = 1 << 17;
 /// √(2 r_eff max(0, −w_min)) of arc length (how far proud material lifts
 /// the ball before and after it) plus two grid steps.
 #[derive(Clone, Debug, PartialEq)]
-pub struct PathTable {
+pub(crate) struct PathTable {
     defect: Defect,
     /// θ_arc/2, rad: φ = α + θ_arc/2.
     pub(crate) half_arc_rad: f64,
@@ -67,7 +67,7 @@ impl PathTable {
     /// `surface_radius_m` (ρ) for a contact of relative radius of curvature
     /// `relative_radius_m` (r_eff) in the rolling direction, on a grid of
     /// about `step_m` of arc length.
-    pub fn new(
+    pub(crate) fn new(
         defect: Defect,
         surface_radius_m: f64,
         relative_radius_m: f64,
@@ -115,22 +115,23 @@ impl PathTable {
 
     /// √(2 r_eff max(0, −w_min)) / ρ, rad: how far beyond the arc the path
     /// can differ from 0.
-    pub fn margin_rad(defect: &Defect, surface_radius_m: f64, relative_radius_m: f64) -> f64 {
+    pub(crate) fn margin_rad(defect: &Defect, surface_radius_m: f64, relative_radius_m: f64) -> f64 {
         (2.0 * relative_radius_m * (-defect.min_depth_m()).max(0.0)).sqrt() / surface_radius_m
     }
 
     /// The profile this table was made from.
-    pub fn defect(&self) -> &Defect {
+    pub(crate) fn defect(&self) -> &Defect {
         &self.defect
     }
 
     /// The range [φ_lo, φ_hi) outside which the depth is 0, rad.
-    pub fn phi_range_rad(&self) -> (f64, f64) {
+    pub(crate) fn phi_range_rad(&self) -> (f64, f64) {
         (self.phi_lo_rad, self.phi_hi_rad)
     }
 
     /// The grid values, m, at φ_k = φ_lo + k (φ_hi − φ_lo)/n.
-    pub fn values_m(&self) -> &[f64] {
+    #[cfg(test)]
+    pub(crate) fn values_m(&self) -> &[f64] {
         &self.values_m
     }
 
@@ -142,7 +143,7 @@ impl PathTable {
     /// (linear interpolation would cut them, an error of the order of the
     /// step: 1e-3 of the features at a 2 µm step, measured).
     #[inline(always)]
-    pub fn depth_at_phi(&self, phi_rad: f64) -> f64 {
+    pub(crate) fn depth_at_phi(&self, phi_rad: f64) -> f64 {
         if !(self.phi_lo_rad..self.phi_hi_rad).contains(&phi_rad) {
             return 0.0;
         }
@@ -211,7 +212,7 @@ fn lower_envelope_of_parabolas(g: &[f64]) -> (Vec<f64>, Vec<usize>) {
 /// angle from the defect centre: the raw profile ([`crate::model::defect::DefectPath::Pointwise`])
 /// or the interpolated ball-centre path ([`crate::model::defect::DefectPath::Ball`]).
 #[derive(Clone, Debug, PartialEq)]
-pub enum ContactDepth {
+pub(crate) enum ContactDepth {
     /// w(φ) itself.
     Pointwise(Defect),
     /// w_eff(φ), tabulated once per case.
@@ -223,7 +224,7 @@ impl ContactDepth {
     /// φ = α + θ_arc/2, then the profile (0 outside [0, θ_arc)) or the
     /// table (0 outside its range).
     #[inline(always)]
-    pub fn depth_at(&self, alpha_rad: f64) -> f64 {
+    pub(crate) fn depth_at(&self, alpha_rad: f64) -> f64 {
         match self {
             ContactDepth::Pointwise(d) => d.depth_at(alpha_rad),
             ContactDepth::Path(t) => {
@@ -234,7 +235,7 @@ impl ContactDepth {
     }
 
     /// The profile behind this depth.
-    pub fn defect(&self) -> &Defect {
+    pub(crate) fn defect(&self) -> &Defect {
         match self {
             ContactDepth::Pointwise(d) => d,
             ContactDepth::Path(t) => t.defect(),

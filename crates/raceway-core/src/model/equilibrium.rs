@@ -20,6 +20,7 @@ use crate::model::params::{BallModel, CaseParams, Housing, RecordedBody};
 
 /// The equilibrium state and the ball loads there.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct Equilibrium {
     /// Inner-ring centre, m.
     pub x_m: f64,
@@ -202,124 +203,19 @@ impl BallLaw {
 
 /// Solves the static equilibrium of the healthy bearing of `params` at
 /// t = 0 (ball j at θ_d + 2π(j−1)/n_b), with e = 0.
-pub fn solve(params: &CaseParams) -> Result<Equilibrium, CaseError> {
+///
+/// # Errors
+///
+/// [`CaseError::Equilibrium`] when Newton's method does not converge (no
+/// descent direction, or 500 iterations).
+pub fn solve_static_equilibrium(params: &CaseParams) -> Result<Equilibrium, CaseError> {
+    let ring = Ring::of(params);
+    let (p, f, iterations) = ring.minimise(params)?;
     let s = params.spec();
-    let law = match s.balls {
-        BallModel::Inertial => BallLaw::Inertial {
-            ki: params.hertz().inner_n_per_m15,
-            ko: params.hertz().outer_n_per_m15,
-            quarter_clearance_m: 0.25 * s.radial_clearance_m,
-            centrifugal_n: params.centrifugal_force_n(),
-        },
-        BallModel::Massless => BallLaw::Massless {
-            k: params.hertz().series_n_per_m15,
-            half_clearance_m: 0.5 * s.radial_clearance_m,
-        },
-    };
-    let angles: Vec<(f64, f64)> = (0..s.n_balls)
-        .map(|j| {
-            let a = s.defect_center_rad + 2.0 * PI * j as f64 / s.n_balls as f64;
-            (a.cos(), a.sin())
-        })
-        .collect();
-    let load = Vector2::new(0.0, s.load_n);
-
-    // Ring equilibrium: the minimum of the convex potential
-    // Π(p) = Σ V_j(p·e_j) − W p_y, whose gradient is the force residual
-    // F(p) = Σ Q_j e_j − (0, W) and whose Hessian is H = Σ k_j e_j e_jᵀ.
-    let evaluate = |p: Vector2<f64>| {
-        let mut pi = -load.dot(&p);
-        let mut f = -load;
-        let mut hess = Matrix2::zeros();
-        for &(c, sn) in &angles {
-            let e = Vector2::new(c, sn);
-            let b = law.response(p.dot(&e));
-            pi += b.potential_j;
-            f += b.inner_n * e;
-            hess += b.stiffness_n_per_m * e * e.transpose();
-        }
-        (pi, f, hess)
-    };
-
-    let force_scale = s.load_n.max(params.centrifugal_force_n()).max(1e-9);
-    let tolerance_n = 1e-13 * force_scale;
-    let series_k = params.hertz().series_n_per_m15;
-    // A stiffness scale for steps where H is singular (fewer than two balls
-    // in contact): the series stiffness of one ball carrying W.
-    let stiffness_scale = 1.5 * series_k.powf(2.0 / 3.0) * force_scale.cbrt();
-    // Start as if the ball on the load line carried the whole load; with no
-    // load any position clear of the races balances: take the centre.
-    let mut p = if s.load_n == 0.0 {
-        Vector2::zeros()
-    } else {
-        Vector2::new(
-            0.0,
-            0.5 * s.radial_clearance_m + (s.load_n / series_k).powf(2.0 / 3.0),
-        )
-    };
-    let (mut pi, mut f, mut hess) = evaluate(p);
-    let mut iterations = 0;
-    const MAX_ITERATIONS: usize = 500;
-    // The relative residual accepted when the absolute test is below
-    // round-off (see the loop).
-    const ROUND_OFF_TOLERANCE: f64 = 1e-9;
-    // A very stiff bearing (youngs_modulus_gpa = 1e9) cannot meet
-    // `tolerance_n`: one ulp of the ring position moves the force by more.
-    // There the round-off floor ‖H‖ ε ‖p‖ (a few times over) is accepted, up
-    // to `ROUND_OFF_TOLERANCE` of the force scale. A bearing of ordinary
-    // stiffness has its floor below `tolerance_n`, so its equilibrium is
-    // the one the absolute test alone gives.
-    let accepted_n = |hess: &Matrix2<f64>, p: &Vector2<f64>| {
-        let floor_n = 4.0 * f64::EPSILON * hess.trace() * p.norm();
-        tolerance_n.max(floor_n.min(ROUND_OFF_TOLERANCE * force_scale))
-    };
-    while f.norm() > accepted_n(&hess, &p) {
-        if iterations == MAX_ITERATIONS {
-            return Err(CaseError::Equilibrium {
-                iterations,
-                residual_n: f.norm(),
-            });
-        }
-        iterations += 1;
-        // Newton on the regularised Hessian (a neutral direction, e.g. x
-        // with one ball loaded on the load line, stays put); when that is no
-        // descent direction, the scaled gradient.
-        let regularised = hess + Matrix2::identity() * (1e-8 * hess.trace() + 1e-300);
-        let newton = regularised
-            .lu()
-            .solve(&(-f))
-            .filter(|d| d.iter().all(|v| v.is_finite()) && d.dot(&f) < 0.0);
-        let gradient = -f / stiffness_scale;
-        let mut accepted = false;
-        for direction in newton.into_iter().chain(std::iter::once(gradient)) {
-            // Backtrack until the potential decreases (Armijo) or, near the
-            // solution where Π is flat to round-off, the residual does.
-            let mut lambda = 1.0;
-            while lambda > 1e-12 {
-                let trial = p + lambda * direction;
-                let (pt, ft, ht) = evaluate(trial);
-                if pt <= pi + 1e-4 * lambda * f.dot(&direction) || ft.norm() < f.norm() {
-                    (p, pi, f, hess) = (trial, pt, ft, ht);
-                    accepted = true;
-                    break;
-                }
-                lambda *= 0.5;
-            }
-            if accepted {
-                break;
-            }
-        }
-        if !accepted {
-            return Err(CaseError::Equilibrium {
-                iterations,
-                residual_n: f.norm(),
-            });
-        }
-    }
-
-    let responses: Vec<BallResponse> = angles
+    let responses: Vec<BallResponse> = ring
+        .angles
         .iter()
-        .map(|&(c, sn)| law.response(p.x * c + p.y * sn))
+        .map(|&(c, sn)| ring.law.response(p.x * c + p.y * sn))
         .collect();
     let ball_displacement_m = match s.balls {
         BallModel::Inertial => responses.iter().map(|b| b.displacement_m).collect(),
@@ -334,6 +230,166 @@ pub fn solve(params: &CaseParams) -> Result<Equilibrium, CaseError> {
         iterations,
         residual_n: f.norm(),
     })
+}
+
+/// Newton's iterations at most.
+const MAX_ITERATIONS: usize = 500;
+
+/// The relative residual accepted when the absolute test is below
+/// round-off (see [`Ring::accepted_n`]).
+const ROUND_OFF_TOLERANCE: f64 = 1e-9;
+
+/// The ring's equilibrium problem: the minimum of the convex potential
+/// Π(p) = Σ V_j(p·e_j) − W p_y, whose gradient is the force residual
+/// F(p) = Σ Q_j e_j − (0, W) and whose Hessian is H = Σ k_j e_j e_jᵀ.
+struct Ring {
+    law: BallLaw,
+    /// (cos θ_j, sin θ_j) of each ball at t = 0.
+    angles: Vec<(f64, f64)>,
+    /// (0, W), N.
+    load: Vector2<f64>,
+    /// max(W, F_c, 1e-9), N: what the residual is measured against.
+    force_scale_n: f64,
+    /// 1e-13 of the force scale, N: the residual accepted.
+    tolerance_n: f64,
+}
+
+/// A point of the descent: the ring position p and Π, F, H there.
+#[derive(Clone, Copy)]
+struct Point {
+    p: Vector2<f64>,
+    pi: f64,
+    f: Vector2<f64>,
+    hess: Matrix2<f64>,
+}
+
+impl Ring {
+    /// The problem of `params`' ball law, ball angles and load.
+    fn of(params: &CaseParams) -> Ring {
+        let s = params.spec();
+        let law = match s.balls {
+            BallModel::Inertial => BallLaw::Inertial {
+                ki: params.hertz().inner_n_per_m15,
+                ko: params.hertz().outer_n_per_m15,
+                quarter_clearance_m: 0.25 * s.radial_clearance_m,
+                centrifugal_n: params.centrifugal_force_n(),
+            },
+            BallModel::Massless => BallLaw::Massless {
+                k: params.hertz().series_n_per_m15,
+                half_clearance_m: 0.5 * s.radial_clearance_m,
+            },
+        };
+        let angles = (0..s.n_balls)
+            .map(|j| {
+                let a = s.defect_center_rad + 2.0 * PI * j as f64 / s.n_balls as f64;
+                (a.cos(), a.sin())
+            })
+            .collect();
+        let force_scale_n = s.load_n.max(params.centrifugal_force_n()).max(1e-9);
+        Ring {
+            law,
+            angles,
+            load: Vector2::new(0.0, s.load_n),
+            force_scale_n,
+            tolerance_n: 1e-13 * force_scale_n,
+        }
+    }
+
+    /// Π, F and H at the ring position `p`.
+    fn evaluate(&self, p: Vector2<f64>) -> Point {
+        let mut pi = -self.load.dot(&p);
+        let mut f = -self.load;
+        let mut hess = Matrix2::zeros();
+        for &(c, sn) in &self.angles {
+            let e = Vector2::new(c, sn);
+            let b = self.law.response(p.dot(&e));
+            pi += b.potential_j;
+            f += b.inner_n * e;
+            hess += b.stiffness_n_per_m * e * e.transpose();
+        }
+        Point { p, pi, f, hess }
+    }
+
+    /// The residual accepted at `point`, N. A very stiff bearing
+    /// (youngs_modulus_gpa = 1e9) cannot meet the tolerance: one ulp of the
+    /// ring position moves the force by more. There the round-off floor
+    /// ‖H‖ ε ‖p‖ (a few times over) is accepted, up to
+    /// [`ROUND_OFF_TOLERANCE`] of the force scale. A bearing of ordinary
+    /// stiffness has its floor below the tolerance, so its equilibrium is
+    /// the one the absolute test alone gives.
+    fn accepted_n(&self, point: &Point) -> f64 {
+        let floor_n = 4.0 * f64::EPSILON * point.hess.trace() * point.p.norm();
+        self.tolerance_n
+            .max(floor_n.min(ROUND_OFF_TOLERANCE * self.force_scale_n))
+    }
+
+    /// Damped Newton from the ring position where the ball on the load line
+    /// carries the whole load (the centre with no load: any position clear
+    /// of the races balances): the position, its residual F and the
+    /// iterations spent.
+    fn minimise(
+        &self,
+        params: &CaseParams,
+    ) -> Result<(Vector2<f64>, Vector2<f64>, usize), CaseError> {
+        let s = params.spec();
+        let series_k = params.hertz().series_n_per_m15;
+        // A stiffness scale for steps where H is singular (fewer than two balls
+        // in contact): the series stiffness of one ball carrying W.
+        let stiffness_scale = 1.5 * series_k.powf(2.0 / 3.0) * self.force_scale_n.cbrt();
+        let start = if s.load_n == 0.0 {
+            Vector2::zeros()
+        } else {
+            Vector2::new(
+                0.0,
+                0.5 * s.radial_clearance_m + (s.load_n / series_k).powf(2.0 / 3.0),
+            )
+        };
+        let mut point = self.evaluate(start);
+        let mut iterations = 0;
+        while point.f.norm() > self.accepted_n(&point) {
+            let not_converged = |iterations: usize| CaseError::Equilibrium {
+                iterations,
+                residual_n: point.f.norm(),
+            };
+            if iterations == MAX_ITERATIONS {
+                return Err(not_converged(iterations));
+            }
+            iterations += 1;
+            point = self
+                .descend(&point, stiffness_scale)
+                .ok_or_else(|| not_converged(iterations))?;
+        }
+        Ok((point.p, point.f, iterations))
+    }
+
+    /// One step from `from`: Newton on the regularised Hessian (a neutral
+    /// direction, e.g. x with one ball loaded on the load line, stays put);
+    /// when that is no descent direction, the gradient scaled by
+    /// `stiffness_scale`. Each backtracks until the potential decreases
+    /// (Armijo) or, near the solution where Π is flat to round-off, the
+    /// residual does. `None` when neither direction gets there.
+    fn descend(&self, from: &Point, stiffness_scale: f64) -> Option<Point> {
+        let f = from.f;
+        let regularised = from.hess + Matrix2::identity() * (1e-8 * from.hess.trace() + 1e-300);
+        let newton = regularised
+            .lu()
+            .solve(&(-f))
+            .filter(|d| d.iter().all(|v| v.is_finite()) && d.dot(&f) < 0.0);
+        let gradient = -f / stiffness_scale;
+        for direction in newton.into_iter().chain(std::iter::once(gradient)) {
+            let mut lambda = 1.0;
+            while lambda > 1e-12 {
+                let trial = self.evaluate(from.p + lambda * direction);
+                if trial.pi <= from.pi + 1e-4 * lambda * f.dot(&direction)
+                    || trial.f.norm() < f.norm()
+                {
+                    return Some(trial);
+                }
+                lambda *= 0.5;
+            }
+        }
+        None
+    }
 }
 
 #[cfg(test)]
@@ -354,7 +410,7 @@ mod tests {
     #[test]
     fn defaults_match_the_contract() {
         let params = CaseParams::new(healthy(1200.0)).unwrap();
-        let eq = solve(&params).unwrap();
+        let eq = solve_static_equilibrium(&params).unwrap();
         // Forces balance W to 1e-9 relative: check through the equations of
         // motion themselves (all accelerations vanish).
         let model = InertialBearing::new(&params);
@@ -404,7 +460,7 @@ mod tests {
         spec.radial_clearance_m = 0.0;
         spec.balls = BallModel::Massless;
         let params = CaseParams::new(spec).unwrap();
-        let eq = solve(&params).unwrap();
+        let eq = solve_static_equilibrium(&params).unwrap();
         let q_max = eq.inner_load_n.iter().cloned().fold(0.0, f64::max);
         let stribeck = 4.37 * 1000.0 / 7.0;
         assert!(
@@ -423,7 +479,7 @@ mod tests {
         let mut spec = healthy(900.0);
         spec.defect_center_rad = 30f64.to_radians();
         let params = CaseParams::new(spec).unwrap();
-        let eq = solve(&params).unwrap();
+        let eq = solve_static_equilibrium(&params).unwrap();
         let model = InertialBearing::new(&params);
         let mut dy = vec![0.0; model.dim()];
         model.rhs(0.0, &eq.initial_state(BallModel::Inertial), &mut dy);
@@ -437,7 +493,7 @@ mod tests {
         let mut spec = healthy(900.0);
         spec.load_n = 0.0;
         let params = CaseParams::new(spec).unwrap();
-        let eq = solve(&params).unwrap();
+        let eq = solve_static_equilibrium(&params).unwrap();
         assert!(eq.y_m.abs() < 1e-9 && eq.x_m.abs() < 1e-9, "{eq:?}");
     }
 
@@ -454,7 +510,7 @@ mod tests {
             spec.speed_rpm
         );
         let params = CaseParams::new(spec.clone()).unwrap();
-        let eq = solve(&params).unwrap_or_else(|e| panic!("{label}: {e}"));
+        let eq = solve_static_equilibrium(&params).unwrap_or_else(|e| panic!("{label}: {e}"));
         let scale = spec.load_n.max(params.centrifugal_force_n());
         let y0 = eq.initial_state(spec.balls);
         let mut dy = vec![0.0; y0.len()];

@@ -5,6 +5,7 @@ use std::f64::consts::PI;
 
 /// Load–deflection constants K of Q = K δ^{3/2}, N/m^{3/2}.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct HertzConstants {
     /// Ball–inner-race contact, N/m^1.5.
     pub inner_n_per_m15: f64,
@@ -21,7 +22,7 @@ pub struct HertzConstants {
 ///
 /// 1/R = 1/R_x + 1/R_y; a_r = R_y/R_x; k = 1.0339 a_r^0.636;
 /// Ɛ = 1.0003 + 0.5968/a_r; 𝔉 = 1.5277 + 0.6023 ln a_r.
-pub fn contact_constant(rx_m: f64, ry_m: f64, e_prime_pa: f64) -> f64 {
+pub(crate) fn contact_constant(rx_m: f64, ry_m: f64, e_prime_pa: f64) -> f64 {
     let r = 1.0 / (1.0 / rx_m + 1.0 / ry_m);
     let ar = ry_m / rx_m;
     let k = 1.0339 * ar.powf(0.636);
@@ -37,7 +38,7 @@ impl HertzConstants {
     ///
     /// Inner: R_x = d_b(D_p − d_b cos α)/(2 D_p); outer: R_x = d_b(D_p + d_b cos α)/(2 D_p);
     /// R_y = f d_b / (2f − 1).
-    pub fn from_geometry(
+    pub(crate) fn from_geometry(
         ball_diameter_m: f64,
         pitch_diameter_m: f64,
         contact_angle_rad: f64,

@@ -34,18 +34,18 @@ impl HousingMount {
 
 /// A mounted accelerometer's resonance (MODEL.md §9).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SensorDynamics {
+pub(crate) struct SensorDynamics {
     /// ω_r², s⁻².
-    pub omega_sq_per_s2: f64,
+    pub(crate) omega_sq_per_s2: f64,
     /// 2 ζ_r ω_r, s⁻¹.
-    pub two_zeta_omega_per_s: f64,
+    pub(crate) two_zeta_omega_per_s: f64,
 }
 
 impl SensorDynamics {
     /// z̈ = −ω_r² (z − y_b) − 2 ζ_r ω_r (ż − ẏ_b), m/s², for the sensor's
     /// (z, ż) on a body at (y_b, ẏ_b) (one axis).
     #[inline(always)]
-    pub fn accel(&self, z: f64, z_dot: f64, body: f64, body_dot: f64) -> f64 {
+    pub(crate) fn accel(&self, z: f64, z_dot: f64, body: f64, body_dot: f64) -> f64 {
         -self.omega_sq_per_s2 * (z - body) - self.two_zeta_omega_per_s * (z_dot - body_dot)
     }
 }

@@ -5,6 +5,7 @@ use std::f64::consts::PI;
 /// Shaft and cage speeds and the bearing's characteristic frequencies, with a
 /// stationary outer ring.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct Kinematics {
     /// ω_s = 2π N / 60, rad/s.
     pub shaft_speed_rad_s: f64,
@@ -26,7 +27,7 @@ impl Kinematics {
     /// Kinematics of a bearing with `n_balls` balls of diameter
     /// `ball_diameter_m` on pitch diameter `pitch_diameter_m`, contact angle
     /// `contact_angle_rad`, shaft at `speed_rpm`.
-    pub fn new(
+    pub(crate) fn new(
         n_balls: usize,
         ball_diameter_m: f64,
         pitch_diameter_m: f64,

@@ -27,11 +27,6 @@ impl MasslessBearing {
             half_clearance_m: 0.5 * params.spec().radial_clearance_m,
         }
     }
-
-    /// Shared geometry and forcing.
-    pub fn common_mut(&mut self) -> &mut BearingCommon {
-        &mut self.common
-    }
 }
 
 impl ShapedModel for MasslessBearing {

@@ -128,7 +128,13 @@ pub struct Sensor {
 }
 
 /// The parameters of one case, as proposed (not yet validated). SI units.
+///
+/// Built from [`CaseSpec::paper_table1`] (MODEL.md §1's values) and changed
+/// field by field; it is `#[non_exhaustive]`, so that a field the model
+/// gains later keeps its MODEL.md default in every caller's specs until the
+/// caller sets it. [`CaseParams::new`] validates it.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct CaseSpec {
     /// Number of balls n_b.
     pub n_balls: usize,
@@ -274,178 +280,234 @@ fn non_negative(field: &'static str, value: f64, note: &'static str) -> Result<(
     check(field, value, value >= 0.0, Requirement::AtLeast(0.0), note)
 }
 
+/// §1's geometry: the ball count (3 to [`MAX_BALLS`]), the diameters, that
+/// the balls fit on the pitch circle, the contact angle.
+fn check_geometry(s: &CaseSpec) -> Result<(), ParamError> {
+    if s.n_balls < 3 {
+        return Err(ParamError::OutOfRange {
+            field: "n_balls",
+            value: s.n_balls as f64,
+            requirement: Requirement::AtLeast(3.0),
+            note: "",
+        });
+    }
+    if s.n_balls > MAX_BALLS {
+        return Err(ParamError::OutOfRange {
+            field: "n_balls",
+            value: s.n_balls as f64,
+            requirement: Requirement::AtMost(MAX_BALLS as f64),
+            note: "",
+        });
+    }
+    positive("ball_diameter_m", s.ball_diameter_m, "")?;
+    check(
+        "pitch_diameter_m",
+        s.pitch_diameter_m,
+        s.pitch_diameter_m > s.ball_diameter_m,
+        Requirement::Exceeds {
+            other: "ball_diameter_m",
+            other_value: s.ball_diameter_m,
+        },
+        "",
+    )?;
+    // Balls must fit on the pitch circle: n_b d_b < π D_p.
+    check(
+        "n_balls",
+        s.n_balls as f64,
+        (s.n_balls as f64) * s.ball_diameter_m < PI * s.pitch_diameter_m,
+        Requirement::BallsFit {
+            ball_diameter_m: s.ball_diameter_m,
+            pitch_diameter_m: s.pitch_diameter_m,
+        },
+        "",
+    )?;
+    check(
+        "contact_angle_rad",
+        s.contact_angle_rad,
+        (0.0..PI / 2.0).contains(&s.contact_angle_rad),
+        Requirement::Within {
+            low: 0.0,
+            high: PI / 2.0,
+            low_closed: true,
+            high_closed: false,
+        },
+        "",
+    )?;
+    Ok(())
+}
+
+/// The masses and the load.
+fn check_masses_and_load(s: &CaseSpec) -> Result<(), ParamError> {
+    positive("ball_mass_kg", s.ball_mass_kg, "")?;
+    positive("shaft_mass_kg", s.shaft_mass_kg, "")?;
+    positive("rotor_mass_kg", s.rotor_mass_kg, "")?;
+    non_negative("load_n", s.load_n, "")?;
+    Ok(())
+}
+
+/// The contacts: groove curvatures, the material, the clearance and the
+/// dampings.
+fn check_contacts(s: &CaseSpec) -> Result<(), ParamError> {
+    check(
+        "groove_curvature_inner",
+        s.groove_curvature_inner,
+        s.groove_curvature_inner > 0.5,
+        Requirement::Above(0.5),
+        " (groove radius larger than the ball radius)",
+    )?;
+    check(
+        "groove_curvature_outer",
+        s.groove_curvature_outer,
+        s.groove_curvature_outer > 0.5,
+        Requirement::Above(0.5),
+        " (groove radius larger than the ball radius)",
+    )?;
+    positive("youngs_modulus_pa", s.youngs_modulus_pa, "")?;
+    check(
+        "poisson_ratio",
+        s.poisson_ratio,
+        s.poisson_ratio > -1.0 && s.poisson_ratio < 0.5,
+        Requirement::Within {
+            low: -1.0,
+            high: 0.5,
+            low_closed: false,
+            high_closed: false,
+        },
+        "",
+    )?;
+    non_negative("radial_clearance_m", s.radial_clearance_m, "")?;
+    non_negative("inner_damping_ns_per_m", s.inner_damping_ns_per_m, "")?;
+    non_negative("ball_damping_ns_per_m", s.ball_damping_ns_per_m, "")?;
+    Ok(())
+}
+
+/// The unbalance and the speed.
+fn check_operation(s: &CaseSpec) -> Result<(), ParamError> {
+    non_negative("unbalance_eccentricity_m", s.unbalance_eccentricity_m, "")?;
+    positive("speed_rpm", s.speed_rpm, "")?;
+    Ok(())
+}
+
+/// The defect's amplitude, arc (no wider than the ball spacing), waves and
+/// centre.
+fn check_defect(s: &CaseSpec) -> Result<(), ParamError> {
+    non_negative(
+        "defect_amplitude_m",
+        s.defect_amplitude_m,
+        " (0 is a healthy bearing)",
+    )?;
+    let ball_spacing_rad = ball_spacing_rad(s);
+    check(
+        "defect_arc_rad",
+        s.defect_arc_rad,
+        s.defect_arc_rad > 0.0 && s.defect_arc_rad <= ball_spacing_rad,
+        Requirement::Within {
+            low: 0.0,
+            high: ball_spacing_rad,
+            low_closed: false,
+            high_closed: true,
+        },
+        " (no wider than the ball spacing, a full turn over n_balls)",
+    )?;
+    positive("defect_waves", s.defect_waves, "")?;
+    if !s.defect_center_rad.is_finite() {
+        return Err(ParamError::NotFinite {
+            field: "defect_center_rad",
+            value: s.defect_center_rad,
+        });
+    }
+    Ok(())
+}
+
+/// MODEL.md §9: the pedestal's mount (stiff enough to carry a load), the
+/// recorded body (the housing only with a pedestal), the sensor and its
+/// gain.
+fn check_housing_and_sensor(s: &CaseSpec) -> Result<(), ParamError> {
+    if let Housing::Pedestal(h) = &s.housing {
+        positive("housing_mass_kg", h.mass_kg, "")?;
+        non_negative("housing_stiffness_n_per_m", h.stiffness_n_per_m, "")?;
+        non_negative("housing_damping_ns_per_m", h.damping_ns_per_m, "")?;
+        if h.stiffness_n_per_m == 0.0 && s.load_n != 0.0 {
+            return Err(ParamError::OutOfRange {
+                field: "housing_stiffness_n_per_m",
+                value: 0.0,
+                requirement: Requirement::Above(0.0),
+                note: " under a load (the mount carries the load)",
+            });
+        }
+    }
+    if s.signal == RecordedBody::Housing && s.housing == Housing::Rigid {
+        return Err(ParamError::Conflict {
+            field: "signal",
+            other: "housing",
+            requirement: "signal = \"housing\" needs housing = \"pedestal\" (a rigid \
+                          housing does not move)"
+                .into(),
+        });
+    }
+    if let Some(sensor) = &s.sensor {
+        positive(
+            "sensor_resonance_hz",
+            sensor.resonance_hz,
+            " (leave it out for no sensor resonance)",
+        )?;
+        positive("sensor_damping_ratio", sensor.damping_ratio, "")?;
+    }
+    positive("sensor_gain", s.sensor_gain, "")?;
+    Ok(())
+}
+
+/// With the ball-centre path on a race, at most one ball may be inside the
+/// window where the path differs from 0: the arc widened by the margins of
+/// its table must be no wider than the ball spacing.
+fn check_ball_path_window(s: &CaseSpec) -> Result<(), ParamError> {
+    if s.defect_path != DefectPath::Ball || s.defect_location == DefectLocation::Ball {
+        return Ok(());
+    }
+    let (rho, r_eff) = ball_path_geometry(s, s.defect_location == DefectLocation::Outer);
+    let defect = Defect::new(
+        s.defect_profile,
+        s.defect_amplitude_m,
+        s.defect_arc_rad,
+        s.defect_waves,
+    );
+    let window_rad = s.defect_arc_rad
+        + 2.0 * (PathTable::margin_rad(&defect, rho, r_eff) + 3.0 * PATH_TABLE_STEP_M / rho);
+    let spacing_rad = ball_spacing_rad(s);
+    check(
+        "defect_arc_rad",
+        s.defect_arc_rad,
+        window_rad <= spacing_rad,
+        Requirement::ArcWithPathMargins {
+            window_rad,
+            spacing_rad,
+        },
+        "",
+    )
+}
+
+/// The ball spacing 2π/n_b, rad.
+fn ball_spacing_rad(s: &CaseSpec) -> f64 {
+    2.0 * PI / s.n_balls as f64
+}
+
 impl CaseParams {
     /// Validates `spec` and derives the Hertz constants and kinematics.
     ///
-    /// Errors name the field (as spelled in [`CaseSpec`]) and the bound.
+    /// # Errors
+    ///
+    /// The first field out of its range, in the order of MODEL.md §1 then
+    /// §4 and §9: the [`ParamError`] names the field (as spelled in
+    /// [`CaseSpec`]) and the bound, in SI units.
     pub fn new(spec: CaseSpec) -> Result<CaseParams, ParamError> {
         let s = &spec;
-        if s.n_balls < 3 {
-            return Err(ParamError::OutOfRange {
-                field: "n_balls",
-                value: s.n_balls as f64,
-                requirement: Requirement::AtLeast(3.0),
-                note: "",
-            });
-        }
-        if s.n_balls > MAX_BALLS {
-            return Err(ParamError::OutOfRange {
-                field: "n_balls",
-                value: s.n_balls as f64,
-                requirement: Requirement::AtMost(MAX_BALLS as f64),
-                note: "",
-            });
-        }
-        positive("ball_diameter_m", s.ball_diameter_m, "")?;
-        check(
-            "pitch_diameter_m",
-            s.pitch_diameter_m,
-            s.pitch_diameter_m > s.ball_diameter_m,
-            Requirement::Exceeds {
-                other: "ball_diameter_m",
-                other_value: s.ball_diameter_m,
-            },
-            "",
-        )?;
-        // Balls must fit on the pitch circle: n_b d_b < π D_p.
-        check(
-            "n_balls",
-            s.n_balls as f64,
-            (s.n_balls as f64) * s.ball_diameter_m < PI * s.pitch_diameter_m,
-            Requirement::BallsFit {
-                ball_diameter_m: s.ball_diameter_m,
-                pitch_diameter_m: s.pitch_diameter_m,
-            },
-            "",
-        )?;
-        check(
-            "contact_angle_rad",
-            s.contact_angle_rad,
-            (0.0..PI / 2.0).contains(&s.contact_angle_rad),
-            Requirement::Within {
-                low: 0.0,
-                high: PI / 2.0,
-                low_closed: true,
-                high_closed: false,
-            },
-            "",
-        )?;
-        positive("ball_mass_kg", s.ball_mass_kg, "")?;
-        positive("shaft_mass_kg", s.shaft_mass_kg, "")?;
-        positive("rotor_mass_kg", s.rotor_mass_kg, "")?;
-        non_negative("load_n", s.load_n, "")?;
-        check(
-            "groove_curvature_inner",
-            s.groove_curvature_inner,
-            s.groove_curvature_inner > 0.5,
-            Requirement::Above(0.5),
-            " (groove radius larger than the ball radius)",
-        )?;
-        check(
-            "groove_curvature_outer",
-            s.groove_curvature_outer,
-            s.groove_curvature_outer > 0.5,
-            Requirement::Above(0.5),
-            " (groove radius larger than the ball radius)",
-        )?;
-        positive("youngs_modulus_pa", s.youngs_modulus_pa, "")?;
-        check(
-            "poisson_ratio",
-            s.poisson_ratio,
-            s.poisson_ratio > -1.0 && s.poisson_ratio < 0.5,
-            Requirement::Within {
-                low: -1.0,
-                high: 0.5,
-                low_closed: false,
-                high_closed: false,
-            },
-            "",
-        )?;
-        non_negative("radial_clearance_m", s.radial_clearance_m, "")?;
-        non_negative("inner_damping_ns_per_m", s.inner_damping_ns_per_m, "")?;
-        non_negative("ball_damping_ns_per_m", s.ball_damping_ns_per_m, "")?;
-        non_negative("unbalance_eccentricity_m", s.unbalance_eccentricity_m, "")?;
-        positive("speed_rpm", s.speed_rpm, "")?;
-        non_negative(
-            "defect_amplitude_m",
-            s.defect_amplitude_m,
-            " (0 is a healthy bearing)",
-        )?;
-        let ball_spacing_rad = 2.0 * PI / s.n_balls as f64;
-        check(
-            "defect_arc_rad",
-            s.defect_arc_rad,
-            s.defect_arc_rad > 0.0 && s.defect_arc_rad <= ball_spacing_rad,
-            Requirement::Within {
-                low: 0.0,
-                high: ball_spacing_rad,
-                low_closed: false,
-                high_closed: true,
-            },
-            " (no wider than the ball spacing, a full turn over n_balls)",
-        )?;
-        positive("defect_waves", s.defect_waves, "")?;
-        if !s.defect_center_rad.is_finite() {
-            return Err(ParamError::NotFinite {
-                field: "defect_center_rad",
-                value: s.defect_center_rad,
-            });
-        }
-        if let Housing::Pedestal(h) = &s.housing {
-            positive("housing_mass_kg", h.mass_kg, "")?;
-            non_negative("housing_stiffness_n_per_m", h.stiffness_n_per_m, "")?;
-            non_negative("housing_damping_ns_per_m", h.damping_ns_per_m, "")?;
-            if h.stiffness_n_per_m == 0.0 && s.load_n != 0.0 {
-                return Err(ParamError::OutOfRange {
-                    field: "housing_stiffness_n_per_m",
-                    value: 0.0,
-                    requirement: Requirement::Above(0.0),
-                    note: " under a load (the mount carries the load)",
-                });
-            }
-        }
-        if s.signal == RecordedBody::Housing && s.housing == Housing::Rigid {
-            return Err(ParamError::Conflict {
-                field: "signal",
-                other: "housing",
-                requirement: "signal = \"housing\" needs housing = \"pedestal\" (a rigid \
-                              housing does not move)"
-                    .into(),
-            });
-        }
-        if let Some(sensor) = &s.sensor {
-            positive(
-                "sensor_resonance_hz",
-                sensor.resonance_hz,
-                " (leave it out for no sensor resonance)",
-            )?;
-            positive("sensor_damping_ratio", sensor.damping_ratio, "")?;
-        }
-        positive("sensor_gain", s.sensor_gain, "")?;
-        if s.defect_path == DefectPath::Ball && s.defect_location != DefectLocation::Ball {
-            // At most one ball may be inside the window where the path
-            // differs from 0: the arc widened by the margins of its table.
-            let (rho, r_eff) = ball_path_geometry(s, s.defect_location == DefectLocation::Outer);
-            let defect = Defect::new(
-                s.defect_profile,
-                s.defect_amplitude_m,
-                s.defect_arc_rad,
-                s.defect_waves,
-            );
-            let window_rad = s.defect_arc_rad
-                + 2.0
-                    * (PathTable::margin_rad(&defect, rho, r_eff) + 3.0 * PATH_TABLE_STEP_M / rho);
-            check(
-                "defect_arc_rad",
-                s.defect_arc_rad,
-                window_rad <= ball_spacing_rad,
-                Requirement::ArcWithPathMargins {
-                    window_rad,
-                    spacing_rad: ball_spacing_rad,
-                },
-                "",
-            )?;
-        }
+        check_geometry(s)?;
+        check_masses_and_load(s)?;
+        check_contacts(s)?;
+        check_operation(s)?;
+        check_defect(s)?;
+        check_housing_and_sensor(s)?;
+        check_ball_path_window(s)?;
         let hertz = HertzConstants::from_geometry(
             s.ball_diameter_m,
             s.pitch_diameter_m,
@@ -492,14 +554,15 @@ impl CaseParams {
     }
 
     /// The same case with ball-centre path tables on a grid `scale` times
-    /// the default [`path_table_step_m`] (for convergence checks).
+    /// the default step (2 µm of arc, finer where the profile is short; for
+    /// convergence checks).
     pub fn with_path_table_step_scale(mut self, scale: f64) -> CaseParams {
         self.path_table_step_scale = scale;
         self
     }
 
     /// The profile w(φ) of the defect (MODEL.md §4).
-    pub fn defect(&self) -> Defect {
+    pub(crate) fn defect(&self) -> Defect {
         let s = &self.spec;
         Defect::new(
             s.defect_profile,
@@ -513,7 +576,7 @@ impl CaseParams {
     /// §4): `None` for a contact the defect is not on, or a healthy bearing;
     /// else the raw profile or its ball-centre path, tabulated here (call
     /// once per case: a table is some thousands of points).
-    pub fn contact_depths(&self) -> (Option<ContactDepth>, Option<ContactDepth>) {
+    pub(crate) fn contact_depths(&self) -> (Option<ContactDepth>, Option<ContactDepth>) {
         let s = &self.spec;
         let defect = self.defect();
         if defect.is_healthy() {
@@ -556,7 +619,7 @@ impl CaseParams {
 /// (0.39 µm; at 2 µm a ball defect's envelope lines moved by 2e-4 on halving
 /// the step); a 3° spall on the inner ring is 1.0 mm long (1.0 µm; at 2 µm
 /// its weaker envelope lines moved by 1.8e-4).
-pub fn path_table_step_m(defect: &Defect, surface_radius_m: f64) -> f64 {
+pub(crate) fn path_table_step_m(defect: &Defect, surface_radius_m: f64) -> f64 {
     let points = match defect.profile {
         DefectProfile::Flat => PATH_TABLE_POINTS_PER_SPALL,
         DefectProfile::Sine | DefectProfile::Dent => PATH_TABLE_POINTS_PER_WAVE,

@@ -1,7 +1,6 @@
 //! The features of one case (MODEL.md §7): the columns of the results table.
 
 use crate::model::kinematics::Kinematics;
-pub use crate::signal::spectrum::record_s_resolving;
 use crate::signal::spectrum::{SpectrumPlan, band_has_bin, find_peak};
 
 /// Every feature of one case. Units are in the names.
@@ -10,10 +9,11 @@ use crate::signal::spectrum::{SpectrumPlan, band_has_bin, find_peak};
 /// apart, coarser than the band: a record shorter than 1/(0.04 f_line)),
 /// its `*_peak_hz` and `*_peak_amp_ms2` are the nearest bin's (MODEL.md §7)
 /// and so not the line's; [`unresolved_lines`] names such lines and
-/// [`record_s_resolving`] gives the record that resolves one (the runner
+/// [`record_s_resolving`](crate::signal::spectrum::record_s_resolving) gives the record that resolves one (the runner
 /// warns before a sweep runs). A line at or beyond the Nyquist frequency is
 /// NaN.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct Features {
     /// Kinematic ball-pass frequency of the outer race, Hz.
     pub bpfo_hz: f64,
@@ -159,6 +159,7 @@ impl Features {
 /// Time-domain statistics of a record (mean removed): standard deviation,
 /// max |a − mean|, crest factor and kurtosis m4/m2².
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct TimeStats {
     /// Mean, same unit as the signal.
     pub mean: f64,
@@ -200,6 +201,7 @@ pub fn time_stats(signal: &[f64]) -> TimeStats {
 /// Spectral features of the recorded acceleration, computed by
 /// [`spectral_features`].
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct SpectralFeatures {
     /// (refined frequency Hz, amplitude) of the lines at BPFO, 2×BPFO,
     /// 3×BPFO, f_s, BPFI, 2×BSF and FTF ([`LINES`] order).
@@ -298,6 +300,7 @@ mod tests {
     #[test]
     fn a_line_with_no_bin_in_its_band_is_named_and_a_longer_record_resolves_it() {
         use crate::model::params::{CaseParams, CaseSpec};
+        use crate::signal::spectrum::record_s_resolving;
         use realfft::RealFftPlanner;
         use rustfft::FftPlanner;
         let params = CaseParams::new(CaseSpec::paper_table1(600.0)).unwrap();

@@ -3,7 +3,7 @@
 //! row, and the stroboscopic (Poincaré) section (MODEL.md §6–8).
 //!
 //! Spectra take `(&[f64], sample_rate_hz)` and know nothing of bearings;
-//! `features` reads [`crate::model::kinematics`] for the frequencies of the
+//! `features` reads [`crate::model::Kinematics`] for the frequencies of the
 //! lines it looks up. May import nothing else of this crate.
 
 pub mod features;

@@ -80,7 +80,7 @@ pub const MAX_PERIOD: usize = 8;
 
 /// Samples the section from a stream of internal samples.
 #[derive(Clone, Debug)]
-pub struct SectionSampler {
+pub(crate) struct SectionSampler {
     start_time_s: f64,
     period_s: f64,
     /// A repeat's tolerance, relative (see [`period_tolerance_relative`]).
@@ -95,7 +95,7 @@ pub struct SectionSampler {
 impl SectionSampler {
     /// Section at t = start + k·period for k = 0, 1, …, judged with
     /// `tolerance_relative` (see [`period_tolerance_relative`]).
-    pub fn new(start_time_s: f64, period_s: f64, tolerance_relative: f64) -> SectionSampler {
+    pub(crate) fn new(start_time_s: f64, period_s: f64, tolerance_relative: f64) -> SectionSampler {
         SectionSampler {
             start_time_s,
             period_s,
@@ -107,17 +107,17 @@ impl SectionSampler {
     }
 
     /// Time of the next section point, s.
-    pub fn next_time_s(&self) -> f64 {
+    pub(crate) fn next_time_s(&self) -> f64 {
         self.start_time_s + self.points.len() as f64 * self.period_s
     }
 
     /// Adds the section point (x, y, ẋ, ẏ) at [`SectionSampler::next_time_s`].
-    pub fn push_point(&mut self, point: [f64; 4]) {
+    pub(crate) fn push_point(&mut self, point: [f64; 4]) {
         self.points.push(point);
     }
 
     /// Widens the record's motion range with one sample (x, y, ẋ, ẏ).
-    pub fn record_range(&mut self, state: [f64; 4]) {
+    pub(crate) fn record_range(&mut self, state: [f64; 4]) {
         for ((lo, hi), v) in self.min.iter_mut().zip(&mut self.max).zip(state) {
             *lo = lo.min(v);
             *hi = hi.max(v);
@@ -125,7 +125,7 @@ impl SectionSampler {
     }
 
     /// The section points so far.
-    pub fn points(&self) -> &[[f64; 4]] {
+    pub(crate) fn points(&self) -> &[[f64; 4]] {
         &self.points
     }
 
@@ -134,7 +134,7 @@ impl SectionSampler {
     /// |ẏ_k − ẏ_{k+p}| / range(ẏ), the ranges being the ring's peak-to-peak
     /// motion over the record (dimensionless). `None` when fewer than two
     /// full periods fit in the section.
-    pub fn repeat_error(&self, p: usize) -> Option<f64> {
+    pub(crate) fn repeat_error(&self, p: usize) -> Option<f64> {
         let pts = &self.points;
         if p == 0 || pts.len() < 2 * p + 1 {
             return None;
@@ -151,7 +151,7 @@ impl SectionSampler {
 
     /// Classifies the section: the smallest p in 1..=[`MAX_PERIOD`] whose
     /// [`SectionSampler::repeat_error`] is at most the sampler's tolerance.
-    pub fn periodicity(&self) -> Periodicity {
+    pub(crate) fn periodicity(&self) -> Periodicity {
         let pts = &self.points;
         let spread_y_m = pts.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max)
             - pts.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
@@ -177,17 +177,17 @@ impl SectionSampler {
 
 /// The verdict on one response.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Periodicity {
+pub(crate) struct Periodicity {
     /// 1..=8 when the section repeats with that period, 0 otherwise.
-    pub response_period: u32,
+    pub(crate) response_period: u32,
     /// Spread (max − min) of the section's y values, µm.
-    pub poincare_spread_um: f64,
+    pub(crate) poincare_spread_um: f64,
     /// Number of section points.
-    pub section_points: usize,
+    pub(crate) section_points: usize,
     /// [`SectionSampler::repeat_error`] at periods 1..=[`MAX_PERIOD`] (NaN
     /// where the section is too short): how close the response is to the
     /// tolerance.
-    pub repeat_errors: [f64; MAX_PERIOD],
+    pub(crate) repeat_errors: [f64; MAX_PERIOD],
 }
 
 #[cfg(test)]

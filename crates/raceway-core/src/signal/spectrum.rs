@@ -193,6 +193,7 @@ fn hann_amplitude(
 
 /// A spectral line found by [`find_peak`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct Peak {
     /// Bin index k.
     pub bin: usize,

@@ -3,7 +3,7 @@
 //! period, and the RK4 stability estimate at the equilibrium.
 
 use crate::error::CaseError;
-use crate::model::equilibrium::{self, Equilibrium};
+use crate::model::equilibrium::{Equilibrium, solve_static_equilibrium};
 use crate::model::params::{BallModel, CaseParams};
 
 /// The integration method and its accuracy setting.
@@ -33,8 +33,11 @@ impl Method {
     }
 }
 
-/// Integration and recording settings (MODEL.md §6).
+/// Integration and recording settings (MODEL.md §6): start from
+/// [`SolverConfig::contract_defaults`] and change fields (the struct is
+/// `#[non_exhaustive]`, so a setting added later keeps its default).
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct SolverConfig {
     /// Integrator.
     pub method: Method,
@@ -46,9 +49,9 @@ pub struct SolverConfig {
     pub sample_rate_hz: f64,
     /// Internal oversampling factor q (anti-aliasing).
     pub oversample: usize,
-    /// Return the recorded signals in [`CaseResult::signals`].
+    /// Return the recorded signals in [`crate::CaseResult::signals`].
     pub keep_signals: bool,
-    /// Return the spectra in [`CaseResult::spectrum`].
+    /// Return the spectra in [`crate::CaseResult::spectrum`].
     pub keep_spectrum: bool,
 }
 
@@ -116,12 +119,12 @@ impl SolverConfig {
     /// ranges of every setting and, for RK4, that the step divides the
     /// internal sample period (the error names the nearest steps that do,
     /// or the largest valid step and the stability limit). The same checks
-    /// run at the start of [`simulate`]; a runner calls this to reject a
+    /// run at the start of [`crate::simulate()`]; a runner calls this to reject a
     /// sweep before any case runs.
     pub fn check(&self, params: &CaseParams) -> Result<(), CaseError> {
         self.validate()?;
         if let Method::Rk4 { step_s } = self.method {
-            let eq = equilibrium::solve(params)?;
+            let eq = solve_static_equilibrium(params)?;
             steps_per_period(
                 step_s,
                 self.internal_period_s(),
@@ -274,6 +277,7 @@ pub(super) fn steps_per_period(
 /// same IEEE operations in the same order (no FMA contraction), so results
 /// do not depend on it; only speed and the batch width do.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum Simd {
     /// The widest this CPU has (detected at run time).
     Best,

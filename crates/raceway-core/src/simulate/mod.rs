@@ -24,6 +24,7 @@ use rustfft::FftPlanner;
 use crate::error::CaseError;
 use crate::model::batch::{BearingBatch, LaneModel};
 use crate::model::bearing::{ContactObserver, InertialBearing, state_scales};
+use crate::model::equilibrium::Equilibrium;
 use crate::model::massless::MasslessBearing;
 use crate::model::params::{BallModel, CaseParams};
 use crate::signal::features::{Features, spectral_features, time_stats};
@@ -140,7 +141,8 @@ impl Workspace {
     /// the recorded body, …) share one. Each batch goes through the
     /// integrator [`Simd::lanes`] at a time (8 with AVX-512F, 4 with AVX2,
     /// 2 on the baseline; a remainder in halves), one per SIMD lane
-    /// ([`crate::model::batch`]), which is several times cheaper per case.
+    /// (bitwise the scalar model's operations in each lane), which is
+    /// several times cheaper per case.
     /// Only adaptive-method cases and the last case of an odd-sized group
     /// run one by one.
     pub fn simulate_batch(
@@ -339,10 +341,42 @@ impl Workspace {
     ) -> CaseResult {
         let eq = &prepared.eq;
         let n = config.record_len();
+        self.decimate(config);
+        let features = self.features(params, config, eq, &recording);
+        let plan = self.spectrum.as_ref().expect("planned by the features");
+        let spectrum = config.keep_spectrum.then(|| SpectrumOutput {
+            bin_hz: config.sample_rate_hz / n as f64,
+            amp_ms2: plan.amplitude().to_vec(),
+            env_amp_ms2sq: plan.envelope().to_vec(),
+        });
+        let signals = config.keep_signals.then(|| RecordedSignals {
+            sample_rate_hz: config.sample_rate_hz,
+            start_time_s: prepared.plan.settle_periods as f64 * prepared.plan.period_s,
+            accel_x_ms2: self.recorded_x.clone(),
+            accel_y_ms2: self.recorded_y.clone(),
+        });
+        CaseResult {
+            features,
+            stats: recording.stats,
+            equilibrium: EquilibriumSummary {
+                x_um: eq.x_m * 1e6,
+                y_um: eq.y_m * 1e6,
+                max_ball_load_n: eq.max_ball_load_n(),
+                iterations: eq.iterations,
+            },
+            section_y_um: recording.section_y_um,
+            section_repeat_errors: recording.periodicity.repeat_errors,
+            signals,
+            spectrum,
+        }
+    }
+
+    /// Anti-aliases and decimates `internal_y` into `recorded_y` (and
+    /// `internal_x` into `recorded_x` when the signals are kept), planning
+    /// the decimator for this length.
+    fn decimate(&mut self, config: &SolverConfig) {
+        let n = config.record_len();
         let q = config.oversample;
-        let settle_periods = prepared.plan.settle_periods;
-        let period_s = prepared.plan.period_s;
-        // Anti-alias and decimate.
         if self
             .decimator
             .as_ref()
@@ -357,8 +391,19 @@ impl Workspace {
             self.recorded_x.resize(n, 0.0);
             decimator.decimate(&self.internal_x, &mut self.recorded_x);
         }
+    }
 
-        // Features.
+    /// The features row of the decimated `recorded_y` (MODEL.md §7), with
+    /// the recording's periodicity and largest contact force and the
+    /// equilibrium `eq`'s; the spectra stay in the spectrum plan.
+    fn features(
+        &mut self,
+        params: &CaseParams,
+        config: &SolverConfig,
+        eq: &Equilibrium,
+        recording: &Recording,
+    ) -> Features {
+        let n = config.record_len();
         if self.spectrum.as_ref().is_none_or(|p| p.len() != n) {
             self.spectrum = Some(SpectrumPlan::new(
                 n,
@@ -372,7 +417,7 @@ impl Workspace {
         let ts = time_stats(&self.recorded_y);
         let [l1, l2, l3, ls, li, lb, lc] = spectral.lines;
         let [env_o, env_i, env_b] = spectral.env_amp;
-        let features = Features {
+        Features {
             bpfo_hz: kin.bpfo_hz,
             bpfi_hz: kin.bpfi_hz,
             ftf_hz: kin.ftf_hz,
@@ -404,31 +449,6 @@ impl Workspace {
             max_contact_force_n: recording.max_contact_force_n,
             max_ball_load_n: eq.max_ball_load_n(),
             static_deflection_um: eq.y_m * 1e6,
-        };
-        let spectrum = config.keep_spectrum.then(|| SpectrumOutput {
-            bin_hz: config.sample_rate_hz / n as f64,
-            amp_ms2: plan.amplitude().to_vec(),
-            env_amp_ms2sq: plan.envelope().to_vec(),
-        });
-        let signals = config.keep_signals.then(|| RecordedSignals {
-            sample_rate_hz: config.sample_rate_hz,
-            start_time_s: settle_periods as f64 * period_s,
-            accel_x_ms2: self.recorded_x.clone(),
-            accel_y_ms2: self.recorded_y.clone(),
-        });
-        CaseResult {
-            features,
-            stats: recording.stats,
-            equilibrium: EquilibriumSummary {
-                x_um: eq.x_m * 1e6,
-                y_um: eq.y_m * 1e6,
-                max_ball_load_n: eq.max_ball_load_n(),
-                iterations: eq.iterations,
-            },
-            section_y_um: recording.section_y_um,
-            section_repeat_errors: recording.periodicity.repeat_errors,
-            signals,
-            spectrum,
         }
     }
 
@@ -627,14 +647,12 @@ mod tests {
         spec
     }
 
-    /// Massless cases (rigid, on a pedestal, with a sensor), cases of 17,
-    /// 20 and 40 balls and default cases, interleaved in one call, form
-    /// batches of 8, 4 and 2 (as wide as each instruction set goes, the
-    /// remainder in halves; only an odd group's last case runs alone), and
-    /// each is bitwise the case run alone, for outer, inner, ball and no
-    /// defect, on every instruction set this CPU has.
-    #[test]
-    fn massless_and_many_ball_batches_are_bitwise_their_cases_run_alone() {
+    /// The cases of `massless_and_many_ball_batches_are_bitwise_their_cases_run_alone`:
+    /// massless groups (rigid, on a pedestal with a sensor, nine balls on a
+    /// pedestal), inertial groups of 20, 40 (on a pedestal with a sensor) and
+    /// 17 balls, massless 40, and six default cases, with every defect
+    /// location and profile.
+    fn many_shapes() -> Vec<CaseSpec> {
         use crate::model::defect::DefectLocation::{Ball, Inner, Outer};
         use crate::model::params::{Housing, Pedestal, RecordedBody, Sensor};
         use BallModel::{Inertial, Massless};
@@ -691,6 +709,18 @@ mod tests {
         specs.extend(group(Inertial, 17, 5));
         // Default cases (the paper's seven inertial balls) at other speeds.
         specs.extend((0..6).map(|k| CaseSpec::paper_table1(400.0 + 310.0 * k as f64)));
+        specs
+    }
+
+    /// Massless cases (rigid, on a pedestal, with a sensor), cases of 17,
+    /// 20 and 40 balls and default cases, interleaved in one call, form
+    /// batches of 8, 4 and 2 (as wide as each instruction set goes, the
+    /// remainder in halves; only an odd group's last case runs alone), and
+    /// each is bitwise the case run alone, for outer, inner, ball and no
+    /// defect, on every instruction set this CPU has.
+    #[test]
+    fn massless_and_many_ball_batches_are_bitwise_their_cases_run_alone() {
+        let mut specs = many_shapes();
         // The groups of odd size (massless 7 rigid, 7 on a pedestal, 9 and
         // 40; 17 balls) each leave one case alone.
         let alone_count = 5;

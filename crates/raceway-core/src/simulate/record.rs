@@ -15,7 +15,7 @@ use crate::signal::poincare::{Periodicity, SectionSampler, period_tolerance_rela
 use crate::solve::integrate::{AdaptiveError, Dopri5, IntegratorStats, Rk4, Tolerances};
 use crate::solve::ode::OdeSystem;
 
-use crate::model::equilibrium::{self, Equilibrium};
+use crate::model::equilibrium::{Equilibrium, solve_static_equilibrium};
 use crate::model::params::CaseParams;
 
 use super::config::{
@@ -85,7 +85,7 @@ pub(super) fn prepare(params: &CaseParams, config: &SolverConfig) -> Result<Prep
     let period_s = config.internal_period_s();
     // The equilibrium is cheap (microseconds) and gives the stability
     // estimate.
-    let eq = equilibrium::solve(params)?;
+    let eq = solve_static_equilibrium(params)?;
     let stability_limit_s = stability_limit_s(params, &eq);
     let steps_per_sample = match config.method {
         Method::Rk4 { step_s } => Some(steps_per_period(step_s, period_s, stability_limit_s)?),
@@ -530,7 +530,8 @@ pub(super) fn record_rk4_batch<const L: usize>(
     })
 }
 
-/// [`record_rk4_batch`] compiled for AVX2 (four lanes fill a register).
+/// [`record_rk4_batch`] compiled for AVX2 (four lanes fill a register; it
+/// also runs the two-lane batches of a CPU with AVX2).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn record_rk4_batch_avx2<const L: usize>(
@@ -559,10 +560,22 @@ fn record_rk4_batch_avx512<const L: usize>(
 /// [`record_rk4_batch`] built for `simd`'s level on this CPU (detected at
 /// run time; the build targets the x86-64 baseline). Every level does the
 /// same IEEE operations (no FMA contraction), so the results do not depend
-/// on which runs. The AVX-512F build runs only full eight-lane batches: a
-/// batch of four in it cost 67–93 ms per case against 58 in the AVX2 build
-/// (`examples/batch_case 2.5e-6 1.0 4 avx512|avx2`), so narrower batches
-/// take the AVX2 build.
+/// on which runs.
+///
+/// Only the builds a CPU can reach are compiled: the match is on the
+/// constant `L`, so each width instantiates its own arms alone. A batch is
+/// at most [`Simd::lanes`] wide at the resolved level
+/// ([`super::Workspace::simulate_batch`]), so eight lanes run only with
+/// AVX-512F, four with AVX2 or AVX-512F, and two on any level. The AVX-512F
+/// build runs only full eight-lane batches: a batch of four in it cost
+/// 67–93 ms per case against 58 in the AVX2 build (`examples/batch_case
+/// 2.5e-6 1.0 4 avx512|avx2`), so narrower batches take the AVX2 build. That
+/// leaves four builds (AVX-512F × 8, AVX2 × 4, AVX2 × 2, baseline × 2); the
+/// AVX2 × 8, baseline × 8 and baseline × 4 builds, which no CPU reached, are
+/// not made.
+///
+/// Panics on a width the level cannot run (a batch wider than
+/// [`Simd::lanes`]).
 pub(super) fn record_rk4_batch_dispatch<const L: usize>(
     simd: Simd,
     batch: &BearingBatch<L>,
@@ -571,21 +584,26 @@ pub(super) fn record_rk4_batch_dispatch<const L: usize>(
     sinks: &mut [Sink<'_>],
     stop: &AtomicBool,
 ) -> [Result<IntegratorStats, CaseError>; L] {
-    match simd.resolve() {
+    let level = simd.resolve();
+    match L {
         // SAFETY: `resolve` returns Avx512 only when the CPU has AVX-512F.
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Simd::Avx512 if L == 8 => unsafe {
+        8 if level == Simd::Avx512 => unsafe {
             record_rk4_batch_avx512(batch, preps, steps_per_sample, sinks, stop)
         },
         // SAFETY: `resolve` returns Avx2 or Avx512 only when the CPU has
         // AVX2 (AVX-512F implies it).
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
-        Simd::Avx512 | Simd::Avx2 => unsafe {
+        4 | 2 if matches!(level, Simd::Avx512 | Simd::Avx2) => unsafe {
             record_rk4_batch_avx2(batch, preps, steps_per_sample, sinks, stop)
         },
-        _ => record_rk4_batch(batch, preps, steps_per_sample, sinks, stop),
+        2 => record_rk4_batch(batch, preps, steps_per_sample, sinks, stop),
+        _ => unreachable!(
+            "no build of the batch loop runs {L} lanes at {level:?}, which runs {}",
+            level.lanes()
+        ),
     }
 }
 

@@ -6,6 +6,7 @@ use crate::signal::features::Features;
 
 /// Work counters of a case.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
 pub struct SolverStats {
     /// Accepted integrator steps.
     pub steps: u64,
@@ -18,6 +19,7 @@ pub struct SolverStats {
 
 /// The static equilibrium that started the case.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct EquilibriumSummary {
     /// Inner-ring x, µm.
     pub x_um: f64,
@@ -31,6 +33,7 @@ pub struct EquilibriumSummary {
 
 /// The recorded (anti-aliased, decimated) signals.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct RecordedSignals {
     /// f_sr, Hz.
     pub sample_rate_hz: f64,
@@ -44,6 +47,7 @@ pub struct RecordedSignals {
 
 /// The amplitude and squared-envelope spectra of ÿ, bins k = 0..=N/2.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct SpectrumOutput {
     /// Bin spacing f_sr / N, Hz: f_k = k × bin_hz.
     pub bin_hz: f64,
@@ -53,8 +57,22 @@ pub struct SpectrumOutput {
     pub env_amp_ms2sq: Vec<f64>,
 }
 
+impl SpectrumOutput {
+    /// The spectra with bins `bin_hz` apart (f_k = k × bin_hz): the Hann
+    /// amplitude spectrum `amp_ms2`, m/s², and the squared-envelope spectrum
+    /// `env_amp_ms2sq`, (m/s²)², of the same bins.
+    pub fn new(bin_hz: f64, amp_ms2: Vec<f64>, env_amp_ms2sq: Vec<f64>) -> SpectrumOutput {
+        SpectrumOutput {
+            bin_hz,
+            amp_ms2,
+            env_amp_ms2sq,
+        }
+    }
+}
+
 /// Everything one case produces.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct CaseResult {
     /// The features (MODEL.md §7).
     pub features: Features,
@@ -70,8 +88,8 @@ pub struct CaseResult {
     /// [`crate::signal::poincare::period_tolerance_relative`] bounds; NaN
     /// where the section is shorter than two periods).
     pub section_repeat_errors: [f64; crate::signal::poincare::MAX_PERIOD],
-    /// Present when [`SolverConfig::keep_signals`].
+    /// Present when [`crate::SolverConfig::keep_signals`].
     pub signals: Option<RecordedSignals>,
-    /// Present when [`SolverConfig::keep_spectrum`].
+    /// Present when [`crate::SolverConfig::keep_spectrum`].
     pub spectrum: Option<SpectrumOutput>,
 }

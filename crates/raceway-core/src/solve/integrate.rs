@@ -8,10 +8,13 @@
 //!
 //! Both count their work in [`IntegratorStats`]. Neither allocates per step.
 
+use thiserror::Error;
+
 use crate::solve::ode::OdeSystem;
 
 /// Work counters of an integration.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
 pub struct IntegratorStats {
     /// Accepted steps.
     pub steps: u64,
@@ -145,11 +148,16 @@ pub struct Tolerances {
     pub atol: Vec<f64>,
 }
 
-/// Why the adaptive integrator stopped.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Why the adaptive integrator stopped, from [`Dopri5::step`].
+#[derive(Clone, Copy, Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum AdaptiveError {
     /// The step fell below the smallest allowed without meeting the
     /// tolerance (or the state stayed non-finite).
+    #[error(
+        "the step fell to {step_s:e} s at t = {time_s:.6} s without meeting the tolerance \
+         (a state that is diverging or not finite does this too)"
+    )]
     StepSizeUnderflow {
         /// Time of the failure, s.
         time_s: f64,
@@ -157,6 +165,7 @@ pub enum AdaptiveError {
         step_s: f64,
     },
     /// More than the allowed number of steps.
+    #[error("exceeded {max_steps} steps at t = {time_s:.6} s")]
     TooManySteps {
         /// Time reached, s.
         time_s: f64,
@@ -477,6 +486,66 @@ mod tests {
             s.stats.rhs_evals,
             1 + 6 * (s.stats.steps + s.stats.rejected_steps)
         );
+    }
+
+    /// Each [`AdaptiveError`] carries where it happened, and reads as an
+    /// error with its data in the words.
+    #[test]
+    fn adaptive_errors_carry_their_data_and_read_as_errors() {
+        let sys = Oscillator { omega: 3.0 };
+        let tol = Tolerances {
+            rtol: 1e-8,
+            atol: vec![1e-10; 2],
+        };
+        let mut s = Dopri5::new(&sys, 0.0, &[1.0, 0.0], tol, 1e-3, 1.0, 2);
+        let err = loop {
+            if let Err(e) = s.step(&sys) {
+                break e;
+            }
+        };
+        let t = s.t();
+        assert!(t > 0.0);
+        assert_eq!(
+            err,
+            AdaptiveError::TooManySteps {
+                time_s: t,
+                max_steps: 2
+            }
+        );
+        let as_error: &dyn std::error::Error = &err;
+        assert_eq!(
+            as_error.to_string(),
+            format!("exceeded 2 steps at t = {t:.6} s")
+        );
+
+        /// ẏ = NaN: every step is rejected until the step underflows.
+        struct NotFinite;
+        impl OdeSystem for NotFinite {
+            fn dim(&self) -> usize {
+                1
+            }
+            fn rhs(&self, _t: f64, _y: &[f64], dy: &mut [f64]) {
+                dy[0] = f64::NAN;
+            }
+        }
+        let tol = Tolerances {
+            rtol: 1e-6,
+            atol: vec![1e-6],
+        };
+        let mut s = Dopri5::new(&NotFinite, 0.0, &[0.0], tol, 1e-3, 1.0, 1_000_000);
+        match s.step(&NotFinite) {
+            Err(e @ AdaptiveError::StepSizeUnderflow { time_s, step_s }) => {
+                assert_eq!(time_s, 0.0);
+                assert!(step_s < 1e-14 && step_s > 0.0, "{step_s:e}");
+                assert_eq!(s.stats.steps, 0);
+                let text = e.to_string();
+                assert!(
+                    text.starts_with(&format!("the step fell to {step_s:e} s at t = 0.000000 s")),
+                    "{text}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

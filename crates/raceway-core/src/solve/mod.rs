@@ -5,8 +5,8 @@
 //! crate: the models implement `OdeSystem`, and `simulate` drives the
 //! integrators.
 
-pub mod integrate;
-pub mod ode;
+pub(crate) mod integrate;
+pub(crate) mod ode;
 
 pub use integrate::{AdaptiveError, Dopri5, IntegratorStats, Rk4, Tolerances};
 pub use ode::OdeSystem;

@@ -29,8 +29,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use raceway_core::CaseParams;
-use raceway_core::simulate::Workspace;
+use raceway_core::{CaseParams, Workspace};
 use rayon::prelude::*;
 
 use crate::calibrate::file::gain_power;

@@ -853,11 +853,7 @@ mod tests {
 
     #[test]
     fn spectrum_truncation_keeps_bins_up_to_max() {
-        let mut s = SpectrumOutput {
-            bin_hz: 2.0,
-            amp_ms2: vec![0.0; 100],
-            env_amp_ms2sq: vec![0.0; 100],
-        };
+        let mut s = SpectrumOutput::new(2.0, vec![0.0; 100], vec![0.0; 100]);
         truncate_spectrum(&mut s, Some(10.0));
         assert_eq!(s.amp_ms2.len(), 6); // 0, 2, 4, 6, 8, 10 Hz
         assert_eq!(s.env_amp_ms2sq.len(), 6);

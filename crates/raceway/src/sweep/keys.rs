@@ -9,9 +9,10 @@
 //! `rtol` (raceway's choice, [`DEFAULT_RTOL`]) and `speed_rpm` (none: every
 //! sweep must set it).
 
-use raceway_core::model::defect::{DefectLocation, DefectPath};
-use raceway_core::model::params::{Housing, Pedestal, RecordedBody, Sensor};
-use raceway_core::{BallModel, CaseSpec, DefectProfile, Method, SolverConfig};
+use raceway_core::{
+    BallModel, CaseSpec, DefectLocation, DefectPath, DefectProfile, Housing, Method, Pedestal,
+    RecordedBody, Sensor, SolverConfig,
+};
 
 /// Relative tolerance of `method = "adaptive"` when `rtol` is not given.
 /// MODEL.md gives no default; 1e-8 keeps the features of periodic cases
@@ -534,9 +535,13 @@ pub fn param_error_in_file_terms(
                     window_rad.to_degrees(),
                     spacing_rad.to_degrees()
                 ),
+                // A bound the core gains later: its own words, in SI units.
+                other => other.to_string(),
             };
             format!("{} is out of range: {what}{note}", named(field))
         }
+        // An error the core gains later: its own words.
+        other => other.to_string(),
     }
 }
 

@@ -337,9 +337,8 @@ const LINE_NOTE_CASES: usize = 4096;
 /// §7's fallback), and the note says which, in which case, and the
 /// record_s that resolves them. None when every line is resolved.
 pub fn unresolved_lines_note(sweep: &Sweep) -> Option<String> {
-    use raceway_core::signal::features::{
-        LINE_BAND_RELATIVE, record_s_resolving, unresolved_lines,
-    };
+    use raceway_core::signal::features::{LINE_BAND_RELATIVE, unresolved_lines};
+    use raceway_core::signal::spectrum::record_s_resolving;
     let looked = sweep.case_count.min(LINE_NOTE_CASES);
     // The first case with unresolved lines: its id, record_s and lines.
     type First = (usize, f64, Vec<(&'static str, f64)>);
