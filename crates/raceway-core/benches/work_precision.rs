@@ -29,9 +29,7 @@
 
 use std::time::Instant;
 
-use raceway_core::{
-    CaseParams, CaseSpec, Features, Method, Simd, SolverConfig, Workspace,
-};
+use raceway_core::{CaseParams, CaseSpec, Features, Method, Simd, SolverConfig, Workspace};
 
 const REPEATS: usize = 3;
 

@@ -688,7 +688,12 @@ impl<const L: usize> BearingBatch<L> {
     /// f(t, y) of every lane into `dy`, and each lane's largest Hertz
     /// contact force over all balls and both races, N.
     #[inline(always)]
-    pub(crate) fn rhs_and_max_contact_force_n(&self, t_s: f64, y: &[f64], dy: &mut [f64]) -> [f64; L] {
+    pub(crate) fn rhs_and_max_contact_force_n(
+        &self,
+        t_s: f64,
+        y: &[f64],
+        dy: &mut [f64],
+    ) -> [f64; L] {
         self.evaluate::<true>(t_s, y, dy)
     }
 }

@@ -703,7 +703,8 @@ impl InertialBearing {
         dy[3] = ay;
         if HCAP > 0 {
             let mount = c.housing.as_ref().expect("HCAP > 0 only with a housing");
-            let (ax_h, ay_h) = c.finish_housing(mount, h0, sums.housing_x_n, sums.housing_y_n, y, dy);
+            let (ax_h, ay_h) =
+                c.finish_housing(mount, h0, sums.housing_x_n, sums.housing_y_n, y, dy);
             let dv = &mut dy[4 + n..4 + 2 * n];
             for ((d, &c0), &s0) in dv.iter_mut().zip(&c.ball_cos0).zip(&c.ball_sin0) {
                 let (ct, st) = (c0 * cr - s0 * sr, s0 * cr + c0 * sr);

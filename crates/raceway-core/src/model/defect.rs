@@ -125,7 +125,12 @@ pub(crate) struct Defect {
 impl Defect {
     /// A defect of `profile` with amplitude R_a (`amplitude_m`), arc
     /// `arc_rad` (0 < θ_arc ≤ 2π/3 in practice) and `waves` n_w.
-    pub(crate) fn new(profile: DefectProfile, amplitude_m: f64, arc_rad: f64, waves: f64) -> Defect {
+    pub(crate) fn new(
+        profile: DefectProfile,
+        amplitude_m: f64,
+        arc_rad: f64,
+        waves: f64,
+    ) -> Defect {
         let wavenumber_per_rad = match profile {
             DefectProfile::Dent => PI * waves / arc_rad,
             DefectProfile::Sine | DefectProfile::Flat => 2.0 * PI * waves / arc_rad,

@@ -115,7 +115,11 @@ impl PathTable {
 
     /// √(2 r_eff max(0, −w_min)) / ρ, rad: how far beyond the arc the path
     /// can differ from 0.
-    pub(crate) fn margin_rad(defect: &Defect, surface_radius_m: f64, relative_radius_m: f64) -> f64 {
+    pub(crate) fn margin_rad(
+        defect: &Defect,
+        surface_radius_m: f64,
+        relative_radius_m: f64,
+    ) -> f64 {
         (2.0 * relative_radius_m * (-defect.min_depth_m()).max(0.0)).sqrt() / surface_radius_m
     }
 
