@@ -28,10 +28,7 @@ fn main() {
         let stop = AtomicBool::new(false);
         let outcome = calibrate::calibrate(
             &cal,
-            &CalibrateOptions {
-                threads,
-                progress: false,
-            },
+            &CalibrateOptions::new(threads),
             &stop,
         )
         .expect("the calibration runs");

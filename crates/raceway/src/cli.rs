@@ -11,17 +11,21 @@
 use std::num::NonZeroUsize;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
-use crate::analysis::{diff, plot, render, report};
-use crate::run::{self, shard};
-use crate::store::merge;
-use crate::store::parts::Mode;
-use crate::sweep::plan;
-use crate::sweep::{self, Sweep};
-use crate::text::count;
+mod progress;
+mod signals;
+
+use raceway::analysis::{diff, plot, render, report};
+use raceway::run::{self, shard};
+use raceway::store::merge;
+use raceway::store::parts::Mode;
+use raceway::sweep::plan;
+use raceway::sweep::{self, Sweep};
+use raceway::text::count;
 
 /// `sweeps/paper-speed.toml`, compiled in so that a fresh clone runs with no
 /// files: the paper's Table 2 (MODEL.md §8).
@@ -257,10 +261,10 @@ struct SensitivityArgs {
     features: Vec<String>,
     /// Bootstrap resamples for the intervals (0: none); bounded by 1 GiB
     /// of replicates and about 10 min.
-    #[arg(long, value_name = "N", default_value_t = crate::analysis::sensitivity::DEFAULT_BOOTSTRAP)]
+    #[arg(long, value_name = "N", default_value_t = raceway::analysis::sensitivity::DEFAULT_BOOTSTRAP)]
     bootstrap: usize,
     /// The bootstrap's seed.
-    #[arg(long, value_name = "N", default_value_t = crate::analysis::sensitivity::DEFAULT_SEED)]
+    #[arg(long, value_name = "N", default_value_t = raceway::analysis::sensitivity::DEFAULT_SEED)]
     seed: u64,
     /// Print JSON (sensitivity.json's content) instead of a table.
     #[arg(long)]
@@ -272,7 +276,7 @@ struct SensitivityArgs {
 
 /// Runs `raceway sensitivity`: writes the files, prints the indices.
 fn sensitivity_command(args: &SensitivityArgs) -> Result<ExitCode> {
-    use crate::analysis::sensitivity;
+    use raceway::analysis::sensitivity;
     let out = args.out.clone().unwrap_or_else(|| args.results.clone());
     // The lock first: written into the results folder, the files must be
     // of what was read under the same lock (no run or merge in between).
@@ -280,7 +284,7 @@ fn sensitivity_command(args: &SensitivityArgs) -> Result<ExitCode> {
     // analysis refused is removed again); a results folder that does not
     // exist is not created: analyse says what is wrong with it.
     let _claim = if args.out.is_some() {
-        Some(crate::store::ownership::claim(
+        Some(raceway::store::ownership::claim(
             &out,
             &sensitivity::output::SENSITIVITY_FOLDER,
         )?)
@@ -288,7 +292,7 @@ fn sensitivity_command(args: &SensitivityArgs) -> Result<ExitCode> {
         None
     };
     let _lock = if args.out.is_none() && out.is_dir() {
-        Some(crate::store::lock::FolderLock::acquire(&out)?)
+        Some(raceway::store::lock::FolderLock::acquire(&out)?)
     } else {
         None
     };
@@ -386,7 +390,7 @@ fn validation_progress(v: &sweep::Validation) {
 }
 
 /// Writes to stdout; a closed pipe (`raceway plan x | head`) is not an error.
-pub fn emit(text: &str) -> Result<()> {
+fn emit(text: &str) -> Result<()> {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
@@ -446,41 +450,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             sweep,
             json,
             threads,
-        } => {
-            let threads = thread_count(threads);
-            let sweep = load_with_text(sweep.as_ref(), threads)?.0;
-            if let Some(note) = plan::unresolved_lines_note(&sweep) {
-                say!("raceway: {note}");
-            }
-            let estimate = run::memory::estimate(&sweep, threads);
-            let time = run::time::estimate(&sweep, sweep.case_count, threads);
-            let memory = plan::PlanMemory {
-                threads: estimate.threads,
-                peak_bytes: estimate.peak_bytes,
-                workspace_bytes: estimate.workspace_bytes,
-                limit_bytes: run::memory::default_limit_bytes(),
-                cpu_s: time.cpu_s,
-                wall_s: time.wall_s,
-                time_text: time.describe(),
-                time_bound_exceeded: time
-                    .too_long()
-                    .then(|| run::time::fmt_duration(run::time::MAX_WALL_S)),
-            };
-            let stdout = std::io::stdout().lock();
-            let mut out = std::io::BufWriter::with_capacity(1 << 16, stdout);
-            let written = if json {
-                plan::write_json(&sweep, &memory, &mut out)
-            } else {
-                plan::write_text(&sweep, &memory, &mut out)
-            }
-            .and_then(|()| std::io::Write::flush(&mut out));
-            match written {
-                Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
-                    Err(e).context("writing to stdout")
-                }
-                _ => Ok(ExitCode::SUCCESS),
-            }
-        }
+        } => plan_command(sweep.as_ref(), json, threads),
         Command::Plot {
             dir,
             case,
@@ -491,48 +461,18 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             by,
             features,
             out,
-        } => {
-            let plotted = plot::plot(&plot::PlotOptions {
-                dir,
-                case,
-                filter,
-                format,
-                linear,
-                x,
-                by,
-                features,
-                out,
-            });
-            let (files, notes) = match plotted {
-                Err(e) if e.downcast_ref::<plot::NothingToPlot>().is_some() => {
-                    say!("raceway plot: {e}");
-                    return Ok(ExitCode::from(EXIT_CASES_FAILED));
-                }
-                other => other?,
-            };
-            for n in notes {
-                say!("raceway plot: {n}");
-            }
-            let mut text = format!(
-                "raceway plot: {}:\n",
-                count(files.len(), "figure", "figures")
-            );
-            for f in &files {
-                text.push_str(&format!("  {}\n", f.display()));
-            }
-            emit(&text)?;
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Report { dir, out } => {
-            let out = out.unwrap_or_else(|| dir.join("report.html"));
-            if crate::analysis::calibration_report::is_calibration(&dir) {
-                crate::analysis::calibration_report::write(&dir, &out)?;
-            } else {
-                report::write(&dir, &out)?;
-            }
-            emit(&format!("raceway report: {}\n", out.display()))?;
-            Ok(ExitCode::SUCCESS)
-        }
+        } => plot_command(plot::PlotOptions {
+            dir,
+            case,
+            filter,
+            format,
+            linear,
+            x,
+            by,
+            features,
+            out,
+        }),
+        Command::Report { dir, out } => report_command(&dir, out),
         Command::Merge(args) => merge_command(&args),
         Command::Sensitivity(args) => sensitivity_command(&args),
         Command::Calibrate { file, out, threads } => calibrate_command(&file, out, threads),
@@ -546,99 +486,213 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             shards,
             max_memory,
             allow_long,
-        } => {
-            let threads = thread_count(threads);
-            let (sweep, sweep_text) = load_with_text(sweep_path.as_ref(), threads)?;
-            if let Some(note) = plan::unresolved_lines_note(&sweep) {
-                say!("raceway: {note}");
-            }
-            let shard = shard
-                .map(|s| shard::parse(&s, shards, &|k| std::env::var(k).ok()))
-                .transpose()?;
-            let out_given = out.is_some();
-            let out_dir = out.unwrap_or_else(|| match shard {
-                Some(s) => PathBuf::from("results")
-                    .join(&sweep.name)
-                    .join(format!("shard-{}-of-{}", s.index, s.count)),
-                None => PathBuf::from("results").join(&sweep.name),
-            });
-            let mode = match (resume, force) {
-                (true, _) => Mode::Resume,
-                (_, true) => Mode::Force,
-                _ => Mode::Default,
-            };
-            let (stop, which) = run::signals()?;
-            let report = run::run(
-                &sweep,
-                &run::RunOptions {
-                    out_dir: out_dir.clone(),
-                    threads,
-                    sweep_text,
-                    mode,
-                    shard,
-                    max_memory_bytes: max_memory,
-                    stop: Some(stop),
-                    allow_long,
-                },
-            )?;
-            let signal = which.load(std::sync::atomic::Ordering::Relaxed) as i32;
-            if let Some(committed) = report.interrupted {
-                let mut again = String::from("raceway run");
-                if let Some(p) = &sweep_path {
-                    again.push_str(&format!(" {}", p.display()));
-                }
-                if out_given {
-                    again.push_str(&format!(" --out {}", out_dir.display()));
-                }
-                if let Some(s) = shard {
-                    again.push_str(&format!(" --shard {s}"));
-                }
-                say!(
-                    "raceway: stopped by signal {signal}: {committed} of {} committed in {}; \
-                     resume with:\n  {again} --resume",
-                    count(report.total, "case", "cases"),
-                    out_dir.display()
-                );
-                return Ok(ExitCode::from(128 + signal as u8));
-            }
-            let ok = report.total - report.failed;
-            let whole = match report.earlier {
-                (_, 0) => String::new(),
-                (earlier_s, n) => format!(
-                    " (the whole run: {:.2} s over {})",
-                    earlier_s + report.wall_s,
-                    count(n + 1, "invocation", "invocations")
-                ),
-            };
-            let mut text = format!(
-                "raceway: {} ({ok} ok, {} failed) in {:.2} s{whole}; results:\n",
-                count(report.total, "case", "cases"),
-                report.failed,
-                report.wall_s
-            );
-            for f in &report.files {
-                text.push_str(&format!("  {}\n", f.display()));
-            }
-            emit(&text)?;
-            if signal != 0 {
-                // The signal came after the last look at it: the run is complete.
-                say!(
-                    "raceway: signal {signal} came as the run finished: the results in {} are complete",
-                    out_dir.display()
-                );
-                return Ok(ExitCode::from(128 + signal as u8));
-            }
-            if report.failed > 0 {
-                say!(
-                    "raceway: {} failed; see status/error in cases.parquet and failures in summary.json",
-                    count(report.failed, "case", "cases")
-                );
-                Ok(ExitCode::from(EXIT_CASES_FAILED))
-            } else {
-                Ok(ExitCode::SUCCESS)
-            }
-        }
+        } => run_command(RunRequest {
+            sweep_path,
+            out,
+            threads,
+            resume,
+            force,
+            shard,
+            shards,
+            max_memory,
+            allow_long,
+        }),
     }
+}
+
+/// Runs `raceway plan`: the cases, the estimates, to stdout.
+fn plan_command(sweep: Option<&PathBuf>, json: bool, threads: Option<NonZeroUsize>) -> Result<ExitCode> {
+    let threads = thread_count(threads);
+    let sweep = load_with_text(sweep, threads)?.0;
+    if let Some(note) = plan::unresolved_lines_note(&sweep) {
+        say!("raceway: {note}");
+    }
+    let estimate = run::memory::estimate(&sweep, threads);
+    let time = run::time::estimate(&sweep, sweep.case_count, threads);
+    let memory = plan::PlanMemory {
+        threads: estimate.threads,
+        peak_bytes: estimate.peak_bytes,
+        workspace_bytes: estimate.workspace_bytes,
+        limit_bytes: run::memory::default_limit_bytes(),
+        cpu_s: time.cpu_s,
+        wall_s: time.wall_s,
+        time_text: time.describe(),
+        time_bound_exceeded: time
+            .too_long()
+            .then(|| run::time::fmt_duration(run::time::MAX_WALL_S)),
+    };
+    let stdout = std::io::stdout().lock();
+    let mut out = std::io::BufWriter::with_capacity(1 << 16, stdout);
+    let written = if json {
+        plan::write_json(&sweep, &memory, &mut out)
+    } else {
+        plan::write_text(&sweep, &memory, &mut out)
+    }
+    .and_then(|()| std::io::Write::flush(&mut out));
+    match written {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(e).context("writing to stdout")
+        }
+        _ => Ok(ExitCode::SUCCESS),
+    }
+}
+
+/// Runs `raceway plot`: 0 written, 1 nothing to plot.
+fn plot_command(options: plot::PlotOptions) -> Result<ExitCode> {
+    let plotted = plot::plot(&options);
+    let (files, notes) = match plotted {
+        Err(e) if e.downcast_ref::<plot::NothingToPlot>().is_some() => {
+            say!("raceway plot: {e}");
+            return Ok(ExitCode::from(EXIT_CASES_FAILED));
+        }
+        other => other?,
+    };
+    for n in notes {
+        say!("raceway plot: {n}");
+    }
+    let mut text = format!(
+        "raceway plot: {}:\n",
+        count(files.len(), "figure", "figures")
+    );
+    for f in &files {
+        text.push_str(&format!("  {}\n", f.display()));
+    }
+    emit(&text)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Runs `raceway report` (of a results or a calibration folder).
+fn report_command(dir: &std::path::Path, out: Option<PathBuf>) -> Result<ExitCode> {
+    let out = out.unwrap_or_else(|| dir.join("report.html"));
+    if raceway::analysis::calibration_report::is_calibration(dir) {
+        raceway::analysis::calibration_report::write(dir, &out)?;
+    } else {
+        report::write(dir, &out)?;
+    }
+    emit(&format!("raceway report: {}\n", out.display()))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `raceway run`'s arguments.
+struct RunRequest {
+    sweep_path: Option<PathBuf>,
+    out: Option<PathBuf>,
+    threads: Option<NonZeroUsize>,
+    resume: bool,
+    force: bool,
+    shard: Option<String>,
+    shards: Option<usize>,
+    max_memory: Option<u64>,
+    allow_long: bool,
+}
+
+/// Runs `raceway run`: 0 all cases ok, 1 some failed, 128 + signal stopped.
+fn run_command(request: RunRequest) -> Result<ExitCode> {
+    let RunRequest {
+        sweep_path,
+        out,
+        threads,
+        resume,
+        force,
+        shard,
+        shards,
+        max_memory,
+        allow_long,
+    } = request;
+    let threads = thread_count(threads);
+    let (sweep, sweep_text) = load_with_text(sweep_path.as_ref(), threads)?;
+    if let Some(note) = plan::unresolved_lines_note(&sweep) {
+        say!("raceway: {note}");
+    }
+    let shard = shard
+        .map(|s| shard::parse(&s, shards, &|k| std::env::var(k).ok()))
+        .transpose()?;
+    let out_given = out.is_some();
+    let out_dir = out.unwrap_or_else(|| match shard {
+        Some(s) => PathBuf::from("results")
+            .join(&sweep.name)
+            .join(format!("shard-{}-of-{}", s.index, s.count)),
+        None => PathBuf::from("results").join(&sweep.name),
+    });
+    let mode = match (resume, force) {
+        (true, _) => Mode::Resume,
+        (_, true) => Mode::Force,
+        _ => Mode::Default,
+    };
+    let (stop, which) = signals::signals()?;
+    let report = run::run(
+        &sweep,
+        &run::RunOptions::new(out_dir.clone(), sweep_text)
+            .threads(threads)
+            .mode(mode)
+            .shard(shard)
+            .max_memory_bytes(max_memory)
+            .stop(stop)
+            .allow_long(allow_long)
+            .events(Arc::new(progress::Stderr::default())),
+    )?;
+    let signal = which.load(std::sync::atomic::Ordering::Relaxed) as i32;
+    if let Some(committed) = report.interrupted {
+        let mut again = String::from("raceway run");
+        if let Some(p) = &sweep_path {
+            again.push_str(&format!(" {}", p.display()));
+        }
+        if out_given {
+            again.push_str(&format!(" --out {}", out_dir.display()));
+        }
+        if let Some(s) = shard {
+            again.push_str(&format!(" --shard {s}"));
+        }
+        say!(
+            "raceway: stopped by signal {signal}: {committed} of {} committed in {}; \
+             resume with:\n  {again} --resume",
+            count(report.total, "case", "cases"),
+            out_dir.display()
+        );
+        return Ok(ExitCode::from(128 + signal as u8));
+    }
+    emit(&finished_text(&report))?;
+    if signal != 0 {
+        // The signal came after the last look at it: the run is complete.
+        say!(
+            "raceway: signal {signal} came as the run finished: the results in {} are complete",
+            out_dir.display()
+        );
+        return Ok(ExitCode::from(128 + signal as u8));
+    }
+    if report.failed > 0 {
+        say!(
+            "raceway: {} failed; see status/error in cases.parquet and failures in summary.json",
+            count(report.failed, "case", "cases")
+        );
+        Ok(ExitCode::from(EXIT_CASES_FAILED))
+    } else {
+        Ok(ExitCode::SUCCESS)
+    }
+}
+
+/// What a finished `raceway run` prints on stdout: the counts, the time
+/// (the whole run's, when resumed) and the files.
+fn finished_text(report: &run::RunReport) -> String {
+    let ok = report.total - report.failed;
+    let whole = match report.earlier {
+        (_, 0) => String::new(),
+        (earlier_s, n) => format!(
+            " (the whole run: {:.2} s over {})",
+            earlier_s + report.wall_s,
+            count(n + 1, "invocation", "invocations")
+        ),
+    };
+    let mut text = format!(
+        "raceway: {} ({ok} ok, {} failed) in {:.2} s{whole}; results:\n",
+        count(report.total, "case", "cases"),
+        report.failed,
+        report.wall_s
+    );
+    for f in &report.files {
+        text.push_str(&format!("  {}\n", f.display()));
+    }
+    text
 }
 
 /// `--threads N`, or every core.
@@ -658,14 +712,14 @@ fn calibrate_command(
     out: Option<PathBuf>,
     threads: Option<NonZeroUsize>,
 ) -> Result<ExitCode> {
-    let (cal, text) = crate::calibrate::load(file)?;
-    let out_dir = out.unwrap_or_else(|| crate::calibrate::default_out_dir(&cal));
+    let (cal, text) = raceway::calibrate::load(file)?;
+    let out_dir = out.unwrap_or_else(|| raceway::calibrate::default_out_dir(&cal));
     let threads = thread_count(threads);
     // The folder is claimed before the search (new, empty or a raceway
     // calibration folder; its lock held to the end): a second calibration
     // or a run into it is refused at once, not after the search.
-    let claim = crate::store::ownership::claim(&out_dir, &crate::store::ownership::CALIBRATION)?;
-    let (stop, which) = run::signals()?;
+    let claim = raceway::store::ownership::claim(&out_dir, &raceway::store::ownership::CALIBRATION)?;
+    let (stop, which) = signals::signals()?;
     say!(
         "raceway: calibrating {} ({}{}, {}, at most {}) on {} -> {}",
         file.display(),
@@ -680,15 +734,13 @@ fn calibrate_command(
         count(threads, "thread", "threads"),
         out_dir.display()
     );
-    let outcome = crate::calibrate::calibrate(
+    let outcome = raceway::calibrate::calibrate(
         &cal,
-        &crate::calibrate::CalibrateOptions {
-            threads,
-            progress: true,
-        },
+        &raceway::calibrate::CalibrateOptions::new(threads)
+            .events(Arc::new(progress::CalibrationBar::default())),
         &stop,
     )?;
-    let files = crate::calibrate::output::write(&claim, &cal, &outcome, &text)?;
+    let files = raceway::calibrate::output::write(&claim, &cal, &outcome, &text)?;
     let best = &outcome.trace[outcome.best];
     let mut summary = format!(
         "raceway: objective {:.4e} after {} in {:.1} s ({:.1} evaluations/s)\n",
@@ -700,7 +752,7 @@ fn calibrate_command(
     for (j, (p, x)) in cal
         .params
         .iter()
-        .zip(crate::calibrate::output::fitted_values(&cal, &outcome))
+        .zip(raceway::calibrate::output::fitted_values(&cal, &outcome))
         .enumerate()
     {
         let note = match outcome.determination.get(j) {
@@ -710,14 +762,14 @@ fn calibrate_command(
         summary.push_str(&format!(
             "  {} = {}{note}\n",
             p.name(),
-            crate::sweep::keys::fmt_real(x)
+            raceway::sweep::keys::fmt_real(x)
         ));
     }
     if let (Some(g), Some(x)) = (&cal.gain, best.gain) {
         summary.push_str(&format!(
             "  {} = {} (closed form)\n",
             g.name(),
-            crate::sweep::keys::fmt_real(x)
+            raceway::sweep::keys::fmt_real(x)
         ));
     }
     for f in &files {
@@ -739,7 +791,7 @@ fn calibrate_command(
 fn schema_command(format: SchemaFormat) -> Result<ExitCode> {
     let schema = match format {
         SchemaFormat::Sweep => sweep::schema::sweep_schema(),
-        SchemaFormat::Calibration => crate::calibrate::schema::calibration_schema(),
+        SchemaFormat::Calibration => raceway::calibrate::schema::calibration_schema(),
     };
     emit(&sweep::schema::to_text(&schema))?;
     Ok(ExitCode::SUCCESS)
@@ -764,7 +816,7 @@ fn init_command(name: Option<&str>, from: Option<&str>) -> Result<ExitCode> {
         (Some(_), None) => text,
     };
     let what = if text.contains("\n[[measured]]") {
-        let cal = crate::calibrate::file::Calibration::parse(&shown, &text)?;
+        let cal = raceway::calibrate::file::Calibration::parse(&shown, &text)?;
         format!(
             "a calibration file ({}); run it with `raceway calibrate {shown}`",
             count(cal.rows.len(), "measured row", "measured rows")
@@ -803,8 +855,9 @@ fn man_command() -> Result<ExitCode> {
 
 /// Parses the command line, runs the command and returns its exit status
 /// (errors are printed to stderr and exit with 2).
-pub fn main() -> ExitCode {
+pub(crate) fn main() -> ExitCode {
     let cli = Cli::parse();
+    raceway::events::set_process_sink(Arc::new(progress::Stderr::default()));
     match dispatch(cli) {
         Ok(code) => code,
         Err(e) => {
@@ -818,7 +871,7 @@ pub fn main() -> ExitCode {
 /// that only repeats the end of the message before it is left out (the
 /// parquet crate wraps an I/O error as "External: No space left on device
 /// (os error 28)" and keeps it as its source, which `{:#}` prints twice).
-pub fn error_chain(e: &anyhow::Error) -> String {
+fn error_chain(e: &anyhow::Error) -> String {
     let mut out = String::new();
     for cause in e.chain() {
         let text = cause.to_string();
@@ -879,7 +932,7 @@ mod tests {
         assert_eq!(
             s.axes[0].values,
             [300.0, 600.0, 900.0, 1200.0]
-                .map(crate::sweep::keys::Value::Real)
+                .map(raceway::sweep::keys::Value::Real)
                 .to_vec()
         );
     }

@@ -13,20 +13,26 @@
 //! A sweep file becomes cases ([`sweep`]); cases become results, committed
 //! in parts ([`run`]); parts become the tables of a results folder
 //! ([`store`]); the tables feed diff, plot and report ([`analysis`]).
-//! [`cli`] is the thin command line over all of it; [`text`] holds small
-//! helpers every stage may use.
+//! [`events`] is the observer seam: what a run tells its caller, as data
+//! (the library prints nothing, draws nothing and installs no signal
+//! handler); [`text`] holds small helpers every stage may use. The command
+//! line is the `raceway` binary (`src/main.rs`, `src/cli.rs`, behind the
+//! default feature `cli`): a library user builds with
+//! `default-features = false` and compiles none of the command line's
+//! crates (argument parsing, progress bars, signal handling).
 //!
-//! Imports run one way, never back: `cli → calibrate, analysis, run → store
-//! → sweep → text` (and `calibrate → analysis, store, sweep`, `analysis →
-//! store, sweep`). No file imports a file that
-//! imports it back, and no folder a folder that imports it back
-//! (`.ci/import-cycles` checks both).
+//! Imports run one way, never back: `calibrate, analysis, run → store →
+//! sweep → text` (and `calibrate → analysis, store, sweep`, `analysis →
+//! store, sweep`; every stage may import the leaf `events`). No file
+//! imports a file that imports it back, and no folder a folder that
+//! imports it back (`.ci/import-cycles` checks both).
 //!
 //! # Library entry points
 //!
 //! - [`sweep::load`] (a file) or [`sweep::Sweep::parse`] (a string): a
 //!   validated [`sweep::Sweep`];
-//! - [`run::run`] with [`run::RunOptions::new`]: run it into a results folder;
+//! - [`run::run`] with [`run::RunOptions::new`]: run it into a results
+//!   folder (its events to a sink of yours: [`run::RunOptions::events`]);
 //! - [`store::read`]: read a results folder back;
 //! - [`analysis::diff::diff`]: compare two results folders.
 //!
@@ -40,18 +46,9 @@
 //! # }
 //! ```
 
-/// `eprintln!` that never panics: a closed stderr (a log pipe that died,
-/// `raceway run … 2>&1 | head`) must not stop a run or lose its results.
-macro_rules! say {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stderr(), $($arg)*);
-    }};
-}
-
 pub mod analysis;
 pub mod calibrate;
-pub mod cli;
+pub mod events;
 #[cfg(test)]
 mod fuzz_tests;
 pub mod run;

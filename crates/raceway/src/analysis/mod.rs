@@ -6,8 +6,8 @@
 //! ([`sensitivity`]).
 //!
 //! Imports: [`crate::store`] (to read the folder), [`crate::sweep`] (key
-//! names and units) and [`crate::text`]; never [`crate::run`] or
-//! [`crate::cli`].
+//! names and units), [`crate::events`] (its notes) and [`crate::text`];
+//! never [`crate::run`] (nor the command line).
 
 pub mod calibration_report;
 pub mod diff;

@@ -25,7 +25,8 @@ fn register_font() {
 }
 
 /// PNG or SVG.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Format {
     /// Raster, with the embedded font.
     Png,

@@ -99,11 +99,7 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
                     .and_then(|m| m.run_id.as_deref())
                     .unwrap_or("?"),
             );
-            say!(
-                "raceway report: {why}: it is left out and the indices are computed again for the \
-                 report (`raceway sensitivity {}` writes them anew)",
-                dir.display()
-            );
+            crate::events::ProcessSink::note(crate::events::Note::StaleSensitivity { dir, why: &why });
             stale = format!("{}: left out; ", esc(&why));
             None
         }

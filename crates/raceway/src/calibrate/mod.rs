@@ -24,8 +24,8 @@ pub mod schema;
 pub mod search;
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -33,6 +33,7 @@ use raceway_core::CaseParams;
 use raceway_core::simulate::Workspace;
 use rayon::prelude::*;
 
+use crate::events::{Event, Events, NoEvents};
 use crate::calibrate::file::gain_power;
 pub use crate::calibrate::file::{Calibration, FreeParam, MeasuredRow};
 use crate::calibrate::search::{best_gain, nelder_mead, shifted_sobol};
@@ -122,12 +123,39 @@ pub struct CalibrationOutcome {
 }
 
 /// Options of [`calibrate`].
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 pub struct CalibrateOptions {
     /// Worker threads.
     pub threads: usize,
-    /// Draw a progress bar (or log lines) on stderr.
-    pub progress: bool,
+    /// Where the search's progress goes ([`Event::CalibrationStarted`],
+    /// one [`Event::EvaluationDone`] per evaluation, from the workers,
+    /// [`Event::CalibrationEnded`]); [`NoEvents`] for none. Nothing is
+    /// printed or drawn.
+    pub events: Arc<dyn Events>,
+}
+
+impl CalibrateOptions {
+    /// On `threads` threads, telling nothing.
+    pub fn new(threads: usize) -> CalibrateOptions {
+        CalibrateOptions {
+            threads,
+            events: Arc::new(NoEvents),
+        }
+    }
+
+    /// Send the search's progress to `events`.
+    pub fn events(mut self, events: Arc<dyn Events>) -> CalibrateOptions {
+        self.events = events;
+        self
+    }
+}
+
+impl std::fmt::Debug for CalibrateOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CalibrateOptions")
+            .field("threads", &self.threads)
+            .finish_non_exhaustive()
+    }
 }
 
 /// Runs every row of `cal` at unit point `unit` as one batch and scores it.
@@ -251,17 +279,17 @@ pub fn calibrate(
     let fit = &cal.fit;
     let probes = 2 * d;
     let total = fit.budget;
-    let progress = opts.progress.then(|| progress_bar(total));
+    let events = &*opts.events;
+    events.event(&Event::CalibrationStarted { budget: total });
     let best_so_far = Mutex::new(f64::INFINITY);
     let note = |e: &Evaluation| {
-        if let Some(bar) = &progress {
-            let mut best = best_so_far.lock().unwrap_or_else(|p| p.into_inner());
-            if e.objective < *best {
-                *best = e.objective;
-            }
-            bar.set_message(format!("best objective {:.3e}", *best));
-            bar.inc(1);
+        let mut best = best_so_far.lock().unwrap_or_else(|p| p.into_inner());
+        if e.objective < *best {
+            *best = e.objective;
         }
+        events.event(&Event::EvaluationDone {
+            best_objective: *best,
+        });
     };
     let stopped = || stop.load(Ordering::Relaxed);
 
@@ -363,9 +391,7 @@ pub fn calibrate(
         }
         trace.extend(probed);
     }
-    if let Some(bar) = &progress {
-        bar.finish_and_clear();
-    }
+    events.event(&Event::CalibrationEnded);
     // A probe may have found a better point: it is reported as the best.
     let best = best_index(&trace).context("no evaluation finished")?;
     Ok(CalibrationOutcome {
@@ -381,21 +407,6 @@ fn best_index(trace: &[Evaluation]) -> Option<usize> {
     (0..trace.len()).min_by(|&a, &b| trace[a].objective.total_cmp(&trace[b].objective))
 }
 
-fn progress_bar(total: usize) -> indicatif::ProgressBar {
-    use std::io::IsTerminal;
-    let bar = if std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::new(total as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    let style = indicatif::ProgressStyle::with_template(
-        "{elapsed_precise} [{bar:30}] {pos}/{len} evaluations (at most)  {per_sec}  {msg}",
-    )
-    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-    .progress_chars("=> ");
-    bar.set_style(style);
-    bar
-}
 
 /// Reads and validates the calibration file at `path`, returning it and
 /// its text.

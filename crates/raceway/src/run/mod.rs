@@ -1,11 +1,12 @@
 //! Running a sweep: cases in parallel on a rayon pool, results streamed to
 //! disk in `case_id` order, committed in parts and assembled at the end.
 //!
-//! Owns the schedule ([`schedule`]), the workers ([`worker`]), the progress
-//! display ([`progress`]), stopping, and choosing this process's shard
-//! ([`shard`]). Imports: [`crate::store`] (where the results go),
-//! [`crate::sweep`] (what to run) and [`crate::text`]; never
-//! [`crate::analysis`] or [`crate::cli`].
+//! Owns the schedule ([`schedule`]), the workers ([`worker`]), stopping,
+//! and choosing this process's shard ([`shard`]). It prints nothing: what
+//! happens goes to the caller's sink ([`RunOptions::events`], see
+//! [`crate::events`]), which the CLI words and draws as a progress bar.
+//! Imports: [`crate::store`] (where the results go), [`crate::sweep`] (what
+//! to run), [`crate::events`] and [`crate::text`]; never [`crate::analysis`].
 //!
 //! Scheduling: each worker (one per pool thread, each with its own solver
 //! [`Workspace`] so FFT plans are reused) takes the next batch of the
@@ -22,8 +23,8 @@
 //! where one case runs for longer than that many others together.
 //!
 //! Stopping: the caller's stop flag ([`RunOptions::stop`]; the CLI's
-//! SIGINT/SIGTERM handlers, [`signals`], set it) is answered within
-//! [`STOP_POLL`]: the writer says what stops, no new case starts, and each
+//! SIGINT/SIGTERM handlers set it) is answered within [`STOP_POLL`]: the
+//! writer tells what stops ([`Event::Stopping`]), no new case starts, and each
 //! worker's [`Workspace`] polls the same flag inside the integration, so a
 //! case in flight ends within a few thousand steps
 //! ([`raceway_core::CaseError::Stopped`]); it is neither committed nor
@@ -34,7 +35,6 @@
 //! assembles again.
 
 pub mod memory;
-mod progress;
 mod schedule;
 pub mod shard;
 pub mod time;
@@ -50,16 +50,18 @@ use std::time::{Duration, Instant, SystemTime};
 use anyhow::{Context, Result};
 use raceway_core::Workspace;
 
-use crate::run::progress::Progress;
+use crate::events::{Event, Events, NoEvents, RunStarted};
 use crate::run::schedule::{Schedule, batches, reorder_window};
 use crate::run::worker::run_batch;
 use crate::store::output::Outcome;
-use crate::store::parts::{self, Mode, Session};
+use crate::store::parts::{self, Mode, PartWriter, Session};
 use crate::store::{assemble, manifest, results, summary};
 use crate::sweep::Sweep;
 
-/// What `raceway run` was asked to do.
-#[derive(Clone, Debug)]
+/// What `raceway run` was asked to do. Built with [`RunOptions::new`] and
+/// its setters: `RunOptions::new(out, text).threads(2).events(sink)`.
+#[derive(Clone)]
+#[non_exhaustive]
 pub struct RunOptions {
     /// Results folder.
     pub out_dir: PathBuf,
@@ -78,16 +80,33 @@ pub struct RunOptions {
     /// are committed, the cases in flight end early and run again on
     /// resume, a final assembly is rolled back; the report says
     /// `interrupted`. `run` installs no signal handler: the CLI sets this
-    /// flag from SIGINT and SIGTERM ([`signals`]). None: never stopped.
+    /// flag from SIGINT and SIGTERM. None: never stopped.
     pub stop: Option<Arc<AtomicBool>>,
     /// Run even when the estimated run time is above [`time::MAX_WALL_S`].
     pub allow_long: bool,
+    /// Where the run's events go ([`crate::events`]); [`NoEvents`] by
+    /// default. The run prints nothing itself.
+    pub events: Arc<dyn Events>,
+}
+
+impl std::fmt::Debug for RunOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunOptions")
+            .field("out_dir", &self.out_dir)
+            .field("threads", &self.threads)
+            .field("mode", &self.mode)
+            .field("shard", &self.shard)
+            .field("max_memory_bytes", &self.max_memory_bytes)
+            .field("stop", &self.stop)
+            .field("allow_long", &self.allow_long)
+            .finish_non_exhaustive()
+    }
 }
 
 impl RunOptions {
     /// Run the whole sweep into `out_dir` on every core, resuming a partial
     /// run there (the default of `raceway run`); `sweep_text` is the sweep
-    /// file's text, recorded in the manifest.
+    /// file's text, recorded in the manifest. No events, no stop flag.
     pub fn new(out_dir: impl Into<PathBuf>, sweep_text: impl Into<String>) -> RunOptions {
         RunOptions {
             out_dir: out_dir.into(),
@@ -98,7 +117,50 @@ impl RunOptions {
             max_memory_bytes: None,
             stop: None,
             allow_long: false,
+            events: Arc::new(NoEvents),
         }
+    }
+
+    /// Worker threads (at least 1 is used).
+    pub fn threads(mut self, threads: usize) -> RunOptions {
+        self.threads = threads;
+        self
+    }
+
+    /// What to do with an existing results folder.
+    pub fn mode(mut self, mode: Mode) -> RunOptions {
+        self.mode = mode;
+        self
+    }
+
+    /// Run only this shard (None: every case).
+    pub fn shard(mut self, shard: Option<crate::sweep::shard::Shard>) -> RunOptions {
+        self.shard = shard;
+        self
+    }
+
+    /// The peak-memory bound, bytes (None: the default bound).
+    pub fn max_memory_bytes(mut self, bytes: Option<u64>) -> RunOptions {
+        self.max_memory_bytes = bytes;
+        self
+    }
+
+    /// Stop when `stop` is set ([`RunOptions::stop`]).
+    pub fn stop(mut self, stop: Arc<AtomicBool>) -> RunOptions {
+        self.stop = Some(stop);
+        self
+    }
+
+    /// Run even beyond the run-time bound ([`RunOptions::allow_long`]).
+    pub fn allow_long(mut self, allow_long: bool) -> RunOptions {
+        self.allow_long = allow_long;
+        self
+    }
+
+    /// Send the run's events to `events`.
+    pub fn events(mut self, events: Arc<dyn Events>) -> RunOptions {
+        self.events = events;
+        self
     }
 }
 
@@ -124,78 +186,120 @@ pub struct RunReport {
     pub interrupted: Option<usize>,
 }
 
-/// Registers SIGINT and SIGTERM: the first sets the returned flag (and
-/// records which signal came); a second one exits at once (128 + signal).
-/// For the CLI: the library installs no handler.
-pub(crate) fn signals() -> Result<(Arc<AtomicBool>, Arc<AtomicUsize>)> {
-    use signal_hook::consts::{SIGINT, SIGTERM};
-    let stop = Arc::new(AtomicBool::new(false));
-    let which = Arc::new(AtomicUsize::new(0));
-    for sig in [SIGINT, SIGTERM] {
-        signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, Arc::clone(&stop))
-            .context("installing the signal handlers")?;
-        signal_hook::flag::register(sig, Arc::clone(&stop))
-            .context("installing the signal handlers")?;
-        signal_hook::flag::register_usize(sig, Arc::clone(&which), sig as usize)
-            .context("installing the signal handlers")?;
-    }
-    Ok((stop, which))
-}
-
 /// Runs the cases of `sweep` that its results folder does not hold yet
 /// (every case, or one shard's), committing them in parts, and assembles the
-/// results folder when all are done.
+/// results folder when all are done. What happens goes to
+/// [`RunOptions::events`]; nothing is printed.
 pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
-    let dir = &opts.out_dir;
+    let events: &dyn Events = &*opts.events;
+    let dir = opts.out_dir.as_path();
     let all: Vec<usize> = match opts.shard {
         Some(s) => crate::sweep::shard::ids(sweep, s),
         None => (0..sweep.case_count).collect(),
     };
-    // The memory check comes first: a refused run touches nothing.
-    let estimate = memory::estimate(sweep, opts.threads.min(all.len().max(1)));
-    let limit = opts.max_memory_bytes.or_else(memory::default_limit_bytes);
-    if let Some(limit) = limit {
-        memory::check(sweep, &estimate, limit, opts.max_memory_bytes.is_some())?;
-    }
-    // So is the time check: a slip such as settle_s = 1e9 is refused.
-    time::check(
+    check_limits(sweep, opts, all.len())?;
+    let session = Session::open(
         sweep,
-        &time::estimate(sweep, all.len(), opts.threads),
-        opts.allow_long,
+        &opts.sweep_text,
+        dir,
+        opts.shard,
+        all,
+        opts.mode,
+        events,
     )?;
-    let session = Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
     if session.finished {
         return finished_report(dir, session.all.len());
     }
     let started_at = SystemTime::now();
     let start = Instant::now();
-    let todo = &session.todo;
-    let total = todo.len();
-    let threads = opts.threads.max(1).min(total.max(1));
-    let shard_note = opts
-        .shard
-        .map(|s| format!(", shard {s}"))
-        .unwrap_or_default();
-    say!(
-        "raceway: sweep {} ({}{shard_note}): {} to run ({} already committed) on {} -> {}; {}",
-        sweep.name,
-        sweep.file,
-        crate::text::count(total, "case", "cases"),
-        session.committed,
-        crate::text::count(threads, "thread", "threads"),
-        dir.display(),
-        time::estimate(sweep, total, threads).describe()
-    );
+    let threads = opts.threads.max(1).min(session.todo.len().max(1));
+    let estimate = time::estimate(sweep, session.todo.len(), threads);
+    events.event(&Event::RunStarted(RunStarted {
+        sweep_name: &sweep.name,
+        sweep_file: &sweep.file,
+        shard: opts.shard.map(|s| (s.index, s.count)),
+        cases_to_run: session.todo.len(),
+        already_committed: session.committed,
+        threads,
+        out_dir: dir,
+        estimated_cpu_s: estimate.cpu_s,
+        estimated_wall_s: estimate.wall_s,
+    }));
 
     let stop: Arc<AtomicBool> = opts.stop.clone().unwrap_or_default();
     let mut writer = session.part_writer(sweep, threads);
+    let written = run_cases(sweep, &session, &mut writer, threads, &stop, events)?;
+    let committed = session.committed + written;
+    let stopped = |during_assembly: bool| {
+        events.event(&Event::RunStopped {
+            committed,
+            total: session.all.len(),
+            during_assembly,
+            parts_dir: &dir.join(parts::PARTS),
+        });
+        RunReport {
+            total: session.all.len(),
+            failed: 0,
+            wall_s: start.elapsed().as_secs_f64(),
+            earlier: (0.0, 0),
+            files: Vec::new(),
+            interrupted: Some(committed),
+        }
+    };
+    if stop.load(Ordering::Relaxed) && written < session.todo.len() {
+        return Ok(stopped(false));
+    }
+    let finished = Finished {
+        sweep,
+        opts,
+        session: &session,
+        writer: &writer,
+        started_at,
+        threads,
+    };
+    match finished.assemble(&stop, events)? {
+        None => Ok(stopped(true)),
+        Some(mut report) => {
+            report.wall_s = start.elapsed().as_secs_f64();
+            Ok(report)
+        }
+    }
+}
+
+/// The memory and time checks, before the folder is touched: a refused
+/// run touches nothing (a slip such as settle_s = 1e9 is refused).
+fn check_limits(sweep: &Sweep, opts: &RunOptions, cases: usize) -> Result<()> {
+    let estimate = memory::estimate(sweep, opts.threads.min(cases.max(1)));
+    let limit = opts.max_memory_bytes.or_else(memory::default_limit_bytes);
+    if let Some(limit) = limit {
+        memory::check(sweep, &estimate, limit, opts.max_memory_bytes.is_some())?;
+    }
+    time::check(
+        sweep,
+        &time::estimate(sweep, cases, opts.threads),
+        opts.allow_long,
+    )
+}
+
+/// Runs the session's cases on `threads` workers and commits them in
+/// case_id order (those that finished out of order too, on a stop);
+/// returns how many were written. Ends with [`Event::CasesEnded`].
+fn run_cases(
+    sweep: &Sweep,
+    session: &Session,
+    writer: &mut PartWriter<'_>,
+    threads: usize,
+    stop: &Arc<AtomicBool>,
+    events: &dyn Events,
+) -> Result<usize> {
+    let todo = &session.todo;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("raceway-case-{i}"))
         .build()
         .context("starting the worker threads")?;
     let schedule = Schedule {
-        batches: batches(total, threads, raceway_core::lanes()),
+        batches: batches(todo.len(), threads, raceway_core::lanes()),
         next: AtomicUsize::new(0),
         abort: AtomicBool::new(false),
         written: Mutex::new(0),
@@ -204,145 +308,275 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         running: Mutex::new(Vec::new()),
         stopped: Mutex::new(Vec::new()),
     };
-    let mut progress = Progress::new(total);
-
-    let write_result: Result<usize> = std::thread::scope(|scope| {
+    let mut order = InOrder {
+        session,
+        schedule: &schedule,
+        stop: stop.as_ref(),
+        events,
+        pending: BTreeMap::new(),
+        written: 0,
+        done: 0,
+        failed: 0,
+        told: false,
+        parts_told: 0,
+    };
+    let result: Result<usize> = std::thread::scope(|scope| {
         let (tx, rx) = mpsc::channel::<Outcome>();
         let schedule = &schedule;
-        let stop = &stop;
         scope.spawn(move || {
             pool.scope(|s| {
                 for _ in 0..threads {
                     let tx = tx.clone();
-                    s.spawn(move |_| {
-                        let mut ws = Workspace::new();
-                        ws.set_stop(Arc::clone(stop));
-                        loop {
-                            let b = schedule.next.fetch_add(1, Ordering::Relaxed);
-                            let Some(&(idx, end)) = schedule.batches.get(b) else {
-                                break;
-                            };
-                            if stop.load(Ordering::Relaxed)
-                                || !schedule.wait_for_window(end - 1)
-                                || stop.load(Ordering::Relaxed)
-                            {
-                                break;
-                            }
-                            schedule.begin((idx, end));
-                            let outcomes = run_batch(sweep, &todo[idx..end], &mut ws, stop);
-                            schedule.end((idx, end), &todo[idx..end], &outcomes);
-                            if outcomes.into_iter().any(|o| tx.send(o).is_err()) {
-                                break;
-                            }
-                        }
-                    });
+                    s.spawn(move |_| work(sweep, todo, schedule, stop, &tx));
                 }
             });
             drop(tx);
         });
-
-        let mut pending: BTreeMap<usize, Outcome> = BTreeMap::new();
-        let mut written = 0usize;
-        let mut done = 0usize;
-        let mut failed_seen = 0usize;
-        let mut told = false;
-        // Answered at once: what stops, what is kept. Workers waiting for
-        // the reorder window are woken to stop.
-        let tell = |done: usize, progress: &Progress| {
-            schedule.abort();
-            let in_flight: Vec<i64> = schedule
-                .in_flight()
-                .into_iter()
-                .map(|at| todo[at] as i64)
-                .collect();
-            progress.say(&stop_message(
-                &in_flight,
-                session.committed + done,
-                session.all.len(),
-            ));
-        };
-        let result = (|| -> Result<usize> {
-            loop {
-                if !told && stop.load(Ordering::Relaxed) {
-                    told = true;
-                    tell(done, &progress);
-                }
-                match rx.recv_timeout(STOP_POLL) {
-                    Ok(outcome) => {
-                        done += 1;
-                        if outcome.result.is_err() {
-                            failed_seen += 1;
-                        }
-                        pending.insert(outcome.id, outcome);
-                        let before = written;
-                        while written < total
-                            && let Some(o) = pending.remove(&todo[written])
-                        {
-                            writer.push(&o)?;
-                            written += 1;
-                        }
-                        if written != before {
-                            schedule.set_written(written);
-                        }
-                        writer.tick()?;
-                        progress.update(done, failed_seen, done == total);
-                    }
-                    Err(mpsc::RecvTimeoutError::Timeout) => {
-                        writer.tick()?;
-                        progress.update(done, failed_seen, false);
-                    }
-                    Err(mpsc::RecvTimeoutError::Disconnected) => {
-                        // The cases in flight stopped before the next look.
-                        if !told && stop.load(Ordering::Relaxed) {
-                            tell(done, &progress);
-                        }
-                        break;
-                    }
-                }
-            }
-            // Stopped by a signal: keep the cases that finished out of order
-            // too (ascending, so each part stays in case_id order).
-            for o in std::mem::take(&mut pending).into_values() {
-                writer.push(&o)?;
-                written += 1;
-            }
-            writer.commit()?;
-            anyhow::ensure!(
-                written == total || stop.load(Ordering::Relaxed),
-                "internal error: {written} of {total} cases were written"
-            );
-            Ok(written)
-        })();
+        let result = order.write_all(writer, &rx);
         if result.is_err() {
             schedule.abort();
         }
         drop(rx);
         result
     });
-    progress.finish();
-    let written = write_result?;
-    let committed = session.committed + written;
+    events.event(&Event::CasesEnded {
+        done: order.done,
+        failed: order.failed,
+    });
+    result
+}
 
-    let stopped = |committed: usize| RunReport {
-        total: session.all.len(),
-        failed: 0,
-        wall_s: start.elapsed().as_secs_f64(),
-        earlier: (0.0, 0),
-        files: Vec::new(),
-        interrupted: Some(committed),
-    };
-    if stop.load(Ordering::Relaxed) && written < total {
-        return Ok(stopped(committed));
+/// One worker: takes the next batch of the schedule until none is left,
+/// the stop flag is set, or the writer is gone.
+fn work(
+    sweep: &Sweep,
+    todo: &[usize],
+    schedule: &Schedule,
+    stop: &Arc<AtomicBool>,
+    tx: &mpsc::Sender<Outcome>,
+) {
+    let mut ws = Workspace::new();
+    ws.set_stop(Arc::clone(stop));
+    loop {
+        let b = schedule.next.fetch_add(1, Ordering::Relaxed);
+        let Some(&(idx, end)) = schedule.batches.get(b) else {
+            break;
+        };
+        if stop.load(Ordering::Relaxed)
+            || !schedule.wait_for_window(end - 1)
+            || stop.load(Ordering::Relaxed)
+        {
+            break;
+        }
+        schedule.begin((idx, end));
+        let outcomes = run_batch(sweep, &todo[idx..end], &mut ws, stop);
+        schedule.end((idx, end), &todo[idx..end], &outcomes);
+        if outcomes.into_iter().any(|o| tx.send(o).is_err()) {
+            break;
+        }
+    }
+}
+
+/// The writer's state: the reorder buffer and what it has told.
+struct InOrder<'r> {
+    session: &'r Session,
+    schedule: &'r Schedule,
+    stop: &'r AtomicBool,
+    events: &'r dyn Events,
+    pending: BTreeMap<usize, Outcome>,
+    written: usize,
+    done: usize,
+    failed: usize,
+    /// The stop was answered.
+    told: bool,
+    /// Parts of the writer announced.
+    parts_told: usize,
+}
+
+impl InOrder<'_> {
+    /// Receives every outcome, writes them in case_id order, and commits.
+    fn write_all(&mut self, writer: &mut PartWriter<'_>, rx: &mpsc::Receiver<Outcome>) -> Result<usize> {
+        let total = self.session.todo.len();
+        loop {
+            if !self.told && self.stop.load(Ordering::Relaxed) {
+                self.tell_stop();
+            }
+            match rx.recv_timeout(STOP_POLL) {
+                Ok(outcome) => self.received(writer, outcome)?,
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    writer.tick()?;
+                    self.parts_committed(writer);
+                    self.events.event(&Event::Waiting {
+                        done: self.done,
+                        failed: self.failed,
+                        total,
+                    });
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    // The cases in flight stopped before the next look.
+                    if !self.told && self.stop.load(Ordering::Relaxed) {
+                        self.tell_stop();
+                    }
+                    break;
+                }
+            }
+        }
+        // Stopped by a signal: keep the cases that finished out of order
+        // too (ascending, so each part stays in case_id order).
+        for o in std::mem::take(&mut self.pending).into_values() {
+            writer.push(&o)?;
+            self.written += 1;
+        }
+        writer.commit()?;
+        self.parts_committed(writer);
+        let written = self.written;
+        anyhow::ensure!(
+            written == total || self.stop.load(Ordering::Relaxed),
+            "internal error: {written} of {total} cases were written"
+        );
+        Ok(written)
     }
 
-    let mut sources = session.parts.clone();
-    sources.extend(writer.committed.iter().cloned());
-    let resumed = session.committed;
-    let shard = opts.shard;
-    let summary = |tables: &crate::store::output::FinishedTables| {
-        // The whole run's figures: every invocation's wall time (a resumed
-        // run's earlier ones from their records), the most threads any used.
-        let this = writer.invocation();
+    /// One finished case: told, buffered, and written with every case
+    /// it unblocks.
+    fn received(&mut self, writer: &mut PartWriter<'_>, outcome: Outcome) -> Result<()> {
+        let todo = &self.session.todo;
+        self.done += 1;
+        if outcome.result.is_err() {
+            self.failed += 1;
+        }
+        self.events.event(&Event::CaseDone {
+            case_id: outcome.id,
+            result: outcome.result.as_ref().map_err(String::as_str),
+            wall_s: outcome.wall_s,
+            done: self.done,
+            failed: self.failed,
+            total: todo.len(),
+        });
+        self.pending.insert(outcome.id, outcome);
+        let before = self.written;
+        while self.written < todo.len()
+            && let Some(o) = self.pending.remove(&todo[self.written])
+        {
+            writer.push(&o)?;
+            self.written += 1;
+        }
+        if self.written != before {
+            self.schedule.set_written(self.written);
+        }
+        writer.tick()?;
+        self.parts_committed(writer);
+        Ok(())
+    }
+
+    /// [`Event::PartCommitted`] for each part the writer committed since
+    /// the last look.
+    fn parts_committed(&mut self, writer: &PartWriter<'_>) {
+        for (i, part) in writer.committed.iter().enumerate().skip(self.parts_told) {
+            self.events.event(&Event::PartCommitted {
+                part: i + 1,
+                path: &part.cases,
+                cases: part.ids.len(),
+            });
+        }
+        self.parts_told = writer.committed.len();
+    }
+
+    /// Answered at once: what stops, what is kept. Workers waiting for the
+    /// reorder window are woken to stop.
+    fn tell_stop(&mut self) {
+        self.told = true;
+        self.schedule.abort();
+        let in_flight: Vec<i64> = self
+            .schedule
+            .in_flight()
+            .into_iter()
+            .map(|at| self.session.todo[at] as i64)
+            .collect();
+        self.events.event(&Event::Stopping {
+            in_flight: &in_flight,
+            kept: self.session.committed + self.done,
+            total: self.session.all.len(),
+        });
+    }
+}
+
+/// A run whose cases are all committed, to be assembled.
+struct Finished<'r, 'w> {
+    sweep: &'r Sweep,
+    opts: &'r RunOptions,
+    session: &'r Session,
+    writer: &'r PartWriter<'w>,
+    started_at: SystemTime,
+    threads: usize,
+}
+
+impl Finished<'_, '_> {
+    /// Assembles the final tables, writes the complete manifest and removes
+    /// the parts; None when the stop flag rolled the assembly back. (The
+    /// report's `wall_s` is the caller's to set.)
+    fn assemble(&self, stop: &AtomicBool, events: &dyn Events) -> Result<Option<RunReport>> {
+        let (sweep, session, dir) = (self.sweep, self.session, self.opts.out_dir.as_path());
+        let mut sources = session.parts.clone();
+        sources.extend(self.writer.committed.iter().cloned());
+        events.event(&Event::AssemblyStarted {
+            dir,
+            cases: session.all.len(),
+        });
+        let summary = |tables: &crate::store::output::FinishedTables| self.summary(tables);
+        let assembly = assemble::assemble_unless_stopped(
+            sweep,
+            dir,
+            &sources,
+            &session.all,
+            &summary,
+            stop,
+            events,
+        )
+        .with_context(|| {
+            format!(
+                "assembling the final results in {} (the committed parts are kept: \
+                 fix the cause, e.g. free disk space, and run the same command again)",
+                dir.display()
+            )
+        })?;
+        let assembled = match assembly {
+            assemble::Assembly::Done(a) => a,
+            assemble::Assembly::Stopped => return Ok(None),
+        };
+        let mut manifest = session.manifest.clone();
+        manifest.state = crate::store::manifest::COMPLETE.into();
+        manifest.files = assembled.records.clone();
+        manifest.write(dir)?;
+        let parts = dir.join(parts::PARTS);
+        std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
+        events.event(&Event::AssemblyFinished {
+            dir,
+            cases: assembled.total,
+            failed: assembled.failed,
+        });
+        Ok(Some(RunReport {
+            total: assembled.total,
+            failed: assembled.failed,
+            wall_s: 0.0,
+            earlier: (
+                session.earlier.iter().map(|i| i.wall_s).sum(),
+                session.earlier.len(),
+            ),
+            files: assembled.files,
+            interrupted: None,
+        }))
+    }
+
+    /// summary.json: the whole run's figures (every invocation's wall
+    /// time, a resumed run's earlier ones from their records, the most
+    /// threads any used).
+    fn summary(&self, tables: &crate::store::output::FinishedTables) -> serde_json::Value {
+        let (sweep, session, started_at, threads) =
+            (self.sweep, self.session, self.started_at, self.threads);
+        let resumed = session.committed;
+        let shard = self.opts.shard;
+        let this = self.writer.invocation();
         let invocations: Vec<&parts::Invocation> = session.earlier.iter().chain([&this]).collect();
         let wall_s: f64 = invocations.iter().map(|i| i.wall_s).sum();
         let max_threads = invocations
@@ -369,68 +603,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
             o.insert("set_aside_parts".into(), session.set_aside.clone().into());
         }
         s
-    };
-    let assembly =
-        assemble::assemble_unless_stopped(sweep, dir, &sources, &session.all, &summary, &stop)
-            .with_context(|| {
-                format!(
-                    "assembling the final results in {} (the committed parts are kept: \
-                     fix the cause, e.g. free disk space, and run the same command again)",
-                    dir.display()
-                )
-            })?;
-    let assembled = match assembly {
-        assemble::Assembly::Done(a) => a,
-        assemble::Assembly::Stopped => {
-            say!(
-                "raceway: stopped during the final assembly: the final files it had written \
-                 are removed; all {} stay committed in {}, which the same command assembles again",
-                crate::text::count(committed, "case", "cases"),
-                dir.join(parts::PARTS).display()
-            );
-            return Ok(stopped(committed));
-        }
-    };
-    let mut manifest = session.manifest.clone();
-    manifest.state = crate::store::manifest::COMPLETE.into();
-    manifest.files = assembled.records.clone();
-    manifest.write(dir)?;
-    let parts = dir.join(parts::PARTS);
-    std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
-    Ok(RunReport {
-        total: assembled.total,
-        failed: assembled.failed,
-        wall_s: start.elapsed().as_secs_f64(),
-        earlier: (
-            session.earlier.iter().map(|i| i.wall_s).sum(),
-            session.earlier.len(),
-        ),
-        files: assembled.files,
-        interrupted: None,
-    })
-}
-
-/// The first answer to a stop: the cases in flight (their case_ids), that
-/// they run again on resume, how many of the `total` are done (`done`:
-/// committed, or finished and committed now), and that a second signal
-/// exits at once.
-fn stop_message(in_flight: &[i64], done: usize, total: usize) -> String {
-    let flight = match in_flight.len() {
-        0 => "no case is in flight".to_string(),
-        1 => format!(
-            "the case in flight (case_id {}) stops and runs again on resume",
-            in_flight[0]
-        ),
-        n => format!(
-            "the {n} cases in flight (case_id {}) stop and run again on resume",
-            assemble::id_ranges(in_flight)
-        ),
-    };
-    format!(
-        "raceway: stopping: {flight}; no new case starts; {done} of {} done are kept \
-         (committed now); a second signal exits at once",
-        crate::text::count(total, "case", "cases")
-    )
+    }
 }
 
 /// The report of a run found finished: its files and failure count.

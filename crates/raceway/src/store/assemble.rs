@@ -21,6 +21,7 @@ use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReader;
 use raceway_core::FEATURE_COLUMNS;
 
+use crate::events::{Event, Events, NoEvents};
 use crate::store::integrity::FileRecord;
 use crate::store::output::{
     self, FeatureRange, FinishedTables, LongTable, PendingFile, remove_if_exists, sync_dir,
@@ -253,7 +254,7 @@ pub fn assemble(
     summary: &dyn Fn(&FinishedTables) -> serde_json::Value,
 ) -> Result<Assembled> {
     let never = AtomicBool::new(false);
-    match assemble_unless_stopped(sweep, dir, sources, expected, summary, &never)? {
+    match assemble_unless_stopped(sweep, dir, sources, expected, summary, &never, &NoEvents)? {
         Assembly::Done(a) => Ok(a),
         Assembly::Stopped => bail!("internal error: an assembly without a stop flag stopped"),
     }
@@ -261,12 +262,12 @@ pub fn assemble(
 
 /// The test hook RACEWAY_ASSEMBLY_PAUSE=STAGE (`cases`: after the cases
 /// table is written, before the long tables; `renamed`: after the final
-/// files are renamed into place, before the last look at the flag): says
-/// so on stderr and waits there until `stop` is set (at most 60 s), so
-/// that a test can land a signal inside the assembly.
-fn pause_for_tests(stage: &str, stop: &AtomicBool) {
+/// files are renamed into place, before the last look at the flag): tells
+/// so ([`Event::AssemblyPaused`]) and waits there until `stop` is set (at
+/// most 60 s), so that a test can land a signal inside the assembly.
+fn pause_for_tests(stage: &str, stop: &AtomicBool, events: &dyn Events) {
     if std::env::var("RACEWAY_ASSEMBLY_PAUSE").is_ok_and(|v| v == stage) {
-        say!("raceway: RACEWAY_ASSEMBLY_PAUSE: the assembly waits (at {stage}) for a stop");
+        events.event(&Event::AssemblyPaused { stage });
         let start = Instant::now();
         while !stop.load(Ordering::Relaxed) && start.elapsed() < Duration::from_secs(60) {
             std::thread::sleep(Duration::from_millis(5));
@@ -274,12 +275,16 @@ fn pause_for_tests(stage: &str, stop: &AtomicBool) {
     }
 }
 
+/// A case's place: (case_id, source, row in the source).
+type Placed = (i64, usize, usize);
+
 /// [`assemble`], looking at `stop` before it starts, between chunks of
 /// rows, between the tables and once after the final files are renamed:
 /// once it is set, the temporaries are dropped (removed), or the final
 /// files this assembly renamed into place are removed (and the folder
 /// synced), and [`Assembly::Stopped`] is returned. The parts, the
-/// manifest and every other file stay as they were.
+/// manifest and every other file stay as they were. `events` hears of the
+/// test hook's pause only.
 pub fn assemble_unless_stopped(
     sweep: &Sweep,
     dir: &Path,
@@ -287,20 +292,13 @@ pub fn assemble_unless_stopped(
     expected: &[usize],
     summary: &dyn Fn(&FinishedTables) -> serde_json::Value,
     stop: &AtomicBool,
+    events: &dyn Events,
 ) -> Result<Assembly> {
     let stopped = || stop.load(Ordering::Relaxed);
     if stopped() {
         return Ok(Assembly::Stopped);
     }
-    // Every case in case_id order, streamed: a source (a part or a shard)
-    // is read when its first case comes and dropped once its last is
-    // written, and rows go to the file a chunk at a time, so memory holds
-    // a few sources and one chunk however many cases the sweep has. (A
-    // long run commits thousands of small parts; holding all of them, or
-    // the whole table, made the peak grow with the case count.)
-    const CHUNK_ROWS: usize = 2048;
-    const MAX_OPEN: usize = 64;
-    let mut order: Vec<(i64, usize, usize)> = sources
+    let mut order: Vec<Placed> = sources
         .iter()
         .enumerate()
         .flat_map(|(si, s)| s.ids.iter().enumerate().map(move |(r, &id)| (id, si, r)))
@@ -310,71 +308,15 @@ pub fn assemble_unless_stopped(
         let have: Vec<i64> = order.iter().map(|o| o.0).collect();
         check_coverage(&have, expected)?;
     }
-    let schema = output::cases_schema();
-    let (cases_file, f) = PendingFile::create(dir, "cases.parquet")?;
-    let mut w = ArrowWriter::try_new(
-        f,
-        schema.clone(),
-        Some(output::properties(sweep, "cases", 4096)?),
-    )?;
     // Each source's last case id: it is closed once that is written.
     let last: Vec<Option<i64>> = sources
         .iter()
         .map(|s| s.ids.iter().max().copied())
         .collect();
-    let mut open: BTreeMap<usize, RecordBatch> = BTreeMap::new();
-    let mut chunk: Vec<(usize, usize)> = Vec::with_capacity(CHUNK_ROWS);
-    let mut stats: Stats = (0, Vec::new(), vec![None; FEATURE_COLUMNS.len()]);
-    for (k, &(id, si, r)) in order.iter().enumerate() {
-        if let std::collections::btree_map::Entry::Vacant(e) = open.entry(si) {
-            let path = &sources[si].cases;
-            let t = results::read_cases(path)?;
-            if t.ids != sources[si].ids {
-                bail!(
-                    "{}: its case ids changed while the results were assembled",
-                    path.display()
-                );
-            }
-            let columns = schema
-                .fields()
-                .iter()
-                .map(|f| t.file.batch.column_by_name(f.name()).cloned())
-                .collect::<Option<Vec<_>>>()
-                .context("internal error: a checked column vanished")?;
-            e.insert(
-                RecordBatch::try_new(schema.clone(), columns)
-                    .with_context(|| format!("{}: columns of the wrong type", path.display()))?,
-            );
-        }
-        chunk.push((si, r));
-        if chunk.len() >= CHUNK_ROWS || open.len() >= MAX_OPEN || k + 1 == order.len() {
-            let keys: Vec<usize> = open.keys().copied().collect();
-            let indices: Vec<(usize, usize)> = chunk
-                .iter()
-                .map(|&(si, r)| (keys.binary_search(&si).expect("open source"), r))
-                .collect();
-            let mut columns = Vec::with_capacity(schema.fields().len());
-            for c in 0..schema.fields().len() {
-                let arrays: Vec<&dyn Array> = open.values().map(|b| b.column(c).as_ref()).collect();
-                columns.push(arrow::compute::interleave(&arrays, &indices)?);
-            }
-            let rows = RecordBatch::try_new(schema.clone(), columns)
-                .context("assembling cases.parquet")?;
-            w.write(&rows).context("writing cases.parquet")?;
-            merge_stats(&mut stats, stats_of(&rows));
-            chunk.clear();
-            if stopped() {
-                return Ok(Assembly::Stopped);
-            }
-            // Every case up to `id` is written: sources that end there are done.
-            open.retain(|&si, _| last[si].is_some_and(|l| l > id));
-        }
-    }
-    w.into_inner()
-        .context("writing cases.parquet")?
-        .sync_all()
-        .context("writing cases.parquet")?;
-    pause_for_tests("cases", stop);
+    let Some((cases_file, stats)) = write_cases(sweep, dir, sources, &order, &last, stop)? else {
+        return Ok(Assembly::Stopped);
+    };
+    pause_for_tests("cases", stop, events);
 
     let mut long_files: [Option<PendingFile>; 3] = [None, None, None];
     for t in LongTable::ALL.into_iter().filter(|t| t.enabled(sweep)) {
@@ -388,7 +330,7 @@ pub fn assemble_unless_stopped(
     }
 
     let [spectra_file, waveforms_file, poincare_file] = long_files;
-    let mut finished = FinishedTables {
+    let finished = FinishedTables {
         cases: cases_file,
         spectra: spectra_file,
         waveforms: waveforms_file,
@@ -407,8 +349,119 @@ pub fn assemble_unless_stopped(
     if stopped() {
         return Ok(Assembly::Stopped);
     }
-    // Each file's length and checksum, from the file as written (for the
-    // manifest that commits the folder: see `store::integrity`).
+    let failed = finished.failed;
+    let (files, records) = commit_final_files(dir, finished, summary_file)?;
+    pause_for_tests("renamed", stop, events);
+    if stopped() {
+        for f in &files {
+            remove_if_exists(f)?;
+        }
+        sync_dir(dir)?;
+        return Ok(Assembly::Stopped);
+    }
+    Ok(Assembly::Done(Assembled {
+        files,
+        records,
+        total: order.len(),
+        failed,
+    }))
+}
+
+/// Writes the final `cases.parquet` (a temporary) from the sources, in
+/// case_id order, with its failures and feature ranges; None (the
+/// temporary removed) when `stop` is set between chunks.
+///
+/// Streamed: a source (a part or a shard) is read when its first case
+/// comes and dropped once its last is written, and rows go to the file a
+/// chunk at a time, so memory holds a few sources and one chunk however
+/// many cases the sweep has. (A long run commits thousands of small parts;
+/// holding all of them, or the whole table, made the peak grow with the
+/// case count.)
+fn write_cases(
+    sweep: &Sweep,
+    dir: &Path,
+    sources: &[Source],
+    order: &[Placed],
+    last: &[Option<i64>],
+    stop: &AtomicBool,
+) -> Result<Option<(PendingFile, Stats)>> {
+    const CHUNK_ROWS: usize = 2048;
+    const MAX_OPEN: usize = 64;
+    let schema = output::cases_schema();
+    let (cases_file, f) = PendingFile::create(dir, "cases.parquet")?;
+    let mut w = ArrowWriter::try_new(
+        f,
+        schema.clone(),
+        Some(output::properties(sweep, "cases", 4096)?),
+    )?;
+    let mut open: BTreeMap<usize, RecordBatch> = BTreeMap::new();
+    let mut chunk: Vec<(usize, usize)> = Vec::with_capacity(CHUNK_ROWS);
+    let mut stats: Stats = (0, Vec::new(), vec![None; FEATURE_COLUMNS.len()]);
+    for (k, &(id, si, r)) in order.iter().enumerate() {
+        if let std::collections::btree_map::Entry::Vacant(e) = open.entry(si) {
+            e.insert(read_source_cases(&sources[si], &schema)?);
+        }
+        chunk.push((si, r));
+        if chunk.len() >= CHUNK_ROWS || open.len() >= MAX_OPEN || k + 1 == order.len() {
+            let keys: Vec<usize> = open.keys().copied().collect();
+            let indices: Vec<(usize, usize)> = chunk
+                .iter()
+                .map(|&(si, r)| (keys.binary_search(&si).expect("open source"), r))
+                .collect();
+            let mut columns = Vec::with_capacity(schema.fields().len());
+            for c in 0..schema.fields().len() {
+                let arrays: Vec<&dyn Array> = open.values().map(|b| b.column(c).as_ref()).collect();
+                columns.push(arrow::compute::interleave(&arrays, &indices)?);
+            }
+            let rows = RecordBatch::try_new(schema.clone(), columns)
+                .context("assembling cases.parquet")?;
+            w.write(&rows).context("writing cases.parquet")?;
+            merge_stats(&mut stats, stats_of(&rows));
+            chunk.clear();
+            if stop.load(Ordering::Relaxed) {
+                return Ok(None);
+            }
+            // Every case up to `id` is written: sources that end there are done.
+            open.retain(|&si, _| last[si].is_some_and(|l| l > id));
+        }
+    }
+    w.into_inner()
+        .context("writing cases.parquet")?
+        .sync_all()
+        .context("writing cases.parquet")?;
+    Ok(Some((cases_file, stats)))
+}
+
+/// A source's cases file, read and checked (its ids as recorded), with
+/// raceway's columns in `schema`'s order.
+fn read_source_cases(source: &Source, schema: &SchemaRef) -> Result<RecordBatch> {
+    let path = &source.cases;
+    let t = results::read_cases(path)?;
+    if t.ids != source.ids {
+        bail!(
+            "{}: its case ids changed while the results were assembled",
+            path.display()
+        );
+    }
+    let columns = schema
+        .fields()
+        .iter()
+        .map(|f| t.file.batch.column_by_name(f.name()).cloned())
+        .collect::<Option<Vec<_>>>()
+        .context("internal error: a checked column vanished")?;
+    RecordBatch::try_new(schema.clone(), columns)
+        .with_context(|| format!("{}: columns of the wrong type", path.display()))
+}
+
+/// Records each final file's length and checksum, from the file as
+/// written (for the manifest that commits the folder: see
+/// `store::integrity`), then renames them into place (removing a long
+/// table this run does not write) and syncs the folder.
+fn commit_final_files(
+    dir: &Path,
+    mut finished: FinishedTables,
+    summary_file: PendingFile,
+) -> Result<(Vec<PathBuf>, BTreeMap<String, FileRecord>)> {
     let mut records = BTreeMap::new();
     let mut record = |name: &str, pending: &PendingFile| -> Result<()> {
         records.insert(
@@ -433,20 +486,7 @@ pub fn assemble_unless_stopped(
     files.insert(0, finished.cases.commit()?);
     files.push(summary_file.commit()?);
     sync_dir(dir)?;
-    pause_for_tests("renamed", stop);
-    if stopped() {
-        for f in &files {
-            remove_if_exists(f)?;
-        }
-        sync_dir(dir)?;
-        return Ok(Assembly::Stopped);
-    }
-    Ok(Assembly::Done(Assembled {
-        files,
-        records,
-        total: order.len(),
-        failed: finished.failed,
-    }))
+    Ok((files, records))
 }
 
 /// Writes `dir/<table>.parquet` from the sources' part files, in case
@@ -455,7 +495,7 @@ fn write_long(
     sweep: &Sweep,
     dir: &Path,
     sources: &[Source],
-    order: &[(i64, usize, usize)],
+    order: &[Placed],
     last: &[Option<i64>],
     table: LongTable,
     stop: &AtomicBool,

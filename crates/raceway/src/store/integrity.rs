@@ -14,7 +14,8 @@
 //!   (named, refused, with the fix) when raceway still is its writer (the
 //!   Parquet footer's `created_by`, [`created_by`]); a file another writer
 //!   rewrote on purpose (pyarrow, polars, pandas, DuckDB: their own
-//!   `created_by`) is read as a rewritten copy, with a note on stderr.
+//!   `created_by`) is read as a rewritten copy, with a note
+//!   ([`Note::FileRewritten`]).
 //!   `summary.json` has no writer of its own: a changed one is damage.
 //!
 //! Folders written before the checksums (a manifest without `files`) get
@@ -23,7 +24,10 @@
 //!
 //! Each file is verified once per process (keyed by its path, length and
 //! modification time), so a reader that opens a folder's tables one by one
-//! hashes each file once.
+//! hashes each file once. So its notes are the process's too: a reader
+//! (`store::read`, `diff`, `merge`, …) sends them to the process's sink
+//! ([`crate::events::set_process_sink`]; none: they are dropped); a run
+//! sends them to its own sink ([`verify_folder_noting`]).
 
 use std::collections::{BTreeMap, HashSet};
 use std::fs::File;
@@ -36,7 +40,9 @@ use anyhow::{Result, bail};
 pub use crate::store::manifest::FileRecord;
 use crate::store::manifest::{FINAL_FILES, Manifest};
 pub use crate::store::output::{CREATED_BY_PREFIX, created_by};
+use crate::events::{Event, Events, Note, ProcessSink};
 use crate::store::results;
+
 
 /// "1 234 567": a byte count as people read it.
 fn grouped(n: u64) -> String {
@@ -130,8 +136,14 @@ pub fn check_folder(dir: &Path) -> Result<()> {
 /// manifest `m`: each file the manifest lists is there; each Parquet file
 /// present names `m`'s sweep (when it names one); each listed file has its
 /// recorded length and xxh3-128, or else was rewritten by another writer
-/// (a note on stderr). Errors name the file and the fix.
+/// (a note to the process's sink, [`crate::events::set_process_sink`]).
+/// Errors name the file and the fix.
 pub fn verify_folder(dir: &Path, m: &Manifest) -> Result<()> {
+    verify_folder_noting(dir, m, &ProcessSink)
+}
+
+/// [`verify_folder`], its notes sent to `events`.
+pub fn verify_folder_noting(dir: &Path, m: &Manifest, events: &dyn Events) -> Result<()> {
     let fix = "restore it from a copy, or run the sweep again into this folder with --force";
     if !m.files.is_empty() {
         for name in m.files.keys() {
@@ -159,14 +171,14 @@ pub fn verify_folder(dir: &Path, m: &Manifest) -> Result<()> {
         if already_verified(&key) {
             continue;
         }
-        verify_file(&path, name, m, fix)?;
+        verify_file(&path, name, m, fix, events)?;
         remember_verified(key);
     }
     Ok(())
 }
 
 /// [`verify_folder`] of one final file `name` at `path`.
-fn verify_file(path: &Path, name: &str, m: &Manifest, fix: &str) -> Result<()> {
+fn verify_file(path: &Path, name: &str, m: &Manifest, fix: &str, events: &dyn Events) -> Result<()> {
     let is_parquet = name.ends_with(".parquet");
     let footer = if is_parquet { footer(path) } else { None };
     if let Some(Footer {
@@ -208,11 +220,7 @@ fn verify_file(path: &Path, name: &str, m: &Manifest, fix: &str) -> Result<()> {
     }) = &footer
         && !writer.starts_with(CREATED_BY_PREFIX)
     {
-        say!(
-            "raceway: note: {} was rewritten by {writer} since the run (its checksum is not the \
-             run's): read as a rewritten copy",
-            path.display()
-        );
+        events.event(&Event::Note(Note::FileRewritten { path, writer }));
         return Ok(());
     }
     bail!(

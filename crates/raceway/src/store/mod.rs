@@ -18,9 +18,9 @@
 //!   (new, empty, or raceway's), what `--force` removes, which run a
 //!   derived output was made from.
 //!
-//! Imports: [`crate::sweep`] (what a folder holds follows from the sweep)
-//! and [`crate::text`]; never [`crate::run`], [`crate::analysis`] or
-//! [`crate::cli`]: the runner hands the store plain data (outcomes, the
+//! Imports: [`crate::sweep`] (what a folder holds follows from the sweep),
+//! [`crate::events`] (its notes, as data) and [`crate::text`]; never
+//! [`crate::run`] or [`crate::analysis`] (nor the command line): the runner hands the store plain data (outcomes, the
 //! sweep, the shard) and gets plain data back.
 
 use std::path::Path;

@@ -9,6 +9,7 @@
 //! cases of its uncommitted part; when every case is committed, the parts
 //! are assembled into the final files ([`crate::store::assemble`]).
 
+use crate::events::{Event, Events, Note};
 use crate::store::ownership::{self, Claim};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -101,7 +102,8 @@ impl Session {
     /// Claims the folder ([`ownership::claim`]: new, empty or a raceway
     /// results folder; another writer: an error, nothing touched), then
     /// inspects `dir` and decides: start, resume, or refuse. Refused after
-    /// the claim created the folder, it leaves no folder.
+    /// the claim created the folder, it leaves no folder. What it finds
+    /// (a resume, a part set aside, …) goes to `events` as a [`Note`].
     pub fn open(
         sweep: &Sweep,
         text: &str,
@@ -109,47 +111,54 @@ impl Session {
         shard: Option<Shard>,
         all: Vec<usize>,
         mode: Mode,
+        events: &dyn Events,
     ) -> Result<Session> {
         let claim = ownership::claim(dir, &ownership::RESULTS)?;
-        let mut session = Session::open_locked(sweep, text, dir, shard, all, mode)?;
+        let now = Manifest::new(sweep, text, shard, all.len());
+        let opening = Opening {
+            sweep,
+            dir,
+            mode,
+            events,
+        };
+        let mut session = opening.open_locked(now, all)?;
         session.lock = Some(claim);
         Ok(session)
     }
+}
 
-    fn open_locked(
-        sweep: &Sweep,
-        text: &str,
-        dir: &Path,
-        shard: Option<Shard>,
-        all: Vec<usize>,
-        mode: Mode,
-    ) -> Result<Session> {
-        let now = Manifest::new(sweep, text, shard, all.len());
+/// What [`Session::open`] decides with, under the folder's lock.
+struct Opening<'o> {
+    sweep: &'o Sweep,
+    dir: &'o Path,
+    mode: Mode,
+    events: &'o dyn Events,
+}
+
+/// Refused for a finished folder: the way out.
+const RESUME_HINT: &str = "use --force to start over in it (the finished results are deleted), or --out DIR for another folder";
+
+impl Opening<'_> {
+    fn note(&self, note: Note<'_>) {
+        self.events.event(&Event::Note(note));
+    }
+
+    /// Start, resume or refuse, by what the folder holds (`now`: this
+    /// run's manifest).
+    fn open_locked(&self, now: Manifest, all: Vec<usize>) -> Result<Session> {
+        let dir = self.dir;
         let old = match Manifest::read(dir) {
             Ok(m) => m,
-            Err(e) if mode == Mode::Force => {
-                say!("raceway: --force: ignoring {e:#}");
+            Err(e) if self.mode == Mode::Force => {
+                self.note(Note::UnreadableManifestIgnored { error: &*e });
                 None
             }
             Err(e) => return Err(e.context("use --force to start over in this folder")),
         };
-        let finished_files = FINAL_FILES.iter().any(|f| dir.join(f).exists());
-        let parts_dir = dir.join(PARTS);
-        if mode == Mode::Force {
-            // The new run's manifest first (not complete), then only what
-            // raceway wrote goes (derived outputs too); a file of the
-            // user's beside them stays.
-            now.write(dir)?;
-            if ownership::remove_raceway_outputs(dir)? {
-                say!(
-                    "raceway: --force: discarded the earlier run in {} (what raceway wrote there; \
-                     any other file stays)",
-                    dir.display()
-                );
-            }
-            return Session::start(dir, now, all);
+        if self.mode == Mode::Force {
+            return self.start_over(now, all);
         }
-        let resume_hint = "use --force to start over in it (the finished results are deleted), or --out DIR for another folder";
+        let parts_dir = dir.join(PARTS);
         if let Some(m) = &old
             && m.state == "complete"
             && parts_dir.exists()
@@ -164,88 +173,109 @@ impl Session {
             return Err(m.unfinished_merge(dir));
         }
         match old {
-            Some(m) if m.state == "complete" && m.differences(&now).is_empty() => {
-                // "Nothing to do" only for a folder whose files are all
-                // there and as the run wrote them.
-                crate::store::integrity::verify_folder(dir, &m).with_context(|| {
-                    format!(
-                        "{} holds the finished run of this sweep, but not whole",
-                        dir.display()
-                    )
-                })?;
-                if mode == Mode::Resume {
-                    bail!(
-                        "--resume: {} holds the finished run of this sweep ({} cases): there is \
-                         nothing to resume (its files are whole; --force runs it again)",
-                        dir.display(),
-                        m.cases
-                    );
-                }
-                say!(
-                    "raceway: {} already holds the finished run of this sweep ({} cases); nothing to do \
-                     (it is not overwritten; --force runs it again)",
-                    dir.display(),
-                    m.cases
-                );
-                Ok(Session::empty(dir, m, all, Vec::new(), true))
-            }
-            Some(m) if m.state == "complete" => bail!(
-                "{} holds a finished run of sweep {} ({} cases) that differs from this one:\n  - {}\n\
-                 raceway does not overwrite it: {resume_hint}",
-                dir.display(),
-                m.sweep_name,
-                m.cases,
-                m.differences(&now).join("\n  - ")
-            ),
-            None if finished_files => bail!(
-                "{} holds the results of an earlier run; raceway does not overwrite them: {resume_hint}",
+            Some(m) if m.state == "complete" => self.open_finished(m, &now, all),
+            None if FINAL_FILES.iter().any(|f| dir.join(f).exists()) => bail!(
+                "{} holds the results of an earlier run; raceway does not overwrite them: {RESUME_HINT}",
                 dir.display()
             ),
-            None if mode == Mode::Resume => bail!(
+            None if self.mode == Mode::Resume => bail!(
                 "--resume: {} holds no partial run to resume (no {MANIFEST})",
                 dir.display()
             ),
             None => Session::start(dir, now, all),
-            Some(m) => {
-                let diffs = m.differences(&now);
-                if !diffs.is_empty() {
-                    bail!(
-                        "{} holds a partial run that this command cannot resume:\n  - {}\n\
-                         run the same sweep file with the same raceway to resume it, or use --force to start over",
-                        dir.display(),
-                        diffs.join("\n  - ")
-                    );
-                }
-                let m = if m.sweep_sha256 == now.sweep_sha256 {
-                    m
-                } else {
-                    // The same run resumed: its id stays.
-                    let now = Manifest {
-                        run_id: m.run_id.clone(),
-                        ..now
-                    };
-                    say!(
-                        "raceway: the sweep file changed since the run started ({} then, {} now) but \
-                         not its cases (only comments, layout, number forms or the description): resuming",
-                        m.sweep_file,
-                        now.sweep_file
-                    );
-                    now.write(dir)?;
-                    now
-                };
-                let mut s = Session::empty(dir, m, all, Vec::new(), false);
-                s.scan(sweep)?;
-                say!(
-                    "raceway: found a partial run in {}: {} of {} cases committed; resuming (only the rest runs; --force starts over)",
-                    dir.display(),
-                    s.committed,
-                    s.all.len()
-                );
-                Ok(s)
-            }
+            Some(m) => self.resume(m, now, all),
         }
     }
 
+    /// `Mode::Force`: the new run's manifest first (not complete), then
+    /// only what raceway wrote goes (derived outputs too); a file of the
+    /// user's beside them stays.
+    fn start_over(&self, now: Manifest, all: Vec<usize>) -> Result<Session> {
+        now.write(self.dir)?;
+        if ownership::remove_raceway_outputs(self.dir)? {
+            self.note(Note::EarlierRunDiscarded { dir: self.dir });
+        }
+        Session::start(self.dir, now, all)
+    }
+
+    /// The folder holds a finished run (`m`): of this sweep and whole,
+    /// nothing to do (an error with `--resume`); else refused.
+    fn open_finished(&self, m: Manifest, now: &Manifest, all: Vec<usize>) -> Result<Session> {
+        let dir = self.dir;
+        let differences = m.differences(now);
+        if !differences.is_empty() {
+            bail!(
+                "{} holds a finished run of sweep {} ({} cases) that differs from this one:\n  - {}\n\
+                 raceway does not overwrite it: {RESUME_HINT}",
+                dir.display(),
+                m.sweep_name,
+                m.cases,
+                differences.join("\n  - ")
+            );
+        }
+        // "Nothing to do" only for a folder whose files are all
+        // there and as the run wrote them.
+        crate::store::integrity::verify_folder_noting(dir, &m, self.events).with_context(|| {
+            format!(
+                "{} holds the finished run of this sweep, but not whole",
+                dir.display()
+            )
+        })?;
+        if self.mode == Mode::Resume {
+            bail!(
+                "--resume: {} holds the finished run of this sweep ({} cases): there is \
+                 nothing to resume (its files are whole; --force runs it again)",
+                dir.display(),
+                m.cases
+            );
+        }
+        self.note(Note::AlreadyFinished {
+            dir,
+            cases: m.cases,
+        });
+        Ok(Session::empty(dir, m, all, Vec::new(), true))
+    }
+
+    /// The folder holds a partial run (`m`): resumed when it is this
+    /// run's (its cases; the sweep file's text may differ), else refused.
+    fn resume(&self, m: Manifest, now: Manifest, all: Vec<usize>) -> Result<Session> {
+        let dir = self.dir;
+        let diffs = m.differences(&now);
+        if !diffs.is_empty() {
+            bail!(
+                "{} holds a partial run that this command cannot resume:\n  - {}\n\
+                 run the same sweep file with the same raceway to resume it, or use --force to start over",
+                dir.display(),
+                diffs.join("\n  - ")
+            );
+        }
+        let m = if m.sweep_sha256 == now.sweep_sha256 {
+            m
+        } else {
+            // The same run resumed: its id stays.
+            let now = Manifest {
+                run_id: m.run_id.clone(),
+                ..now
+            };
+            self.note(Note::SweepTextChanged {
+                file_then: &m.sweep_file,
+                file_now: &now.sweep_file,
+            });
+            now.write(dir)?;
+            now
+        };
+        let mut s = Session::empty(dir, m, all, Vec::new(), false);
+        s.scan(self.sweep, self.events)?;
+        self.note(Note::Resuming {
+            dir,
+            committed: s.committed,
+            total: s.all.len(),
+        });
+        Ok(s)
+    }
+}
+
+impl Session {
     fn start(dir: &Path, manifest: Manifest, all: Vec<usize>) -> Result<Session> {
         // The manifest first: it marks the folder as raceway's, so a kill
         // never leaves an unmarked one (which the next run would refuse).
@@ -284,7 +314,7 @@ impl Session {
     /// to `DIR/set-aside/`, and said) and its cases run again. Removes
     /// temporaries and orphans of a killed run; reads the earlier
     /// invocations' records.
-    fn scan(&mut self, sweep: &Sweep) -> Result<()> {
+    fn scan(&mut self, sweep: &Sweep, events: &dyn Events) -> Result<()> {
         let parts_dir = self.dir.join(PARTS);
         std::fs::create_dir_all(&parts_dir)
             .with_context(|| format!("creating {}", parts_dir.display()))?;
@@ -311,11 +341,9 @@ impl Session {
                     .and_then(|t| serde_json::from_str::<Invocation>(&t).ok())
                 {
                     Some(inv) => self.earlier.push(inv),
-                    None => say!(
-                        "raceway: {} does not read: that invocation's wall time is missing from \
-                         summary.json's whole-run figures",
-                        path.display()
-                    ),
+                    None => events.event(&Event::Note(Note::InvocationRecordUnreadable {
+                        path: &path,
+                    })),
                 }
                 continue;
             }
@@ -341,7 +369,7 @@ impl Session {
                     }
                     self.parts.push(source);
                 }
-                Err(why) => self.set_aside(stem, &names, &format!("{why:#}"))?,
+                Err(why) => self.set_aside(stem, &names, &format!("{why:#}"), events)?,
             }
         }
         for inv in &mut self.earlier {
@@ -368,8 +396,14 @@ impl Session {
         Ok(())
     }
 
-    /// Moves every file of part `stem` to `DIR/set-aside/` and says so.
-    fn set_aside(&mut self, stem: &str, names: &[String], why: &str) -> Result<()> {
+    /// Moves every file of part `stem` to `DIR/set-aside/` and tells so.
+    fn set_aside(
+        &mut self,
+        stem: &str,
+        names: &[String],
+        why: &str,
+        events: &dyn Events,
+    ) -> Result<()> {
         let parts_dir = self.dir.join(PARTS);
         let aside = self.dir.join(SET_ASIDE);
         std::fs::create_dir_all(&aside).with_context(|| format!("creating {}", aside.display()))?;
@@ -380,11 +414,11 @@ impl Session {
                 .with_context(|| format!("moving {} to {}", from.display(), to.display()))?;
         }
         sync_dir(&parts_dir)?;
-        say!(
-            "raceway: committed part {stem} is bad and was set aside in {} (its cases run again; \
-             delete the folder once you have looked): {why}",
-            aside.display()
-        );
+        events.event(&Event::Note(Note::PartSetAside {
+            part: stem,
+            set_aside_dir: &aside,
+            reason: why,
+        }));
         self.set_aside.push(format!("{stem}: {why}"));
         Ok(())
     }

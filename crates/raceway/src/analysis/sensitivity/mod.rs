@@ -57,7 +57,7 @@ pub const MAX_BOOTSTRAP_S: f64 = 600.0;
 /// a random read (not calibrated; the memory bound is the one that binds
 /// for the shipped designs).
 const NS_PER_TERM: f64 = 1.0;
-/// The bootstrap's estimate is printed when it is above this, s.
+/// The bootstrap's estimate is told when it is above this, s.
 const SAY_BOOTSTRAP_AFTER_S: f64 = 2.0;
 
 /// What the bootstrap of `features` features of a design will hold and
@@ -83,7 +83,8 @@ fn bootstrap_cost(
 
 /// Refuses a bootstrap above [`MAX_BOOTSTRAP_BYTES`] or
 /// [`MAX_BOOTSTRAP_S`] by its estimate, with the figures and the largest
-/// `--bootstrap` that fits; says the estimate of a long one.
+/// `--bootstrap` that fits; tells the estimate of a long one
+/// ([`crate::events::Note::BootstrapAhead`]).
 fn check_bootstrap(
     rounds: usize,
     (groups, what): (usize, &str),
@@ -116,12 +117,12 @@ fn check_bootstrap(
         );
     }
     if seconds > SAY_BOOTSTRAP_AFTER_S {
-        say!(
-            "raceway sensitivity: bootstrap of {rounds} resamples × {}: about {} and {} (an estimate)",
-            crate::text::count(features, "feature", "features"),
-            crate::text::fmt_duration(seconds),
-            crate::text::fmt_bytes(bytes)
-        );
+        crate::events::ProcessSink::note(crate::events::Note::BootstrapAhead {
+            resamples: rounds,
+            features,
+            seconds,
+            bytes,
+        });
     }
     Ok(())
 }

@@ -154,11 +154,10 @@ pub fn write(dir: &Path, sweep: &Sweep, s: &Sensitivity) -> Result<Vec<PathBuf>>
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
     let (mut record, removed) = ownership::PlotsRecord::open(&plots, s.run_id.as_deref())?;
     if !removed.is_empty() {
-        say!(
-            "raceway sensitivity: removed {} of an earlier run from {} (its plots.json named them)",
-            crate::text::count(removed.len(), "figure", "figures"),
-            plots.display()
-        );
+        crate::events::ProcessSink::note(crate::events::Note::EarlierFiguresRemoved {
+            figures: removed.len(),
+            plots_dir: &plots,
+        });
     }
     for f in s.features.iter().filter(|f| f.note.is_none()) {
         record.add(&plots, &figure_name(&f.feature))?;
