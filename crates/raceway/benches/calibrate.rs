@@ -26,12 +26,8 @@ fn main() {
     let mut last = None;
     for threads in [1, cores] {
         let stop = AtomicBool::new(false);
-        let outcome = calibrate::calibrate(
-            &cal,
-            &CalibrateOptions::new(threads),
-            &stop,
-        )
-        .expect("the calibration runs");
+        let outcome = calibrate::calibrate(&cal, &CalibrateOptions::new(threads), &stop)
+            .expect("the calibration runs");
         let n = outcome.trace.len();
         println!(
             "| {threads} | {:.1} | {n} | {:.1} | {:.1} | {:.4e} |",

@@ -501,7 +501,11 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
 }
 
 /// Runs `raceway plan`: the cases, the estimates, to stdout.
-fn plan_command(sweep: Option<&PathBuf>, json: bool, threads: Option<NonZeroUsize>) -> Result<ExitCode> {
+fn plan_command(
+    sweep: Option<&PathBuf>,
+    json: bool,
+    threads: Option<NonZeroUsize>,
+) -> Result<ExitCode> {
     let threads = thread_count(threads);
     let sweep = load_with_text(sweep, threads)?.0;
     if let Some(note) = plan::unresolved_lines_note(&sweep) {
@@ -530,9 +534,7 @@ fn plan_command(sweep: Option<&PathBuf>, json: bool, threads: Option<NonZeroUsiz
     }
     .and_then(|()| std::io::Write::flush(&mut out));
     match written {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
-            Err(e).context("writing to stdout")
-        }
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e).context("writing to stdout"),
         _ => Ok(ExitCode::SUCCESS),
     }
 }
@@ -718,7 +720,8 @@ fn calibrate_command(
     // The folder is claimed before the search (new, empty or a raceway
     // calibration folder; its lock held to the end): a second calibration
     // or a run into it is refused at once, not after the search.
-    let claim = raceway::store::ownership::claim(&out_dir, &raceway::store::ownership::CALIBRATION)?;
+    let claim =
+        raceway::store::ownership::claim(&out_dir, &raceway::store::ownership::CALIBRATION)?;
     let (stop, which) = signals::signals()?;
     say!(
         "raceway: calibrating {} ({}{}, {}, at most {}) on {} -> {}",

@@ -132,7 +132,12 @@ fn uninterrupted(sweep: &Sweep, out: &Path) {
     assert_eq!(parts, 60, "{heard:?}");
     let tail: Vec<&Heard> = heard
         .iter()
-        .filter(|h| !matches!(h, Heard::CaseDone { .. } | Heard::PartCommitted { .. } | Heard::Other))
+        .filter(|h| {
+            !matches!(
+                h,
+                Heard::CaseDone { .. } | Heard::PartCommitted { .. } | Heard::Other
+            )
+        })
         .collect();
     assert_eq!(
         tail[1..],
@@ -211,6 +216,9 @@ fn a_run_tells_its_sink_everything_prints_nothing_and_stops_resumably() {
         String::from_utf8_lossy(&out.stderr),
     );
     assert!(out.status.success(), "{stdout}\n{stderr}");
-    assert!(stdout.contains("1 passed"), "the child ran the test: {stdout}");
+    assert!(
+        stdout.contains("1 passed"),
+        "the child ran the test: {stdout}"
+    );
     assert_eq!(stderr, "", "the library wrote to stderr");
 }

@@ -99,7 +99,10 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
                     .and_then(|m| m.run_id.as_deref())
                     .unwrap_or("?"),
             );
-            crate::events::ProcessSink::note(crate::events::Note::StaleSensitivity { dir, why: &why });
+            crate::events::ProcessSink::note(crate::events::Note::StaleSensitivity {
+                dir,
+                why: &why,
+            });
             stale = format!("{}: left out; ", esc(&why));
             None
         }

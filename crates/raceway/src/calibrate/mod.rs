@@ -33,10 +33,10 @@ use raceway_core::CaseParams;
 use raceway_core::simulate::Workspace;
 use rayon::prelude::*;
 
-use crate::events::{Event, Events, NoEvents};
 use crate::calibrate::file::gain_power;
 pub use crate::calibrate::file::{Calibration, FreeParam, MeasuredRow};
 use crate::calibrate::search::{best_gain, nelder_mead, shifted_sobol};
+use crate::events::{Event, Events, NoEvents};
 
 /// The objective's value for a failed case or a model value ≤ 0:
 /// (ln 10⁻⁶)².
@@ -406,7 +406,6 @@ pub fn calibrate(
 fn best_index(trace: &[Evaluation]) -> Option<usize> {
     (0..trace.len()).min_by(|&a, &b| trace[a].objective.total_cmp(&trace[b].objective))
 }
-
 
 /// Reads and validates the calibration file at `path`, returning it and
 /// its text.

@@ -120,7 +120,10 @@ impl Events for Stderr {
                     Some(Progress::new(r.cases_to_run));
             }
             &Event::CaseDone {
-                done, failed, total, ..
+                done,
+                failed,
+                total,
+                ..
             } => self.update(done, failed, done == total),
             &Event::Waiting { done, failed, .. } => self.update(done, failed, false),
             &Event::Stopping {

@@ -395,7 +395,11 @@ struct InOrder<'r> {
 
 impl InOrder<'_> {
     /// Receives every outcome, writes them in case_id order, and commits.
-    fn write_all(&mut self, writer: &mut PartWriter<'_>, rx: &mpsc::Receiver<Outcome>) -> Result<usize> {
+    fn write_all(
+        &mut self,
+        writer: &mut PartWriter<'_>,
+        rx: &mpsc::Receiver<Outcome>,
+    ) -> Result<usize> {
         let total = self.session.todo.len();
         loop {
             if !self.told && self.stop.load(Ordering::Relaxed) {

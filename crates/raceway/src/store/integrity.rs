@@ -37,12 +37,11 @@ use std::time::SystemTime;
 
 use anyhow::{Result, bail};
 
+use crate::events::{Event, Events, Note, ProcessSink};
 pub use crate::store::manifest::FileRecord;
 use crate::store::manifest::{FINAL_FILES, Manifest};
 pub use crate::store::output::{CREATED_BY_PREFIX, created_by};
-use crate::events::{Event, Events, Note, ProcessSink};
 use crate::store::results;
-
 
 /// "1 234 567": a byte count as people read it.
 fn grouped(n: u64) -> String {
@@ -178,7 +177,13 @@ pub fn verify_folder_noting(dir: &Path, m: &Manifest, events: &dyn Events) -> Re
 }
 
 /// [`verify_folder`] of one final file `name` at `path`.
-fn verify_file(path: &Path, name: &str, m: &Manifest, fix: &str, events: &dyn Events) -> Result<()> {
+fn verify_file(
+    path: &Path,
+    name: &str,
+    m: &Manifest,
+    fix: &str,
+    events: &dyn Events,
+) -> Result<()> {
     let is_parquet = name.ends_with(".parquet");
     let footer = if is_parquet { footer(path) } else { None };
     if let Some(Footer {
