@@ -191,7 +191,7 @@ pub struct Assembled {
 
 /// Checks that `have` (sorted case ids) holds each id of `expected` exactly
 /// once; the error names missing, duplicated and foreign case_ids.
-pub fn check_coverage(have: &[i64], expected: &[usize]) -> Result<()> {
+pub(crate) fn check_coverage(have: &[i64], expected: &[usize]) -> Result<()> {
     let mut dup: Vec<i64> = have
         .windows(2)
         .filter(|w| w[0] == w[1])
@@ -236,7 +236,7 @@ pub fn check_coverage(have: &[i64], expected: &[usize]) -> Result<()> {
 
 /// How an [`assemble_unless_stopped`] ended.
 #[derive(Debug)]
-pub enum Assembly {
+pub(crate) enum Assembly {
     /// Every final file is written.
     Done(Assembled),
     /// The stop flag was set: the files this assembly wrote are removed.
@@ -246,7 +246,7 @@ pub enum Assembly {
 /// Writes `dir/cases.parquet`, `spectra.parquet` and `summary.json` from the
 /// sources, which together must hold each id of `expected` exactly once.
 /// `summary` builds the summary from the final tables.
-pub fn assemble(
+pub(crate) fn assemble(
     sweep: &Sweep,
     dir: &Path,
     sources: &[Source],
@@ -285,7 +285,7 @@ type Placed = (i64, usize, usize);
 /// synced), and [`Assembly::Stopped`] is returned. The parts, the
 /// manifest and every other file stay as they were. `events` hears of the
 /// test hook's pause only.
-pub fn assemble_unless_stopped(
+pub(crate) fn assemble_unless_stopped(
     sweep: &Sweep,
     dir: &Path,
     sources: &[Source],

@@ -142,7 +142,7 @@ pub fn verify_folder(dir: &Path, m: &Manifest) -> Result<()> {
 }
 
 /// [`verify_folder`], its notes sent to `events`.
-pub fn verify_folder_noting(dir: &Path, m: &Manifest, events: &dyn Events) -> Result<()> {
+pub(crate) fn verify_folder_noting(dir: &Path, m: &Manifest, events: &dyn Events) -> Result<()> {
     let fix = "restore it from a copy, or run the sweep again into this folder with --force";
     if !m.files.is_empty() {
         for name in m.files.keys() {

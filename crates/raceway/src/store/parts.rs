@@ -61,7 +61,7 @@ pub enum Mode {
 
 /// A run's session in its results folder: what is committed, what is left.
 #[derive(Debug)]
-pub struct Session {
+pub(crate) struct Session {
     /// The results folder.
     pub dir: PathBuf,
     /// The manifest.
@@ -88,7 +88,7 @@ pub struct Session {
 
 /// One source of committed cases: a cases file, its long-table files, its ids.
 #[derive(Clone, Debug)]
-pub struct Source {
+pub(crate) struct Source {
     /// cases Parquet.
     pub cases: PathBuf,
     /// The long tables' Parquet files, indexed by [`LongTable::index`]
@@ -104,7 +104,7 @@ impl Session {
     /// inspects `dir` and decides: start, resume, or refuse. Refused after
     /// the claim created the folder, it leaves no folder. What it finds
     /// (a resume, a part set aside, …) goes to `events` as a [`Note`].
-    pub fn open(
+    pub(crate) fn open(
         sweep: &Sweep,
         text: &str,
         dir: &Path,
@@ -425,7 +425,7 @@ impl Session {
 
     /// A writer of new parts for this session.
     /// (`threads`: this invocation's, for its record.)
-    pub fn part_writer<'a>(&self, sweep: &'a Sweep, threads: usize) -> PartWriter<'a> {
+    pub(crate) fn part_writer<'a>(&self, sweep: &'a Sweep, threads: usize) -> PartWriter<'a> {
         let every = std::env::var("RACEWAY_PART_CASES")
             .ok()
             .and_then(|v| v.parse().ok())
@@ -553,7 +553,7 @@ fn verify_part(
 /// records it in `parts/invocation-*.json` at every commit, so that the
 /// summary of a resumed run can report the whole run's time.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Invocation {
+pub(crate) struct Invocation {
     /// The session id its parts are named by (`part-SESSION-SEQ`).
     pub session: String,
     /// When it started, RFC 3339.
@@ -570,7 +570,7 @@ pub struct Invocation {
 }
 
 /// Writes finished cases into parts and commits them.
-pub struct PartWriter<'a> {
+pub(crate) struct PartWriter<'a> {
     sweep: &'a Sweep,
     dir: PathBuf,
     session: String,
@@ -598,7 +598,7 @@ impl std::fmt::Debug for PartWriter<'_> {
 
 impl PartWriter<'_> {
     /// Adds a finished case; commits the part when it is full.
-    pub fn push(&mut self, outcome: &Outcome) -> Result<()> {
+    pub(crate) fn push(&mut self, outcome: &Outcome) -> Result<()> {
         if self.current.is_none() {
             let stem = format!("part-{}-{:06}", self.session, self.seq);
             self.seq += 1;
@@ -623,7 +623,7 @@ impl PartWriter<'_> {
     }
 
     /// Commits the part if it has waited long enough.
-    pub fn tick(&mut self) -> Result<()> {
+    pub(crate) fn tick(&mut self) -> Result<()> {
         if self.first_at.is_some_and(|t| t.elapsed() >= PART_INTERVAL) {
             self.commit()?;
         }
@@ -639,7 +639,7 @@ impl PartWriter<'_> {
     }
 
     /// Commits the current part (if any case is in it).
-    pub fn commit(&mut self) -> Result<()> {
+    pub(crate) fn commit(&mut self) -> Result<()> {
         let Some((w, stem)) = self.current.take() else {
             return Ok(());
         };
@@ -681,7 +681,7 @@ impl PartWriter<'_> {
     }
 
     /// This invocation so far, as a resumed run will read it.
-    pub fn invocation(&self) -> Invocation {
+    pub(crate) fn invocation(&self) -> Invocation {
         Invocation {
             session: self.session.clone(),
             started_at: self.started_at.clone(),
