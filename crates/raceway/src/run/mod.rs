@@ -30,7 +30,7 @@
 //! ([`raceway_core::CaseError::Stopped`]); it is neither committed nor
 //! failed, and runs again on resume. Everything finished is committed. A
 //! stop during the final assembly rolls it back
-//! ([`assemble::assemble_unless_stopped`]): the final files it wrote are
+//! (`store::assemble::assemble_unless_stopped`): the final files it wrote are
 //! removed, the parts and the running manifest stay, and the same command
 //! assembles again.
 

@@ -3,7 +3,7 @@
 //! hold every case exactly once (a run's committed parts, or the shard
 //! folders `raceway merge` is given), the values copied as written.
 //!
-//! [`assemble_unless_stopped`] looks at a stop flag between the tables
+//! `assemble_unless_stopped` looks at a stop flag between the tables
 //! (and between chunks of one): a stopped assembly removes what it wrote
 //! (its temporaries, or the final files it had renamed into place) and
 //! nothing else, so the folder is as it was before, parts and manifest

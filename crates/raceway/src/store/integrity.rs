@@ -27,7 +27,7 @@
 //! hashes each file once. So its notes are the process's too: a reader
 //! (`store::read`, `diff`, `merge`, …) sends them to the process's sink
 //! ([`crate::events::set_process_sink`]; none: they are dropped); a run
-//! sends them to its own sink ([`verify_folder_noting`]).
+//! sends them to its own sink (`verify_folder_noting`).
 
 use std::collections::{BTreeMap, HashSet};
 use std::fs::File;

@@ -4,7 +4,7 @@
 //! `<results>/parts/`: each part is a `cases` Parquet file (the commit
 //! marker) and, with spectra, a `spectra` one, written under a temporary name,
 //! fsync'd, renamed (spectra first, cases last) and the folder fsync'd. A
-//! [`Session`] opens a results folder and decides: start, resume (only the
+//! `Session` opens a results folder and decides: start, resume (only the
 //! cases no part holds run again), or refuse. A killed run loses at most the
 //! cases of its uncommitted part; when every case is committed, the parts
 //! are assembled into the final files ([`crate::store::assemble`]).
