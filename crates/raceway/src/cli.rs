@@ -12,10 +12,11 @@ use std::num::NonZeroUsize;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 use crate::analysis::{diff, plot, render, report};
+use crate::error::{Error, Result};
 use crate::run::{self, shard};
 use crate::store::merge;
 use crate::store::parts::Mode;
@@ -33,6 +34,31 @@ const EMBEDDED_NAME: &str = "paper-speed.toml (embedded)";
 const EXIT_CASES_FAILED: u8 = 1;
 /// Exit status for an invalid sweep file or an I/O error (nothing written).
 const EXIT_ERROR: u8 = 2;
+/// Exit status of `raceway plot` when no case finished ok (nothing drawn).
+const EXIT_NOTHING_TO_PLOT: u8 = 1;
+
+/// The exit status of a command that failed with `e`: 1 for nothing to
+/// plot, 2 for everything else (an invalid file or argument, an I/O error,
+/// a folder refused, damaged or in use, a run refused by its estimates).
+fn exit_code(e: &Error) -> u8 {
+    match e {
+        Error::NothingToPlot { .. } => EXIT_NOTHING_TO_PLOT,
+        Error::InvalidFile(_)
+        | Error::FolderInUse { .. }
+        | Error::Io { .. }
+        | Error::NotOwned { .. }
+        | Error::Damaged { .. }
+        | Error::Refused { .. }
+        | Error::OverMemory { .. }
+        | Error::TooLong { .. }
+        | Error::InvalidArgument { .. }
+        | Error::Other(_) => EXIT_ERROR,
+        // `Error` is `#[non_exhaustive]`: outside the library (a binary of
+        // its own) a variant added later needs this arm.
+        #[allow(unreachable_patterns)]
+        _ => EXIT_ERROR,
+    }
+}
 
 #[derive(Debug, Parser)]
 #[command(
@@ -303,7 +329,10 @@ fn sensitivity_command(args: &SensitivityArgs) -> Result<ExitCode> {
     }
     let files = sensitivity::output::write(&out, &sweep, &analysis)?;
     let mut text = if args.json {
-        format!("{}\n", serde_json::to_string_pretty(&analysis)?)
+        format!(
+            "{}\n",
+            serde_json::to_string_pretty(&analysis).map_err(anyhow::Error::from)?
+        )
     } else {
         analysis.text()
     };
@@ -390,7 +419,9 @@ pub fn emit(text: &str) -> Result<()> {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e).context("writing to stdout"),
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(Error::io("writing to", "stdout", e))
+        }
         _ => Ok(()),
     }
 }
@@ -401,7 +432,10 @@ fn diff_command(args: &DiffArgs) -> Result<ExitCode> {
     let ignore = diff::ignored_keys(&args.ignore)?;
     let report = diff::diff(&args.baseline, &args.new, tol, &ignore)?;
     let out = if args.json {
-        format!("{}\n", serde_json::to_string_pretty(&diff::json(&report))?)
+        format!(
+            "{}\n",
+            serde_json::to_string_pretty(&diff::json(&report)).map_err(anyhow::Error::from)?
+        )
     } else {
         diff::text(&report)
     };
@@ -476,7 +510,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             .and_then(|()| std::io::Write::flush(&mut out));
             match written {
                 Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
-                    Err(e).context("writing to stdout")
+                    Err(Error::io("writing to", "stdout", e))
                 }
                 _ => Ok(ExitCode::SUCCESS),
             }
@@ -504,9 +538,9 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 out,
             });
             let (files, notes) = match plotted {
-                Err(e) if e.downcast_ref::<plot::NothingToPlot>().is_some() => {
+                Err(e @ Error::NothingToPlot { .. }) => {
                     say!("raceway plot: {e}");
-                    return Ok(ExitCode::from(EXIT_CASES_FAILED));
+                    return Ok(ExitCode::from(exit_code(&e)));
                 }
                 other => other?,
             };
@@ -809,7 +843,7 @@ pub fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             say!("error: {}", error_chain(&e));
-            ExitCode::from(EXIT_ERROR)
+            ExitCode::from(exit_code(&e))
         }
     }
 }
@@ -818,9 +852,11 @@ pub fn main() -> ExitCode {
 /// that only repeats the end of the message before it is left out (the
 /// parquet crate wraps an I/O error as "External: No space left on device
 /// (os error 28)" and keeps it as its source, which `{:#}` prints twice).
-pub fn error_chain(e: &anyhow::Error) -> String {
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
     let mut out = String::new();
-    for cause in e.chain() {
+    let mut next = Some(e);
+    while let Some(cause) = next {
+        next = cause.source();
         let text = cause.to_string();
         if out.is_empty() {
             out = text;
@@ -866,9 +902,124 @@ mod tests {
             "what {{:#}} prints"
         );
         assert_eq!(
-            error_chain(&e),
+            error_chain(&*e),
             "committing finished cases: External: No space left on device"
         );
+        // The same through the library's error, as `main` prints it.
+        assert_eq!(
+            error_chain(&Error::from(e)),
+            "committing finished cases: External: No space left on device"
+        );
+    }
+
+    /// One error of each variant, with the exit status the CLI gives it.
+    fn every_variant() -> Vec<(Error, u8)> {
+        use crate::error::{FileError, FileKind, NotOwned, Problem, Refusal};
+        let io = || std::io::Error::from(std::io::ErrorKind::PermissionDenied);
+        vec![
+            (
+                Error::from(FileError::new(
+                    FileKind::Sweep,
+                    "s.toml",
+                    vec![Problem {
+                        at: Some((1, 1)),
+                        message: "bad".into(),
+                    }],
+                )),
+                2,
+            ),
+            (
+                Error::FolderInUse {
+                    dir: "r".into(),
+                    pid: Some(1),
+                    started: None,
+                },
+                2,
+            ),
+            (
+                Error::NothingToPlot {
+                    dir: "r".into(),
+                    failed: 3,
+                    selected: false,
+                },
+                1,
+            ),
+            (Error::io("reading", "r/summary.json", io()), 2),
+            (
+                Error::NotOwned {
+                    path: "r".into(),
+                    refusal: NotOwned::NotAFolder,
+                },
+                2,
+            ),
+            (Error::damaged("r/cases.parquet", "changed"), 2),
+            (
+                Error::refused("r", Refusal::UnfinishedMerge, "unfinished merge"),
+                2,
+            ),
+            (
+                Error::OverMemory {
+                    needed_bytes: 2,
+                    limit_bytes: 1,
+                    message: "too big".into(),
+                },
+                2,
+            ),
+            (
+                Error::TooLong {
+                    estimated_wall_s: 2.0,
+                    bound_wall_s: 1.0,
+                    message: "too long".into(),
+                },
+                2,
+            ),
+            (
+                Error::invalid_argument("--shard", "--shard 4/4: out of range"),
+                2,
+            ),
+            (Error::from(anyhow::anyhow!("parquet: encoding")), 2),
+        ]
+    }
+
+    #[test]
+    fn each_error_variant_has_its_exit_status() {
+        let cases = every_variant();
+        for (e, code) in &cases {
+            assert_eq!(exit_code(e), *code, "{e:?}");
+        }
+        // Every variant once: a variant added to `Error` does not compile
+        // here (inside the crate the match needs no wildcard) until it is
+        // numbered and given its case above.
+        let number = |e: &Error| match e {
+            Error::InvalidFile(_) => 0,
+            Error::FolderInUse { .. } => 1,
+            Error::NothingToPlot { .. } => 2,
+            Error::Io { .. } => 3,
+            Error::NotOwned { .. } => 4,
+            Error::Damaged { .. } => 5,
+            Error::Refused { .. } => 6,
+            Error::OverMemory { .. } => 7,
+            Error::TooLong { .. } => 8,
+            Error::InvalidArgument { .. } => 9,
+            Error::Other(_) => 10,
+        };
+        let numbers: Vec<usize> = cases.iter().map(|(e, _)| number(e)).collect();
+        assert_eq!(numbers, (0..=10).collect::<Vec<_>>(), "every variant, once");
+    }
+
+    #[test]
+    fn the_printed_error_is_the_message_and_its_causes() {
+        let e = Error::io(
+            "reading sweep file",
+            "s.toml",
+            std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory"),
+        );
+        assert_eq!(
+            error_chain(&e),
+            "reading sweep file s.toml: No such file or directory"
+        );
+        let e = Error::from(anyhow::anyhow!("deep").context("assembling"));
+        assert_eq!(error_chain(&e), "assembling: deep");
     }
 
     #[test]

@@ -34,6 +34,9 @@ fn check_parse(text: &str) -> Result<(), TestCaseError> {
         )));
     };
     if let Err(e) = result {
+        let crate::error::Error::InvalidFile(e) = e else {
+            return Err(TestCaseError::fail(format!("not an invalid file: {e}")));
+        };
         prop_assert!(!e.problems.is_empty(), "an error without problems");
         let shown = e.to_string();
         prop_assert!(
@@ -139,7 +142,11 @@ fn apply(text: &str, e: &Edit) -> String {
 fn check_cases_bytes(dir: &Path, bytes: &[u8]) -> Result<(), TestCaseError> {
     let path = dir.join("input.parquet");
     std::fs::write(&path, bytes).map_err(|e| TestCaseError::fail(e.to_string()))?;
-    let read = std::panic::catch_unwind(|| crate::store::results::read_cases(&path).map(|_| ()));
+    let read = std::panic::catch_unwind(|| {
+        crate::store::results::read_cases(&path)
+            .map(|_| ())
+            .map_err(crate::error::Error::from)
+    });
     let diffed = std::panic::catch_unwind(|| {
         crate::analysis::diff::diff(
             &path,
@@ -153,7 +160,7 @@ fn check_cases_bytes(dir: &Path, bytes: &[u8]) -> Result<(), TestCaseError> {
         match r {
             Err(_) => return Err(TestCaseError::fail(format!("{what} panicked"))),
             Ok(Err(e)) => {
-                let msg = format!("{e:#}");
+                let msg = crate::cli::error_chain(&e);
                 prop_assert!(
                     msg.contains("input.parquet"),
                     "{} error names no file: {}",

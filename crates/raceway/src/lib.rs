@@ -52,9 +52,12 @@ macro_rules! say {
 pub mod analysis;
 pub mod calibrate;
 pub mod cli;
+pub mod error;
 #[cfg(test)]
 mod fuzz_tests;
 pub mod run;
 pub mod store;
 pub mod sweep;
 pub mod text;
+
+pub use error::{Error, Result};

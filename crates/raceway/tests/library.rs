@@ -60,3 +60,59 @@ fn invalid_sweeps_are_errors_that_name_the_file() {
         "{e:#}"
     );
 }
+
+#[test]
+fn the_entry_points_fail_with_typed_errors() {
+    use raceway::Error;
+    // An invalid sweep: its problems and places, as data.
+    let Err(Error::InvalidFile(e)) =
+        sweep::Sweep::parse("bad.toml", "name = \"x\"\n[model]\nspeed_rp = 600\n")
+    else {
+        panic!("not an invalid file");
+    };
+    assert_eq!(
+        (e.kind, e.file.as_str()),
+        (sweep::FileKind::Sweep, "bad.toml")
+    );
+    assert_eq!(e.problems.len(), 1);
+    assert_eq!(e.problems[0].at.map(|(line, _)| line), Some(3));
+    // A missing file: the I/O error with its path and what was done.
+    let Err(Error::Io { action, path, .. }) = sweep::load("no/such/sweep.toml".as_ref()) else {
+        panic!("not an I/O error");
+    };
+    assert_eq!(
+        (action.as_str(), path.as_path()),
+        (
+            "reading sweep file",
+            std::path::Path::new("no/such/sweep.toml")
+        )
+    );
+    // A run into a folder another writer holds: the folder and its
+    // holder's pid, through run::run's resume session and claim.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("held");
+    std::fs::create_dir(&out).unwrap();
+    let lock = raceway::store::lock::FolderLock::acquire(&out).unwrap();
+    let s = sweep::Sweep::parse("lib.toml", SWEEP).unwrap();
+    match run::run(&s, &RunOptions::new(&out, SWEEP)) {
+        Err(Error::FolderInUse { dir, pid, .. }) => {
+            assert_eq!((dir, pid), (out.clone(), Some(std::process::id())));
+        }
+        other => panic!("{other:?}"),
+    }
+    drop(lock);
+    // An argument out of range.
+    let Err(Error::InvalidArgument { argument, message }) =
+        run::shard::parse("4/4", None, &|_| None)
+    else {
+        panic!("not an invalid argument");
+    };
+    assert_eq!(argument, "--shard");
+    assert!(message.contains("out of range"), "{message}");
+    // Reading a folder that is not a results folder: a typed refusal or
+    // damage, not a string.
+    assert!(matches!(
+        store::read(dir.path()),
+        Err(Error::Damaged { .. })
+    ));
+}

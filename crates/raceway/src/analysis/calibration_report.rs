@@ -7,7 +7,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Context;
 
 use crate::analysis::report::{STYLE, base64, check_target, esc, run_meta, write_html};
 use crate::store::ownership::{self, CalibrationSet};
@@ -31,13 +31,13 @@ pub fn is_calibration(dir: &Path) -> bool {
 /// calibration stopped while writing) or a file of another calibration
 /// (calibration.png of an earlier run beside new data) is refused, naming
 /// it. A folder of raceway before the set has none to check (None).
-fn verified_run(dir: &Path, json: &serde_json::Value) -> Result<Option<String>> {
+fn verified_run(dir: &Path, json: &serde_json::Value) -> crate::error::Result<Option<String>> {
     let Some(set) = CalibrationSet::read(dir)? else {
         return Ok(None);
     };
     set.verify(dir)?;
     if json["run_id"].as_str() != Some(set.run_id.as_str()) {
-        anyhow::bail!(
+        let message = format!(
             "{} is not of the calibration its {} records (run {}, the file says {}): run \
              `raceway calibrate {} --out {}` again",
             dir.join("calibration.json").display(),
@@ -47,12 +47,16 @@ fn verified_run(dir: &Path, json: &serde_json::Value) -> Result<Option<String>> 
             set.file,
             dir.display()
         );
+        return Err(crate::error::Error::damaged(
+            dir.join("calibration.json"),
+            message,
+        ));
     }
     Ok(Some(set.run_id))
 }
 
 /// The report's HTML.
-pub fn html(dir: &Path) -> Result<String> {
+pub fn html(dir: &Path) -> crate::error::Result<String> {
     if let Some(set) = CalibrationSet::read(dir)?
         && set.state != "complete"
     {
@@ -182,7 +186,7 @@ pub fn html(dir: &Path) -> Result<String> {
 }
 
 /// Writes the calibration report of `dir` to `out` (atomically).
-pub fn write(dir: &Path, out: &Path) -> Result<()> {
+pub fn write(dir: &Path, out: &Path) -> crate::error::Result<()> {
     check_target(dir, out)?;
-    write_html(&html(dir)?, out)
+    Ok(write_html(&html(dir)?, out)?)
 }

@@ -15,12 +15,19 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, bail};
 use raceway_core::FEATURE_COLUMNS;
 use serde_json::json;
 
+use crate::error::{Error, Result};
 use crate::store::results::{self, Col};
 use crate::sweep::keys::KEYS;
+
+/// `return Err(`[`Error::InvalidArgument`]`)` of the option `arg`, the message `format!`ted.
+macro_rules! invalid {
+    ($arg:expr; $($fmt:tt)*) => {
+        return Err(Error::invalid_argument($arg, format!($($fmt)*)))
+    };
+}
 
 /// Default relative tolerance.
 pub const DEFAULT_RTOL: f64 = 1e-9;
@@ -52,28 +59,28 @@ impl Tolerances {
     pub fn new(rtol: f64, atol: f64, columns: &[String]) -> Result<Tolerances> {
         for (what, x) in [("--rtol", rtol), ("--atol", atol)] {
             if !(x >= 0.0 && x.is_finite()) {
-                bail!("{what} must be a finite number >= 0, got {x}");
+                invalid!(what; "{what} must be a finite number >= 0, got {x}");
             }
         }
         let known = compared_columns();
         let mut per_column = BTreeMap::new();
         for c in columns {
             let Some((name, tol)) = c.split_once('=') else {
-                bail!("--column {c}: expected COL=RTOL, e.g. kurtosis=1e-6");
+                invalid!("--column"; "--column {c}: expected COL=RTOL, e.g. kurtosis=1e-6");
             };
             if !known.contains(&name) {
                 let hint = crate::text::closest(name, known.iter().copied())
                     .map(|s| format!("; did you mean `{s}`?"))
                     .unwrap_or_default();
-                bail!("--column {c}: `{name}` is not a compared column{hint}");
+                invalid!("--column"; "--column {c}: `{name}` is not a compared column{hint}");
             }
-            let tol: f64 = tol
+            let Some(tol) = tol
                 .parse()
                 .ok()
                 .filter(|x: &f64| *x >= 0.0 && x.is_finite())
-                .ok_or_else(|| {
-                    anyhow::anyhow!("--column {c}: the tolerance must be a number >= 0")
-                })?;
+            else {
+                invalid!("--column"; "--column {c}: the tolerance must be a number >= 0");
+            };
             per_column.insert(name.to_string(), tol);
         }
         Ok(Tolerances {
@@ -101,12 +108,13 @@ pub fn ignored_keys(names: &[String]) -> Result<Vec<usize>> {
                     .map(|s| format!("; did you mean `{s}`?"))
                     .unwrap_or_default()
             };
-            bail!(
+            invalid!(
+                "--ignore";
                 "--ignore {name}: `{name}` is not a parameter (a sweep key such as step_s or speed_rpm){hint}"
             );
         };
         if out.contains(&k) {
-            bail!("--ignore {name}: given twice");
+            invalid!("--ignore"; "--ignore {name}: given twice");
         }
         out.push(k);
     }
@@ -266,13 +274,16 @@ fn side(path: &Path) -> Result<Side> {
     };
     Ok(Side {
         rows: batch.num_rows(),
-        params: KEYS.iter().map(|k| get(k.name)).collect::<Result<_>>()?,
+        params: KEYS
+            .iter()
+            .map(|k| get(k.name))
+            .collect::<anyhow::Result<_>>()?,
         status: get("status")?,
         error: get("error")?,
         values: compared_columns()
             .iter()
             .map(|c| get(c))
-            .collect::<Result<_>>()?,
+            .collect::<anyhow::Result<_>>()?,
         path,
     })
 }

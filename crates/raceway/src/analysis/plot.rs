@@ -3,13 +3,14 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 
 use crate::analysis::figures::{
     DEFAULT_FEATURES, SweepLayout, bifurcation_figure, envelope_figure, spectrum_figure,
     sweep_figure, waveform_figure,
 };
 use crate::analysis::render::{FIGURE_SIZE, Figure, Format, render_png, render_svg};
+use crate::error::Error;
 use crate::store::folder::{Results, read_sections, read_spectra, read_waveforms};
 use crate::store::manifest::Manifest;
 use crate::store::ownership::{self, PlotsRecord};
@@ -36,33 +37,6 @@ pub struct PlotOptions {
     /// Output folder (default DIR/plots).
     pub out: Option<PathBuf>,
 }
-
-/// `raceway plot` of a folder (or a selection) where no case finished ok:
-/// every chart would be blank, so nothing is drawn (the command exits 1).
-#[derive(Debug)]
-pub struct NothingToPlot {
-    /// The results folder.
-    pub dir: PathBuf,
-    /// Cases (selected) that failed: all of them.
-    pub failed: usize,
-    /// Whether `--case` or `--where` chose the cases.
-    pub selected: bool,
-}
-
-impl std::fmt::Display for NothingToPlot {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "no {}case in {} finished ok ({} failed): nothing to plot; see the failures in {}",
-            if self.selected { "selected " } else { "" },
-            self.dir.display(),
-            self.failed,
-            self.dir.join("summary.json").display()
-        )
-    }
-}
-
-impl std::error::Error for NothingToPlot {}
 
 /// The folder figures go to, with the record of what raceway wrote there.
 struct Target {
@@ -97,7 +71,7 @@ fn save(
 /// the sweep text of its manifest): the folder is damaged or incomplete,
 /// and its figures would be silently missing. A table the sweep did not
 /// ask for is no error (the notes say `spectra = false`).
-pub(crate) fn check_long_tables(dir: &Path) -> Result<()> {
+pub(crate) fn check_long_tables(dir: &Path) -> crate::error::Result<()> {
     use crate::store::output::LongTable;
     let Some(m) = crate::store::manifest::Manifest::read(dir)? else {
         return Ok(());
@@ -107,19 +81,22 @@ pub(crate) fn check_long_tables(dir: &Path) -> Result<()> {
     };
     for t in LongTable::ALL {
         if t.enabled(&sweep) && !dir.join(t.file()).exists() {
-            bail!(
-                "{} has no {}, but its sweep ({}) has `{} = true` in [output]: the results \
+            return Err(Error::damaged(
+                dir.join(t.file()),
+                format!(
+                    "{} has no {}, but its sweep ({}) has `{} = true` in [output]: the results \
                  folder is damaged or incomplete (the file was deleted, or not copied with the \
                  others). To fix it, restore {} from a copy of the folder, or run the sweep \
                  again: `raceway run {} --out {} --force`",
-                dir.display(),
-                t.file(),
-                m.sweep_file,
-                t.name(),
-                t.file(),
-                m.sweep_file,
-                dir.display()
-            );
+                    dir.display(),
+                    t.file(),
+                    m.sweep_file,
+                    t.name(),
+                    t.file(),
+                    m.sweep_file,
+                    dir.display()
+                ),
+            ));
         }
     }
     Ok(())
@@ -127,19 +104,18 @@ pub(crate) fn check_long_tables(dir: &Path) -> Result<()> {
 
 /// Writes the figures; returns the files written and notes on what was not
 /// drawn (e.g. no spectra in the results).
-pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
+pub fn plot(opts: &PlotOptions) -> crate::error::Result<(Vec<PathBuf>, Vec<String>)> {
     let results = Results::read(&opts.dir)?;
     check_long_tables(&opts.dir)?;
     let out = opts.out.clone().unwrap_or_else(|| opts.dir.join("plots"));
     let selected = opts.case.is_some() || opts.filter.is_some();
     let rows = results.select(opts.case, opts.filter.as_deref())?;
     if !rows.is_empty() && rows.iter().all(|&row| !results.ok(row)) {
-        return Err(NothingToPlot {
+        return Err(Error::NothingToPlot {
             dir: opts.dir.clone(),
             failed: rows.len(),
             selected,
-        }
-        .into());
+        });
     }
     // New, empty, or raceway's figures folder (its plots.json, or the
     // plots/ of a results folder); a folder of another run's figures has
@@ -165,10 +141,15 @@ pub fn plot(opts: &PlotOptions) -> Result<(Vec<PathBuf>, Vec<String>)> {
     let spectra = read_spectra(&opts.dir)?;
     let waveforms = read_waveforms(&opts.dir)?;
     match &spectra {
-        None if selected => bail!(
-            "{} has no spectra.parquet: run the sweep with `spectra = true` in [output]",
-            opts.dir.display()
-        ),
+        None if selected => {
+            return Err(Error::damaged(
+                opts.dir.join("spectra.parquet"),
+                format!(
+                    "{} has no spectra.parquet: run the sweep with `spectra = true` in [output]",
+                    opts.dir.display()
+                ),
+            ));
+        }
         None => notes.push(
             "no spectra.parquet (the sweep has `spectra = false` in [output]): no case spectra"
                 .into(),

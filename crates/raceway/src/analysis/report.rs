@@ -13,6 +13,8 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
+use crate::error::NotOwned;
+
 use crate::analysis::figures;
 use crate::analysis::render::{self, FIGURE_SIZE};
 use crate::store::folder::{self, Results};
@@ -286,7 +288,7 @@ if (sortBy) {
 "#;
 
 /// The report's HTML.
-pub fn html(dir: &Path) -> Result<String> {
+pub fn html(dir: &Path) -> crate::error::Result<String> {
     let results = Results::read(dir)?;
     crate::analysis::plot::check_long_tables(dir)?;
     let spectra = folder::read_spectra(dir)?;
@@ -548,9 +550,9 @@ pub fn html(dir: &Path) -> Result<String> {
 
 /// Writes the report of `dir` to `out` (atomically); `out` must not be a
 /// file raceway did not write ([`check_target`]).
-pub fn write(dir: &Path, out: &Path) -> Result<()> {
+pub fn write(dir: &Path, out: &Path) -> crate::error::Result<()> {
     check_target(dir, out)?;
-    write_html(&html(dir)?, out)
+    Ok(write_html(&html(dir)?, out)?)
 }
 
 /// The report's marker, first in its `<head>`: raceway wrote the file, of
@@ -568,24 +570,22 @@ pub(crate) fn run_meta(run_id: Option<&str>) -> String {
 /// or a file raceway did not write (one without the report's marker; in
 /// the default place, `DIR/report.html`, a report of raceway before the
 /// marker is known by its title).
-pub fn check_target(dir: &Path, out: &Path) -> Result<()> {
+pub fn check_target(dir: &Path, out: &Path) -> crate::error::Result<()> {
     let Ok(meta) = std::fs::metadata(out) else {
         return Ok(());
     };
+    let refuse = |refusal| crate::error::Error::NotOwned {
+        path: out.to_path_buf(),
+        refusal,
+    };
     if meta.is_dir() {
-        anyhow::bail!(
-            "{} is a folder: --out takes the report's file name, e.g. {} (nothing was changed)",
-            out.display(),
-            out.join(ownership::REPORT_FILE).display()
-        );
+        return Err(refuse(NotOwned::NotAFile {
+            example: out.join(ownership::REPORT_FILE),
+        }));
     }
     let default_place = out == dir.join(ownership::REPORT_FILE);
     if !ownership::is_raceway_report(out, default_place) {
-        anyhow::bail!(
-            "{} exists and is not a report raceway wrote: raceway does not overwrite a file it \
-             did not write; give another --out or move that file (nothing was changed)",
-            out.display()
-        );
+        return Err(refuse(NotOwned::NotRacewaysReport));
     }
     Ok(())
 }

@@ -31,7 +31,7 @@ use crate::sweep::keys::{self, KEYS, Kind, Section, Value};
 use crate::sweep::parse::{Problems, from_toml};
 use crate::sweep::sample::Scale;
 use crate::sweep::wire::{FileKind, LineIndex, WireTable, scalar};
-use crate::sweep::{Origin, Problem, Sweep};
+use crate::sweep::{FileError, Origin, Problem, Sweep};
 use crate::text::closest;
 
 /// Keys of `[fit]` that are not free parameters.
@@ -40,23 +40,6 @@ pub const FIT_SETTINGS: &[&str] = &["seed", "starts", "refine", "budget"];
 pub const GAIN_KEY: &str = "sensor_gain";
 /// Most evaluations one calibration may ask for.
 pub const MAX_BUDGET: usize = 100_000;
-
-/// Everything wrong with a calibration file.
-#[derive(Clone, Debug, PartialEq)]
-pub struct CalibrationError {
-    /// The file, as named to the user.
-    pub file: String,
-    /// The problems, in file order where possible.
-    pub problems: Vec<Problem>,
-}
-
-impl std::fmt::Display for CalibrationError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        crate::sweep::write_problems(f, "calibration", &self.file, &self.problems)
-    }
-}
-
-impl std::error::Error for CalibrationError {}
 
 /// The file as written (boundary type).
 #[derive(Debug, Deserialize)]
@@ -75,8 +58,9 @@ struct WireCalibration {
 pub struct FreeParam {
     /// Index into [`KEYS`].
     pub key: usize,
-    /// Bounds, file units.
+    /// Lower bound, file units.
     pub min: f64,
+    /// Upper bound, file units.
     pub max: f64,
     /// How a unit coordinate maps to the range.
     pub scale: Scale,
@@ -169,9 +153,10 @@ fn number(v: &toml::Value) -> Option<f64> {
 
 impl Calibration {
     /// Parses and validates the calibration file `text`, named `file`.
-    pub fn parse(file: &str, text: &str) -> Result<Calibration, CalibrationError> {
+    pub fn parse(file: &str, text: &str) -> Result<Calibration, FileError> {
         let lines = LineIndex::new(text);
-        let fail = |problems: Vec<Problem>| CalibrationError {
+        let fail = |problems: Vec<Problem>| FileError {
+            kind: FileKind::Calibration,
             file: file.to_string(),
             problems,
         };

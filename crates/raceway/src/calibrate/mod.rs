@@ -28,7 +28,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Context;
 use raceway_core::CaseParams;
 use raceway_core::simulate::Workspace;
 use rayon::prelude::*;
@@ -241,7 +241,7 @@ pub fn calibrate(
     cal: &Calibration,
     opts: &CalibrateOptions,
     stop: &AtomicBool,
-) -> Result<CalibrationOutcome> {
+) -> crate::error::Result<CalibrationOutcome> {
     let start_time = Instant::now();
     let d = cal.params.len();
     let pool = rayon::ThreadPoolBuilder::new()
@@ -399,9 +399,9 @@ fn progress_bar(total: usize) -> indicatif::ProgressBar {
 
 /// Reads and validates the calibration file at `path`, returning it and
 /// its text.
-pub fn load(path: &Path) -> Result<(Calibration, String)> {
+pub fn load(path: &Path) -> crate::error::Result<(Calibration, String)> {
     let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading calibration file {}", path.display()))?;
+        .map_err(|e| crate::error::Error::io("reading calibration file", path, e))?;
     let cal = Calibration::parse(&path.display().to_string(), &text)?;
     Ok((cal, text))
 }

@@ -358,7 +358,7 @@ pub fn write(
     cal: &Calibration,
     outcome: &CalibrationOutcome,
     file_text: &str,
-) -> Result<Vec<PathBuf>> {
+) -> crate::error::Result<Vec<PathBuf>> {
     let dir = claim.dir();
     let mut set = CalibrationSet {
         state: "running".into(),

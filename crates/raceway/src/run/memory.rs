@@ -12,8 +12,7 @@
 //!
 //! [`Workspace`]: raceway_core::Workspace
 
-use anyhow::{Result, bail};
-
+use crate::error::{Error, Result};
 use crate::run::schedule::reorder_window;
 use crate::sweep::Sweep;
 use crate::text::{count, fmt_bytes};
@@ -104,7 +103,12 @@ fn cgroup_limit_bytes() -> Option<u64> {
 
 /// Parses a size: bytes, or a number with K, M, G or T (powers of 1024;
 /// "KiB", "MB", "g" alike), e.g. "512M", "1.5G", "2GiB".
-pub fn parse_size(text: &str) -> Result<u64, String> {
+pub fn parse_size(text: &str) -> Result<u64> {
+    parse_size_message(text).map_err(|message| Error::invalid_argument("--max-memory", message))
+}
+
+/// [`parse_size`], the error as its message.
+fn parse_size_message(text: &str) -> Result<u64, String> {
     let t = text.trim();
     let split = t
         .find(|c: char| !(c.is_ascii_digit() || c == '.'))
@@ -184,7 +188,7 @@ pub fn check(sweep: &Sweep, est: &MemoryEstimate, limit_bytes: u64, given: bool)
         "raise the limit (e.g. --max-memory {}G)",
         est.peak_bytes.div_ceil(1 << 30)
     ));
-    bail!(
+    let message = format!(
         "sweep {}: this run would need about {} of memory ({} for the program, its writers and the case lists, + {} × {} \
          for the largest case's record, + {} in flight × {}), more than {limit_note}; nothing was run. \
          To fit it: {}",
@@ -200,7 +204,12 @@ pub fn check(sweep: &Sweep, est: &MemoryEstimate, limit_bytes: u64, given: bool)
         ),
         fmt_bytes(est.result_bytes),
         hints.join(", or ")
-    )
+    );
+    Err(Error::OverMemory {
+        needed_bytes: est.peak_bytes,
+        limit_bytes,
+        message,
+    })
 }
 
 #[cfg(test)]
@@ -209,6 +218,7 @@ mod tests {
 
     #[test]
     fn sizes_parse_in_powers_of_1024() {
+        let parse_size = |t| parse_size(t).map_err(|e| e.to_string());
         assert_eq!(parse_size("512M"), Ok(512 << 20));
         assert_eq!(parse_size("2GiB"), Ok(2 << 30));
         assert_eq!(parse_size("1.5g"), Ok(3 << 29));
@@ -223,6 +233,10 @@ mod tests {
                 .contains("too large")
         );
         assert!(parse_size("1.5").unwrap_err().contains("whole"));
+        assert!(matches!(
+            super::parse_size("3X"),
+            Err(Error::InvalidArgument { argument, .. }) if argument == "--max-memory"
+        ));
     }
 
     #[test]
@@ -239,9 +253,13 @@ mod tests {
             one.workspace_bytes
                 + one.result_bytes * (two.results_in_flight - one.results_in_flight)
         );
-        let err = check(&sweep, &two, two.peak_bytes - 1, true)
-            .unwrap_err()
-            .to_string();
+        let err = check(&sweep, &two, two.peak_bytes - 1, true).unwrap_err();
+        assert!(
+            matches!(err, Error::OverMemory { needed_bytes, limit_bytes, .. }
+                if needed_bytes == two.peak_bytes && limit_bytes == two.peak_bytes - 1),
+            "{err}"
+        );
+        let err = err.to_string();
         assert!(err.contains("--max-memory"), "{err}");
         assert!(check(&sweep, &two, two.peak_bytes, true).is_ok());
     }

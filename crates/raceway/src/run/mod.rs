@@ -145,7 +145,7 @@ pub(crate) fn signals() -> Result<(Arc<AtomicBool>, Arc<AtomicUsize>)> {
 /// Runs the cases of `sweep` that its results folder does not hold yet
 /// (every case, or one shard's), committing them in parts, and assembles the
 /// results folder when all are done.
-pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
+pub fn run(sweep: &Sweep, opts: &RunOptions) -> crate::error::Result<RunReport> {
     let dir = &opts.out_dir;
     let all: Vec<usize> = match opts.shard {
         Some(s) => crate::sweep::shard::ids(sweep, s),
@@ -165,7 +165,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     )?;
     let session = Session::open(sweep, &opts.sweep_text, dir, opts.shard, all, opts.mode)?;
     if session.finished {
-        return finished_report(dir, session.all.len());
+        return Ok(finished_report(dir, session.all.len())?);
     }
     let started_at = SystemTime::now();
     let start = Instant::now();

@@ -2,14 +2,35 @@
 //! the command line or from Slurm array / Kubernetes Indexed Job variables.
 //! The split itself is the sweep's ([`crate::sweep::shard`]).
 
-use anyhow::{Context, Result, bail};
-
+use crate::error::{Error, Result};
 use crate::sweep::shard::Shard;
 
-fn number(what: &str, text: &str) -> Result<usize> {
+/// The option every error of this module is about.
+const ARGUMENT: &str = "--shard";
+
+/// `return Err(`[`Error::InvalidArgument`]`)` of `--shard`, with a `format!` message.
+macro_rules! invalid {
+    ($($arg:tt)*) => {
+        return Err(Error::invalid_argument(ARGUMENT, format!($($arg)*)))
+    };
+}
+
+/// The whole number `text` of `what`: "--shard K = \"x\" is not a whole
+/// number >= 0: invalid digit found in string" when it is not one.
+fn number(what: &str, text: &str) -> Result<usize, String> {
     text.trim()
         .parse()
-        .with_context(|| format!("{what} = {text:?} is not a whole number >= 0"))
+        .map_err(|e| format!("{what} = {text:?} is not a whole number >= 0: {e}"))
+}
+
+/// [`number`] of a `--shard K/N` part.
+fn part(what: &str, text: &str) -> Result<usize> {
+    number(what, text).map_err(|e| Error::invalid_argument(ARGUMENT, e))
+}
+
+/// [`number`] of a scheduler variable, for `--shard auto`.
+fn variable(name: &str, text: &str) -> Result<usize> {
+    number(name, text).map_err(|e| Error::invalid_argument(ARGUMENT, format!("--shard auto: {e}")))
 }
 
 /// Parses `--shard` (`K/N` or `auto`) with `--shards N`; `env` reads the
@@ -23,24 +44,24 @@ pub fn parse(
         from_env(shards, env)?
     } else {
         let Some((k, n)) = spec.split_once('/') else {
-            bail!("--shard {spec}: expected K/N (e.g. 0/4, counting from 0) or auto");
+            invalid!("--shard {spec}: expected K/N (e.g. 0/4, counting from 0) or auto");
         };
         let shard = Shard {
-            index: number("--shard K", k)?,
-            count: number("--shard N", n)?,
+            index: part("--shard K", k)?,
+            count: part("--shard N", n)?,
         };
         if let Some(s) = shards
             && s != shard.count
         {
-            bail!("--shard {spec} and --shards {s} disagree on the number of shards");
+            invalid!("--shard {spec} and --shards {s} disagree on the number of shards");
         }
         shard
     };
     if shard.count == 0 {
-        bail!("--shard: the number of shards must be at least 1");
+        invalid!("--shard: the number of shards must be at least 1");
     }
     if shard.index >= shard.count {
-        bail!(
+        invalid!(
             "--shard: shard index {} is out of range for {} shards (indexes count from 0 to {})",
             shard.index,
             shard.count,
@@ -54,27 +75,26 @@ fn from_env(shards: Option<usize>, env: &dyn Fn(&str) -> Option<String>) -> Resu
     let slurm = env("SLURM_ARRAY_TASK_ID");
     let k8s = env("JOB_COMPLETION_INDEX");
     match (slurm, k8s) {
-        (Some(_), Some(_)) => bail!(
+        (Some(_), Some(_)) => invalid!(
             "--shard auto: both SLURM_ARRAY_TASK_ID (Slurm) and JOB_COMPLETION_INDEX (Kubernetes) are set; \
              give the shard explicitly with --shard K/N"
         ),
         (Some(id), None) => {
             let need = |name: &str| -> Result<usize> {
-                let v = env(name).with_context(|| {
-                    format!(
+                let Some(v) = env(name) else {
+                    invalid!(
                         "--shard auto: SLURM_ARRAY_TASK_ID is set but {name} is not \
                          (is this a job array? submit with sbatch --array=0-N)"
-                    )
-                })?;
-                number(name, &v).map_err(|e| anyhow::anyhow!("--shard auto: {e}"))
+                    );
+                };
+                variable(name, &v)
             };
-            let id = number("SLURM_ARRAY_TASK_ID", &id)
-                .map_err(|e| anyhow::anyhow!("--shard auto: {e}"))?;
+            let id = variable("SLURM_ARRAY_TASK_ID", &id)?;
             let min = need("SLURM_ARRAY_TASK_MIN")?;
             let step = need("SLURM_ARRAY_TASK_STEP")?;
             let count = need("SLURM_ARRAY_TASK_COUNT")?;
             if step == 0 || id < min || (id - min) % step != 0 {
-                bail!(
+                invalid!(
                     "--shard auto: inconsistent Slurm array variables: SLURM_ARRAY_TASK_ID={id} is not \
                      SLURM_ARRAY_TASK_MIN={min} plus a multiple of SLURM_ARRAY_TASK_STEP={step} \
                      (raceway needs a regular array such as --array=0-15 or 1-31:2)"
@@ -82,16 +102,15 @@ fn from_env(shards: Option<usize>, env: &dyn Fn(&str) -> Option<String>) -> Resu
             }
             let index = (id - min) / step;
             if index >= count {
-                bail!(
+                invalid!(
                     "--shard auto: inconsistent Slurm array variables: task {id} is number {index} from \
                      SLURM_ARRAY_TASK_MIN={min} in steps of {step}, but SLURM_ARRAY_TASK_COUNT={count}"
                 );
             }
             if let Some(max) = env("SLURM_ARRAY_TASK_MAX") {
-                let max = number("SLURM_ARRAY_TASK_MAX", &max)
-                    .map_err(|e| anyhow::anyhow!("--shard auto: {e}"))?;
+                let max = variable("SLURM_ARRAY_TASK_MAX", &max)?;
                 if max < min || (max - min) / step + 1 != count {
-                    bail!(
+                    invalid!(
                         "--shard auto: inconsistent Slurm array variables: MIN={min}, MAX={max}, \
                          STEP={step} make {} tasks but SLURM_ARRAY_TASK_COUNT={count} \
                          (raceway needs a regular array without gaps)",
@@ -102,20 +121,23 @@ fn from_env(shards: Option<usize>, env: &dyn Fn(&str) -> Option<String>) -> Resu
             if let Some(s) = shards
                 && s != count
             {
-                bail!("--shard auto: --shards {s} disagrees with SLURM_ARRAY_TASK_COUNT={count}");
+                invalid!(
+                    "--shard auto: --shards {s} disagrees with SLURM_ARRAY_TASK_COUNT={count}"
+                );
             }
             Ok(Shard { index, count })
         }
         (None, Some(index)) => {
-            let index = number("JOB_COMPLETION_INDEX", &index)
-                .map_err(|e| anyhow::anyhow!("--shard auto: {e}"))?;
-            let count = shards.context(
-                "--shard auto: JOB_COMPLETION_INDEX is set (a Kubernetes Indexed Job) but the number of \
-                 shards is not: pass --shards N (the Job's spec.completions)",
-            )?;
+            let index = variable("JOB_COMPLETION_INDEX", &index)?;
+            let Some(count) = shards else {
+                invalid!(
+                    "--shard auto: JOB_COMPLETION_INDEX is set (a Kubernetes Indexed Job) but the number of \
+                     shards is not: pass --shards N (the Job's spec.completions)"
+                );
+            };
             Ok(Shard { index, count })
         }
-        (None, None) => bail!(
+        (None, None) => invalid!(
             "--shard auto: no scheduler variables found: expected SLURM_ARRAY_TASK_ID, \
              SLURM_ARRAY_TASK_MIN, SLURM_ARRAY_TASK_STEP and SLURM_ARRAY_TASK_COUNT (a Slurm job array) \
              or JOB_COMPLETION_INDEX with --shards N (a Kubernetes Indexed Job)"

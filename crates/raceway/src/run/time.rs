@@ -19,8 +19,7 @@
 //! it. It counts wall time, not CPU time, so that a big machine (or a
 //! shard) is not refused what it would finish in hours.
 
-use anyhow::{Result, bail};
-
+use crate::error::{Error, Result};
 use crate::sweep::Sweep;
 use crate::text::count;
 pub use crate::text::fmt_duration;
@@ -90,7 +89,7 @@ pub fn check(sweep: &Sweep, est: &TimeEstimate, allow_long: bool) -> Result<()> 
     if allow_long || !est.too_long() {
         return Ok(());
     }
-    bail!(
+    let message = format!(
         "sweep {}: this run would take {}, more than the bound of {} of wall time; nothing was \
          run. The time is the simulated time (settle_s + record_s) over the step, times the \
          cases: check `settle_s`, `record_s` and `step_s` for a slip (e.g. settle_s = 1e9), or \
@@ -98,7 +97,12 @@ pub fn check(sweep: &Sweep, est: &TimeEstimate, allow_long: bool) -> Result<()> 
         sweep.name,
         est.describe(),
         fmt_duration(MAX_WALL_S)
-    )
+    );
+    Err(Error::TooLong {
+        estimated_wall_s: est.wall_s,
+        bound_wall_s: MAX_WALL_S,
+        message,
+    })
 }
 
 #[cfg(test)]
@@ -125,7 +129,13 @@ mod tests {
         let est = estimate(&sweep, 1, 2);
         assert_eq!(est.threads, 1, "one case runs on one thread");
         assert!(est.too_long(), "{est:?}");
-        let e = check(&sweep, &est, false).unwrap_err().to_string();
+        let e = check(&sweep, &est, false).unwrap_err();
+        assert!(
+            matches!(e, Error::TooLong { estimated_wall_s, bound_wall_s, .. }
+                if estimated_wall_s == est.wall_s && bound_wall_s == MAX_WALL_S),
+            "{e}"
+        );
+        let e = e.to_string();
         for word in [
             "years",
             "7.0 days",

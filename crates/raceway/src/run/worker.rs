@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use raceway_core::Workspace;
 
-use crate::store::output::{self, Outcome};
+use crate::store::output::{self, CaseFailure, Outcome};
 use crate::sweep::Sweep;
 use crate::text::panic_message;
 
@@ -38,7 +38,7 @@ pub(super) fn run_batch(
                 outcomes[slot] = Some(Outcome {
                     id,
                     wall_s: start.elapsed().as_secs_f64(),
-                    result: Err(problem.to_string()),
+                    result: Err(CaseFailure::Invalid(problem)),
                 })
             }
             Ok(case) => match groups.iter_mut().find(|(c, _)| *c == case.config) {
@@ -53,7 +53,7 @@ pub(super) fn run_batch(
         let results = catch_unwind(AssertUnwindSafe(|| ws.simulate_batch(&params, &config)));
         let share_s = start.elapsed().as_secs_f64() / group.len() as f64;
         // None: stopped.
-        let results: Vec<Option<Result<raceway_core::CaseResult, String>>> = match results {
+        let results: Vec<Option<Result<raceway_core::CaseResult, CaseFailure>>> = match results {
             Ok(results) => results
                 .into_iter()
                 .map(|result| match result {
@@ -66,7 +66,7 @@ pub(super) fn run_batch(
                                 }
                                 r
                             })
-                            .map_err(|e| e.to_string()),
+                            .map_err(CaseFailure::Case),
                     ),
                 })
                 .collect(),
@@ -76,7 +76,7 @@ pub(super) fn run_batch(
                 let what = panic_message(&*panic).unwrap_or_else(|| "unknown panic".into());
                 group
                     .iter()
-                    .map(|_| Some(Err(format!("internal error: the solver panicked: {what}"))))
+                    .map(|_| Some(Err(CaseFailure::Panicked(what.clone()))))
                     .collect()
             }
         };

@@ -5,10 +5,11 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, anyhow};
 use arrow::array::{Array, AsArray, RecordBatch};
 use arrow::datatypes::{DataType, Float64Type, Int64Type};
 
+use crate::error::{Error, Result};
 use crate::store::integrity;
 use crate::store::output::LongTable;
 use crate::store::results;
@@ -44,6 +45,13 @@ pub struct Results {
     pub log_sampled: Vec<String>,
 }
 
+/// `return Err(`[`Error::InvalidArgument`]`)` of `--where`, the message `format!`ted.
+macro_rules! where_invalid {
+    ($($arg:tt)*) => {
+        return Err(Error::invalid_argument("--where", format!($($arg)*)))
+    };
+}
+
 fn num_column(batch: &RecordBatch, name: &str) -> Option<Vec<Option<f64>>> {
     let a = batch.column_by_name(name)?;
     match a.data_type() {
@@ -66,10 +74,13 @@ impl Results {
         integrity::check_folder(dir)?;
         let cases = dir.join("cases.parquet");
         if !cases.exists() {
-            bail!(
-                "{} has no cases.parquet: is it a results folder of `raceway run`?",
-                dir.display()
-            );
+            return Err(Error::damaged(
+                &cases,
+                format!(
+                    "{} has no cases.parquet: is it a results folder of `raceway run`?",
+                    dir.display()
+                ),
+            ));
         }
         let batch = results::read_cases(&cases)?.file.batch;
         let summary = match std::fs::read_to_string(dir.join("summary.json")) {
@@ -104,7 +115,7 @@ impl Results {
         }
         let ids: Vec<usize> = match columns.get("case_id") {
             Some(Column::Num(v)) => v.iter().map(|x| x.unwrap_or(0.0) as usize).collect(),
-            _ => bail!("cases.parquet has no case_id column"),
+            _ => return Err(anyhow!("cases.parquet has no case_id column").into()),
         };
         // The sweep's own order of its varying keys (axes, then sampled),
         // then any other key column that varies (e.g. merged results).
@@ -220,29 +231,36 @@ impl Results {
         }
     }
 
-    /// Rows matching `--case` / `--where`; all rows when neither is given.
+    /// Rows matching `--case` / `--where`; all rows when neither is given
+    /// (a case or a condition that matches nothing:
+    /// [`Error::InvalidArgument`]).
     pub fn select(&self, case: Option<usize>, filter: Option<&str>) -> Result<Vec<usize>> {
         let mut rows: Vec<usize> = (0..self.len()).collect();
         if let Some(id) = case {
             match self.row_of(id) {
                 Some(r) => rows = vec![r],
-                None => bail!(
-                    "no case {id} in {} (case_id 0..{})",
-                    self.dir.display(),
-                    self.len()
-                ),
+                None => {
+                    return Err(Error::invalid_argument(
+                        "--case",
+                        format!(
+                            "no case {id} in {} (case_id 0..{})",
+                            self.dir.display(),
+                            self.len()
+                        ),
+                    ));
+                }
             }
         }
         if let Some(filter) = filter {
             for cond in filter.split(',').map(str::trim).filter(|c| !c.is_empty()) {
                 let Some((k, v)) = cond.split_once('=') else {
-                    bail!(
+                    where_invalid!(
                         "--where: `{cond}` is not KEY=VALUE (e.g. speed_rpm=1200,defect_amplitude_um=10)"
                     );
                 };
                 let (k, v) = (k.trim(), v.trim().trim_matches('"'));
                 let Some(col) = self.columns.get(k) else {
-                    bail!(
+                    where_invalid!(
                         "--where: no column `{k}` in cases.parquet{}; the varying keys are: {}",
                         crate::text::closest(k, self.columns.keys().map(String::as_str))
                             .map(|c| format!(" (did you mean `{c}`?)"))
@@ -259,7 +277,7 @@ impl Results {
                 });
             }
             if rows.is_empty() {
-                bail!(
+                where_invalid!(
                     "--where {filter}: no case matches; values of the varying keys: {}",
                     self.varying
                         .iter()
@@ -319,22 +337,25 @@ fn read_long(dir: &Path, table: LongTable, cols: &[&str]) -> Result<HashMap<usiz
         .map(|&id| id as i64)
         .find(|id| !folder_ids.contains(id))
     {
-        bail!(
-            "{}: holds {} rows of case {foreign}, which {} does not have: it is not this \
+        return Err(Error::damaged(
+            path,
+            format!(
+                "{}: holds {} rows of case {foreign}, which {} does not have: it is not this \
              folder's {} file; put back the one its run wrote, or run the sweep again into this \
              folder with --force",
-            path.display(),
-            table.name(),
-            cases_path.display(),
-            table.name()
-        );
+                path.display(),
+                table.name(),
+                cases_path.display(),
+                table.name()
+            ),
+        ));
     }
     let data: Vec<Vec<Option<f64>>> = cols
         .iter()
         .map(|c| {
             num_column(&batch, c).with_context(|| format!("{}: no column {c}", path.display()))
         })
-        .collect::<Result<_>>()?;
+        .collect::<anyhow::Result<_>>()?;
     let mut out: HashMap<usize, Vec<Vec<f64>>> = HashMap::new();
     for (r, id) in ids.iter().enumerate() {
         let entry = out

@@ -31,7 +31,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::SystemTime;
 
-use anyhow::{Result, bail};
+use anyhow::Result;
+
+/// `return Err(`[`crate::error::Error::Damaged`]`)` of the file `path`, the message `format!`ted.
+macro_rules! damaged {
+    ($path:expr; $($arg:tt)*) => {
+        return Err(crate::error::Error::damaged($path, format!($($arg)*)))
+    };
+}
 
 pub use crate::store::manifest::FileRecord;
 use crate::store::manifest::{FINAL_FILES, Manifest};
@@ -118,7 +125,7 @@ pub fn record_final_files(dir: &Path) -> Result<BTreeMap<String, FileRecord>> {
 /// manifest is read as it is; an unfinished one (a run or a merge) is
 /// refused with the fix ([`Manifest::require_complete`]); a finished one
 /// has every final file verified ([`verify_folder`]).
-pub fn check_folder(dir: &Path) -> Result<()> {
+pub fn check_folder(dir: &Path) -> crate::error::Result<()> {
     Manifest::require_complete(dir)?;
     match Manifest::read(dir) {
         Ok(Some(m)) => verify_folder(dir, &m),
@@ -131,13 +138,14 @@ pub fn check_folder(dir: &Path) -> Result<()> {
 /// present names `m`'s sweep (when it names one); each listed file has its
 /// recorded length and xxh3-128, or else was rewritten by another writer
 /// (a note on stderr). Errors name the file and the fix.
-pub fn verify_folder(dir: &Path, m: &Manifest) -> Result<()> {
+pub fn verify_folder(dir: &Path, m: &Manifest) -> crate::error::Result<()> {
     let fix = "restore it from a copy, or run the sweep again into this folder with --force";
     if !m.files.is_empty() {
         for name in m.files.keys() {
             let path = dir.join(name);
             if !path.exists() {
-                bail!(
+                damaged!(
+                    &path;
                     "{} is missing: the run wrote it ({} bytes), its manifest lists it: {fix}",
                     path.display(),
                     grouped(m.files[name].bytes)
@@ -145,7 +153,8 @@ pub fn verify_folder(dir: &Path, m: &Manifest) -> Result<()> {
             }
         }
     } else if !dir.join("cases.parquet").exists() {
-        bail!(
+        damaged!(
+            dir.join("cases.parquet");
             "{} is missing: every finished run writes it: {fix}",
             dir.join("cases.parquet").display()
         );
@@ -166,7 +175,7 @@ pub fn verify_folder(dir: &Path, m: &Manifest) -> Result<()> {
 }
 
 /// [`verify_folder`] of one final file `name` at `path`.
-fn verify_file(path: &Path, name: &str, m: &Manifest, fix: &str) -> Result<()> {
+fn verify_file(path: &Path, name: &str, m: &Manifest, fix: &str) -> crate::error::Result<()> {
     let is_parquet = name.ends_with(".parquet");
     let footer = if is_parquet { footer(path) } else { None };
     if let Some(Footer {
@@ -176,7 +185,8 @@ fn verify_file(path: &Path, name: &str, m: &Manifest, fix: &str) -> Result<()> {
     }) = &footer
         && sha != &m.sweep_sha256
     {
-        bail!(
+        damaged!(
+            path;
             "{} belongs to another sweep ({}, sha256 {}) than its folder's (sweep {}, sha256 {}): \
              it is not these results' file; put back the file this run wrote, or run the sweep \
              again into this folder with --force",
@@ -191,7 +201,8 @@ fn verify_file(path: &Path, name: &str, m: &Manifest, fix: &str) -> Result<()> {
         return Ok(()); // written before the checksums: the sweep check only
     }
     let Some(recorded) = m.files.get(name) else {
-        bail!(
+        damaged!(
+            path;
             "{} is not one of the run's files (its manifest lists {}): it was added since the \
              run; remove it, or run the sweep again into this folder with --force",
             path.display(),
@@ -215,7 +226,8 @@ fn verify_file(path: &Path, name: &str, m: &Manifest, fix: &str) -> Result<()> {
         );
         return Ok(());
     }
-    bail!(
+    damaged!(
+        path;
         "{} changed after the run (xxh3 recorded {}, now {}; {} bytes recorded, {} now): it is \
          damaged; {fix}",
         path.display(),
@@ -223,7 +235,7 @@ fn verify_file(path: &Path, name: &str, m: &Manifest, fix: &str) -> Result<()> {
         short(&now.xxh3_128),
         grouped(recorded.bytes),
         grouped(now.bytes)
-    )
+    );
 }
 
 fn short(s: &str) -> &str {

@@ -10,7 +10,7 @@ use std::fs::File;
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Error, Result};
 
 /// The lock file's name in a results folder.
 pub const LOCK_FILE: &str = ".raceway.lock";
@@ -36,7 +36,7 @@ impl FolderLock {
                 .create(true)
                 .truncate(false)
                 .open(&path)
-                .with_context(|| format!("opening the lock file {}", path.display()))?;
+                .map_err(|e| Error::io("opening the lock file", &path, e))?;
             match file.try_lock() {
                 Ok(()) => {}
                 Err(std::fs::TryLockError::WouldBlock) => {
@@ -53,20 +53,15 @@ impl FolderLock {
                         }
                         std::thread::sleep(std::time::Duration::from_millis(5));
                     }
-                    let holder = holder.trim();
-                    bail!(
-                        "{} is in use by raceway ({}): one command at a time writes a results folder; \
-                         wait for it to finish or stop it, or use --out DIR for another folder (nothing was changed)",
-                        dir.display(),
-                        if holder.is_empty() {
-                            "another process"
-                        } else {
-                            holder
-                        }
-                    );
+                    let (pid, started) = holder_of(&holder);
+                    return Err(Error::FolderInUse {
+                        dir: dir.to_path_buf(),
+                        pid,
+                        started,
+                    });
                 }
                 Err(std::fs::TryLockError::Error(e)) => {
-                    return Err(e).with_context(|| format!("locking {}", path.display()));
+                    return Err(Error::io("locking", &path, e));
                 }
             }
             // The holder before us may have removed the file between our
@@ -87,9 +82,22 @@ impl FolderLock {
                 .and_then(|()| file.rewind())
                 .and_then(|()| write!(file, "pid {}, started {started}", std::process::id()))
                 .and_then(|()| file.flush())
-                .with_context(|| format!("writing {}", path.display()))?;
+                .map_err(|e| Error::io("writing", &path, e))?;
             return Ok(FolderLock { file, path });
         }
+    }
+}
+
+/// The pid and start time in a lock file's "pid N, started T" (None for
+/// what it does not say).
+fn holder_of(text: &str) -> (Option<u32>, Option<String>) {
+    let text = text.trim();
+    let Some(rest) = text.strip_prefix("pid ") else {
+        return (None, None);
+    };
+    match rest.split_once(", started ") {
+        Some((pid, started)) => (pid.parse().ok(), Some(started.to_string())),
+        None => (rest.parse().ok(), None),
     }
 }
 
@@ -109,12 +117,32 @@ mod tests {
     fn a_second_lock_on_a_folder_is_refused_naming_the_holder() {
         let tmp = tempfile::tempdir().unwrap();
         let first = FolderLock::acquire(tmp.path()).unwrap();
-        let err = FolderLock::acquire(tmp.path()).unwrap_err().to_string();
+        let err = FolderLock::acquire(tmp.path()).unwrap_err();
+        let Error::FolderInUse { dir, pid, started } = &err else {
+            panic!("{err}");
+        };
+        assert_eq!(
+            (dir.as_path(), *pid),
+            (tmp.path(), Some(std::process::id()))
+        );
+        assert!(started.is_some(), "{err}");
+        let err = err.to_string();
         assert!(err.contains("is in use by raceway (pid "), "{err}");
         assert!(err.contains(&std::process::id().to_string()), "{err}");
         drop(first);
         assert!(!tmp.path().join(LOCK_FILE).exists(), "removed on release");
         let again = FolderLock::acquire(tmp.path()).unwrap();
         drop(again);
+    }
+
+    #[test]
+    fn a_lock_file_names_its_holder_or_nothing() {
+        assert_eq!(
+            holder_of("pid 7, started 2026-12-21T15:00:00Z\n"),
+            (Some(7), Some("2026-12-21T15:00:00Z".to_string()))
+        );
+        assert_eq!(holder_of("pid 7"), (Some(7), None));
+        assert_eq!(holder_of(""), (None, None));
+        assert_eq!(holder_of("garbage"), (None, None));
     }
 }

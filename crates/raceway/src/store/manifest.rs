@@ -103,26 +103,27 @@ impl Manifest {
 
     /// The error for a merge into `dir` that did not finish (its manifest
     /// `m` says [`MERGING`]), with the command that finishes it.
-    pub fn unfinished_merge(&self, dir: &Path) -> anyhow::Error {
+    pub fn unfinished_merge(&self, dir: &Path) -> crate::error::Error {
         let inputs = if self.merged_from.is_empty() {
             "SHARD_DIR...".to_string()
         } else {
             self.merged_from.join(" ")
         };
-        anyhow::anyhow!(
+        let message = format!(
             "{} holds an unfinished merge of sweep {} (raceway merge stopped before it wrote \
              the complete manifest; its files are not to be trusted): run the same merge again, \
              `raceway merge {inputs} --out {}`",
             dir.display(),
             self.sweep_name,
             dir.display()
-        )
+        );
+        crate::error::Error::refused(dir, crate::error::Refusal::UnfinishedMerge, message)
     }
 
     /// Refuses a folder whose run or merge is not finished (its manifest
     /// says [`RUNNING`] or [`MERGING`]): the readers (diff, plot, report,
     /// sensitivity, merge) see only whole runs.
-    pub fn require_complete(dir: &Path) -> Result<()> {
+    pub fn require_complete(dir: &Path) -> crate::error::Result<()> {
         if let Ok(Some(m)) = Manifest::read(dir)
             && m.state == MERGING
         {
@@ -131,7 +132,7 @@ impl Manifest {
         if let Ok(Some(m)) = Manifest::read(dir)
             && m.state != COMPLETE
         {
-            anyhow::bail!(
+            let message = format!(
                 "{} holds an unfinished run of sweep {} ({} cases): finish it first with \
                  `raceway run {} --out {} --resume` (or wait for the running one)",
                 dir.display(),
@@ -140,6 +141,11 @@ impl Manifest {
                 m.sweep_file,
                 dir.display()
             );
+            return Err(crate::error::Error::refused(
+                dir,
+                crate::error::Refusal::UnfinishedRun,
+                message,
+            ));
         }
         Ok(())
     }

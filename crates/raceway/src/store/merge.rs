@@ -18,6 +18,7 @@ use std::time::SystemTime;
 
 use anyhow::{Context, Result, bail};
 
+use crate::error::{Error, Refusal};
 use crate::store::assemble::{self, Assembled, check_coverage};
 use crate::store::manifest::{self, Manifest};
 use crate::store::output::LongTable;
@@ -34,6 +35,21 @@ struct Input {
     source: Source,
 }
 
+/// `return Err(`[`Error::Refused`]`)` of the folder `dir` for `reason`,
+/// the message `format!`ted.
+macro_rules! refuse {
+    ($dir:expr, $reason:expr; $($arg:tt)*) => {
+        return Err(Error::refused($dir, $reason, format!($($arg)*)))
+    };
+}
+
+/// `return Err(`[`Error::Damaged`]`)` of the file `path`, the message `format!`ted.
+macro_rules! damaged {
+    ($path:expr; $($arg:tt)*) => {
+        return Err(Error::damaged($path, format!($($arg)*)))
+    };
+}
+
 /// The manifest of the results folder `dir`, which must have one.
 fn read_manifest(dir: &Path) -> Result<Manifest> {
     Manifest::read(dir)?.with_context(|| {
@@ -45,13 +61,14 @@ fn read_manifest(dir: &Path) -> Result<Manifest> {
     })
 }
 
-fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
+fn read_input(dir: &Path, sweep: Option<&Sweep>) -> crate::error::Result<Input> {
     let manifest = read_manifest(dir)?;
     if manifest.state == manifest::MERGING {
         return Err(manifest.unfinished_merge(dir));
     }
     if manifest.state != manifest::COMPLETE {
-        bail!(
+        refuse!(
+            dir, Refusal::UnfinishedRun;
             "{} holds an unfinished run ({}): finish it first with `raceway run ... --resume` on that folder",
             dir.display(),
             manifest
@@ -69,7 +86,8 @@ fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
     if let Some(sha) = cases.file.kv.get("raceway.sweep_sha256")
         && sha != &manifest.sweep_sha256
     {
-        bail!(
+        damaged!(
+            &cases_path;
             "{}: written for sweep sha256 {sha}, but the folder's manifest says {}",
             cases_path.display(),
             manifest.sweep_sha256
@@ -96,7 +114,7 @@ fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
 /// Refuses a cases table with a parameter that is not a finite number
 /// (NaN, ±inf: raceway never writes one, and cases are matched and merged
 /// by their parameters), naming the case and the column.
-fn require_finite_keys(path: &Path, cases: &results::Cases) -> Result<()> {
+fn require_finite_keys(path: &Path, cases: &results::Cases) -> crate::error::Result<()> {
     for key in KEYS {
         let Some(results::Col::F64(values)) = results::column(&cases.file.batch, key.name) else {
             continue;
@@ -106,7 +124,8 @@ fn require_finite_keys(path: &Path, cases: &results::Cases) -> Result<()> {
             .enumerate()
             .find_map(|(row, v)| v.filter(|x| !x.is_finite()).map(|x| (row, x)))
         {
-            bail!(
+            damaged!(
+                path;
                 "{}: case {} has {} = {v}: a parameter is always a finite number in a run's \
                  results, so the file was altered; put back the cases.parquet its run wrote, \
                  or run that folder's sweep again",
@@ -143,17 +162,25 @@ pub struct Merged {
 
 /// Merges the finished shard folders `dirs` into `out` (`force`: replace a
 /// finished results folder there).
-pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
+pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> crate::error::Result<Merged> {
     let started_at = SystemTime::now();
     let Some(first) = dirs.first() else {
-        bail!("no results folders to merge");
+        return Err(Error::invalid_argument(
+            "DIR",
+            "no results folders to merge",
+        ));
     };
     let first = first.as_path();
     let m0 = read_manifest(first)?;
-    let sweep = Sweep::parse(&m0.sweep_file, &m0.sweep_text)
-        .with_context(|| format!("{}: the sweep recorded in its manifest", first.display()))?;
+    let sweep = Sweep::parse(&m0.sweep_file, &m0.sweep_text).map_err(|e| {
+        e.in_context(format!(
+            "{}: the sweep recorded in its manifest",
+            first.display()
+        ))
+    })?;
     if sweep.sha256 != m0.sweep_sha256 {
-        bail!(
+        damaged!(
+            first.join(manifest::MANIFEST);
             "{}: the manifest's sweep text does not match its sha256",
             first.display()
         );
@@ -167,7 +194,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
             &dir.display().to_string(),
         );
         if !diffs.is_empty() {
-            bail!(
+            refuse!(
+                dir, Refusal::CannotMerge;
                 "{} and {} are not shards of one run:\n  - {}",
                 first.display(),
                 dir.display(),
@@ -178,7 +206,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
     }
     for i in &inputs {
         if same_dir(&i.dir, out) {
-            bail!("--out {} is one of the folders being merged", out.display());
+            refuse!(out, Refusal::CannotMerge; "--out {} is one of the folders being merged", out.display());
         }
     }
     let mut have: Vec<i64> = inputs
@@ -202,7 +230,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         .is_some_and(|m| m.state == manifest::MERGING && m.differences(&merging).is_empty());
     let existing = there.is_some();
     if existing && !force && !unfinished_same_merge {
-        bail!(
+        refuse!(
+            out, Refusal::EarlierResults;
             "{} already holds results; raceway does not overwrite them: use --force, or another --out",
             out.display()
         );

@@ -25,8 +25,6 @@
 
 use std::path::Path;
 
-use anyhow::Result;
-
 pub mod assemble;
 pub mod folder;
 pub mod integrity;
@@ -41,6 +39,6 @@ pub mod summary;
 
 /// Reads the results folder `dir` back (`cases.parquet` and `summary.json`;
 /// the long tables with [`folder::read_spectra`] and its siblings).
-pub fn read(dir: &Path) -> Result<folder::Results> {
+pub fn read(dir: &Path) -> crate::error::Result<folder::Results> {
     folder::Results::read(dir)
 }

@@ -49,8 +49,26 @@ pub struct Outcome {
     pub id: usize,
     /// Wall time of the case, s.
     pub wall_s: f64,
-    /// The result, or the error message.
-    pub result: Result<CaseResult, String>,
+    /// The result, or why the case failed (formatted only where
+    /// `cases.parquet`'s `error` column and summary.json's failures are
+    /// written).
+    pub result: Result<CaseResult, CaseFailure>,
+}
+
+/// Why one case failed, as data.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CaseFailure {
+    /// The case's parameters are invalid (found when it was built).
+    #[error("{0}")]
+    Invalid(crate::sweep::CaseProblem),
+    /// The core's error: the integration diverged, the defect found no
+    /// contact, …
+    #[error("{0}")]
+    Case(raceway_core::CaseError),
+    /// The solver panicked (its message); the other cases ran on.
+    #[error("internal error: the solver panicked: {0}")]
+    Panicked(String),
 }
 
 /// How every temporary file's name ends.
@@ -625,9 +643,9 @@ impl<'a> ResultsWriter<'a> {
                 next().str(Some("ok"));
                 next().str(None);
             }
-            Err(msg) => {
+            Err(failure) => {
                 next().str(Some("failed"));
-                next().str(Some(msg));
+                next().str(Some(&failure.to_string()));
             }
         }
         for v in &values {
@@ -657,7 +675,7 @@ impl<'a> ResultsWriter<'a> {
                 next().i64(Some(r.stats.rejected_steps as i64));
                 next().i64(Some(r.stats.rhs_evals as i64));
             }
-            Err(msg) => {
+            Err(failure) => {
                 for _ in 0..FEATURE_COLUMNS.len() + 3 {
                     let col = next();
                     match col {
@@ -666,7 +684,7 @@ impl<'a> ResultsWriter<'a> {
                     }
                 }
                 self.failed += 1;
-                self.failures.push((outcome.id, msg.clone()));
+                self.failures.push((outcome.id, failure.to_string()));
             }
         }
         next().f64(Some(outcome.wall_s));

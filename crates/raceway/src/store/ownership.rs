@@ -23,7 +23,9 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
+
+use crate::error::{Error, NotOwned, Refusal};
 use serde::{Deserialize, Serialize};
 
 use crate::store::lock::{FolderLock, LOCK_FILE};
@@ -90,10 +92,11 @@ fn is_debris(name: &str) -> bool {
 
 /// The entries of `dir` that are not raceway's debris, sorted, folders
 /// with a trailing `/`.
-fn entries(dir: &Path) -> Result<Vec<String>> {
+fn entries(dir: &Path) -> crate::error::Result<Vec<String>> {
     let mut names = Vec::new();
-    for e in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
-        let e = e.with_context(|| format!("listing {}", dir.display()))?;
+    let unlisted = |e| Error::io("listing", dir, e);
+    for e in std::fs::read_dir(dir).map_err(unlisted)? {
+        let e = e.map_err(unlisted)?;
         let name = e.file_name().to_string_lossy().into_owned();
         if is_debris(&name) {
             continue;
@@ -118,29 +121,27 @@ fn listing(names: &[String]) -> String {
 /// Refuses `dir` unless raceway may write into it as a `kind` folder: it
 /// does not exist, holds nothing but raceway's debris, or carries the
 /// kind's marker. Touches nothing.
-pub fn check(dir: &Path, kind: &FolderKind) -> Result<()> {
+pub fn check(dir: &Path, kind: &FolderKind) -> crate::error::Result<()> {
     let meta = match std::fs::metadata(dir) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(e).with_context(|| format!("reading {}", dir.display())),
+        Err(e) => return Err(Error::io("reading", dir, e)),
         Ok(m) => m,
     };
+    let refuse = |refusal| Error::NotOwned {
+        path: dir.to_path_buf(),
+        refusal,
+    };
     if !meta.is_dir() {
-        bail!(
-            "{} is a file, not a folder: give another --out (nothing was changed)",
-            dir.display()
-        );
+        return Err(refuse(NotOwned::NotAFolder));
     }
     let names = entries(dir)?;
     if names.is_empty() || (kind.is_ours)(dir) {
         return Ok(());
     }
-    bail!(
-        "{} is not empty and is not {} (it holds {}): raceway writes only into a new or \
-         empty folder, or one it wrote; give another --out (nothing was changed)",
-        dir.display(),
-        kind.what,
-        listing(&names)
-    )
+    Err(refuse(NotOwned::NotEmpty {
+        kind: kind.what,
+        entries: listing(&names),
+    }))
 }
 
 /// An output folder claimed by a writing command: checked, created if it
@@ -184,7 +185,7 @@ impl Drop for Claim {
 /// its missing parents), take its [`FolderLock`], [`check`] again under the
 /// lock (another process may have written it in between), remove a killed
 /// process's temporaries.
-pub fn claim(dir: &Path, kind: &FolderKind) -> Result<Claim> {
+pub fn claim(dir: &Path, kind: &FolderKind) -> crate::error::Result<Claim> {
     check(dir, kind)?;
     let mut created = Vec::new();
     let mut up = Some(dir);
@@ -192,7 +193,7 @@ pub fn claim(dir: &Path, kind: &FolderKind) -> Result<Claim> {
         created.push(d.to_path_buf());
         up = d.parent();
     }
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io("creating", dir, e))?;
     let mut claim = Claim {
         dir: dir.to_path_buf(),
         created,
@@ -466,17 +467,21 @@ impl CalibrationSet {
     /// Checks that the set in `dir` is complete and that each of its files
     /// is the one it lists (a file of another calibration, or changed
     /// since, is named).
-    pub fn verify(&self, dir: &Path) -> Result<()> {
+    pub fn verify(&self, dir: &Path) -> crate::error::Result<()> {
         if self.state != "complete" {
-            bail!(
-                "{} holds an incomplete calibration (its {CALIBRATION_SET} says {}: the calibration \
-                 was stopped or failed while writing its files): run it again with \
-                 `raceway calibrate {} --out {}`",
-                dir.display(),
-                self.state,
-                self.file,
-                dir.display()
-            );
+            return Err(Error::refused(
+                dir,
+                Refusal::IncompleteCalibration,
+                format!(
+                    "{} holds an incomplete calibration (its {CALIBRATION_SET} says {}: the calibration \
+                     was stopped or failed while writing its files): run it again with \
+                     `raceway calibrate {} --out {}`",
+                    dir.display(),
+                    self.state,
+                    self.file,
+                    dir.display()
+                ),
+            ));
         }
         for f in &self.files {
             let p = dir.join(&f.name);
@@ -488,15 +493,18 @@ impl CalibrationSet {
                 )
             })?;
             if got != f.sha256 {
-                bail!(
-                    "{} is not the file of the calibration {} (run {}) recorded: it was replaced or \
-                     changed since; run `raceway calibrate {} --out {}` again",
-                    p.display(),
-                    self.file,
-                    self.run_id,
-                    self.file,
-                    dir.display()
-                );
+                return Err(Error::damaged(
+                    &p,
+                    format!(
+                        "{} is not the file of the calibration {} (run {}) recorded: it was replaced or \
+                         changed since; run `raceway calibrate {} --out {}` again",
+                        p.display(),
+                        self.file,
+                        self.run_id,
+                        self.file,
+                        dir.display()
+                    ),
+                ));
             }
         }
         Ok(())

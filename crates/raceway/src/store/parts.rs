@@ -17,6 +17,7 @@ use std::time::{Duration, Instant, SystemTime};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
+use crate::error::Refusal;
 use crate::store::manifest::{FINAL_FILES, MANIFEST, Manifest};
 use crate::store::output::{
     LongTable, Outcome, PendingFile, ResultsWriter, file_sha256, remove_if_exists, sync_dir,
@@ -24,6 +25,14 @@ use crate::store::output::{
 use crate::store::results;
 use crate::sweep::Sweep;
 use crate::sweep::shard::Shard;
+
+/// `return Err(`[`crate::error::Error::Refused`]`)` of the folder `dir` for
+/// `reason`, the message `format!`ted.
+macro_rules! refuse {
+    ($dir:expr, $reason:expr; $($arg:tt)*) => {
+        return Err(crate::error::Error::refused($dir, $reason, format!($($arg)*)))
+    };
+}
 
 /// The folder of committed parts.
 pub const PARTS: &str = ownership::PARTS_DIR;
@@ -109,7 +118,7 @@ impl Session {
         shard: Option<Shard>,
         all: Vec<usize>,
         mode: Mode,
-    ) -> Result<Session> {
+    ) -> crate::error::Result<Session> {
         let claim = ownership::claim(dir, &ownership::RESULTS)?;
         let mut session = Session::open_locked(sweep, text, dir, shard, all, mode)?;
         session.lock = Some(claim);
@@ -123,7 +132,7 @@ impl Session {
         shard: Option<Shard>,
         all: Vec<usize>,
         mode: Mode,
-    ) -> Result<Session> {
+    ) -> crate::error::Result<Session> {
         let now = Manifest::new(sweep, text, shard, all.len());
         let old = match Manifest::read(dir) {
             Ok(m) => m,
@@ -131,7 +140,7 @@ impl Session {
                 say!("raceway: --force: ignoring {e:#}");
                 None
             }
-            Err(e) => return Err(e.context("use --force to start over in this folder")),
+            Err(e) => return Err(e.context("use --force to start over in this folder").into()),
         };
         let finished_files = FINAL_FILES.iter().any(|f| dir.join(f).exists());
         let parts_dir = dir.join(PARTS);
@@ -147,7 +156,7 @@ impl Session {
                     dir.display()
                 );
             }
-            return Session::start(dir, now, all);
+            return Ok(Session::start(dir, now, all)?);
         }
         let resume_hint = "use --force to start over in it (the finished results are deleted), or --out DIR for another folder";
         if let Some(m) = &old
@@ -167,14 +176,15 @@ impl Session {
             Some(m) if m.state == "complete" && m.differences(&now).is_empty() => {
                 // "Nothing to do" only for a folder whose files are all
                 // there and as the run wrote them.
-                crate::store::integrity::verify_folder(dir, &m).with_context(|| {
-                    format!(
+                crate::store::integrity::verify_folder(dir, &m).map_err(|e| {
+                    e.in_context(format!(
                         "{} holds the finished run of this sweep, but not whole",
                         dir.display()
-                    )
+                    ))
                 })?;
                 if mode == Mode::Resume {
-                    bail!(
+                    refuse!(
+                        dir, Refusal::NothingToResume;
                         "--resume: {} holds the finished run of this sweep ({} cases): there is \
                          nothing to resume (its files are whole; --force runs it again)",
                         dir.display(),
@@ -189,7 +199,8 @@ impl Session {
                 );
                 Ok(Session::empty(dir, m, all, Vec::new(), true))
             }
-            Some(m) if m.state == "complete" => bail!(
+            Some(m) if m.state == "complete" => refuse!(
+                dir, Refusal::FinishedRunDiffers { differences: m.differences(&now) };
                 "{} holds a finished run of sweep {} ({} cases) that differs from this one:\n  - {}\n\
                  raceway does not overwrite it: {resume_hint}",
                 dir.display(),
@@ -197,19 +208,22 @@ impl Session {
                 m.cases,
                 m.differences(&now).join("\n  - ")
             ),
-            None if finished_files => bail!(
+            None if finished_files => refuse!(
+                dir, Refusal::EarlierResults;
                 "{} holds the results of an earlier run; raceway does not overwrite them: {resume_hint}",
                 dir.display()
             ),
-            None if mode == Mode::Resume => bail!(
+            None if mode == Mode::Resume => refuse!(
+                dir, Refusal::NothingToResume;
                 "--resume: {} holds no partial run to resume (no {MANIFEST})",
                 dir.display()
             ),
-            None => Session::start(dir, now, all),
+            None => Ok(Session::start(dir, now, all)?),
             Some(m) => {
                 let diffs = m.differences(&now);
                 if !diffs.is_empty() {
-                    bail!(
+                    refuse!(
+                        dir, Refusal::PartialRunDiffers { differences: diffs.clone() };
                         "{} holds a partial run that this command cannot resume:\n  - {}\n\
                          run the same sweep file with the same raceway to resume it, or use --force to start over",
                         dir.display(),

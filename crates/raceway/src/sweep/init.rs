@@ -7,8 +7,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
-
+use crate::error::{Error, Result};
 use crate::sweep::keys::{self, KEYS, Section, Value};
 use crate::sweep::schema::{OUTPUT, SAMPLE_SETTINGS, describe};
 use crate::text::closest;
@@ -54,10 +53,13 @@ pub fn shipped(name: &str) -> Result<&'static str> {
     let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
     let hint = closest(stem, names.iter().copied())
         .map_or(String::new(), |c| format!("did you mean `{c}`? "));
-    bail!(
-        "no shipped sweep `{name}`: {hint}the shipped ones are {}",
-        names.join(", ")
-    )
+    Err(Error::invalid_argument(
+        "--from",
+        format!(
+            "no shipped sweep `{name}`: {hint}the shipped ones are {}",
+            names.join(", ")
+        ),
+    ))
 }
 
 /// A shipped file as `raceway init --from` writes it: without its
@@ -199,17 +201,22 @@ pub fn write_new(path: &Path, text: &str) -> Result<()> {
         .create_new(true)
         .open(path);
     let mut file = match file {
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => bail!(
-            "{} exists: raceway init does not overwrite a file; give another NAME, or remove \
-             {} first",
-            path.display(),
-            path.display()
-        ),
-        other => other.with_context(|| format!("creating {}", path.display()))?,
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            return Err(Error::invalid_argument(
+                "NAME",
+                format!(
+                    "{} exists: raceway init does not overwrite a file; give another NAME, or \
+                     remove {} first",
+                    path.display(),
+                    path.display()
+                ),
+            ));
+        }
+        other => other.map_err(|e| Error::io("creating", path, e))?,
     };
     file.write_all(text.as_bytes())
         .and_then(|()| file.sync_all())
-        .with_context(|| format!("writing {}", path.display()))
+        .map_err(|e| Error::io("writing", path, e))
 }
 
 #[cfg(test)]

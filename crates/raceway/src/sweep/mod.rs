@@ -35,7 +35,6 @@ use std::ops::Range;
 use std::path::Path;
 use std::time::Duration;
 
-use anyhow::{Context, Result};
 use raceway_core::{CaseParams, SolverConfig};
 
 use crate::sweep::keys::{KEYS, Value};
@@ -46,54 +45,7 @@ pub use crate::sweep::wire::MAX_AXIS_LEN;
 
 /// Most cases one sweep may have.
 pub const MAX_CASES: usize = 10_000_000;
-/// One problem in a sweep file.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Problem {
-    /// 1-based line and column, when known.
-    pub at: Option<(usize, usize)>,
-    /// What is wrong and what is allowed.
-    pub message: String,
-}
-
-/// Everything wrong with a sweep file.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SweepError {
-    /// The file, as named to the user.
-    pub file: String,
-    /// The problems, in file order where possible.
-    pub problems: Vec<Problem>,
-}
-
-impl fmt::Display for SweepError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write_problems(f, "sweep", &self.file, &self.problems)
-    }
-}
-
-/// "invalid {what} file F (n problems); nothing was run", then each problem
-/// on its own line as `F:line:col: message`.
-pub(crate) fn write_problems(
-    f: &mut fmt::Formatter<'_>,
-    what: &str,
-    file: &str,
-    problems: &[Problem],
-) -> fmt::Result {
-    let n = problems.len();
-    write!(
-        f,
-        "invalid {what} file {file} ({n} problem{}); nothing was run",
-        if n == 1 { "" } else { "s" }
-    )?;
-    for p in problems {
-        match p.at {
-            Some((line, col)) => write!(f, "\n  {file}:{line}:{col}: {}", p.message)?,
-            None => write!(f, "\n  {file}: {}", p.message)?,
-        }
-    }
-    Ok(())
-}
-
-impl std::error::Error for SweepError {}
+pub use crate::error::{FileError, FileKind, Problem};
 
 /// Where a key's value comes from.
 #[derive(Clone, Debug, PartialEq)]
@@ -229,13 +181,13 @@ pub struct Case {
 
 /// Reads the sweep file at `path` and validates it (see [`Sweep::parse`]);
 /// the error names the file and every problem in it.
-pub fn load(path: &Path) -> Result<Sweep> {
+pub fn load(path: &Path) -> crate::error::Result<Sweep> {
     Ok(load_with_text(path)?.0)
 }
 
 /// [`load`], also returning the file's text (which a run records in its
 /// manifest).
-pub fn load_with_text(path: &Path) -> Result<(Sweep, String)> {
+pub fn load_with_text(path: &Path) -> crate::error::Result<(Sweep, String)> {
     load_with_progress(path, &|_| {})
 }
 
@@ -244,9 +196,9 @@ pub fn load_with_text(path: &Path) -> Result<(Sweep, String)> {
 pub fn load_with_progress(
     path: &Path,
     progress: &(dyn Fn(&Validation) + Sync),
-) -> Result<(Sweep, String)> {
+) -> crate::error::Result<(Sweep, String)> {
     let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading sweep file {}", path.display()))?;
+        .map_err(|e| crate::error::Error::io("reading sweep file", path, e))?;
     let sweep = Sweep::parse_with_progress(&path.display().to_string(), &text, progress)?;
     Ok((sweep, text))
 }

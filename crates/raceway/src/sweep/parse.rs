@@ -16,8 +16,8 @@ use crate::sweep::wire::{
     FileKind, LineIndex, WireSweep, WireTable, allowed, axis_values, explain_toml_error, scalar,
 };
 use crate::sweep::{
-    Axis, CaseMemory, CaseProblem, CaseWork, MAX_CASES, Origin, OutputSettings, PROGRESS_AFTER,
-    Problem, Sweep, SweepError, Validation,
+    Axis, CaseMemory, CaseProblem, CaseWork, FileError, MAX_CASES, Origin, OutputSettings,
+    PROGRESS_AFTER, Problem, Sweep, Validation,
 };
 use crate::text::closest;
 use toml::Spanned;
@@ -52,8 +52,9 @@ fn add_distinct(distinct: &mut Vec<(CaseProblem, usize)>, p: CaseProblem, n: usi
 
 /// The sweep file `text` read into its wire structs (a TOML or unknown-key
 /// problem: the error, placed).
-fn read_wire(file: &str, text: &str) -> Result<WireSweep, SweepError> {
-    from_toml(text, &LineIndex::new(text), file, FileKind::Sweep).map_err(|p| SweepError {
+fn read_wire(file: &str, text: &str) -> Result<WireSweep, FileError> {
+    from_toml(text, &LineIndex::new(text), file, FileKind::Sweep).map_err(|p| FileError {
+        kind: FileKind::Sweep,
         file: file.to_string(),
         problems: vec![p],
     })
@@ -160,7 +161,7 @@ fn unknown_key_hint(word: &str, mentioned: &mut [bool], allowed: &[&str]) -> Str
 
 impl Sweep {
     /// Parses and validates the sweep file `text`, named `file` in messages.
-    pub fn parse(file: &str, text: &str) -> Result<Sweep, SweepError> {
+    pub fn parse(file: &str, text: &str) -> crate::error::Result<Sweep> {
         Sweep::parse_with_progress(file, text, &|_| {})
     }
 
@@ -171,15 +172,20 @@ impl Sweep {
         file: &str,
         text: &str,
         progress: &(dyn Fn(&Validation) + Sync),
-    ) -> Result<Sweep, SweepError> {
-        Sweep::from_wire(file, text, read_wire(file, text)?, Some(progress))
+    ) -> crate::error::Result<Sweep> {
+        Ok(Sweep::from_wire(
+            file,
+            text,
+            read_wire(file, text)?,
+            Some(progress),
+        )?)
     }
 
     /// The sweep file `text` checked key by key, without validating its
     /// cases' physics: for comparing what two sweeps' cases are
     /// ([`crate::sweep::compare`]), where a 10⁷-case validation would cost
     /// a minute and say nothing new.
-    pub(crate) fn parse_structure(file: &str, text: &str) -> Result<Sweep, SweepError> {
+    pub(crate) fn parse_structure(file: &str, text: &str) -> Result<Sweep, FileError> {
         Sweep::from_wire(file, text, read_wire(file, text)?, None)
     }
 
@@ -193,7 +199,7 @@ impl Sweep {
         description: Option<String>,
         model: Option<WireTable>,
         solver: Option<WireTable>,
-    ) -> Result<Sweep, SweepError> {
+    ) -> Result<Sweep, FileError> {
         Sweep::from_wire(
             file,
             text,
@@ -215,9 +221,10 @@ impl Sweep {
         text: &str,
         wire: WireSweep,
         progress: Option<&(dyn Fn(&Validation) + Sync)>,
-    ) -> Result<Sweep, SweepError> {
+    ) -> Result<Sweep, FileError> {
         let lines = LineIndex::new(text);
-        let fail = |problems: Vec<Problem>| SweepError {
+        let fail = |problems: Vec<Problem>| FileError {
+            kind: FileKind::Sweep,
             file: file.to_string(),
             problems,
         };

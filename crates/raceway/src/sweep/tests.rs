@@ -2,15 +2,18 @@
 
 use crate::sweep::keys::{self, KEYS, Value};
 use crate::sweep::parse::sha256_hex;
-use crate::sweep::{Origin, Sweep, SweepError};
+use crate::sweep::{FileError, Origin, Sweep};
 use crate::text::closest;
 
-fn parse(text: &str) -> Result<Sweep, SweepError> {
+fn parse(text: &str) -> crate::error::Result<Sweep> {
     Sweep::parse("t.toml", text)
 }
 
-fn err(text: &str) -> SweepError {
-    parse(text).expect_err("should be invalid")
+fn err(text: &str) -> FileError {
+    match parse(text).expect_err("should be invalid") {
+        crate::error::Error::InvalidFile(e) => e,
+        other => panic!("not an invalid file: {other}"),
+    }
 }
 
 fn reals(sweep: &Sweep, axis: usize) -> Vec<f64> {

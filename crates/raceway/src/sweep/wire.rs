@@ -33,13 +33,7 @@ const RANGE_KEYS: &[&str] = &["start", "stop", "num", "step"];
 
 /// Which file format a TOML text is read as: the words of its messages
 /// (its own tables, and what to run when it is the other format).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum FileKind {
-    /// A sweep file (`raceway plan`, `raceway run`).
-    Sweep,
-    /// A calibration file (`raceway calibrate`).
-    Calibration,
-}
+pub(crate) use crate::error::FileKind;
 
 impl FileKind {
     /// The tables and keys allowed at the top level.

@@ -20,10 +20,11 @@ pub mod output;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::Context;
 use raceway_core::FEATURE_COLUMNS;
 use serde::{Deserialize, Serialize};
 
+use crate::error::{Error, Refusal};
 use crate::store::folder::Results;
 use crate::store::manifest::Manifest;
 use crate::sweep::Sweep;
@@ -31,6 +32,21 @@ use crate::sweep::keys::{KEYS, Value};
 use crate::sweep::sample::{Design, MorrisLayout, SaltelliLayout};
 
 use estimate::{Blocks, pairs};
+
+/// `return Err(`[`Error::InvalidArgument`]`)` of the option `arg`, the message `format!`ted.
+macro_rules! invalid {
+    ($arg:expr; $($fmt:tt)*) => {
+        return Err(Error::invalid_argument($arg, format!($($fmt)*)))
+    };
+}
+
+/// `return Err(`[`Error::Refused`]`)` of the folder `dir` for `reason`,
+/// the message `format!`ted.
+macro_rules! refuse {
+    ($dir:expr, $reason:expr; $($arg:tt)*) => {
+        return Err(Error::refused($dir, $reason, format!($($arg)*)))
+    };
+}
 
 /// The features analysed when none is named: the BPFO line, the envelope
 /// line, kurtosis and rms.
@@ -90,7 +106,7 @@ fn check_bootstrap(
     indices: usize,
     terms: usize,
     features: usize,
-) -> Result<()> {
+) -> crate::error::Result<()> {
     let (bytes, seconds) = bootstrap_cost(rounds, groups, indices, terms, features);
     if bytes > MAX_BOOTSTRAP_BYTES || seconds > MAX_BOOTSTRAP_S {
         // What one more resample adds (the resample itself is fixed).
@@ -99,7 +115,8 @@ fn check_bootstrap(
         let by_memory = MAX_BOOTSTRAP_BYTES.saturating_sub(groups as u64 * 8) / per_round;
         let by_time = (MAX_BOOTSTRAP_S / one_s.max(1e-300)) as u64;
         let fits = by_memory.min(by_time);
-        bail!(
+        invalid!(
+            "--bootstrap";
             "--bootstrap {rounds}: the intervals would hold about {} of resampled indices \
              ({rounds} resamples × ({} + a sorted copy) × 8 bytes) and take about {} (an \
              estimate: {} × {groups} \
@@ -218,7 +235,7 @@ pub struct Sensitivity {
 }
 
 /// The sweep a results folder was run from, parsed again from its manifest.
-pub fn folder_sweep(dir: &Path) -> Result<Sweep> {
+pub fn folder_sweep(dir: &Path) -> crate::error::Result<Sweep> {
     let m = Manifest::read(dir)?.with_context(|| {
         format!(
             "{} has no manifest.json: is it a results folder of `raceway run`?",
@@ -229,15 +246,15 @@ pub fn folder_sweep(dir: &Path) -> Result<Sweep> {
 }
 
 /// The sweep the manifest `m` of the folder `dir` records.
-fn recorded_sweep(dir: &Path, m: &Manifest) -> Result<Sweep> {
+fn recorded_sweep(dir: &Path, m: &Manifest) -> crate::error::Result<Sweep> {
     Sweep::parse(&m.sweep_file, &m.sweep_text)
-        .with_context(|| format!("parsing the sweep recorded in {}", dir.display()))
+        .map_err(|e| e.in_context(format!("parsing the sweep recorded in {}", dir.display())))
 }
 
 /// The folder's sweep when it is a Saltelli or Morris design (None when it
 /// is not, or the folder has no manifest; an error when its manifest or the
 /// sweep in it cannot be read), for [`analyse_sweep`].
-pub fn design_sweep(dir: &Path) -> Result<Option<Sweep>> {
+pub fn design_sweep(dir: &Path) -> crate::error::Result<Option<Sweep>> {
     let Some(m) = Manifest::read(dir)? else {
         return Ok(None);
     };
@@ -250,18 +267,18 @@ pub fn design_sweep(dir: &Path) -> Result<Option<Sweep>> {
 }
 
 /// The design's error for a sweep that is not one.
-fn not_a_design(dir: &Path, sweep: &Sweep) -> anyhow::Error {
+fn not_a_design(dir: &Path, sweep: &Sweep) -> Error {
     let fix = "`[sample] method = \"saltelli\"` \
                (Sobol indices; N base points, N × (k + 2) cases, or N × (2k + 2) with \
                `second_order = true`) or `method = \"morris\"` (elementary effects, r × (k + 1) cases)";
-    match &sweep.sample {
-        None => anyhow::anyhow!(
+    let message = match &sweep.sample {
+        None => format!(
             "{} holds sweep {}, a grid with no [sample]: sensitivity indices need a design \
              sampled for them; to fix it, sample {fix}, and run it",
             dir.display(),
             sweep.name
         ),
-        Some(s) => anyhow::anyhow!(
+        Some(s) => format!(
             "{} holds sweep {}, sampled with method = \"{}\": its points are not a \
              sensitivity design; to fix it, sample {fix}, keeping the same parameters and \
              ranges, and run it",
@@ -269,18 +286,19 @@ fn not_a_design(dir: &Path, sweep: &Sweep) -> anyhow::Error {
             sweep.name,
             s.method.as_str()
         ),
-    }
+    };
+    Error::refused(dir, Refusal::NotADesign, message)
 }
 
 /// Analyses the folder (nothing is written); also gives the folder's sweep,
 /// parsed from its manifest.
-pub fn analyse(opts: &Options) -> Result<(Sensitivity, Sweep)> {
+pub fn analyse(opts: &Options) -> crate::error::Result<(Sensitivity, Sweep)> {
     analyse_sweep(opts, folder_sweep(&opts.dir)?)
 }
 
 /// [`analyse`] with the folder's sweep already parsed (from
 /// [`design_sweep`]), so that it is not parsed again.
-pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep)> {
+pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> crate::error::Result<(Sensitivity, Sweep)> {
     let dir = &opts.dir;
     let Some(sample) = sweep.sample.as_ref() else {
         return Err(not_a_design(dir, &sweep));
@@ -289,7 +307,8 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
         return Err(not_a_design(dir, &sweep));
     }
     if sweep.case_count != sample.n {
-        bail!(
+        refuse!(
+            dir, Refusal::NotADesign;
             "sweep {} has [grid] axes besides its {}: {} grid points × {} points; \
              `raceway sensitivity` takes a design without grid axes (fix the axes' keys in \
              [model], or run one sweep file per grid point)",
@@ -314,7 +333,8 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
             Some(crate::store::folder::Column::Num(_))
         );
         if !is_number {
-            bail!(
+            invalid!(
+                "--feature";
                 "unknown feature `{f}`: --feature takes a numeric column of cases.parquet, \
                  e.g. one of {}{}",
                 DEFAULT_FEATURES.join(", "),
@@ -362,7 +382,8 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
     };
     let actual = |row: usize, name: &str| results.num(name, row);
     if let Some(m) = design_mismatch(&results.ids, sample.n, &parameters, &expected, &actual) {
-        bail!(
+        refuse!(
+            dir, Refusal::NotADesign;
             "{}: {m}: this folder was sampled by a different raceway design generator: \
              re-run it (`raceway run` on its sweep file, into a new folder) before \
              `raceway sensitivity` (or its cases.parquet was changed)",

@@ -137,7 +137,7 @@ pub const SENSITIVITY_FOLDER: ownership::FolderKind = ownership::FolderKind {
 /// Writes the files to `dir` (figures to `dir/plots`, recorded in its
 /// `plots.json`: figures there of another run are removed first, and said);
 /// returns them.
-pub fn write(dir: &Path, sweep: &Sweep, s: &Sensitivity) -> Result<Vec<PathBuf>> {
+pub fn write(dir: &Path, sweep: &Sweep, s: &Sensitivity) -> crate::error::Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     files.push(output::write_durably(dir, JSON_FILE, |f| {
         output::write_json(f, s, output::JsonLayout::Pretty)
