@@ -30,15 +30,43 @@
 //! - [`store::read`]: read a results folder back;
 //! - [`analysis::diff::diff`]: compare two results folders.
 //!
-//! ```no_run
-//! # fn main() -> anyhow::Result<()> {
-//! let (sweep, text) = raceway::sweep::load_with_text("sweeps/doe-example.toml".as_ref())?;
-//! let report = raceway::run::run(&sweep, &raceway::run::RunOptions::new("results/doe", text))?;
-//! let results = raceway::store::read("results/doe".as_ref())?;
-//! assert_eq!(results.len(), report.total);
+//! Every entry point returns [`Result`]: a failure is an [`Error`] whose
+//! variant says what went wrong, with its data (the file's problems and
+//! places, the folder and the pid holding it, …).
+//!
+//! ```
+//! # fn main() -> raceway::Result<()> {
+//! use raceway::analysis::diff::{self, Tolerances};
+//! use raceway::run::{self, RunOptions};
+//!
+//! // Two short cases (a tenth of a second of vibration each).
+//! let text = "name = \"doc\"\n[model]\nspeed_rpm = 600\n[grid]\nload_n = [800, 1000]\n\
+//!             [solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\nrecord_s = 0.05\n\
+//!             sample_rate_hz = 5000\noversample = 4\n";
+//! let sweep = raceway::sweep::Sweep::parse("doc.toml", text)?;
+//! assert_eq!(sweep.case_count, 2);
+//!
+//! let tmp = tempfile::tempdir().unwrap();
+//! let out = tmp.path().join("doc");
+//! let report = run::run(&sweep, &RunOptions::new(&out, text))?;
+//! assert_eq!((report.total, report.failed), (2, 0));
+//!
+//! let results = raceway::store::read(&out)?;
+//! assert_eq!(results.ids, [0, 1]);
+//!
+//! let tol = Tolerances::new(diff::DEFAULT_RTOL, diff::DEFAULT_ATOL, &[])?;
+//! assert!(diff::diff(&out, &out, tol, &[])?.same());
+//!
+//! // A sweep file with a typo: the problem, placed, as data.
+//! match raceway::sweep::Sweep::parse("typo.toml", "name = \"t\"\n[model]\nspeed_rp = 600\n") {
+//!     Err(raceway::Error::InvalidFile(e)) => assert_eq!(e.problems[0].at.map(|(line, _)| line), Some(3)),
+//!     other => panic!("{other:?}"),
+//! }
 //! # Ok(())
 //! # }
 //! ```
+
+#![warn(missing_docs)]
 
 /// `eprintln!` that never panics: a closed stderr (a log pipe that died,
 /// `raceway run … 2>&1 | head`) must not stop a run or lose its results.
