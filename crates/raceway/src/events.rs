@@ -85,9 +85,10 @@ pub enum Event<'a> {
     CaseDone {
         /// The case.
         case_id: usize,
-        /// Its result, or why it failed (the text recorded in
-        /// `cases.parquet`'s `error` column).
-        result: Result<&'a raceway_core::CaseResult, &'a str>,
+        /// Its result, or why it failed: a `store::output::CaseFailure`
+        /// (its `Display` is the text recorded in `cases.parquet`'s
+        /// `error` column; downcast it for the structured error).
+        result: Result<&'a raceway_core::CaseResult, &'a (dyn std::error::Error + 'static)>,
         /// Its wall time, s.
         wall_s: f64,
         /// Cases of this invocation done so far (this one included).

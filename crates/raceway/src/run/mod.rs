@@ -190,7 +190,7 @@ pub struct RunReport {
 /// (every case, or one shard's), committing them in parts, and assembles the
 /// results folder when all are done. What happens goes to
 /// [`RunOptions::events`]; nothing is printed.
-pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
+pub fn run(sweep: &Sweep, opts: &RunOptions) -> crate::error::Result<RunReport> {
     let events: &dyn Events = &*opts.events;
     let dir = opts.out_dir.as_path();
     let all: Vec<usize> = match opts.shard {
@@ -208,7 +208,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         events,
     )?;
     if session.finished {
-        return finished_report(dir, session.all.len());
+        return Ok(finished_report(dir, session.all.len())?);
     }
     let started_at = SystemTime::now();
     let start = Instant::now();
@@ -268,7 +268,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
 
 /// The memory and time checks, before the folder is touched: a refused
 /// run touches nothing (a slip such as settle_s = 1e9 is refused).
-fn check_limits(sweep: &Sweep, opts: &RunOptions, cases: usize) -> Result<()> {
+fn check_limits(sweep: &Sweep, opts: &RunOptions, cases: usize) -> crate::error::Result<()> {
     let estimate = memory::estimate(sweep, opts.threads.min(cases.max(1)));
     let limit = opts.max_memory_bytes.or_else(memory::default_limit_bytes);
     if let Some(limit) = limit {
@@ -451,7 +451,10 @@ impl InOrder<'_> {
         }
         self.events.event(&Event::CaseDone {
             case_id: outcome.id,
-            result: outcome.result.as_ref().map_err(String::as_str),
+            result: outcome
+                .result
+                .as_ref()
+                .map_err(|e| e as &(dyn std::error::Error + 'static)),
             wall_s: outcome.wall_s,
             done: self.done,
             failed: self.failed,

@@ -35,7 +35,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::SystemTime;
 
-use anyhow::{Result, bail};
+use anyhow::Result;
+
+/// `return Err(`[`crate::error::Error::Damaged`]`)` of the file `path`, the message `format!`ted.
+macro_rules! damaged {
+    ($path:expr; $($arg:tt)*) => {
+        return Err(crate::error::Error::damaged($path, format!($($arg)*)))
+    };
+}
 
 use crate::events::{Event, Events, Note, ProcessSink};
 pub use crate::store::manifest::FileRecord;
@@ -123,7 +130,7 @@ pub fn record_final_files(dir: &Path) -> Result<BTreeMap<String, FileRecord>> {
 /// manifest is read as it is; an unfinished one (a run or a merge) is
 /// refused with the fix ([`Manifest::require_complete`]); a finished one
 /// has every final file verified ([`verify_folder`]).
-pub fn check_folder(dir: &Path) -> Result<()> {
+pub fn check_folder(dir: &Path) -> crate::error::Result<()> {
     Manifest::require_complete(dir)?;
     match Manifest::read(dir) {
         Ok(Some(m)) => verify_folder(dir, &m),
@@ -137,18 +144,23 @@ pub fn check_folder(dir: &Path) -> Result<()> {
 /// recorded length and xxh3-128, or else was rewritten by another writer
 /// (a note to the process's sink, [`crate::events::set_process_sink`]).
 /// Errors name the file and the fix.
-pub fn verify_folder(dir: &Path, m: &Manifest) -> Result<()> {
+pub fn verify_folder(dir: &Path, m: &Manifest) -> crate::error::Result<()> {
     verify_folder_noting(dir, m, &ProcessSink)
 }
 
 /// [`verify_folder`], its notes sent to `events`.
-pub(crate) fn verify_folder_noting(dir: &Path, m: &Manifest, events: &dyn Events) -> Result<()> {
+pub(crate) fn verify_folder_noting(
+    dir: &Path,
+    m: &Manifest,
+    events: &dyn Events,
+) -> crate::error::Result<()> {
     let fix = "restore it from a copy, or run the sweep again into this folder with --force";
     if !m.files.is_empty() {
         for name in m.files.keys() {
             let path = dir.join(name);
             if !path.exists() {
-                bail!(
+                damaged!(
+                    &path;
                     "{} is missing: the run wrote it ({} bytes), its manifest lists it: {fix}",
                     path.display(),
                     grouped(m.files[name].bytes)
@@ -156,7 +168,8 @@ pub(crate) fn verify_folder_noting(dir: &Path, m: &Manifest, events: &dyn Events
             }
         }
     } else if !dir.join("cases.parquet").exists() {
-        bail!(
+        damaged!(
+            dir.join("cases.parquet");
             "{} is missing: every finished run writes it: {fix}",
             dir.join("cases.parquet").display()
         );
@@ -183,7 +196,7 @@ fn verify_file(
     m: &Manifest,
     fix: &str,
     events: &dyn Events,
-) -> Result<()> {
+) -> crate::error::Result<()> {
     let is_parquet = name.ends_with(".parquet");
     let footer = if is_parquet { footer(path) } else { None };
     if let Some(Footer {
@@ -193,7 +206,8 @@ fn verify_file(
     }) = &footer
         && sha != &m.sweep_sha256
     {
-        bail!(
+        damaged!(
+            path;
             "{} belongs to another sweep ({}, sha256 {}) than its folder's (sweep {}, sha256 {}): \
              it is not these results' file; put back the file this run wrote, or run the sweep \
              again into this folder with --force",
@@ -208,7 +222,8 @@ fn verify_file(
         return Ok(()); // written before the checksums: the sweep check only
     }
     let Some(recorded) = m.files.get(name) else {
-        bail!(
+        damaged!(
+            path;
             "{} is not one of the run's files (its manifest lists {}): it was added since the \
              run; remove it, or run the sweep again into this folder with --force",
             path.display(),
@@ -228,7 +243,8 @@ fn verify_file(
         events.event(&Event::Note(Note::FileRewritten { path, writer }));
         return Ok(());
     }
-    bail!(
+    damaged!(
+        path;
         "{} changed after the run (xxh3 recorded {}, now {}; {} bytes recorded, {} now): it is \
          damaged; {fix}",
         path.display(),
@@ -236,7 +252,7 @@ fn verify_file(
         short(&now.xxh3_128),
         grouped(recorded.bytes),
         grouped(now.bytes)
-    )
+    );
 }
 
 fn short(s: &str) -> &str {

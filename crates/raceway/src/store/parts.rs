@@ -18,6 +18,7 @@ use std::time::{Duration, Instant, SystemTime};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
+use crate::error::Refusal;
 use crate::store::manifest::{FINAL_FILES, MANIFEST, Manifest};
 use crate::store::output::{
     LongTable, Outcome, PendingFile, ResultsWriter, file_sha256, remove_if_exists, sync_dir,
@@ -25,6 +26,14 @@ use crate::store::output::{
 use crate::store::results;
 use crate::sweep::Sweep;
 use crate::sweep::shard::Shard;
+
+/// `return Err(`[`crate::error::Error::Refused`]`)` of the folder `dir` for
+/// `reason`, the message `format!`ted.
+macro_rules! refuse {
+    ($dir:expr, $reason:expr; $($arg:tt)*) => {
+        return Err(crate::error::Error::refused($dir, $reason, format!($($arg)*)))
+    };
+}
 
 /// The folder of committed parts.
 pub const PARTS: &str = ownership::PARTS_DIR;
@@ -112,7 +121,7 @@ impl Session {
         all: Vec<usize>,
         mode: Mode,
         events: &dyn Events,
-    ) -> Result<Session> {
+    ) -> crate::error::Result<Session> {
         let claim = ownership::claim(dir, &ownership::RESULTS)?;
         let now = Manifest::new(sweep, text, shard, all.len());
         let opening = Opening {
@@ -145,7 +154,7 @@ impl Opening<'_> {
 
     /// Start, resume or refuse, by what the folder holds (`now`: this
     /// run's manifest).
-    fn open_locked(&self, now: Manifest, all: Vec<usize>) -> Result<Session> {
+    fn open_locked(&self, now: Manifest, all: Vec<usize>) -> crate::error::Result<Session> {
         let dir = self.dir;
         let old = match Manifest::read(dir) {
             Ok(m) => m,
@@ -153,7 +162,7 @@ impl Opening<'_> {
                 self.note(Note::UnreadableManifestIgnored { error: &*e });
                 None
             }
-            Err(e) => return Err(e.context("use --force to start over in this folder")),
+            Err(e) => return Err(e.context("use --force to start over in this folder").into()),
         };
         if self.mode == Mode::Force {
             return self.start_over(now, all);
@@ -174,15 +183,17 @@ impl Opening<'_> {
         }
         match old {
             Some(m) if m.state == "complete" => self.open_finished(m, &now, all),
-            None if FINAL_FILES.iter().any(|f| dir.join(f).exists()) => bail!(
+            None if FINAL_FILES.iter().any(|f| dir.join(f).exists()) => refuse!(
+                dir, Refusal::EarlierResults;
                 "{} holds the results of an earlier run; raceway does not overwrite them: {RESUME_HINT}",
                 dir.display()
             ),
-            None if self.mode == Mode::Resume => bail!(
+            None if self.mode == Mode::Resume => refuse!(
+                dir, Refusal::NothingToResume;
                 "--resume: {} holds no partial run to resume (no {MANIFEST})",
                 dir.display()
             ),
-            None => Session::start(dir, now, all),
+            None => Ok(Session::start(dir, now, all)?),
             Some(m) => self.resume(m, now, all),
         }
     }
@@ -190,21 +201,27 @@ impl Opening<'_> {
     /// `Mode::Force`: the new run's manifest first (not complete), then
     /// only what raceway wrote goes (derived outputs too); a file of the
     /// user's beside them stays.
-    fn start_over(&self, now: Manifest, all: Vec<usize>) -> Result<Session> {
+    fn start_over(&self, now: Manifest, all: Vec<usize>) -> crate::error::Result<Session> {
         now.write(self.dir)?;
         if ownership::remove_raceway_outputs(self.dir)? {
             self.note(Note::EarlierRunDiscarded { dir: self.dir });
         }
-        Session::start(self.dir, now, all)
+        Ok(Session::start(self.dir, now, all)?)
     }
 
     /// The folder holds a finished run (`m`): of this sweep and whole,
     /// nothing to do (an error with `--resume`); else refused.
-    fn open_finished(&self, m: Manifest, now: &Manifest, all: Vec<usize>) -> Result<Session> {
+    fn open_finished(
+        &self,
+        m: Manifest,
+        now: &Manifest,
+        all: Vec<usize>,
+    ) -> crate::error::Result<Session> {
         let dir = self.dir;
         let differences = m.differences(now);
         if !differences.is_empty() {
-            bail!(
+            refuse!(
+                dir, Refusal::FinishedRunDiffers { differences: differences.clone() };
                 "{} holds a finished run of sweep {} ({} cases) that differs from this one:\n  - {}\n\
                  raceway does not overwrite it: {RESUME_HINT}",
                 dir.display(),
@@ -215,14 +232,15 @@ impl Opening<'_> {
         }
         // "Nothing to do" only for a folder whose files are all
         // there and as the run wrote them.
-        crate::store::integrity::verify_folder_noting(dir, &m, self.events).with_context(|| {
-            format!(
+        crate::store::integrity::verify_folder_noting(dir, &m, self.events).map_err(|e| {
+            e.in_context(format!(
                 "{} holds the finished run of this sweep, but not whole",
                 dir.display()
-            )
+            ))
         })?;
         if self.mode == Mode::Resume {
-            bail!(
+            refuse!(
+                dir, Refusal::NothingToResume;
                 "--resume: {} holds the finished run of this sweep ({} cases): there is \
                  nothing to resume (its files are whole; --force runs it again)",
                 dir.display(),
@@ -238,11 +256,12 @@ impl Opening<'_> {
 
     /// The folder holds a partial run (`m`): resumed when it is this
     /// run's (its cases; the sweep file's text may differ), else refused.
-    fn resume(&self, m: Manifest, now: Manifest, all: Vec<usize>) -> Result<Session> {
+    fn resume(&self, m: Manifest, now: Manifest, all: Vec<usize>) -> crate::error::Result<Session> {
         let dir = self.dir;
         let diffs = m.differences(&now);
         if !diffs.is_empty() {
-            bail!(
+            refuse!(
+                dir, Refusal::PartialRunDiffers { differences: diffs.clone() };
                 "{} holds a partial run that this command cannot resume:\n  - {}\n\
                  run the same sweep file with the same raceway to resume it, or use --force to start over",
                 dir.display(),

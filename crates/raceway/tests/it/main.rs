@@ -9,6 +9,7 @@ mod campaign;
 mod cli;
 mod common;
 mod diff;
+mod events;
 mod input_gaps;
 mod library;
 mod resume;

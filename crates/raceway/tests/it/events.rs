@@ -6,7 +6,7 @@
 //! one test, with [`CHILD`] set), so that the parent can see the child's
 //! stderr: the library must leave it empty.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::Command;
@@ -203,7 +203,7 @@ fn a_run_tells_its_sink_everything_prints_nothing_and_stops_resumably() {
     let out = Command::new(std::env::current_exe().unwrap())
         .args([
             "--exact",
-            "a_run_tells_its_sink_everything_prints_nothing_and_stops_resumably",
+            "events::a_run_tells_its_sink_everything_prints_nothing_and_stops_resumably",
             "--nocapture",
             "--test-threads=1",
         ])
