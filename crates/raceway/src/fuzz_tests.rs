@@ -160,7 +160,7 @@ fn check_cases_bytes(dir: &Path, bytes: &[u8]) -> Result<(), TestCaseError> {
         match r {
             Err(_) => return Err(TestCaseError::fail(format!("{what} panicked"))),
             Ok(Err(e)) => {
-                let msg = crate::cli::error_chain(&e);
+                let msg = format!("{:#}", anyhow::Error::from(e));
                 prop_assert!(
                     msg.contains("input.parquet"),
                     "{} error names no file: {}",
