@@ -199,6 +199,10 @@ enum SchemaFormat {
     Sweep,
     /// A calibration file (`raceway calibrate`).
     Calibration,
+    /// A results folder's summary.json (`raceway run`, `raceway merge`).
+    Summary,
+    /// A results folder's manifest.json (`raceway run`, `raceway merge`).
+    Manifest,
 }
 
 /// `raceway diff` arguments.
@@ -740,6 +744,8 @@ fn schema_command(format: SchemaFormat) -> Result<ExitCode> {
     let schema = match format {
         SchemaFormat::Sweep => sweep::schema::sweep_schema(),
         SchemaFormat::Calibration => crate::calibrate::schema::calibration_schema(),
+        SchemaFormat::Summary => crate::store::summary::Summary::json_schema(),
+        SchemaFormat::Manifest => crate::store::manifest::Manifest::json_schema(),
     };
     emit(&sweep::schema::to_text(&schema))?;
     Ok(ExitCode::SUCCESS)

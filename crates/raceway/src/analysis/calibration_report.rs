@@ -7,22 +7,35 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use crate::analysis::report::{STYLE, base64, check_target, esc, run_meta, write_html};
+use crate::store::calibration::{CALIBRATION_JSON, CalibrationRecord};
 use crate::store::ownership::{self, CalibrationSet};
+use crate::sweep::keys::fmt_real;
 
+/// A condition's value as the report shows it.
 fn num(v: &serde_json::Value) -> String {
     match v.as_f64() {
-        Some(x) => crate::sweep::keys::fmt_real(x),
+        Some(x) => fmt_real(x),
         None if v.is_null() => "-".into(),
         None => v.to_string(),
     }
 }
 
+/// A figure that may be missing ("-").
+fn maybe(x: Option<f64>) -> String {
+    x.map_or_else(|| "-".into(), fmt_real)
+}
+
+/// A count as the report shows it.
+fn count(n: usize) -> String {
+    fmt_real(n as f64)
+}
+
 /// Whether `dir` is a calibration folder.
 pub fn is_calibration(dir: &Path) -> bool {
-    (dir.join("calibration.json").is_file() || dir.join(ownership::CALIBRATION_SET).is_file())
+    (dir.join(CALIBRATION_JSON).is_file() || dir.join(ownership::CALIBRATION_SET).is_file())
         && !dir.join("summary.json").is_file()
 }
 
@@ -31,19 +44,19 @@ pub fn is_calibration(dir: &Path) -> bool {
 /// calibration stopped while writing) or a file of another calibration
 /// (calibration.png of an earlier run beside new data) is refused, naming
 /// it. A folder of raceway before the set has none to check (None).
-fn verified_run(dir: &Path, json: &serde_json::Value) -> Result<Option<String>> {
+fn verified_run(dir: &Path, record: &CalibrationRecord) -> Result<Option<String>> {
     let Some(set) = CalibrationSet::read(dir)? else {
         return Ok(None);
     };
     set.verify(dir)?;
-    if json["run_id"].as_str() != Some(set.run_id.as_str()) {
+    if record.run_id.as_deref() != Some(set.run_id.as_str()) {
         anyhow::bail!(
             "{} is not of the calibration its {} records (run {}, the file says {}): run \
              `raceway calibrate {} --out {}` again",
-            dir.join("calibration.json").display(),
+            dir.join(CALIBRATION_JSON).display(),
             ownership::CALIBRATION_SET,
             set.run_id,
-            json["run_id"].as_str().unwrap_or("none"),
+            record.run_id.as_deref().unwrap_or("none"),
             set.file,
             dir.display()
         );
@@ -51,124 +64,26 @@ fn verified_run(dir: &Path, json: &serde_json::Value) -> Result<Option<String>> 
     Ok(Some(set.run_id))
 }
 
-/// The report's HTML.
+/// The report's HTML: the fit's summary, the fitted parameters, the
+/// measured rows and the figure.
 pub fn html(dir: &Path) -> Result<String> {
     if let Some(set) = CalibrationSet::read(dir)?
         && set.state != "complete"
     {
         set.verify(dir)?; // says what is wrong and how to fix it
     }
-    let path = dir.join("calibration.json");
-    let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let j: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    let run_id = verified_run(dir, &j)?;
-    let name = j["name"].as_str().unwrap_or("calibration");
+    let record = CalibrationRecord::read(dir)?;
+    let run_id = verified_run(dir, &record)?;
     let mut h = String::new();
     let _ = write!(
         h,
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n{1}<title>raceway calibration: {0}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n<h1>raceway calibration: {0}</h1>\n",
-        esc(name),
+        esc(&record.name),
         run_meta(run_id.as_deref())
     );
-    h.push_str("<h2 id=\"summary\">Summary</h2>\n<dl>\n");
-    let mut dd = |k: &str, v: String| {
-        let _ = writeln!(h, "<dt>{}</dt><dd>{}</dd>", esc(k), esc(&v));
-    };
-    dd("objective", num(&j["objective"]));
-    dd(
-        "definition",
-        j["objective_definition"].as_str().unwrap_or("").into(),
-    );
-    dd(
-        "mean |error| of the fitted rows",
-        format!("{} %", num(&j["mean_abs_error_percent_fitted"])),
-    );
-    dd(
-        "mean |error| of the held-out rows",
-        format!("{} %", num(&j["mean_abs_error_percent_holdout"])),
-    );
-    dd(
-        "evaluations",
-        format!(
-            "{} ({} cases) in {} s, {} evaluations/s{}",
-            num(&j["evaluations"]),
-            num(&j["cases_run"]),
-            num(&j["wall_s"]),
-            num(&j["evaluations_per_s"]),
-            if j["interrupted"] == true {
-                "; interrupted"
-            } else {
-                ""
-            }
-        ),
-    );
-    for (k, label) in [
-        ("file", "calibration file"),
-        ("file_sha256", "file sha256"),
-        ("raceway_version", "raceway version"),
-        ("git_commit", "git commit"),
-    ] {
-        dd(label, j[k].as_str().unwrap_or("-").into());
-    }
-    h.push_str("</dl>\n");
-
-    h.push_str("<h2 id=\"parameters\">Fitted parameters</h2>\n<table>\n<thead><tr><th>parameter</th><th>value</th><th>min</th><th>max</th><th>scale</th><th>determined by the data</th><th>objective rise at ±5 % of the range</th></tr></thead>\n<tbody>\n");
-    for p in j["parameters"].as_array().into_iter().flatten() {
-        let _ = writeln!(
-            h,
-            "<tr><td class=\"text\">{} ({})</td><td>{}</td><td>{}</td><td>{}</td><td class=\"text\">{}</td><td class=\"text\">{}</td><td>{}</td></tr>",
-            esc(p["key"].as_str().unwrap_or("")),
-            esc(p["unit"].as_str().unwrap_or("")),
-            num(&p["value"]),
-            num(&p["min"]),
-            num(&p["max"]),
-            esc(p["scale"].as_str().unwrap_or("")),
-            match p["determined"].as_bool() {
-                Some(true) => "yes",
-                Some(false) => "no",
-                None => "-",
-            },
-            num(&p["objective_rise_at_5_percent"]),
-        );
-    }
-    if let Some(g) = j["sensor_gain"].as_object() {
-        let _ = writeln!(
-            h,
-            "<tr><td class=\"text\">sensor_gain (1)</td><td>{}</td><td>{}</td><td>{}</td><td class=\"text\">log</td><td class=\"text\">closed form</td><td>-</td></tr>",
-            num(&g["value"]),
-            num(&g["min"]),
-            num(&g["max"])
-        );
-    }
-    h.push_str("</tbody>\n</table>\n");
-
-    h.push_str("<h2 id=\"rows\">Measured rows</h2>\n<table>\n<thead><tr><th>line</th><th>conditions</th><th>held out</th><th>feature</th><th>measured</th><th>model</th><th>error %</th></tr></thead>\n<tbody>\n");
-    for row in j["rows"].as_array().into_iter().flatten() {
-        let conditions: Vec<String> = row["conditions"]
-            .as_object()
-            .into_iter()
-            .flatten()
-            .map(|(k, v)| format!("{k} = {}", num(v)))
-            .collect();
-        for f in row["features"].as_array().into_iter().flatten() {
-            let _ = writeln!(
-                h,
-                "<tr><td>{}</td><td class=\"text\">{}</td><td class=\"text\">{}</td><td class=\"text\">{} ({})</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                num(&row["line"]),
-                esc(&conditions.join(", ")),
-                if row["holdout"] == true { "yes" } else { "no" },
-                esc(f["feature"].as_str().unwrap_or("")),
-                esc(f["unit"].as_str().unwrap_or("")),
-                num(&f["measured"]),
-                num(&f["model"]),
-                num(&f["error_percent"]),
-            );
-        }
-    }
-    h.push_str("</tbody>\n</table>\n");
-
+    summary_list(&mut h, &record);
+    parameters_table(&mut h, &record);
+    rows_table(&mut h, &record);
     let png = dir.join("calibration.png");
     if let Ok(bytes) = std::fs::read(&png) {
         let _ = writeln!(
@@ -179,6 +94,106 @@ pub fn html(dir: &Path) -> Result<String> {
     }
     h.push_str("</body>\n</html>\n");
     Ok(h)
+}
+
+/// The fit's summary: objective, errors, the search's cost, the file and
+/// the raceway that made it.
+fn summary_list(h: &mut String, j: &CalibrationRecord) {
+    h.push_str("<h2 id=\"summary\">Summary</h2>\n<dl>\n");
+    let mut dd = |k: &str, v: &str| {
+        let _ = writeln!(h, "<dt>{}</dt><dd>{}</dd>", esc(k), esc(v));
+    };
+    dd("objective", &fmt_real(j.objective));
+    dd("definition", &j.objective_definition);
+    dd(
+        "mean |error| of the fitted rows",
+        &format!("{} %", maybe(j.mean_abs_error_percent_fitted)),
+    );
+    dd(
+        "mean |error| of the held-out rows",
+        &format!("{} %", maybe(j.mean_abs_error_percent_holdout)),
+    );
+    dd(
+        "evaluations",
+        &format!(
+            "{} ({} cases) in {} s, {} evaluations/s{}",
+            count(j.evaluations),
+            count(j.cases_run),
+            fmt_real(j.wall_s),
+            fmt_real(j.evaluations_per_s),
+            if j.interrupted { "; interrupted" } else { "" }
+        ),
+    );
+    for (label, v) in [
+        ("calibration file", &j.file),
+        ("file sha256", &j.file_sha256),
+        ("raceway version", &j.raceway_version),
+        ("git commit", &j.git_commit),
+    ] {
+        dd(label, v);
+    }
+    h.push_str("</dl>\n");
+}
+
+/// Each fitted parameter (and the sensor gain): value, bounds, scale,
+/// whether the data determine it.
+fn parameters_table(h: &mut String, j: &CalibrationRecord) {
+    h.push_str("<h2 id=\"parameters\">Fitted parameters</h2>\n<table>\n<thead><tr><th>parameter</th><th>value</th><th>min</th><th>max</th><th>scale</th><th>determined by the data</th><th>objective rise at ±5 % of the range</th></tr></thead>\n<tbody>\n");
+    for p in &j.parameters {
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"text\">{} ({})</td><td>{}</td><td>{}</td><td>{}</td><td class=\"text\">{}</td><td class=\"text\">{}</td><td>{}</td></tr>",
+            esc(&p.key),
+            esc(&p.unit),
+            fmt_real(p.value),
+            fmt_real(p.min),
+            fmt_real(p.max),
+            esc(p.scale.as_str()),
+            match p.determined {
+                Some(true) => "yes",
+                Some(false) => "no",
+                None => "-",
+            },
+            maybe(p.objective_rise_at_5_percent),
+        );
+    }
+    if let Some(g) = &j.sensor_gain {
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"text\">sensor_gain (1)</td><td>{}</td><td>{}</td><td>{}</td><td class=\"text\">log</td><td class=\"text\">closed form</td><td>-</td></tr>",
+            maybe(g.value),
+            fmt_real(g.min),
+            fmt_real(g.max)
+        );
+    }
+    h.push_str("</tbody>\n</table>\n");
+}
+
+/// Every measured row's features against the model's at the fit.
+fn rows_table(h: &mut String, j: &CalibrationRecord) {
+    h.push_str("<h2 id=\"rows\">Measured rows</h2>\n<table>\n<thead><tr><th>line</th><th>conditions</th><th>held out</th><th>feature</th><th>measured</th><th>model</th><th>error %</th></tr></thead>\n<tbody>\n");
+    for row in &j.rows {
+        let conditions: Vec<String> = row
+            .conditions
+            .iter()
+            .map(|(k, v)| format!("{k} = {}", num(v)))
+            .collect();
+        for f in &row.features {
+            let _ = writeln!(
+                h,
+                "<tr><td>{}</td><td class=\"text\">{}</td><td class=\"text\">{}</td><td class=\"text\">{} ({})</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                count(row.line),
+                esc(&conditions.join(", ")),
+                if row.holdout { "yes" } else { "no" },
+                esc(&f.feature),
+                esc(&f.unit),
+                fmt_real(f.measured),
+                maybe(f.model),
+                maybe(f.error_percent),
+            );
+        }
+    }
+    h.push_str("</tbody>\n</table>\n");
 }
 
 /// Writes the calibration report of `dir` to `out` (atomically).

@@ -7,6 +7,7 @@
 //! figures), the sweep charts and bifurcation diagram, and each case's
 //! amplitude spectrum, squared-envelope spectrum and waveform excerpt.
 
+use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::Path;
@@ -17,6 +18,7 @@ use crate::analysis::figures;
 use crate::analysis::render::{self, FIGURE_SIZE};
 use crate::store::folder::{self, Results};
 use crate::store::ownership;
+use crate::store::summary::SampleSummary;
 
 /// Cases whose figures are inlined (the table lists every case): about
 /// 0.3 MB of PNG per case keeps the file under ~30 MB.
@@ -114,52 +116,75 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
             a,
             "from sensitivity.json, as <code>raceway sensitivity</code> wrote it".to_string(),
         ),
-        None => {
-            let no_indices = |h: &mut String, why: String| {
-                let _ = writeln!(
-                    h,
-                    "<h2 id=\"sensitivity\">Sensitivity</h2>\n<p class=\"note\">No indices: {}</p>",
-                    esc(&why)
-                );
-            };
-            let sweep = match sensitivity::design_sweep(dir) {
-                Ok(None) => return Ok(()),
-                // Said, not dropped: the folder's sweep could not be read.
-                Err(e) => {
-                    no_indices(
-                        h,
-                        format!(
-                            "cannot tell whether this folder's sweep is a sensitivity design: {e:#}"
-                        ),
-                    );
-                    return Ok(());
-                }
-                Ok(Some(sweep)) => sweep,
-            };
-            let computed = sensitivity::analyse_sweep(
-                &sensitivity::Options {
-                    dir: dir.to_path_buf(),
-                    features: Vec::new(),
-                    bootstrap: sensitivity::DEFAULT_BOOTSTRAP,
-                    seed: sensitivity::DEFAULT_SEED,
-                },
-                sweep,
-            );
-            match computed {
-                Ok((a, _)) => (
-                    a,
-                    format!(
-                        "{stale}computed for this report with the defaults (<code>raceway sensitivity DIR</code> writes them as files, with other features and settings)"
-                    ),
-                ),
-                // E.g. a design run times a grid: the report still goes out.
-                Err(e) => {
-                    no_indices(h, format!("{e:#}"));
-                    return Ok(());
-                }
-            }
-        }
+        None => match computed_indices(dir, h, &stale)? {
+            Some(computed) => computed,
+            None => return Ok(()),
+        },
     };
+    sensitivity_charts(h, &analysis, &origin)
+}
+
+/// The indices of a Saltelli or Morris design computed with the defaults
+/// for the report, and where they are from (`stale`: why sensitivity.json
+/// was left out); None for another sweep, or (said in the report) when
+/// they cannot be computed.
+fn computed_indices(
+    dir: &Path,
+    h: &mut String,
+    stale: &str,
+) -> Result<Option<(crate::analysis::sensitivity::Sensitivity, String)>> {
+    use crate::analysis::sensitivity;
+    let no_indices = |h: &mut String, why: String| {
+        let _ = writeln!(
+            h,
+            "<h2 id=\"sensitivity\">Sensitivity</h2>\n<p class=\"note\">No indices: {}</p>",
+            esc(&why)
+        );
+    };
+    let sweep = match sensitivity::design_sweep(dir) {
+        Ok(None) => return Ok(None),
+        // Said, not dropped: the folder's sweep could not be read.
+        Err(e) => {
+            no_indices(
+                h,
+                format!("cannot tell whether this folder's sweep is a sensitivity design: {e:#}"),
+            );
+            return Ok(None);
+        }
+        Ok(Some(sweep)) => sweep,
+    };
+    let computed = sensitivity::analyse_sweep(
+        &sensitivity::Options {
+            dir: dir.to_path_buf(),
+            features: Vec::new(),
+            bootstrap: sensitivity::DEFAULT_BOOTSTRAP,
+            seed: sensitivity::DEFAULT_SEED,
+        },
+        sweep,
+    );
+    match computed {
+        Ok((a, _)) => Ok(Some((
+            a,
+            format!(
+                "{stale}computed for this report with the defaults (<code>raceway sensitivity DIR</code> writes them as files, with other features and settings)"
+            ),
+        ))),
+        // E.g. a design run times a grid: the report still goes out.
+        Err(e) => {
+            no_indices(h, format!("{e:#}"));
+            Ok(None)
+        }
+    }
+}
+
+/// The sensitivity section's note and each feature's bar chart (or why it
+/// has none).
+fn sensitivity_charts(
+    h: &mut String,
+    analysis: &crate::analysis::sensitivity::Sensitivity,
+    origin: &str,
+) -> Result<()> {
+    use crate::analysis::sensitivity;
     let _ = writeln!(
         h,
         "<h2 id=\"sensitivity\">Sensitivity</h2>\n<p class=\"note\">{} design, {} cases ({} failed, {} missing); {}; bootstrap {} ({:.0} % intervals).</p>",
@@ -180,7 +205,7 @@ fn sensitivity_section(dir: &Path, h: &mut String) -> Result<()> {
                 let _ = writeln!(h, "<p class=\"note\">{}: {}</p>", esc(&f.feature), esc(n));
             }
             None => {
-                let chart = sensitivity::output::chart(&analysis, f);
+                let chart = sensitivity::output::chart(analysis, f);
                 let png = render::render_bars_png(&chart, FIGURE_SIZE)?;
                 let _ = writeln!(
                     h,
@@ -285,19 +310,30 @@ if (sortBy) {
 }
 "#;
 
-/// The report's HTML.
+/// The report's HTML: its head, the summary, the case table, the sweep
+/// charts, the sensitivity and each case's figures.
 pub fn html(dir: &Path) -> Result<String> {
     let results = Results::read(dir)?;
     crate::analysis::plot::check_long_tables(dir)?;
     let spectra = folder::read_spectra(dir)?;
     let waveforms = folder::read_waveforms(dir)?;
     let sections = folder::read_sections(dir)?;
-    let s = &results.summary;
-    let name = s["name"]
-        .as_str()
-        .map(String::from)
-        .unwrap_or_else(|| dir.display().to_string());
     let mut h = String::new();
+    head(&mut h, dir, &results);
+    summary_section(&mut h, &results);
+    case_table(&mut h, &results);
+    sweep_charts(&mut h, &results, sections.as_ref())?;
+    sensitivity_section(dir, &mut h)?;
+    case_figures(&mut h, &results, spectra.as_ref(), waveforms.as_ref())?;
+    let _ = write!(h, "<script>{SCRIPT}</script>\n</body>\n</html>\n");
+    Ok(h)
+}
+
+/// The document's head (with the run's marker), its title and the sweep's
+/// description.
+fn head(h: &mut String, dir: &Path, results: &Results) {
+    let summary = results.summary.as_ref();
+    let name = summary.map_or_else(|| dir.display().to_string(), |s| s.name.clone());
     let _ = write!(
         h,
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n{}<title>raceway report: {}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n<h1>raceway report: {}</h1>\n",
@@ -311,112 +347,105 @@ pub fn html(dir: &Path) -> Result<String> {
         esc(&name),
         esc(&name)
     );
-    if let Some(d) = s["description"].as_str().filter(|d| !d.is_empty()) {
+    if let Some(d) = summary.map(|s| s.description.as_str()).filter(|d| !d.is_empty()) {
         let _ = writeln!(h, "<p>{}</p>", esc(d));
     }
+}
 
-    // Summary.
+/// A `<dt>`/`<dd>` pair of the summary's list.
+fn definition(h: &mut String, term: &str, text: &str) {
+    let _ = writeln!(h, "<dt>{}</dt><dd>{}</dd>", esc(term), esc(text));
+}
+
+/// The summary: case counts, the run's record from summary.json (when
+/// there is one), the sweep's axes, sample and fixed keys, the failures.
+fn summary_section(h: &mut String, results: &Results) {
     let total = results.len();
     let ok = (0..total).filter(|&r| results.ok(r)).count();
     h.push_str("<h2 id=\"summary\">Summary</h2>\n<dl>\n");
-    let mut dd = |k: &str, v: String| {
-        let _ = writeln!(h, "<dt>{}</dt><dd>{}</dd>", esc(k), esc(&v));
+    definition(
+        h,
+        "cases",
+        &format!("{total} ({ok} ok, {} failed)", total - ok),
+    );
+    let Some(s) = &results.summary else {
+        h.push_str("</dl>\n");
+        return;
     };
-    dd("cases", format!("{total} ({ok} ok, {} failed)", total - ok));
-    for (k, label) in [
-        ("sweep_file", "sweep file"),
-        ("sweep_sha256", "sweep sha256"),
-        ("raceway_version", "raceway version"),
-        ("git_commit", "git commit"),
-        ("started_at", "started at"),
+    for (label, v) in [
+        ("sweep file", &s.sweep_file),
+        ("sweep sha256", &s.sweep_sha256),
+        ("raceway version", &s.raceway_version),
+        ("git commit", &s.git_commit),
+        ("started at", &s.started_at),
     ] {
-        if let Some(v) = s[k].as_str() {
-            dd(label, v.to_string());
-        }
+        definition(h, label, v);
     }
-    if let Some(w) = s["wall_s"].as_f64() {
-        let threads = s["threads"].as_u64().map_or_else(
-            || format!("{} threads", s["threads"]),
-            |n| crate::text::count(n as usize, "thread", "threads"),
-        );
-        dd("wall time", format!("{w:.2} s on {threads}"));
-    }
-    if let Some(axes) = s["axes"].as_array() {
-        for a in axes {
-            let vals: Vec<String> = a["values"]
-                .as_array()
-                .map(|v| v.iter().map(json_text).collect())
-                .unwrap_or_default();
-            dd(
-                &format!("axis {}", a["key"].as_str().unwrap_or("?")),
-                format!(
-                    "{} {} ({} values)",
-                    vals.join(", "),
-                    folder::pretty_unit(a["unit"].as_str().unwrap_or("")),
-                    vals.len()
-                ),
-            );
-        }
-    }
-    if s["sample"].is_object() {
-        let sm = &s["sample"];
-        let params: Vec<String> = sm["parameters"]
-            .as_array()
-            .map(|ps| {
-                ps.iter()
-                    .map(|p| {
-                        format!(
-                            "{} in [{}, {}] {} ({})",
-                            p["key"].as_str().unwrap_or("?"),
-                            json_text(&p["min"]),
-                            json_text(&p["max"]),
-                            folder::pretty_unit(p["unit"].as_str().unwrap_or("")),
-                            p["scale"].as_str().unwrap_or("linear")
-                        )
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
-        dd(
-            "sample",
-            format!(
-                "{}, n = {}, seed = {}: {}",
-                sm["method"].as_str().unwrap_or("?"),
-                sm["n"],
-                sm["seed"],
-                params.join("; ")
+    let threads = crate::text::count(s.threads, "thread", "threads");
+    definition(h, "wall time", &format!("{:.2} s on {threads}", s.wall_s));
+    for a in &s.axes {
+        let vals: Vec<String> = a.values.iter().map(json_text).collect();
+        definition(
+            h,
+            &format!("axis {}", a.key),
+            &format!(
+                "{} {} ({} values)",
+                vals.join(", "),
+                folder::pretty_unit(&a.unit),
+                vals.len()
             ),
         );
     }
-    if let Some(fixed) = s["fixed"].as_object()
-        && !fixed.is_empty()
-    {
-        dd(
-            "fixed",
-            fixed
-                .iter()
-                .map(|(k, v)| format!("{k} = {}", json_text(v)))
-                .collect::<Vec<_>>()
-                .join(", "),
-        );
+    if let Some(sm) = &s.sample {
+        definition(h, "sample", &sample_text(sm));
+    }
+    if !s.fixed.is_empty() {
+        let fixed: Vec<String> = s
+            .fixed
+            .iter()
+            .map(|(k, v)| format!("{k} = {}", json_text(v)))
+            .collect();
+        definition(h, "fixed", &fixed.join(", "));
     }
     h.push_str("</dl>\n");
-    if let Some(failures) = s["failures"].as_array()
-        && !failures.is_empty()
-    {
+    if !s.failures.is_empty() {
         h.push_str("<h3>Failures</h3>\n<ul>\n");
-        for f in failures {
-            let _ = writeln!(
-                h,
-                "<li>case {}: {}</li>",
-                f["case_id"],
-                esc(f["error"].as_str().unwrap_or(""))
-            );
+        for f in &s.failures {
+            let _ = writeln!(h, "<li>case {}: {}</li>", f.case_id, esc(&f.error));
         }
         h.push_str("</ul>\n");
     }
+}
 
-    // The case table.
+/// "sobol, n = 64, seed = null: load_n in [100, 1000] N (linear)".
+fn sample_text(sm: &SampleSummary) -> String {
+    let params: Vec<String> = sm
+        .parameters
+        .iter()
+        .map(|p| {
+            format!(
+                "{} in [{}, {}] {} ({})",
+                p.key,
+                crate::sweep::keys::fmt_real(p.min),
+                crate::sweep::keys::fmt_real(p.max),
+                folder::pretty_unit(&p.unit),
+                p.scale.as_str()
+            )
+        })
+        .collect();
+    format!(
+        "{}, n = {}, seed = {}: {}",
+        sm.method,
+        sm.n,
+        sm.seed.map_or_else(|| "null".to_string(), |x| x.to_string()),
+        params.join("; ")
+    )
+}
+
+/// The sortable table of every case: its id (a link to its figures),
+/// status, the defect location and the varying parameters, the key
+/// features.
+fn case_table(h: &mut String, results: &Results) {
     let _ = writeln!(
         h,
         "<h2 id=\"cases-title\">Cases</h2>\n<p class=\"note\">Click a column to sort (or open report.html?sort=COLUMN); a case id opens its figures. response_period: 1–8 when the stroboscopic section repeats, 0 when not periodic.</p>"
@@ -458,92 +487,115 @@ pub fn html(dir: &Path) -> Result<String> {
         );
     }
     h.push_str("</tr></thead>\n<tbody>\n");
-    let with_figures = |row: usize| row < MAX_CASE_FIGURES && results.ok(row);
-    for row in 0..total {
-        let id = results.ids[row];
-        let status = results.text("status", row);
-        let _ = write!(
-            h,
-            "<tr data-case-id=\"{id}\"{}><td data-v=\"{id}\">",
-            if results.ok(row) {
-                ""
-            } else {
-                " class=\"failed\""
-            }
-        );
-        if with_figures(row) {
-            let _ = write!(h, "<a href=\"#case-{id}\">{id}</a>");
-        } else {
-            let _ = write!(h, "{id}");
-        }
-        let _ = write!(h, "</td><td class=\"text\">{}</td>", esc(&status));
-        for k in parameters.iter().chain(features.iter()).copied() {
-            match results.num(k, row) {
-                Some(x) => {
-                    let _ = write!(h, "<td data-v=\"{x:e}\">{}</td>", short(x));
-                }
-                None => {
-                    let _ = write!(h, "<td class=\"text\">{}</td>", esc(&results.text(k, row)));
-                }
-            }
-        }
-        h.push_str("</tr>\n");
+    for row in 0..results.len() {
+        case_row(h, results, row, &parameters, &features);
     }
     h.push_str("</tbody>\n</table>\n");
+}
 
-    // Sweep charts.
-    if let Some(layout) = figures::SweepLayout::choose(&results, None, None)? {
-        h.push_str("<h2 id=\"sweep\">Sweep charts</h2>\n");
-        for f in figures::DEFAULT_FEATURES {
-            let fig = figures::sweep_figure(&results, &layout, f)?;
-            h.push_str(&img(&fig, &fig.title)?);
+/// Whether the case in `row` has its figures in the report.
+fn with_figures(results: &Results, row: usize) -> bool {
+    row < MAX_CASE_FIGURES && results.ok(row)
+}
+
+/// One row of the case table.
+fn case_row(h: &mut String, results: &Results, row: usize, parameters: &[&str], features: &[&str]) {
+    let id = results.ids[row];
+    let status = results.text("status", row);
+    let _ = write!(
+        h,
+        "<tr data-case-id=\"{id}\"{}><td data-v=\"{id}\">",
+        if results.ok(row) {
+            ""
+        } else {
+            " class=\"failed\""
         }
-        match &sections {
-            Some(sec) => {
-                h.push_str("<h2 id=\"bifurcation\">Bifurcation diagram</h2>\n<p class=\"note\">Inner-ring y once per BPFO period over the record: one dot per case for a period-1 response, p dots for period p, a smear when not periodic.</p>\n");
-                let fig = figures::bifurcation_figure(&results, &layout, sec);
-                h.push_str(&img(&fig, &fig.title)?);
+    );
+    if with_figures(results, row) {
+        let _ = write!(h, "<a href=\"#case-{id}\">{id}</a>");
+    } else {
+        let _ = write!(h, "{id}");
+    }
+    let _ = write!(h, "</td><td class=\"text\">{}</td>", esc(&status));
+    for k in parameters.iter().chain(features.iter()).copied() {
+        match results.num(k, row) {
+            Some(x) => {
+                let _ = write!(h, "<td data-v=\"{x:e}\">{}</td>", short(x));
             }
-            None => h.push_str(
-                "<p class=\"note\">No bifurcation diagram: the run had output.poincare = false.</p>\n",
-            ),
+            None => {
+                let _ = write!(h, "<td class=\"text\">{}</td>", esc(&results.text(k, row)));
+            }
         }
     }
+    h.push_str("</tr>\n");
+}
 
-    sensitivity_section(dir, &mut h)?;
+/// The sweep charts and the bifurcation diagram (when the sweep has a
+/// layout to chart).
+fn sweep_charts(
+    h: &mut String,
+    results: &Results,
+    sections: Option<&HashMap<usize, Vec<f64>>>,
+) -> Result<()> {
+    let Some(layout) = figures::SweepLayout::choose(results, None, None)? else {
+        return Ok(());
+    };
+    h.push_str("<h2 id=\"sweep\">Sweep charts</h2>\n");
+    for f in figures::DEFAULT_FEATURES {
+        let fig = figures::sweep_figure(results, &layout, f)?;
+        h.push_str(&img(&fig, &fig.title)?);
+    }
+    match sections {
+        Some(sec) => {
+            h.push_str("<h2 id=\"bifurcation\">Bifurcation diagram</h2>\n<p class=\"note\">Inner-ring y once per BPFO period over the record: one dot per case for a period-1 response, p dots for period p, a smear when not periodic.</p>\n");
+            let fig = figures::bifurcation_figure(results, &layout, sec);
+            h.push_str(&img(&fig, &fig.title)?);
+        }
+        None => h.push_str(
+            "<p class=\"note\">No bifurcation diagram: the run had output.poincare = false.</p>\n",
+        ),
+    }
+    Ok(())
+}
 
-    // Each case's figures.
+/// Each case's spectra and waveform (the first [`MAX_CASE_FIGURES`] ok
+/// cases).
+fn case_figures(
+    h: &mut String,
+    results: &Results,
+    spectra: Option<&HashMap<usize, folder::CaseSpectrum>>,
+    waveforms: Option<&folder::Waveforms>,
+) -> Result<()> {
     h.push_str("<h2 id=\"case-figures\">Case figures</h2>\n");
     if spectra.is_none() {
         h.push_str("<p class=\"note\">No spectra: the run had output.spectra = false.</p>\n");
     }
-    if total > MAX_CASE_FIGURES {
+    if results.len() > MAX_CASE_FIGURES {
         let _ = writeln!(
             h,
             "<p class=\"note\">Figures of the first {MAX_CASE_FIGURES} cases; use <code>raceway plot DIR --case ID</code> for the others.</p>"
         );
     }
-    for row in (0..total).filter(|&r| with_figures(r)) {
+    for row in (0..results.len()).filter(|&r| with_figures(results, r)) {
         let id = results.ids[row];
         let _ = writeln!(
             h,
             "<section class=\"case\" id=\"case-{id}\">\n<h3>case {id}: {}</h3>\n<p><a href=\"#cases-title\">back to the table</a></p>",
             esc(&results.describe(row))
         );
-        if let Some(sp) = spectra.as_ref().and_then(|m| m.get(&id)) {
-            let fig = figures::spectrum_figure(&results, row, sp, true);
+        if let Some(sp) = spectra.and_then(|m| m.get(&id)) {
+            let fig = figures::spectrum_figure(results, row, sp, true);
             h.push_str(&img(&fig, &fig.title)?);
-            let fig = figures::envelope_figure(&results, row, sp, true);
+            let fig = figures::envelope_figure(results, row, sp, true);
             h.push_str(&img(&fig, &fig.title)?);
         }
-        if let Some((t, a)) = waveforms.as_ref().and_then(|m| m.get(&id)) {
-            let fig = figures::waveform_figure(&results, row, t, a);
+        if let Some((t, a)) = waveforms.and_then(|m| m.get(&id)) {
+            let fig = figures::waveform_figure(results, row, t, a);
             h.push_str(&img(&fig, &fig.title)?);
         }
         h.push_str("</section>\n");
     }
-    let _ = write!(h, "<script>{SCRIPT}</script>\n</body>\n</html>\n");
-    Ok(h)
+    Ok(())
 }
 
 /// Writes the report of `dir` to `out` (atomically); `out` must not be a

@@ -17,6 +17,10 @@ use serde_json::json;
 
 use crate::analysis::render::{Figure, Series, Style, render_png};
 use crate::calibrate::{Calibration, CalibrationOutcome, determined_threshold};
+use crate::store::calibration::{
+    CALIBRATION_JSON, CalibrationRecord, FeatureAtFit, FitRecord, FittedGain, FittedParameter,
+    RowAtFit,
+};
 use crate::store::output::{self, VERSION};
 use crate::store::ownership::{self, CalibrationSet, Claim, SetFile};
 use crate::sweep::keys::{self, KEYS, Value};
@@ -58,91 +62,101 @@ fn mean_abs_error_pct(
     (!errors.is_empty()).then(|| errors.iter().sum::<f64>() / errors.len() as f64)
 }
 
-/// `calibration.json`'s content.
+/// `calibration.json`'s content (its `run_id` set by [`write`]).
 pub fn calibration_json(
     cal: &Calibration,
     outcome: &CalibrationOutcome,
     file_text: &str,
-) -> serde_json::Value {
+) -> CalibrationRecord {
     let best = &outcome.trace[outcome.best];
+    let evaluations = outcome.trace.len();
+    CalibrationRecord {
+        name: cal.base.name.clone(),
+        file: cal.base.file.clone(),
+        file_sha256: cal.base.sha256.clone(),
+        file_text: file_text.into(),
+        raceway_version: VERSION.into(),
+        git_commit: output::GIT_COMMIT.into(),
+        run_id: None,
+        objective: best.objective,
+        objective_definition: "mean over fitted rows and features of (ln(model/measured))^2; a failed case or model <= 0 counts (ln 1e-6)^2 (MODEL.md §10)".into(),
+        parameters: fitted_parameters(cal, outcome),
+        sensor_gain: cal.gain.as_ref().map(|g| FittedGain {
+            value: best.gain,
+            min: g.min,
+            max: g.max,
+            closed_form: true,
+        }),
+        determined_threshold: determined_threshold(best.objective),
+        rows: rows_at_fit(cal, outcome),
+        mean_abs_error_percent_fitted: mean_abs_error_pct(cal, outcome, false),
+        mean_abs_error_percent_holdout: mean_abs_error_pct(cal, outcome, true),
+        evaluations,
+        cases_run: evaluations * cal.rows.len(),
+        wall_s: outcome.wall_s,
+        evaluations_per_s: evaluations as f64 / outcome.wall_s.max(1e-9),
+        interrupted: outcome.interrupted,
+        fit: FitRecord {
+            seed: cal.fit.seed,
+            starts: cal.fit.starts,
+            refine: cal.fit.refine,
+            budget: cal.fit.budget,
+        },
+    }
+}
+
+/// Each searched parameter at the fit, with whether the data determine it.
+fn fitted_parameters(cal: &Calibration, outcome: &CalibrationOutcome) -> Vec<FittedParameter> {
     let values = fitted_values(cal, outcome);
-    let parameters: Vec<serde_json::Value> = cal
-        .params
+    cal.params
         .iter()
         .enumerate()
         .map(|(j, p)| {
             let d = outcome.determination.get(j);
-            json!({
-                "key": p.name(),
-                "unit": KEYS[p.key].unit,
-                "value": values[j],
-                "min": p.min,
-                "max": p.max,
-                "scale": p.scale.as_str(),
-                "determined": d.map(|d| d.determined),
-                "objective_rise_at_5_percent": d.map(|d| d.objective_rise),
-            })
+            FittedParameter {
+                key: p.name().into(),
+                unit: KEYS[p.key].unit.into(),
+                value: values[j],
+                min: p.min,
+                max: p.max,
+                scale: p.scale.into(),
+                determined: d.map(|d| d.determined),
+                objective_rise_at_5_percent: d.map(|d| d.objective_rise),
+            }
         })
-        .collect();
-    let rows: Vec<serde_json::Value> = cal
-        .rows
+        .collect()
+}
+
+/// Every measured row against the model at the fit.
+fn rows_at_fit(cal: &Calibration, outcome: &CalibrationOutcome) -> Vec<RowAtFit> {
+    let best = &outcome.trace[outcome.best];
+    cal.rows
         .iter()
         .zip(&best.model)
         .zip(&best.errors)
-        .map(|((row, model), error)| {
-            let conditions: serde_json::Map<String, serde_json::Value> = row
+        .map(|((row, model), error)| RowAtFit {
+            line: row.line,
+            holdout: row.holdout,
+            error: error.clone(),
+            conditions: row
                 .conditions
                 .iter()
                 .map(|(k, v)| (KEYS[*k].name.to_string(), value_json(v)))
-                .collect();
-            json!({
-                "line": row.line,
-                "holdout": row.holdout,
-                "error": error,
-                "conditions": conditions,
-                "features": row.features.iter().zip(model).map(|((k, y), m)| json!({
-                    "feature": FEATURE_COLUMNS[*k].0,
-                    "unit": FEATURE_COLUMNS[*k].1,
-                    "measured": y,
-                    "model": m,
-                    "error_percent": error_pct(*m, *y),
-                })).collect::<Vec<_>>(),
-            })
+                .collect(),
+            features: row
+                .features
+                .iter()
+                .zip(model)
+                .map(|((k, y), m)| FeatureAtFit {
+                    feature: FEATURE_COLUMNS[*k].0.into(),
+                    unit: FEATURE_COLUMNS[*k].1.into(),
+                    measured: *y,
+                    model: *m,
+                    error_percent: error_pct(*m, *y),
+                })
+                .collect(),
         })
-        .collect();
-    let evaluations = outcome.trace.len();
-    json!({
-        "name": cal.base.name,
-        "file": cal.base.file,
-        "file_sha256": cal.base.sha256,
-        "file_text": file_text,
-        "raceway_version": VERSION,
-        "git_commit": output::GIT_COMMIT,
-        "objective": best.objective,
-        "objective_definition": "mean over fitted rows and features of (ln(model/measured))^2; a failed case or model <= 0 counts (ln 1e-6)^2 (MODEL.md §10)",
-        "parameters": parameters,
-        "sensor_gain": cal.gain.as_ref().map(|g| json!({
-            "value": best.gain,
-            "min": g.min,
-            "max": g.max,
-            "closed_form": true,
-        })),
-        "determined_threshold": determined_threshold(best.objective),
-        "rows": rows,
-        "mean_abs_error_percent_fitted": mean_abs_error_pct(cal, outcome, false),
-        "mean_abs_error_percent_holdout": mean_abs_error_pct(cal, outcome, true),
-        "evaluations": evaluations,
-        "cases_run": evaluations * cal.rows.len(),
-        "wall_s": outcome.wall_s,
-        "evaluations_per_s": evaluations as f64 / outcome.wall_s.max(1e-9),
-        "interrupted": outcome.interrupted,
-        "fit": {
-            "seed": cal.fit.seed,
-            "starts": cal.fit.starts,
-            "refine": cal.fit.refine,
-            "budget": cal.fit.budget,
-        },
-    })
+        .collect()
 }
 
 fn value_json(v: &Value) -> serde_json::Value {
@@ -368,12 +382,10 @@ pub fn write(
         files: Vec::new(),
     };
     set.write(dir)?;
-    let mut json = calibration_json(cal, outcome, file_text);
-    if let Some(o) = json.as_object_mut() {
-        o.insert("run_id".into(), set.run_id.clone().into());
-    }
-    let json_path = output::write_durably(dir, "calibration.json", |f| {
-        let text = serde_json::to_string_pretty(&json)?;
+    let mut record = calibration_json(cal, outcome, file_text);
+    record.run_id = Some(set.run_id.clone());
+    let json_path = output::write_durably(dir, CALIBRATION_JSON, |f| {
+        let text = serde_json::to_string_pretty(&record.to_json())?;
         Ok(f.write_all((text + "\n").as_bytes())?)
     })?;
     let trace_path = output::write_parquet_batch(

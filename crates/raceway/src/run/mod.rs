@@ -55,7 +55,7 @@ use crate::run::schedule::{Schedule, batches, reorder_window};
 use crate::run::worker::run_batch;
 use crate::store::output::Outcome;
 use crate::store::parts::{self, Mode, Session};
-use crate::store::{assemble, manifest, results, summary};
+use crate::store::{assemble, manifest, summary};
 use crate::sweep::Sweep;
 
 /// What `raceway run` was asked to do.
@@ -340,35 +340,17 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     let resumed = session.committed;
     let shard = opts.shard;
     let summary = |tables: &crate::store::output::FinishedTables| {
-        // The whole run's figures: every invocation's wall time (a resumed
-        // run's earlier ones from their records), the most threads any used.
-        let this = writer.invocation();
-        let invocations: Vec<&parts::Invocation> = session.earlier.iter().chain([&this]).collect();
-        let wall_s: f64 = invocations.iter().map(|i| i.wall_s).sum();
-        let max_threads = invocations
-            .iter()
-            .map(|i| i.threads)
-            .max()
-            .unwrap_or(threads);
-        let mut s = summary::summary_json(sweep, started_at, wall_s, max_threads, tables);
-        summary::adjust_summary(&mut s, session.all.len(), tables.failed, wall_s, shard);
-        if let Some(o) = s.as_object_mut() {
-            o.insert("resumed_cases".into(), resumed.into());
-            if let Some(first) = session.earlier.first() {
-                o.insert("started_at".into(), first.started_at.clone().into());
-            }
-            let peak = invocations
-                .iter()
-                .filter_map(|i| i.peak_rss_mib)
-                .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
-            o.insert("peak_rss_mib".into(), peak.into());
-            o.insert(
-                "invocations".into(),
-                serde_json::to_value(&invocations).unwrap_or_default(),
-            );
-            o.insert("set_aside_parts".into(), session.set_aside.clone().into());
-        }
-        s
+        // The whole run's figures: every invocation's (a resumed run's
+        // earlier ones from their records).
+        let record = summary::RunRecord {
+            earlier: &session.earlier,
+            this: &writer.invocation(),
+            total: session.all.len(),
+            shard,
+            resumed_cases: resumed,
+            set_aside_parts: &session.set_aside,
+        };
+        summary::Summary::of_run(sweep, started_at, tables, &record).to_json()
     };
     let assembly =
         assemble::assemble_unless_stopped(sweep, dir, &sources, &session.all, &summary, &stop)
@@ -392,7 +374,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         }
     };
     let mut manifest = session.manifest.clone();
-    manifest.state = crate::store::manifest::COMPLETE.into();
+    manifest.state = crate::store::manifest::ManifestState::Complete;
     manifest.files = assembled.records.clone();
     manifest.write(dir)?;
     let parts = dir.join(parts::PARTS);
@@ -435,7 +417,7 @@ fn stop_message(in_flight: &[i64], done: usize, total: usize) -> String {
 
 /// The report of a run found finished: its files and failure count.
 fn finished_report(dir: &Path, total: usize) -> Result<RunReport> {
-    let summary = results::read_summary(dir)?;
+    let summary = summary::Summary::read(dir)?;
     let files = manifest::FINAL_FILES
         .iter()
         .map(|f| dir.join(f))
@@ -443,7 +425,7 @@ fn finished_report(dir: &Path, total: usize) -> Result<RunReport> {
         .collect();
     Ok(RunReport {
         total,
-        failed: summary["cases"]["failed"].as_u64().unwrap_or(0) as usize,
+        failed: summary.cases.failed,
         wall_s: 0.0,
         earlier: (0.0, 0),
         files,

@@ -12,6 +12,7 @@ use arrow::datatypes::{DataType, Float64Type, Int64Type};
 use crate::store::integrity;
 use crate::store::output::LongTable;
 use crate::store::results;
+use crate::store::summary::{ParameterScale, SUMMARY, Summary};
 use crate::sweep::keys::{self, KEYS};
 
 /// A column of `cases.parquet`, as read.
@@ -28,8 +29,8 @@ pub enum Column {
 pub struct Results {
     /// The folder.
     pub dir: PathBuf,
-    /// summary.json (Null when absent).
-    pub summary: serde_json::Value,
+    /// summary.json (None when absent).
+    pub summary: Option<Summary>,
     /// case_id of each row.
     pub ids: Vec<usize>,
     /// Every column by name.
@@ -72,9 +73,9 @@ impl Results {
             );
         }
         let batch = results::read_cases(&cases)?.file.batch;
-        let summary = match std::fs::read_to_string(dir.join("summary.json")) {
-            Ok(text) => serde_json::from_str(&text).context("reading summary.json")?,
-            Err(_) => serde_json::Value::Null,
+        let summary = match std::fs::read_to_string(dir.join(SUMMARY)) {
+            Ok(text) => Some(Summary::parse(&text).context("reading summary.json")?),
+            Err(_) => None,
         };
         let mut columns = BTreeMap::new();
         let mut units = BTreeMap::new();
@@ -111,20 +112,13 @@ impl Results {
         let mut varying: Vec<String> = Vec::new();
         let mut sampled = Vec::new();
         let mut log_sampled = Vec::new();
-        if let Some(axes) = summary["axes"].as_array() {
-            varying.extend(
-                axes.iter()
-                    .filter_map(|a| a["key"].as_str().map(String::from)),
-            );
-        }
-        if let Some(params) = summary["sample"]["parameters"].as_array() {
-            for p in params {
-                if let Some(k) = p["key"].as_str() {
-                    varying.push(k.to_string());
-                    sampled.push(k.to_string());
-                    if p["scale"] == "log" {
-                        log_sampled.push(k.to_string());
-                    }
+        if let Some(s) = &summary {
+            varying.extend(s.axes.iter().map(|a| a.key.clone()));
+            for p in s.sample.iter().flat_map(|sm| &sm.parameters) {
+                varying.push(p.key.clone());
+                sampled.push(p.key.clone());
+                if p.scale == ParameterScale::Log {
+                    log_sampled.push(p.key.clone());
                 }
             }
         }

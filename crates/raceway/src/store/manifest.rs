@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::store::output::{self, PendingFile, sync_dir};
@@ -24,22 +25,47 @@ pub const FINAL_FILES: [&str; 5] = [
     "summary.json",
 ];
 
-/// [`Manifest::state`] of a finished run or merge.
-pub const COMPLETE: &str = "complete";
-/// [`Manifest::state`] while a run is running (or was stopped).
-pub const RUNNING: &str = "running";
-/// [`Manifest::state`] while `raceway merge` writes the final files (or
-/// after it was stopped before it finished): written before the first
-/// final file, replaced by the complete manifest after the last.
-pub const MERGING: &str = "merging";
+/// Where a results folder's run or merge is ([`Manifest::state`]),
+/// written as the words `running`, `merging` and `complete`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum ManifestState {
+    /// A run is running (or was stopped): its parts are under `parts/`.
+    Running,
+    /// `raceway merge` is writing the final files (or was stopped before
+    /// it finished): written before the first final file, replaced by the
+    /// complete manifest after the last.
+    Merging,
+    /// The run or merge finished: the final files are there, each with its
+    /// record in [`Manifest::files`].
+    Complete,
+}
 
-/// `manifest.json`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+impl ManifestState {
+    /// The word the manifest holds.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ManifestState::Running => "running",
+            ManifestState::Merging => "merging",
+            ManifestState::Complete => "complete",
+        }
+    }
+}
+
+/// [`ManifestState::Complete`] (a shorthand).
+pub const COMPLETE: ManifestState = ManifestState::Complete;
+/// [`ManifestState::Running`] (a shorthand).
+pub const RUNNING: ManifestState = ManifestState::Running;
+/// [`ManifestState::Merging`] (a shorthand).
+pub const MERGING: ManifestState = ManifestState::Merging;
+
+/// `manifest.json` (its JSON Schema is `raceway schema manifest`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Manifest {
     /// Layout version of the results folder.
     pub format: u32,
-    /// [`RUNNING`], [`MERGING`] or [`COMPLETE`].
-    pub state: String,
+    /// Running, merging or complete.
+    pub state: ManifestState,
     /// The sweep's name.
     pub sweep_name: String,
     /// The sweep file as named when the run started.
@@ -74,7 +100,7 @@ pub struct Manifest {
     /// sweep named in each Parquet file is checked).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub files: BTreeMap<String, FileRecord>,
-    /// The folders a merge reads (in its [`MERGING`] manifest, so that an
+    /// The folders a merge reads (in its [`ManifestState::Merging`] manifest, so that an
     /// unfinished merge can say how to run it again).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub merged_from: Vec<String>,
@@ -85,7 +111,7 @@ impl Manifest {
     pub fn new(sweep: &Sweep, text: &str, shard: Option<Shard>, cases: usize) -> Manifest {
         Manifest {
             format: 1,
-            state: "running".into(),
+            state: ManifestState::Running,
             sweep_name: sweep.name.clone(),
             sweep_file: sweep.file.clone(),
             sweep_sha256: sweep.sha256.clone(),
@@ -102,7 +128,7 @@ impl Manifest {
     }
 
     /// The error for a merge into `dir` that did not finish (its manifest
-    /// `m` says [`MERGING`]), with the command that finishes it.
+    /// says [`ManifestState::Merging`]), with the command that finishes it.
     pub fn unfinished_merge(&self, dir: &Path) -> anyhow::Error {
         let inputs = if self.merged_from.is_empty() {
             "SHARD_DIR...".to_string()
@@ -120,16 +146,16 @@ impl Manifest {
     }
 
     /// Refuses a folder whose run or merge is not finished (its manifest
-    /// says [`RUNNING`] or [`MERGING`]): the readers (diff, plot, report,
+    /// says running or merging): the readers (diff, plot, report,
     /// sensitivity, merge) see only whole runs.
     pub fn require_complete(dir: &Path) -> Result<()> {
         if let Ok(Some(m)) = Manifest::read(dir)
-            && m.state == MERGING
+            && m.state == ManifestState::Merging
         {
             return Err(m.unfinished_merge(dir));
         }
         if let Ok(Some(m)) = Manifest::read(dir)
-            && m.state != COMPLETE
+            && m.state != ManifestState::Complete
         {
             anyhow::bail!(
                 "{} holds an unfinished run of sweep {} ({} cases): finish it first with \
@@ -142,6 +168,17 @@ impl Manifest {
             );
         }
         Ok(())
+    }
+
+    /// manifest.json's JSON Schema (`raceway schema manifest`).
+    pub fn json_schema() -> serde_json::Value {
+        crate::store::summary::titled_schema(
+            schemars::schema_for!(Manifest).to_value(),
+            "raceway-manifest.schema.json",
+            "raceway manifest.json",
+            "Which sweep and raceway a results folder is of, whether its run is complete, and \
+             each final file's length and checksum (manifest.json of a results folder)",
+        )
     }
 
     /// Reads `dir/manifest.json` (None when absent).
@@ -280,7 +317,7 @@ fn short(s: &str) -> &str {
 }
 
 /// What the manifest records of one final file.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct FileRecord {
     /// Its length, bytes.
     pub bytes: u64,
@@ -297,5 +334,103 @@ impl FileRecord {
             bytes,
             xxh3_128: format!("{:032x}", hasher.finish_128()),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// manifest.json as raceway wrote it before the state's enum (format
+    /// 1): a finished run, a shard, a merge, a sampled design, a stopped run.
+    const TODAYS: [(&str, &str); 5] = [
+        (
+            "golden",
+            include_str!("../../tests/fixtures/format-1/golden-manifest.json"),
+        ),
+        (
+            "shard",
+            include_str!("../../tests/fixtures/format-1/shard-manifest.json"),
+        ),
+        (
+            "merged",
+            include_str!("../../tests/fixtures/format-1/merged-manifest.json"),
+        ),
+        (
+            "sample",
+            include_str!("../../tests/fixtures/format-1/sample-manifest.json"),
+        ),
+        (
+            "running",
+            include_str!("../../tests/fixtures/format-1/running-manifest.json"),
+        ),
+    ];
+
+    fn todays(name: &str) -> Manifest {
+        let (_, text) = TODAYS.iter().find(|(n, _)| *n == name).unwrap();
+        serde_json::from_str(text).unwrap_or_else(|e| panic!("{name}: {e}"))
+    }
+
+    #[test]
+    fn todays_manifests_read_and_write_back_the_same_text() {
+        for (name, text) in TODAYS {
+            let m: Manifest = serde_json::from_str(text).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let written = serde_json::to_string_pretty(&m).unwrap() + "\n";
+            assert!(written == text, "{name}: the text differs:\n{written}");
+        }
+    }
+
+    #[test]
+    fn todays_manifests_have_their_fields() {
+        let golden = todays("golden");
+        assert_eq!(golden.state, ManifestState::Complete);
+        assert_eq!((golden.format, golden.cases), (1, 16));
+        assert_eq!(golden.sweep_name, "golden");
+        assert!(golden.sweep_text.contains("[grid]"));
+        assert_eq!(golden.shard, None);
+        assert!(golden.run_id.is_some() && golden.sweep_cases_sha256.is_some());
+        assert!(golden.files.contains_key("cases.parquet"));
+        assert!(golden.files.contains_key("summary.json"));
+        assert_eq!(golden.files["summary.json"].xxh3_128.len(), 32);
+        assert!(golden.merged_from.is_empty());
+
+        let shard = todays("shard");
+        assert_eq!(shard.shard, Some(Shard { index: 0, count: 2 }));
+        assert_eq!(shard.state, ManifestState::Complete);
+        assert_eq!(todays("merged").shard, None);
+        assert_eq!(todays("merged").cases, 16);
+
+        let running = todays("running");
+        assert_eq!(running.state, ManifestState::Running);
+        assert!(running.files.is_empty());
+    }
+
+    #[test]
+    fn the_states_are_written_as_their_words() {
+        for state in [
+            ManifestState::Running,
+            ManifestState::Merging,
+            ManifestState::Complete,
+        ] {
+            let word = serde_json::to_value(state).unwrap();
+            assert_eq!(word, state.as_str());
+            assert_eq!(serde_json::from_value::<ManifestState>(word).unwrap(), state);
+        }
+        assert!(serde_json::from_str::<ManifestState>("\"done\"").is_err());
+    }
+
+    #[test]
+    fn the_shipped_schema_is_the_generated_one() {
+        let shipped = include_str!("../../../../sweeps/raceway-manifest.schema.json");
+        assert!(
+            shipped == crate::sweep::schema::to_text(&Manifest::json_schema()),
+            "sweeps/raceway-manifest.schema.json is not `raceway schema manifest`'s output: \
+             regenerate it"
+        );
+        let schema = Manifest::json_schema();
+        let golden: serde_json::Value = serde_json::from_str(TODAYS[0].1).unwrap();
+        for key in golden.as_object().unwrap().keys() {
+            assert!(schema["properties"].get(key).is_some(), "{key}");
+        }
     }
 }

@@ -7,7 +7,7 @@
 //! once (missing and duplicated case_ids are named); every input file is
 //! verified ([`integrity::verify_folder`]: of this sweep, as its run wrote
 //! it or rewritten by another writer) and every parameter is a finite
-//! number. The manifest commits the merged folder: a [`manifest::MERGING`]
+//! number. The manifest commits the merged folder: a [`ManifestState::Merging`]
 //! one is written before the first final file and the complete one, with
 //! the files' checksums, after the last. The merged folder is
 //! assembled like a single run's (rows in case_id order, values copied), with
@@ -19,18 +19,19 @@ use std::time::SystemTime;
 use anyhow::{Context, Result, bail};
 
 use crate::store::assemble::{self, Assembled, check_coverage};
-use crate::store::manifest::{self, Manifest};
+use crate::store::manifest::{self, Manifest, ManifestState};
 use crate::store::output::LongTable;
 use crate::store::ownership;
 use crate::store::parts::Source;
-use crate::store::{integrity, results, summary};
+use crate::store::summary::Summary;
+use crate::store::{integrity, results};
 use crate::sweep::Sweep;
 use crate::sweep::keys::KEYS;
 
 struct Input {
     dir: PathBuf,
     manifest: Manifest,
-    summary: serde_json::Value,
+    summary: Summary,
     source: Source,
 }
 
@@ -47,10 +48,10 @@ fn read_manifest(dir: &Path) -> Result<Manifest> {
 
 fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
     let manifest = read_manifest(dir)?;
-    if manifest.state == manifest::MERGING {
+    if manifest.state == ManifestState::Merging {
         return Err(manifest.unfinished_merge(dir));
     }
-    if manifest.state != manifest::COMPLETE {
+    if manifest.state != ManifestState::Complete {
         bail!(
             "{} holds an unfinished run ({}): finish it first with `raceway run ... --resume` on that folder",
             dir.display(),
@@ -62,7 +63,7 @@ fn read_input(dir: &Path, sweep: Option<&Sweep>) -> Result<Input> {
     // Every file as the shard's run wrote it (or rewritten by another
     // writer), of this sweep.
     integrity::verify_folder(dir, &manifest)?;
-    let summary = results::read_summary(dir)?;
+    let summary = Summary::read(dir)?;
     let cases_path = dir.join("cases.parquet");
     let cases = results::read_cases(&cases_path)?;
     require_finite_keys(&cases_path, &cases)?;
@@ -158,9 +159,41 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
             first.display()
         );
     }
+    let inputs = read_inputs(dirs, &m0, &sweep, out)?;
+    // New, empty or a raceway results folder (checked before and under
+    // the lock); a folder this created and the merge left empty goes.
+    let _claim = ownership::claim(out, &ownership::RESULTS)?;
+    let merging = begin_merge(dirs, out, force, &m0, &sweep)?;
+
+    let sources: Vec<Source> = inputs.iter().map(|i| i.source.clone()).collect();
+    let all: Vec<usize> = (0..sweep.case_count).collect();
+    let shards: Vec<(&Path, &Summary)> = inputs
+        .iter()
+        .map(|i| (i.dir.as_path(), &i.summary))
+        .collect();
+    let assembled = assemble::assemble(&sweep, out, &sources, &all, &|tables| {
+        Summary::of_merge(&sweep, started_at, tables, &shards).to_json()
+    })?;
+    merge_fault_injection()?;
+    let mut manifest = merging;
+    manifest.state = ManifestState::Complete;
+    manifest.merged_from = Vec::new();
+    manifest.files = assembled.records.clone();
+    manifest.write(out)?;
+    Ok(Merged {
+        shards: inputs.len(),
+        assembled,
+    })
+}
+
+/// Reads every shard folder of `dirs` (each checked against the first's
+/// manifest `m0`: shards of one run) and checks that together they hold
+/// every case of `sweep` once, and that `out` is none of them.
+fn read_inputs(dirs: &[PathBuf], m0: &Manifest, sweep: &Sweep, out: &Path) -> Result<Vec<Input>> {
+    let first = dirs[0].as_path();
     let mut inputs = Vec::new();
     for dir in dirs {
-        let input = read_input(dir, Some(&sweep))?;
+        let input = read_input(dir, Some(sweep))?;
         let diffs = m0.shard_differences(
             &first.display().to_string(),
             &input.manifest,
@@ -187,19 +220,29 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         .collect();
     have.sort_unstable();
     check_coverage(&have, &(0..sweep.case_count).collect::<Vec<_>>())?;
-    // New, empty or a raceway results folder (checked before and under
-    // the lock); a folder this created and the merge left empty goes.
-    let _claim = ownership::claim(out, &ownership::RESULTS)?;
-    let mut merging = Manifest::new(&sweep, &m0.sweep_text, None, sweep.case_count);
+    Ok(inputs)
+}
+
+/// Marks the claimed folder `out` as this merge's (its [`ManifestState::Merging`]
+/// manifest, returned) and removes what raceway wrote there before;
+/// refuses a folder with results unless `force`, or unless it holds this
+/// same merge, stopped before it finished (done again, no --force).
+fn begin_merge(
+    dirs: &[PathBuf],
+    out: &Path,
+    force: bool,
+    m0: &Manifest,
+    sweep: &Sweep,
+) -> Result<Manifest> {
+    let mut merging = Manifest::new(sweep, &m0.sweep_text, None, sweep.case_count);
     merging.raceway_version = m0.raceway_version.clone();
     merging.git_commit = m0.git_commit.clone();
-    merging.state = manifest::MERGING.into();
+    merging.state = ManifestState::Merging;
     merging.merged_from = dirs.iter().map(|d| d.display().to_string()).collect();
     let there = Manifest::read(out).ok().flatten();
-    // The same merge stopped before it finished: done again, no --force.
-    let unfinished_same_merge = there
-        .as_ref()
-        .is_some_and(|m| m.state == manifest::MERGING && m.differences(&merging).is_empty());
+    let unfinished_same_merge = there.as_ref().is_some_and(|m| {
+        m.state == ManifestState::Merging && m.differences(&merging).is_empty()
+    });
     let existing = there.is_some();
     if existing && !force && !unfinished_same_merge {
         bail!(
@@ -218,52 +261,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
     if force || unfinished_same_merge {
         ownership::remove_raceway_outputs(out)?;
     }
-
-    let sources: Vec<Source> = inputs.iter().map(|i| i.source.clone()).collect();
-    let all: Vec<usize> = (0..sweep.case_count).collect();
-    let wall: f64 = inputs
-        .iter()
-        .filter_map(|i| i.summary["wall_s"].as_f64())
-        .sum();
-    let threads: u64 = inputs
-        .iter()
-        .filter_map(|i| i.summary["threads"].as_u64())
-        .sum();
-    let shards: Vec<serde_json::Value> = inputs
-        .iter()
-        .map(|i| {
-            serde_json::json!({
-                "dir": i.dir.display().to_string(),
-                "shard": i.summary["shard"],
-                "cases": i.summary["cases"],
-                "wall_s": i.summary["wall_s"],
-                "threads": i.summary["threads"],
-                "started_at": i.summary["started_at"],
-            })
-        })
-        .collect();
-    let assembled = assemble::assemble(&sweep, out, &sources, &all, &|tables| {
-        let mut s = summary::summary_json(&sweep, started_at, wall, threads as usize, tables);
-        summary::adjust_summary(&mut s, sweep.case_count, tables.failed, wall, None);
-        if let Some(o) = s.as_object_mut() {
-            o.insert("merged_from".into(), shards.clone().into());
-            o.insert(
-                "wall_s_note".into(),
-                "sum of the shards' wall times (machine time, not elapsed time)".into(),
-            );
-        }
-        s
-    })?;
-    merge_fault_injection()?;
-    let mut manifest = merging;
-    manifest.state = manifest::COMPLETE.into();
-    manifest.merged_from = Vec::new();
-    manifest.files = assembled.records.clone();
-    manifest.write(out)?;
-    Ok(Merged {
-        shards: inputs.len(),
-        assembled,
-    })
+    Ok(merging)
 }
 
 fn same_dir(a: &Path, b: &Path) -> bool {

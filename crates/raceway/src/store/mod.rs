@@ -6,6 +6,7 @@
 //!   ([`output::Outcome`]); durable files ([`output::PendingFile`]).
 //! - [`parts`]: durable progress while a sweep runs (committed parts under
 //!   `parts/`) and the resume session that decides start / resume / refuse;
+//!   [`records`]: the records it keeps there (invocations, part checksums);
 //!   [`manifest`]: `manifest.json` and the folder's final file names.
 //! - [`assemble`]: the final files from the parts (or from shard folders);
 //!   [`summary`]: `summary.json`; [`merge`]: shard folders into one.
@@ -28,6 +29,7 @@ use std::path::Path;
 use anyhow::Result;
 
 pub mod assemble;
+pub mod calibration;
 pub mod folder;
 pub mod integrity;
 pub mod lock;
@@ -36,6 +38,7 @@ pub mod merge;
 pub mod output;
 pub mod ownership;
 pub mod parts;
+pub mod records;
 pub mod results;
 pub mod summary;
 

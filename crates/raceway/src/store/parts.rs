@@ -15,12 +15,12 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, Result, bail};
-use serde::{Deserialize, Serialize};
 
-use crate::store::manifest::{FINAL_FILES, MANIFEST, Manifest};
+use crate::store::manifest::{FINAL_FILES, MANIFEST, Manifest, ManifestState};
 use crate::store::output::{
     LongTable, Outcome, PendingFile, ResultsWriter, file_sha256, remove_if_exists, sync_dir,
 };
+use crate::store::records::PartChecksums;
 use crate::store::results;
 use crate::sweep::Sweep;
 use crate::sweep::shard::Shard;
@@ -151,7 +151,7 @@ impl Session {
         }
         let resume_hint = "use --force to start over in it (the finished results are deleted), or --out DIR for another folder";
         if let Some(m) = &old
-            && m.state == "complete"
+            && m.state == ManifestState::Complete
             && parts_dir.exists()
         {
             // Killed after completing, before the parts were removed.
@@ -159,12 +159,12 @@ impl Session {
                 .with_context(|| format!("removing {}", parts_dir.display()))?;
         }
         if let Some(m) = &old
-            && m.state == crate::store::manifest::MERGING
+            && m.state == ManifestState::Merging
         {
             return Err(m.unfinished_merge(dir));
         }
         match old {
-            Some(m) if m.state == "complete" && m.differences(&now).is_empty() => {
+            Some(m) if m.state == ManifestState::Complete && m.differences(&now).is_empty() => {
                 // "Nothing to do" only for a folder whose files are all
                 // there and as the run wrote them.
                 crate::store::integrity::verify_folder(dir, &m).with_context(|| {
@@ -189,7 +189,7 @@ impl Session {
                 );
                 Ok(Session::empty(dir, m, all, Vec::new(), true))
             }
-            Some(m) if m.state == "complete" => bail!(
+            Some(m) if m.state == ManifestState::Complete => bail!(
                 "{} holds a finished run of sweep {} ({} cases) that differs from this one:\n  - {}\n\
                  raceway does not overwrite it: {resume_hint}",
                 dir.display(),
@@ -438,7 +438,7 @@ fn verify_part(
     if sums_path.exists() || cases_sha256.is_some() {
         let text = std::fs::read_to_string(&sums_path)
             .with_context(|| format!("its checksums {} do not read", sums_path.display()))?;
-        let sums: BTreeMap<String, String> = serde_json::from_str(&text)
+        let sums: PartChecksums = serde_json::from_str(&text)
             .with_context(|| format!("its checksums {} are not JSON", sums_path.display()))?;
         let mut files = vec![format!("{stem}.cases.parquet")];
         files.extend(
@@ -515,25 +515,7 @@ fn verify_part(
     })
 }
 
-/// One invocation of a run (a start or a resume), as its part writer
-/// records it in `parts/invocation-*.json` at every commit, so that the
-/// summary of a resumed run can report the whole run's time.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Invocation {
-    /// The session id its parts are named by (`part-SESSION-SEQ`).
-    pub session: String,
-    /// When it started, RFC 3339.
-    pub started_at: String,
-    /// Wall time from its start to its last commit, s.
-    pub wall_s: f64,
-    /// Its worker threads.
-    pub threads: usize,
-    /// Cases it committed (on resume, counted from its parts found good:
-    /// its record may predate its last commit).
-    pub cases: usize,
-    /// Its peak resident memory, MiB (Linux).
-    pub peak_rss_mib: Option<f64>,
-}
+pub use crate::store::records::Invocation;
 
 /// Writes finished cases into parts and commits them.
 pub struct PartWriter<'a> {
@@ -620,7 +602,7 @@ impl PartWriter<'_> {
         // Long tables first, then the checksums, cases last: a part is
         // committed when its cases file is, and verified on resume by the
         // checksums (a flipped byte may still decode).
-        let mut sums: BTreeMap<String, String> = BTreeMap::new();
+        let mut sums = PartChecksums::new();
         let mut long: [Option<PathBuf>; 3] = [None, None, None];
         for t in LongTable::ALL {
             if let Some(f) = tables.take(t) {

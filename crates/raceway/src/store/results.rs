@@ -84,17 +84,6 @@ pub fn guard_reader<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> 
     }
 }
 
-/// Reads `dir/summary.json`.
-pub fn read_summary(dir: &Path) -> Result<serde_json::Value> {
-    let summary_path = dir.join("summary.json");
-    std::fs::read_to_string(&summary_path)
-        .with_context(|| format!("reading {}", summary_path.display()))
-        .and_then(|t| {
-            serde_json::from_str(&t)
-                .with_context(|| format!("{}: not JSON", summary_path.display()))
-        })
-}
-
 /// Reads every row of a Parquet file.
 pub fn read_parquet(path: &Path) -> Result<ParquetFile> {
     guard_reader(path, || read_parquet_unguarded(path))

@@ -16,7 +16,7 @@ use crate::sweep::Sweep;
 use crate::sweep::keys::{self, Value};
 
 /// Shard `index` of `count` (counting from 0).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Shard {
     /// 0-based index.
     pub index: usize,

@@ -28,7 +28,7 @@ use crate::store::folder::Results;
 use crate::store::manifest::Manifest;
 use crate::sweep::Sweep;
 use crate::sweep::keys::{KEYS, Value};
-use crate::sweep::sample::{Design, MorrisLayout, SaltelliLayout};
+use crate::sweep::sample::{Design, MorrisLayout, Sample, SaltelliLayout};
 
 use estimate::{Blocks, pairs};
 
@@ -282,11 +282,74 @@ pub fn analyse(opts: &Options) -> Result<(Sensitivity, Sweep)> {
 /// [`design_sweep`]), so that it is not parsed again.
 pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep)> {
     let dir = &opts.dir;
+    let sample = design_of(dir, &sweep)?;
+    let results = crate::store::read(dir)?;
+    let features = chosen_features(opts, &results)?;
+    let parameters: Vec<String> = sample
+        .params
+        .iter()
+        .map(|p| KEYS[p.key].name.to_string())
+        .collect();
+    // The bootstrap is bounded before anything is computed.
+    bound_bootstrap(opts, sample, features.len())?;
+    require_design_values(dir, &sweep, sample, &results, &parameters)?;
+    let rows: HashMap<usize, usize> = results
+        .ids
+        .iter()
+        .enumerate()
+        .map(|(row, &id)| (id, row))
+        .collect();
+    let row_of = |id: usize| rows.get(&id).copied();
+    let failed_cases = (0..sample.n)
+        .filter(|&id| row_of(id).is_some_and(|r| !results.ok(r)))
+        .count();
+    let missing_cases = (0..sample.n).filter(|&id| row_of(id).is_none()).count();
+    let (groups, per_feature): (usize, Vec<FeatureIndices>) = match &sample.design {
+        Design::Saltelli(layout) => (
+            layout.base,
+            features
+                .iter()
+                .map(|f| saltelli_feature(&results, &row_of, layout, &parameters, f, opts))
+                .collect(),
+        ),
+        Design::Morris(layout) => (
+            layout.trajectories,
+            features
+                .iter()
+                .map(|f| morris_feature(&results, &row_of, layout, &parameters, f, opts))
+                .collect(),
+        ),
+        Design::Points => unreachable!("refused above"),
+    };
+    let warnings = warnings_of(sample, opts, groups, (failed_cases, missing_cases), &per_feature);
+    let sensitivity = Sensitivity {
+        sweep_name: sweep.name.clone(),
+        sweep_sha256: sweep.sha256.clone(),
+        run_id: Manifest::read(dir).ok().flatten().and_then(|m| m.run_id),
+        method: sample.method.as_str().to_string(),
+        design: sample.to_json(),
+        parameters,
+        bootstrap: opts.bootstrap,
+        confidence: CONFIDENCE,
+        seed: opts.seed,
+        cases: sample.n,
+        failed_cases,
+        missing_cases,
+        groups,
+        features: per_feature,
+        warnings,
+    };
+    Ok((sensitivity, sweep))
+}
+
+/// The sweep's sample when it is a Saltelli or Morris design of its own
+/// (no grid axes besides it); else why not.
+fn design_of<'a>(dir: &Path, sweep: &'a Sweep) -> Result<&'a Sample> {
     let Some(sample) = sweep.sample.as_ref() else {
-        return Err(not_a_design(dir, &sweep));
+        return Err(not_a_design(dir, sweep));
     };
     if matches!(sample.design, Design::Points) {
-        return Err(not_a_design(dir, &sweep));
+        return Err(not_a_design(dir, sweep));
     }
     if sweep.case_count != sample.n {
         bail!(
@@ -299,7 +362,12 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
             sample.n
         );
     }
-    let results = crate::store::read(dir)?;
+    Ok(sample)
+}
+
+/// The features asked for (the defaults when none), each once, first
+/// order kept; each must be a numeric column of the folder's cases.
+fn chosen_features(opts: &Options, results: &Results) -> Result<Vec<String>> {
     let mut features: Vec<String> = if opts.features.is_empty() {
         DEFAULT_FEATURES.iter().map(|s| (*s).to_string()).collect()
     } else {
@@ -324,12 +392,11 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
             );
         }
     }
-    let parameters: Vec<String> = sample
-        .params
-        .iter()
-        .map(|p| KEYS[p.key].name.to_string())
-        .collect();
-    // The bootstrap is bounded before anything is computed.
+    Ok(features)
+}
+
+/// [`check_bootstrap`] for the design of `sample` and `features` features.
+fn bound_bootstrap(opts: &Options, sample: &Sample, features: usize) -> Result<()> {
     let (groups, indices, terms, what) = match &sample.design {
         Design::Saltelli(l) => {
             let second = if l.second_order {
@@ -347,21 +414,24 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
         Design::Morris(l) => (l.trajectories, l.k, 1 + l.k, "trajectories"),
         Design::Points => (0, 0, 0, ""),
     };
-    check_bootstrap(
-        opts.bootstrap,
-        (groups, what),
-        indices,
-        terms,
-        features.len(),
-    )?;
-    // The roles come from the design rebuilt by this raceway: refuse a
-    // folder whose sampled values are not that design's.
+    check_bootstrap(opts.bootstrap, (groups, what), indices, terms, features)
+}
+
+/// Refuses a folder whose sampled values are not the design this raceway
+/// rebuilds (the cases' roles come from it).
+fn require_design_values(
+    dir: &Path,
+    sweep: &Sweep,
+    sample: &Sample,
+    results: &Results,
+    parameters: &[String],
+) -> Result<()> {
     let expected = |id: usize, j: usize| match sweep.case_values(id)[sample.params[j].key] {
         Value::Real(x) => Some(x),
         _ => None,
     };
     let actual = |row: usize, name: &str| results.num(name, row);
-    if let Some(m) = design_mismatch(&results.ids, sample.n, &parameters, &expected, &actual) {
+    if let Some(m) = design_mismatch(&results.ids, sample.n, parameters, &expected, &actual) {
         bail!(
             "{}: {m}: this folder was sampled by a different raceway design generator: \
              re-run it (`raceway run` on its sweep file, into a new folder) before \
@@ -369,35 +439,21 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
             dir.display()
         );
     }
-    let rows: HashMap<usize, usize> = results
-        .ids
-        .iter()
-        .enumerate()
-        .map(|(row, &id)| (id, row))
-        .collect();
-    let row_of = |id: usize| rows.get(&id).copied();
-    let failed_cases = (0..sample.n)
-        .filter(|&id| row_of(id).is_some_and(|r| !results.ok(r)))
-        .count();
-    let missing_cases = (0..sample.n).filter(|&id| row_of(id).is_none()).count();
+    Ok(())
+}
+
+/// The analysis's warnings: the groups the failed and missing cases
+/// (`left_out`: their counts) leave out, and per feature the bootstrap
+/// resamples dropped and the groups left out.
+fn warnings_of(
+    sample: &Sample,
+    opts: &Options,
+    groups: usize,
+    left_out: (usize, usize),
+    per_feature: &[FeatureIndices],
+) -> Vec<String> {
+    let (failed_cases, missing_cases) = left_out;
     let mut warnings = Vec::new();
-    let (groups, per_feature): (usize, Vec<FeatureIndices>) = match &sample.design {
-        Design::Saltelli(layout) => (
-            layout.base,
-            features
-                .iter()
-                .map(|f| saltelli_feature(&results, &row_of, layout, &parameters, f, opts))
-                .collect(),
-        ),
-        Design::Morris(layout) => (
-            layout.trajectories,
-            features
-                .iter()
-                .map(|f| morris_feature(&results, &row_of, layout, &parameters, f, opts))
-                .collect(),
-        ),
-        Design::Points => unreachable!("refused above"),
-    };
     let what = match sample.design {
         Design::Morris(_) => "trajectories",
         _ => "base points",
@@ -426,7 +482,7 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
             },
         ));
     }
-    for f in &per_feature {
+    for f in per_feature {
         if f.bootstrap_dropped > 0 {
             warnings.push(format!(
                 "{}: {} of {} bootstrap resamples dropped (no variance in the resample): the intervals are of the others",
@@ -440,24 +496,7 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
             ));
         }
     }
-    let sensitivity = Sensitivity {
-        sweep_name: sweep.name.clone(),
-        sweep_sha256: sweep.sha256.clone(),
-        run_id: Manifest::read(dir).ok().flatten().and_then(|m| m.run_id),
-        method: sample.method.as_str().to_string(),
-        design: sample.to_json(),
-        parameters,
-        bootstrap: opts.bootstrap,
-        confidence: CONFIDENCE,
-        seed: opts.seed,
-        cases: sample.n,
-        failed_cases,
-        missing_cases,
-        groups,
-        features: per_feature,
-        warnings,
-    };
-    Ok((sensitivity, sweep))
+    warnings
 }
 
 /// How the folder's sampled values differ from the design, if they do:
@@ -883,7 +922,7 @@ mod tests {
         );
         Results {
             dir: PathBuf::new(),
-            summary: serde_json::Value::Null,
+            summary: None,
             ids,
             columns,
             units: BTreeMap::new(),
