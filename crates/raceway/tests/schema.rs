@@ -45,7 +45,10 @@ fn schema_prints_the_shipped_files() {
             &["schema", "calibration"][..],
             "sweeps/raceway-calibration.schema.json",
         ),
-        (&["schema", "summary"][..], "sweeps/raceway-summary.schema.json"),
+        (
+            &["schema", "summary"][..],
+            "sweeps/raceway-summary.schema.json",
+        ),
         (
             &["schema", "manifest"][..],
             "sweeps/raceway-manifest.schema.json",

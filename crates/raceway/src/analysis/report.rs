@@ -347,7 +347,10 @@ fn head(h: &mut String, dir: &Path, results: &Results) {
         esc(&name),
         esc(&name)
     );
-    if let Some(d) = summary.map(|s| s.description.as_str()).filter(|d| !d.is_empty()) {
+    if let Some(d) = summary
+        .map(|s| s.description.as_str())
+        .filter(|d| !d.is_empty())
+    {
         let _ = writeln!(h, "<p>{}</p>", esc(d));
     }
 }
@@ -437,7 +440,8 @@ fn sample_text(sm: &SampleSummary) -> String {
         "{}, n = {}, seed = {}: {}",
         sm.method,
         sm.n,
-        sm.seed.map_or_else(|| "null".to_string(), |x| x.to_string()),
+        sm.seed
+            .map_or_else(|| "null".to_string(), |x| x.to_string()),
         params.join("; ")
     )
 }

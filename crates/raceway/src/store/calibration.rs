@@ -155,8 +155,8 @@ impl CalibrationRecord {
     /// Reads `dir/calibration.json`.
     pub fn read(dir: &Path) -> Result<CalibrationRecord> {
         let path = dir.join(CALIBRATION_JSON);
-        let text =
-            std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
         serde_json::from_str(&text).map_err(|e| match e.classify() {
             serde_json::error::Category::Data => anyhow::anyhow!(
                 "parsing {}: not a raceway calibration.json: {e}",
@@ -191,7 +191,12 @@ mod tests {
         assert!(record.file_text.contains("[[measured]]"));
         assert!(record.run_id.is_some());
         assert!(!record.parameters.is_empty());
-        assert!(record.parameters.iter().all(|p| p.min <= p.value && p.value <= p.max));
+        assert!(
+            record
+                .parameters
+                .iter()
+                .all(|p| p.min <= p.value && p.value <= p.max)
+        );
         assert!(!record.rows.is_empty());
         assert!(record.rows.iter().all(|r| !r.features.is_empty()));
         assert_eq!(record.cases_run, record.evaluations * record.rows.len());

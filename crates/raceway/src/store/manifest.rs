@@ -414,7 +414,10 @@ mod tests {
         ] {
             let word = serde_json::to_value(state).unwrap();
             assert_eq!(word, state.as_str());
-            assert_eq!(serde_json::from_value::<ManifestState>(word).unwrap(), state);
+            assert_eq!(
+                serde_json::from_value::<ManifestState>(word).unwrap(),
+                state
+            );
         }
         assert!(serde_json::from_str::<ManifestState>("\"done\"").is_err());
     }

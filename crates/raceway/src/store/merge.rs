@@ -240,9 +240,9 @@ fn begin_merge(
     merging.state = ManifestState::Merging;
     merging.merged_from = dirs.iter().map(|d| d.display().to_string()).collect();
     let there = Manifest::read(out).ok().flatten();
-    let unfinished_same_merge = there.as_ref().is_some_and(|m| {
-        m.state == ManifestState::Merging && m.differences(&merging).is_empty()
-    });
+    let unfinished_same_merge = there
+        .as_ref()
+        .is_some_and(|m| m.state == ManifestState::Merging && m.differences(&merging).is_empty());
     let existing = there.is_some();
     if existing && !force && !unfinished_same_merge {
         bail!(

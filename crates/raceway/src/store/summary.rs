@@ -412,8 +412,8 @@ impl Summary {
     /// Reads `dir/summary.json`.
     pub fn read(dir: &Path) -> Result<Summary> {
         let path = dir.join(SUMMARY);
-        let text =
-            std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
         Summary::parse(&text).with_context(|| format!("{}", path.display()))
     }
 
@@ -669,7 +669,10 @@ mod tests {
 
         let sample = todays("sample").sample.unwrap();
         assert_eq!(sample.method, "saltelli");
-        assert_eq!((sample.n, sample.base_points, sample.points), (4, Some(4), Some(16)));
+        assert_eq!(
+            (sample.n, sample.base_points, sample.points),
+            (4, Some(4), Some(16))
+        );
         assert_eq!(sample.second_order, Some(false));
         assert_eq!(sample.parameters[1].key, "load_n");
         assert_eq!(sample.parameters[1].scale, ParameterScale::Log);
@@ -679,7 +682,10 @@ mod tests {
     #[test]
     fn a_summary_that_does_not_fit_says_so() {
         let e = Summary::parse("{\"name\": 3}").unwrap_err();
-        assert!(format!("{e:#}").starts_with("not a raceway summary.json"), "{e:#}");
+        assert!(
+            format!("{e:#}").starts_with("not a raceway summary.json"),
+            "{e:#}"
+        );
         let e = Summary::parse("{\"name\"").unwrap_err();
         assert!(format!("{e:#}").starts_with("not JSON"), "{e:#}");
     }

@@ -28,7 +28,7 @@ use crate::store::folder::Results;
 use crate::store::manifest::Manifest;
 use crate::sweep::Sweep;
 use crate::sweep::keys::{KEYS, Value};
-use crate::sweep::sample::{Design, MorrisLayout, Sample, SaltelliLayout};
+use crate::sweep::sample::{Design, MorrisLayout, SaltelliLayout, Sample};
 
 use estimate::{Blocks, pairs};
 
@@ -321,7 +321,13 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
         ),
         Design::Points => unreachable!("refused above"),
     };
-    let warnings = warnings_of(sample, opts, groups, (failed_cases, missing_cases), &per_feature);
+    let warnings = warnings_of(
+        sample,
+        opts,
+        groups,
+        (failed_cases, missing_cases),
+        &per_feature,
+    );
     let sensitivity = Sensitivity {
         sweep_name: sweep.name.clone(),
         sweep_sha256: sweep.sha256.clone(),
