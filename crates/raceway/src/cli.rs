@@ -228,6 +228,10 @@ enum SchemaFormat {
     Sweep,
     /// A calibration file (`raceway calibrate`).
     Calibration,
+    /// A results folder's summary.json (`raceway run`, `raceway merge`).
+    Summary,
+    /// A results folder's manifest.json (`raceway run`, `raceway merge`).
+    Manifest,
 }
 
 /// `raceway diff` arguments.
@@ -830,6 +834,8 @@ fn schema_command(format: SchemaFormat) -> Result<ExitCode> {
     let schema = match format {
         SchemaFormat::Sweep => sweep::schema::sweep_schema(),
         SchemaFormat::Calibration => raceway::calibrate::schema::calibration_schema(),
+        SchemaFormat::Summary => raceway::store::summary::Summary::json_schema(),
+        SchemaFormat::Manifest => raceway::store::manifest::Manifest::json_schema(),
     };
     emit(&sweep::schema::to_text(&schema))?;
     Ok(ExitCode::SUCCESS)

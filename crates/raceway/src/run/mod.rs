@@ -55,7 +55,7 @@ use crate::run::schedule::{Schedule, batches, reorder_window};
 use crate::run::worker::run_batch;
 use crate::store::output::Outcome;
 use crate::store::parts::{self, Mode, PartWriter, Session};
-use crate::store::{assemble, manifest, results, summary};
+use crate::store::{assemble, manifest, summary};
 use crate::sweep::Sweep;
 
 /// What `raceway run` was asked to do. Built with [`RunOptions::new`] and
@@ -255,7 +255,6 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> crate::error::Result<RunReport> 
         session: &session,
         writer: &writer,
         started_at,
-        threads,
     };
     match finished.assemble(&stop, events)? {
         None => Ok(stopped(true)),
@@ -515,7 +514,6 @@ struct Finished<'r, 'w> {
     session: &'r Session,
     writer: &'r PartWriter<'w>,
     started_at: SystemTime,
-    threads: usize,
 }
 
 impl Finished<'_, '_> {
@@ -575,47 +573,24 @@ impl Finished<'_, '_> {
         }))
     }
 
-    /// summary.json: the whole run's figures (every invocation's wall
-    /// time, a resumed run's earlier ones from their records, the most
-    /// threads any used).
+    /// summary.json: the whole run's figures (every invocation's, a
+    /// resumed run's earlier ones from their records).
     fn summary(&self, tables: &crate::store::output::FinishedTables) -> serde_json::Value {
-        let (sweep, session, started_at, threads) =
-            (self.sweep, self.session, self.started_at, self.threads);
-        let resumed = session.committed;
-        let shard = self.opts.shard;
-        let this = self.writer.invocation();
-        let invocations: Vec<&parts::Invocation> = session.earlier.iter().chain([&this]).collect();
-        let wall_s: f64 = invocations.iter().map(|i| i.wall_s).sum();
-        let max_threads = invocations
-            .iter()
-            .map(|i| i.threads)
-            .max()
-            .unwrap_or(threads);
-        let mut s = summary::summary_json(sweep, started_at, wall_s, max_threads, tables);
-        summary::adjust_summary(&mut s, session.all.len(), tables.failed, wall_s, shard);
-        if let Some(o) = s.as_object_mut() {
-            o.insert("resumed_cases".into(), resumed.into());
-            if let Some(first) = session.earlier.first() {
-                o.insert("started_at".into(), first.started_at.clone().into());
-            }
-            let peak = invocations
-                .iter()
-                .filter_map(|i| i.peak_rss_mib)
-                .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
-            o.insert("peak_rss_mib".into(), peak.into());
-            o.insert(
-                "invocations".into(),
-                serde_json::to_value(&invocations).unwrap_or_default(),
-            );
-            o.insert("set_aside_parts".into(), session.set_aside.clone().into());
-        }
-        s
+        let record = summary::RunRecord {
+            earlier: &self.session.earlier,
+            this: &self.writer.invocation(),
+            total: self.session.all.len(),
+            shard: self.opts.shard,
+            resumed_cases: self.session.committed,
+            set_aside_parts: &self.session.set_aside,
+        };
+        summary::Summary::of_run(self.sweep, self.started_at, tables, &record).to_json()
     }
 }
 
 /// The report of a run found finished: its files and failure count.
 fn finished_report(dir: &Path, total: usize) -> Result<RunReport> {
-    let summary = results::read_summary(dir)?;
+    let summary = summary::Summary::read(dir)?;
     let files = manifest::FINAL_FILES
         .iter()
         .map(|f| dir.join(f))
@@ -623,7 +598,7 @@ fn finished_report(dir: &Path, total: usize) -> Result<RunReport> {
         .collect();
     Ok(RunReport {
         total,
-        failed: summary["cases"]["failed"].as_u64().unwrap_or(0) as usize,
+        failed: summary.cases.failed,
         wall_s: 0.0,
         earlier: (0.0, 0),
         files,
