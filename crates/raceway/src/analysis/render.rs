@@ -7,6 +7,7 @@ use std::sync::Once;
 
 use anyhow::{Context, Result};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
@@ -210,157 +211,261 @@ fn span(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// A chart of data coordinates on a backend `DB`.
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A plotters drawing error as the caller's.
+fn drawing_error<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> anyhow::Error {
+    anyhow::anyhow!("drawing: {e}")
+}
+
+/// A figure's axes: the plotted coordinates (log10 of the data on a log
+/// axis) and their ranges.
+struct FigureAxes {
+    x_log: bool,
+    y_log: bool,
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+}
+
+impl FigureAxes {
+    /// The ranges of `fig`'s axes: x from the figure or from every
+    /// plottable point; y from the plottable points within the x range.
+    fn new(fig: &Figure) -> FigureAxes {
+        let axes = FigureAxes {
+            x_log: fig.x_log,
+            y_log: fig.y_log,
+            x0: 0.0,
+            x1: 0.0,
+            y0: 0.0,
+            y1: 0.0,
+        };
+        let points = || {
+            fig.series
+                .iter()
+                .flat_map(|s| s.points.iter())
+                .filter(|(x, y)| axes.keep(*x, *y))
+        };
+        let (x0, x1) = match fig.x_range {
+            Some((a, b)) => (axes.tx(a), axes.tx(b)),
+            None => span(points().map(|(x, _)| axes.tx(*x)), fig.x_log),
+        };
+        let ys = points()
+            .filter(|(x, _)| fig.x_range.is_none() || (axes.tx(*x) >= x0 && axes.tx(*x) <= x1))
+            .map(|(_, y)| axes.ty(*y));
+        let (y0, y1) = span(ys, fig.y_log);
+        FigureAxes {
+            x0,
+            x1,
+            y0,
+            y1,
+            ..axes
+        }
+    }
+
+    /// x in plotted coordinates.
+    fn tx(&self, x: f64) -> f64 {
+        if self.x_log { x.log10() } else { x }
+    }
+
+    /// y in plotted coordinates.
+    fn ty(&self, y: f64) -> f64 {
+        if self.y_log { y.log10() } else { y }
+    }
+
+    /// The point can be plotted: finite, and > 0 on a log axis.
+    fn keep(&self, x: f64, y: f64) -> bool {
+        x.is_finite() && y.is_finite() && (!self.x_log || x > 0.0) && (!self.y_log || y > 0.0)
+    }
+
+    /// The grid, the tick labels (powers of ten on a log axis) and the
+    /// axis labels.
+    fn draw_mesh<'a, DB: DrawingBackend + 'a>(
+        &self,
+        chart: &mut Chart<'a, DB>,
+        fig: &Figure,
+    ) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let x_fmt = |v: &f64| {
+            if self.x_log {
+                pow10_label(*v)
+            } else {
+                short_number(*v)
+            }
+        };
+        let y_fmt = |v: &f64| {
+            if self.y_log {
+                pow10_label(*v)
+            } else {
+                short_number(*v)
+            }
+        };
+        let decades = |a: f64, b: f64| ((b - a).round() as usize + 1).clamp(2, 12);
+        chart
+            .configure_mesh()
+            .x_desc(fig.x_label.as_str())
+            .y_desc(fig.y_label.as_str())
+            .x_labels(if self.x_log {
+                decades(self.x0, self.x1)
+            } else {
+                10
+            })
+            .y_labels(if self.y_log {
+                decades(self.y0, self.y1)
+            } else {
+                8
+            })
+            .x_label_formatter(&x_fmt)
+            .y_label_formatter(&y_fmt)
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 17))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(drawing_error)
+    }
+
+    /// The markers within the x range, dashed, each family in its colour;
+    /// a label closer than 4.5 % of the range to the previous one of its
+    /// family is left out.
+    fn draw_markers<'a, DB: DrawingBackend + 'a>(
+        &self,
+        chart: &mut Chart<'a, DB>,
+        fig: &Figure,
+    ) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let (x0, x1, y0, y1) = (self.x0, self.x1, self.y0, self.y1);
+        // Labels closer than this to the previous one of their kind are left out.
+        let min_gap = 0.045 * (x1 - x0);
+        let mut last_label = [f64::NEG_INFINITY; 3];
+        for m in &fig.markers {
+            let x = self.tx(m.x);
+            if !(x0..=x1).contains(&x) {
+                continue;
+            }
+            let kind = m.kind.index();
+            let label = if !m.label.is_empty() && x - last_label[kind] >= min_gap {
+                last_label[kind] = x;
+                m.label.clone()
+            } else {
+                String::new()
+            };
+            // Shaft labels sit below the defect's, sideband labels below those.
+            let label_y = y1 - (y1 - y0) * 0.045 * kind as f64;
+            let color = MARKER_COLORS[kind];
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(x, y0), (x, y1)],
+                    6,
+                    4,
+                    color.mix(0.7).stroke_width(1),
+                ))
+                .map_err(drawing_error)?;
+            if label.is_empty() {
+                continue;
+            }
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    label,
+                    (x, label_y),
+                    (FONT, 13).into_font().color(&color),
+                )))
+                .map_err(drawing_error)?;
+        }
+        Ok(())
+    }
+
+    /// Every series in its palette colour and style, the first
+    /// [`MAX_LEGEND`] labelled ones with a legend entry; how many have one.
+    fn draw_series<'a, DB: DrawingBackend + 'a>(
+        &self,
+        chart: &mut Chart<'a, DB>,
+        fig: &Figure,
+    ) -> Result<usize>
+    where
+        DB::ErrorType: 'static,
+    {
+        let mut legend = 0;
+        for (i, s) in fig.series.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            let pts: Vec<(f64, f64)> = s
+                .points
+                .iter()
+                .filter(|(x, y)| self.keep(*x, *y))
+                .map(|(x, y)| (self.tx(*x), self.ty(*y)))
+                .filter(|(x, _)| *x >= self.x0 && *x <= self.x1)
+                .collect();
+            let anno = match s.style {
+                Style::Line => chart
+                    .draw_series(LineSeries::new(pts, color.stroke_width(1)))
+                    .map_err(drawing_error)?,
+                Style::LinePoints => {
+                    chart
+                        .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                        .map_err(drawing_error)?;
+                    chart
+                        .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
+                        .map_err(drawing_error)?
+                }
+                Style::Points => chart
+                    .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
+                    .map_err(drawing_error)?,
+                Style::Dots => chart
+                    .draw_series(pts.iter().map(|p| Circle::new(*p, 2, color.filled())))
+                    .map_err(drawing_error)?,
+            };
+            if let Some(label) = &s.label
+                && legend < MAX_LEGEND
+            {
+                legend += 1;
+                anno.label(label.as_str()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3))
+                });
+            }
+        }
+        Ok(legend)
+    }
+}
+
+/// The legend box, at the upper right.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .label_font((FONT, 14))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(drawing_error)
+}
+
 /// Draws `fig` on `root`.
 pub fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
     register_font();
-    let tx = |x: f64| if fig.x_log { x.log10() } else { x };
-    let ty = |y: f64| if fig.y_log { y.log10() } else { y };
-    let keep = |x: f64, y: f64| {
-        x.is_finite() && y.is_finite() && (!fig.x_log || x > 0.0) && (!fig.y_log || y > 0.0)
-    };
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let xs = fig
-        .series
-        .iter()
-        .flat_map(|s| s.points.iter())
-        .filter(|(x, y)| keep(*x, *y))
-        .map(|(x, _)| tx(*x));
-    let (x0, x1) = match fig.x_range {
-        Some((a, b)) => (tx(a), tx(b)),
-        None => span(xs, fig.x_log),
-    };
-    let ys = fig
-        .series
-        .iter()
-        .flat_map(|s| s.points.iter())
-        .filter(|(x, y)| keep(*x, *y) && (fig.x_range.is_none() || (tx(*x) >= x0 && tx(*x) <= x1)))
-        .map(|(_, y)| ty(*y));
-    let (y0, y1) = span(ys, fig.y_log);
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
+    let axes = FigureAxes::new(fig);
     let mut chart = ChartBuilder::on(root)
         .caption(&fig.title, (FONT, 22))
         .margin(14)
         .x_label_area_size(50)
         .y_label_area_size(80)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(err)?;
-    let x_fmt = |v: &f64| {
-        if fig.x_log {
-            pow10_label(*v)
-        } else {
-            short_number(*v)
-        }
-    };
-    let y_fmt = |v: &f64| {
-        if fig.y_log {
-            pow10_label(*v)
-        } else {
-            short_number(*v)
-        }
-    };
-    let decades = |a: f64, b: f64| ((b - a).round() as usize + 1).clamp(2, 12);
-    chart
-        .configure_mesh()
-        .x_desc(fig.x_label.as_str())
-        .y_desc(fig.y_label.as_str())
-        .x_labels(if fig.x_log { decades(x0, x1) } else { 10 })
-        .y_labels(if fig.y_log { decades(y0, y1) } else { 8 })
-        .x_label_formatter(&x_fmt)
-        .y_label_formatter(&y_fmt)
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 17))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(err)?;
-
-    // Labels closer than this to the previous one of their kind are left out.
-    let min_gap = 0.045 * (x1 - x0);
-    let mut last_label = [f64::NEG_INFINITY; 3];
-    for m in &fig.markers {
-        let x = tx(m.x);
-        if !(x0..=x1).contains(&x) {
-            continue;
-        }
-        let kind = m.kind.index();
-        let label = if !m.label.is_empty() && x - last_label[kind] >= min_gap {
-            last_label[kind] = x;
-            m.label.clone()
-        } else {
-            String::new()
-        };
-        // Shaft labels sit below the defect's, sideband labels below those.
-        let label_y = y1 - (y1 - y0) * 0.045 * kind as f64;
-        let color = MARKER_COLORS[kind];
-        chart
-            .draw_series(DashedLineSeries::new(
-                [(x, y0), (x, y1)],
-                6,
-                4,
-                color.mix(0.7).stroke_width(1),
-            ))
-            .map_err(err)?;
-        if label.is_empty() {
-            continue;
-        }
-        chart
-            .draw_series(std::iter::once(Text::new(
-                label,
-                (x, label_y),
-                (FONT, 13).into_font().color(&color),
-            )))
-            .map_err(err)?;
-    }
-
-    let mut legend = 0;
-    for (i, s) in fig.series.iter().enumerate() {
-        let color = PALETTE[i % PALETTE.len()];
-        let pts: Vec<(f64, f64)> = s
-            .points
-            .iter()
-            .filter(|(x, y)| keep(*x, *y))
-            .map(|(x, y)| (tx(*x), ty(*y)))
-            .filter(|(x, _)| *x >= x0 && *x <= x1)
-            .collect();
-        let anno = match s.style {
-            Style::Line => chart
-                .draw_series(LineSeries::new(pts, color.stroke_width(1)))
-                .map_err(err)?,
-            Style::LinePoints => {
-                chart
-                    .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
-                    .map_err(err)?;
-                chart
-                    .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
-                    .map_err(err)?
-            }
-            Style::Points => chart
-                .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
-                .map_err(err)?,
-            Style::Dots => chart
-                .draw_series(pts.iter().map(|p| Circle::new(*p, 2, color.filled())))
-                .map_err(err)?,
-        };
-        if let Some(label) = &s.label
-            && legend < MAX_LEGEND
-        {
-            legend += 1;
-            anno.label(label.as_str()).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3))
-            });
-        }
-    }
-    if legend > 0 {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .label_font((FONT, 14))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(err)?;
+        .build_cartesian_2d(axes.x0..axes.x1, axes.y0..axes.y1)
+        .map_err(drawing_error)?;
+    axes.draw_mesh(&mut chart, fig)?;
+    axes.draw_markers(&mut chart, fig)?;
+    if axes.draw_series(&mut chart, fig)? > 0 {
+        draw_legend(&mut chart)?;
     }
     root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(())
@@ -431,8 +536,47 @@ where
 {
     register_font();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing: {e}");
     let n = chart.categories.len().max(1);
+    let (y0, y1) = bar_range(chart);
+    let mut c = ChartBuilder::on(root)
+        .caption(&chart.title, (FONT, 22))
+        .margin(14)
+        .x_label_area_size(60)
+        .y_label_area_size(80)
+        .build_cartesian_2d(-0.5..(n as f64 - 0.5), y0..y1)
+        .map_err(drawing_error)?;
+    let y_fmt = |v: &f64| short_number(*v);
+    c.configure_mesh()
+        .disable_x_mesh()
+        .x_labels(0)
+        .y_desc(chart.y_label.as_str())
+        .y_labels(8)
+        .y_label_formatter(&y_fmt)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(drawing_error)?;
+    let width = 0.8 / chart.groups.len().max(1) as f64;
+    for (g, group) in chart.groups.iter().enumerate() {
+        draw_bar_group(&mut c, g, group, width)?;
+    }
+    c.draw_series(std::iter::once(PathElement::new(
+        vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)],
+        BLACK.stroke_width(1),
+    )))
+    .map_err(drawing_error)?;
+    draw_category_names(root, &c, chart, y0)?;
+    if !chart.groups.is_empty() {
+        draw_legend(&mut c)?;
+    }
+    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+/// The y range of a bar chart: every bar and whisker, and 0; padded by
+/// 6 % above (and below, when a value is negative).
+fn bar_range(chart: &BarChart) -> (f64, f64) {
     let values = chart
         .groups
         .iter()
@@ -447,69 +591,66 @@ where
         .fold((0.0f64, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
     let hi = if hi <= lo { lo + 1.0 } else { hi };
     let pad = 0.06 * (hi - lo);
-    let (y0, y1) = (lo - if lo < 0.0 { pad } else { 0.0 }, hi + pad);
-    let mut c = ChartBuilder::on(root)
-        .caption(&chart.title, (FONT, 22))
-        .margin(14)
-        .x_label_area_size(60)
-        .y_label_area_size(80)
-        .build_cartesian_2d(-0.5..(n as f64 - 0.5), y0..y1)
-        .map_err(err)?;
-    let y_fmt = |v: &f64| short_number(*v);
-    c.configure_mesh()
-        .disable_x_mesh()
-        .x_labels(0)
-        .y_desc(chart.y_label.as_str())
-        .y_labels(8)
-        .y_label_formatter(&y_fmt)
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 17))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(err)?;
-    let groups = chart.groups.len().max(1);
-    let width = 0.8 / groups as f64;
-    for (g, group) in chart.groups.iter().enumerate() {
-        let color = PALETTE[g % PALETTE.len()];
-        let left = |i: usize| i as f64 - 0.4 + g as f64 * width;
-        let anno = c
-            .draw_series(group.bars.iter().enumerate().filter_map(|(i, b)| {
-                let (v, _) = (*b)?;
-                v.is_finite().then(|| {
-                    Rectangle::new(
-                        [(left(i) + 0.1 * width, 0.0), (left(i) + 0.9 * width, v)],
-                        color.mix(0.8).filled(),
-                    )
-                })
-            }))
-            .map_err(err)?;
-        anno.label(group.label.as_str()).legend(move |(x, y)| {
-            Rectangle::new([(x, y - 5), (x + 16, y + 5)], color.mix(0.8).filled())
-        });
-        for (i, b) in group.bars.iter().enumerate() {
-            let Some((_, Some((a, b)))) = *b else {
-                continue;
-            };
-            if !(a.is_finite() && b.is_finite()) {
-                continue;
-            }
-            let x = left(i) + 0.5 * width;
-            let cap = 0.15 * width;
-            let black = BLACK.stroke_width(2);
-            c.draw_series([
-                PathElement::new(vec![(x, a), (x, b)], black),
-                PathElement::new(vec![(x - cap, a), (x + cap, a)], black),
-                PathElement::new(vec![(x - cap, b), (x + cap, b)], black),
-            ])
-            .map_err(err)?;
+    (lo - if lo < 0.0 { pad } else { 0.0 }, hi + pad)
+}
+
+/// Group `g`'s bars (each `width` wide, side by side within each
+/// category) with their whiskers, and its legend entry.
+fn draw_bar_group<'a, DB: DrawingBackend + 'a>(
+    c: &mut Chart<'a, DB>,
+    g: usize,
+    group: &BarGroup,
+    width: f64,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let color = PALETTE[g % PALETTE.len()];
+    let left = |i: usize| i as f64 - 0.4 + g as f64 * width;
+    let anno = c
+        .draw_series(group.bars.iter().enumerate().filter_map(|(i, b)| {
+            let (v, _) = (*b)?;
+            v.is_finite().then(|| {
+                Rectangle::new(
+                    [(left(i) + 0.1 * width, 0.0), (left(i) + 0.9 * width, v)],
+                    color.mix(0.8).filled(),
+                )
+            })
+        }))
+        .map_err(drawing_error)?;
+    anno.label(group.label.as_str()).legend(move |(x, y)| {
+        Rectangle::new([(x, y - 5), (x + 16, y + 5)], color.mix(0.8).filled())
+    });
+    for (i, b) in group.bars.iter().enumerate() {
+        let Some((_, Some((a, b)))) = *b else {
+            continue;
+        };
+        if !(a.is_finite() && b.is_finite()) {
+            continue;
         }
+        let x = left(i) + 0.5 * width;
+        let cap = 0.15 * width;
+        let black = BLACK.stroke_width(2);
+        c.draw_series([
+            PathElement::new(vec![(x, a), (x, b)], black),
+            PathElement::new(vec![(x - cap, a), (x + cap, a)], black),
+            PathElement::new(vec![(x - cap, b), (x + cap, b)], black),
+        ])
+        .map_err(drawing_error)?;
     }
-    c.draw_series(std::iter::once(PathElement::new(
-        vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)],
-        BLACK.stroke_width(1),
-    )))
-    .map_err(err)?;
-    // Category names under the axis, at each category's centre.
+    Ok(())
+}
+
+/// Category names under the axis (at `y0`), at each category's centre.
+fn draw_category_names<'a, DB: DrawingBackend + 'a>(
+    root: &DrawingArea<DB, Shift>,
+    c: &Chart<'a, DB>,
+    chart: &BarChart,
+    y0: f64,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
     for (i, name) in chart.categories.iter().enumerate() {
         let (px, py) = c.backend_coord(&(i as f64, y0));
         let style = TextStyle::from((FONT, 15).into_font()).color(&BLACK).pos(
@@ -519,18 +660,8 @@ where
             ),
         );
         root.draw(&Text::new(name.clone(), (px, py + 8), style))
-            .map_err(err)?;
+            .map_err(drawing_error)?;
     }
-    if !chart.groups.is_empty() {
-        c.configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .label_font((FONT, 14))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(err)?;
-    }
-    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(())
 }
 

@@ -31,7 +31,7 @@ use crate::sweep::keys::{self, KEYS, Kind, Section, Value};
 use crate::sweep::parse::{Problems, from_toml};
 use crate::sweep::sample::Scale;
 use crate::sweep::wire::{FileKind, LineIndex, WireTable, scalar};
-use crate::sweep::{Origin, Problem, Sweep};
+use crate::sweep::{Origin, Problem, Sweep, SweepError};
 use crate::text::closest;
 
 /// Keys of `[fit]` that are not free parameters.
@@ -186,24 +186,7 @@ impl Calibration {
                     .into(),
             );
         }
-
-        // Conditions every row sets stand in for the base's missing ones
-        // (speed_rpm has no default): the first row's value, placed there.
-        let mut model = wire.model.unwrap_or_default();
-        if let Some(first) = rows_wire.first() {
-            for (k, v) in first.get_ref() {
-                let Some(i) = keys::index(k.get_ref()) else {
-                    continue;
-                };
-                let everywhere = rows_wire
-                    .iter()
-                    .all(|r| r.get_ref().keys().any(|rk| rk.get_ref() == k.get_ref()));
-                let in_model = model.keys().any(|mk| mk.get_ref() == k.get_ref());
-                if KEYS[i].section == Section::Model && everywhere && !in_model {
-                    model.insert(k.clone(), v.clone());
-                }
-            }
-        }
+        let model = model_with_shared_conditions(wire.model.unwrap_or_default(), &rows_wire);
         let base = Sweep::from_model_and_solver(
             file,
             text,
@@ -215,29 +198,11 @@ impl Calibration {
         let base = match base {
             Ok(b) => Some(b),
             Err(e) => {
-                for mut p in e.problems {
-                    // The base is one case: "case 0: " says nothing here.
-                    if let Some(rest) = p.message.strip_prefix("case 0: ") {
-                        p.message = rest.to_string();
-                    }
-                    // In the calibration file's words (it has no [grid]).
-                    if p.message.starts_with("`speed_rpm` has no default") {
-                        p.message = "`speed_rpm` has no default: set it in [model] or in every \
-                                     [[measured]] row"
-                            .into();
-                    }
-                    let order = p.at.map_or(usize::MAX, |(l, c)| l * 10_000 + c.min(9_999));
-                    problems.list.push((order, p));
-                }
+                add_base_problems(e, &mut problems);
                 None
             }
         };
-
-        // [fit].
-        let mut settings: BTreeMap<&str, u64> = BTreeMap::new();
-        let mut params = Vec::new();
-        let mut gain = None;
-        let mut free = vec![false; KEYS.len()];
+        let mut free = FreeParams::new();
         match &wire.fit {
             None => problems.push(
                 None,
@@ -246,305 +211,58 @@ impl Calibration {
             ),
             Some(fit) => {
                 for (k, v) in fit.get_ref() {
-                    let name = k.get_ref().as_str();
-                    if FIT_SETTINGS.contains(&name) {
-                        match v.get_ref() {
-                            toml::Value::Integer(n) if *n >= 0 => {
-                                settings.insert(
-                                    FIT_SETTINGS.iter().find(|s| **s == name).copied().unwrap_or(""),
-                                    *n as u64,
-                                );
-                            }
-                            other => problems.push(
-                                Some(v.span()),
-                                format!("`{name}` in [fit] must be a whole number ≥ 0, not `{other}`"),
-                            ),
-                        }
-                        continue;
-                    }
-                    let Some(i) = keys::index(name) else {
-                        let hint = closest(
-                            name,
-                            KEYS.iter().map(|k| k.name).chain(FIT_SETTINGS.iter().copied()),
-                        )
-                        .map_or(String::new(), |c| format!("; did you mean `{c}`?"));
-                        problems.push(
-                            Some(k.span()),
-                            format!("unknown key `{name}` in [fit]{hint}"),
-                        );
-                        continue;
-                    };
-                    let key = &KEYS[i];
-                    if key.section != Section::Model || key.kind != Kind::Real {
-                        problems.push(
-                            Some(k.span()),
-                            format!(
-                                "`{name}` cannot be fitted: only real-valued [model] keys can (it is {})",
-                                if key.section != Section::Model { "a [solver] key" } else { "not a number" }
-                            ),
-                        );
-                        continue;
-                    }
-                    let toml::Value::Table(t) = v.get_ref() else {
-                        problems.push(
-                            Some(v.span()),
-                            format!("`{name}` in [fit] takes `{{ min = …, max = …, scale = \"log\" | \"linear\" }}`"),
-                        );
-                        continue;
-                    };
-                    let mut ok = true;
-                    for extra in t.keys().filter(|e| !["min", "max", "scale"].contains(&e.as_str())) {
-                        problems.push(
-                            Some(v.span()),
-                            format!("unknown key `{extra}` in `{name}`: a free parameter has min, max and scale"),
-                        );
-                        ok = false;
-                    }
-                    let bound = |b: &str| t.get(b).and_then(number);
-                    let (Some(min), Some(max)) = (bound("min"), bound("max")) else {
-                        problems.push(
-                            Some(v.span()),
-                            format!("`{name}` in [fit] needs numeric `min` and `max` ({})", key.unit),
-                        );
-                        continue;
-                    };
-                    let scale = match t.get("scale") {
-                        None => Scale::Linear,
-                        Some(toml::Value::String(s)) if s == "linear" => Scale::Linear,
-                        Some(toml::Value::String(s)) if s == "log" => Scale::Log,
-                        Some(other) => {
-                            problems.push(
-                                Some(v.span()),
-                                format!("`scale` of `{name}` must be \"log\" or \"linear\", not `{other}`"),
-                            );
-                            continue;
-                        }
-                    };
-                    if !(min.is_finite() && max.is_finite() && min < max) {
-                        problems.push(
-                            Some(v.span()),
-                            format!("`{name}`: min = {min} must be below max = {max}"),
-                        );
-                        ok = false;
-                    }
-                    for (bound, x) in [("min", min), ("max", max)] {
-                        if let Err(e) = key.check_range(x) {
-                            problems.push(
-                                Some(v.span()),
-                                format!("`{name}` in [fit]: `{bound}`: {e}"),
-                            );
-                            ok = false;
-                        }
-                    }
-                    if scale == Scale::Log && min <= 0.0 {
-                        problems.push(
-                            Some(v.span()),
-                            format!("`{name}`: a log scale needs min > 0, not {min} (use scale = \"linear\")"),
-                        );
-                        ok = false;
-                    }
-                    if let Some(b) = &base
-                        && b.origin[i] == Origin::Fixed
-                    {
-                        problems.push(
-                            Some(k.span()),
-                            format!(
-                                "`{name}` is free in [fit] but also fixed in [model] (line {}): remove one",
-                                b.line_of(i).unwrap_or(0)
-                            ),
-                        );
-                        ok = false;
-                    }
-                    free[i] = true;
-                    if ok {
-                        let p = FreeParam { key: i, min, max, scale };
-                        if name == GAIN_KEY {
-                            gain = Some(p);
-                        } else {
-                            params.push(p);
-                        }
-                    }
+                    free.check_entry(k, v, base.as_ref(), &mut problems);
                 }
             }
         }
-        let fit_span = wire.fit.as_ref().map(|f| f.span());
-        let setting = |name: &str, default: u64| settings.get(name).copied().unwrap_or(default);
-        let fit = FitSettings {
-            seed: setting("seed", 0),
-            starts: setting("starts", 32) as usize,
-            refine: setting("refine", 3) as usize,
-            budget: setting("budget", 200) as usize,
-        };
-        if wire.fit.is_some() && params.is_empty() && gain.is_none() {
-            problems.push(fit_span.clone(), "`[fit]` names no free parameter".into());
-        }
-        if fit.starts == 0 || fit.refine == 0 || fit.refine > fit.starts {
-            problems.push(
-                fit_span.clone(),
-                format!(
-                    "[fit] needs starts ≥ 1 and 1 ≤ refine ≤ starts (starts = {}, refine = {})",
-                    fit.starts, fit.refine
-                ),
-            );
-        }
-        let probes = 2 * params.len();
-        if fit.budget < fit.starts + probes + fit.refine || fit.budget > MAX_BUDGET {
-            problems.push(
-                fit_span,
-                format!(
-                    "[fit] budget = {} must cover the starts, one step per refined start and the {probes} final probes ({}), and be at most {MAX_BUDGET}",
-                    fit.budget,
-                    fit.starts + probes + fit.refine
-                ),
-            );
-        }
-
-        // [[measured]].
-        let mut rows = Vec::new();
-        for row in &rows_wire {
-            let line = lines.at(row.span().start).0;
-            let mut conditions = Vec::new();
-            let mut features = Vec::new();
-            let mut holdout = false;
-            for (k, v) in row.get_ref() {
-                let name = k.get_ref().as_str();
-                if name == "holdout" {
-                    match v.get_ref() {
-                        toml::Value::Boolean(b) => holdout = *b,
-                        other => problems.push(
-                            Some(v.span()),
-                            format!("`holdout` must be true or false, not `{other}`"),
-                        ),
-                    }
-                } else if let Some(f) = FEATURE_COLUMNS.iter().position(|c| c.0 == name) {
-                    match number(v.get_ref()) {
-                        Some(x) if x > 0.0 && x.is_finite() => features.push((f, x)),
-                        _ => problems.push(
-                            Some(v.span()),
-                            format!(
-                                "measured `{name}` = {} must be a number > 0 (the objective compares logarithms)",
-                                v.get_ref()
-                            ),
-                        ),
-                    }
-                } else if let Some(i) = keys::index(name) {
-                    if KEYS[i].section != Section::Model {
-                        problems.push(
-                            Some(k.span()),
-                            format!("`{name}` is a [solver] key: a measured row's conditions are [model] keys"),
-                        );
-                    } else if free[i] {
-                        problems.push(
-                            Some(k.span()),
-                            format!("`{name}` is free in [fit] and cannot be a condition too"),
-                        );
-                    } else {
-                        match scalar(&KEYS[i], v.get_ref()) {
-                            Ok(value) => conditions.push((i, value)),
-                            Err(msg) => problems.push(Some(v.span()), msg),
-                        }
-                    }
-                } else {
-                    let hint = closest(
-                        name,
-                        FEATURE_COLUMNS
-                            .iter()
-                            .map(|c| c.0)
-                            .chain(KEYS.iter().map(|k| k.name))
-                            .chain(["holdout"]),
-                    )
-                    .map_or(String::new(), |c| format!("; did you mean `{c}`?"));
-                    problems.push(
-                        Some(k.span()),
-                        format!(
-                            "unknown key `{name}` in [[measured]]: not a [model] key, a feature column or `holdout`{hint}"
-                        ),
-                    );
-                }
-            }
-            if features.is_empty() {
-                problems.push(
-                    Some(row.span()),
-                    "this `[[measured]]` row has no measured feature (e.g. `bpfo_peak_amp_ms2 = 0.43`)"
-                        .into(),
-                );
-            }
-            rows.push(MeasuredRow {
-                line,
-                conditions,
-                features,
-                holdout,
-            });
-        }
-        if !rows.is_empty() && rows.iter().all(|r| r.holdout) {
-            problems.push(
-                None,
-                "every `[[measured]]` row is a holdout: nothing to fit".into(),
-            );
-        }
-        if let Some(g) = &gain
-            && rows
-                .iter()
-                .filter(|r| !r.holdout)
-                .all(|r| r.features.iter().all(|(f, _)| gain_power(*f) == 0))
-        {
-            problems.push(
-                None,
-                format!(
-                    "`{}` is free but no fitted feature scales with it (frequencies and ratios do not)",
-                    KEYS[g.key].name
-                ),
-            );
-        }
-
-        // Every row's physics at the centre and the corners of the bounds,
-        // so that no evaluation fails on a bad combination.
-        if problems.list.is_empty()
-            && let Some(b) = &base
-        {
-            let cal = Calibration {
-                base: b.clone(),
-                params: params.clone(),
-                gain: gain.clone(),
-                rows: rows.clone(),
-                fit: fit.clone(),
-            };
-            let d = params.len();
-            let mut points = vec![vec![0.5; d]];
-            for j in 0..d {
-                for u in [0.0, 1.0] {
-                    let mut p = vec![0.5; d];
-                    p[j] = u;
-                    points.push(p);
-                }
-            }
-            'rows: for (r, row) in rows.iter().enumerate() {
-                for p in &points {
-                    if let Err(e) = cal.case_params(r, p, 1.0) {
-                        problems.push(
-                            None,
-                            format!("the [[measured]] row at line {}: {e}", row.line),
-                        );
-                        continue 'rows;
-                    }
-                }
-            }
-        }
-
+        let fit = free.settings(wire.fit.as_ref().map(|f| f.span()), &mut problems);
+        let rows: Vec<MeasuredRow> = rows_wire
+            .iter()
+            .map(|row| measured_row(row, &free.free, &lines, &mut problems))
+            .collect();
+        check_rows_fit_something(&rows, free.gain.as_ref(), &mut problems);
         if problems.list.is_empty()
             && let Some(base) = base
         {
-            return Ok(Calibration {
+            let cal = Calibration {
                 base,
-                params,
-                gain,
+                params: free.params,
+                gain: free.gain,
                 rows,
                 fit,
-            });
+            };
+            cal.check_rows_physics(&mut problems);
+            if problems.list.is_empty() {
+                return Ok(cal);
+            }
         }
-        let mut list = problems.list;
-        list.sort_by_key(|(order, _)| *order);
-        Err(fail(list.into_iter().map(|(_, p)| p).collect()))
+        Err(fail(problems.into_sorted()))
+    }
+
+    /// Every row's physics at the centre and the corners of the bounds,
+    /// so that no evaluation fails on a bad combination: the first
+    /// failure of each row is a problem.
+    fn check_rows_physics(&self, problems: &mut Problems<'_>) {
+        let d = self.params.len();
+        let mut points = vec![vec![0.5; d]];
+        for j in 0..d {
+            for u in [0.0, 1.0] {
+                let mut p = vec![0.5; d];
+                p[j] = u;
+                points.push(p);
+            }
+        }
+        for (r, row) in self.rows.iter().enumerate() {
+            if let Some(e) = points
+                .iter()
+                .find_map(|p| self.case_params(r, p, 1.0).err())
+            {
+                problems.push(
+                    None,
+                    format!("the [[measured]] row at line {}: {e}", row.line),
+                );
+            }
+        }
     }
 
     /// Every key's value for row `row` at unit point `unit` (one coordinate
@@ -577,6 +295,440 @@ impl Calibration {
         let params = raceway_core::CaseParams::new(spec).map_err(|e| e.to_string())?;
         config.check(&params).map_err(|e| e.to_string())?;
         Ok((params, config))
+    }
+}
+
+/// `[model]` with the conditions every row sets standing in for the
+/// base's missing ones (speed_rpm has no default): the first row's value,
+/// placed there.
+fn model_with_shared_conditions(
+    mut model: WireTable,
+    rows_wire: &[Spanned<WireTable>],
+) -> WireTable {
+    let Some(first) = rows_wire.first() else {
+        return model;
+    };
+    for (k, v) in first.get_ref() {
+        let Some(i) = keys::index(k.get_ref()) else {
+            continue;
+        };
+        let everywhere = rows_wire
+            .iter()
+            .all(|r| r.get_ref().keys().any(|rk| rk.get_ref() == k.get_ref()));
+        let in_model = model.keys().any(|mk| mk.get_ref() == k.get_ref());
+        if KEYS[i].section == Section::Model && everywhere && !in_model {
+            model.insert(k.clone(), v.clone());
+        }
+    }
+    model
+}
+
+/// The base sweep's problems as the calibration file's, in its words.
+fn add_base_problems(e: SweepError, problems: &mut Problems<'_>) {
+    for mut p in e.problems {
+        // The base is one case: "case 0: " says nothing here.
+        if let Some(rest) = p.message.strip_prefix("case 0: ") {
+            p.message = rest.to_string();
+        }
+        // In the calibration file's words (it has no [grid]).
+        if p.message.starts_with("`speed_rpm` has no default") {
+            p.message = "`speed_rpm` has no default: set it in [model] or in every \
+                         [[measured]] row"
+                .into();
+        }
+        let order = p.at.map_or(usize::MAX, |(l, c)| l * 10_000 + c.min(9_999));
+        problems.list.push((order, p));
+    }
+}
+
+/// What `[fit]` says: its search settings as written, the searched
+/// parameters, the gain, and which keys are free (valid or not, so that a
+/// row does not also set one).
+struct FreeParams {
+    settings: BTreeMap<&'static str, u64>,
+    params: Vec<FreeParam>,
+    gain: Option<FreeParam>,
+    free: Vec<bool>,
+}
+
+impl FreeParams {
+    fn new() -> FreeParams {
+        FreeParams {
+            settings: BTreeMap::new(),
+            params: Vec::new(),
+            gain: None,
+            free: vec![false; KEYS.len()],
+        }
+    }
+
+    /// One entry `k` = `v` of `[fit]`: a search setting or a free
+    /// parameter (`base`: the base sweep, when it is valid).
+    fn check_entry(
+        &mut self,
+        k: &Spanned<String>,
+        v: &Spanned<toml::Value>,
+        base: Option<&Sweep>,
+        problems: &mut Problems<'_>,
+    ) {
+        let name = k.get_ref().as_str();
+        if let Some(setting) = FIT_SETTINGS.iter().find(|s| **s == name) {
+            match v.get_ref() {
+                toml::Value::Integer(n) if *n >= 0 => {
+                    self.settings.insert(*setting, *n as u64);
+                }
+                other => problems.push(
+                    Some(v.span()),
+                    format!("`{name}` in [fit] must be a whole number ≥ 0, not `{other}`"),
+                ),
+            }
+            return;
+        }
+        let Some(i) = keys::index(name) else {
+            let hint = closest(
+                name,
+                KEYS.iter()
+                    .map(|k| k.name)
+                    .chain(FIT_SETTINGS.iter().copied()),
+            )
+            .map_or(String::new(), |c| format!("; did you mean `{c}`?"));
+            problems.push(
+                Some(k.span()),
+                format!("unknown key `{name}` in [fit]{hint}"),
+            );
+            return;
+        };
+        let key = &KEYS[i];
+        if key.section != Section::Model || key.kind != Kind::Real {
+            problems.push(
+                Some(k.span()),
+                format!(
+                    "`{name}` cannot be fitted: only real-valued [model] keys can (it is {})",
+                    if key.section != Section::Model {
+                        "a [solver] key"
+                    } else {
+                        "not a number"
+                    }
+                ),
+            );
+            return;
+        }
+        self.check_free_param(i, k, v, base, problems);
+    }
+
+    /// Free parameter `i` (`k` = `v`): `{ min, max, scale }` with bounds in
+    /// the key's range, not also fixed in `[model]`.
+    fn check_free_param(
+        &mut self,
+        i: usize,
+        k: &Spanned<String>,
+        v: &Spanned<toml::Value>,
+        base: Option<&Sweep>,
+        problems: &mut Problems<'_>,
+    ) {
+        let name = k.get_ref().as_str();
+        let key = &KEYS[i];
+        let toml::Value::Table(t) = v.get_ref() else {
+            problems.push(
+                Some(v.span()),
+                format!(
+                    "`{name}` in [fit] takes `{{ min = …, max = …, scale = \"log\" | \"linear\" }}`"
+                ),
+            );
+            return;
+        };
+        let mut ok = true;
+        for extra in t
+            .keys()
+            .filter(|e| !["min", "max", "scale"].contains(&e.as_str()))
+        {
+            problems.push(
+                Some(v.span()),
+                format!(
+                    "unknown key `{extra}` in `{name}`: a free parameter has min, max and scale"
+                ),
+            );
+            ok = false;
+        }
+        let Some((min, max, scale)) = read_bounds(name, key, t, v.span(), problems) else {
+            return;
+        };
+        ok &= check_bounds(name, key, (min, max, scale), v.span(), problems);
+        if let Some(b) = base
+            && b.origin[i] == Origin::Fixed
+        {
+            problems.push(
+                Some(k.span()),
+                format!(
+                    "`{name}` is free in [fit] but also fixed in [model] (line {}): remove one",
+                    b.line_of(i).unwrap_or(0)
+                ),
+            );
+            ok = false;
+        }
+        self.free[i] = true;
+        if ok {
+            let p = FreeParam {
+                key: i,
+                min,
+                max,
+                scale,
+            };
+            if name == GAIN_KEY {
+                self.gain = Some(p);
+            } else {
+                self.params.push(p);
+            }
+        }
+    }
+
+    /// The search settings (their defaults where `[fit]` has none),
+    /// checked against each other and the free parameters (`fit_span`:
+    /// where `[fit]` is).
+    fn settings(
+        &self,
+        fit_span: Option<std::ops::Range<usize>>,
+        problems: &mut Problems<'_>,
+    ) -> FitSettings {
+        let setting =
+            |name: &str, default: u64| self.settings.get(name).copied().unwrap_or(default);
+        let fit = FitSettings {
+            seed: setting("seed", 0),
+            starts: setting("starts", 32) as usize,
+            refine: setting("refine", 3) as usize,
+            budget: setting("budget", 200) as usize,
+        };
+        if fit_span.is_some() && self.params.is_empty() && self.gain.is_none() {
+            problems.push(fit_span.clone(), "`[fit]` names no free parameter".into());
+        }
+        if fit.starts == 0 || fit.refine == 0 || fit.refine > fit.starts {
+            problems.push(
+                fit_span.clone(),
+                format!(
+                    "[fit] needs starts ≥ 1 and 1 ≤ refine ≤ starts (starts = {}, refine = {})",
+                    fit.starts, fit.refine
+                ),
+            );
+        }
+        let probes = 2 * self.params.len();
+        if fit.budget < fit.starts + probes + fit.refine || fit.budget > MAX_BUDGET {
+            problems.push(
+                fit_span,
+                format!(
+                    "[fit] budget = {} must cover the starts, one step per refined start and the {probes} final probes ({}), and be at most {MAX_BUDGET}",
+                    fit.budget,
+                    fit.starts + probes + fit.refine
+                ),
+            );
+        }
+        fit
+    }
+}
+
+/// A free parameter's numeric `min` and `max` and its `scale` (`t`, at
+/// `span`), or the problem.
+fn read_bounds(
+    name: &str,
+    key: &keys::Key,
+    t: &toml::Table,
+    span: std::ops::Range<usize>,
+    problems: &mut Problems<'_>,
+) -> Option<(f64, f64, Scale)> {
+    let bound = |b: &str| t.get(b).and_then(number);
+    let (Some(min), Some(max)) = (bound("min"), bound("max")) else {
+        problems.push(
+            Some(span),
+            format!(
+                "`{name}` in [fit] needs numeric `min` and `max` ({})",
+                key.unit
+            ),
+        );
+        return None;
+    };
+    let scale = match t.get("scale") {
+        None => Scale::Linear,
+        Some(toml::Value::String(s)) if s == "linear" => Scale::Linear,
+        Some(toml::Value::String(s)) if s == "log" => Scale::Log,
+        Some(other) => {
+            problems.push(
+                Some(span),
+                format!("`scale` of `{name}` must be \"log\" or \"linear\", not `{other}`"),
+            );
+            return None;
+        }
+    };
+    Some((min, max, scale))
+}
+
+/// A free parameter's bounds: finite, min below max, both in the key's
+/// range, and above 0 on a log scale (false: a problem, recorded).
+fn check_bounds(
+    name: &str,
+    key: &keys::Key,
+    (min, max, scale): (f64, f64, Scale),
+    span: std::ops::Range<usize>,
+    problems: &mut Problems<'_>,
+) -> bool {
+    let mut ok = true;
+    if !(min.is_finite() && max.is_finite() && min < max) {
+        problems.push(
+            Some(span.clone()),
+            format!("`{name}`: min = {min} must be below max = {max}"),
+        );
+        ok = false;
+    }
+    for (bound, x) in [("min", min), ("max", max)] {
+        if let Err(e) = key.check_range(x) {
+            problems.push(
+                Some(span.clone()),
+                format!("`{name}` in [fit]: `{bound}`: {e}"),
+            );
+            ok = false;
+        }
+    }
+    if scale == Scale::Log && min <= 0.0 {
+        problems.push(
+            Some(span),
+            format!("`{name}`: a log scale needs min > 0, not {min} (use scale = \"linear\")"),
+        );
+        ok = false;
+    }
+    ok
+}
+
+/// One `[[measured]]` row: its conditions, measured features and holdout
+/// flag (`free`: the keys free in `[fit]`, which it may not set).
+fn measured_row(
+    row: &Spanned<WireTable>,
+    free: &[bool],
+    lines: &LineIndex,
+    problems: &mut Problems<'_>,
+) -> MeasuredRow {
+    let mut measured = MeasuredRow {
+        line: lines.at(row.span().start).0,
+        conditions: Vec::new(),
+        features: Vec::new(),
+        holdout: false,
+    };
+    for (k, v) in row.get_ref() {
+        measured.check_entry(k, v, free, problems);
+    }
+    if measured.features.is_empty() {
+        problems.push(
+            Some(row.span()),
+            "this `[[measured]]` row has no measured feature (e.g. `bpfo_peak_amp_ms2 = 0.43`)"
+                .into(),
+        );
+    }
+    measured
+}
+
+impl MeasuredRow {
+    /// One entry `k` = `v` of the row: `holdout`, a measured feature or a
+    /// condition.
+    fn check_entry(
+        &mut self,
+        k: &Spanned<String>,
+        v: &Spanned<toml::Value>,
+        free: &[bool],
+        problems: &mut Problems<'_>,
+    ) {
+        let name = k.get_ref().as_str();
+        if name == "holdout" {
+            match v.get_ref() {
+                toml::Value::Boolean(b) => self.holdout = *b,
+                other => problems.push(
+                    Some(v.span()),
+                    format!("`holdout` must be true or false, not `{other}`"),
+                ),
+            }
+        } else if let Some(f) = FEATURE_COLUMNS.iter().position(|c| c.0 == name) {
+            match number(v.get_ref()) {
+                Some(x) if x > 0.0 && x.is_finite() => self.features.push((f, x)),
+                _ => problems.push(
+                    Some(v.span()),
+                    format!(
+                        "measured `{name}` = {} must be a number > 0 (the objective compares logarithms)",
+                        v.get_ref()
+                    ),
+                ),
+            }
+        } else if let Some(i) = keys::index(name) {
+            self.check_condition(i, k, v, free, problems);
+        } else {
+            let hint = closest(
+                name,
+                FEATURE_COLUMNS
+                    .iter()
+                    .map(|c| c.0)
+                    .chain(KEYS.iter().map(|k| k.name))
+                    .chain(["holdout"]),
+            )
+            .map_or(String::new(), |c| format!("; did you mean `{c}`?"));
+            problems.push(
+                Some(k.span()),
+                format!(
+                    "unknown key `{name}` in [[measured]]: not a [model] key, a feature column or `holdout`{hint}"
+                ),
+            );
+        }
+    }
+
+    /// Condition `i` (`k` = `v`): a `[model]` key that is not free, with a
+    /// valid value.
+    fn check_condition(
+        &mut self,
+        i: usize,
+        k: &Spanned<String>,
+        v: &Spanned<toml::Value>,
+        free: &[bool],
+        problems: &mut Problems<'_>,
+    ) {
+        let name = k.get_ref().as_str();
+        if KEYS[i].section != Section::Model {
+            problems.push(
+                Some(k.span()),
+                format!("`{name}` is a [solver] key: a measured row's conditions are [model] keys"),
+            );
+        } else if free[i] {
+            problems.push(
+                Some(k.span()),
+                format!("`{name}` is free in [fit] and cannot be a condition too"),
+            );
+        } else {
+            match scalar(&KEYS[i], v.get_ref()) {
+                Ok(value) => self.conditions.push((i, value)),
+                Err(msg) => problems.push(Some(v.span()), msg),
+            }
+        }
+    }
+}
+
+/// The rows leave something to fit: not every one a holdout, and a free
+/// gain has a fitted feature that scales with it.
+fn check_rows_fit_something(
+    rows: &[MeasuredRow],
+    gain: Option<&FreeParam>,
+    problems: &mut Problems<'_>,
+) {
+    if !rows.is_empty() && rows.iter().all(|r| r.holdout) {
+        problems.push(
+            None,
+            "every `[[measured]]` row is a holdout: nothing to fit".into(),
+        );
+    }
+    if let Some(g) = gain
+        && rows
+            .iter()
+            .filter(|r| !r.holdout)
+            .all(|r| r.features.iter().all(|(f, _)| gain_power(*f) == 0))
+    {
+        problems.push(
+            None,
+            format!(
+                "`{}` is free but no fitted feature scales with it (frequencies and ratios do not)",
+                KEYS[g.key].name
+            ),
+        );
     }
 }
 

@@ -248,9 +248,7 @@ pub fn calibrate(
         .num_threads(opts.threads.max(1))
         .build()
         .context("starting the worker threads")?;
-    let fit = &cal.fit;
-    let probes = 2 * d;
-    let total = fit.budget;
+    let total = cal.fit.budget;
     let progress = opts.progress.then(|| progress_bar(total));
     let best_so_far = Mutex::new(f64::INFINITY);
     let note = |e: &Evaluation| {
@@ -263,104 +261,23 @@ pub fn calibrate(
             bar.inc(1);
         }
     };
-    let stopped = || stop.load(Ordering::Relaxed);
-
-    // The design.
-    let design = if d == 0 {
-        vec![Vec::new()]
-    } else {
-        shifted_sobol(fit.starts, d, fit.seed)
+    let search = Search {
+        cal,
+        pool: &pool,
+        note: &note,
+        stop,
     };
-    let mut trace: Vec<Evaluation> = pool.install(|| {
-        design
-            .par_iter()
-            .map_init(Workspace::new, |ws, u| {
-                if stopped() {
-                    return None;
-                }
-                let e = evaluate(cal, ws, u, Phase::Global);
-                note(&e);
-                Some(e)
-            })
-            .collect::<Vec<_>>()
-            .into_iter()
-            .flatten()
-            .collect()
-    });
-
-    // Nelder–Mead from the best distinct design points.
-    if d > 0 && !stopped() {
-        let mut order: Vec<usize> = (0..trace.len()).collect();
-        order.sort_by(|&a, &b| trace[a].objective.total_cmp(&trace[b].objective));
-        let starts: Vec<Vec<f64>> = order
-            .iter()
-            .take(fit.refine)
-            .map(|&i| trace[i].unit.clone())
-            .collect();
-        let per_start = (fit.budget - trace.len() - probes) / starts.len().max(1);
-        let runs: Vec<Vec<Evaluation>> = pool.install(|| {
-            starts
-                .par_iter()
-                .enumerate()
-                .map_init(Workspace::new, |ws, (s, x0)| {
-                    let mut steps = Vec::new();
-                    let mut f = |x: &[f64]| {
-                        let mut e = evaluate(cal, ws, x, Phase::Local);
-                        e.start = Some(s);
-                        let j = e.objective;
-                        note(&e);
-                        steps.push(e);
-                        j
-                    };
-                    nelder_mead(&mut f, x0, 0.1, per_start, 1e-7, 1e-14, &stopped);
-                    steps
-                })
-                .collect()
-        });
-        trace.extend(runs.into_iter().flatten());
+    let mut trace = search.design();
+    if d > 0 && !search.stopped() {
+        let refined = search.refine(&trace);
+        trace.extend(refined);
     }
     let best = best_index(&trace).context("no evaluation finished")?;
-
-    // Probes: does each parameter matter?
     let mut determination = Vec::with_capacity(d);
-    let interrupted = stopped();
+    let interrupted = search.stopped();
     if d > 0 && !interrupted {
-        let centre = trace[best].unit.clone();
-        let points: Vec<Vec<f64>> = (0..d)
-            .flat_map(|j| {
-                [-PROBE_STEP, PROBE_STEP].map(|s| {
-                    let mut p = centre.clone();
-                    p[j] = (p[j] + s).clamp(0.0, 1.0);
-                    p
-                })
-            })
-            .collect();
-        let probed: Vec<Evaluation> = pool.install(|| {
-            points
-                .par_iter()
-                .map_init(Workspace::new, |ws, u| {
-                    let e = evaluate(cal, ws, u, Phase::Probe);
-                    note(&e);
-                    e
-                })
-                .collect()
-        });
-        let j_best = trace[best].objective;
-        for (j, pair) in probed.chunks(2).enumerate() {
-            // A probe clamped back onto the best point (it sits on a bound)
-            // says nothing: the other side decides.
-            let moved = |e: &Evaluation| e.unit[j] != centre[j];
-            let rise = pair
-                .iter()
-                .filter(|e| moved(e))
-                .map(|e| e.objective)
-                .fold(f64::INFINITY, f64::min)
-                - j_best;
-            determination.push(Determination {
-                objective_rise: rise,
-                determined: rise > determined_threshold(j_best),
-            });
-        }
+        let (probed, determined) = search.probe(&trace[best]);
+        determination = determined;
         trace.extend(probed);
     }
     if let Some(bar) = &progress {
@@ -375,6 +292,139 @@ pub fn calibrate(
         wall_s: start_time.elapsed().as_secs_f64(),
         interrupted,
     })
+}
+
+/// The search's stages, each evaluating in parallel on `pool` and telling
+/// `note` of every evaluation; `stop` polled between evaluations.
+struct Search<'a> {
+    cal: &'a Calibration,
+    pool: &'a rayon::ThreadPool,
+    note: &'a (dyn Fn(&Evaluation) + Sync),
+    stop: &'a AtomicBool,
+}
+
+impl Search<'_> {
+    /// The stop flag is set.
+    fn stopped(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+
+    /// The global stage: the shifted Sobol design (one point, the empty
+    /// one, without searched parameters), in design order, less the points
+    /// a stop left out.
+    fn design(&self) -> Vec<Evaluation> {
+        let (cal, fit) = (self.cal, &self.cal.fit);
+        let d = cal.params.len();
+        let design = if d == 0 {
+            vec![Vec::new()]
+        } else {
+            shifted_sobol(fit.starts, d, fit.seed)
+        };
+        self.pool.install(|| {
+            design
+                .par_iter()
+                .map_init(Workspace::new, |ws, u| {
+                    if self.stopped() {
+                        return None;
+                    }
+                    let e = evaluate(cal, ws, u, Phase::Global);
+                    (self.note)(&e);
+                    Some(e)
+                })
+                .collect::<Vec<_>>()
+                .into_iter()
+                .flatten()
+                .collect()
+        })
+    }
+
+    /// The local stage: Nelder–Mead from the best `refine` design points
+    /// of `trace`, the budget left (less the final probes) shared among
+    /// them; each start's steps in turn.
+    fn refine(&self, trace: &[Evaluation]) -> Vec<Evaluation> {
+        let (cal, fit) = (self.cal, &self.cal.fit);
+        let probes = 2 * cal.params.len();
+        let mut order: Vec<usize> = (0..trace.len()).collect();
+        order.sort_by(|&a, &b| trace[a].objective.total_cmp(&trace[b].objective));
+        let starts: Vec<Vec<f64>> = order
+            .iter()
+            .take(fit.refine)
+            .map(|&i| trace[i].unit.clone())
+            .collect();
+        let per_start = (fit.budget - trace.len() - probes) / starts.len().max(1);
+        let runs: Vec<Vec<Evaluation>> = self.pool.install(|| {
+            starts
+                .par_iter()
+                .enumerate()
+                .map_init(Workspace::new, |ws, (s, x0)| {
+                    let mut steps = Vec::new();
+                    let mut f = |x: &[f64]| {
+                        let mut e = evaluate(cal, ws, x, Phase::Local);
+                        e.start = Some(s);
+                        let j = e.objective;
+                        (self.note)(&e);
+                        steps.push(e);
+                        j
+                    };
+                    nelder_mead(&mut f, x0, 0.1, per_start, 1e-7, 1e-14, &|| self.stopped());
+                    steps
+                })
+                .collect()
+        });
+        runs.into_iter().flatten().collect()
+    }
+
+    /// The probes: does each parameter matter? Two evaluations per
+    /// parameter at ±[`PROBE_STEP`] around `best` (clamped into the cube),
+    /// and what they say.
+    fn probe(&self, best: &Evaluation) -> (Vec<Evaluation>, Vec<Determination>) {
+        let centre = &best.unit;
+        let points: Vec<Vec<f64>> = (0..self.cal.params.len())
+            .flat_map(|j| {
+                [-PROBE_STEP, PROBE_STEP].map(|s| {
+                    let mut p = centre.clone();
+                    p[j] = (p[j] + s).clamp(0.0, 1.0);
+                    p
+                })
+            })
+            .collect();
+        let probed: Vec<Evaluation> = self.pool.install(|| {
+            points
+                .par_iter()
+                .map_init(Workspace::new, |ws, u| {
+                    let e = evaluate(self.cal, ws, u, Phase::Probe);
+                    (self.note)(&e);
+                    e
+                })
+                .collect()
+        });
+        let determination = determination(&probed, centre, best.objective);
+        (probed, determination)
+    }
+}
+
+/// Per parameter, the rise of the objective from `j_best` at `centre` to
+/// the better of its two probes in `probed` (in parameter order).
+fn determination(probed: &[Evaluation], centre: &[f64], j_best: f64) -> Vec<Determination> {
+    probed
+        .chunks(2)
+        .enumerate()
+        .map(|(j, pair)| {
+            // A probe clamped back onto the best point (it sits on a bound)
+            // says nothing: the other side decides.
+            let moved = |e: &Evaluation| e.unit[j] != centre[j];
+            let rise = pair
+                .iter()
+                .filter(|e| moved(e))
+                .map(|e| e.objective)
+                .fold(f64::INFINITY, f64::min)
+                - j_best;
+            Determination {
+                objective_rise: rise,
+                determined: rise > determined_threshold(j_best),
+            }
+        })
+        .collect()
 }
 
 fn best_index(trace: &[Evaluation]) -> Option<usize> {

@@ -63,100 +63,149 @@ pub fn nelder_mead(
     f_tol: f64,
     stop: &dyn Fn() -> bool,
 ) -> Minimum {
-    let d = x0.len();
-    let to_x = |z: &[f64]| -> Vec<f64> { z.iter().map(|z| fold(*z)).collect() };
-    let mut evaluations = 0usize;
-    let mut eval = |z: &[f64], evaluations: &mut usize| {
-        *evaluations += 1;
-        f(&to_x(z))
-    };
-    let start: Vec<f64> = x0.iter().map(|x| x.clamp(0.0, 1.0)).collect();
-    let z_step = step;
-    let mut simplex: Vec<(Vec<f64>, f64)> = Vec::with_capacity(d + 1);
-    let f0 = eval(&start, &mut evaluations);
-    simplex.push((start.clone(), f0));
-    for j in 0..d {
-        let mut z = start.clone();
-        z[j] += if start[j] + z_step <= 1.0 {
-            z_step
-        } else {
-            -z_step
-        };
-        let fz = eval(&z, &mut evaluations);
-        simplex.push((z, fz));
+    let mut simplex = Simplex::around(f, x0, step);
+    while simplex.evaluations < budget && !stop() {
+        simplex.sort();
+        if simplex.converged(x_tol, f_tol) {
+            break;
+        }
+        simplex.step(budget);
     }
-    while evaluations < budget && !stop() {
-        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let (best, worst) = (simplex[0].1, simplex[d].1);
-        let best_x = to_x(&simplex[0].0);
-        let size = simplex
+    simplex.sort();
+    let (z, f) = simplex.vertices.swap_remove(0);
+    Minimum {
+        x: unfold(&z),
+        f,
+        evaluations: simplex.evaluations,
+    }
+}
+
+/// The points of z at which f is evaluated: each coordinate folded into
+/// the unit cube.
+fn unfold(z: &[f64]) -> Vec<f64> {
+    z.iter().map(|z| fold(*z)).collect()
+}
+
+/// A Nelder–Mead simplex in z: d + 1 vertices with their values, and the
+/// evaluations spent.
+struct Simplex<'f> {
+    f: &'f mut dyn FnMut(&[f64]) -> f64,
+    vertices: Vec<(Vec<f64>, f64)>,
+    evaluations: usize,
+}
+
+impl<'f> Simplex<'f> {
+    /// The first simplex: `x0` clamped into the cube, and one vertex
+    /// `step` along each axis (back, where that would leave the cube).
+    fn around(f: &'f mut dyn FnMut(&[f64]) -> f64, x0: &[f64], step: f64) -> Simplex<'f> {
+        let d = x0.len();
+        let mut simplex = Simplex {
+            f,
+            vertices: Vec::with_capacity(d + 1),
+            evaluations: 0,
+        };
+        let start: Vec<f64> = x0.iter().map(|x| x.clamp(0.0, 1.0)).collect();
+        let f0 = simplex.eval(&start);
+        simplex.vertices.push((start.clone(), f0));
+        for j in 0..d {
+            let mut z = start.clone();
+            z[j] += if start[j] + step <= 1.0 { step } else { -step };
+            let fz = simplex.eval(&z);
+            simplex.vertices.push((z, fz));
+        }
+        simplex
+    }
+
+    /// f at the folded `z`, counted.
+    fn eval(&mut self, z: &[f64]) -> f64 {
+        self.evaluations += 1;
+        (self.f)(&unfold(z))
+    }
+
+    /// The vertices from best to worst.
+    fn sort(&mut self) {
+        self.vertices.sort_by(|a, b| a.1.total_cmp(&b.1));
+    }
+
+    /// The (sorted) simplex spans less than `x_tol` of x in every
+    /// coordinate and its values differ by less than `f_tol`.
+    fn converged(&self, x_tol: f64, f_tol: f64) -> bool {
+        let d = self.vertices.len() - 1;
+        let (best, worst) = (self.vertices[0].1, self.vertices[d].1);
+        let best_x = unfold(&self.vertices[0].0);
+        let size = self
+            .vertices
             .iter()
             .map(|(z, _)| {
-                to_x(z)
+                unfold(z)
                     .iter()
                     .zip(&best_x)
                     .map(|(a, b)| (a - b).abs())
                     .fold(0.0, f64::max)
             })
             .fold(0.0, f64::max);
-        if size < x_tol && (worst - best).abs() < f_tol {
-            break;
-        }
+        size < x_tol && (worst - best).abs() < f_tol
+    }
+
+    /// One step of the (sorted) simplex: the worst vertex reflected through
+    /// the others' centroid, expanded, or contracted; else the simplex
+    /// shrunk towards the best (within `budget` evaluations).
+    fn step(&mut self, budget: usize) {
+        let d = self.vertices.len() - 1;
         let centroid: Vec<f64> = (0..d)
-            .map(|j| simplex[..d].iter().map(|(z, _)| z[j]).sum::<f64>() / d as f64)
+            .map(|j| self.vertices[..d].iter().map(|(z, _)| z[j]).sum::<f64>() / d as f64)
             .collect();
+        let worst = self.vertices[d].0.clone();
         let along = |t: f64| -> Vec<f64> {
             centroid
                 .iter()
-                .zip(&simplex[d].0)
+                .zip(&worst)
                 .map(|(c, w)| c + t * (c - w))
                 .collect()
         };
         let reflected = along(1.0);
-        let fr = eval(&reflected, &mut evaluations);
-        if fr < simplex[0].1 {
+        let fr = self.eval(&reflected);
+        if fr < self.vertices[0].1 {
             let expanded = along(2.0);
-            let fe = eval(&expanded, &mut evaluations);
-            simplex[d] = if fe < fr {
+            let fe = self.eval(&expanded);
+            self.vertices[d] = if fe < fr {
                 (expanded, fe)
             } else {
                 (reflected, fr)
             };
-        } else if fr < simplex[d - 1].1 {
-            simplex[d] = (reflected, fr);
+        } else if fr < self.vertices[d - 1].1 {
+            self.vertices[d] = (reflected, fr);
         } else {
-            let contracted = if fr < simplex[d].1 {
+            let contracted = if fr < self.vertices[d].1 {
                 along(0.5)
             } else {
                 along(-0.5)
             };
-            let fc = eval(&contracted, &mut evaluations);
-            if fc < simplex[d].1.min(fr) {
-                simplex[d] = (contracted, fc);
+            let fc = self.eval(&contracted);
+            if fc < self.vertices[d].1.min(fr) {
+                self.vertices[d] = (contracted, fc);
             } else {
-                // Shrink towards the best.
-                let best_z = simplex[0].0.clone();
-                for vertex in simplex.iter_mut().skip(1) {
-                    if evaluations >= budget {
-                        break;
-                    }
-                    let z: Vec<f64> = best_z
-                        .iter()
-                        .zip(&vertex.0)
-                        .map(|(b, z)| b + 0.5 * (z - b))
-                        .collect();
-                    let fz = eval(&z, &mut evaluations);
-                    *vertex = (z, fz);
-                }
+                self.shrink(budget);
             }
         }
     }
-    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-    let (z, f) = simplex.swap_remove(0);
-    Minimum {
-        x: to_x(&z),
-        f,
-        evaluations,
+
+    /// Every vertex but the best moved halfway towards it (as long as the
+    /// budget lasts).
+    fn shrink(&mut self, budget: usize) {
+        let best_z = self.vertices[0].0.clone();
+        for v in 1..self.vertices.len() {
+            if self.evaluations >= budget {
+                break;
+            }
+            let z: Vec<f64> = best_z
+                .iter()
+                .zip(&self.vertices[v].0)
+                .map(|(b, z)| b + 0.5 * (z - b))
+                .collect();
+            let fz = self.eval(&z);
+            self.vertices[v] = (z, fz);
+        }
     }
 }
 

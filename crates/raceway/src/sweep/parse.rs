@@ -12,8 +12,10 @@ use rayon::prelude::*;
 use sha2::{Digest, Sha256};
 
 use crate::sweep::keys::{self, KEYS, Section, Value};
+use crate::sweep::sample::Sample;
 use crate::sweep::wire::{
-    FileKind, LineIndex, WireSweep, WireTable, allowed, axis_values, explain_toml_error, scalar,
+    FileKind, LineIndex, WireOutput, WireSweep, WireTable, allowed, axis_values,
+    explain_toml_error, scalar,
 };
 use crate::sweep::{
     Axis, CaseMemory, CaseProblem, CaseWork, MAX_CASES, Origin, OutputSettings, PROGRESS_AFTER,
@@ -141,6 +143,14 @@ impl<'a> Problems<'a> {
         let order = span.map_or(usize::MAX, |s| s.start);
         self.list.push((order, Problem { at, message }));
     }
+
+    /// The problems in file order (those without a place last, in the
+    /// order they were found).
+    pub(crate) fn into_sorted(self) -> Vec<Problem> {
+        let mut list = self.list;
+        list.sort_by_key(|(order, _)| *order);
+        list.into_iter().map(|(_, p)| p).collect()
+    }
 }
 
 /// The hint after "unknown key `word`": the closest key, which is then
@@ -172,7 +182,7 @@ impl Sweep {
         text: &str,
         progress: &(dyn Fn(&Validation) + Sync),
     ) -> Result<Sweep, SweepError> {
-        Sweep::from_wire(file, text, read_wire(file, text)?, Some(progress))
+        Sweep::structure_from_wire(file, text, read_wire(file, text)?)?.validate_cases(progress)
     }
 
     /// The sweep file `text` checked key by key, without validating its
@@ -180,7 +190,7 @@ impl Sweep {
     /// ([`crate::sweep::compare`]), where a 10⁷-case validation would cost
     /// a minute and say nothing new.
     pub(crate) fn parse_structure(file: &str, text: &str) -> Result<Sweep, SweepError> {
-        Sweep::from_wire(file, text, read_wire(file, text)?, None)
+        Sweep::structure_from_wire(file, text, read_wire(file, text)?)
     }
 
     /// A sweep of the `[model]` and `[solver]` tables of another file
@@ -194,357 +204,65 @@ impl Sweep {
         model: Option<WireTable>,
         solver: Option<WireTable>,
     ) -> Result<Sweep, SweepError> {
-        Sweep::from_wire(
-            file,
-            text,
-            WireSweep {
-                name,
-                description,
-                model,
-                grid: None,
-                sample: None,
-                solver,
-                output: None,
-            },
-            Some(&|_| {}),
-        )
+        let wire = WireSweep {
+            name,
+            description,
+            model,
+            grid: None,
+            sample: None,
+            solver,
+            output: None,
+        };
+        Sweep::structure_from_wire(file, text, wire)?.validate_cases(&|_| {})
     }
 
-    fn from_wire(
-        file: &str,
-        text: &str,
-        wire: WireSweep,
-        progress: Option<&(dyn Fn(&Validation) + Sync)>,
-    ) -> Result<Sweep, SweepError> {
+    /// The wire sweep checked section by section into a [`Sweep`] whose
+    /// cases are not validated yet (its memory and work are zero): every
+    /// problem of its keys, in file order, or the sweep.
+    fn structure_from_wire(file: &str, text: &str, wire: WireSweep) -> Result<Sweep, SweepError> {
         let lines = LineIndex::new(text);
-        let fail = |problems: Vec<Problem>| SweepError {
-            file: file.to_string(),
-            problems,
-        };
-        let mut problems = Problems::new(&lines);
-        let name = wire.name.get_ref().clone();
-        let name_ok = !name.is_empty()
-            && !name.starts_with('.')
-            && name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
-        if !name_ok {
-            problems.push(
-                Some(wire.name.span()),
-                format!(
-                    "`name` = \"{name}\" must be a folder name: letters, digits, '-', '_' and '.', not starting with '.'"
-                ),
-            );
-        } else if name.len() > MAX_NAME_LEN {
-            problems.push(
-                Some(wire.name.span()),
-                format!(
-                    "`name` is {} characters long, at most {MAX_NAME_LEN} allowed: it becomes the \
-                     folder results/<name> (file systems refuse longer names); shorten it",
-                    name.len()
-                ),
-            );
-        }
-
-        let mut base = keys::defaults();
-        let mut origin = vec![Origin::Default; KEYS.len()];
-        let mut spans: Vec<Option<Range<usize>>> = vec![None; KEYS.len()];
-        // Keys written in the file, valid or not (to avoid follow-on errors).
-        let mut mentioned = vec![false; KEYS.len()];
-
-        // Fixed values.
+        let mut checks = KeyChecks::new(&lines);
+        checks.check_name(&wire.name);
         for (section, table) in [
             (Section::Model, &wire.model),
             (Section::Solver, &wire.solver),
         ] {
-            let Some(table) = table else { continue };
-            for (k, v) in table {
-                let Some(i) = keys::index(k.get_ref()) else {
-                    let same: Vec<&str> = KEYS
-                        .iter()
-                        .filter(|key| key.section == section)
-                        .map(|key| key.name)
-                        .collect();
-                    problems.push(
-                        Some(k.span()),
-                        format!(
-                            "unknown key `{}` in {}{}",
-                            k.get_ref(),
-                            section.table(),
-                            unknown_key_hint(k.get_ref(), &mut mentioned, &same)
-                        ),
-                    );
-                    continue;
-                };
-                let key = &KEYS[i];
-                mentioned[i] = true;
-                if key.section != section {
-                    problems.push(
-                        Some(k.span()),
-                        format!(
-                            "`{}` belongs in {}, not {}",
-                            key.name,
-                            key.section.table(),
-                            section.table()
-                        ),
-                    );
-                    continue;
-                }
-                if matches!(v.get_ref(), toml::Value::Array(_) | toml::Value::Table(_)) {
-                    problems.push(
-                        Some(v.span()),
-                        format!(
-                            "`{}` in {} takes one value ({}); to sweep it, make it an axis in [grid]",
-                            key.name,
-                            section.table(),
-                            allowed(key)
-                        ),
-                    );
-                    continue;
-                }
-                match scalar(key, v.get_ref()) {
-                    Ok(value) => {
-                        base[i] = value;
-                        origin[i] = Origin::Fixed;
-                        spans[i] = Some(k.span());
-                    }
-                    Err(msg) => problems.push(Some(v.span()), msg),
-                }
+            if let Some(table) = table {
+                checks.check_fixed_table(section, table);
             }
         }
-
-        // Axes, in file order.
-        let mut axes: Vec<(usize, Axis)> = Vec::new();
-        if let Some(grid) = &wire.grid {
-            for (k, v) in grid {
-                let Some(i) = keys::index(k.get_ref()) else {
-                    problems.push(
-                        Some(k.span()),
-                        format!(
-                            "unknown key `{}` in [grid]{}",
-                            k.get_ref(),
-                            unknown_key_hint(
-                                k.get_ref(),
-                                &mut mentioned,
-                                &KEYS.iter().map(|key| key.name).collect::<Vec<_>>()
-                            )
-                        ),
-                    );
-                    continue;
-                };
-                let key = &KEYS[i];
-                mentioned[i] = true;
-                if origin[i] == Origin::Fixed {
-                    let (line, _) = spans[i].as_ref().map_or((0, 0), |s| lines.at(s.start));
-                    problems.push(
-                        Some(k.span()),
-                        format!(
-                            "`{}` is fixed in {} (line {line}) and also a grid axis; a key is either fixed or an axis",
-                            key.name,
-                            key.section.table()
-                        ),
-                    );
-                    continue;
-                }
-                match axis_values(key, v.get_ref()) {
-                    Ok(values) => {
-                        origin[i] = Origin::Axis;
-                        spans[i] = Some(k.span());
-                        axes.push((k.span().start, Axis { key: i, values }));
-                    }
-                    Err(msg) => problems.push(Some(v.span()), msg),
-                }
-            }
-        }
-        axes.sort_by_key(|(start, _)| *start);
-        let axes: Vec<Axis> = axes.into_iter().map(|(_, a)| a).collect();
-
-        // Sampled parameters (design of experiments).
-        let sample = wire.sample.as_ref().and_then(|table| {
-            for k in table.get_ref().keys() {
-                if let Some(i) = keys::index(k.get_ref()) {
-                    mentioned[i] = true;
-                }
-            }
-            match crate::sweep::sample::parse(table.get_ref(), Some(table.span())) {
-                Err(list) => {
-                    for (span, msg) in list {
-                        problems.push(span, msg);
-                    }
-                    None
-                }
-                Ok((sample, keys_at)) => {
-                    let mut ok = true;
-                    for (i, span) in keys_at {
-                        if origin[i] != Origin::Default {
-                            ok = false;
-                            let (line, _) =
-                                spans[i].as_ref().map_or((0, 0), |s| lines.at(s.start));
-                            let place = if origin[i] == Origin::Axis {
-                                "a grid axis".to_string()
-                            } else {
-                                format!("fixed in {}", KEYS[i].section.table())
-                            };
-                            problems.push(
-                                Some(span),
-                                format!(
-                                    "`{}` is {place} (line {line}) and also sampled in [sample]; a key is fixed, an axis or sampled",
-                                    KEYS[i].name
-                                ),
-                            );
-                        } else {
-                            origin[i] = Origin::Sampled;
-                            spans[i] = Some(span);
-                        }
-                    }
-                    ok.then_some(sample)
-                }
-            }
-        });
-
-        let speed = keys::index("speed_rpm").unwrap_or_default();
-        if !mentioned[speed] {
-            problems.push(
-                None,
-                "`speed_rpm` has no default: set it in [model] or make it an axis in [grid]".into(),
-            );
-        }
-
-        // Method-specific settings.
-        let method_i = keys::index("method").unwrap_or_default();
-        if origin[method_i] != Origin::Axis {
-            let method = base[method_i].clone();
-            for (setting, applies) in [("step_s", "rk4"), ("rtol", "adaptive")] {
-                let i = keys::index(setting).unwrap_or_default();
-                if origin[i] != Origin::Default && method != Value::Choice(applies) {
-                    problems.push(
-                        spans[i].clone(),
-                        format!(
-                            "`{setting}` applies only to method = \"{applies}\", but method is {method}"
-                        ),
-                    );
-                }
-            }
-        }
-
-        // Settings that need another: the housing's keys need a pedestal,
-        // the housing signal too, the sensor's damping a resonance.
-        let fixed = |name: &str| {
-            let i = keys::index(name).unwrap_or_default();
-            (origin[i] != Origin::Axis && origin[i] != Origin::Sampled).then(|| base[i].clone())
-        };
-        let given = |name: &str| {
-            let i = keys::index(name).unwrap_or_default();
-            (origin[i] != Origin::Default).then(|| spans[i].clone())
-        };
-        if fixed("housing") == Some(Value::Choice("rigid")) {
-            for name in keys::HOUSING_KEYS {
-                if let Some(span) = given(name) {
-                    problems.push(
-                        span,
-                        format!(
-                            "`{name}` applies only to housing = \"pedestal\", but housing is \"rigid\" \
-                             (set `housing = \"pedestal\"` in [model], or remove `{name}`)"
-                        ),
-                    );
-                }
-            }
-            if fixed("signal") == Some(Value::Choice("housing")) {
-                let span = given("signal").flatten();
-                problems.push(
-                    span,
-                    "`signal = \"housing\"` needs `housing = \"pedestal\"`: a rigid housing \
-                     does not move (set `housing = \"pedestal\"` in [model])"
-                        .into(),
-                );
-            }
-        }
-        if fixed("sensor_resonance_hz") == Some(Value::Real(0.0))
-            && let Some(span) = given("sensor_damping_ratio")
-        {
-            problems.push(
-                span,
-                "`sensor_damping_ratio` applies only with a sensor resonance, but \
-                 `sensor_resonance_hz` is 0 (none): set `sensor_resonance_hz` > 0, or remove \
-                 `sensor_damping_ratio`"
-                    .into(),
-            );
-        }
-
-        let output = match wire.output {
-            None => OutputSettings {
-                spectra: false,
-                spectra_max_hz: None,
-                waveforms: false,
-                poincare: false,
-            },
-            Some(out) => {
-                let spectra = out.spectra.unwrap_or(false);
-                if let Some(max) = &out.spectra_max_hz {
-                    let x = *max.get_ref();
-                    if !spectra {
-                        problems.push(
-                            Some(max.span()),
-                            "`spectra_max_hz` has no effect without `spectra = true` in [output]"
-                                .into(),
-                        );
-                    } else if !(x.is_finite() && x > 0.0) {
-                        problems.push(
-                            Some(max.span()),
-                            format!("`spectra_max_hz` must be a number of Hz > 0, not {x}"),
-                        );
-                    }
-                }
-                OutputSettings {
-                    spectra,
-                    spectra_max_hz: out.spectra_max_hz.map(|s| s.into_inner()),
-                    waveforms: out.waveforms.unwrap_or(false),
-                    poincare: out.poincare.unwrap_or(false),
-                }
-            }
-        };
-
-        let mut case_count: usize = 1;
-        for axis in &axes {
-            case_count = case_count.saturating_mul(axis.values.len());
-        }
-        if let Some(sample) = &sample {
-            case_count = case_count.saturating_mul(sample.n);
-        }
+        let axes = wire
+            .grid
+            .as_ref()
+            .map_or_else(Vec::new, |grid| checks.check_grid(grid));
+        let sample = wire
+            .sample
+            .as_ref()
+            .and_then(|table| checks.check_sample(table));
+        checks.check_speed_is_given();
+        checks.check_method_settings();
+        checks.check_settings_that_need_another();
+        let output = output_settings(wire.output, &mut checks.problems);
+        let case_count = count_cases(&axes, sample.as_ref());
         if case_count > MAX_CASES {
-            // The exact count (u128 holds any product of the axis limits).
-            let mut exact: u128 = 1;
-            let mut dims: Vec<String> = Vec::new();
-            for a in &axes {
-                exact = exact.saturating_mul(a.values.len() as u128);
-                dims.push(format!("{} ({})", KEYS[a.key].name, a.values.len()));
-            }
-            if let Some(sample) = &sample {
-                exact = exact.saturating_mul(sample.n as u128);
-                dims.push(format!(
-                    "a {} sample ({})",
-                    sample.method.as_str(),
-                    sample.n
-                ));
-            }
-            problems.push(
-                None,
-                format!(
-                    "the sweep has {exact} cases ({}), at most {MAX_CASES} allowed: shorten an axis \
-                     or the sample's n, or split the sweep into several files",
-                    dims.join(" × ")
-                ),
-            );
+            checks
+                .problems
+                .push(None, too_many_cases(&axes, sample.as_ref()));
         }
-
-        if !problems.list.is_empty() {
-            let mut list = problems.list;
-            list.sort_by_key(|(order, _)| *order);
-            return Err(fail(list.into_iter().map(|(_, p)| p).collect()));
+        if !checks.problems.list.is_empty() {
+            return Err(SweepError {
+                file: file.to_string(),
+                problems: checks.problems.into_sorted(),
+            });
         }
-
-        let sweep = Sweep {
-            name,
+        let KeyChecks {
+            base,
+            origin,
+            spans,
+            ..
+        } = checks;
+        Ok(Sweep {
+            name: wire.name.into_inner(),
             description: wire.description.unwrap_or_default(),
             file: file.to_string(),
             sha256: sha256_hex(text.as_bytes()),
@@ -558,29 +276,59 @@ impl Sweep {
             work: CaseWork::default(),
             cases_hash: std::sync::OnceLock::new(),
             spans,
-            text_lines: lines.clone(),
-        };
-        let Some(progress) = progress else {
-            return Ok(sweep);
-        };
+            text_lines: lines,
+        })
+    }
 
-        // Every case's physics, before anything runs, in parallel chunks
-        // (a 10⁷-case sweep validates in seconds, not minutes). A problem
-        // that does not depend on the axes would repeat in every case: each
-        // distinct problem is reported once, with its first case and a
-        // count. Chunks are merged in case order, so the report is the
-        // same on any number of threads.
-        let mut sweep = sweep;
-        let total = sweep.case_count;
-        let done = AtomicUsize::new(0);
+    /// Every case's physics, before anything runs, in parallel chunks (a
+    /// 10⁷-case sweep validates in seconds, not minutes): the sweep with
+    /// the memory and work its cases need, or its cases' problems. A
+    /// problem that does not depend on the axes would repeat in every
+    /// case: each distinct problem is reported once, with its first case
+    /// and a count. Chunks are merged in case order, so the report is the
+    /// same on any number of threads.
+    fn validate_cases(
+        mut self,
+        progress: &(dyn Fn(&Validation) + Sync),
+    ) -> Result<Sweep, SweepError> {
+        let total = self.case_count;
         let started = Instant::now();
-        let last_report = Mutex::new(None::<Instant>);
         let every = progress_after();
-        let checks: Vec<ChunkCheck> = (0..total.div_ceil(VALIDATION_CHUNK))
+        let checks = self.check_chunks(progress, started, every);
+        let (distinct, failed_cases) = self.add_up(checks);
+        if started.elapsed() >= every {
+            progress(&Validation {
+                done: total,
+                total,
+                elapsed: started.elapsed(),
+            });
+        }
+        if failed_cases == 0 {
+            return Ok(self);
+        }
+        Err(SweepError {
+            file: self.file.clone(),
+            problems: self.case_problems(distinct, failed_cases),
+        })
+    }
+
+    /// Every chunk of cases validated on the rayon pool, in case order,
+    /// calling `progress` at most once per `every` once `every` has passed
+    /// since `started`.
+    fn check_chunks(
+        &self,
+        progress: &(dyn Fn(&Validation) + Sync),
+        started: Instant,
+        every: Duration,
+    ) -> Vec<ChunkCheck> {
+        let total = self.case_count;
+        let done = AtomicUsize::new(0);
+        let last_report = Mutex::new(None::<Instant>);
+        (0..total.div_ceil(VALIDATION_CHUNK))
             .into_par_iter()
             .map(|chunk| {
                 let ids = chunk * VALIDATION_CHUNK..((chunk + 1) * VALIDATION_CHUNK).min(total);
-                let check = sweep.check_cases(ids.clone());
+                let check = self.check_cases(ids.clone());
                 let done = done.fetch_add(ids.len(), Ordering::Relaxed) + ids.len();
                 if started.elapsed() >= every
                     && let Ok(mut last) = last_report.try_lock()
@@ -595,60 +343,444 @@ impl Sweep {
                 }
                 check
             })
-            .collect();
+            .collect()
+    }
+
+    /// The chunks' findings added up, in case order: the memory and work
+    /// into the sweep; the distinct problems (at most
+    /// [`MAX_CASE_PROBLEMS`], with counts) and the number of failed cases
+    /// returned.
+    fn add_up(&mut self, checks: Vec<ChunkCheck>) -> (Vec<(CaseProblem, usize)>, usize) {
         let mut distinct: Vec<(CaseProblem, usize)> = Vec::new();
         let mut failed_cases = 0usize;
         for check in checks {
             failed_cases += check.failed;
-            sweep.memory.workspace_bytes = sweep
+            self.memory.workspace_bytes = self
                 .memory
                 .workspace_bytes
                 .max(check.memory.workspace_bytes);
-            sweep.memory.result_bytes = sweep.memory.result_bytes.max(check.memory.result_bytes);
-            sweep.work.total += check.work.total;
-            sweep.work.largest = sweep.work.largest.max(check.work.largest);
+            self.memory.result_bytes = self.memory.result_bytes.max(check.memory.result_bytes);
+            self.work.total += check.work.total;
+            self.work.largest = self.work.largest.max(check.work.largest);
             for (p, n) in check.distinct {
                 add_distinct(&mut distinct, p, n, MAX_CASE_PROBLEMS);
             }
         }
-        if started.elapsed() >= every {
-            progress(&Validation {
-                done: total,
-                total,
-                elapsed: started.elapsed(),
-            });
+        (distinct, failed_cases)
+    }
+
+    /// The distinct case problems as the file's problems, each with its
+    /// count of further cases; the cases not listed are counted on the
+    /// last one.
+    fn case_problems(
+        &self,
+        distinct: Vec<(CaseProblem, usize)>,
+        failed_cases: usize,
+    ) -> Vec<Problem> {
+        let mut shown = 0;
+        let mut list: Vec<Problem> = distinct
+            .into_iter()
+            .map(|(p, n)| {
+                shown += n;
+                let more = match n {
+                    1 => String::new(),
+                    2 => " (and 1 more case)".to_string(),
+                    n => format!(" (and {} more cases)", n - 1),
+                };
+                Problem {
+                    at: p.span.map(|s| self.text_lines.at(s.start)),
+                    message: format!("{}: {}{more}", p.case, p.detail),
+                }
+            })
+            .collect();
+        if failed_cases > shown {
+            // The count of the cases not listed goes with the last
+            // listed problem, so that every problem keeps its place.
+            let more = format!(
+                "; ... and {} more invalid cases ({failed_cases} of {} in all)",
+                failed_cases - shown,
+                self.case_count
+            );
+            if let Some(last) = list.last_mut() {
+                last.message.push_str(&more);
+            }
         }
-        if failed_cases > 0 {
-            let mut shown = 0;
-            let mut list: Vec<Problem> = distinct
-                .into_iter()
-                .map(|(p, n)| {
-                    shown += n;
-                    let more = match n {
-                        1 => String::new(),
-                        2 => " (and 1 more case)".to_string(),
-                        n => format!(" (and {} more cases)", n - 1),
-                    };
-                    Problem {
-                        at: p.span.map(|s| lines.at(s.start)),
-                        message: format!("{}: {}{more}", p.case, p.detail),
-                    }
-                })
+        list
+    }
+}
+
+/// What the key-by-key checks of a sweep file's sections build up: every
+/// key's value, where it comes from and where the file sets it, the keys
+/// the file mentions (valid or not, so that a misspelt key causes no
+/// follow-on "missing" error), and the problems found.
+struct KeyChecks<'a> {
+    lines: &'a LineIndex,
+    problems: Problems<'a>,
+    base: Vec<Value>,
+    origin: Vec<Origin>,
+    spans: Vec<Option<Range<usize>>>,
+    mentioned: Vec<bool>,
+}
+
+impl<'a> KeyChecks<'a> {
+    /// Every key at its default, nothing mentioned, no problem.
+    fn new(lines: &'a LineIndex) -> KeyChecks<'a> {
+        KeyChecks {
+            lines,
+            problems: Problems::new(lines),
+            base: keys::defaults(),
+            origin: vec![Origin::Default; KEYS.len()],
+            spans: vec![None; KEYS.len()],
+            mentioned: vec![false; KEYS.len()],
+        }
+    }
+
+    /// The line where key `i` is set (0 when it is not).
+    fn line_where_set(&self, i: usize) -> usize {
+        self.spans[i]
+            .as_ref()
+            .map_or((0, 0), |s| self.lines.at(s.start))
+            .0
+    }
+
+    /// `name`: a folder name, not longer than [`MAX_NAME_LEN`].
+    fn check_name(&mut self, wire_name: &Spanned<String>) {
+        let name = wire_name.get_ref();
+        let name_ok = !name.is_empty()
+            && !name.starts_with('.')
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+        if !name_ok {
+            self.problems.push(
+                Some(wire_name.span()),
+                format!(
+                    "`name` = \"{name}\" must be a folder name: letters, digits, '-', '_' and '.', not starting with '.'"
+                ),
+            );
+        } else if name.len() > MAX_NAME_LEN {
+            self.problems.push(
+                Some(wire_name.span()),
+                format!(
+                    "`name` is {} characters long, at most {MAX_NAME_LEN} allowed: it becomes the \
+                     folder results/<name> (file systems refuse longer names); shorten it",
+                    name.len()
+                ),
+            );
+        }
+    }
+
+    /// `[model]` or `[solver]` (`section`): fixed values.
+    fn check_fixed_table(&mut self, section: Section, table: &WireTable) {
+        for (k, v) in table {
+            self.check_fixed_key(section, k, v);
+        }
+    }
+
+    /// One key `k` = `v` of `[model]` or `[solver]`: a known key of that
+    /// section with one valid value, which is then fixed.
+    fn check_fixed_key(&mut self, section: Section, k: &Spanned<String>, v: &Spanned<toml::Value>) {
+        let Some(i) = keys::index(k.get_ref()) else {
+            let same: Vec<&str> = KEYS
+                .iter()
+                .filter(|key| key.section == section)
+                .map(|key| key.name)
                 .collect();
-            if failed_cases > shown {
-                // The count of the cases not listed goes with the last
-                // listed problem, so that every problem keeps its place.
-                let more = format!(
-                    "; ... and {} more invalid cases ({failed_cases} of {} in all)",
-                    failed_cases - shown,
-                    sweep.case_count
+            let hint = unknown_key_hint(k.get_ref(), &mut self.mentioned, &same);
+            self.problems.push(
+                Some(k.span()),
+                format!("unknown key `{}` in {}{hint}", k.get_ref(), section.table()),
+            );
+            return;
+        };
+        let key = &KEYS[i];
+        self.mentioned[i] = true;
+        if key.section != section {
+            self.problems.push(
+                Some(k.span()),
+                format!(
+                    "`{}` belongs in {}, not {}",
+                    key.name,
+                    key.section.table(),
+                    section.table()
+                ),
+            );
+            return;
+        }
+        if matches!(v.get_ref(), toml::Value::Array(_) | toml::Value::Table(_)) {
+            self.problems.push(
+                Some(v.span()),
+                format!(
+                    "`{}` in {} takes one value ({}); to sweep it, make it an axis in [grid]",
+                    key.name,
+                    section.table(),
+                    allowed(key)
+                ),
+            );
+            return;
+        }
+        match scalar(key, v.get_ref()) {
+            Ok(value) => {
+                self.base[i] = value;
+                self.origin[i] = Origin::Fixed;
+                self.spans[i] = Some(k.span());
+            }
+            Err(msg) => self.problems.push(Some(v.span()), msg),
+        }
+    }
+
+    /// `[grid]`: the valid axes, in file order.
+    fn check_grid(&mut self, grid: &WireTable) -> Vec<Axis> {
+        let mut axes: Vec<(usize, Axis)> = Vec::new();
+        for (k, v) in grid {
+            if let Some(axis) = self.check_axis(k, v) {
+                axes.push((k.span().start, axis));
+            }
+        }
+        axes.sort_by_key(|(start, _)| *start);
+        axes.into_iter().map(|(_, a)| a).collect()
+    }
+
+    /// One axis `k` = `v` of `[grid]`: a known key, not fixed, with valid
+    /// values (None: a problem, recorded).
+    fn check_axis(&mut self, k: &Spanned<String>, v: &Spanned<toml::Value>) -> Option<Axis> {
+        let Some(i) = keys::index(k.get_ref()) else {
+            let every: Vec<&str> = KEYS.iter().map(|key| key.name).collect();
+            let hint = unknown_key_hint(k.get_ref(), &mut self.mentioned, &every);
+            self.problems.push(
+                Some(k.span()),
+                format!("unknown key `{}` in [grid]{hint}", k.get_ref()),
+            );
+            return None;
+        };
+        let key = &KEYS[i];
+        self.mentioned[i] = true;
+        if self.origin[i] == Origin::Fixed {
+            let line = self.line_where_set(i);
+            self.problems.push(
+                Some(k.span()),
+                format!(
+                    "`{}` is fixed in {} (line {line}) and also a grid axis; a key is either fixed or an axis",
+                    key.name,
+                    key.section.table()
+                ),
+            );
+            return None;
+        }
+        match axis_values(key, v.get_ref()) {
+            Ok(values) => {
+                self.origin[i] = Origin::Axis;
+                self.spans[i] = Some(k.span());
+                Some(Axis { key: i, values })
+            }
+            Err(msg) => {
+                self.problems.push(Some(v.span()), msg);
+                None
+            }
+        }
+    }
+
+    /// `[sample]` (design of experiments): its design, when it is valid
+    /// and samples no key that is fixed or an axis.
+    fn check_sample(&mut self, table: &Spanned<WireTable>) -> Option<Sample> {
+        for k in table.get_ref().keys() {
+            if let Some(i) = keys::index(k.get_ref()) {
+                self.mentioned[i] = true;
+            }
+        }
+        match crate::sweep::sample::parse(table.get_ref(), Some(table.span())) {
+            Err(list) => {
+                for (span, msg) in list {
+                    self.problems.push(span, msg);
+                }
+                None
+            }
+            Ok((sample, keys_at)) => self.claim_sampled_keys(keys_at).then_some(sample),
+        }
+    }
+
+    /// Marks the keys a sample varies (each with the span of its name) as
+    /// sampled; false when one of them is already fixed or an axis.
+    fn claim_sampled_keys(&mut self, keys_at: Vec<(usize, Range<usize>)>) -> bool {
+        let mut ok = true;
+        for (i, span) in keys_at {
+            if self.origin[i] != Origin::Default {
+                ok = false;
+                let line = self.line_where_set(i);
+                let place = if self.origin[i] == Origin::Axis {
+                    "a grid axis".to_string()
+                } else {
+                    format!("fixed in {}", KEYS[i].section.table())
+                };
+                self.problems.push(
+                    Some(span),
+                    format!(
+                        "`{}` is {place} (line {line}) and also sampled in [sample]; a key is fixed, an axis or sampled",
+                        KEYS[i].name
+                    ),
                 );
-                if let Some(last) = list.last_mut() {
-                    last.message.push_str(&more);
+            } else {
+                self.origin[i] = Origin::Sampled;
+                self.spans[i] = Some(span);
+            }
+        }
+        ok
+    }
+
+    /// `speed_rpm`, which has no default, is written somewhere.
+    fn check_speed_is_given(&mut self) {
+        let speed = keys::index("speed_rpm").unwrap_or_default();
+        if !self.mentioned[speed] {
+            self.problems.push(
+                None,
+                "`speed_rpm` has no default: set it in [model] or make it an axis in [grid]".into(),
+            );
+        }
+    }
+
+    /// `step_s` and `rtol` only with the method they apply to (when the
+    /// method is not an axis).
+    fn check_method_settings(&mut self) {
+        let method_i = keys::index("method").unwrap_or_default();
+        if self.origin[method_i] == Origin::Axis {
+            return;
+        }
+        let method = self.base[method_i].clone();
+        for (setting, applies) in [("step_s", "rk4"), ("rtol", "adaptive")] {
+            let i = keys::index(setting).unwrap_or_default();
+            if self.origin[i] != Origin::Default && method != Value::Choice(applies) {
+                self.problems.push(
+                    self.spans[i].clone(),
+                    format!(
+                        "`{setting}` applies only to method = \"{applies}\", but method is {method}"
+                    ),
+                );
+            }
+        }
+    }
+
+    /// Key `name`'s value when it is the same in every case (default or
+    /// fixed).
+    fn same_in_every_case(&self, name: &str) -> Option<Value> {
+        let i = keys::index(name).unwrap_or_default();
+        (self.origin[i] != Origin::Axis && self.origin[i] != Origin::Sampled)
+            .then(|| self.base[i].clone())
+    }
+
+    /// Where key `name` is given (Some(None): given without a place), None
+    /// for a default.
+    fn given(&self, name: &str) -> Option<Option<Range<usize>>> {
+        let i = keys::index(name).unwrap_or_default();
+        (self.origin[i] != Origin::Default).then(|| self.spans[i].clone())
+    }
+
+    /// Settings that need another: the housing's keys need a pedestal, the
+    /// housing signal too, the sensor's damping a resonance.
+    fn check_settings_that_need_another(&mut self) {
+        if self.same_in_every_case("housing") == Some(Value::Choice("rigid")) {
+            for name in keys::HOUSING_KEYS {
+                if let Some(span) = self.given(name) {
+                    self.problems.push(
+                        span,
+                        format!(
+                            "`{name}` applies only to housing = \"pedestal\", but housing is \"rigid\" \
+                             (set `housing = \"pedestal\"` in [model], or remove `{name}`)"
+                        ),
+                    );
                 }
             }
-            return Err(fail(list));
+            if self.same_in_every_case("signal") == Some(Value::Choice("housing")) {
+                let span = self.given("signal").flatten();
+                self.problems.push(
+                    span,
+                    "`signal = \"housing\"` needs `housing = \"pedestal\"`: a rigid housing \
+                     does not move (set `housing = \"pedestal\"` in [model])"
+                        .into(),
+                );
+            }
         }
-        Ok(sweep)
+        if self.same_in_every_case("sensor_resonance_hz") == Some(Value::Real(0.0))
+            && let Some(span) = self.given("sensor_damping_ratio")
+        {
+            self.problems.push(
+                span,
+                "`sensor_damping_ratio` applies only with a sensor resonance, but \
+                 `sensor_resonance_hz` is 0 (none): set `sensor_resonance_hz` > 0, or remove \
+                 `sensor_damping_ratio`"
+                    .into(),
+            );
+        }
     }
+}
+
+/// `[output]`'s settings (all off without it); `spectra_max_hz` only with
+/// spectra, and a number of Hz > 0.
+fn output_settings(wire: Option<WireOutput>, problems: &mut Problems<'_>) -> OutputSettings {
+    let Some(out) = wire else {
+        return OutputSettings {
+            spectra: false,
+            spectra_max_hz: None,
+            waveforms: false,
+            poincare: false,
+        };
+    };
+    let spectra = out.spectra.unwrap_or(false);
+    if let Some(max) = &out.spectra_max_hz {
+        let x = *max.get_ref();
+        if !spectra {
+            problems.push(
+                Some(max.span()),
+                "`spectra_max_hz` has no effect without `spectra = true` in [output]".into(),
+            );
+        } else if !(x.is_finite() && x > 0.0) {
+            problems.push(
+                Some(max.span()),
+                format!("`spectra_max_hz` must be a number of Hz > 0, not {x}"),
+            );
+        }
+    }
+    OutputSettings {
+        spectra,
+        spectra_max_hz: out.spectra_max_hz.map(|s| s.into_inner()),
+        waveforms: out.waveforms.unwrap_or(false),
+        poincare: out.poincare.unwrap_or(false),
+    }
+}
+
+/// The number of cases: the product of the axis lengths, times the
+/// sample's points (saturating).
+fn count_cases(axes: &[Axis], sample: Option<&Sample>) -> usize {
+    let mut case_count: usize = 1;
+    for axis in axes {
+        case_count = case_count.saturating_mul(axis.values.len());
+    }
+    if let Some(sample) = sample {
+        case_count = case_count.saturating_mul(sample.n);
+    }
+    case_count
+}
+
+/// The problem of a sweep with more than [`MAX_CASES`] cases: the exact
+/// count and its factors.
+fn too_many_cases(axes: &[Axis], sample: Option<&Sample>) -> String {
+    // The exact count (u128 holds any product of the axis limits).
+    let mut exact: u128 = 1;
+    let mut dims: Vec<String> = Vec::new();
+    for a in axes {
+        exact = exact.saturating_mul(a.values.len() as u128);
+        dims.push(format!("{} ({})", KEYS[a.key].name, a.values.len()));
+    }
+    if let Some(sample) = sample {
+        exact = exact.saturating_mul(sample.n as u128);
+        dims.push(format!(
+            "a {} sample ({})",
+            sample.method.as_str(),
+            sample.n
+        ));
+    }
+    format!(
+        "the sweep has {exact} cases ({}), at most {MAX_CASES} allowed: shorten an axis \
+         or the sample's n, or split the sweep into several files",
+        dims.join(" × ")
+    )
 }

@@ -5,7 +5,7 @@ use std::io::{self, Write};
 use serde_json::json;
 
 use crate::sweep::keys::{KEYS, Value};
-use crate::sweep::{Origin, Sweep};
+use crate::sweep::{Origin, OutputSettings, Sweep};
 
 /// How much memory running the plan would take, as the runner estimates it
 /// (`raceway::run::memory`), shown with the plan.
@@ -134,8 +134,29 @@ fn unit_suffix(unit: &str) -> String {
 /// cases, one line each (the column widths come from the axes' values and
 /// the sample's points, so no row is held).
 pub fn write_text(sweep: &Sweep, memory: &PlanMemory, w: &mut dyn Write) -> io::Result<()> {
-    let mut out = String::new();
-    out.push_str(&format!("sweep {} ({})\n", sweep.name, sweep.file));
+    let mut out = header_text(sweep);
+    out.push_str("\nparameters:\n");
+    for i in 0..KEYS.len() {
+        out.push_str(&parameter_line(sweep, i));
+    }
+    if let Some(s) = &sweep.sample {
+        out.push_str(&sample_line(sweep, s));
+    }
+    out.push_str(&output_line(&sweep.output));
+    out.push_str(&memory_line(memory));
+    // Under the memory line's blank line: the time, then a blank line.
+    out.pop();
+    out.push_str(&time_line(memory));
+    let table = CaseTable::new(sweep);
+    out.push_str(&table.line(&table.header));
+    w.write_all(out.as_bytes())?;
+    table.write_rows(sweep, w)
+}
+
+/// "sweep NAME (FILE)", the description, the sha256 and the case count
+/// with its factors.
+fn header_text(sweep: &Sweep) -> String {
+    let mut out = format!("sweep {} ({})\n", sweep.name, sweep.file);
     if !sweep.description.is_empty() {
         out.push_str(&format!("  {}\n", sweep.description));
     }
@@ -149,7 +170,7 @@ pub fn write_text(sweep: &Sweep, memory: &PlanMemory, w: &mut dyn Write) -> io::
         dims.push(s.describe());
     }
     out.push_str(&format!(
-        "{} case{}{}\n\nparameters:\n",
+        "{} case{}{}\n",
         sweep.case_count,
         if sweep.case_count == 1 { "" } else { "s" },
         if dims.is_empty() {
@@ -158,103 +179,113 @@ pub fn write_text(sweep: &Sweep, memory: &PlanMemory, w: &mut dyn Write) -> io::
             format!(" = {}", dims.join(" × "))
         }
     ));
+    out
+}
+
+/// Key `i`'s line of the parameter list: its name, value (or its axis'
+/// length, or its sampled range), where it comes from, and what it is.
+fn parameter_line(sweep: &Sweep, i: usize) -> String {
+    let k = &KEYS[i];
     let width = KEYS.iter().map(|k| k.name.len()).max().unwrap_or(0);
-    for (i, k) in KEYS.iter().enumerate() {
-        let (value, origin) = match sweep.origin[i] {
-            Origin::Axis => {
-                let n = sweep
-                    .axes
-                    .iter()
-                    .find(|a| a.key == i)
-                    .map_or(0, |a| a.values.len());
-                (
-                    format!("{n} values"),
-                    format!("axis, line {}", sweep.line_of(i).unwrap_or(0)),
-                )
-            }
-            Origin::Fixed => (
-                format!("{}{}", sweep.base[i], unit_suffix(k.unit)),
-                format!("fixed, line {}", sweep.line_of(i).unwrap_or(0)),
-            ),
-            Origin::Default => (
-                format!("{}{}", sweep.base[i], unit_suffix(k.unit)),
-                "default".to_string(),
-            ),
-            Origin::Sampled => {
-                let p = sweep
-                    .sample
-                    .as_ref()
-                    .and_then(|s| s.params.iter().find(|p| p.key == i));
-                (
-                    p.map_or_else(String::new, |p| {
-                        format!(
-                            "{}..{}{}{}",
-                            crate::sweep::keys::fmt_real(p.min),
-                            crate::sweep::keys::fmt_real(p.max),
-                            unit_suffix(k.unit),
-                            if p.scale == crate::sweep::sample::Scale::Log {
-                                " log"
-                            } else {
-                                ""
-                            }
-                        )
-                    }),
-                    format!("sampled, line {}", sweep.line_of(i).unwrap_or(0)),
-                )
-            }
-        };
-        out.push_str(&format!(
-            "  {:width$}  {value:<16}  {origin:<16}  {}\n",
-            k.name, k.doc
-        ));
-    }
-    if let Some(s) = &sweep.sample {
-        out.push_str(&format!(
-            "sample: {}, n = {}{}{}\n",
-            s.method.as_str(),
-            match &s.design {
-                crate::sweep::sample::Design::Points => s.n.to_string(),
-                _ => format!("{} ({})", s.n_file, s.describe()),
-            },
-            match s.seed {
-                Some(seed) => format!(", seed = {seed}"),
-                None => String::new(),
-            },
-            if sweep.axes.is_empty() {
-                String::new()
+    let line = || sweep.line_of(i).unwrap_or(0);
+    let (value, origin) = match sweep.origin[i] {
+        Origin::Axis => {
+            let n = sweep
+                .axes
+                .iter()
+                .find(|a| a.key == i)
+                .map_or(0, |a| a.values.len());
+            (format!("{n} values"), format!("axis, line {}", line()))
+        }
+        Origin::Fixed => (
+            format!("{}{}", sweep.base[i], unit_suffix(k.unit)),
+            format!("fixed, line {}", line()),
+        ),
+        Origin::Default => (
+            format!("{}{}", sweep.base[i], unit_suffix(k.unit)),
+            "default".to_string(),
+        ),
+        Origin::Sampled => (sampled_range(sweep, i), format!("sampled, line {}", line())),
+    };
+    format!(
+        "  {:width$}  {value:<16}  {origin:<16}  {}\n",
+        k.name, k.doc
+    )
+}
+
+/// "300..1200 rpm log": the range of sampled key `i`.
+fn sampled_range(sweep: &Sweep, i: usize) -> String {
+    let p = sweep
+        .sample
+        .as_ref()
+        .and_then(|s| s.params.iter().find(|p| p.key == i));
+    p.map_or_else(String::new, |p| {
+        format!(
+            "{}..{}{}{}",
+            crate::sweep::keys::fmt_real(p.min),
+            crate::sweep::keys::fmt_real(p.max),
+            unit_suffix(KEYS[i].unit),
+            if p.scale == crate::sweep::sample::Scale::Log {
+                " log"
             } else {
-                format!(
-                    " (for each of the grid's {} points)",
-                    sweep.case_count / s.n.max(1)
-                )
+                ""
             }
-        ));
-    }
-    out.push_str(&format!(
+        )
+    })
+}
+
+/// "sample: sobol, n = 16, seed = 1 (for each of the grid's 4 points)".
+fn sample_line(sweep: &Sweep, s: &crate::sweep::sample::Sample) -> String {
+    format!(
+        "sample: {}, n = {}{}{}\n",
+        s.method.as_str(),
+        match &s.design {
+            crate::sweep::sample::Design::Points => s.n.to_string(),
+            _ => format!("{} ({})", s.n_file, s.describe()),
+        },
+        match s.seed {
+            Some(seed) => format!(", seed = {seed}"),
+            None => String::new(),
+        },
+        if sweep.axes.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " (for each of the grid's {} points)",
+                sweep.case_count / s.n.max(1)
+            )
+        }
+    )
+}
+
+/// "output: cases.parquet, spectra.parquet (all bins), summary.json".
+fn output_line(output: &OutputSettings) -> String {
+    format!(
         "output: cases.parquet{}{}{}, summary.json\n",
-        if sweep.output.spectra {
-            match sweep.output.spectra_max_hz {
+        if output.spectra {
+            match output.spectra_max_hz {
                 Some(max) => format!(", spectra.parquet (up to {max} Hz)"),
                 None => ", spectra.parquet (all bins)".to_string(),
             }
         } else {
             String::new()
         },
-        if sweep.output.waveforms {
+        if output.waveforms {
             ", waveforms.parquet"
         } else {
             ""
         },
-        if sweep.output.poincare {
+        if output.poincare {
             ", poincare.parquet"
         } else {
             ""
         }
-    ));
-    out.push_str(&memory_line(memory));
-    // Under the memory line's blank line: the time, then a blank line.
-    out.pop();
-    out.push_str(&format!(
+    )
+}
+
+/// "time: about 1.1 s of CPU, ...", and a blank line.
+fn time_line(memory: &PlanMemory) -> String {
+    format!(
         "time: {}{}\n\n",
         memory.time_text,
         match &memory.time_bound_exceeded {
@@ -263,49 +294,76 @@ pub fn write_text(sweep: &Sweep, memory: &PlanMemory, w: &mut dyn Write) -> io::
             ),
             None => String::new(),
         }
-    ));
-    // The case table.
-    let varying = sweep.varying_keys();
-    let mut header = vec!["case_id".to_string()];
-    header.extend(varying.iter().map(|&k| KEYS[k].name.to_string()));
-    let mut widths: Vec<usize> = header.iter().map(String::len).collect();
-    widths[0] = widths[0].max(sweep.case_count.saturating_sub(1).to_string().len());
-    let blank = Value::Absent.to_string().len();
-    for (c, &k) in varying.iter().enumerate() {
-        let widest = if let Some(axis) = sweep.axes.iter().find(|a| a.key == k) {
-            axis.values.iter().map(|v| v.to_string().len()).max()
-        } else if let Some((j, s)) = sweep
-            .sample
-            .as_ref()
-            .and_then(|s| s.params.iter().position(|p| p.key == k).map(|j| (j, s)))
-        {
-            (0..s.n)
-                .map(|point| Value::Real(s.value(point, j)).to_string().len())
-                .max()
-        } else {
-            None
-        };
-        widths[c + 1] = widths[c + 1].max(widest.unwrap_or(0)).max(blank);
+    )
+}
+
+/// The table of cases: `case_id` and the varying keys, each column as wide
+/// as its widest value (found from the axes and the sample, not the rows).
+struct CaseTable {
+    varying: Vec<usize>,
+    header: Vec<String>,
+    widths: Vec<usize>,
+}
+
+impl CaseTable {
+    fn new(sweep: &Sweep) -> CaseTable {
+        let varying = sweep.varying_keys();
+        let mut header = vec!["case_id".to_string()];
+        header.extend(varying.iter().map(|&k| KEYS[k].name.to_string()));
+        let mut widths: Vec<usize> = header.iter().map(String::len).collect();
+        widths[0] = widths[0].max(sweep.case_count.saturating_sub(1).to_string().len());
+        let blank = Value::Absent.to_string().len();
+        for (c, &k) in varying.iter().enumerate() {
+            let widest = widest_value(sweep, k);
+            widths[c + 1] = widths[c + 1].max(widest.unwrap_or(0)).max(blank);
+        }
+        CaseTable {
+            varying,
+            header,
+            widths,
+        }
     }
-    let line = |cells: &[String]| -> String {
+
+    /// One line of the table: the cells right-aligned.
+    fn line(&self, cells: &[String]) -> String {
         let cells: Vec<String> = cells
             .iter()
-            .zip(&widths)
+            .zip(&self.widths)
             .map(|(c, w)| format!("{c:>w$}"))
             .collect();
         format!("{}\n", cells.join("  ").trim_end())
-    };
-    out.push_str(&line(&header));
-    w.write_all(out.as_bytes())?;
-    let mut row = Vec::with_capacity(header.len());
-    for id in 0..sweep.case_count {
-        let values = sweep.case_values(id);
-        row.clear();
-        row.push(id.to_string());
-        row.extend(varying.iter().map(|&k| values[k].to_string()));
-        w.write_all(line(&row).as_bytes())?;
     }
-    Ok(())
+
+    /// Every case's line, one at a time.
+    fn write_rows(&self, sweep: &Sweep, w: &mut dyn Write) -> io::Result<()> {
+        let mut row = Vec::with_capacity(self.header.len());
+        for id in 0..sweep.case_count {
+            let values = sweep.case_values(id);
+            row.clear();
+            row.push(id.to_string());
+            row.extend(self.varying.iter().map(|&k| values[k].to_string()));
+            w.write_all(self.line(&row).as_bytes())?;
+        }
+        Ok(())
+    }
+}
+
+/// The width of varying key `k`'s widest value: over its axis' values, or
+/// its sampled points.
+fn widest_value(sweep: &Sweep, k: usize) -> Option<usize> {
+    if let Some(axis) = sweep.axes.iter().find(|a| a.key == k) {
+        axis.values.iter().map(|v| v.to_string().len()).max()
+    } else if let Some((j, s)) = sweep
+        .sample
+        .as_ref()
+        .and_then(|s| s.params.iter().position(|p| p.key == k).map(|j| (j, s)))
+    {
+        (0..s.n)
+            .map(|point| Value::Real(s.value(point, j)).to_string().len())
+            .max()
+    } else {
+        None
+    }
 }
 
 /// "memory: about 410 MiB on 2 threads (limit 18 GiB)".

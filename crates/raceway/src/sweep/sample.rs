@@ -313,189 +313,279 @@ pub fn parse(
     table_span: Option<Range<usize>>,
 ) -> Result<Parsed, Vec<SpanProblem>> {
     let mut problems: Vec<SpanProblem> = Vec::new();
-    let mut method = None;
-    let mut n = None;
-    let mut seed = None;
-    let mut second_order: Option<(bool, Option<Range<usize>>)> = None;
-    let mut levels: Option<(usize, Option<Range<usize>>)> = None;
-    let mut params: Vec<(usize, SampledParam, Range<usize>)> = Vec::new();
+    let entries = read_entries(table, &mut problems);
+    let n_span = table
+        .iter()
+        .find(|(k, _)| k.get_ref() == "n")
+        .map(|(_, v)| v.span());
+    let written = |name: &str| table.keys().any(|k| k.get_ref() == name);
+    entries.check_missing_settings(&written, &table_span, &mut problems);
+    entries.check_design_settings(&n_span, &mut problems);
+    entries.check_parameters(&table_span, &mut problems);
+    if !problems.is_empty() {
+        return Err(problems);
+    }
+    Ok(entries.into_sample())
+}
+
+/// `[sample]`'s settings and parameters as read one key at a time, before
+/// the checks that combine them (a setting with a bad value is None).
+struct SampleEntries {
+    method: Option<SampleMethod>,
+    n: Option<usize>,
+    seed: Option<u64>,
+    /// The value and where it is written.
+    second_order: Option<(bool, Option<Range<usize>>)>,
+    /// The value and where it is written.
+    levels: Option<(usize, Option<Range<usize>>)>,
+    /// The parameters: where each name starts, the parameter, its name's
+    /// span.
+    params: Vec<(usize, SampledParam, Range<usize>)>,
+}
+
+/// Every key of `[sample]` read on its own: the settings and the sampled
+/// parameters, each bad one a problem.
+fn read_entries(
+    table: &BTreeMap<Spanned<String>, Spanned<toml::Value>>,
+    problems: &mut Vec<SpanProblem>,
+) -> SampleEntries {
+    let mut e = SampleEntries {
+        method: None,
+        n: None,
+        seed: None,
+        second_order: None,
+        levels: None,
+        params: Vec::new(),
+    };
     for (k, v) in table {
         let name = k.get_ref().as_str();
         let at = Some(v.span());
-        match name {
-            "method" => match v.get_ref() {
-                toml::Value::String(s) => match s.as_str() {
-                    "latin-hypercube" => method = Some(SampleMethod::LatinHypercube),
-                    "sobol" => method = Some(SampleMethod::Sobol),
-                    "random" => method = Some(SampleMethod::Random),
-                    "saltelli" => method = Some(SampleMethod::Saltelli),
-                    "morris" => method = Some(SampleMethod::Morris),
-                    other => problems.push((
-                        at,
-                        format!(
-                            "[sample] `method` must be one of \"latin-hypercube\", \"sobol\", \"random\", \"saltelli\", \"morris\", not \"{other}\"{}",
-                            match crate::text::closest(other, METHODS.iter().copied()) {
-                                Some(c) => format!("; did you mean \"{c}\"?"),
-                                None => String::new(),
-                            }
-                        ),
-                    )),
-                },
-                other => problems.push((
-                    at,
-                    format!(
-                        "[sample] `method` must be a word (\"latin-hypercube\", \"sobol\", \"random\", \"saltelli\" or \"morris\"), not {} `{other}`",
-                        other.type_str()
-                    ),
-                )),
-            },
-            "n" => match v.get_ref() {
-                toml::Value::Integer(i) if *i >= 1 && (*i as u64) <= MAX_POINTS as u64 => {
-                    n = Some(*i as usize)
-                }
-                other => problems.push((
-                    at,
-                    format!("[sample] `n` must be a whole number in 1..={MAX_POINTS}, not `{other}`"),
-                )),
-            },
-            "seed" => match v.get_ref() {
-                toml::Value::Integer(i) if *i >= 0 => seed = Some(*i as u64),
-                other => problems.push((
-                    at,
-                    format!("[sample] `seed` must be a whole number >= 0, not `{other}`"),
-                )),
-            },
-            "second_order" => match v.get_ref() {
-                toml::Value::Boolean(b) => second_order = Some((*b, at)),
-                other => problems.push((
-                    at,
-                    format!("[sample] `second_order` must be true or false, not `{other}`"),
-                )),
-            },
-            "levels" => match v.get_ref() {
-                toml::Value::Integer(i) if *i >= 2 && *i <= 1000 && i % 2 == 0 => {
-                    levels = Some((*i as usize, at))
-                }
-                other => problems.push((
-                    at,
-                    format!(
-                        "[sample] `levels` (the Morris grid's p) must be an even whole number in 2..=1000, not `{other}` (4 is usual)"
-                    ),
-                )),
-            },
+        let read = match name {
+            "method" => read_method(v.get_ref()).map(|m| e.method = Some(m)),
+            "n" => read_n(v.get_ref()).map(|n| e.n = Some(n)),
+            "seed" => read_seed(v.get_ref()).map(|s| e.seed = Some(s)),
+            "second_order" => {
+                read_second_order(v.get_ref()).map(|b| e.second_order = Some((b, at.clone())))
+            }
+            "levels" => read_levels(v.get_ref()).map(|p| e.levels = Some((p, at.clone()))),
             _ => match parse_param(name, v.get_ref()) {
-                Ok(p) => params.push((k.span().start, p, k.span())),
+                Ok(p) => {
+                    e.params.push((k.span().start, p, k.span()));
+                    Ok(())
+                }
+                // A parameter's problem is at its value; an unknown key's
+                // at its name.
+                Err(msg) if keys::index(name).is_some() => Err(msg),
                 Err(msg) => {
-                    let at = if keys::index(name).is_some() {
-                        at
-                    } else {
-                        Some(k.span())
-                    };
-                    problems.push((at, msg))
+                    problems.push((Some(k.span()), msg));
+                    Ok(())
                 }
             },
+        };
+        if let Err(msg) = read {
+            problems.push((at, msg));
         }
     }
-    if method.is_none() && !table.keys().any(|k| k.get_ref() == "method") {
-        problems.push((
-            table_span.clone(),
-            "[sample] needs `method` = \"latin-hypercube\", \"sobol\", \"random\", \"saltelli\" or \"morris\"".into(),
-        ));
+    e
+}
+
+/// `method`: one of [`METHODS`].
+fn read_method(v: &toml::Value) -> Result<SampleMethod, String> {
+    match v {
+        toml::Value::String(s) => match s.as_str() {
+            "latin-hypercube" => Ok(SampleMethod::LatinHypercube),
+            "sobol" => Ok(SampleMethod::Sobol),
+            "random" => Ok(SampleMethod::Random),
+            "saltelli" => Ok(SampleMethod::Saltelli),
+            "morris" => Ok(SampleMethod::Morris),
+            other => Err(format!(
+                "[sample] `method` must be one of \"latin-hypercube\", \"sobol\", \"random\", \"saltelli\", \"morris\", not \"{other}\"{}",
+                match crate::text::closest(other, METHODS.iter().copied()) {
+                    Some(c) => format!("; did you mean \"{c}\"?"),
+                    None => String::new(),
+                }
+            )),
+        },
+        other => Err(format!(
+            "[sample] `method` must be a word (\"latin-hypercube\", \"sobol\", \"random\", \"saltelli\" or \"morris\"), not {} `{other}`",
+            other.type_str()
+        )),
     }
-    if let (Some(m), Some((_, at))) = (method, &second_order)
-        && m != SampleMethod::Saltelli
-    {
-        problems.push((
-            at.clone(),
-            format!(
-                "[sample] `second_order` applies only to method = \"saltelli\", not \"{}\"; remove it",
-                m.as_str()
-            ),
-        ));
+}
+
+/// `n`: a whole number in 1..=[`MAX_POINTS`].
+fn read_n(v: &toml::Value) -> Result<usize, String> {
+    match v {
+        toml::Value::Integer(i) if *i >= 1 && (*i as u64) <= MAX_POINTS as u64 => Ok(*i as usize),
+        other => Err(format!(
+            "[sample] `n` must be a whole number in 1..={MAX_POINTS}, not `{other}`"
+        )),
     }
-    if let (Some(m), Some((_, at))) = (method, &levels)
-        && m != SampleMethod::Morris
-    {
-        problems.push((
-            at.clone(),
-            format!(
-                "[sample] `levels` applies only to method = \"morris\", not \"{}\"; remove it",
-                m.as_str()
-            ),
-        ));
+}
+
+/// `seed`: a whole number ≥ 0.
+fn read_seed(v: &toml::Value) -> Result<u64, String> {
+    match v {
+        toml::Value::Integer(i) if *i >= 0 => Ok(*i as u64),
+        other => Err(format!(
+            "[sample] `seed` must be a whole number >= 0, not `{other}`"
+        )),
     }
-    if let (Some(SampleMethod::Saltelli), Some(n)) = (method, n)
-        && !n.is_power_of_two()
-    {
-        let below = 1usize << (usize::BITS - 1 - n.leading_zeros());
-        problems.push((
-            table.iter().find(|(k, _)| k.get_ref() == "n").map(|(_, v)| v.span()),
-            format!(
-                "[sample] method = \"saltelli\" needs `n` (the base points N) a power of two, for the Sobol sequence's balance: not {n}; take {below} or {}",
-                below * 2
-            ),
-        ));
+}
+
+/// `second_order`: true or false.
+fn read_second_order(v: &toml::Value) -> Result<bool, String> {
+    match v {
+        toml::Value::Boolean(b) => Ok(*b),
+        other => Err(format!(
+            "[sample] `second_order` must be true or false, not `{other}`"
+        )),
     }
-    if let (Some(SampleMethod::Saltelli), Some(n)) = (method, n)
-        && n.is_power_of_two()
-        && n < SALTELLI_MIN_BASE
-    {
-        problems.push((
-            table.iter().find(|(k, _)| k.get_ref() == "n").map(|(_, v)| v.span()),
-            format!(
-                "[sample] method = \"saltelli\" needs `n` (the base points N) at least {SALTELLI_MIN_BASE}, not {n}: with fewer the bootstrap and the estimators have too little to work on (take 64 or more for indices worth reading)"
-            ),
-        ));
+}
+
+/// `levels`: an even whole number in 2..=1000.
+fn read_levels(v: &toml::Value) -> Result<usize, String> {
+    match v {
+        toml::Value::Integer(i) if *i >= 2 && *i <= 1000 && i % 2 == 0 => Ok(*i as usize),
+        other => Err(format!(
+            "[sample] `levels` (the Morris grid's p) must be an even whole number in 2..=1000, not `{other}` (4 is usual)"
+        )),
     }
-    if n.is_none() && !table.keys().any(|k| k.get_ref() == "n") {
-        problems.push((
-            table_span.clone(),
-            "[sample] needs `n`, the number of points".into(),
-        ));
+}
+
+impl SampleEntries {
+    /// `method`, `n` and (for the seeded methods) `seed` are written
+    /// (`written` says whether a key is in the table, valid or not).
+    fn check_missing_settings(
+        &self,
+        written: &dyn Fn(&str) -> bool,
+        table_span: &Option<Range<usize>>,
+        problems: &mut Vec<SpanProblem>,
+    ) {
+        if self.method.is_none() && !written("method") {
+            problems.push((
+                table_span.clone(),
+                "[sample] needs `method` = \"latin-hypercube\", \"sobol\", \"random\", \"saltelli\" or \"morris\"".into(),
+            ));
+        }
+        if self.n.is_none() && !written("n") {
+            problems.push((
+                table_span.clone(),
+                "[sample] needs `n`, the number of points".into(),
+            ));
+        }
+        if self.seed.is_none()
+            && !written("seed")
+            && matches!(
+                self.method,
+                Some(SampleMethod::LatinHypercube | SampleMethod::Random | SampleMethod::Morris)
+            )
+        {
+            problems.push((
+                table_span.clone(),
+                "[sample] needs `seed` (a whole number) for latin-hypercube, random and morris sampling"
+                    .into(),
+            ));
+        }
     }
-    if seed.is_none()
-        && !table.keys().any(|k| k.get_ref() == "seed")
-        && matches!(
-            method,
-            Some(SampleMethod::LatinHypercube | SampleMethod::Random | SampleMethod::Morris)
-        )
-    {
-        problems.push((
-            table_span.clone(),
-            "[sample] needs `seed` (a whole number) for latin-hypercube, random and morris sampling"
-                .into(),
-        ));
+
+    /// The settings of one design: `second_order` only for saltelli,
+    /// `levels` only for morris, and saltelli's `n` (at `n_span`) a power of
+    /// two of at least [`SALTELLI_MIN_BASE`].
+    fn check_design_settings(
+        &self,
+        n_span: &Option<Range<usize>>,
+        problems: &mut Vec<SpanProblem>,
+    ) {
+        let method = self.method;
+        if let (Some(m), Some((_, at))) = (method, &self.second_order)
+            && m != SampleMethod::Saltelli
+        {
+            problems.push((
+                at.clone(),
+                format!(
+                    "[sample] `second_order` applies only to method = \"saltelli\", not \"{}\"; remove it",
+                    m.as_str()
+                ),
+            ));
+        }
+        if let (Some(m), Some((_, at))) = (method, &self.levels)
+            && m != SampleMethod::Morris
+        {
+            problems.push((
+                at.clone(),
+                format!(
+                    "[sample] `levels` applies only to method = \"morris\", not \"{}\"; remove it",
+                    m.as_str()
+                ),
+            ));
+        }
+        let (Some(SampleMethod::Saltelli), Some(n)) = (method, self.n) else {
+            return;
+        };
+        if !n.is_power_of_two() {
+            let below = 1usize << (usize::BITS - 1 - n.leading_zeros());
+            problems.push((
+                n_span.clone(),
+                format!(
+                    "[sample] method = \"saltelli\" needs `n` (the base points N) a power of two, for the Sobol sequence's balance: not {n}; take {below} or {}",
+                    below * 2
+                ),
+            ));
+        } else if n < SALTELLI_MIN_BASE {
+            problems.push((
+                n_span.clone(),
+                format!(
+                    "[sample] method = \"saltelli\" needs `n` (the base points N) at least {SALTELLI_MIN_BASE}, not {n}: with fewer the bootstrap and the estimators have too little to work on (take 64 or more for indices worth reading)"
+                ),
+            ));
+        }
     }
-    if params.is_empty() && problems.is_empty() {
-        problems.push((
-            table_span.clone(),
-            "[sample] samples no parameter: add e.g. `speed_rpm = { min = 300, max = 1200 }`"
-                .into(),
-        ));
+
+    /// At least one parameter when nothing else is wrong, no more than the
+    /// Sobol sequence's dimensions, and no more than [`MAX_POINTS`] points.
+    fn check_parameters(&self, table_span: &Option<Range<usize>>, problems: &mut Vec<SpanProblem>) {
+        let k = self.params.len();
+        if k == 0 && problems.is_empty() {
+            problems.push((
+                table_span.clone(),
+                "[sample] samples no parameter: add e.g. `speed_rpm = { min = 300, max = 1200 }`"
+                    .into(),
+            ));
+        }
+        if k > SOBOL_MAX_DIMS {
+            problems.push((
+                None,
+                format!("[sample] has {k} parameters, at most {SOBOL_MAX_DIMS} allowed"),
+            ));
+        }
+        if self.method == Some(SampleMethod::Saltelli) && 2 * k > SOBOL_MAX_DIMS {
+            problems.push((
+                None,
+                format!(
+                    "[sample] method = \"saltelli\" takes at most {} parameters (its Sobol points have 2k dimensions, at most {SOBOL_MAX_DIMS}), not {k}",
+                    SOBOL_MAX_DIMS / 2
+                ),
+            ));
+        }
+        if let Some(problem) = self.too_many_points(table_span) {
+            problems.push(problem);
+        }
     }
-    if params.len() > SOBOL_MAX_DIMS {
-        problems.push((
-            None,
-            format!(
-                "[sample] has {} parameters, at most {SOBOL_MAX_DIMS} allowed",
-                params.len()
-            ),
-        ));
-    }
-    let k = params.len();
-    if method == Some(SampleMethod::Saltelli) && 2 * k > SOBOL_MAX_DIMS {
-        problems.push((
-            None,
-            format!(
-                "[sample] method = \"saltelli\" takes at most {} parameters (its Sobol points have 2k dimensions, at most {SOBOL_MAX_DIMS}), not {k}",
-                SOBOL_MAX_DIMS / 2
-            ),
-        ));
-    }
-    if let (Some(m @ (SampleMethod::Saltelli | SampleMethod::Morris)), Some(n)) = (method, n)
-        && k > 0
-    {
-        let so = second_order.as_ref().is_some_and(|(b, _)| *b);
+
+    /// A saltelli or morris design with more than [`MAX_POINTS`] points:
+    /// the problem, with the count's formula.
+    fn too_many_points(&self, table_span: &Option<Range<usize>>) -> Option<SpanProblem> {
+        let k = self.params.len();
+        let (Some(m @ (SampleMethod::Saltelli | SampleMethod::Morris)), Some(n)) =
+            (self.method, self.n)
+        else {
+            return None;
+        };
+        if k == 0 {
+            return None;
+        }
+        let so = self.second_order.as_ref().is_some_and(|(b, _)| *b);
         let (per, formula) = match m {
             SampleMethod::Saltelli if so => {
                 (2 * k + 2, format!("N × (2k + 2) = {n} × {}", 2 * k + 2))
@@ -504,68 +594,82 @@ pub fn parse(
             _ => (k + 1, format!("r × (k + 1) = {n} × {}", k + 1)),
         };
         let points = (n as u128) * per as u128;
-        if points > MAX_POINTS as u128 {
-            problems.push((
+        (points > MAX_POINTS as u128).then(|| {
+            (
                 table_span.clone(),
                 format!(
                     "[sample] method = \"{}\" with {k} parameters has {formula} = {points} points, at most {MAX_POINTS} allowed: lower `n`",
                     m.as_str()
                 ),
-            ));
-        }
+            )
+        })
     }
-    if !problems.is_empty() {
-        return Err(problems);
-    }
-    let (Some(method), Some(n_file)) = (method, n) else {
-        unreachable!("checked above")
-    };
-    params.sort_by_key(|(start, _, _)| *start);
-    let spans: Vec<(usize, Range<usize>)> =
-        params.iter().map(|(_, p, s)| (p.key, s.clone())).collect();
-    let params: Vec<SampledParam> = params.into_iter().map(|(_, p, _)| p).collect();
-    let d = params.len();
-    let (unit, design) = match method {
-        SampleMethod::Saltelli => {
-            let layout = SaltelliLayout {
-                base: n_file,
-                k: d,
-                second_order: second_order.is_some_and(|(b, _)| b),
-            };
-            (saltelli_points(&layout), Design::Saltelli(layout))
-        }
-        SampleMethod::Morris => {
-            let (unit, layout) = morris_points(
-                n_file,
-                d,
-                levels.map_or(MORRIS_DEFAULT_LEVELS, |(p, _)| p),
-                seed.unwrap_or(0),
-            );
-            (unit, Design::Morris(layout))
-        }
-        _ => (
-            unit_points(method, n_file, d, seed.unwrap_or(0)),
-            Design::Points,
-        ),
-    };
-    let n = unit.len() / d;
-    let values = unit
-        .iter()
-        .enumerate()
-        .map(|(idx, &u)| map_unit(&params[idx % d], u))
-        .collect();
-    Ok((
-        Sample {
+
+    /// The checked entries as a sample with its points, and each sampled
+    /// key's span.
+    fn into_sample(self) -> Parsed {
+        let (Some(method), Some(n_file)) = (self.method, self.n) else {
+            unreachable!("checked above")
+        };
+        let mut params = self.params;
+        params.sort_by_key(|(start, _, _)| *start);
+        let spans: Vec<(usize, Range<usize>)> =
+            params.iter().map(|(_, p, s)| (p.key, s.clone())).collect();
+        let params: Vec<SampledParam> = params.into_iter().map(|(_, p, _)| p).collect();
+        let d = params.len();
+        let (unit, design) = design_points(
+            method,
+            n_file,
+            d,
+            self.seed.unwrap_or(0),
+            self.second_order.is_some_and(|(b, _)| b),
+            self.levels.map_or(MORRIS_DEFAULT_LEVELS, |(p, _)| p),
+        );
+        let n = unit.len() / d;
+        let values = unit
+            .iter()
+            .enumerate()
+            .map(|(idx, &u)| map_unit(&params[idx % d], u))
+            .collect();
+        let sample = Sample {
             method,
             n,
             n_file,
             design,
-            seed,
+            seed: self.seed,
             params,
             values,
-        },
-        spans,
-    ))
+        };
+        (sample, spans)
+    }
+}
+
+/// The unit-cube points of the design `method` (`n_file`: the file's `n`;
+/// `d` parameters; `second_order` for saltelli, `levels` for morris) and
+/// its structure.
+fn design_points(
+    method: SampleMethod,
+    n_file: usize,
+    d: usize,
+    seed: u64,
+    second_order: bool,
+    levels: usize,
+) -> (Vec<f64>, Design) {
+    match method {
+        SampleMethod::Saltelli => {
+            let layout = SaltelliLayout {
+                base: n_file,
+                k: d,
+                second_order,
+            };
+            (saltelli_points(&layout), Design::Saltelli(layout))
+        }
+        SampleMethod::Morris => {
+            let (unit, layout) = morris_points(n_file, d, levels, seed);
+            (unit, Design::Morris(layout))
+        }
+        _ => (unit_points(method, n_file, d, seed), Design::Points),
+    }
 }
 
 fn parse_param(name: &str, v: &toml::Value) -> Result<SampledParam, String> {
@@ -664,33 +768,41 @@ fn map_unit(p: &SampledParam, u: f64) -> f64 {
 /// The n × d unit-cube points, row-major.
 pub fn unit_points(method: SampleMethod, n: usize, d: usize, seed: u64) -> Vec<f64> {
     match method {
-        SampleMethod::Random => {
-            let mut rng = Rng::new(seed);
-            (0..n * d).map(|_| rng.unit()).collect()
-        }
-        SampleMethod::LatinHypercube => {
-            let mut rng = Rng::new(seed);
-            let mut out = vec![0.0; n * d];
-            let mut perm: Vec<usize> = Vec::with_capacity(n);
-            for j in 0..d {
-                perm.clear();
-                perm.extend(0..n);
-                // Fisher–Yates.
-                for i in (1..n).rev() {
-                    let k = rng.below(i as u64 + 1) as usize;
-                    perm.swap(i, k);
-                }
-                for (i, &stratum) in perm.iter().enumerate() {
-                    out[i * d + j] = (stratum as f64 + rng.unit()) / n as f64;
-                }
-            }
-            out
-        }
+        SampleMethod::Random => random_points(n, d, seed),
+        SampleMethod::LatinHypercube => latin_hypercube_points(n, d, seed),
         SampleMethod::Sobol => sobol_points(n, d),
         SampleMethod::Saltelli | SampleMethod::Morris => {
             unreachable!("saltelli and morris points are built by saltelli_points, morris_points")
         }
     }
+}
+
+/// n × d independent uniform points, row-major.
+fn random_points(n: usize, d: usize, seed: u64) -> Vec<f64> {
+    let mut rng = Rng::new(seed);
+    (0..n * d).map(|_| rng.unit()).collect()
+}
+
+/// n × d Latin hypercube points, row-major: in each dimension in turn, a
+/// random permutation of the n strata (Fisher–Yates), each point uniform
+/// within its stratum.
+fn latin_hypercube_points(n: usize, d: usize, seed: u64) -> Vec<f64> {
+    let mut rng = Rng::new(seed);
+    let mut out = vec![0.0; n * d];
+    let mut perm: Vec<usize> = Vec::with_capacity(n);
+    for j in 0..d {
+        perm.clear();
+        perm.extend(0..n);
+        // Fisher–Yates.
+        for i in (1..n).rev() {
+            let k = rng.below(i as u64 + 1) as usize;
+            perm.swap(i, k);
+        }
+        for (i, &stratum) in perm.iter().enumerate() {
+            out[i * d + j] = (stratum as f64 + rng.unit()) / n as f64;
+        }
+    }
+    out
 }
 
 /// The unit-cube points of a Saltelli design, row-major, in the order of

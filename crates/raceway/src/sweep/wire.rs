@@ -228,135 +228,160 @@ fn first_repeat(values: &[Value]) -> Option<(Value, usize)> {
     Some((same[0].clone(), same.len()))
 }
 
+/// The forms a grid axis may take, for messages.
+const AXIS_FORMS: &str = "a list of values, { start, stop, num } or { start, stop, step }";
+
 /// [`axis_values`] before the check for repeated values.
 fn axis_values_as_written(key: &keys::Key, v: &toml::Value) -> Result<Vec<Value>, String> {
-    let forms = "a list of values, { start, stop, num } or { start, stop, step }";
     match v {
-        toml::Value::Array(items) => {
-            if items.is_empty() {
-                return Err(format!("grid axis `{}` is an empty list", key.name));
-            }
-            if items.len() > MAX_AXIS_LEN {
-                return Err(format!(
-                    "grid axis `{}` has {} values, at most {MAX_AXIS_LEN} allowed",
-                    key.name,
-                    items.len()
-                ));
-            }
-            items.iter().map(|item| scalar(key, item)).collect()
-        }
-        toml::Value::Table(t) => {
-            if let Kind::Choice(_) = key.kind {
-                return Err(format!(
-                    "grid axis `{}` takes a list of words ({}), not a range",
-                    key.name,
-                    allowed(key)
-                ));
-            }
-            for k in t.keys() {
-                if !RANGE_KEYS.contains(&k.as_str()) {
-                    return Err(format!(
-                        "grid axis `{}`: unknown range key `{k}`{}; a range is {forms}",
-                        key.name,
-                        did_you_mean(k, RANGE_KEYS.iter().copied())
-                    ));
-                }
-            }
-            let start = range_number(key, t, "start")?;
-            let stop = range_number(key, t, "stop")?;
-            let (Some(start), Some(stop)) = (start, stop) else {
-                return Err(format!(
-                    "grid axis `{}`: a range needs both `start` and `stop`; it is {forms}",
-                    key.name
-                ));
-            };
-            let reals = match (t.get("num"), range_number(key, t, "step")?) {
-                (Some(_), Some(_)) => {
-                    return Err(format!(
-                        "grid axis `{}`: give either `num` or `step`, not both",
-                        key.name
-                    ));
-                }
-                (None, None) => {
-                    return Err(format!(
-                        "grid axis `{}`: a range needs `num` or `step`; it is {forms}",
-                        key.name
-                    ));
-                }
-                (Some(num), None) => {
-                    let num = match num {
-                        toml::Value::Integer(n) if *n >= 1 && *n as usize <= MAX_AXIS_LEN => {
-                            *n as usize
-                        }
-                        _ => {
-                            return Err(format!(
-                                "grid axis `{}`: `num` must be a whole number in 1..={MAX_AXIS_LEN}, not `{num}`",
-                                key.name
-                            ));
-                        }
-                    };
-                    if num == 1 && start != stop {
-                        return Err(format!(
-                            "grid axis `{}`: num = 1 needs start = stop",
-                            key.name
-                        ));
-                    }
-                    (0..num)
-                        .map(|i| {
-                            if i + 1 == num {
-                                stop
-                            } else {
-                                keys::tidy(start + (stop - start) * i as f64 / (num - 1) as f64)
-                            }
-                        })
-                        .collect::<Vec<f64>>()
-                }
-                (None, Some(step)) => {
-                    let span = (stop - start) / step;
-                    if step == 0.0 || span < -1e-9 {
-                        return Err(format!(
-                            "grid axis `{}`: step = {step} does not lead from start = {start} to stop = {stop}",
-                            key.name
-                        ));
-                    }
-                    let count = (span.max(0.0) * (1.0 + 1e-12) + 1e-9).floor() + 1.0;
-                    if count > MAX_AXIS_LEN as f64 {
-                        return Err(format!(
-                            "grid axis `{}` would have {count} values, at most {MAX_AXIS_LEN} allowed",
-                            key.name
-                        ));
-                    }
-                    (0..count as usize)
-                        .map(|i| keys::tidy(start + step * i as f64))
-                        .collect()
-                }
-            };
-            if let Some(e) = reals.iter().find_map(|&x| key.check_range(x).err()) {
-                return Err(format!("grid axis `{}`: the range gives {e}", key.name));
-            }
-            match key.kind {
-                Kind::Count => reals
-                    .into_iter()
-                    .map(|x| {
-                        if x >= 0.0 && x.fract() == 0.0 {
-                            Ok(Value::Count(x as u64))
-                        } else {
-                            Err(format!(
-                                "grid axis `{}`: the range gives {x}, but `{}` must be a whole number",
-                                key.name, key.name
-                            ))
-                        }
-                    })
-                    .collect(),
-                _ => Ok(reals.into_iter().map(Value::Real).collect()),
-            }
-        }
+        toml::Value::Array(items) => list_axis(key, items),
+        toml::Value::Table(t) => range_axis(key, t),
         other => Err(format!(
-            "grid axis `{}` must be {forms}, not {} `{other}`; to fix one value write it in {}",
+            "grid axis `{}` must be {AXIS_FORMS}, not {} `{other}`; to fix one value write it in {}",
             key.name,
             other.type_str(),
             key.section.table()
         )),
+    }
+}
+
+/// A list axis: 1..=[`MAX_AXIS_LEN`] values of `key`.
+fn list_axis(key: &keys::Key, items: &[toml::Value]) -> Result<Vec<Value>, String> {
+    if items.is_empty() {
+        return Err(format!("grid axis `{}` is an empty list", key.name));
+    }
+    if items.len() > MAX_AXIS_LEN {
+        return Err(format!(
+            "grid axis `{}` has {} values, at most {MAX_AXIS_LEN} allowed",
+            key.name,
+            items.len()
+        ));
+    }
+    items.iter().map(|item| scalar(key, item)).collect()
+}
+
+/// A range axis, `{ start, stop, num }` or `{ start, stop, step }`, of a
+/// numeric key: its values, each in the key's range.
+fn range_axis(key: &keys::Key, t: &toml::Table) -> Result<Vec<Value>, String> {
+    if let Kind::Choice(_) = key.kind {
+        return Err(format!(
+            "grid axis `{}` takes a list of words ({}), not a range",
+            key.name,
+            allowed(key)
+        ));
+    }
+    for k in t.keys() {
+        if !RANGE_KEYS.contains(&k.as_str()) {
+            return Err(format!(
+                "grid axis `{}`: unknown range key `{k}`{}; a range is {AXIS_FORMS}",
+                key.name,
+                did_you_mean(k, RANGE_KEYS.iter().copied())
+            ));
+        }
+    }
+    let start = range_number(key, t, "start")?;
+    let stop = range_number(key, t, "stop")?;
+    let (Some(start), Some(stop)) = (start, stop) else {
+        return Err(format!(
+            "grid axis `{}`: a range needs both `start` and `stop`; it is {AXIS_FORMS}",
+            key.name
+        ));
+    };
+    let reals = match (t.get("num"), range_number(key, t, "step")?) {
+        (Some(_), Some(_)) => {
+            return Err(format!(
+                "grid axis `{}`: give either `num` or `step`, not both",
+                key.name
+            ));
+        }
+        (None, None) => {
+            return Err(format!(
+                "grid axis `{}`: a range needs `num` or `step`; it is {AXIS_FORMS}",
+                key.name
+            ));
+        }
+        (Some(num), None) => num_range(key, num, start, stop)?,
+        (None, Some(step)) => step_range(key, step, start, stop)?,
+    };
+    if let Some(e) = reals.iter().find_map(|&x| key.check_range(x).err()) {
+        return Err(format!("grid axis `{}`: the range gives {e}", key.name));
+    }
+    range_values(key, reals)
+}
+
+/// `num` values from `start` to `stop`, both ends included (the last one
+/// exactly `stop`).
+fn num_range(
+    key: &keys::Key,
+    num: &toml::Value,
+    start: f64,
+    stop: f64,
+) -> Result<Vec<f64>, String> {
+    let num = match num {
+        toml::Value::Integer(n) if *n >= 1 && *n as usize <= MAX_AXIS_LEN => *n as usize,
+        _ => {
+            return Err(format!(
+                "grid axis `{}`: `num` must be a whole number in 1..={MAX_AXIS_LEN}, not `{num}`",
+                key.name
+            ));
+        }
+    };
+    if num == 1 && start != stop {
+        return Err(format!(
+            "grid axis `{}`: num = 1 needs start = stop",
+            key.name
+        ));
+    }
+    Ok((0..num)
+        .map(|i| {
+            if i + 1 == num {
+                stop
+            } else {
+                keys::tidy(start + (stop - start) * i as f64 / (num - 1) as f64)
+            }
+        })
+        .collect())
+}
+
+/// The values from `start` by `step` up to `stop` (included when a step
+/// lands on it, within rounding).
+fn step_range(key: &keys::Key, step: f64, start: f64, stop: f64) -> Result<Vec<f64>, String> {
+    let span = (stop - start) / step;
+    if step == 0.0 || span < -1e-9 {
+        return Err(format!(
+            "grid axis `{}`: step = {step} does not lead from start = {start} to stop = {stop}",
+            key.name
+        ));
+    }
+    let count = (span.max(0.0) * (1.0 + 1e-12) + 1e-9).floor() + 1.0;
+    if count > MAX_AXIS_LEN as f64 {
+        return Err(format!(
+            "grid axis `{}` would have {count} values, at most {MAX_AXIS_LEN} allowed",
+            key.name
+        ));
+    }
+    Ok((0..count as usize)
+        .map(|i| keys::tidy(start + step * i as f64))
+        .collect())
+}
+
+/// A range's numbers as `key`'s values: whole numbers for a count.
+fn range_values(key: &keys::Key, reals: Vec<f64>) -> Result<Vec<Value>, String> {
+    match key.kind {
+        Kind::Count => reals
+            .into_iter()
+            .map(|x| {
+                if x >= 0.0 && x.fract() == 0.0 {
+                    Ok(Value::Count(x as u64))
+                } else {
+                    Err(format!(
+                        "grid axis `{}`: the range gives {x}, but `{}` must be a whole number",
+                        key.name, key.name
+                    ))
+                }
+            })
+            .collect(),
+        _ => Ok(reals.into_iter().map(Value::Real).collect()),
     }
 }
 
@@ -370,39 +395,83 @@ pub(crate) fn explain_toml_error(
     file: &str,
     kind: FileKind,
 ) -> String {
-    let span = span.filter(|s| s.start <= s.end && s.end <= text.len());
-    let written = span
-        .as_ref()
-        .and_then(|s| text.get(s.clone()))
-        .map(str::trim)
-        .unwrap_or("");
-    // The key of the line the problem is on, and the table it is in.
-    let start = span.as_ref().map_or(0, |s| s.start);
-    let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
-    let line = text[line_start..].lines().next().unwrap_or("");
-    let key_of = |line: &str| {
-        line.split_once('=')
-            .map(|(k, _)| k.trim().trim_matches('"').to_string())
-            .filter(|k| !k.is_empty() && !k.starts_with('['))
-    };
-    // The header of the table the line is in (`[model]`, `[[measured]]`)
-    // and where that table (for an array of tables, this row) begins.
-    let header_line = text[..line_start]
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| l.trim().starts_with('['))
-        .last();
-    let table = header_line.map(|(_, l)| {
-        let l = l.trim();
-        let close = if l.starts_with("[[") { "]]" } else { "]" };
-        l.find(close)
-            .map_or(l.to_string(), |end| l[..end + close.len()].to_string())
-    });
-    let table_first_line = header_line.map_or(0, |(i, _)| i + 1);
-    let table_words = table
-        .as_ref()
-        .map_or("at the top level".to_string(), |t| format!("in {t}"));
+    let place = ErrorPlace::new(text, span);
     if message.contains("as i128") || message.contains("too large") {
+        return place.number_too_large(message);
+    }
+    if message.starts_with("duplicate key") {
+        return place.duplicate_key(message);
+    }
+    explain_unknown_field(message, file, kind)
+}
+
+/// The key set on a line (`key = value`), if it is one.
+fn key_of_line(line: &str) -> Option<String> {
+    line.split_once('=')
+        .map(|(k, _)| k.trim().trim_matches('"').to_string())
+        .filter(|k| !k.is_empty() && !k.starts_with('['))
+}
+
+/// Where in the file a problem toml reports is: what is written there, the
+/// line it is on, and the table that line is in.
+struct ErrorPlace<'t> {
+    text: &'t str,
+    /// The text of the problem's span, trimmed ("" without one).
+    written: &'t str,
+    /// Byte offset of the span's start (0 without one).
+    start: usize,
+    /// Byte offset of the start of its line.
+    line_start: usize,
+    /// Its line.
+    line: &'t str,
+    /// "in [model]", "in [[measured]]" or "at the top level".
+    table_words: String,
+    /// The 0-based line after the table's header (for an array of tables,
+    /// this row's).
+    table_first_line: usize,
+}
+
+impl<'t> ErrorPlace<'t> {
+    fn new(text: &'t str, span: Option<Range<usize>>) -> ErrorPlace<'t> {
+        let span = span.filter(|s| s.start <= s.end && s.end <= text.len());
+        let written = span
+            .as_ref()
+            .and_then(|s| text.get(s.clone()))
+            .map(str::trim)
+            .unwrap_or("");
+        // The key of the line the problem is on, and the table it is in.
+        let start = span.as_ref().map_or(0, |s| s.start);
+        let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+        let line = text[line_start..].lines().next().unwrap_or("");
+        // The header of the table the line is in (`[model]`, `[[measured]]`)
+        // and where that table (for an array of tables, this row) begins.
+        let header_line = text[..line_start]
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| l.trim().starts_with('['))
+            .last();
+        let table = header_line.map(|(_, l)| {
+            let l = l.trim();
+            let close = if l.starts_with("[[") { "]]" } else { "]" };
+            l.find(close)
+                .map_or(l.to_string(), |end| l[..end + close.len()].to_string())
+        });
+        let table_words = table
+            .as_ref()
+            .map_or("at the top level".to_string(), |t| format!("in {t}"));
+        ErrorPlace {
+            text,
+            written,
+            start,
+            line_start,
+            line,
+            table_words,
+            table_first_line: header_line.map_or(0, |(i, _)| i + 1),
+        }
+    }
+
+    /// A whole number beyond i64: the number, and what its key allows.
+    fn number_too_large(&self, message: &str) -> String {
         let number = message
             .split('`')
             .nth(1)
@@ -410,9 +479,9 @@ pub(crate) fn explain_toml_error(
                 n.trim_start_matches(['-', '+'])
                     .starts_with(|c: char| c.is_ascii_digit())
             })
-            .unwrap_or(written)
+            .unwrap_or(self.written)
             .to_string();
-        let key = key_of(line);
+        let key = key_of_line(self.line);
         let what = match &key {
             Some(k) => format!("`{k}`: {number}"),
             None => number,
@@ -420,7 +489,8 @@ pub(crate) fn explain_toml_error(
         // What the key itself allows, when it is known.
         let allowed = match key.as_deref() {
             Some("seed") => format!(
-                "; `seed` {table_words} takes a whole number in 0..={}",
+                "; `seed` {} takes a whole number in 0..={}",
+                self.table_words,
                 i64::MAX
             ),
             Some(k) => keys::index(k).map_or(String::new(), |i| {
@@ -433,14 +503,17 @@ pub(crate) fn explain_toml_error(
             }),
             None => String::new(),
         };
-        return format!(
+        format!(
             "{what} is a number too large: a whole number must lie within ±{} (write a \
              smaller value){allowed}",
             i64::MAX
-        );
+        )
     }
-    if message.starts_with("duplicate key") {
-        let header = written.starts_with('[') || text[..start].trim_end().ends_with('[');
+
+    /// A table or a key written twice: which, and where it was first.
+    fn duplicate_key(&self, message: &str) -> String {
+        let (text, written) = (self.text, self.written);
+        let header = written.starts_with('[') || text[..self.start].trim_end().ends_with('[');
         let name = if header {
             written
                 .trim_matches(|c| c == '[' || c == ']')
@@ -464,18 +537,18 @@ pub(crate) fn explain_toml_error(
         }
         // Where it was set first: an earlier line of the same table (of
         // the same row, for an array of tables such as [[measured]]).
-        let first = text[..line_start]
+        let first = text[..self.line_start]
             .lines()
             .enumerate()
-            .skip(table_first_line)
-            .find(|(_, l)| key_of(l.trim()).as_deref() == Some(name.as_str()))
+            .skip(self.table_first_line)
+            .find(|(_, l)| key_of_line(l.trim()).as_deref() == Some(name.as_str()))
             .map(|(i, _)| i + 1);
         let earlier = first.map_or(String::new(), |l| format!(" (first on line {l})"));
-        return format!(
-            "`{name}` is set twice {table_words}{earlier}: set each key once (remove one)"
-        );
+        format!(
+            "`{name}` is set twice {}{earlier}: set each key once (remove one)",
+            self.table_words
+        )
     }
-    explain_unknown_field(message, file, kind)
 }
 
 /// Adds a suggestion to serde's "unknown field" messages, in the words of
