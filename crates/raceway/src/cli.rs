@@ -453,7 +453,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 say!("raceway: {note}");
             }
             let estimate = run::memory::estimate(&sweep, threads);
-            let time = run::time::estimate(&sweep, sweep.case_count, threads);
+            let time = run::time::estimate(&sweep, sweep.case_count(), threads);
             let memory = plan::PlanMemory {
                 threads: estimate.threads,
                 peak_bytes: estimate.peak_bytes,
@@ -558,9 +558,9 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             let out_given = out.is_some();
             let out_dir = out.unwrap_or_else(|| match shard {
                 Some(s) => PathBuf::from("results")
-                    .join(&sweep.name)
+                    .join(sweep.name())
                     .join(format!("shard-{}-of-{}", s.index, s.count)),
-                None => PathBuf::from("results").join(&sweep.name),
+                None => PathBuf::from("results").join(sweep.name()),
             });
             let mode = match (resume, force) {
                 (true, _) => Mode::Resume,
@@ -773,7 +773,7 @@ fn init_command(name: Option<&str>, from: Option<&str>) -> Result<ExitCode> {
         let s = Sweep::parse(&shown, &text)?;
         format!(
             "a sweep file ({}); list them with `raceway plan {shown}`, run them with `raceway run {shown}`",
-            count(s.case_count, "case", "cases")
+            count(s.case_count(), "case", "cases")
         )
     };
     sweep::init::write_new(&path, &text)?;
@@ -874,10 +874,10 @@ mod tests {
     #[test]
     fn embedded_sweep_is_the_paper_speed_series() {
         let s = Sweep::parse(EMBEDDED_NAME, EMBEDDED_SWEEP).unwrap();
-        assert_eq!(s.name, "paper-speed");
-        assert_eq!(s.case_count, 4);
+        assert_eq!(s.name(), "paper-speed");
+        assert_eq!(s.case_count(), 4);
         assert_eq!(
-            s.axes[0].values,
+            s.axes()[0].values,
             [300.0, 600.0, 900.0, 1200.0]
                 .map(crate::sweep::keys::Value::Real)
                 .to_vec()
@@ -909,7 +909,7 @@ mod tests {
             ),
         ] {
             let s = Sweep::parse(file, text).unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(s.case_count, cases, "{file}");
+            assert_eq!(s.case_count(), cases, "{file}");
         }
     }
 }

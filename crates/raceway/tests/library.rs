@@ -16,9 +16,9 @@ fn a_sweep_loads_runs_reads_back_and_diffs_identical() {
     let path = dir.path().join("lib.toml");
     std::fs::write(&path, SWEEP).unwrap();
     let (sweep, text) = sweep::load_with_text(&path).unwrap();
-    assert_eq!(sweep.case_count, 4);
+    assert_eq!(sweep.case_count(), 4);
     assert_eq!(text, SWEEP);
-    assert_eq!(sweep::load(&path).unwrap().sha256, sweep.sha256);
+    assert_eq!(sweep::load(&path).unwrap().sha256(), sweep.sha256());
 
     let mut folders = Vec::new();
     for name in ["a", "b"] {

@@ -454,7 +454,7 @@ impl FreeParams {
         };
         ok &= check_bounds(name, key, (min, max, scale), v.span(), problems);
         if let Some(b) = base
-            && b.origin[i] == Origin::Fixed
+            && b.origin()[i] == Origin::Fixed
         {
             problems.push(
                 Some(k.span()),

@@ -458,5 +458,5 @@ pub fn load(path: &Path) -> Result<(Calibration, String)> {
 
 /// The default output folder: `results/<name>-calibration`.
 pub fn default_out_dir(cal: &Calibration) -> PathBuf {
-    Path::new("results").join(format!("{}-calibration", cal.base.name))
+    Path::new("results").join(format!("{}-calibration", cal.base.name()))
 }

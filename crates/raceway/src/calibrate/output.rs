@@ -112,9 +112,9 @@ pub fn calibration_json(
         .collect();
     let evaluations = outcome.trace.len();
     json!({
-        "name": cal.base.name,
-        "file": cal.base.file,
-        "file_sha256": cal.base.sha256,
+        "name": cal.base.name(),
+        "file": cal.base.file(),
+        "file_sha256": cal.base.sha256(),
         "file_text": file_text,
         "raceway_version": VERSION,
         "git_commit": output::GIT_COMMIT,
@@ -161,7 +161,7 @@ pub fn calibrated_toml(cal: &Calibration, outcome: &CalibrationOutcome) -> Strin
     let best = &outcome.trace[outcome.best];
     let mut model: Vec<(usize, Value)> = Vec::new();
     let base = cal.base.case_values(0);
-    for (i, origin) in cal.base.origin.iter().enumerate() {
+    for (i, origin) in cal.base.origin().iter().enumerate() {
         if *origin == crate::sweep::Origin::Fixed {
             model.push((i, base[i].clone()));
         }
@@ -212,9 +212,10 @@ pub fn calibrated_toml(cal: &Calibration, outcome: &CalibrationOutcome) -> Strin
     let _ = writeln!(
         out,
         "# Written by `raceway calibrate {}` (raceway {VERSION}): the base model\n# with the fitted values fixed, objective {:.4e}. Run it with\n# `raceway run calibrated.toml`.",
-        cal.base.file, best.objective
+        cal.base.file(),
+        best.objective
     );
-    let _ = writeln!(out, "name = \"{}-calibrated\"", cal.base.name);
+    let _ = writeln!(out, "name = \"{}-calibrated\"", cal.base.name());
     let _ = writeln!(out, "\n[model]");
     model.sort_by_key(|(k, _)| *k);
     for (k, v) in &model {
@@ -233,7 +234,8 @@ pub fn calibrated_toml(cal: &Calibration, outcome: &CalibrationOutcome) -> Strin
         .iter()
         .enumerate()
         .filter(|(i, k)| {
-            k.section == keys::Section::Solver && cal.base.origin[*i] == crate::sweep::Origin::Fixed
+            k.section == keys::Section::Solver
+                && cal.base.origin()[*i] == crate::sweep::Origin::Fixed
         })
         .map(|(i, _)| (i, base[i].clone()))
         .collect();
@@ -334,7 +336,8 @@ pub fn figure(cal: &Calibration, outcome: &CalibrationOutcome) -> Figure {
     Figure {
         title: format!(
             "{}: measured against calibrated model (objective {:.3e})",
-            cal.base.name, best.objective
+            cal.base.name(),
+            best.objective
         ),
         x_label: "measured (feature units)".into(),
         y_label: "model (feature units)".into(),
@@ -363,7 +366,7 @@ pub fn write(
     let mut set = CalibrationSet {
         state: "running".into(),
         run_id: ownership::new_run_id(),
-        file: cal.base.file.clone(),
+        file: cal.base.file().to_string(),
         raceway_version: VERSION.into(),
         files: Vec::new(),
     };

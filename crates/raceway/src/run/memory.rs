@@ -45,17 +45,17 @@ pub struct MemoryEstimate {
 
 /// The estimated peak memory of running `sweep` on `threads` threads.
 pub fn estimate(sweep: &Sweep, threads: usize) -> MemoryEstimate {
-    let threads = threads.max(1).min(sweep.case_count.max(1));
+    let threads = threads.max(1).min(sweep.case_count().max(1));
     let results_in_flight =
-        (reorder_window(threads) + threads * raceway_core::lanes()).min(sweep.case_count) as u64;
-    let workspace_bytes = sweep.memory.workspace_bytes;
-    let result_bytes = sweep.memory.result_bytes;
+        (reorder_window(threads) + threads * raceway_core::lanes()).min(sweep.case_count()) as u64;
+    let workspace_bytes = sweep.memory().workspace_bytes;
+    let result_bytes = sweep.memory().result_bytes;
     // The sample's points are held for the whole run (8 bytes per point
     // and parameter), the case lists per case.
-    let sample_bytes = sweep.sample.as_ref().map_or(0, |s| {
+    let sample_bytes = sweep.sample().map_or(0, |s| {
         (s.n as u64).saturating_mul(s.params.len() as u64 * 8)
     });
-    let per_case = (sweep.case_count as u64).saturating_mul(PER_CASE_BYTES);
+    let per_case = (sweep.case_count() as u64).saturating_mul(PER_CASE_BYTES);
     let peak_bytes = BASE_BYTES
         .saturating_add(per_case)
         .saturating_add(sample_bytes)
@@ -188,7 +188,7 @@ pub fn check(sweep: &Sweep, est: &MemoryEstimate, limit_bytes: u64, given: bool)
         "sweep {}: this run would need about {} of memory ({} for the program, its writers and the case lists, + {} × {} \
          for the largest case's record, + {} in flight × {}), more than {limit_note}; nothing was run. \
          To fit it: {}",
-        sweep.name,
+        sweep.name(),
         fmt_bytes(est.peak_bytes),
         fmt_bytes(fixed),
         count(est.threads, "thread", "threads"),
@@ -264,7 +264,7 @@ mod tests {
         let grow = estimate(&big, 1).peak_bytes - estimate(&small, 1).peak_bytes;
         assert_eq!(
             grow,
-            (big.case_count - small.case_count) as u64 * PER_CASE_BYTES
+            (big.case_count() - small.case_count()) as u64 * PER_CASE_BYTES
         );
         let sampled = Sweep::parse_structure(
             "s.toml",

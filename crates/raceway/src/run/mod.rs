@@ -149,7 +149,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
     let dir = &opts.out_dir;
     let all: Vec<usize> = match opts.shard {
         Some(s) => crate::sweep::shard::ids(sweep, s),
-        None => (0..sweep.case_count).collect(),
+        None => (0..sweep.case_count()).collect(),
     };
     // The memory check comes first: a refused run touches nothing.
     let estimate = memory::estimate(sweep, opts.threads.min(all.len().max(1)));
@@ -178,8 +178,8 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> Result<RunReport> {
         .unwrap_or_default();
     say!(
         "raceway: sweep {} ({}{shard_note}): {} to run ({} already committed) on {} -> {}; {}",
-        sweep.name,
-        sweep.file,
+        sweep.name(),
+        sweep.file(),
         crate::text::count(total, "case", "cases"),
         session.committed,
         crate::text::count(threads, "thread", "threads"),

@@ -45,10 +45,10 @@ pub struct TimeEstimate {
 /// The estimated time of running `cases` of `sweep`'s cases (all of them,
 /// or a shard's: a share of the work in proportion) on `threads` threads.
 pub fn estimate(sweep: &Sweep, cases: usize, threads: usize) -> TimeEstimate {
-    let share = cases as f64 / sweep.case_count.max(1) as f64;
-    let cpu_s = sweep.work.total * share.min(1.0) * NS_PER_UNIT * 1e-9;
+    let share = cases as f64 / sweep.case_count().max(1) as f64;
+    let cpu_s = sweep.work().total * share.min(1.0) * NS_PER_UNIT * 1e-9;
     let largest_s = if cases > 0 {
-        sweep.work.largest * NS_PER_UNIT * 1e-9
+        sweep.work().largest * NS_PER_UNIT * 1e-9
     } else {
         0.0
     };
@@ -95,7 +95,7 @@ pub fn check(sweep: &Sweep, est: &TimeEstimate, allow_long: bool) -> Result<()> 
          run. The time is the simulated time (settle_s + record_s) over the step, times the \
          cases: check `settle_s`, `record_s` and `step_s` for a slip (e.g. settle_s = 1e9), or \
          split the sweep into shards (--shard K/N); to run it anyway, add --allow-long",
-        sweep.name,
+        sweep.name(),
         est.describe(),
         fmt_duration(MAX_WALL_S)
     )

@@ -62,7 +62,7 @@ pub(super) fn run_batch(
                         result
                             .map(|mut r| {
                                 if let Some(s) = &mut r.spectrum {
-                                    output::truncate_spectrum(s, sweep.output.spectra_max_hz);
+                                    output::truncate_spectrum(s, sweep.output().spectra_max_hz);
                                 }
                                 r
                             })

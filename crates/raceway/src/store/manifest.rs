@@ -86,9 +86,9 @@ impl Manifest {
         Manifest {
             format: 1,
             state: "running".into(),
-            sweep_name: sweep.name.clone(),
-            sweep_file: sweep.file.clone(),
-            sweep_sha256: sweep.sha256.clone(),
+            sweep_name: sweep.name().to_string(),
+            sweep_file: sweep.file().to_string(),
+            sweep_sha256: sweep.sha256().to_string(),
             sweep_cases_sha256: Some(sweep.cases_sha256()),
             sweep_text: text.to_string(),
             raceway_version: output::VERSION.into(),

@@ -152,7 +152,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
     let m0 = read_manifest(first)?;
     let sweep = Sweep::parse(&m0.sweep_file, &m0.sweep_text)
         .with_context(|| format!("{}: the sweep recorded in its manifest", first.display()))?;
-    if sweep.sha256 != m0.sweep_sha256 {
+    if sweep.sha256() != m0.sweep_sha256 {
         bail!(
             "{}: the manifest's sweep text does not match its sha256",
             first.display()
@@ -186,11 +186,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         .flat_map(|i| i.source.ids.iter().copied())
         .collect();
     have.sort_unstable();
-    check_coverage(&have, &(0..sweep.case_count).collect::<Vec<_>>())?;
+    check_coverage(&have, &(0..sweep.case_count()).collect::<Vec<_>>())?;
     // New, empty or a raceway results folder (checked before and under
     // the lock); a folder this created and the merge left empty goes.
     let _claim = ownership::claim(out, &ownership::RESULTS)?;
-    let mut merging = Manifest::new(&sweep, &m0.sweep_text, None, sweep.case_count);
+    let mut merging = Manifest::new(&sweep, &m0.sweep_text, None, sweep.case_count());
     merging.raceway_version = m0.raceway_version.clone();
     merging.git_commit = m0.git_commit.clone();
     merging.state = manifest::MERGING.into();
@@ -220,7 +220,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
     }
 
     let sources: Vec<Source> = inputs.iter().map(|i| i.source.clone()).collect();
-    let all: Vec<usize> = (0..sweep.case_count).collect();
+    let all: Vec<usize> = (0..sweep.case_count()).collect();
     let wall: f64 = inputs
         .iter()
         .filter_map(|i| i.summary["wall_s"].as_f64())
@@ -244,7 +244,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<Merged> {
         .collect();
     let assembled = assemble::assemble(&sweep, out, &sources, &all, &|tables| {
         let mut s = summary::summary_json(&sweep, started_at, wall, threads as usize, tables);
-        summary::adjust_summary(&mut s, sweep.case_count, tables.failed, wall, None);
+        summary::adjust_summary(&mut s, sweep.case_count(), tables.failed, wall, None);
         if let Some(o) = s.as_object_mut() {
             o.insert("merged_from".into(), shards.clone().into());
             o.insert(

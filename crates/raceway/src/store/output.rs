@@ -261,8 +261,8 @@ pub fn properties(sweep: &Sweep, table: &str, row_group_rows: usize) -> Result<W
         .set_max_row_group_row_count(Some(row_group_rows))
         .set_key_value_metadata(Some(vec![
             kv("table", table),
-            kv("sweep_name", &sweep.name),
-            kv("sweep_sha256", &sweep.sha256),
+            kv("sweep_name", sweep.name()),
+            kv("sweep_sha256", sweep.sha256()),
             kv("sweep_cases_sha256", &sweep.cases_sha256()),
             kv("version", VERSION),
             kv("git_commit", GIT_COMMIT),
@@ -521,9 +521,9 @@ impl LongTable {
     /// Whether `sweep` writes it.
     pub fn enabled(self, sweep: &Sweep) -> bool {
         match self {
-            LongTable::Spectra => sweep.output.spectra,
-            LongTable::Waveforms => sweep.output.waveforms,
-            LongTable::Poincare => sweep.output.poincare,
+            LongTable::Spectra => sweep.output().spectra,
+            LongTable::Waveforms => sweep.output().waveforms,
+            LongTable::Poincare => sweep.output().poincare,
         }
     }
 
@@ -560,7 +560,7 @@ impl<'a> ResultsWriter<'a> {
             properties(sweep, "cases", CASE_ROW_GROUP_ROWS)?,
             CASE_BATCH_ROWS,
         )?;
-        let spectra = if sweep.output.spectra {
+        let spectra = if sweep.output().spectra {
             Some(Table::create(
                 dir,
                 &long_name(LongTable::Spectra),
@@ -585,13 +585,13 @@ impl<'a> ResultsWriter<'a> {
                 )?))
             };
         let waveforms = long(
-            sweep.output.waveforms,
+            sweep.output().waveforms,
             &long_name(LongTable::Waveforms),
             "waveforms",
             waveforms_schema(),
         )?;
         let poincare = long(
-            sweep.output.poincare,
+            sweep.output().poincare,
             &long_name(LongTable::Poincare),
             "poincare",
             poincare_schema(),

@@ -20,9 +20,9 @@ pub fn summary_json(
     tables: &output::FinishedTables,
 ) -> serde_json::Value {
     use serde_json::json;
-    let total = sweep.case_count;
+    let total = sweep.case_count();
     let axes: Vec<serde_json::Value> = sweep
-        .axes
+        .axes()
         .iter()
         .map(|a| {
             let key = &KEYS[a.key];
@@ -36,8 +36,8 @@ pub fn summary_json(
     let fixed: serde_json::Map<String, serde_json::Value> = KEYS
         .iter()
         .enumerate()
-        .filter(|(i, _)| sweep.origin[*i] == Origin::Fixed)
-        .map(|(i, k)| (k.name.to_string(), sweep.base[i].to_json()))
+        .filter(|(i, _)| sweep.origin()[*i] == Origin::Fixed)
+        .map(|(i, k)| (k.name.to_string(), sweep.base()[i].to_json()))
         .collect();
     // A list, in column order (a JSON object would lose the order).
     let features: Vec<serde_json::Value> = FEATURE_COLUMNS
@@ -58,21 +58,21 @@ pub fn summary_json(
         .map(|(id, msg)| json!({ "case_id": id, "error": msg }))
         .collect();
     let mut files = vec!["cases.parquet"];
-    if sweep.output.spectra {
+    if sweep.output().spectra {
         files.push("spectra.parquet");
     }
-    if sweep.output.waveforms {
+    if sweep.output().waveforms {
         files.push("waveforms.parquet");
     }
-    if sweep.output.poincare {
+    if sweep.output().poincare {
         files.push("poincare.parquet");
     }
     files.push("summary.json");
     json!({
-        "name": sweep.name,
-        "description": sweep.description,
-        "sweep_file": sweep.file,
-        "sweep_sha256": sweep.sha256,
+        "name": sweep.name(),
+        "description": sweep.description(),
+        "sweep_file": sweep.file(),
+        "sweep_sha256": sweep.sha256(),
         "raceway_version": output::VERSION,
         "git_commit": output::GIT_COMMIT,
         "started_at": output::rfc3339(started_at),
@@ -87,13 +87,13 @@ pub fn summary_json(
         "throughput_cases_per_s": total as f64 / wall_s.max(1e-9),
         "peak_rss_mib": peak_rss_mib(),
         "axes": axes,
-        "sample": sweep.sample.as_ref().map(Sample::to_json),
+        "sample": sweep.sample().map(Sample::to_json),
         "fixed": fixed,
         "output": {
-            "spectra": sweep.output.spectra,
-            "spectra_max_hz": sweep.output.spectra_max_hz,
-            "waveforms": sweep.output.waveforms,
-            "poincare": sweep.output.poincare,
+            "spectra": sweep.output().spectra,
+            "spectra_max_hz": sweep.output().spectra_max_hz,
+            "waveforms": sweep.output().waveforms,
+            "poincare": sweep.output().poincare,
             "files": files,
         },
         "features": features,

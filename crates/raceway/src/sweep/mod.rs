@@ -130,34 +130,35 @@ pub struct OutputSettings {
     pub poincare: bool,
 }
 
-/// A validated sweep.
+/// A validated sweep: read through its accessors (it is built only by
+/// validation, and its cases' hash is cached).
 #[derive(Clone, Debug)]
 pub struct Sweep {
     /// Name (also the default results folder).
-    pub name: String,
+    name: String,
     /// Free text.
-    pub description: String,
+    description: String,
     /// The file as named to the user.
-    pub file: String,
+    file: String,
     /// sha256 of the file's bytes, lower-case hex.
-    pub sha256: String,
+    sha256: String,
     /// Every key's value before the axes are applied.
-    pub base: Vec<Value>,
+    base: Vec<Value>,
     /// Where each key's value comes from.
-    pub origin: Vec<Origin>,
+    origin: Vec<Origin>,
     /// Grid axes in expansion order.
-    pub axes: Vec<Axis>,
+    axes: Vec<Axis>,
     /// `[sample]`, when given (its points vary fastest).
-    pub sample: Option<Sample>,
+    sample: Option<Sample>,
     /// `[output]`.
-    pub output: OutputSettings,
+    output: OutputSettings,
     /// Number of cases (product of the axis lengths, times the sample's n).
-    pub case_count: usize,
+    case_count: usize,
     /// The most memory any one case needs (found when its cases were
     /// validated).
-    pub memory: CaseMemory,
+    memory: CaseMemory,
     /// The cases' work (found when they were validated).
-    pub work: CaseWork,
+    work: CaseWork,
     /// [`Sweep::cases_sha256`], once computed.
     cases_hash: std::sync::OnceLock<String>,
     /// Byte span of each key in the file, for messages.
@@ -252,6 +253,69 @@ pub fn load_with_progress(
 }
 
 impl Sweep {
+    /// Name (also the default results folder).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Free text.
+    pub fn description(&self) -> &str {
+        &self.description
+    }
+
+    /// The file as named to the user.
+    pub fn file(&self) -> &str {
+        &self.file
+    }
+
+    /// sha256 of the file's bytes, lower-case hex.
+    pub fn sha256(&self) -> &str {
+        &self.sha256
+    }
+
+    /// Every key's value before the axes are applied ([`KEYS`] order, file
+    /// units).
+    pub fn base(&self) -> &[Value] {
+        &self.base
+    }
+
+    /// Where each key's value comes from ([`KEYS`] order).
+    pub fn origin(&self) -> &[Origin] {
+        &self.origin
+    }
+
+    /// Grid axes in expansion order.
+    pub fn axes(&self) -> &[Axis] {
+        &self.axes
+    }
+
+    /// `[sample]`, when given (its points vary fastest).
+    pub fn sample(&self) -> Option<&Sample> {
+        self.sample.as_ref()
+    }
+
+    /// `[output]`.
+    pub fn output(&self) -> &OutputSettings {
+        &self.output
+    }
+
+    /// Number of cases (product of the axis lengths, times the sample's n).
+    pub fn case_count(&self) -> usize {
+        self.case_count
+    }
+
+    /// The most memory any one case needs (found when its cases were
+    /// validated; zero for a sweep parsed without its cases).
+    pub fn memory(&self) -> CaseMemory {
+        self.memory
+    }
+
+    /// The cases' work (found when they were validated; zero for a sweep
+    /// parsed without its cases).
+    pub fn work(&self) -> CaseWork {
+        self.work
+    }
+
     /// Every key's value in case `id` (file units, [`KEYS`] order), with the
     /// keys that do not apply to its method blanked.
     pub fn case_values(&self, id: usize) -> Vec<Value> {

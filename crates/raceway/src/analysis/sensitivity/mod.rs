@@ -243,7 +243,7 @@ pub fn design_sweep(dir: &Path) -> Result<Option<Sweep>> {
     };
     let sweep = recorded_sweep(dir, &m)?;
     let is_design = sweep
-        .sample
+        .sample()
         .as_ref()
         .is_some_and(|s| !matches!(s.design, Design::Points));
     Ok(is_design.then_some(sweep))
@@ -254,19 +254,19 @@ fn not_a_design(dir: &Path, sweep: &Sweep) -> anyhow::Error {
     let fix = "`[sample] method = \"saltelli\"` \
                (Sobol indices; N base points, N × (k + 2) cases, or N × (2k + 2) with \
                `second_order = true`) or `method = \"morris\"` (elementary effects, r × (k + 1) cases)";
-    match &sweep.sample {
+    match &sweep.sample() {
         None => anyhow::anyhow!(
             "{} holds sweep {}, a grid with no [sample]: sensitivity indices need a design \
              sampled for them; to fix it, sample {fix}, and run it",
             dir.display(),
-            sweep.name
+            sweep.name()
         ),
         Some(s) => anyhow::anyhow!(
             "{} holds sweep {}, sampled with method = \"{}\": its points are not a \
              sensitivity design; to fix it, sample {fix}, keeping the same parameters and \
              ranges, and run it",
             dir.display(),
-            sweep.name,
+            sweep.name(),
             s.method.as_str()
         ),
     }
@@ -282,20 +282,20 @@ pub fn analyse(opts: &Options) -> Result<(Sensitivity, Sweep)> {
 /// [`design_sweep`]), so that it is not parsed again.
 pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep)> {
     let dir = &opts.dir;
-    let Some(sample) = sweep.sample.as_ref() else {
+    let Some(sample) = sweep.sample() else {
         return Err(not_a_design(dir, &sweep));
     };
     if matches!(sample.design, Design::Points) {
         return Err(not_a_design(dir, &sweep));
     }
-    if sweep.case_count != sample.n {
+    if sweep.case_count() != sample.n {
         bail!(
             "sweep {} has [grid] axes besides its {}: {} grid points × {} points; \
              `raceway sensitivity` takes a design without grid axes (fix the axes' keys in \
              [model], or run one sweep file per grid point)",
-            sweep.name,
+            sweep.name(),
             sample.describe(),
-            sweep.case_count / sample.n.max(1),
+            sweep.case_count() / sample.n.max(1),
             sample.n
         );
     }
@@ -441,8 +441,8 @@ pub fn analyse_sweep(opts: &Options, sweep: Sweep) -> Result<(Sensitivity, Sweep
         }
     }
     let sensitivity = Sensitivity {
-        sweep_name: sweep.name.clone(),
-        sweep_sha256: sweep.sha256.clone(),
+        sweep_name: sweep.name().to_string(),
+        sweep_sha256: sweep.sha256().to_string(),
         run_id: Manifest::read(dir).ok().flatten().and_then(|m| m.run_id),
         method: sample.method.as_str().to_string(),
         design: sample.to_json(),
@@ -825,7 +825,7 @@ mod tests {
              speed_rpm = { min = 600, max = 1200 }\nload_n = { min = 500, max = 1500 }\n",
         )
         .unwrap();
-        let sample = sweep.sample.as_ref().unwrap();
+        let sample = sweep.sample().unwrap();
         let parameters = vec!["speed_rpm".to_string(), "load_n".to_string()];
         let expected = |id: usize, j: usize| match sweep.case_values(id)[sample.params[j].key] {
             Value::Real(x) => Some(x),
