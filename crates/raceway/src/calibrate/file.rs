@@ -748,6 +748,30 @@ mod tests {
         assert!(cal.gain.is_some());
     }
 
+    /// The base (the file's [model] and [solver]) is validated as a sweep
+    /// of one case, its physics included, in the calibration's words.
+    #[test]
+    fn the_base_case_is_validated_with_its_physics() {
+        let text = "name = \"c\"\n[model]\nball_diameter_mm = 70\n[fit]\n\
+                    inner_damping_ns_per_m = { min = 100, max = 1000 }\n\
+                    [[measured]]\nspeed_rpm = 300\nbpfo_peak_hz = 11.9\n";
+        let e = Calibration::parse("c.toml", text).unwrap_err();
+        assert_eq!(e.problems.len(), 1, "{e}");
+        assert_eq!(e.problems[0].at, Some((3, 1)));
+        assert_eq!(
+            e.problems[0].message,
+            "pitch_diameter_mm = 57.5 (default) is out of range: must exceed ball_diameter_mm = 70"
+        );
+        // The shared condition stands in for the base's missing speed_rpm.
+        let ok = text.replace("ball_diameter_mm = 70", "ball_diameter_mm = 17");
+        let cal = Calibration::parse("c.toml", &ok).unwrap();
+        assert_eq!(cal.base.case_count(), 1);
+        assert!(
+            cal.base.memory().workspace_bytes > 0,
+            "its one case was validated"
+        );
+    }
+
     #[test]
     fn a_free_parameter_maps_its_unit_coordinate_onto_its_bounds() {
         let p = FreeParam {

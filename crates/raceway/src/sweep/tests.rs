@@ -568,3 +568,28 @@ fn too_many_cases_are_counted_exactly_with_the_sample() {
         "{e}"
     );
 }
+
+#[test]
+fn the_structure_alone_leaves_the_cases_unchecked_and_parse_checks_them() {
+    let text = "name = \"s\"\n[model]\nspeed_rpm = 600\n[grid]\nload_n = [100, -5]\n";
+    // The keys are valid: the structure is a sweep, its cases not looked at.
+    let structure = Sweep::parse_structure("t.toml", text).unwrap();
+    assert_eq!(structure.case_count(), 2);
+    assert_eq!(structure.memory(), crate::sweep::CaseMemory::default());
+    assert_eq!(structure.work().total, 0.0);
+    // Parsing validates every case: the second one's load is out of range.
+    let e = err(text);
+    assert_eq!(e.problems.len(), 1, "{e}");
+    assert!(
+        e.problems[0]
+            .message
+            .starts_with("case 1 (load_n = -5): load_n = -5 is out of range"),
+        "{e}"
+    );
+    // A valid sweep's cases are validated: their memory and work are known.
+    let valid =
+        parse("name = \"s\"\n[model]\nspeed_rpm = 600\n[grid]\nload_n = [100, 500]\n").unwrap();
+    assert!(valid.memory().workspace_bytes > 0 && valid.memory().result_bytes > 0);
+    assert!(valid.work().total > 0.0 && valid.work().largest > 0.0);
+    assert_eq!(structure.sha256(), sha256_hex(text.as_bytes()));
+}
