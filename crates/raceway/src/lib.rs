@@ -50,7 +50,7 @@
 //!             [solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\nrecord_s = 0.05\n\
 //!             sample_rate_hz = 5000\noversample = 4\n";
 //! let sweep = raceway::sweep::Sweep::parse("doc.toml", text)?;
-//! assert_eq!(sweep.case_count, 2);
+//! assert_eq!(sweep.case_count(), 2);
 //!
 //! let tmp = tempfile::tempdir().unwrap();
 //! let out = tmp.path().join("doc");

@@ -195,7 +195,7 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> crate::error::Result<RunReport> 
     let dir = opts.out_dir.as_path();
     let all: Vec<usize> = match opts.shard {
         Some(s) => crate::sweep::shard::ids(sweep, s),
-        None => (0..sweep.case_count).collect(),
+        None => (0..sweep.case_count()).collect(),
     };
     check_limits(sweep, opts, all.len())?;
     let session = Session::open(
@@ -215,8 +215,8 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> crate::error::Result<RunReport> 
     let threads = opts.threads.max(1).min(session.todo.len().max(1));
     let estimate = time::estimate(sweep, session.todo.len(), threads);
     events.event(&Event::RunStarted(RunStarted {
-        sweep_name: &sweep.name,
-        sweep_file: &sweep.file,
+        sweep_name: sweep.name(),
+        sweep_file: sweep.file(),
         shard: opts.shard.map(|s| (s.index, s.count)),
         cases_to_run: session.todo.len(),
         already_committed: session.committed,
@@ -550,7 +550,7 @@ impl Finished<'_, '_> {
             assemble::Assembly::Stopped => return Ok(None),
         };
         let mut manifest = session.manifest.clone();
-        manifest.state = crate::store::manifest::COMPLETE.into();
+        manifest.state = crate::store::manifest::COMPLETE;
         manifest.files = assembled.records.clone();
         manifest.write(dir)?;
         let parts = dir.join(parts::PARTS);

@@ -179,7 +179,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> crate::error::Result<
             first.display()
         ))
     })?;
-    if sweep.sha256 != m0.sweep_sha256 {
+    if sweep.sha256() != m0.sweep_sha256 {
         damaged!(
             first.join(manifest::MANIFEST);
             "{}: the manifest's sweep text does not match its sha256",
@@ -193,7 +193,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> crate::error::Result<
     let merging = begin_merge(dirs, out, force, &m0, &sweep)?;
 
     let sources: Vec<Source> = inputs.iter().map(|i| i.source.clone()).collect();
-    let all: Vec<usize> = (0..sweep.case_count).collect();
+    let all: Vec<usize> = (0..sweep.case_count()).collect();
     let shards: Vec<(&Path, &Summary)> = inputs
         .iter()
         .map(|i| (i.dir.as_path(), &i.summary))
@@ -252,7 +252,7 @@ fn read_inputs(
         .flat_map(|i| i.source.ids.iter().copied())
         .collect();
     have.sort_unstable();
-    check_coverage(&have, &(0..sweep.case_count).collect::<Vec<_>>())?;
+    check_coverage(&have, &(0..sweep.case_count()).collect::<Vec<_>>())?;
     Ok(inputs)
 }
 
@@ -267,7 +267,7 @@ fn begin_merge(
     m0: &Manifest,
     sweep: &Sweep,
 ) -> crate::error::Result<Manifest> {
-    let mut merging = Manifest::new(sweep, &m0.sweep_text, None, sweep.case_count);
+    let mut merging = Manifest::new(sweep, &m0.sweep_text, None, sweep.case_count());
     merging.raceway_version = m0.raceway_version.clone();
     merging.git_commit = m0.git_commit.clone();
     merging.state = ManifestState::Merging;

@@ -293,10 +293,10 @@ impl Summary {
         tables: &output::FinishedTables,
     ) -> Summary {
         let mut summary = Summary {
-            name: sweep.name.clone(),
-            description: sweep.description.clone(),
-            sweep_file: sweep.file.clone(),
-            sweep_sha256: sweep.sha256.clone(),
+            name: sweep.name().to_string(),
+            description: sweep.description().to_string(),
+            sweep_file: sweep.file().to_string(),
+            sweep_sha256: sweep.sha256().to_string(),
             raceway_version: output::VERSION.into(),
             git_commit: output::GIT_COMMIT.into(),
             started_at: output::rfc3339(started_at),
@@ -316,12 +316,12 @@ impl Summary {
             peak_rss_mib: peak_rss_mib(),
             shard: None,
             axes: axes(sweep),
-            sample: sweep.sample.as_ref().map(SampleSummary::of),
+            sample: sweep.sample().map(SampleSummary::of),
             fixed: KEYS
                 .iter()
                 .enumerate()
-                .filter(|(i, _)| sweep.origin[*i] == Origin::Fixed)
-                .map(|(i, k)| (k.name.to_string(), sweep.base[i].to_json()))
+                .filter(|(i, _)| sweep.origin()[*i] == Origin::Fixed)
+                .map(|(i, k)| (k.name.to_string(), sweep.base()[i].to_json()))
                 .collect(),
             output: OutputSummary::of(sweep),
             features: features(tables),
@@ -330,7 +330,7 @@ impl Summary {
             set_aside_parts: None,
             merged_from: None,
         };
-        summary.set_counts(sweep.case_count, tables.failed, wall_s, None);
+        summary.set_counts(sweep.case_count(), tables.failed, wall_s, None);
         summary
     }
 
@@ -466,7 +466,7 @@ pub(crate) fn titled_schema(
 
 fn axes(sweep: &Sweep) -> Vec<AxisSummary> {
     sweep
-        .axes
+        .axes()
         .iter()
         .map(|a| {
             let key = &KEYS[a.key];
@@ -543,7 +543,7 @@ impl SampleSummary {
 impl OutputSummary {
     /// The sweep's `[output]` and the final files it makes.
     pub fn of(sweep: &Sweep) -> OutputSummary {
-        let o = &sweep.output;
+        let o = &sweep.output();
         let mut files = vec!["cases.parquet"];
         if o.spectra {
             files.push("spectra.parquet");
