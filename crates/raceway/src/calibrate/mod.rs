@@ -12,7 +12,7 @@
 //! `sensor_gain`, a factor on the signal, is not searched: for each
 //! evaluation its best value is the closed-form least-squares one.
 //!
-//! Files: [`file`] (the calibration file), [`search`] (the optimiser,
+//! Files: [`mod@file`] (the calibration file), [`search`] (the optimiser,
 //! knowing nothing of bearings), [`output`] (the results folder).
 //! Imports: `sweep` (the file's keys and `[model]`/`[solver]` validation),
 //! `run` (the signal handlers), `store` (Parquet helpers), `analysis`

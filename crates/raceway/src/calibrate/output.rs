@@ -62,7 +62,7 @@ fn mean_abs_error_pct(
     (!errors.is_empty()).then(|| errors.iter().sum::<f64>() / errors.len() as f64)
 }
 
-/// `calibration.json`'s content (its `run_id` set by [`write`]).
+/// `calibration.json`'s content (its `run_id` set by [`fn@write`]).
 pub fn calibration_json(
     cal: &Calibration,
     outcome: &CalibrationOutcome,

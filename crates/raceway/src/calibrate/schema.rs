@@ -2,7 +2,7 @@
 //! calibration file ([`crate::calibrate::file`]), built from the same key
 //! table and pieces as the sweep file's ([`crate::sweep::schema`]): its
 //! `[model]` and `[solver]` are the sweep's, `[fit]` takes the settings of
-//! [`FIT_SETTINGS`] and real `[model]` keys as `{ min, max, scale }`, and a
+//! [`crate::calibrate::file::FIT_SETTINGS`] and real `[model]` keys as `{ min, max, scale }`, and a
 //! `[[measured]]` row takes `[model]` keys, feature columns and `holdout`.
 //! Shipped as `sweeps/raceway-calibration.schema.json`.
 

@@ -69,7 +69,7 @@ pub fn estimate(sweep: &Sweep, threads: usize) -> MemoryEstimate {
     }
 }
 
-/// The default limit: [`DEFAULT_SHARE`] of the machine's memory (the
+/// The default limit: `DEFAULT_SHARE` (75 %) of the machine's memory (the
 /// smaller of the physical memory and a cgroup limit, on Linux); None where
 /// neither can be read.
 pub fn default_limit_bytes() -> Option<u64> {

@@ -1,7 +1,7 @@
 //! Running a sweep: cases in parallel on a rayon pool, results streamed to
 //! disk in `case_id` order, committed in parts and assembled at the end.
 //!
-//! Owns the schedule ([`schedule`]), the workers ([`worker`]), stopping,
+//! Owns the schedule (`schedule`), the workers (`worker`), stopping,
 //! and choosing this process's shard ([`shard`]). It prints nothing: what
 //! happens goes to the caller's sink ([`RunOptions::events`], see
 //! [`crate::events`]), which the CLI words and draws as a progress bar.

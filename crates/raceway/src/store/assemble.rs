@@ -175,7 +175,7 @@ impl SpectraStream {
     }
 }
 
-/// What [`assemble`] wrote.
+/// What the assembly wrote.
 #[derive(Debug)]
 pub struct Assembled {
     /// Final files.

@@ -150,7 +150,7 @@ impl Key {
         self
     }
 
-    /// Whether `x` (file units) is within the key's ceiling and floor ([`Key::ceiling`];
+    /// Whether `x` (file units) is within the key's ceiling and floor (`Key::ceiling`;
     /// the other bounds are the solver's, checked per case with the case
     /// named); else the problem: the key, the value and the range, in the
     /// key's unit.
