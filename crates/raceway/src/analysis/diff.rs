@@ -332,26 +332,13 @@ pub fn diff(baseline: &Path, new: &Path, tol: Tolerances, ignore: &[usize]) -> R
     let b = side(new)?;
     let (ka, repeats_a) = row_keys(&a, ignore);
     let (kb, repeats_b) = row_keys(&b, ignore);
-    // Matching parameters that vary over both tables describe a case.
-    let varying: Vec<usize> = (0..KEYS.len())
-        .filter(|k| !ignore.contains(k))
-        .filter(|&k| {
-            let mut vals = (0..a.rows)
-                .map(|i| a.params[k].text(i))
-                .chain((0..b.rows).map(|i| b.params[k].text(i)));
-            let first = vals.next();
-            vals.any(|v| Some(&v) != first.as_ref())
-        })
-        .collect();
-    let describe = |s: &Side, i: usize| -> String {
-        if varying.is_empty() {
-            return format!("case {i}");
-        }
-        varying
-            .iter()
-            .map(|&k| format!("{}={}", KEYS[k].name, s.params[k].text(i)))
-            .collect::<Vec<_>>()
-            .join(" ")
+    let pair = Pair {
+        a: &a,
+        b: &b,
+        varying: varying_keys(&a, &b, ignore),
+        ignore,
+        columns: compared_columns(),
+        tol: &tol,
     };
     let index_b: BTreeMap<&str, usize> = kb
         .iter()
@@ -363,18 +350,97 @@ pub fn diff(baseline: &Path, new: &Path, tol: Tolerances, ignore: &[usize]) -> R
         .enumerate()
         .map(|(i, k)| (k.as_str(), i))
         .collect();
-    let columns = compared_columns();
     let mut moved = Vec::new();
     let mut matched = 0;
     let mut vanished = Vec::new();
     for (i, k) in ka.iter().enumerate() {
         let Some(&j) = index_b.get(k.as_str()) else {
-            vanished.push(describe(&a, i));
+            vanished.push(pair.describe(&a, i));
             continue;
         };
         matched += 1;
-        let case = describe(&a, i);
-        let ignored: Vec<(String, String, String)> = ignore
+        pair.compare(i, j, &mut moved);
+    }
+    let appeared = kb
+        .iter()
+        .enumerate()
+        .filter(|(_, k)| !index_a.contains_key(k.as_str()))
+        .map(|(j, _)| pair.describe(&b, j))
+        .collect();
+    let ignored = ignore
+        .iter()
+        .map(|&k| Ignored {
+            key: KEYS[k].name.to_string(),
+            unit: KEYS[k].unit.to_string(),
+            baseline: distinct(&a.params[k], a.rows),
+            new: distinct(&b.params[k], b.rows),
+        })
+        .collect();
+    Ok(DiffReport {
+        baseline: a.path,
+        new: b.path,
+        baseline_cases: a.rows,
+        new_cases: b.rows,
+        matched,
+        moved,
+        appeared,
+        vanished,
+        tol,
+        ignored,
+        ambiguous: repeats_a + repeats_b,
+    })
+}
+
+/// The matching parameters (less `ignore`) that vary over both tables:
+/// the ones that describe a case.
+fn varying_keys(a: &Side, b: &Side, ignore: &[usize]) -> Vec<usize> {
+    (0..KEYS.len())
+        .filter(|k| !ignore.contains(k))
+        .filter(|&k| {
+            let mut vals = (0..a.rows)
+                .map(|i| a.params[k].text(i))
+                .chain((0..b.rows).map(|i| b.params[k].text(i)));
+            let first = vals.next();
+            vals.any(|v| Some(&v) != first.as_ref())
+        })
+        .collect()
+}
+
+/// The two sides of a diff and what their rows are compared by.
+struct Pair<'p> {
+    a: &'p Side,
+    b: &'p Side,
+    /// [`varying_keys`]: what names a case.
+    varying: Vec<usize>,
+    /// Keys left out of the match (shown beside each moved value).
+    ignore: &'p [usize],
+    /// The compared feature columns ([`compared_columns`]).
+    columns: Vec<&'static str>,
+    tol: &'p Tolerances,
+}
+
+impl Pair<'_> {
+    /// Row `i` of side `s` as the report names it: its varying parameters
+    /// (`case i` when none varies).
+    fn describe(&self, s: &Side, i: usize) -> String {
+        if self.varying.is_empty() {
+            return format!("case {i}");
+        }
+        self.varying
+            .iter()
+            .map(|&k| format!("{}={}", KEYS[k].name, s.params[k].text(i)))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    /// Row `i` of the baseline against its match, row `j` of the new side:
+    /// each differing status or error text, and each feature outside its
+    /// tolerance, pushed to `moved`.
+    fn compare(&self, i: usize, j: usize, moved: &mut Vec<Moved>) {
+        let (a, b) = (self.a, self.b);
+        let case = self.describe(a, i);
+        let ignored: Vec<(String, String, String)> = self
+            .ignore
             .iter()
             .map(|&k| {
                 (
@@ -401,10 +467,10 @@ pub fn diff(baseline: &Path, new: &Path, tol: Tolerances, ignore: &[usize]) -> R
                 });
             }
         }
-        for (c, name) in columns.iter().enumerate() {
+        for (c, name) in self.columns.iter().enumerate() {
             let (x, y) = (a.values[c].number(i), b.values[c].number(j));
-            let rtol = tol.rtol_of(name);
-            if !close(x, y, rtol, tol.atol) {
+            let rtol = self.tol.rtol_of(name);
+            if !close(x, y, rtol, self.tol.atol) {
                 let (abs, rel) = match (x, y) {
                     (Some(x), Some(y)) => {
                         let d = (y - x).abs();
@@ -425,33 +491,6 @@ pub fn diff(baseline: &Path, new: &Path, tol: Tolerances, ignore: &[usize]) -> R
             }
         }
     }
-    let appeared = kb
-        .iter()
-        .enumerate()
-        .filter(|(_, k)| !index_a.contains_key(k.as_str()))
-        .map(|(j, _)| describe(&b, j))
-        .collect();
-    Ok(DiffReport {
-        baseline: a.path,
-        new: b.path,
-        baseline_cases: a.rows,
-        new_cases: b.rows,
-        matched,
-        moved,
-        appeared,
-        vanished,
-        tol,
-        ignored: ignore
-            .iter()
-            .map(|&k| Ignored {
-                key: KEYS[k].name.to_string(),
-                unit: KEYS[k].unit.to_string(),
-                baseline: distinct(&a.params[k], a.rows),
-                new: distinct(&b.params[k], b.rows),
-            })
-            .collect(),
-        ambiguous: repeats_a + repeats_b,
-    })
 }
 
 /// Up to six values, then how many more.
@@ -475,6 +514,32 @@ fn num(x: Option<f64>) -> String {
 
 /// The report as a readable table.
 pub fn text(r: &DiffReport) -> String {
+    let mut s = text_header(r);
+    if !r.moved.is_empty() {
+        text_moved(r, &mut s);
+    }
+    for (what, list) in [
+        ("appeared (only in new)", &r.appeared),
+        ("vanished (only in baseline)", &r.vanished),
+    ] {
+        if !list.is_empty() {
+            s.push_str(&format!("\n{} case(s) {what}:\n", list.len()));
+            for c in list {
+                s.push_str(&format!("  {c}\n"));
+            }
+        }
+    }
+    s.push_str(if r.same() {
+        "\nresult: same within tolerance\n"
+    } else {
+        "\nresult: DIFFERENT\n"
+    });
+    s
+}
+
+/// The report's first lines: the two sides, the tolerance, the keys
+/// ignored when matching, and repeated rows.
+fn text_header(r: &DiffReport) -> String {
     let mut s = format!(
         "raceway diff: baseline {} ({}) vs new {} ({}): {} matched by parameters\n\
          tolerance: |a-b| <= atol + rtol*max(|a|,|b|), rtol {:e}, atol {:e}",
@@ -510,80 +575,66 @@ pub fn text(r: &DiffReport) -> String {
             crate::text::count(r.ambiguous, "row", "rows")
         ));
     }
-    if !r.moved.is_empty() {
-        let header = [
-            "case", "column", "baseline", "new", "abs diff", "rel diff", "rtol", "ignored",
-        ];
-        let rows: Vec<[String; 8]> = r
-            .moved
-            .iter()
-            .map(|m| {
-                [
-                    m.case.clone(),
-                    m.column.clone(),
-                    m.baseline.clone(),
-                    m.new.clone(),
-                    num(m.abs),
-                    num(m.rel),
-                    m.rtol.map_or("exact".into(), |t| format!("{t:e}")),
-                    m.ignored
-                        .iter()
-                        .map(|(k, a, b)| format!("{k} {a} -> {b}"))
-                        .collect::<Vec<_>>()
-                        .join(", "),
-                ]
-            })
-            .collect();
-        let mut width = header.map(str::len);
-        for row in &rows {
-            for (w, cell) in width.iter_mut().zip(row) {
-                *w = (*w).max(cell.chars().count());
-            }
-        }
-        s.push_str(&format!(
-            "\n{} value(s) moved beyond tolerance:\n",
-            r.moved.len()
-        ));
-        let line = |cells: &[String]| {
-            let mut l = String::from(" ");
-            for (w, c) in width.iter().zip(cells) {
-                l.push_str(&format!(" {c:<w$}"));
-            }
-            l.trim_end().to_string() + "\n"
-        };
-        let shown = if r.ignored.is_empty() { 7 } else { 8 };
-        s.push_str(&line(&header.map(String::from)[..shown]));
-        for row in &rows {
-            s.push_str(&line(&row[..shown]));
-        }
-        s.push_str("\ncolumns that moved (largest relative change):\n");
-        for c in r.columns_moved() {
-            s.push_str(&format!(
-                "  {}: {}, largest {} ({})\n",
-                c.column,
-                crate::text::count(c.cases, "case", "cases"),
-                c.max_rel.map_or("-".into(), |x| format!("{x:.3e}")),
-                c.max_rel_case
-            ));
-        }
-    }
-    for (what, list) in [
-        ("appeared (only in new)", &r.appeared),
-        ("vanished (only in baseline)", &r.vanished),
-    ] {
-        if !list.is_empty() {
-            s.push_str(&format!("\n{} case(s) {what}:\n", list.len()));
-            for c in list {
-                s.push_str(&format!("  {c}\n"));
-            }
-        }
-    }
-    s.push_str(if r.same() {
-        "\nresult: same within tolerance\n"
-    } else {
-        "\nresult: DIFFERENT\n"
-    });
     s
+}
+
+/// The moved values' table and the columns that moved, appended to `s`.
+fn text_moved(r: &DiffReport, s: &mut String) {
+    let header = [
+        "case", "column", "baseline", "new", "abs diff", "rel diff", "rtol", "ignored",
+    ];
+    let rows: Vec<[String; 8]> = r
+        .moved
+        .iter()
+        .map(|m| {
+            [
+                m.case.clone(),
+                m.column.clone(),
+                m.baseline.clone(),
+                m.new.clone(),
+                num(m.abs),
+                num(m.rel),
+                m.rtol.map_or("exact".into(), |t| format!("{t:e}")),
+                m.ignored
+                    .iter()
+                    .map(|(k, a, b)| format!("{k} {a} -> {b}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            ]
+        })
+        .collect();
+    let mut width = header.map(str::len);
+    for row in &rows {
+        for (w, cell) in width.iter_mut().zip(row) {
+            *w = (*w).max(cell.chars().count());
+        }
+    }
+    s.push_str(&format!(
+        "\n{} value(s) moved beyond tolerance:\n",
+        r.moved.len()
+    ));
+    let line = |cells: &[String]| {
+        let mut l = String::from(" ");
+        for (w, c) in width.iter().zip(cells) {
+            l.push_str(&format!(" {c:<w$}"));
+        }
+        l.trim_end().to_string() + "\n"
+    };
+    let shown = if r.ignored.is_empty() { 7 } else { 8 };
+    s.push_str(&line(&header.map(String::from)[..shown]));
+    for row in &rows {
+        s.push_str(&line(&row[..shown]));
+    }
+    s.push_str("\ncolumns that moved (largest relative change):\n");
+    for c in r.columns_moved() {
+        s.push_str(&format!(
+            "  {}: {}, largest {} ({})\n",
+            c.column,
+            crate::text::count(c.cases, "case", "cases"),
+            c.max_rel.map_or("-".into(), |x| format!("{x:.3e}")),
+            c.max_rel_case
+        ));
+    }
 }
 
 /// The report as JSON.

@@ -11,7 +11,9 @@ use crate::analysis::figures::{
 };
 use crate::analysis::render::{FIGURE_SIZE, Figure, Format, render_png, render_svg};
 use crate::error::Error;
-use crate::store::folder::{Results, read_sections, read_spectra, read_waveforms};
+use crate::store::folder::{
+    CaseSpectrum, Results, Waveforms, read_sections, read_spectra, read_waveforms,
+};
 use crate::store::manifest::Manifest;
 use crate::store::ownership::{self, PlotsRecord};
 
@@ -136,7 +138,6 @@ pub fn plot(opts: &PlotOptions) -> crate::error::Result<(Vec<PathBuf>, Vec<Strin
     }
     let out = &mut Target { dir: out, record };
     let mut files = Vec::new();
-    let log = !opts.linear;
 
     let spectra = read_spectra(&opts.dir)?;
     let waveforms = read_waveforms(&opts.dir)?;
@@ -157,36 +158,15 @@ pub fn plot(opts: &PlotOptions) -> crate::error::Result<(Vec<PathBuf>, Vec<Strin
         Some(_) => {}
     }
     for &row in &rows {
-        let id = results.ids[row];
-        if !results.ok(row) {
-            notes.push(format!("case {id} failed: no figures"));
-            continue;
-        }
-        if let Some(s) = spectra.as_ref().and_then(|m| m.get(&id)) {
-            save(
-                out,
-                &format!("case-{id}-spectrum"),
-                &spectrum_figure(&results, row, s, log),
-                opts.format,
-                &mut files,
-            )?;
-            save(
-                out,
-                &format!("case-{id}-envelope"),
-                &envelope_figure(&results, row, s, log),
-                opts.format,
-                &mut files,
-            )?;
-        }
-        if let Some((t, a)) = waveforms.as_ref().and_then(|m| m.get(&id)) {
-            save(
-                out,
-                &format!("case-{id}-waveform"),
-                &waveform_figure(&results, row, t, a),
-                opts.format,
-                &mut files,
-            )?;
-        }
+        case_figures(
+            opts,
+            &results,
+            row,
+            (&spectra, &waveforms),
+            out,
+            &mut files,
+            &mut notes,
+        )?;
     }
     if waveforms.is_none() {
         notes.push("no waveforms.parquet (output.waveforms = false): no time waveforms".into());
@@ -195,30 +175,93 @@ pub fn plot(opts: &PlotOptions) -> crate::error::Result<(Vec<PathBuf>, Vec<Strin
     // Sweep charts: only for the whole sweep (no selection), or when asked
     // for through --x.
     if !selected || opts.x.is_some() {
-        match SweepLayout::choose(&results, opts.x.as_deref(), opts.by.as_deref())? {
-            None => notes.push("no parameter varies: no sweep charts".into()),
-            Some(layout) => {
-                let features: Vec<String> = if opts.features.is_empty() {
-                    DEFAULT_FEATURES.iter().map(|s| s.to_string()).collect()
-                } else {
-                    opts.features.clone()
-                };
-                for f in &features {
-                    let fig = sweep_figure(&results, &layout, f)?;
-                    save(out, &format!("sweep-{f}"), &fig, opts.format, &mut files)?;
+        sweep_charts(opts, &results, out, &mut files, &mut notes)?;
+    }
+    Ok((files, notes))
+}
+
+/// The spectra and waveforms of the folder, by case id (None: not written).
+type CaseTables<'t> = (
+    &'t Option<std::collections::HashMap<usize, CaseSpectrum>>,
+    &'t Option<Waveforms>,
+);
+
+/// Row `row`'s figures (spectrum, envelope, waveform: those its tables
+/// hold), saved to `out`; a failed case gets a note instead.
+fn case_figures(
+    opts: &PlotOptions,
+    results: &Results,
+    row: usize,
+    (spectra, waveforms): CaseTables<'_>,
+    out: &mut Target,
+    files: &mut Vec<PathBuf>,
+    notes: &mut Vec<String>,
+) -> crate::error::Result<()> {
+    let log = !opts.linear;
+    let id = results.ids[row];
+    if !results.ok(row) {
+        notes.push(format!("case {id} failed: no figures"));
+        return Ok(());
+    }
+    if let Some(s) = spectra.as_ref().and_then(|m| m.get(&id)) {
+        save(
+            out,
+            &format!("case-{id}-spectrum"),
+            &spectrum_figure(results, row, s, log),
+            opts.format,
+            files,
+        )?;
+        save(
+            out,
+            &format!("case-{id}-envelope"),
+            &envelope_figure(results, row, s, log),
+            opts.format,
+            files,
+        )?;
+    }
+    if let Some((t, a)) = waveforms.as_ref().and_then(|m| m.get(&id)) {
+        save(
+            out,
+            &format!("case-{id}-waveform"),
+            &waveform_figure(results, row, t, a),
+            opts.format,
+            files,
+        )?;
+    }
+    Ok(())
+}
+
+/// The sweep charts of `opts.features` against the chosen parameter, and
+/// the bifurcation diagram, saved to `out` (a note when nothing varies).
+fn sweep_charts(
+    opts: &PlotOptions,
+    results: &Results,
+    out: &mut Target,
+    files: &mut Vec<PathBuf>,
+    notes: &mut Vec<String>,
+) -> crate::error::Result<()> {
+    match SweepLayout::choose(results, opts.x.as_deref(), opts.by.as_deref())? {
+        None => notes.push("no parameter varies: no sweep charts".into()),
+        Some(layout) => {
+            let features: Vec<String> = if opts.features.is_empty() {
+                DEFAULT_FEATURES.iter().map(|s| s.to_string()).collect()
+            } else {
+                opts.features.clone()
+            };
+            for f in &features {
+                let fig = sweep_figure(results, &layout, f)?;
+                save(out, &format!("sweep-{f}"), &fig, opts.format, files)?;
+            }
+            match read_sections(&opts.dir)? {
+                Some(sections) => {
+                    let fig = bifurcation_figure(results, &layout, &sections);
+                    save(out, "bifurcation", &fig, opts.format, files)?;
                 }
-                match read_sections(&opts.dir)? {
-                    Some(sections) => {
-                        let fig = bifurcation_figure(&results, &layout, &sections);
-                        save(out, "bifurcation", &fig, opts.format, &mut files)?;
-                    }
-                    None => notes.push(
-                        "no poincare.parquet (output.poincare = false): no bifurcation diagram"
-                            .into(),
-                    ),
-                }
+                None => notes.push(
+                    "no poincare.parquet (output.poincare = false): no bifurcation diagram".into(),
+                ),
             }
         }
     }
-    Ok((files, notes))
+    Ok(())
 }
