@@ -5,21 +5,10 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn raceway(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_raceway"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("running raceway")
-}
+use crate::common::{raceway, stderr};
 
 fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn repo() -> PathBuf {
