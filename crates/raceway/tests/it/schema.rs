@@ -3,9 +3,9 @@
 //! check-jsonschema): every accepted file is accepted by the parser, every
 //! rejected one is rejected with the message on its `# expect:` line.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use crate::common::{raceway, stderr};
+use std::path::{Path, PathBuf};
+use std::process::Output;
 
 fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
