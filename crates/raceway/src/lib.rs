@@ -71,6 +71,43 @@
 //! # Ok(())
 //! # }
 //! ```
+//!
+//! A sweep file on disk ([`sweep::load_with_text`]) that is a Saltelli
+//! design, run and analysed for its Sobol indices
+//! ([`analysis::sensitivity::analyse`]):
+//!
+//! ```
+//! # fn main() -> raceway::Result<()> {
+//! use raceway::analysis::sensitivity;
+//! use raceway::run::{self, RunOptions};
+//!
+//! let tmp = tempfile::tempdir().unwrap();
+//! let file = tmp.path().join("sa.toml");
+//! std::fs::write(
+//!     &file,
+//!     "name = \"sa\"\n[model]\ndefect_amplitude_um = 10\n\
+//!      [sample]\nmethod = \"saltelli\"\nn = 8\n\
+//!      speed_rpm = { min = 600, max = 1200 }\nload_n = { min = 500, max = 1500 }\n\
+//!      [solver]\nmethod = \"rk4\"\nstep_s = 5e-6\nsettle_s = 0.01\nrecord_s = 0.05\n\
+//!      sample_rate_hz = 5000\noversample = 4\n",
+//! )
+//! .unwrap();
+//! let (sweep, text) = raceway::sweep::load_with_text(&file)?;
+//! assert_eq!(sweep.case_count(), 8 * (2 + 2), "N (k + 2) cases");
+//!
+//! let out = tmp.path().join("sa");
+//! run::run(&sweep, &RunOptions::new(&out, text).threads(2))?;
+//! let (indices, _) = sensitivity::analyse(&sensitivity::Options {
+//!     dir: out,
+//!     features: vec!["bpfo_peak_amp_ms2".into()],
+//!     bootstrap: 0,
+//!     seed: 1,
+//! })?;
+//! assert_eq!(indices.parameters, ["speed_rpm", "load_n"]);
+//! assert_eq!(indices.features[0].feature, "bpfo_peak_amp_ms2");
+//! # Ok(())
+//! # }
+//! ```
 
 #![warn(missing_docs)]
 
