@@ -550,7 +550,7 @@ impl Finished<'_, '_> {
             assemble::Assembly::Stopped => return Ok(None),
         };
         let mut manifest = session.manifest.clone();
-        manifest.state = crate::store::manifest::COMPLETE;
+        manifest.state = crate::store::manifest::ManifestState::Complete;
         manifest.files = assembled.records.clone();
         manifest.write(dir)?;
         let parts = dir.join(parts::PARTS);

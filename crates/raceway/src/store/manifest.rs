@@ -52,13 +52,6 @@ impl ManifestState {
     }
 }
 
-/// [`ManifestState::Complete`] (a shorthand).
-pub const COMPLETE: ManifestState = ManifestState::Complete;
-/// [`ManifestState::Running`] (a shorthand).
-pub const RUNNING: ManifestState = ManifestState::Running;
-/// [`ManifestState::Merging`] (a shorthand).
-pub const MERGING: ManifestState = ManifestState::Merging;
-
 /// `manifest.json` (its JSON Schema is `raceway schema manifest`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Manifest {
