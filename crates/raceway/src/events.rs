@@ -81,6 +81,20 @@ pub enum Event<'a> {
     /// The run is planned and starts: what it runs, where, on how many
     /// threads, and how long it is estimated to take.
     RunStarted(RunStarted<'a>),
+    /// An in-memory run ([`crate::run::simulate`]) starts: how many cases,
+    /// on how many threads, and how long it is estimated to take. Then come
+    /// [`Event::CaseDone`], [`Event::Waiting`], [`Event::Stopping`] and
+    /// [`Event::CasesEnded`] as in a run (no parts, no assembly).
+    SimulationStarted {
+        /// Cases to run.
+        cases: usize,
+        /// Worker threads.
+        threads: usize,
+        /// Estimated CPU time, s.
+        estimated_cpu_s: f64,
+        /// Estimated wall time on `threads` threads, s.
+        estimated_wall_s: f64,
+    },
     /// One case finished (in the order they finish, not in case_id order).
     CaseDone {
         /// The case.

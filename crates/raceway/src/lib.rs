@@ -33,7 +33,10 @@
 //!   validated [`sweep::Sweep`];
 //! - [`run::run`] with [`run::RunOptions::new`]: run it into a results
 //!   folder (its events to a sink of yours: [`run::RunOptions::events`]);
-//! - [`store::read`]: read a results folder back;
+//! - [`store::read`]: read a results folder back ([`store::read_tables`]:
+//!   its tables as Arrow batches);
+//! - [`run::simulate`]: run a sweep's cases in memory, the rows a run
+//!   would write returned as Arrow batches, nothing on disk;
 //! - [`analysis::diff::diff`]: compare two results folders.
 //!
 //! Every entry point returns [`Result`]: a failure is an [`Error`] whose

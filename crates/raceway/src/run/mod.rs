@@ -37,8 +37,11 @@
 pub mod memory;
 mod schedule;
 pub mod shard;
+mod simulate;
 pub mod time;
 mod worker;
+
+pub use simulate::{SimulateOptions, simulate};
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -228,7 +231,12 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> crate::error::Result<RunReport> 
 
     let stop: Arc<AtomicBool> = opts.stop.clone().unwrap_or_default();
     let mut writer = session.part_writer(sweep, threads);
-    let written = run_cases(sweep, &session, &mut writer, threads, &stop, events)?;
+    let todo = Todo {
+        ids: &session.todo,
+        committed_before: session.committed,
+        total: session.all.len(),
+    };
+    let written = run_cases(sweep, todo, &mut writer, threads, &stop, events)?;
     let committed = session.committed + written;
     let stopped = |during_assembly: bool| {
         events.event(&Event::RunStopped {
@@ -285,13 +293,14 @@ fn check_limits(sweep: &Sweep, opts: &RunOptions, cases: usize) -> crate::error:
 /// returns how many were written. Ends with [`Event::CasesEnded`].
 fn run_cases(
     sweep: &Sweep,
-    session: &Session,
-    writer: &mut PartWriter<'_>,
+    todo: Todo<'_>,
+    writer: &mut dyn CaseSink,
     threads: usize,
     stop: &Arc<AtomicBool>,
     events: &dyn Events,
 ) -> Result<usize> {
-    let todo = &session.todo;
+    let todo_whole = todo;
+    let todo = todo.ids;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("raceway-case-{i}"))
@@ -308,7 +317,7 @@ fn run_cases(
         stopped: Mutex::new(Vec::new()),
     };
     let mut order = InOrder {
-        session,
+        todo: todo_whole,
         schedule: &schedule,
         stop: stop.as_ref(),
         events,
@@ -376,9 +385,46 @@ fn work(
     }
 }
 
+/// The cases a run's writer takes: the to-do list, ascending, within the
+/// whole run (its count, and how many were committed before).
+#[derive(Clone, Copy)]
+struct Todo<'r> {
+    ids: &'r [usize],
+    committed_before: usize,
+    total: usize,
+}
+
+/// Where a run's writer puts finished cases, in case_id order: committed
+/// parts of a results folder ([`PartWriter`]), or memory ([`simulate`]).
+trait CaseSink {
+    /// Appends one case.
+    fn push(&mut self, outcome: &Outcome) -> Result<()>;
+    /// Commits what is due (a part that waited long enough).
+    fn tick(&mut self) -> Result<()>;
+    /// Commits everything pushed.
+    fn commit(&mut self) -> Result<()>;
+    /// The parts committed so far, oldest first.
+    fn committed(&self) -> &[parts::Source];
+}
+
+impl CaseSink for PartWriter<'_> {
+    fn push(&mut self, outcome: &Outcome) -> Result<()> {
+        PartWriter::push(self, outcome)
+    }
+    fn tick(&mut self) -> Result<()> {
+        PartWriter::tick(self)
+    }
+    fn commit(&mut self) -> Result<()> {
+        PartWriter::commit(self)
+    }
+    fn committed(&self) -> &[parts::Source] {
+        &self.committed
+    }
+}
+
 /// The writer's state: the reorder buffer and what it has told.
 struct InOrder<'r> {
-    session: &'r Session,
+    todo: Todo<'r>,
     schedule: &'r Schedule,
     stop: &'r AtomicBool,
     events: &'r dyn Events,
@@ -396,10 +442,10 @@ impl InOrder<'_> {
     /// Receives every outcome, writes them in case_id order, and commits.
     fn write_all(
         &mut self,
-        writer: &mut PartWriter<'_>,
+        writer: &mut dyn CaseSink,
         rx: &mpsc::Receiver<Outcome>,
     ) -> Result<usize> {
-        let total = self.session.todo.len();
+        let total = self.todo.ids.len();
         loop {
             if !self.told && self.stop.load(Ordering::Relaxed) {
                 self.tell_stop();
@@ -442,8 +488,8 @@ impl InOrder<'_> {
 
     /// One finished case: told, buffered, and written with every case
     /// it unblocks.
-    fn received(&mut self, writer: &mut PartWriter<'_>, outcome: Outcome) -> Result<()> {
-        let todo = &self.session.todo;
+    fn received(&mut self, writer: &mut dyn CaseSink, outcome: Outcome) -> Result<()> {
+        let todo = self.todo.ids;
         self.done += 1;
         if outcome.result.is_err() {
             self.failed += 1;
@@ -477,15 +523,15 @@ impl InOrder<'_> {
 
     /// [`Event::PartCommitted`] for each part the writer committed since
     /// the last look.
-    fn parts_committed(&mut self, writer: &PartWriter<'_>) {
-        for (i, part) in writer.committed.iter().enumerate().skip(self.parts_told) {
+    fn parts_committed(&mut self, writer: &dyn CaseSink) {
+        for (i, part) in writer.committed().iter().enumerate().skip(self.parts_told) {
             self.events.event(&Event::PartCommitted {
                 part: i + 1,
                 path: &part.cases,
                 cases: part.ids.len(),
             });
         }
-        self.parts_told = writer.committed.len();
+        self.parts_told = writer.committed().len();
     }
 
     /// Answered at once: what stops, what is kept. Workers waiting for the
@@ -497,12 +543,12 @@ impl InOrder<'_> {
             .schedule
             .in_flight()
             .into_iter()
-            .map(|at| self.session.todo[at] as i64)
+            .map(|at| self.todo.ids[at] as i64)
             .collect();
         self.events.event(&Event::Stopping {
             in_flight: &in_flight,
-            kept: self.session.committed + self.done,
-            total: self.session.all.len(),
+            kept: self.todo.committed_before + self.done,
+            total: self.todo.total,
         });
     }
 }

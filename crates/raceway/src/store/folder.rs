@@ -320,6 +320,31 @@ pub struct CaseSpectrum {
 fn read_long(dir: &Path, table: LongTable, cols: &[&str]) -> Result<HashMap<usize, Vec<Vec<f64>>>> {
     integrity::check_folder(dir)?;
     let path = &dir.join(table.file());
+    let batch = read_long_of_folder(dir, table)?;
+    let ids = num_column(&batch, "case_id").context("no case_id column")?;
+    let data: Vec<Vec<Option<f64>>> = cols
+        .iter()
+        .map(|c| {
+            num_column(&batch, c).with_context(|| format!("{}: no column {c}", path.display()))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let mut out: HashMap<usize, Vec<Vec<f64>>> = HashMap::new();
+    for (r, id) in ids.iter().enumerate() {
+        let entry = out
+            .entry(id.unwrap_or(0.0) as usize)
+            .or_insert_with(|| vec![Vec::new(); cols.len()]);
+        for (j, col) in data.iter().enumerate() {
+            entry[j].push(col[r].unwrap_or(f64::NAN));
+        }
+    }
+    Ok(out)
+}
+
+/// `dir`'s long table `table`, read whole and [`results::conform`]ed; a
+/// row of a case the folder's `cases.parquet` does not hold is refused.
+/// (The caller has checked the folder.)
+fn read_long_of_folder(dir: &Path, table: LongTable) -> Result<RecordBatch> {
+    let path = &dir.join(table.file());
     let batch = results::read_long_table(path, table)?;
     let ids = num_column(&batch, "case_id").context("no case_id column")?;
     let cases_path = dir.join("cases.parquet");
@@ -344,22 +369,7 @@ fn read_long(dir: &Path, table: LongTable, cols: &[&str]) -> Result<HashMap<usiz
             ),
         ));
     }
-    let data: Vec<Vec<Option<f64>>> = cols
-        .iter()
-        .map(|c| {
-            num_column(&batch, c).with_context(|| format!("{}: no column {c}", path.display()))
-        })
-        .collect::<anyhow::Result<_>>()?;
-    let mut out: HashMap<usize, Vec<Vec<f64>>> = HashMap::new();
-    for (r, id) in ids.iter().enumerate() {
-        let entry = out
-            .entry(id.unwrap_or(0.0) as usize)
-            .or_insert_with(|| vec![Vec::new(); cols.len()]);
-        for (j, col) in data.iter().enumerate() {
-            entry[j].push(col[r].unwrap_or(f64::NAN));
-        }
-    }
-    Ok(out)
+    Ok(batch)
 }
 
 /// `spectra.parquet` by case, or None when the run did not write it.
@@ -425,4 +435,70 @@ pub fn read_sections(dir: &Path) -> Result<Option<HashMap<usize, Vec<f64>>>> {
             .map(|(id, mut v)| (id, v.pop().unwrap_or_default()))
             .collect(),
     ))
+}
+
+/// The tables of a results folder as Arrow batches, or of an in-memory run
+/// ([`crate::run::simulate`]): the columns, types and units (each field's
+/// "unit" metadata) of `cases.parquet` and of the long tables.
+#[derive(Clone, Debug)]
+pub struct Tables {
+    /// The rows of `cases.parquet`, in `case_id` order.
+    pub cases: RecordBatch,
+    /// The rows of `spectra.parquet`, when the sweep writes it.
+    pub spectra: Option<RecordBatch>,
+    /// The rows of `waveforms.parquet`, when the sweep writes it.
+    pub waveforms: Option<RecordBatch>,
+    /// The rows of `poincare.parquet`, when the sweep writes it.
+    pub poincare: Option<RecordBatch>,
+    /// Cases that failed (rows whose `status` is "failed").
+    pub failed: usize,
+    /// An in-memory run stopped by its stop flag before every case ran: the
+    /// tables hold the cases that finished. Always false for a folder.
+    pub interrupted: bool,
+}
+
+impl Tables {
+    /// Reads every table of the finished results folder `dir`, once it is
+    /// found whole ([`integrity::check_folder`]), each [`results::conform`]ed
+    /// to raceway's schema (a file another writer rewrote reads as raceway's).
+    pub fn read(dir: &Path) -> Result<Tables> {
+        integrity::check_folder(dir)?;
+        let cases_path = dir.join("cases.parquet");
+        if !cases_path.exists() {
+            return Err(Error::damaged(
+                &cases_path,
+                format!(
+                    "{}: not found: {} is not a finished results folder; run the sweep into it \
+                     (raceway run SWEEP.toml --out {})",
+                    cases_path.display(),
+                    dir.display(),
+                    dir.display()
+                ),
+            ));
+        }
+        let cases = results::read_cases(&cases_path)?.file.batch;
+        let failed = match cases.column_by_name("status") {
+            Some(status) => status
+                .as_string::<i32>()
+                .iter()
+                .filter(|s| *s == Some("failed"))
+                .count(),
+            None => 0,
+        };
+        let long = |table: LongTable| -> Result<Option<RecordBatch>> {
+            if dir.join(table.file()).exists() {
+                Ok(Some(read_long_of_folder(dir, table)?))
+            } else {
+                Ok(None)
+            }
+        };
+        Ok(Tables {
+            cases,
+            spectra: long(LongTable::Spectra)?,
+            waveforms: long(LongTable::Waveforms)?,
+            poincare: long(LongTable::Poincare)?,
+            failed,
+            interrupted: false,
+        })
+    }
 }

@@ -45,3 +45,11 @@ pub mod summary;
 pub fn read(dir: &Path) -> crate::error::Result<folder::Results> {
     folder::Results::read(dir)
 }
+
+pub use folder::Tables;
+
+/// Reads every table of the results folder `dir` as Arrow batches, as
+/// written ([`Tables::read`]).
+pub fn read_tables(dir: &Path) -> crate::error::Result<Tables> {
+    Tables::read(dir)
+}

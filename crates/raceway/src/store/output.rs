@@ -389,14 +389,25 @@ pub fn poincare_schema() -> SchemaRef {
     ]))
 }
 
-/// A streaming Parquet table.
+/// A streaming table: its rows go to a Parquet file in batches, or are
+/// kept in memory ([`ResultsWriter::in_memory`]).
 struct Table {
     schema: SchemaRef,
     columns: Vec<Column>,
     rows: usize,
     batch_rows: usize,
-    writer: ArrowWriter<File>,
-    file: PendingFile,
+    sink: TableSink,
+}
+
+/// Where a [`Table`]'s batches go.
+enum TableSink {
+    /// A Parquet file under its temporary name.
+    File {
+        writer: Box<ArrowWriter<File>>,
+        file: PendingFile,
+    },
+    /// Kept, to be concatenated into one batch at the end.
+    Memory(Vec<RecordBatch>),
 }
 
 impl Table {
@@ -410,19 +421,33 @@ impl Table {
         let (pending, file) = PendingFile::create(dir, name)?;
         let writer = ArrowWriter::try_new(file, schema.clone(), Some(props))
             .with_context(|| format!("starting {name}"))?;
+        Ok(Table::with_sink(
+            schema,
+            batch_rows,
+            TableSink::File {
+                writer: Box::new(writer),
+                file: pending,
+            },
+        ))
+    }
+
+    fn in_memory(schema: SchemaRef) -> Table {
+        Table::with_sink(schema, LONG_BATCH_ROWS, TableSink::Memory(Vec::new()))
+    }
+
+    fn with_sink(schema: SchemaRef, batch_rows: usize, sink: TableSink) -> Table {
         let columns = schema
             .fields()
             .iter()
             .map(|f| builder(f.data_type()))
             .collect();
-        Ok(Table {
+        Table {
             schema,
             columns,
             rows: 0,
             batch_rows,
-            writer,
-            file: pending,
-        })
+            sink,
+        }
     }
 
     fn end_row(&mut self) -> Result<()> {
@@ -439,16 +464,40 @@ impl Table {
         }
         let arrays: Vec<ArrayRef> = self.columns.iter_mut().map(Column::finish).collect();
         let batch = RecordBatch::try_new(self.schema.clone(), arrays)?;
-        self.writer.write(&batch)?;
+        match &mut self.sink {
+            TableSink::File { writer, .. } => writer.write(&batch)?,
+            TableSink::Memory(batches) => batches.push(batch),
+        }
         self.rows = 0;
         Ok(())
     }
 
+    /// The file, complete under its temporary name (a table kept in memory
+    /// is an internal error here).
     fn finish(mut self) -> Result<PendingFile> {
         self.flush()?;
-        let file = self.writer.into_inner()?;
-        file.sync_all()?;
-        Ok(self.file)
+        match self.sink {
+            TableSink::File { writer, file } => {
+                writer.into_inner()?.sync_all()?;
+                Ok(file)
+            }
+            TableSink::Memory(_) => {
+                anyhow::bail!("internal error: an in-memory table finished as a file")
+            }
+        }
+    }
+
+    /// The rows kept in memory, as one batch.
+    fn finish_in_memory(mut self) -> Result<RecordBatch> {
+        self.flush()?;
+        match self.sink {
+            TableSink::Memory(batches) => {
+                Ok(arrow::compute::concat_batches(&self.schema, &batches)?)
+            }
+            TableSink::File { .. } => {
+                anyhow::bail!("internal error: a file table finished in memory")
+            }
+        }
     }
 }
 
@@ -628,6 +677,29 @@ impl<'a> ResultsWriter<'a> {
         })
     }
 
+    /// A writer that keeps every table in memory instead of writing files
+    /// ([`crate::run::simulate`]): the same rows, columns and units as the
+    /// files would hold, returned by [`ResultsWriter::finish_in_memory`].
+    pub fn in_memory(sweep: &'a Sweep) -> ResultsWriter<'a> {
+        let long = |table: LongTable| {
+            table
+                .enabled(sweep)
+                .then(|| Table::in_memory(table.schema()))
+        };
+        ResultsWriter {
+            sweep,
+            cases: Table::in_memory(cases_schema()),
+            spectra: long(LongTable::Spectra),
+            waveforms: long(LongTable::Waveforms),
+            poincare: long(LongTable::Poincare),
+            written: 0,
+            failed: 0,
+            failures: Vec::new(),
+            ranges: vec![None; FEATURE_COLUMNS.len()],
+            ids: Vec::new(),
+        }
+    }
+
     /// Appends one case (callers keep `case_id` order).
     pub fn push(&mut self, outcome: &Outcome) -> Result<()> {
         self.ids.push(outcome.id);
@@ -734,6 +806,21 @@ impl<'a> ResultsWriter<'a> {
             failures: self.failures,
             ranges: self.ranges,
             ids: self.ids,
+        })
+    }
+}
+
+impl ResultsWriter<'_> {
+    /// The tables of a writer made by [`ResultsWriter::in_memory`].
+    pub fn finish_in_memory(self) -> Result<crate::store::Tables> {
+        let batch = |t: Option<Table>| t.map(Table::finish_in_memory).transpose();
+        Ok(crate::store::Tables {
+            cases: self.cases.finish_in_memory()?,
+            spectra: batch(self.spectra)?,
+            waveforms: batch(self.waveforms)?,
+            poincare: batch(self.poincare)?,
+            failed: self.failed,
+            interrupted: false,
         })
     }
 }

@@ -116,3 +116,114 @@ fn the_entry_points_fail_with_typed_errors() {
         Err(Error::Damaged { .. })
     ));
 }
+
+/// `batch` without `wall_s` (the one column allowed to differ) and without
+/// schema metadata.
+fn values(batch: &arrow::array::RecordBatch) -> arrow::array::RecordBatch {
+    let keep: Vec<usize> = (0..batch.num_columns())
+        .filter(|&i| batch.schema().field(i).name() != "wall_s")
+        .collect();
+    crate::common::without_file_metadata(batch.project(&keep).unwrap())
+}
+
+#[test]
+fn simulate_gives_the_rows_a_run_writes_bit_for_bit_on_any_thread_count() {
+    // Half the cases fail (RK4 far above its stability limit): their rows
+    // carry status and error, as in a run.
+    let text = format!("{SWEEP}waveforms = true\n")
+        .replace("step_s = 5e-6\n", "")
+        .replace("[grid]\n", "[grid]\nstep_s = [5e-6, 5e-5]\n")
+        .replace(
+            "defect_amplitude_um = [0, 10]",
+            "defect_amplitude_um = [10]",
+        );
+    let sweep = sweep::Sweep::parse("lib.toml", &text).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    run::run(&sweep, &RunOptions::new(&out, text.clone()).threads(2)).unwrap();
+    let written = store::read_tables(&out).unwrap();
+    assert_eq!(written.cases.num_rows(), 4);
+    assert_eq!(written.failed, 2);
+    let unit = |t: &arrow::array::RecordBatch, col: &str| {
+        t.schema()
+            .field_with_name(col)
+            .unwrap()
+            .metadata()
+            .get("unit")
+            .cloned()
+    };
+    assert_eq!(unit(&written.cases, "load_n").as_deref(), Some("N"));
+    assert_eq!(
+        unit(&written.spectra.clone().unwrap(), "freq_hz").as_deref(),
+        Some("Hz")
+    );
+    assert!(written.poincare.is_none());
+
+    for threads in [1, 2, 3] {
+        let sim = run::simulate(&sweep, &run::SimulateOptions::new().threads(threads)).unwrap();
+        assert!(!sim.interrupted);
+        assert_eq!(sim.failed, written.failed);
+        assert_eq!(
+            values(&sim.cases),
+            values(&written.cases),
+            "{threads} threads"
+        );
+        for (a, b) in [
+            (&sim.spectra, &written.spectra),
+            (&sim.waveforms, &written.waveforms),
+        ] {
+            let (a, b) = (a.as_ref().unwrap(), b.as_ref().unwrap());
+            assert!(a.num_rows() > 0);
+            assert_eq!(values(a), values(b), "{threads} threads");
+        }
+        assert_eq!(unit(&sim.cases, "speed_rpm").as_deref(), Some("rpm"));
+    }
+    // Nothing on disk: the folder holds what the run wrote, and only that.
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(left.len(), 1);
+}
+
+#[test]
+fn simulate_tells_its_sink_and_stops_on_its_flag() {
+    use raceway::events::{Event, Events};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::{Arc, Mutex};
+
+    #[derive(Default)]
+    struct Record {
+        seen: Mutex<Vec<String>>,
+        stop: Arc<AtomicBool>,
+    }
+    impl Events for Record {
+        fn event(&self, e: &Event<'_>) {
+            let name = match e {
+                Event::SimulationStarted { cases, .. } => format!("started {cases}"),
+                Event::CaseDone { .. } => {
+                    self.stop.store(true, Ordering::Relaxed);
+                    "done".into()
+                }
+                Event::CasesEnded { .. } => "ended".into(),
+                _ => return,
+            };
+            self.seen.lock().unwrap().push(name);
+        }
+    }
+    let text = SWEEP.replace(
+        "speed_rpm = [600, 1200]",
+        "speed_rpm = [600, 700, 800, 900, 1000, 1100, 1200, 1300]",
+    );
+    let sweep = sweep::Sweep::parse("lib.toml", &text).unwrap();
+    let sink = Arc::new(Record::default());
+    let opts = run::SimulateOptions::new()
+        .threads(1)
+        .stop(Arc::clone(&sink.stop))
+        .events(sink.clone());
+    let sim = run::simulate(&sweep, &opts).unwrap();
+    assert!(sim.interrupted);
+    let n = sim.cases.num_rows();
+    assert!((1..16).contains(&n), "{n} of 16 cases ran before the stop");
+    let seen = sink.seen.lock().unwrap().clone();
+    assert_eq!(seen.first().map(String::as_str), Some("started 16"));
+    assert_eq!(seen.last().map(String::as_str), Some("ended"));
+    assert_eq!(seen.iter().filter(|s| *s == "done").count(), n);
+}
