@@ -20,6 +20,7 @@ mod progress;
 mod signals;
 
 use raceway::analysis::{diff, plot, render, report};
+use raceway::error::chain as error_chain;
 use raceway::run::{self, shard};
 use raceway::store::merge;
 use raceway::store::parts::Mode;
@@ -909,26 +910,6 @@ pub(crate) fn main() -> ExitCode {
             ExitCode::from(exit_code(&e))
         }
     }
-}
-
-/// The error and its causes joined by ": ", as `{:#}` does, but a cause
-/// that only repeats the end of the message before it is left out (the
-/// parquet crate wraps an I/O error as "External: No space left on device
-/// (os error 28)" and keeps it as its source, which `{:#}` prints twice).
-fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut out = String::new();
-    let mut next = Some(e);
-    while let Some(cause) = next {
-        next = cause.source();
-        let text = cause.to_string();
-        if out.is_empty() {
-            out = text;
-        } else if !out.ends_with(&text) {
-            out.push_str(": ");
-            out.push_str(&text);
-        }
-    }
-    out
 }
 
 #[cfg(test)]

@@ -384,6 +384,28 @@ impl fmt::Display for FileError {
 
 impl std::error::Error for FileError {}
 
+/// The error and its causes joined by ": ", as `{:#}` does: the text the
+/// command line prints after `error: ` (and the Python package's exception
+/// message). A cause
+/// that only repeats the end of the message before it is left out (the
+/// parquet crate wraps an I/O error as "External: No space left on device
+/// (os error 28)" and keeps it as its source, which `{:#}` prints twice).
+pub fn chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = String::new();
+    let mut next = Some(e);
+    while let Some(cause) = next {
+        next = cause.source();
+        let text = cause.to_string();
+        if out.is_empty() {
+            out = text;
+        } else if !out.ends_with(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
