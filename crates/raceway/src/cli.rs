@@ -19,7 +19,7 @@ use clap::{Parser, Subcommand};
 mod progress;
 mod signals;
 
-use raceway::analysis::{diff, plot, render, report};
+use raceway::analysis::{ci, diff, plot, render, report};
 use raceway::error::chain as error_chain;
 use raceway::run::{self, shard};
 use raceway::store::merge;
@@ -235,6 +235,21 @@ enum SchemaFormat {
     Manifest,
 }
 
+/// `raceway diff`'s report formats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum DiffFormat {
+    /// A readable table.
+    Text,
+    /// JSON (the same facts as the table).
+    Json,
+    /// JUnit XML: one test case per compared column and per case that
+    /// appeared or vanished (GitLab, Jenkins, Azure test reports).
+    Junit,
+    /// Markdown: a summary line and a table of the moved columns (a
+    /// GitHub job summary, a merge-request comment).
+    Markdown,
+}
+
 /// `raceway diff` arguments.
 #[derive(Debug, clap::Args)]
 #[command(
@@ -243,7 +258,9 @@ rejected_steps, rhs_evals within |a-b| <= atol + rtol*max(|a|,|b|) (NaN equals N
 missing value). Not compared: case_id, wall_s. Cases are matched on every parameter but the \
 --ignore keys, e.g. `raceway diff A B --ignore step_s --rtol 1e-4`: did halving the step move \
 anything beyond 1e-4?\nExit status: 0 same within tolerance; 1 values moved or cases \
-appeared/vanished; 2 the inputs cannot be read or compared."
+appeared/vanished; 2 the inputs cannot be read or compared.\nIn GitHub Actions \
+(GITHUB_ACTIONS=true) and without --format, the text report also goes to the job summary \
+($GITHUB_STEP_SUMMARY, as Markdown) and each moved column becomes an ::error annotation."
 )]
 struct DiffArgs {
     /// Baseline results folder (or its cases.parquet).
@@ -264,7 +281,10 @@ struct DiffArgs {
     /// --ignore step_s,record_s); their values are shown side by side.
     #[arg(long, value_name = "KEY", value_delimiter = ',')]
     ignore: Vec<String>,
-    /// Print JSON instead of a table.
+    /// The report's format [default: text].
+    #[arg(long, value_enum, conflicts_with = "json")]
+    format: Option<DiffFormat>,
+    /// Print JSON instead of a table (the same as --format json).
     #[arg(long)]
     json: bool,
 }
@@ -439,20 +459,52 @@ fn diff_command(args: &DiffArgs) -> Result<ExitCode> {
     let tol = diff::Tolerances::new(args.rtol, args.atol, &args.columns)?;
     let ignore = diff::ignored_keys(&args.ignore)?;
     let report = diff::diff(&args.baseline, &args.new, tol, &ignore)?;
-    let out = if args.json {
-        format!(
+    let format = match (args.format, args.json) {
+        (Some(f), _) => f,
+        (None, true) => DiffFormat::Json,
+        (None, false) => DiffFormat::Text,
+    };
+    let out = match format {
+        DiffFormat::Text => diff::text(&report),
+        DiffFormat::Json => format!(
             "{}\n",
             serde_json::to_string_pretty(&diff::json(&report)).map_err(anyhow::Error::from)?
-        )
-    } else {
-        diff::text(&report)
+        ),
+        DiffFormat::Junit => ci::junit(&report),
+        DiffFormat::Markdown => ci::markdown(&report),
     };
     emit(&out)?;
+    if args.format.is_none() && !args.json && github_actions() {
+        github_summary(&report)?;
+    }
     Ok(if report.same() {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
     })
+}
+
+/// Whether this runs as a GitHub Actions step (`GITHUB_ACTIONS=true`).
+fn github_actions() -> bool {
+    std::env::var_os("GITHUB_ACTIONS").is_some_and(|v| v == "true")
+}
+
+/// In GitHub Actions: the Markdown report appended to the job summary
+/// (`$GITHUB_STEP_SUMMARY`, the file the runner gives every step for this;
+/// skipped when unset) and the `::error` annotations printed (the runner
+/// reads workflow commands from stdout).
+fn github_summary(report: &diff::DiffReport) -> Result<()> {
+    if let Some(path) = std::env::var_os("GITHUB_STEP_SUMMARY").filter(|p| !p.is_empty()) {
+        use std::io::Write;
+        let path = PathBuf::from(path);
+        std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(&path)
+            .and_then(|mut f| writeln!(f, "{}", ci::markdown(report)))
+            .map_err(|e| Error::io("appending the job summary to", &path, e))?;
+    }
+    emit(&ci::github_annotations(report))
 }
 
 /// Runs `raceway merge`: 0 all cases ok, 1 some failed.

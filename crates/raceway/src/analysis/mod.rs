@@ -1,5 +1,5 @@
 //! What is made of a finished results folder: comparison with another one
-//! ([`diff`]), figures ([`figures`] as data, [`render`] to PNG/SVG, [`plot`]
+//! ([`diff`]; its report for CI pages: [`ci`]), figures ([`figures`] as data, [`render`] to PNG/SVG, [`plot`]
 //! to files) and the self-contained HTML [`report`]; and the report of a
 //! calibration folder ([`calibration_report`], from its JSON and figure);
 //! global sensitivity indices of a Saltelli or Morris design
@@ -10,6 +10,7 @@
 //! never [`crate::run`] (nor the command line).
 
 pub mod calibration_report;
+pub mod ci;
 pub mod diff;
 pub mod figures;
 pub mod plot;

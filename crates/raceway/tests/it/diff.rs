@@ -298,3 +298,189 @@ fn diff_ignore_works_in_every_argument_order() {
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     assert!(text(&o).contains("step_s"), "{}", text(&o));
 }
+
+/// `raceway diff` in `dir` with GITHUB_ACTIONS and GITHUB_STEP_SUMMARY
+/// set as given (and removed otherwise, whatever the test's environment).
+fn diff_in_ci(dir: &Path, args: &[&str], github: Option<&Path>) -> Output {
+    let mut c = std::process::Command::new(crate::common::bin());
+    c.arg("diff").args(args).current_dir(dir);
+    c.env_remove("GITHUB_ACTIONS")
+        .env_remove("GITHUB_STEP_SUMMARY");
+    if let Some(summary) = github {
+        c.env("GITHUB_ACTIONS", "true")
+            .env("GITHUB_STEP_SUMMARY", summary);
+    }
+    c.output().unwrap()
+}
+
+/// The test cases of a JUnit report: (classname, name, failure message).
+fn junit_cases(
+    xml: &str,
+) -> (
+    roxmltree::Document<'_>,
+    Vec<(String, String, Option<String>)>,
+) {
+    let doc = roxmltree::Document::parse(xml).unwrap();
+    let cases = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("testcase"))
+        .map(|n| {
+            let failure = n
+                .children()
+                .find(|c| c.has_tag_name("failure"))
+                .map(|f| f.attribute("message").unwrap().to_string());
+            (
+                n.attribute("classname").unwrap().to_string(),
+                n.attribute("name").unwrap().to_string(),
+                failure,
+            )
+        })
+        .collect();
+    (doc, cases)
+}
+
+/// The rows of every table in a Markdown text (cells as plain text), the
+/// header row first, as pulldown-cmark parses them with tables on.
+fn markdown_tables(md: &str) -> Vec<Vec<Vec<String>>> {
+    use pulldown_cmark::{Event, Options, Parser, Tag, TagEnd};
+    let mut tables = Vec::new();
+    let mut row: Vec<String> = Vec::new();
+    for event in Parser::new_ext(md, Options::ENABLE_TABLES) {
+        match event {
+            Event::Start(Tag::Table(_)) => tables.push(Vec::new()),
+            Event::Start(Tag::TableCell) => row.push(String::new()),
+            Event::Text(t) | Event::Code(t) => {
+                if let Some(cell) = row.last_mut() {
+                    cell.push_str(&t);
+                }
+            }
+            Event::End(TagEnd::TableHead | TagEnd::TableRow) => {
+                let t: &mut Vec<Vec<String>> = tables.last_mut().unwrap();
+                t.push(std::mem::take(&mut row));
+            }
+            _ => {}
+        }
+    }
+    tables
+}
+
+#[test]
+fn diff_speaks_junit_markdown_and_github_for_ci_pages() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    run_sweep(dir, SWEEP, "a");
+    let b = run_sweep(dir, SWEEP, "b");
+    let compared = 2 + raceway::analysis::diff::compared_columns().len();
+    assert_eq!(compared, 36);
+
+    // The same pair: every compared column a passing test case.
+    let o = diff_in_ci(dir, &["a", "b", "--format", "junit"], None);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let xml = String::from_utf8(o.stdout).unwrap();
+    let (doc, cases) = junit_cases(&xml);
+    assert_eq!(doc.root_element().tag_name().name(), "testsuites");
+    assert_eq!(doc.root_element().attribute("failures"), Some("0"));
+    assert_eq!(cases.len(), compared);
+    assert!(cases.iter().all(|c| c.2.is_none()));
+    assert!(cases.iter().any(|c| c.1 == "bpfo_peak_amp_ms2"));
+
+    // Two columns moved in one case, and one case appeared, one vanished.
+    let batch = read(&b.join("cases.parquet"));
+    let moved = scaled(
+        &scaled(&batch, "kurtosis", 3, 1.0 + 1e-6),
+        "rms_ms2",
+        3,
+        1.5,
+    );
+    write(&b.join("cases.parquet"), &moved);
+    let o = diff_in_ci(dir, &["a", "b", "--format", "junit"], None);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let xml = String::from_utf8(o.stdout).unwrap();
+    let (doc, cases) = junit_cases(&xml);
+    assert_eq!(doc.root_element().attribute("failures"), Some("2"), "{xml}");
+    let mut failed: Vec<&str> = cases
+        .iter()
+        .filter(|c| c.2.is_some())
+        .map(|c| c.1.as_str())
+        .collect();
+    failed.sort_unstable();
+    assert_eq!(failed, ["kurtosis", "rms_ms2"]);
+    let rms = cases.iter().find(|c| c.1 == "rms_ms2").unwrap();
+    let message = rms.2.as_deref().unwrap();
+    for needle in [
+        "worst: speed_rpm=1200 defect_amplitude_um=10",
+        "baseline ",
+        "new ",
+        "rtol 1e-9",
+    ] {
+        assert!(message.contains(needle), "{needle:?} in {message}");
+    }
+    let c = run_sweep(dir, &SWEEP.replace("[600, 1200]", "[1200, 1800]"), "c");
+    let o = diff_in_ci(dir, &["a", "c", "--format", "junit"], None);
+    let (_, cases) = junit_cases(std::str::from_utf8(&o.stdout).unwrap());
+    let count = |class: &str| {
+        cases
+            .iter()
+            .filter(|c| c.0 == class && c.2.is_some())
+            .count()
+    };
+    assert_eq!(
+        (
+            count("raceway.diff.appeared"),
+            count("raceway.diff.vanished")
+        ),
+        (2, 2)
+    );
+    assert_eq!(cases.len(), compared + 4);
+    drop(c);
+
+    // Markdown: a summary line and a table of the moved columns, worst first.
+    let o = diff_in_ci(dir, &["a", "b", "--format", "markdown"], None);
+    assert_eq!(o.status.code(), Some(1));
+    let md = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        md.contains("2 of 36 columns moved beyond tolerance (in 1 of 4 matched cases)"),
+        "{md}"
+    );
+    let tables = markdown_tables(&md);
+    assert_eq!(tables.len(), 1, "{md}");
+    assert_eq!(tables[0][0][0], "column");
+    let columns: Vec<&str> = tables[0][1..].iter().map(|r| r[0].as_str()).collect();
+    assert_eq!(columns, ["rms_ms2", "kurtosis"], "{md}");
+    assert_eq!(tables[0][1][1], "1");
+
+    // --json and --format json are one; they cannot be given together.
+    let j1 = diff_in_ci(dir, &["a", "b", "--json"], None).stdout;
+    assert_eq!(
+        j1,
+        diff_in_ci(dir, &["a", "b", "--format", "json"], None).stdout
+    );
+    let o = diff_in_ci(dir, &["a", "b", "--json", "--format", "junit"], None);
+    assert_eq!(o.status.code(), Some(2));
+
+    // GitHub Actions: the text report, the job summary appended, ::error lines.
+    let summary = dir.join("step-summary.md");
+    std::fs::write(&summary, "earlier step\n").unwrap();
+    let o = diff_in_ci(dir, &["a", "b"], Some(&summary));
+    assert_eq!(o.status.code(), Some(1));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.contains("result: DIFFERENT"), "{out}");
+    let errors: Vec<&str> = out.lines().filter(|l| l.starts_with("::error")).collect();
+    assert_eq!(errors.len(), 2, "{out}");
+    assert!(errors[0].starts_with("::error title=raceway diff::rms_ms2 moved in 1 case"));
+    let written = std::fs::read_to_string(&summary).unwrap();
+    assert!(
+        written.starts_with("earlier step\n### raceway diff: DIFFERENT"),
+        "{written}"
+    );
+    assert_eq!(markdown_tables(&written).len(), 1);
+    // An explicit format is what it says: no summary, no annotations.
+    std::fs::remove_file(&summary).unwrap();
+    let o = diff_in_ci(dir, &["a", "b", "--format", "junit"], Some(&summary));
+    assert!(!String::from_utf8(o.stdout).unwrap().contains("::error"));
+    assert!(!summary.exists());
+    // Outside GitHub Actions: nothing but the report.
+    let o = diff_in_ci(dir, &["a", "b"], None);
+    assert!(!String::from_utf8(o.stdout).unwrap().contains("::error"));
+    assert!(!summary.exists());
+}
