@@ -100,7 +100,9 @@ pub struct Manifest {
 }
 
 impl Manifest {
-    /// The manifest of a run of `sweep` now.
+    /// The manifest of a run of `sweep` now; `text` is the sweep file's
+    /// (recorded as [`Sweep::text_to_record`] gives it: with a `[cases]`
+    /// file's rows written in).
     pub fn new(sweep: &Sweep, text: &str, shard: Option<Shard>, cases: usize) -> Manifest {
         Manifest {
             format: 1,
@@ -109,7 +111,7 @@ impl Manifest {
             sweep_file: sweep.file().to_string(),
             sweep_sha256: sweep.sha256().to_string(),
             sweep_cases_sha256: Some(sweep.cases_sha256()),
-            sweep_text: text.to_string(),
+            sweep_text: sweep.text_to_record(text).to_string(),
             raceway_version: output::VERSION.into(),
             git_commit: output::GIT_COMMIT.into(),
             shard,

@@ -4,8 +4,9 @@
 //! same: comments, layout, key order, the description, `600` for `600.0`
 //! change the file's bytes, not the cases. [`Sweep::cases_sha256`] hashes
 //! the validated sweep (name, every key's value and origin, the axes, the
-//! sample's points, the output settings); [`changes`] says, key by key,
-//! what differs when it does.
+//! sample's points, the `[cases]` table's columns and rows, not where they
+//! were read from, the output settings); [`changes`] says, key by key (and
+//! row by row), what differs when it does.
 
 use std::fmt::Write;
 
@@ -58,6 +59,9 @@ impl Sweep {
                 writeln!(t)?;
             }
         }
+        if let Some(table) = &self.table {
+            table.write_canonical(t)?;
+        }
         writeln!(t, "output {:?}", self.output)
     }
 
@@ -106,6 +110,9 @@ pub fn changes_in(
             .and_then(|x| x.params.iter().find(|p| p.key == i))
         {
             return format!("sampled in {}..{} ({:?})", p.min, p.max, p.scale).to_lowercase();
+        }
+        if s.table.as_ref().is_some_and(|t| t.column_of(i).is_some()) {
+            return "a column of [cases]".to_string();
         }
         s.base[i].to_string()
     };
@@ -165,8 +172,50 @@ pub fn changes_in(
         oa.poincare.to_string(),
         ob.poincare.to_string(),
     );
+    out.extend(table_changes(old, new, say));
     if out.is_empty() && old.cases_sha256() != new.cases_sha256() {
         out.push("the sampled points".into());
+    }
+    out
+}
+
+/// What differs between the `[cases]` tables of `old` and `new` (same
+/// columns): the number of rows, else the first rows that differ (at most
+/// three), column by column.
+fn table_changes(
+    old: &Sweep,
+    new: &Sweep,
+    say: &dyn Fn(&str, &str, &str) -> String,
+) -> Vec<String> {
+    let (Some(a), Some(b)) = (old.cases(), new.cases()) else {
+        return Vec::new();
+    };
+    if a.columns() != b.columns() {
+        return Vec::new();
+    }
+    if a.rows() != b.rows() {
+        return vec![say(
+            "the [cases] table's rows",
+            &a.rows().to_string(),
+            &b.rows().to_string(),
+        )];
+    }
+    let mut out = Vec::new();
+    for r in 0..a.rows() {
+        for (c, &k) in a.columns().iter().enumerate() {
+            let (x, y) = (a.value(r, c), b.value(r, c));
+            if x != y {
+                out.push(say(
+                    &format!("[cases] row {}, `{}`", r + 1, KEYS[k].name),
+                    &x.to_string(),
+                    &y.to_string(),
+                ));
+            }
+        }
+        if out.len() >= 3 {
+            out.push("(and maybe more rows)".to_string());
+            break;
+        }
     }
     out
 }

@@ -18,6 +18,7 @@
 //! Entry points: [`load`] (a file) and [`Sweep::parse`] (a string).
 //! Imports: only [`crate::text`] and raceway-core; nothing else of the crate.
 
+pub mod cases;
 pub mod compare;
 pub mod init;
 pub mod keys;
@@ -41,6 +42,7 @@ use crate::sweep::keys::{KEYS, Value};
 use crate::sweep::sample::Sample;
 use crate::sweep::wire::LineIndex;
 
+pub use crate::sweep::cases::CaseTable;
 pub use crate::sweep::wire::MAX_AXIS_LEN;
 
 /// Most cases one sweep may have.
@@ -58,6 +60,8 @@ pub enum Origin {
     Axis,
     /// Sampled in `[sample]`.
     Sampled,
+    /// A column of the `[cases]` table.
+    Cases,
 }
 
 /// One grid axis.
@@ -92,7 +96,9 @@ pub struct Sweep {
     description: String,
     /// The file as named to the user.
     file: String,
-    /// sha256 of the file's bytes, lower-case hex.
+    /// sha256 of the text a run records (the file's bytes, unless its
+    /// `[cases]` table is read from a file or given in memory), lower-case
+    /// hex.
     sha256: String,
     /// Every key's value before the axes are applied.
     base: Vec<Value>,
@@ -102,6 +108,11 @@ pub struct Sweep {
     axes: Vec<Axis>,
     /// `[sample]`, when given (its points vary fastest).
     sample: Option<Sample>,
+    /// `[cases]`, when given (its rows vary fastest).
+    table: Option<std::sync::Arc<CaseTable>>,
+    /// The text a run records when it is not the file's: the file's with
+    /// its `[cases]` rows written in.
+    recorded_text: Option<String>,
     /// `[output]`.
     output: OutputSettings,
     /// Number of cases (product of the axis lengths, times the sample's n).
@@ -220,7 +231,10 @@ impl Sweep {
         &self.file
     }
 
-    /// sha256 of the file's bytes, lower-case hex.
+    /// sha256 of the file's bytes, lower-case hex; for a sweep whose
+    /// `[cases]` table is read from a file or given in memory, of the text
+    /// a run records ([`Sweep::text_to_record`]), so the table's content is
+    /// part of it.
     pub fn sha256(&self) -> &str {
         &self.sha256
     }
@@ -246,12 +260,27 @@ impl Sweep {
         self.sample.as_ref()
     }
 
+    /// `[cases]`, when given (its rows vary fastest).
+    pub fn cases(&self) -> Option<&CaseTable> {
+        self.table.as_deref()
+    }
+
+    /// The text of the sweep a run records (in its manifest), given the
+    /// sweep file's `text`: `text` itself, unless the sweep's `[cases]`
+    /// table was read from a file or given in memory; then the text with
+    /// the table's rows written in (`row = [ … ]`), which reads back to the
+    /// same cases (and the same [`Sweep::sha256`]) with no file.
+    pub fn text_to_record<'a>(&'a self, text: &'a str) -> &'a str {
+        self.recorded_text.as_deref().unwrap_or(text)
+    }
+
     /// `[output]`.
     pub fn output(&self) -> &OutputSettings {
         &self.output
     }
 
-    /// Number of cases (product of the axis lengths, times the sample's n).
+    /// Number of cases (product of the axis lengths, times the sample's n
+    /// or the `[cases]` table's rows).
     pub fn case_count(&self) -> usize {
         self.case_count
     }
@@ -280,6 +309,13 @@ impl Sweep {
                 values[p.key] = Value::Real(sample.value(point, j));
             }
         }
+        if let Some(table) = &self.table {
+            let row = rest % table.rows();
+            rest /= table.rows();
+            for (c, &key) in table.columns().iter().enumerate() {
+                values[key] = table.value(row, c).clone();
+            }
+        }
         for axis in self.axes.iter().rev() {
             let n = axis.values.len();
             values[axis.key] = axis.values[rest % n].clone();
@@ -289,7 +325,9 @@ impl Sweep {
         values
     }
 
-    /// "speed_rpm = 600, load_n = 500": the axis values of case `id`.
+    /// "case 3 (speed_rpm = 600, load_n = 500)": the varying values of case
+    /// `id` (with its `[cases]` row first: "case 3 (conditions.csv row 4
+    /// (line 5): speed_rpm = 600)").
     pub fn describe_case(&self, id: usize) -> String {
         let values = self.case_values(id);
         let axes: Vec<String> = self
@@ -297,19 +335,33 @@ impl Sweep {
             .into_iter()
             .map(|k| format!("{} = {}", KEYS[k].name, values[k]))
             .collect();
-        if axes.is_empty() {
-            format!("case {id}")
-        } else {
-            format!("case {id} ({})", axes.join(", "))
+        let row = self
+            .table
+            .as_ref()
+            .map(|t| format!("{}: ", t.row_name(self.table_row(id))));
+        match (axes.is_empty(), row) {
+            (true, _) => format!("case {id}"),
+            (false, None) => format!("case {id} ({})", axes.join(", ")),
+            (false, Some(row)) => format!("case {id} ({row}{})", axes.join(", ")),
         }
     }
 
+    /// The `[cases]` row (0-based) of case `id` (0 without a table).
+    pub fn table_row(&self, id: usize) -> usize {
+        let points = self.sample.as_ref().map_or(1, |s| s.n);
+        self.table.as_ref().map_or(0, |t| (id / points) % t.rows())
+    }
+
     /// The keys that vary between cases: the grid axes in expansion order,
-    /// then the sampled parameters in file order.
+    /// then the sampled parameters in file order, or the `[cases]` columns
+    /// in the table's order.
     pub fn varying_keys(&self) -> Vec<usize> {
         let mut keys: Vec<usize> = self.axes.iter().map(|a| a.key).collect();
         if let Some(s) = &self.sample {
             keys.extend(s.params.iter().map(|p| p.key));
+        }
+        if let Some(t) = &self.table {
+            keys.extend(t.columns());
         }
         keys
     }
@@ -317,6 +369,18 @@ impl Sweep {
     /// "file:line:col" of where `key` is set, or "" for a default.
     fn key_at(&self, key: usize) -> Option<Range<usize>> {
         self.spans[key].clone()
+    }
+
+    /// Where `key` is set for case `id`: its cell, for a column of inline
+    /// `[[cases.row]]` tables; else [`Sweep::key_at`].
+    fn key_at_in_case(&self, key: usize, id: usize) -> Option<Range<usize>> {
+        self.table
+            .as_ref()
+            .and_then(|t| {
+                t.column_of(key)
+                    .and_then(|c| t.cell_span(self.table_row(id), c))
+            })
+            .or_else(|| self.key_at(key))
     }
 
     /// Builds and validates case `id`.
@@ -327,10 +391,10 @@ impl Sweep {
         // A problem with a key the file does not set has no place in the
         // file: it names the key and says its default applies.
         let problem = |key: Option<usize>, detail: String| CaseProblem {
-            span: key.and_then(|i| self.key_at(i)),
+            span: key.and_then(|i| self.key_at_in_case(i, id)),
             case: self.describe_case(id),
             detail: match key {
-                Some(i) if self.key_at(i).is_none() => format!(
+                Some(i) if self.origin[i] == Origin::Default => format!(
                     "{detail} (`{}` is not set in the file: its default applies)",
                     KEYS[i].name
                 ),
@@ -369,7 +433,7 @@ impl Sweep {
                 let key = involved
                     .iter()
                     .copied()
-                    .find(|&i| self.key_at(i).is_some())
+                    .find(|&i| self.origin[i] != Origin::Default)
                     .or(involved.first().copied());
                 Err(problem(key, detail))
             }

@@ -18,8 +18,8 @@ use crate::sweep::wire::{
     explain_toml_error, scalar,
 };
 use crate::sweep::{
-    Axis, CaseMemory, CaseProblem, CaseWork, FileError, MAX_CASES, Origin, OutputSettings,
-    PROGRESS_AFTER, Problem, Sweep, Validation,
+    Axis, CaseMemory, CaseProblem, CaseTable, CaseWork, FileError, MAX_CASES, Origin,
+    OutputSettings, PROGRESS_AFTER, Problem, Sweep, Validation,
 };
 use crate::text::closest;
 use toml::Spanned;
@@ -60,6 +60,13 @@ fn read_wire(file: &str, text: &str) -> Result<WireSweep, FileError> {
         file: file.to_string(),
         problems: vec![p],
     })
+}
+
+/// A `[cases]` table, read from the file or given in memory, with the
+/// text a run records when it is not the file's.
+struct TableGiven {
+    table: crate::sweep::CaseTable,
+    recorded_text: Option<String>,
 }
 
 /// What the validation of one chunk of cases found.
@@ -170,9 +177,45 @@ fn unknown_key_hint(word: &str, mentioned: &mut [bool], allowed: &[&str]) -> Str
 }
 
 impl Sweep {
-    /// Parses and validates the sweep file `text`, named `file` in messages.
+    /// Parses and validates the sweep file `text`, named `file` in messages
+    /// (a `[cases] file` is found in `file`'s folder).
     pub fn parse(file: &str, text: &str) -> crate::error::Result<Sweep> {
         Sweep::parse_with_progress(file, text, &|_| {})
+    }
+
+    /// Parses `text` like [`Sweep::parse`]`(file, text)`, with `table` as
+    /// its `[cases]` (the text must not have a `[cases]` section of its
+    /// own: an error if it does). The table's rows enter the sweep's
+    /// identity ([`Sweep::sha256`], [`Sweep::cases_sha256`]) as a
+    /// `[cases] file`'s do, and a run records them
+    /// ([`Sweep::text_to_record`]).
+    pub fn parse_with_cases(
+        file: &str,
+        text: &str,
+        table: CaseTable,
+    ) -> crate::error::Result<Sweep> {
+        let wire = read_wire(file, text)?;
+        if let Some(cases) = &wire.cases {
+            let lines = LineIndex::new(text);
+            return Err(FileError {
+                kind: FileKind::Sweep,
+                file: file.to_string(),
+                problems: vec![Problem {
+                    at: Some(lines.at(cases.span().start)),
+                    message: format!(
+                        "the sweep has a [cases] section of its own, and {} is given as its                          cases: remove the [cases] section (or give no table)",
+                        table.source()
+                    ),
+                }],
+            }
+            .into());
+        }
+        let recorded = crate::sweep::cases::record_memory_rows(text, &table);
+        let cases = TableGiven {
+            table,
+            recorded_text: Some(recorded),
+        };
+        Ok(Sweep::structure_from_wire(file, text, wire, Some(cases))?.validate_cases(&|_| {})?)
     }
 
     /// [`Sweep::parse`], calling `progress` about once a second while the
@@ -184,7 +227,7 @@ impl Sweep {
         progress: &(dyn Fn(&Validation) + Sync),
     ) -> crate::error::Result<Sweep> {
         Ok(
-            Sweep::structure_from_wire(file, text, read_wire(file, text)?)?
+            Sweep::structure_from_wire(file, text, read_wire(file, text)?, None)?
                 .validate_cases(progress)?,
         )
     }
@@ -194,7 +237,7 @@ impl Sweep {
     /// ([`crate::sweep::compare`]), where a 10⁷-case validation would cost
     /// a minute and say nothing new.
     pub(crate) fn parse_structure(file: &str, text: &str) -> Result<Sweep, FileError> {
-        Sweep::structure_from_wire(file, text, read_wire(file, text)?)
+        Sweep::structure_from_wire(file, text, read_wire(file, text)?, None)
     }
 
     /// A sweep of the `[model]` and `[solver]` tables of another file
@@ -214,16 +257,23 @@ impl Sweep {
             model,
             grid: None,
             sample: None,
+            cases: None,
             solver,
             output: None,
         };
-        Sweep::structure_from_wire(file, text, wire)?.validate_cases(&|_| {})
+        Sweep::structure_from_wire(file, text, wire, None)?.validate_cases(&|_| {})
     }
 
     /// The wire sweep checked section by section into a [`Sweep`] whose
     /// cases are not validated yet (its memory and work are zero): every
-    /// problem of its keys, in file order, or the sweep.
-    fn structure_from_wire(file: &str, text: &str, wire: WireSweep) -> Result<Sweep, FileError> {
+    /// problem of its keys, in file order, or the sweep. `given`: a table
+    /// given in memory as its `[cases]`.
+    fn structure_from_wire(
+        file: &str,
+        text: &str,
+        wire: WireSweep,
+        given: Option<TableGiven>,
+    ) -> Result<Sweep, FileError> {
         let lines = LineIndex::new(text);
         let mut checks = KeyChecks::new(&lines);
         checks.check_name(&wire.name);
@@ -243,15 +293,27 @@ impl Sweep {
             .sample
             .as_ref()
             .and_then(|table| checks.check_sample(table));
+        let cases = match (&wire.cases, given) {
+            (_, Some(given)) => Some(given),
+            (Some(section), None) => checks.read_cases(file, text, section),
+            (None, None) => None,
+        };
+        let cases = cases.and_then(|c| {
+            let place = wire.cases.as_ref().map(Spanned::span);
+            checks
+                .check_cases(&c.table, wire.sample.as_ref(), place)
+                .then_some(c)
+        });
         checks.check_speed_is_given();
         checks.check_method_settings();
         checks.check_settings_that_need_another();
         let output = output_settings(wire.output, &mut checks.problems);
-        let case_count = count_cases(&axes, sample.as_ref());
+        let rows = cases.as_ref().map(|c| c.table.rows());
+        let case_count = count_cases(&axes, sample.as_ref(), rows);
         if case_count > MAX_CASES {
             checks
                 .problems
-                .push(None, too_many_cases(&axes, sample.as_ref()));
+                .push(None, too_many_cases(&axes, sample.as_ref(), rows));
         }
         if !checks.problems.list.is_empty() {
             return Err(FileError {
@@ -266,15 +328,22 @@ impl Sweep {
             spans,
             ..
         } = checks;
+        let (table, recorded_text) = match cases {
+            Some(c) => (Some(std::sync::Arc::new(c.table)), c.recorded_text),
+            None => (None, None),
+        };
+        let recorded = recorded_text.as_deref().unwrap_or(text);
         Ok(Sweep {
             name: wire.name.into_inner(),
             description: wire.description.unwrap_or_default(),
             file: file.to_string(),
-            sha256: sha256_hex(text.as_bytes()),
+            sha256: sha256_hex(recorded.as_bytes()),
             base,
             origin,
             axes,
             sample,
+            table,
+            recorded_text,
             output,
             case_count,
             memory: CaseMemory::default(),
@@ -633,6 +702,83 @@ impl<'a> KeyChecks<'a> {
         ok
     }
 
+    /// `[cases]` of the sweep file `file` (its `text`) read into its table
+    /// (None: a problem, recorded).
+    fn read_cases(
+        &mut self,
+        file: &str,
+        text: &str,
+        section: &Spanned<crate::sweep::cases::WireCases>,
+    ) -> Option<TableGiven> {
+        match crate::sweep::cases::read_section(file, text, section) {
+            Ok(read) => Some(TableGiven {
+                table: read.table,
+                recorded_text: read.recorded_text,
+            }),
+            Err(list) => {
+                // Keys the table names are mentioned (no follow-on
+                // "missing speed_rpm").
+                self.mentioned[keys::index("speed_rpm").unwrap_or_default()] = true;
+                for (span, msg) in list {
+                    self.problems.push(span, msg);
+                }
+                None
+            }
+        }
+    }
+
+    /// Marks the columns of `table` (placed at `place`: the `[cases]`
+    /// section, None for a table in memory) as its keys; false when the
+    /// sweep also has a `[sample]`, or a column is already fixed or an
+    /// axis (each problem named with both places).
+    fn check_cases(
+        &mut self,
+        table: &crate::sweep::CaseTable,
+        sample: Option<&Spanned<WireTable>>,
+        place: Option<Range<usize>>,
+    ) -> bool {
+        if let Some(sample_table) = sample {
+            let line = self.lines.at(sample_table.span().start).0;
+            self.problems.push(
+                place.clone().or(Some(sample_table.span())),
+                format!(
+                    "the sweep has both [sample] (line {line}) and [cases] ({}): its cases                      come from one of them; remove [sample] or [cases]",
+                    table.source()
+                ),
+            );
+            for &k in table.columns() {
+                self.mentioned[k] = true;
+            }
+            return false;
+        }
+        let mut ok = true;
+        for (c, &i) in table.columns().iter().enumerate() {
+            self.mentioned[i] = true;
+            let at = table.column_span(c).or_else(|| place.clone());
+            if self.origin[i] != Origin::Default {
+                ok = false;
+                let line = self.line_where_set(i);
+                let there = if self.origin[i] == Origin::Axis {
+                    "a [grid] axis".to_string()
+                } else {
+                    format!("fixed in {}", KEYS[i].section.table())
+                };
+                self.problems.push(
+                    at.or_else(|| self.spans[i].clone()),
+                    format!(
+                        "`{}` is a column of {} and also {there} (line {line}); a key is fixed,                          an axis or a column of [cases]: remove one",
+                        KEYS[i].name,
+                        table.source()
+                    ),
+                );
+            } else {
+                self.origin[i] = Origin::Cases;
+                self.spans[i] = at;
+            }
+        }
+        ok
+    }
+
     /// `speed_rpm`, which has no default, is written somewhere.
     fn check_speed_is_given(&mut self) {
         let speed = keys::index("speed_rpm").unwrap_or_default();
@@ -648,7 +794,7 @@ impl<'a> KeyChecks<'a> {
     /// method is not an axis).
     fn check_method_settings(&mut self) {
         let method_i = keys::index("method").unwrap_or_default();
-        if self.origin[method_i] == Origin::Axis {
+        if matches!(self.origin[method_i], Origin::Axis | Origin::Cases) {
             return;
         }
         let method = self.base[method_i].clone();
@@ -669,8 +815,7 @@ impl<'a> KeyChecks<'a> {
     /// fixed).
     fn same_in_every_case(&self, name: &str) -> Option<Value> {
         let i = keys::index(name).unwrap_or_default();
-        (self.origin[i] != Origin::Axis && self.origin[i] != Origin::Sampled)
-            .then(|| self.base[i].clone())
+        matches!(self.origin[i], Origin::Default | Origin::Fixed).then(|| self.base[i].clone())
     }
 
     /// Where key `name` is given (Some(None): given without a place), None
@@ -754,8 +899,8 @@ fn output_settings(wire: Option<WireOutput>, problems: &mut Problems<'_>) -> Out
 }
 
 /// The number of cases: the product of the axis lengths, times the
-/// sample's points (saturating).
-fn count_cases(axes: &[Axis], sample: Option<&Sample>) -> usize {
+/// sample's points or the table's rows (saturating).
+fn count_cases(axes: &[Axis], sample: Option<&Sample>, rows: Option<usize>) -> usize {
     let mut case_count: usize = 1;
     for axis in axes {
         case_count = case_count.saturating_mul(axis.values.len());
@@ -763,12 +908,15 @@ fn count_cases(axes: &[Axis], sample: Option<&Sample>) -> usize {
     if let Some(sample) = sample {
         case_count = case_count.saturating_mul(sample.n);
     }
+    if let Some(rows) = rows {
+        case_count = case_count.saturating_mul(rows);
+    }
     case_count
 }
 
 /// The problem of a sweep with more than [`MAX_CASES`] cases: the exact
 /// count and its factors.
-fn too_many_cases(axes: &[Axis], sample: Option<&Sample>) -> String {
+fn too_many_cases(axes: &[Axis], sample: Option<&Sample>, rows: Option<usize>) -> String {
     // The exact count (u128 holds any product of the axis limits).
     let mut exact: u128 = 1;
     let mut dims: Vec<String> = Vec::new();
@@ -783,6 +931,10 @@ fn too_many_cases(axes: &[Axis], sample: Option<&Sample>) -> String {
             sample.method.as_str(),
             sample.n
         ));
+    }
+    if let Some(rows) = rows {
+        exact = exact.saturating_mul(rows as u128);
+        dims.push(format!("[cases] ({rows} rows)"));
     }
     format!(
         "the sweep has {exact} cases ({}), at most {MAX_CASES} allowed: shorten an axis \

@@ -42,9 +42,10 @@ pub fn write_json(sweep: &Sweep, memory: &PlanMemory, out: &mut dyn Write) -> io
                 Origin::Fixed => "fixed",
                 Origin::Axis => "axis",
                 Origin::Sampled => "sampled",
+                Origin::Cases => "cases",
             };
             let value = match sweep.origin[i] {
-                Origin::Axis | Origin::Sampled => serde_json::Value::Null,
+                Origin::Axis | Origin::Sampled | Origin::Cases => serde_json::Value::Null,
                 _ => sweep.base[i].to_json(),
             };
             (
@@ -72,6 +73,11 @@ pub fn write_json(sweep: &Sweep, memory: &PlanMemory, out: &mut dyn Write) -> io
         "case_count": sweep.case_count,
         "axes": axes,
         "sample": sweep.sample.as_ref().map(crate::sweep::sample::Sample::to_json),
+        "cases": sweep.cases().map(|t| json!({
+            "source": t.source(),
+            "rows": t.rows(),
+            "columns": t.columns().iter().map(|&k| KEYS[k].name).collect::<Vec<_>>(),
+        })),
         "parameters": parameters,
         "output": {
             "spectra": sweep.output.spectra,
@@ -169,6 +175,9 @@ fn header_text(sweep: &Sweep) -> String {
     if let Some(s) = &sweep.sample {
         dims.push(s.describe());
     }
+    if let Some(t) = sweep.cases() {
+        dims.push(format!("{} ({} rows)", t.source(), t.rows()));
+    }
     out.push_str(&format!(
         "{} case{}{}\n",
         sweep.case_count,
@@ -206,6 +215,13 @@ fn parameter_line(sweep: &Sweep, i: usize) -> String {
             "default".to_string(),
         ),
         Origin::Sampled => (sampled_range(sweep, i), format!("sampled, line {}", line())),
+        Origin::Cases => (
+            format!("{} rows", sweep.cases().map_or(0, |t| t.rows())),
+            match sweep.line_of(i) {
+                Some(l) => format!("[cases], line {l}"),
+                None => "[cases]".to_string(),
+            },
+        ),
     };
     format!(
         "  {:width$}  {value:<16}  {origin:<16}  {}\n",
@@ -349,7 +365,7 @@ impl CaseTable {
 }
 
 /// The width of varying key `k`'s widest value: over its axis' values, or
-/// its sampled points.
+/// its sampled points, or its `[cases]` column.
 fn widest_value(sweep: &Sweep, k: usize) -> Option<usize> {
     if let Some(axis) = sweep.axes.iter().find(|a| a.key == k) {
         axis.values.iter().map(|v| v.to_string().len()).max()
@@ -361,6 +377,8 @@ fn widest_value(sweep: &Sweep, k: usize) -> Option<usize> {
         (0..s.n)
             .map(|point| Value::Real(s.value(point, j)).to_string().len())
             .max()
+    } else if let Some((c, t)) = sweep.cases().and_then(|t| t.column_of(k).map(|c| (c, t))) {
+        (0..t.rows()).map(|r| t.value(r, c).to_string().len()).max()
     } else {
         None
     }

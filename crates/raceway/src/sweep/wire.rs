@@ -20,6 +20,7 @@ const TOP_KEYS: &[&str] = &[
     "model",
     "grid",
     "sample",
+    "cases",
     "solver",
     "output",
 ];
@@ -56,6 +57,7 @@ pub(super) struct WireSweep {
     pub(super) model: Option<WireTable>,
     pub(super) grid: Option<WireTable>,
     pub(super) sample: Option<Spanned<WireTable>>,
+    pub(super) cases: Option<Spanned<crate::sweep::cases::WireCases>>,
     pub(super) solver: Option<WireTable>,
     pub(super) output: Option<WireOutput>,
 }
@@ -591,16 +593,26 @@ pub(crate) fn explain_unknown_field(message: &str, file: &str, kind: FileKind) -
         FileKind::Sweep => OUTPUT_KEYS,
         FileKind::Calibration => &[],
     };
-    let candidates = top.iter().chain(nested).copied().filter(|c| *c != field);
+    let cases: &[&str] = match kind {
+        FileKind::Sweep => crate::sweep::cases::CASES_KEYS,
+        FileKind::Calibration => &[],
+    };
+    let candidates = top
+        .iter()
+        .chain(nested)
+        .chain(cases)
+        .copied()
+        .filter(|c| *c != field);
     match closest(field, candidates) {
         Some(c) => format!("{head}; did you mean `{c}`?"),
         None if nested.is_empty() => {
             format!("{head}; allowed at the top level: {}", top.join(", "))
         }
         None => format!(
-            "{head}; allowed at the top level: {}; in [output]: {}",
+            "{head}; allowed at the top level: {}; in [output]: {}; in [cases]: {}",
             top.join(", "),
-            nested.join(", ")
+            nested.join(", "),
+            cases.join(", ")
         ),
     }
 }

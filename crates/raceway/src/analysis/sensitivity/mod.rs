@@ -273,6 +273,12 @@ fn not_a_design(dir: &Path, sweep: &Sweep) -> Error {
                (Sobol indices; N base points, N × (k + 2) cases, or N × (2k + 2) with \
                `second_order = true`) or `method = \"morris\"` (elementary effects, r × (k + 1) cases)";
     let message = match &sweep.sample() {
+        None if sweep.cases().is_some() => format!(
+            "{} holds sweep {}, a [cases] table of conditions with no [sample]: sensitivity \
+             indices need a design sampled for them; to fix it, sample {fix}, and run it",
+            dir.display(),
+            sweep.name()
+        ),
         None => format!(
             "{} holds sweep {}, a grid with no [sample]: sensitivity indices need a design \
              sampled for them; to fix it, sample {fix}, and run it",
