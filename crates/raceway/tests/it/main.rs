@@ -6,6 +6,7 @@ mod analyst;
 mod big_sweeps;
 mod calibrate;
 mod campaign;
+mod cases;
 mod cli;
 mod common;
 mod diff;
