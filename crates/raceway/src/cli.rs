@@ -9,7 +9,7 @@
 //! DIR` writes its self-contained report.html.
 
 use std::num::NonZeroUsize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 
@@ -859,22 +859,51 @@ fn init_command(name: Option<&str>, from: Option<&str>) -> Result<ExitCode> {
         (Some(_), Some(_)) => sweep::init::renamed(&text, &sweep_name),
         (Some(_), None) => text,
     };
+    // A shipped sweep's table (`[cases] file`) goes next to it, unless
+    // one is there; removed again if the sweep is not written.
+    let mut tables = Vec::new();
+    if from.is_some() {
+        let folder = path.parent().unwrap_or(Path::new(""));
+        for (name, content) in sweep::init::tables_of(&text) {
+            let table = folder.join(name);
+            if !table.exists() {
+                sweep::init::write_new(&table, content)?;
+                tables.push(table);
+            }
+        }
+    }
+    let written = init_check_and_write(&path, &shown, &text);
+    if written.is_err() {
+        for table in &tables {
+            let _ = std::fs::remove_file(table);
+        }
+    }
+    let mut what = written?;
+    for table in &tables {
+        what = format!("{what} (and its table {})", table.display());
+    }
+    emit(&format!("raceway init: wrote {shown}, {what}\n"))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// [`init_command`]'s file `text` checked (it parses) and written to
+/// `path` (named `shown`): what it is, in words.
+fn init_check_and_write(path: &Path, shown: &str, text: &str) -> Result<String> {
     let what = if text.contains("\n[[measured]]") {
-        let cal = raceway::calibrate::file::Calibration::parse(&shown, &text)?;
+        let cal = raceway::calibrate::file::Calibration::parse(shown, text)?;
         format!(
             "a calibration file ({}); run it with `raceway calibrate {shown}`",
             count(cal.rows.len(), "measured row", "measured rows")
         )
     } else {
-        let s = Sweep::parse(&shown, &text)?;
+        let s = Sweep::parse(shown, text)?;
         format!(
             "a sweep file ({}); list them with `raceway plan {shown}`, run them with `raceway run {shown}`",
             count(s.case_count(), "case", "cases")
         )
     };
-    sweep::init::write_new(&path, &text)?;
-    emit(&format!("raceway init: wrote {shown}, {what}\n"))?;
-    Ok(ExitCode::SUCCESS)
+    sweep::init::write_new(path, text)?;
+    Ok(what)
 }
 
 /// Prints a shell's completion script.

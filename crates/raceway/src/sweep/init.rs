@@ -33,6 +33,10 @@ pub const SHIPPED: &[(&str, &str)] = &[
         include_str!("../../../../sweeps/paper-speed.toml"),
     ),
     (
+        "rig-conditions",
+        include_str!("../../../../sweeps/rig-conditions.toml"),
+    ),
+    (
         "rig-pedestal",
         include_str!("../../../../sweeps/rig-pedestal.toml"),
     ),
@@ -41,6 +45,22 @@ pub const SHIPPED: &[(&str, &str)] = &[
         include_str!("../../../../sweeps/sensitivity-example.toml"),
     ),
 ];
+
+/// The tables of `sweeps/` that shipped sweeps read (`[cases] file`),
+/// compiled in: `raceway init --from` writes them next to the sweep.
+pub const SHIPPED_TABLES: &[(&str, &str)] = &[(
+    "rig-conditions.csv",
+    include_str!("../../../../sweeps/rig-conditions.csv"),
+)];
+
+/// The shipped tables (name, content) that the sweep `text` reads.
+pub fn tables_of(text: &str) -> Vec<(&'static str, &'static str)> {
+    SHIPPED_TABLES
+        .iter()
+        .filter(|(name, _)| text.contains(&format!("file = \"{name}\"")))
+        .copied()
+        .collect()
+}
 
 /// The shipped file named `name` (with or without `.toml`), or an error
 /// that lists them.
@@ -304,6 +324,13 @@ mod tests {
             let on_disk = std::fs::read_to_string(dir.join(format!("{name}.toml"))).unwrap();
             assert_eq!(*text, on_disk);
         }
+        for (name, text) in SHIPPED_TABLES {
+            assert_eq!(*text, std::fs::read_to_string(dir.join(name)).unwrap());
+        }
+        assert_eq!(
+            tables_of(shipped("rig-conditions").unwrap()),
+            SHIPPED_TABLES.to_vec()
+        );
     }
 
     #[test]

@@ -203,7 +203,7 @@ impl Sweep {
                 problems: vec![Problem {
                     at: Some(lines.at(cases.span().start)),
                     message: format!(
-                        "the sweep has a [cases] section of its own, and {} is given as its                          cases: remove the [cases] section (or give no table)",
+                        "the sweep has a [cases] section of its own, and {} is given as its cases: remove the [cases] section (or give no table)",
                         table.source()
                     ),
                 }],
@@ -742,8 +742,12 @@ impl<'a> KeyChecks<'a> {
             self.problems.push(
                 place.clone().or(Some(sample_table.span())),
                 format!(
-                    "the sweep has both [sample] (line {line}) and [cases] ({}): its cases                      come from one of them; remove [sample] or [cases]",
-                    table.source()
+                    "the sweep has both [sample] (line {line}) and {}: its cases come from \
+                     one of them; remove [sample] or [cases]",
+                    match table.source() {
+                        "[cases]" => "[cases]".to_string(),
+                        other => format!("[cases] ({other})"),
+                    }
                 ),
             );
             for &k in table.columns() {
@@ -766,7 +770,7 @@ impl<'a> KeyChecks<'a> {
                 self.problems.push(
                     at.or_else(|| self.spans[i].clone()),
                     format!(
-                        "`{}` is a column of {} and also {there} (line {line}); a key is fixed,                          an axis or a column of [cases]: remove one",
+                        "`{}` is a column of {} and also {there} (line {line}); a key is fixed, an axis or a column of [cases]: remove one",
                         KEYS[i].name,
                         table.source()
                     ),

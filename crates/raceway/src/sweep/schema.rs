@@ -413,6 +413,39 @@ fn output_table() -> Json {
     })
 }
 
+/// `[cases]`: a table file or inline rows (each a table of sweep keys).
+fn cases_table() -> Json {
+    let row: Map<String, Json> = KEYS.iter().map(|k| (k.name.into(), value_ref(k))).collect();
+    json!({
+        "description": "[cases]: explicit conditions, one case per row (times the [grid], the rows \
+                        varying fastest): `file`, a CSV (with a header row) or Parquet table whose \
+                        columns are sweep keys, found in the sweep file's folder; or [[cases.row]] \
+                        tables, every row setting the same keys; not both",
+        "type": "object",
+        "properties": {
+            "file": {
+                "description": "the table: a .csv or .parquet file, relative to the sweep file's folder",
+                "type": "string",
+                "pattern": "\\.([cC][sS][vV]|[pP][aA][rR][qQ][uU][eE][tT]|[pP][qQ])$",
+            },
+            "row": {
+                "description": "[[cases.row]]: one case each, its keys' values in their units",
+                "type": "array",
+                "minItems": 1,
+                "maxItems": crate::sweep::cases::MAX_ROWS,
+                "items": {
+                    "type": "object",
+                    "properties": row,
+                    "minProperties": 1,
+                    "additionalProperties": false,
+                },
+            },
+        },
+        "additionalProperties": false,
+        "oneOf": [{ "required": ["file"] }, { "required": ["row"] }],
+    })
+}
+
 /// The JSON Schema of a sweep file.
 pub fn sweep_schema() -> Json {
     let grid: Map<String, Json> = KEYS.iter().map(|k| (k.name.into(), axis(k))).collect();
@@ -424,6 +457,7 @@ pub fn sweep_schema() -> Json {
                 "properties": { *table: { "required": ["speed_rpm"] } },
             })
         })
+        .chain(std::iter::once(json!({ "required": ["cases"] })))
         .collect();
     json!({
         "$schema": DRAFT,
@@ -446,13 +480,15 @@ pub fn sweep_schema() -> Json {
                 "additionalProperties": false,
             },
             "sample": sample_table(),
+            "cases": cases_table(),
             "solver": fixed_table(Section::Solver),
             "output": output_table(),
         },
         "required": ["name"],
         "additionalProperties": false,
         "anyOf": speed_somewhere,
-        "$comment": "anyOf: `speed_rpm` has no default; it is fixed in [model], an axis in [grid] or sampled in [sample]",
+        "not": { "required": ["sample", "cases"] },
+        "$comment": "anyOf: `speed_rpm` has no default; it is fixed in [model], an axis in [grid], sampled in [sample] or a column of [cases] (which the schema cannot see in a table file). not: [sample] and [cases] are two ways of giving the cases, one per sweep",
         "$defs": value_defs(),
     })
 }

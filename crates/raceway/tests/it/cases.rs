@@ -240,3 +240,25 @@ fn a_bad_row_is_refused_naming_file_row_and_column_and_nothing_is_written() {
         "nulls.parquet row 3, column speed_rpm: `speed_rpm` = 1000000 is out of range",
     );
 }
+
+#[test]
+fn init_from_the_shipped_example_writes_its_table_too() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let o = raceway(dir, &["init", "--from", "rig-conditions", "mine"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dir.join("rig-conditions.csv").is_file());
+    let o = raceway(dir, &["plan", "mine.toml"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("8 cases = rig-conditions.csv (8 rows)"));
+    // A sweep file that is not written takes no table with it.
+    let o = raceway(dir, &["init", "--from", "rig-conditions", "mine"]);
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_file(dir.join("rig-conditions.csv")).unwrap();
+    let o = raceway(dir, &["init", "--from", "rig-conditions", "mine"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        !dir.join("rig-conditions.csv").exists(),
+        "removed with the refused sweep"
+    );
+}
