@@ -138,7 +138,7 @@ impl CaseTable {
         &self.cells[row * self.columns.len() + column]
     }
 
-    /// "conditions.csv row 3 (line 4)", "[cases] row 3", "cases row 3":
+    /// `conditions.csv row 3 (line 4)`, `[cases] row 3`, `cases row 3`:
     /// row `row` (0-based) as messages name it.
     pub fn row_name(&self, row: usize) -> String {
         match &self.places {

@@ -578,7 +578,7 @@ pub(crate) fn explain_unknown_field(message: &str, file: &str, kind: FileKind) -
                  run it with `raceway calibrate {file}`"
             );
         }
-        (FileKind::Calibration, "grid" | "sample" | "output") => {
+        (FileKind::Calibration, "grid" | "sample" | "cases" | "output") => {
             return format!(
                 "this is a sweep file (it has [{field}]), not a calibration file: run it with \
                  `raceway run {file}` (a calibration file has [fit] and [[measured]] rows \

@@ -262,3 +262,43 @@ fn init_from_the_shipped_example_writes_its_table_too() {
         "removed with the refused sweep"
     );
 }
+
+#[test]
+fn a_table_in_memory_runs_the_cases_of_the_same_parquet_file_bit_for_bit() {
+    use raceway::run::{self, RunOptions};
+    use raceway::sweep::{CaseTable, Sweep};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let batch = RecordBatch::try_from_iter(vec![
+        (
+            "speed_rpm",
+            Arc::new(Float64Array::from(vec![700.0, 1100.0])) as ArrayRef,
+        ),
+        (
+            "defect_amplitude_um",
+            Arc::new(Int32Array::from(vec![3, 12])),
+        ),
+    ])
+    .unwrap();
+    write_parquet(&dir.join("c.parquet"), &batch);
+    write(dir, "c.toml", &sweep_of("c.parquet"));
+    let o = raceway(dir, &["run", "c.toml", "--out", "file"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // The same sweep without its [cases] section, the table given in memory.
+    let text = sweep_of("c.parquet").replace("[cases]\nfile = \"c.parquet\"\n", "");
+    let table = CaseTable::from_batches("cases", &[batch]).unwrap();
+    let sweep = Sweep::parse_with_cases("memory.toml", &text, table).unwrap();
+    let out = dir.join("memory");
+    run::run(&sweep, &RunOptions::new(&out, text.clone())).unwrap();
+    assert_eq!(cases_values(&dir.join("file")), cases_values(&out));
+    let manifest = std::fs::read_to_string(out.join("manifest.json")).unwrap();
+    assert!(
+        manifest.contains("the rows of cases, given in memory"),
+        "{manifest}"
+    );
+    // The folder's recorded sweep reads back with its table.
+    let o = raceway(dir, &["merge", "memory", "--out", "merged"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(cases_values(&out), cases_values(&dir.join("merged")));
+}
