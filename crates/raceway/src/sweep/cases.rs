@@ -391,11 +391,15 @@ fn arrow_column(key: &Key, array: &dyn Array) -> Result<ArrowColumn, String> {
         _ if dt.is_integer() => Ok(ArrowColumn::Ints(
             cast(&DataType::Int64)?.as_primitive::<Int64Type>().clone(),
         )),
-        _ if dt.is_floating() => Ok(ArrowColumn::Floats(
-            cast(&DataType::Float64)?
-                .as_primitive::<Float64Type>()
-                .clone(),
-        )),
+        _ if dt.is_floating()
+            || matches!(dt, DataType::Decimal128(..) | DataType::Decimal256(..)) =>
+        {
+            Ok(ArrowColumn::Floats(
+                cast(&DataType::Float64)?
+                    .as_primitive::<Float64Type>()
+                    .clone(),
+            ))
+        }
         _ => Err(format!(
             "is of type {dt}, but `{}` takes {wants}: write it as numbers (a float or \
              integer column)",
@@ -645,6 +649,12 @@ fn table_from_rows(rows: &[Spanned<WireTable>]) -> Result<CaseTable, Vec<SpanPro
     if let Some(p) = row_count_problem("[cases]", rows.len()) {
         problems.push(Some(first.span()), p);
     }
+    if first_keys.is_empty() {
+        problems.push(
+            Some(first.span()),
+            "[cases] row 1 sets no key: each row sets the sweep keys of its case".to_string(),
+        );
+    }
     let mut cells = Vec::with_capacity(rows.len() * columns.len());
     let mut spans = Vec::with_capacity(rows.len() * columns.len());
     for (r, row) in rows.iter().enumerate() {
@@ -835,7 +845,7 @@ fn record_file_rows(text: &str, file: &Spanned<String>, sha: &str, table: &CaseT
         .map_or(value.start, |k| key_end - k.len());
     let note = format!(
         "the rows of {} (sha256 {sha}) as raceway read them",
-        file.get_ref()
+        file.get_ref().escape_debug()
     );
     format!(
         "{}{}{}",
@@ -855,7 +865,10 @@ pub(crate) fn record_memory_rows(text: &str, table: &CaseTable) -> String {
     };
     format!(
         "{text}{sep}\n[cases]\n{}\n",
-        table.toml_rows(&format!("the rows of {}, given in memory", table.source))
+        table.toml_rows(&format!(
+            "the rows of {}, given in memory",
+            table.source.escape_debug()
+        ))
     )
 }
 
@@ -892,6 +905,16 @@ mod tests {
         assert_eq!(t.value(2, 1), &Value::Count(10));
         assert_eq!(t.value(1, 2), &Value::Choice("inner"));
         assert_eq!(t.value(5, 3), &Value::Choice("flat"));
+    }
+
+    #[test]
+    fn a_decimal_column_as_duckdb_writes_it_reads_as_numbers() {
+        let dec = arrow::array::Decimal128Array::from(vec![6005])
+            .with_precision_and_scale(5, 1)
+            .unwrap();
+        let b = batch(vec![("speed_rpm", Arc::new(dec) as ArrayRef)]);
+        let t = CaseTable::from_batches("cases", &[b]).unwrap();
+        assert_eq!(t.value(0, 0), &Value::Real(600.5));
     }
 
     #[test]
@@ -1081,6 +1104,11 @@ mod tests {
         .unwrap();
         w.write(&b).unwrap();
         w.close().unwrap();
+        let inline_table = Sweep::parse(
+            &sweep_file,
+            "name = \"t\"\ncases = { file = \"c.csv\" }\n[model]\nload_n = 500\n",
+        )
+        .unwrap();
         let from_pq = Sweep::parse(
             &sweep_file,
             &format!("{HEAD}[cases]\nfile = \"c.parquet\"\n"),
@@ -1090,7 +1118,7 @@ mod tests {
             assert_eq!(s.cases_sha256(), from_csv.cases_sha256(), "{}", s.file());
         }
         // The recorded texts read back, with no file, to the same sweep.
-        for s in [&from_csv, &memory, &from_pq] {
+        for s in [&from_csv, &memory, &from_pq, &inline_table] {
             let recorded = s.text_to_record("unused");
             assert!(!recorded.contains("file ="), "{recorded}");
             let back = Sweep::parse("/nowhere/r.toml", recorded).unwrap();
