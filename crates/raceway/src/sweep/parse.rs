@@ -203,7 +203,8 @@ impl Sweep {
                 problems: vec![Problem {
                     at: Some(lines.at(cases.span().start)),
                     message: format!(
-                        "the sweep has a [cases] section of its own, and {} is given as its cases: remove the [cases] section (or give no table)",
+                        "the sweep has a [cases] section of its own, and {} is given as its \
+                         cases: remove the [cases] section (or give no table)",
                         table.source()
                     ),
                 }],
