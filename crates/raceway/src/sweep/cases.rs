@@ -545,10 +545,18 @@ pub(crate) fn table_from_csv(source: &str, bytes: &[u8]) -> Result<CaseTable, Ve
             }
         };
         let line = record.position().map_or(0, csv::Position::line);
-        lines.push(line);
-        if lines.len() > MAX_ROWS {
+        if lines.len() == MAX_ROWS {
+            problems.push(
+                None,
+                format!(
+                    "{source} has more than {MAX_ROWS} rows (row {} is on line {line}), at \
+                     most {MAX_ROWS} allowed: split it into several sweeps",
+                    r + 1
+                ),
+            );
             break;
         }
+        lines.push(line);
         for (c, &key) in columns.iter().enumerate() {
             let k = &KEYS[key];
             let text = record.get(c).unwrap_or("");

@@ -61,9 +61,16 @@ fn a_csv_table_runs_in_its_order_and_a_changed_table_is_refused_on_resume() {
         "{plan}"
     );
 
-    let o = raceway(dir, &["run", "sweeps/c.toml", "--out", "r"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(speeds(&dir.join("r")), [900.0, 600.0, 1200.0]);
+    // A partial run: one case committed, then a (simulated) full disk.
+    let o = raceway_env(
+        dir,
+        &["run", "sweeps/c.toml", "--out", "r"],
+        &[
+            ("RACEWAY_PART_CASES", "1"),
+            ("RACEWAY_FAIL_COMMIT_AFTER", "1"),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let manifest = std::fs::read_to_string(dir.join("r/manifest.json")).unwrap();
     assert!(
         manifest.contains("the rows of c.csv (sha256 "),
@@ -83,17 +90,13 @@ fn a_csv_table_runs_in_its_order_and_a_changed_table_is_refused_on_resume() {
         err.contains("[cases] row 2, `speed_rpm`: 600 then, 650 now"),
         "{err}"
     );
-    assert_eq!(
-        speeds(&dir.join("r")),
-        [900.0, 600.0, 1200.0],
-        "nothing lost"
-    );
 
-    // The same table again (written differently: the same values): the
-    // finished run is found, nothing is redone.
+    // The same table again (the same values, written differently): the
+    // run resumes and finishes, in the table's order.
     write(dir, "sweeps/c.csv", &csv.replace("900,10", "900.0, 1e1"));
     let o = raceway(dir, &["run", "sweeps/c.toml", "--out", "r"]);
     assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("resum"), "{}", stderr(&o));
     assert_eq!(speeds(&dir.join("r")), [900.0, 600.0, 1200.0]);
 
     // Not a design: sensitivity says so.
