@@ -709,7 +709,7 @@ impl<'a> KeyChecks<'a> {
         &mut self,
         file: &str,
         text: &str,
-        section: &Spanned<crate::sweep::cases::WireCases>,
+        section: &Spanned<crate::sweep::wire::WireCases>,
     ) -> Option<TableGiven> {
         match crate::sweep::cases::read_section(file, text, section) {
             Ok(read) => Some(TableGiven {

@@ -596,3 +596,232 @@ fn the_structure_alone_leaves_the_cases_unchecked_and_parse_checks_them() {
     assert!(valid.work().total > 0.0 && valid.work().largest > 0.0);
     assert_eq!(structure.sha256(), sha256_hex(text.as_bytes()));
 }
+
+/// `[cases]` sweeps: order, identity, contradictions, places.
+mod cases {
+    use std::sync::Arc;
+
+    use arrow::array::{ArrayRef, Float64Array, RecordBatch};
+
+    use crate::error::Problem;
+    use crate::sweep::cases::table_from_csv;
+    use crate::sweep::keys::{self, Value};
+    use crate::sweep::{CaseTable, Sweep};
+
+    const HEAD: &str = "name = \"t\"\n[model]\nload_n = 500\n";
+
+    fn problems(e: crate::error::Error) -> Vec<Problem> {
+        match e {
+            crate::error::Error::InvalidFile(f) => f.problems,
+            other => panic!("{other}"),
+        }
+    }
+
+    #[test]
+    fn inline_rows_are_the_cases_in_order_times_a_grid() {
+        let text = format!(
+            "{HEAD}[grid]\ndefect_waves = [4, 8]\n[[cases.row]]\nspeed_rpm = 600\n\
+             defect_location = \"inner\"\n[[cases.row]]\ndefect_location = \"outer\"\nspeed_rpm = 900\n"
+        );
+        let s = Sweep::parse("t.toml", &text).unwrap();
+        assert_eq!(s.case_count(), 4);
+        let speed = keys::index("speed_rpm").unwrap();
+        let waves = keys::index("defect_waves").unwrap();
+        let loc = keys::index("defect_location").unwrap();
+        assert_eq!(s.varying_keys(), vec![waves, speed, loc]);
+        let v = s.case_values(1);
+        assert_eq!(
+            (&v[waves], &v[speed], &v[loc]),
+            (
+                &Value::Real(4.0),
+                &Value::Real(900.0),
+                &Value::Choice("outer")
+            )
+        );
+        assert_eq!(s.case_values(2)[waves], Value::Real(8.0));
+        assert_eq!(
+            s.describe_case(3),
+            "case 3 ([cases] row 2: defect_waves = 8, speed_rpm = 900, defect_location = \"outer\")"
+        );
+        assert_eq!(
+            s.text_to_record(&text),
+            text,
+            "inline rows are recorded as written"
+        );
+    }
+
+    #[test]
+    fn a_csv_file_a_parquet_file_inline_rows_and_memory_give_the_same_cases() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(
+            dir.path().join("c.csv"),
+            "speed_rpm,n_balls\n600,8\n900.5,9\n",
+        )
+        .unwrap();
+        let sweep_file = dir.path().join("s.toml").display().to_string();
+        let from_csv =
+            Sweep::parse(&sweep_file, &format!("{HEAD}[cases]\nfile = \"c.csv\"\n")).unwrap();
+        let inline = Sweep::parse(
+            "i.toml",
+            &format!("{HEAD}[[cases.row]]\nspeed_rpm = 600\nn_balls = 8\n[[cases.row]]\nspeed_rpm = 900.5\nn_balls = 9\n"),
+        )
+        .unwrap();
+        let b = RecordBatch::try_from_iter(vec![
+            (
+                "speed_rpm",
+                Arc::new(Float64Array::from(vec![600.0, 900.5])) as ArrayRef,
+            ),
+            (
+                "n_balls",
+                Arc::new(arrow::array::Int64Array::from(vec![8, 9])),
+            ),
+        ])
+        .unwrap();
+        let table = CaseTable::from_batches("cases", std::slice::from_ref(&b)).unwrap();
+        let memory = Sweep::parse_with_cases("m.toml", HEAD, table).unwrap();
+        let pq = dir.path().join("c.parquet");
+        let mut w = parquet::arrow::ArrowWriter::try_new(
+            std::fs::File::create(&pq).unwrap(),
+            b.schema(),
+            None,
+        )
+        .unwrap();
+        w.write(&b).unwrap();
+        w.close().unwrap();
+        let inline_table = Sweep::parse(
+            &sweep_file,
+            "name = \"t\"\ncases = { file = \"c.csv\" }\n[model]\nload_n = 500\n",
+        )
+        .unwrap();
+        let from_pq = Sweep::parse(
+            &sweep_file,
+            &format!("{HEAD}[cases]\nfile = \"c.parquet\"\n"),
+        )
+        .unwrap();
+        for s in [&inline, &memory, &from_pq] {
+            assert_eq!(s.cases_sha256(), from_csv.cases_sha256(), "{}", s.file());
+        }
+        // The recorded texts read back, with no file, to the same sweep.
+        for s in [&from_csv, &memory, &from_pq, &inline_table] {
+            let recorded = s.text_to_record("unused");
+            assert!(!recorded.contains("file ="), "{recorded}");
+            let back = Sweep::parse("/nowhere/r.toml", recorded).unwrap();
+            assert_eq!(back.sha256(), s.sha256());
+            assert_eq!(back.cases_sha256(), s.cases_sha256());
+        }
+    }
+
+    #[test]
+    fn contradictions_name_both_places() {
+        let p = problems(
+            Sweep::parse(
+                "t.toml",
+                &format!("{HEAD}[[cases.row]]\nspeed_rpm = 600\nload_n = 1\n"),
+            )
+            .unwrap_err(),
+        );
+        assert_eq!(p.len(), 1, "{p:?}");
+        assert_eq!(p[0].at, Some((6, 1)));
+        assert!(
+            p[0].message
+                .contains("`load_n` is a column of [cases] and also fixed in [model] (line 3)"),
+            "{p:?}"
+        );
+        let p = problems(
+            Sweep::parse(
+                "t.toml",
+                &format!("{HEAD}[sample]\nmethod = \"sobol\"\nn = 4\ndefect_waves = {{ min = 1, max = 9 }}\n[[cases.row]]\nspeed_rpm = 600\n"),
+            )
+            .unwrap_err(),
+        );
+        assert!(
+            p[0].message.contains("both [sample] (line 4) and [cases]")
+                && p[0].message.contains("remove [sample] or [cases]"),
+            "{p:?}"
+        );
+        let p = problems(
+            Sweep::parse(
+                "t.toml",
+                &format!("{HEAD}[cases]\nfile = \"x.csv\"\n[[cases.row]]\nspeed_rpm = 600\n"),
+            )
+            .unwrap_err(),
+        );
+        assert!(
+            p[0].message.contains("both `file` and [[cases.row]]"),
+            "{p:?}"
+        );
+        let p = problems(Sweep::parse("t.toml", &format!("{HEAD}[cases]\n")).unwrap_err());
+        assert!(p[0].message.contains("[cases] is empty"), "{p:?}");
+        let table = table_from_csv("c.csv", b"speed_rpm\n600\n").unwrap();
+        let p = problems(
+            Sweep::parse_with_cases(
+                "t.toml",
+                &format!("{HEAD}[[cases.row]]\nspeed_rpm = 600\n"),
+                table,
+            )
+            .unwrap_err(),
+        );
+        assert!(
+            p[0].message.contains("has a [cases] section of its own"),
+            "{p:?}"
+        );
+    }
+
+    #[test]
+    fn inline_rows_are_placed_cell_by_cell() {
+        let text = format!(
+            "{HEAD}[[cases.row]]\nspeed_rpm = 600\n[[cases.row]]\nspeed_rpm = -600\n[[cases.row]]\nsped_rpm = 1\n"
+        );
+        let p = problems(Sweep::parse("t.toml", &text).unwrap_err());
+        assert_eq!(p[0].at, Some((7, 13)), "{p:?}");
+        assert!(
+            p[0].message.starts_with(
+                "[cases] row 2: `speed_rpm` = -600 is out of range: allowed (0, 100000] rpm"
+            ),
+            "{p:?}"
+        );
+        assert!(
+            p.iter().any(|q| q
+                .message
+                .contains("row 3: unknown key `sped_rpm`; did you mean `speed_rpm`?")),
+            "{p:?}"
+        );
+        assert!(
+            p.iter()
+                .any(|q| q.message.contains("[cases] row 3 does not set `speed_rpm`")),
+            "{p:?}"
+        );
+    }
+
+    #[test]
+    fn a_case_problem_of_a_row_names_the_row() {
+        // Each value within its key's range, the pair impossible.
+        let text = "name = \"t\"\n[model]\nspeed_rpm = 600\n[[cases.row]]\nball_diameter_mm = 8\n\
+                    [[cases.row]]\nball_diameter_mm = 70\n";
+        let p = problems(Sweep::parse("t.toml", text).unwrap_err());
+        assert_eq!(p.len(), 1, "{p:?}");
+        assert!(
+            p[0].message
+                .starts_with("case 1 ([cases] row 2: ball_diameter_mm = 70)"),
+            "{p:?}"
+        );
+        assert_eq!(p[0].at.map(|a| a.0), Some(7), "{p:?}");
+    }
+
+    #[test]
+    fn a_missing_file_is_named_as_written_and_as_found() {
+        let p = problems(
+            Sweep::parse(
+                "sweeps/t.toml",
+                &format!("{HEAD}[cases]\nfile = \"no.csv\"\n"),
+            )
+            .unwrap_err(),
+        );
+        assert!(
+            p[0].message
+                .contains("`file` = \"no.csv\": no file sweeps/no.csv"),
+            "{p:?}"
+        );
+        assert_eq!(p[0].at, Some((5, 8)));
+    }
+}

@@ -27,6 +27,8 @@ const TOP_KEYS: &[&str] = &[
 /// Top-level keys of a calibration file (`raceway calibrate`).
 const CALIBRATION_TOP_KEYS: &[&str] =
     &["name", "description", "model", "solver", "fit", "measured"];
+/// Keys of `[cases]`.
+pub const CASES_KEYS: &[&str] = &["file", "row"];
 /// Keys of `[output]`.
 const OUTPUT_KEYS: &[&str] = &["spectra", "spectra_max_hz", "waveforms", "poincare"];
 /// Keys of a range axis.
@@ -57,9 +59,17 @@ pub(super) struct WireSweep {
     pub(super) model: Option<WireTable>,
     pub(super) grid: Option<WireTable>,
     pub(super) sample: Option<Spanned<WireTable>>,
-    pub(super) cases: Option<Spanned<crate::sweep::cases::WireCases>>,
+    pub(super) cases: Option<Spanned<WireCases>>,
     pub(super) solver: Option<WireTable>,
     pub(super) output: Option<WireOutput>,
+}
+
+/// `[cases]` as written (boundary type; read into a `CaseTable`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct WireCases {
+    pub(crate) file: Option<Spanned<String>>,
+    pub(crate) row: Option<Vec<Spanned<WireTable>>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -594,7 +604,7 @@ pub(crate) fn explain_unknown_field(message: &str, file: &str, kind: FileKind) -
         FileKind::Calibration => &[],
     };
     let cases: &[&str] = match kind {
-        FileKind::Sweep => crate::sweep::cases::CASES_KEYS,
+        FileKind::Sweep => CASES_KEYS,
         FileKind::Calibration => &[],
     };
     let candidates = top
