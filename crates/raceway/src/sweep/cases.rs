@@ -183,6 +183,50 @@ impl CaseTable {
         t
     }
 
+    /// The first row (0-based) that repeats an earlier one, and that one:
+    /// a case is deterministic, so a repeated row would run the same case
+    /// twice (and make two cases with the same parameters, which `diff`
+    /// cannot tell apart).
+    fn first_repeat(&self) -> Option<(usize, usize)> {
+        use std::hash::{Hash, Hasher};
+        let width = self.columns.len();
+        let row = |r: usize| &self.cells[r * width..(r + 1) * width];
+        let mut seen: std::collections::HashMap<u64, Vec<usize>> =
+            std::collections::HashMap::with_capacity(self.rows);
+        for r in 0..self.rows {
+            let mut h = std::collections::hash_map::DefaultHasher::new();
+            for v in row(r) {
+                match v {
+                    Value::Real(x) => (0u8, (x + 0.0).to_bits()).hash(&mut h),
+                    Value::Count(n) => (1u8, *n).hash(&mut h),
+                    Value::Choice(w) => (2u8, w).hash(&mut h),
+                    Value::Absent => 3u8.hash(&mut h),
+                }
+            }
+            let same = seen.entry(h.finish()).or_default();
+            if let Some(&earlier) = same.iter().find(|&&e| row(e) == row(r)) {
+                return Some((r, earlier));
+            }
+            same.push(r);
+        }
+        None
+    }
+
+    /// The problem of a repeated row, if there is one (its row, 0-based).
+    fn repeat_problem(&self) -> Option<(usize, String)> {
+        self.first_repeat().map(|(r, earlier)| {
+            (
+                r,
+                format!(
+                    "{} repeats {}: give each condition once (a case is deterministic: a \
+                     repeated row would run the same case twice)",
+                    self.row_name(r),
+                    self.row_name(earlier)
+                ),
+            )
+        })
+    }
+
     /// The canonical text of the table's content (columns, then each row),
     /// for [`crate::sweep::Sweep::cases_sha256`]: not its source or places.
     pub(crate) fn write_canonical(&self, t: &mut dyn std::fmt::Write) -> std::fmt::Result {
@@ -468,13 +512,17 @@ pub(crate) fn table_from_batches(
     if !problems.is_empty() {
         return Err(strip(problems.finish(source)));
     }
-    Ok(CaseTable {
+    let table = CaseTable {
         source: source.to_string(),
         columns,
         cells,
         rows,
         places: RowPlaces::Numbered,
-    })
+    };
+    if let Some((_, p)) = table.repeat_problem() {
+        return Err(vec![p]);
+    }
+    Ok(table)
 }
 
 /// The messages of placeless problems.
@@ -573,13 +621,17 @@ pub(crate) fn table_from_csv(source: &str, bytes: &[u8]) -> Result<CaseTable, Ve
     if !problems.is_empty() {
         return Err(strip(problems.finish(source)));
     }
-    Ok(CaseTable {
+    let table = CaseTable {
         source: source.to_string(),
         columns,
         rows: lines.len(),
         cells,
         places: RowPlaces::Lines(lines),
-    })
+    };
+    if let Some((_, p)) = table.repeat_problem() {
+        return Err(vec![p]);
+    }
+    Ok(table)
 }
 
 /// A CSV reader's error in the file's words (its line, not its byte).
@@ -661,13 +713,17 @@ fn table_from_rows(rows: &[Spanned<WireTable>]) -> Result<CaseTable, Vec<SpanPro
     if !problems.is_empty() {
         return Err(problems.finish("[cases]"));
     }
-    Ok(CaseTable {
+    let table = CaseTable {
         source: "[cases]".to_string(),
         columns,
         rows: rows.len(),
         cells,
         places: RowPlaces::Spans(spans),
-    })
+    };
+    if let Some((r, p)) = table.repeat_problem() {
+        return Err(vec![(table.cell_span(r, 0), p)]);
+    }
+    Ok(table)
 }
 
 /// Row `r` of `[[cases.row]]`: its value of each column (into `cells`,
@@ -886,26 +942,35 @@ mod tests {
 
     #[test]
     fn arrow_columns_of_every_usual_type_read() {
-        let words: DictionaryArray<Int8Type> =
-            vec!["outer", "inner", "outer"].into_iter().collect();
-        let b = batch(vec![
-            (
-                "speed_rpm",
-                Arc::new(Float64Array::from(vec![600.0, 900.0, 1e3])) as ArrayRef,
-            ),
-            ("n_balls", Arc::new(Int32Array::from(vec![8, 9, 10]))),
-            ("defect_location", Arc::new(words)),
-            (
-                "defect_profile",
-                Arc::new(LargeStringArray::from(vec!["sine", "dent", "flat"])),
-            ),
-        ]);
-        let t = CaseTable::from_batches("cases", &[b.clone(), b]).unwrap();
-        assert_eq!(t.rows(), 6);
-        assert_eq!(t.value(4, 0), &Value::Real(900.0));
+        let b = |speed: f64| {
+            let words: DictionaryArray<Int8Type> =
+                vec!["outer", "inner", "outer"].into_iter().collect();
+            batch(vec![
+                (
+                    "speed_rpm",
+                    Arc::new(Float64Array::from(vec![speed, 900.0, 1e3])) as ArrayRef,
+                ),
+                ("n_balls", Arc::new(Int32Array::from(vec![8, 9, 10]))),
+                ("defect_location", Arc::new(words)),
+                (
+                    "defect_profile",
+                    Arc::new(LargeStringArray::from(vec!["sine", "dent", "flat"])),
+                ),
+            ])
+        };
+        let t = CaseTable::from_batches("cases", &[b(600.0)]).unwrap();
+        assert_eq!(t.rows(), 3);
+        // The batches of one table (a second one repeating all but a row
+        // is refused: the repeated rows).
+        let e = table_from_batches("cases", &[b(600.0), b(700.0)]).unwrap_err();
+        assert!(e[0].starts_with("cases row 5 repeats cases row 2"), "{e:?}");
+        let t = table_from_batches("cases", &[b(600.0), b(700.0).slice(0, 1)]).unwrap();
+        assert_eq!(t.rows(), 4);
+        assert_eq!(t.value(3, 0), &Value::Real(700.0));
+        assert_eq!(t.value(1, 0), &Value::Real(900.0));
         assert_eq!(t.value(2, 1), &Value::Count(10));
         assert_eq!(t.value(1, 2), &Value::Choice("inner"));
-        assert_eq!(t.value(5, 3), &Value::Choice("flat"));
+        assert_eq!(t.value(2, 3), &Value::Choice("flat"));
     }
 
     #[test]

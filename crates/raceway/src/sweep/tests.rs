@@ -809,6 +809,32 @@ mod cases {
     }
 
     #[test]
+    fn a_repeated_row_is_an_error() {
+        let e = table_from_csv(
+            "c.csv",
+            b"speed_rpm,defect_location\n600,outer\n900,outer\n6e2,outer\n",
+        )
+        .err()
+        .unwrap();
+        assert_eq!(
+            e,
+            [
+                "c.csv row 3 (line 4) repeats c.csv row 1 (line 2): give each condition once (a \
+              case is deterministic: a repeated row would run the same case twice)"
+            ]
+        );
+        let text =
+            "name = \"t\"\n[[cases.row]]\nspeed_rpm = 600\n[[cases.row]]\nspeed_rpm = 600.0\n";
+        let p = problems(Sweep::parse("t.toml", text).unwrap_err());
+        assert_eq!(p[0].at, Some((5, 1)), "{p:?}");
+        assert!(
+            p[0].message
+                .starts_with("[cases] row 2 repeats [cases] row 1"),
+            "{p:?}"
+        );
+    }
+
+    #[test]
     fn a_missing_file_is_named_as_written_and_as_found() {
         let p = problems(
             Sweep::parse(
