@@ -73,7 +73,7 @@ pub fn write_json(sweep: &Sweep, memory: &PlanMemory, out: &mut dyn Write) -> io
         "case_count": sweep.case_count,
         "axes": axes,
         "sample": sweep.sample.as_ref().map(crate::sweep::sample::Sample::to_json),
-        "cases": sweep.cases().map(|t| json!({
+        "case_table": sweep.cases().map(|t| json!({
             "source": t.source(),
             "rows": t.rows(),
             "columns": t.columns().iter().map(|&k| KEYS[k].name).collect::<Vec<_>>(),

@@ -61,6 +61,12 @@ fn a_csv_table_runs_in_its_order_and_a_changed_table_is_refused_on_resume() {
         "{plan}"
     );
 
+    let o = raceway(dir, &["plan", "sweeps/c.toml", "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["case_table"]["rows"], 3);
+    assert_eq!(j["cases"][1]["defect_location"], "inner");
+    assert_eq!(j["parameters"]["speed_rpm"]["origin"], "cases");
+
     // A partial run: one case committed, then a (simulated) full disk.
     let o = raceway_env(
         dir,
