@@ -54,10 +54,16 @@ pub fn estimate(sweep: &Sweep, threads: usize) -> MemoryEstimate {
     let sample_bytes = sweep.sample().map_or(0, |s| {
         (s.n as u64).saturating_mul(s.params.len() as u64 * 8)
     });
+    // A [cases] table is held too: about 24 bytes a cell (a value and its
+    // place), and the rows again in the recorded text (about 24 bytes a cell).
+    let table_bytes = sweep.cases().map_or(0, |t| {
+        (t.rows() as u64).saturating_mul(t.columns().len() as u64 * 48)
+    });
     let per_case = (sweep.case_count() as u64).saturating_mul(PER_CASE_BYTES);
     let peak_bytes = BASE_BYTES
         .saturating_add(per_case)
         .saturating_add(sample_bytes)
+        .saturating_add(table_bytes)
         .saturating_add(workspace_bytes.saturating_mul(threads as u64))
         .saturating_add(result_bytes.saturating_mul(results_in_flight));
     MemoryEstimate {
