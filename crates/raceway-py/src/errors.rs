@@ -10,25 +10,6 @@ use pyo3::exceptions::{PyOSError, PyRuntimeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
-/// The error and its causes joined by ": ", a cause that only repeats the
-/// end of the message before it left out: the text `raceway` prints after
-/// "error: " (the binary's `error_chain`, which is not public: replicated).
-pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut out = String::new();
-    let mut next = Some(e);
-    while let Some(cause) = next {
-        next = cause.source();
-        let text = cause.to_string();
-        if out.is_empty() {
-            out = text;
-        } else if !out.ends_with(&text) {
-            out.push_str(": ");
-            out.push_str(&text);
-        }
-    }
-    out
-}
-
 /// An instance of `raceway._errors.<class>` with `message` and the
 /// attributes `attrs` (name, value) set on it.
 fn raceway_exception<'py>(
@@ -50,7 +31,7 @@ fn raceway_exception<'py>(
 /// `InvalidArgumentError`, `OSError` for I/O, `RacewayError` otherwise),
 /// its message the command line's.
 pub fn to_py(py: Python<'_>, e: &raceway::Error) -> PyErr {
-    let message = error_chain(e);
+    let message = raceway::error::chain(e);
     to_py_inner(py, e, &message)
         .unwrap_or_else(|lookup| PyRuntimeError::new_err(format!("{message} ({lookup})")))
 }
@@ -58,7 +39,12 @@ pub fn to_py(py: Python<'_>, e: &raceway::Error) -> PyErr {
 /// [`to_py`], the lookup of the class failing as a `PyErr`.
 fn to_py_inner(py: Python<'_>, e: &raceway::Error, message: &str) -> PyResult<PyErr> {
     use raceway::Error;
-    let path = |p: &std::path::Path| p.display().to_string().into_pyobject(py).map(Bound::into_any);
+    let path = |p: &std::path::Path| {
+        p.display()
+            .to_string()
+            .into_pyobject(py)
+            .map(Bound::into_any)
+    };
     match e {
         Error::InvalidFile(file) => {
             let problems = PyList::empty(py);
@@ -108,9 +94,15 @@ fn to_py_inner(py: Python<'_>, e: &raceway::Error, message: &str) -> PyResult<Py
             let attrs = [("argument", argument.clone().into_pyobject(py)?.into_any())];
             raceway_exception(py, "InvalidArgumentError", message, &attrs)
         }
-        Error::Io { path: p, source, .. } => {
+        Error::Io {
+            path: p, source, ..
+        } => {
             let errno = source.raw_os_error().unwrap_or(0);
-            Ok(PyOSError::new_err((errno, message.to_string(), p.display().to_string())))
+            Ok(PyOSError::new_err((
+                errno,
+                message.to_string(),
+                p.display().to_string(),
+            )))
         }
         _ => raceway_exception(py, "RacewayError", message, &[]),
     }

@@ -70,8 +70,8 @@ fn with_sink<T: Send>(
 /// default mode (resume a partial run; else `--force`: start over).
 /// Returns the run's report as a dict.
 #[pyfunction]
-#[pyo3(signature = (file, text, out, threads, resume, progress))]
-fn run<'py>(
+#[pyo3(name = "run", signature = (file, text, out, threads, resume, progress))]
+fn py_run<'py>(
     py: Python<'py>,
     file: &str,
     text: Option<String>,
@@ -95,15 +95,25 @@ fn run<'py>(
             .events(sink);
         run::run(&sweep, &opts)
     })?;
-    let files: Vec<String> = report.files.iter().map(|f| f.display().to_string()).collect();
+    let files: Vec<String> = report
+        .files
+        .iter()
+        .map(|f| f.display().to_string())
+        .collect();
     dict(
         py,
         &[
-            ("dir", out_dir.display().to_string().into_pyobject(py)?.into_any()),
+            (
+                "dir",
+                out_dir.display().to_string().into_pyobject(py)?.into_any(),
+            ),
             ("total", report.total.into_pyobject(py)?.into_any()),
             ("failed", report.failed.into_pyobject(py)?.into_any()),
             ("wall_s", report.wall_s.into_pyobject(py)?.into_any()),
-            ("interrupted", report.interrupted.into_pyobject(py)?.into_any()),
+            (
+                "interrupted",
+                report.interrupted.into_pyobject(py)?.into_any(),
+            ),
             ("files", files.into_pyobject(py)?.into_any()),
         ],
     )
@@ -112,8 +122,13 @@ fn run<'py>(
 /// `raceway plan --json` of the sweep (`file`, or `text` named `file`),
 /// its estimates for `threads` threads: the JSON text.
 #[pyfunction]
-#[pyo3(signature = (file, text, threads))]
-fn plan(py: Python<'_>, file: &str, text: Option<String>, threads: Option<usize>) -> PyResult<String> {
+#[pyo3(name = "plan", signature = (file, text, threads))]
+fn py_plan(
+    py: Python<'_>,
+    file: &str,
+    text: Option<String>,
+    threads: Option<usize>,
+) -> PyResult<String> {
     let threads = thread_count(threads);
     let planned = py.detach(|| -> raceway::Result<Vec<u8>> {
         let (sweep, _) = load_sweep(file, text)?;
@@ -143,8 +158,8 @@ fn plan(py: Python<'_>, file: &str, text: Option<String>, threads: Option<usize>
 /// `raceway diff A B --json`: (the JSON report's text, whether the folders
 /// are the same within the tolerances).
 #[pyfunction]
-#[pyo3(signature = (baseline, new, rtol, atol, columns, ignore))]
-fn diff(
+#[pyo3(name = "diff", signature = (baseline, new, rtol, atol, columns, ignore))]
+fn py_diff(
     py: Python<'_>,
     baseline: PathBuf,
     new: PathBuf,
@@ -169,8 +184,8 @@ fn diff(
 /// `out` (None: the results folder) and returns (sensitivity.json's text,
 /// the files written, the warnings).
 #[pyfunction]
-#[pyo3(signature = (results, features, bootstrap, seed, out))]
-fn sensitivity(
+#[pyo3(name = "sensitivity", signature = (results, features, bootstrap, seed, out))]
+fn py_sensitivity(
     py: Python<'_>,
     results: PathBuf,
     features: Vec<String>,
@@ -184,7 +199,10 @@ fn sensitivity(
         // As the command line: the lock (or the claim of --out) first, so
         // that the files written are of what was read.
         let _claim = match &out {
-            Some(o) => Some(raceway::store::ownership::claim(o, &output::SENSITIVITY_FOLDER)?),
+            Some(o) => Some(raceway::store::ownership::claim(
+                o,
+                &output::SENSITIVITY_FOLDER,
+            )?),
             None => None,
         };
         let _lock = if out.is_none() && dir.is_dir() {
@@ -212,8 +230,8 @@ fn sensitivity(
 /// search early: the best point so far and the trace are written (as the
 /// command line does on Ctrl-C), then it is raised.
 #[pyfunction]
-#[pyo3(signature = (file, out, threads, progress))]
-fn calibrate(
+#[pyo3(name = "calibrate", signature = (file, out, threads, progress))]
+fn py_calibrate(
     py: Python<'_>,
     file: PathBuf,
     out: Option<PathBuf>,
@@ -224,7 +242,8 @@ fn calibrate(
     with_sink(py, progress, move |sink, stop| {
         let (cal, text) = raceway::calibrate::load(&file)?;
         let out_dir = out.unwrap_or_else(|| raceway::calibrate::default_out_dir(&cal));
-        let claim = raceway::store::ownership::claim(&out_dir, &raceway::store::ownership::CALIBRATION)?;
+        let claim =
+            raceway::store::ownership::claim(&out_dir, &raceway::store::ownership::CALIBRATION)?;
         let opts = raceway::calibrate::CalibrateOptions::new(threads).events(sink);
         let outcome = raceway::calibrate::calibrate(&cal, &opts, &stop)?;
         let files = raceway::calibrate::output::write(&claim, &cal, &outcome, &text)?;
@@ -235,7 +254,8 @@ fn calibrate(
 
 /// The command line's `raceway diff` defaults: {"rtol": …, "atol": …}.
 #[pyfunction]
-fn diff_defaults() -> Vec<(&'static str, f64)> {
+#[pyo3(name = "diff_defaults")]
+fn py_diff_defaults() -> Vec<(&'static str, f64)> {
     use raceway::analysis::diff;
     vec![("rtol", diff::DEFAULT_RTOL), ("atol", diff::DEFAULT_ATOL)]
 }
@@ -244,12 +264,12 @@ fn diff_defaults() -> Vec<(&'static str, f64)> {
 #[pymodule]
 fn _raceway(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add_function(wrap_pyfunction!(run, m)?)?;
-    m.add_function(wrap_pyfunction!(plan, m)?)?;
-    m.add_function(wrap_pyfunction!(diff, m)?)?;
-    m.add_function(wrap_pyfunction!(diff_defaults, m)?)?;
-    m.add_function(wrap_pyfunction!(sensitivity, m)?)?;
-    m.add_function(wrap_pyfunction!(calibrate, m)?)?;
+    m.add_function(wrap_pyfunction!(py_run, m)?)?;
+    m.add_function(wrap_pyfunction!(py_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(py_diff, m)?)?;
+    m.add_function(wrap_pyfunction!(py_diff_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(py_sensitivity, m)?)?;
+    m.add_function(wrap_pyfunction!(py_calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(tables::read, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_text::toml_from_dict, m)?)?;
     Ok(())

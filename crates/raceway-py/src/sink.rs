@@ -12,9 +12,9 @@
 //! run sends `Event::Waiting` every `raceway::run::STOP_POLL` while no case
 //! finishes, so a signal is seen within about 50 ms.
 
+use std::sync::Arc;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -96,7 +96,11 @@ enum Info<'a> {
 fn describe<'a>(event: &'a Event<'_>) -> Option<(&'static str, Vec<(&'static str, Info<'a>)>)> {
     use Info::{Count, Seconds, Text};
     let counts = |done: usize, failed: usize, total: usize| {
-        vec![("done", Count(done)), ("failed", Count(failed)), ("total", Count(total))]
+        vec![
+            ("done", Count(done)),
+            ("failed", Count(failed)),
+            ("total", Count(total)),
+        ]
     };
     Some(match event {
         Event::RunStarted(s) => (
@@ -107,6 +111,20 @@ fn describe<'a>(event: &'a Event<'_>) -> Option<(&'static str, Vec<(&'static str
                 ("threads", Count(s.threads)),
                 ("estimated_wall_s", Seconds(s.estimated_wall_s)),
                 ("out_dir", Text(s.out_dir.to_string_lossy())),
+            ],
+        ),
+        Event::SimulationStarted {
+            cases,
+            threads,
+            estimated_wall_s,
+            ..
+        } => (
+            "started",
+            vec![
+                ("total", Count(*cases)),
+                ("already_committed", Count(0)),
+                ("threads", Count(*threads)),
+                ("estimated_wall_s", Seconds(*estimated_wall_s)),
             ],
         ),
         Event::CaseDone {
@@ -123,14 +141,20 @@ fn describe<'a>(event: &'a Event<'_>) -> Option<(&'static str, Vec<(&'static str
         Event::CasesEnded { done, failed } => ("ended", counts(*done, *failed, *done)),
         Event::RunStopped {
             committed, total, ..
-        } => ("stopped", vec![("committed", Count(*committed)), ("total", Count(*total))]),
+        } => (
+            "stopped",
+            vec![("committed", Count(*committed)), ("total", Count(*total))],
+        ),
         Event::Note(Note::AlreadyFinished { dir, cases }) => (
             "note",
             vec![(
                 "message",
                 Text(
-                    format!("{} already holds this finished run ({cases} cases): nothing to run", dir.display())
-                        .into(),
+                    format!(
+                        "{} already holds this finished run ({cases} cases): nothing to run",
+                        dir.display()
+                    )
+                    .into(),
                 ),
             )],
         ),
@@ -142,13 +166,22 @@ fn describe<'a>(event: &'a Event<'_>) -> Option<(&'static str, Vec<(&'static str
             "note",
             vec![(
                 "message",
-                Text(format!("resuming {}: {committed} of {total} cases committed", dir.display()).into()),
+                Text(
+                    format!(
+                        "resuming {}: {committed} of {total} cases committed",
+                        dir.display()
+                    )
+                    .into(),
+                ),
             )],
         ),
-        Event::EvaluationDone { best_objective } => {
-            ("evaluation", vec![("best_objective", Seconds(*best_objective))])
+        Event::EvaluationDone { best_objective } => (
+            "evaluation",
+            vec![("best_objective", Seconds(*best_objective))],
+        ),
+        Event::CalibrationStarted { budget } => {
+            ("calibration_started", vec![("total", Count(*budget))])
         }
-        Event::CalibrationStarted { budget } => ("calibration_started", vec![("total", Count(*budget))]),
         _ => return None,
     })
 }

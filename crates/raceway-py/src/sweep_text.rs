@@ -36,9 +36,20 @@ fn toml_table(dict: &Bound<'_, PyDict>, place: &str) -> PyResult<toml::Table> {
     let mut table = toml::Table::new();
     for (key, value) in dict.iter() {
         let key: String = key.extract().map_err(|_| {
-            PyTypeError::new_err(format!("sweep dict{}: keys must be strings", if place.is_empty() { String::new() } else { format!(" at {place}") }))
+            PyTypeError::new_err(format!(
+                "sweep dict{}: keys must be strings",
+                if place.is_empty() {
+                    String::new()
+                } else {
+                    format!(" at {place}")
+                }
+            ))
         })?;
-        let here = if place.is_empty() { key.clone() } else { format!("{place}.{key}") };
+        let here = if place.is_empty() {
+            key.clone()
+        } else {
+            format!("{place}.{key}")
+        };
         table.insert(key, toml_value(&value, &here)?);
     }
     Ok(table)

@@ -56,6 +56,23 @@ def without_timings(table: pa.Table) -> pa.Table:
     return table.drop_columns([c for c in TIMING_COLUMNS if c in table.column_names])
 
 
+def same_bits(a: pa.Table, b: pa.Table) -> bool:
+    """Whether two tables hold the same columns (names, types, field
+    metadata) and the same values bit for bit (NaN equal to the same NaN,
+    which ``pa.Table.equals`` does not give)."""
+    if a.schema != b.schema or not all(
+        x.metadata == y.metadata for x, y in zip(a.schema, b.schema)
+    ):
+        return False
+    for name in a.column_names:
+        x, y = a.column(name).combine_chunks(), b.column(name).combine_chunks()
+        if pa.types.is_float64(x.type):
+            x, y = x.view(pa.int64()), y.view(pa.int64())
+        if not x.equals(y):
+            return False
+    return True
+
+
 def cases_file(folder: Path) -> pa.Table:
     """A folder's cases.parquet read with pyarrow (not through raceway)."""
     return pq.read_table(folder / "cases.parquet")

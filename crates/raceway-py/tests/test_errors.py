@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 import raceway
-from conftest import cli
+from conftest import cli, small_sweep
 
 
 def cli_error(tmp_path: Path, args: list) -> str:
@@ -55,6 +55,6 @@ def test_a_folder_of_something_else_is_refused(tmp_path: Path) -> None:
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep me")
     with pytest.raises(raceway.NotOwnedError) as e:
-        raceway.run('name = "x"\n', out=tmp_path / "mine", progress=False)
+        raceway.run(small_sweep("x"), out=tmp_path / "mine", progress=False)
     assert "nothing was changed" in str(e.value)
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"

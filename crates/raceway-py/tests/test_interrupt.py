@@ -11,13 +11,13 @@ from pathlib import Path
 import pytest
 
 import raceway
-from conftest import SOLVER, cli, cases_file, without_timings
+from conftest import same_bits, SOLVER, cli, cases_file, without_timings
 
-# 48 cases of 0.2 s of record each on one thread: a few seconds in all, so
-# that an interrupt after 0.5 s falls in the middle.
+# 48 cases of 1 s of record each on one thread: about 1.5 s in all, so
+# that an interrupt after 0.4 s falls in the middle.
 LONG = (
     'name = "long"\n[grid]\nspeed_rpm = { start = 600, stop = 1200, num = 12 }\n'
-    "load_n = [800, 900, 1000, 1100]\n" + SOLVER.replace("record_s = 0.05", "record_s = 0.2")
+    "load_n = [800, 900, 1000, 1100]\n" + SOLVER.replace("record_s = 0.05", "record_s = 1.0")
 )
 
 
@@ -27,7 +27,7 @@ def test_an_interrupt_stops_the_run_and_a_resume_gives_the_clean_result(tmp_path
     assert done.returncode == 0, done.stderr
 
     events: list = []
-    timer = threading.Timer(0.5, _thread.interrupt_main)
+    timer = threading.Timer(0.4, _thread.interrupt_main)
     timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
@@ -40,6 +40,11 @@ def test_an_interrupt_stops_the_run_and_a_resume_gives_the_clean_result(tmp_path
     assert 0 < stopped[0]["committed"] < 48, stopped
     assert not (tmp_path / "py" / "cases.parquet").exists(), "not finished"
 
-    res = raceway.run(tmp_path / "long.toml", out=tmp_path / "py", threads=1, progress=False)
-    assert res.total == 48 - stopped[0]["committed"]
-    assert without_timings(cases_file(tmp_path / "py")).equals(without_timings(cases_file(tmp_path / "clean")))
+    again: list = []
+    raceway.run(tmp_path / "long.toml", out=tmp_path / "py", threads=1,
+                progress=lambda kind, info: again.append((kind, dict(info))))
+    started = [i for k, i in again if k == "started"][0]
+    assert (started["already_committed"], started["total"]) == (
+        stopped[0]["committed"], 48 - stopped[0]["committed"]
+    ), "the resume ran only the cases left"
+    assert same_bits(without_timings(cases_file(tmp_path / "py")), without_timings(cases_file(tmp_path / "clean")))

@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import raceway
-from conftest import small_sweep
+from conftest import same_bits, small_sweep
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +28,7 @@ def test_read_gives_every_table_as_written_with_units(folder: Path) -> None:
     for name in ("cases", "spectra", "waveforms", "poincare"):
         table = t[name]
         assert isinstance(table, pa.Table), name
-        assert table.equals(pq.read_table(folder / f"{name}.parquet")), name
+        assert same_bits(table, pq.read_table(folder / f"{name}.parquet")), name
     assert t.cases.num_rows == 2
     assert t.cases.schema.field("speed_rpm").metadata[b"unit"] == b"rpm"
     assert t.spectra is not None and t.spectra.schema.field("freq_hz").metadata[b"unit"] == b"Hz"

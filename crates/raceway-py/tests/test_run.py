@@ -8,7 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import raceway
-from conftest import SOLVER_DICT, cases_file, cli, small_sweep, without_timings
+from conftest import same_bits, SOLVER_DICT, cases_file, cli, small_sweep, without_timings
 
 
 def test_a_run_from_python_equals_the_cli_run_but_timings(tmp_path: Path) -> None:
@@ -19,13 +19,11 @@ def test_a_run_from_python_equals_the_cli_run_but_timings(tmp_path: Path) -> Non
     assert (res.total, res.failed) == (4, 0)
     a, b = cases_file(tmp_path / "cli"), cases_file(tmp_path / "py")
     assert a.schema == b.schema, "same columns, types and units"
-    assert without_timings(a).equals(without_timings(b))
+    assert same_bits(without_timings(a), without_timings(b))
     assert sorted(p.name for p in (tmp_path / "py").iterdir()) == sorted(
         p.name for p in (tmp_path / "cli").iterdir()
     )
-    assert pq.read_table(tmp_path / "py" / "spectra.parquet").equals(
-        pq.read_table(tmp_path / "cli" / "spectra.parquet")
-    )
+    assert same_bits(pq.read_table(tmp_path / "py" / "spectra.parquet"), pq.read_table(tmp_path / "cli" / "spectra.parquet"))
     # raceway's own comparison agrees (nothing moved).
     assert raceway.diff(tmp_path / "cli", tmp_path / "py")["same"] is True
 
@@ -36,9 +34,9 @@ def test_a_sweep_as_text_or_dict_runs_the_same_cases(tmp_path: Path) -> None:
                "output": {"spectra": True}}
     a = raceway.run(text, out=tmp_path / "text", progress=False)
     b = raceway.run(as_dict, out=tmp_path / "dict", progress=False)
-    assert without_timings(a.cases).equals(without_timings(b.cases))
+    assert same_bits(without_timings(a.cases), without_timings(b.cases))
     assert a.cases.num_rows == 2
-    assert a.summary["cases"]["total"] == 2 if isinstance(a.summary.get("cases"), dict) else True
+    assert a.summary["cases"]["failed"] == 0
 
 
 def test_out_defaults_to_results_name_and_a_finished_run_is_kept(
@@ -50,11 +48,13 @@ def test_out_defaults_to_results_name_and_a_finished_run_is_kept(
     before = (tmp_path / "results/deflt/cases.parquet").read_bytes()
     seen: list = []
     again = raceway.run(small_sweep("deflt", speeds="[600]", loads="[900]"), progress=lambda k, i: seen.append(k))
-    assert again.total == 0, "resume=True: the finished run is left as it is"
-    assert (tmp_path / "results/deflt/cases.parquet").read_bytes() == before
+    assert (tmp_path / "results/deflt/cases.parquet").read_bytes() == before, (
+        "resume=True: the finished run is left as it is (a run again would change wall_s)"
+    )
     assert "note" in seen
     forced = raceway.run(small_sweep("deflt", speeds="[600]", loads="[900]"), resume=False, progress=False)
-    assert forced.total == 1, "resume=False is --force: run again"
+    assert forced.total == 1
+    assert (tmp_path / "results/deflt/cases.parquet").read_bytes() != before, "resume=False is --force: run again"
 
 
 def test_progress_goes_to_the_callback(tmp_path: Path) -> None:

@@ -11,7 +11,7 @@ import pyarrow.csv as pcsv
 import pytest
 
 import raceway
-from conftest import SOLVER, SOLVER_DICT, cases_file, cli, without_timings
+from conftest import same_bits, SOLVER, SOLVER_DICT, cases_file, cli, without_timings
 
 # 16 conditions: 4 speeds x 4 loads, in a table (not a grid).
 CONDITIONS = pd.DataFrame(
@@ -30,7 +30,7 @@ def test_simulate_of_a_dataframe_equals_a_cases_sweep_bit_for_bit(tmp_path: Path
     done = cli(["run", "c.toml", "--out", "c", "--threads", "2"], tmp_path)
     assert done.returncode == 0, done.stderr
     swept = cases_file(tmp_path / "c")
-    assert without_timings(table).equals(without_timings(swept))
+    assert same_bits(without_timings(table), without_timings(swept))
     assert table.schema.field("speed_rpm").metadata[b"unit"] == b"rpm"
 
 
@@ -38,7 +38,7 @@ def test_a_single_case_equals_the_same_case_in_a_batch() -> None:
     batch = raceway.simulate(CONDITIONS, solver=SOLVER_DICT, threads=2)
     one = raceway.simulate(dict(CONDITIONS.iloc[5]), solver=SOLVER_DICT, threads=1)
     row = without_timings(batch).slice(5, 1).drop_columns(["case_id"])
-    assert without_timings(one).drop_columns(["case_id"]).equals(row)
+    assert same_bits(without_timings(one).drop_columns(["case_id"]), row)
 
 
 def test_every_input_form_gives_the_same_table() -> None:
@@ -50,7 +50,7 @@ def test_every_input_form_gives_the_same_table() -> None:
         pl.from_pandas(rows),
     ]
     for form in forms:
-        assert without_timings(raceway.simulate(form, solver=SOLVER_DICT)).equals(want), type(form)
+        assert same_bits(without_timings(raceway.simulate(form, solver=SOLVER_DICT)), want), type(form)
 
 
 def test_long_tables_on_request() -> None:
