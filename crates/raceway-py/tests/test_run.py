@@ -73,3 +73,22 @@ def test_the_default_progress_bar_writes_to_stderr(tmp_path: Path, capsys: pytes
     assert "4" in err and "raceway" in err
     raceway.run(small_sweep(), out=tmp_path / "quiet", progress=False)
     assert capsys.readouterr().err == ""
+
+
+def test_the_gil_is_released_while_cases_run(tmp_path: Path) -> None:
+    import threading
+    import time
+
+    text = small_sweep("gil", speeds="[600, 700, 800, 900]").replace("record_s = 0.05", "record_s = 0.5")
+    worker = threading.Thread(target=raceway.run, args=(text,), kwargs={"out": tmp_path / "gil", "threads": 1, "progress": False})
+    ticks = 0
+    start = time.perf_counter()
+    worker.start()
+    while worker.is_alive():
+        ticks += 1
+        time.sleep(0.001)
+    elapsed = time.perf_counter() - start
+    assert elapsed > 0.05, "the run is long enough to tell"
+    # With the GIL held for the whole run this loop would not turn at all.
+    assert ticks > elapsed / 0.001 / 4, (ticks, elapsed)
+    assert (tmp_path / "gil" / "cases.parquet").is_file()
