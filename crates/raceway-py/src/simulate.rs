@@ -25,7 +25,7 @@ pub fn simulate<'py>(
     let threads = thread_count(threads);
     let (batches, _schema) = cases.into_inner();
     let tables = with_sink(py, progress, move |sink, stop| {
-        let table = CaseTable::from_batches("<cases>", &batches)?;
+        let table = CaseTable::from_batches("cases", &batches)?;
         let sweep = Sweep::parse_with_cases("<simulate>", &sweep_text, table)?;
         let opts = SimulateOptions::new().threads(threads).stop(stop).events(sink);
         run::simulate(&sweep, &opts)
