@@ -1,5 +1,6 @@
 """The README's notebook session type-checks (mypy --strict) against the
-package's stubs, and the README documents the install command."""
+package's stubs, the package itself too, and the README documents the
+install command."""
 
 from __future__ import annotations
 
@@ -23,12 +24,12 @@ def readme_session() -> str:
     return m.group(1)
 
 
-def test_the_session_is_five_lines_and_passes_mypy_strict(tmp_path: Path) -> None:
+def test_the_session_is_five_lines_and_it_and_the_package_pass_mypy_strict(tmp_path: Path) -> None:
     session = readme_session()
     assert len(session.strip().splitlines()) == 5, session
     (tmp_path / "session.py").write_text(session)
     done = subprocess.run(
-        [sys.executable, "-m", "mypy", "--strict", "--no-incremental", "session.py"],
+        [sys.executable, "-m", "mypy", "--strict", "--no-incremental", "session.py", "-p", "raceway"],
         cwd=tmp_path, capture_output=True, text=True, timeout=300,
     )
     assert done.returncode == 0, done.stdout + done.stderr

@@ -7,7 +7,7 @@ from pathlib import Path
 import pandas as pd
 import polars as pl
 import pyarrow as pa
-import pyarrow.csv as pcsv
+import pyarrow.parquet as pq
 import pytest
 
 import raceway
@@ -25,8 +25,8 @@ CONDITIONS = pd.DataFrame(
 def test_simulate_of_a_dataframe_equals_a_cases_sweep_bit_for_bit(tmp_path: Path) -> None:
     table = raceway.simulate(CONDITIONS, solver=SOLVER_DICT, threads=2)
     assert isinstance(table, pa.Table) and table.num_rows == 16
-    pcsv.write_csv(pa.Table.from_pandas(CONDITIONS, preserve_index=False), tmp_path / "conditions.csv")
-    (tmp_path / "c.toml").write_text(f'name = "c"\n[cases]\nfile = "conditions.csv"\n{SOLVER}')
+    pq.write_table(pa.Table.from_pandas(CONDITIONS, preserve_index=False), tmp_path / "conditions.parquet")
+    (tmp_path / "c.toml").write_text(f'name = "c"\n[cases]\nfile = "conditions.parquet"\n{SOLVER}')
     done = cli(["run", "c.toml", "--out", "c", "--threads", "2"], tmp_path)
     assert done.returncode == 0, done.stderr
     swept = cases_file(tmp_path / "c")
@@ -60,12 +60,24 @@ def test_long_tables_on_request() -> None:
     assert t.waveforms.column("accel_y_ms2").to_numpy().size > 100
 
 
-def test_bad_keys_raise_sweep_error_with_the_cli_text(tmp_path: Path) -> None:
-    bad = pd.DataFrame({"speed_rp": [600.0]})
-    with pytest.raises(raceway.SweepError) as e:
-        raceway.simulate(bad, solver=SOLVER_DICT)
-    assert isinstance(e.value, ValueError)
-    assert "speed_rp" in str(e.value)
+def test_bad_keys_and_values_raise_sweep_error_with_the_cli_text(tmp_path: Path) -> None:
+    bad_tables = [
+        pd.DataFrame({"speed_rp": [600.0]}),
+        pd.DataFrame({"speed_rpm": [600.0, 900.0], "defect_amplitude_um": [10.0, -5.0]}),
+    ]
+    for i, bad in enumerate(bad_tables):
+        with pytest.raises(raceway.SweepError) as e:
+            raceway.simulate(bad, solver=SOLVER_DICT)
+        assert isinstance(e.value, ValueError)
+        pq.write_table(pa.Table.from_pandas(bad, preserve_index=False), tmp_path / f"bad{i}.parquet")
+        (tmp_path / f"bad{i}.toml").write_text(f'name = "b"\n[cases]\nfile = "bad{i}.parquet"\n{SOLVER}')
+        done = cli(["run", f"bad{i}.toml", "--out", f"b{i}"], tmp_path)
+        assert done.returncode == 2, done.stderr
+        # The same problem, word for word; the table is called "cases" here
+        # and by its file name there.
+        ours = str(e.value).splitlines()[-1].strip()
+        theirs = done.stderr.strip().splitlines()[-1].strip()
+        assert ours.split("cases ", 1)[1] == theirs.split(f"bad{i}.parquet ", 1)[1], (ours, theirs)
 
 
 def test_a_failed_case_is_a_row_with_its_status_and_error() -> None:

@@ -161,7 +161,7 @@ class _Progress:
         self.last = 0.0
         self.done = 0
         try:
-            from tqdm.auto import tqdm
+            from tqdm.auto import tqdm  # type: ignore[import-untyped, unused-ignore]
         except ImportError:
             self.tqdm: Any = None
         else:
@@ -306,7 +306,8 @@ def _cases_table(cases: Any) -> pa.Table:
     if module == "pandas":
         return pa.Table.from_pandas(cases, preserve_index=False)
     if module == "polars":
-        return cases.to_arrow()
+        table: pa.Table = cases.to_arrow()
+        return table
     if hasattr(cases, "__arrow_c_stream__"):
         return pa.table(cases)
     raise TypeError(
@@ -377,9 +378,11 @@ def simulate(
     finally:
         if isinstance(callback, _Progress):
             callback.close()
+    cases_table = raw["cases"]
+    assert cases_table is not None
     if outputs is None:
-        return raw["cases"]
-    return Tables(raw["cases"], raw.get("spectra"), raw.get("waveforms"), raw.get("poincare"))
+        return cases_table
+    return Tables(cases_table, raw.get("spectra"), raw.get("waveforms"), raw.get("poincare"))
 
 
 def plan(sweep: "SweepSource", threads: Optional[int] = None) -> Dict[str, Any]:
