@@ -13,8 +13,7 @@ import pytest
 import raceway
 from conftest import same_bits, SOLVER, cli, cases_file, without_timings
 
-# 48 cases of 1 s of record each on one thread: about 1.5 s in all, so
-# that an interrupt after 0.4 s falls in the middle.
+# 48 cases of 1 s of record each on one thread: about 1.5 s in all.
 LONG = (
     'name = "long"\n[grid]\nspeed_rpm = { start = 600, stop = 1200, num = 12 }\n'
     "load_n = [800, 900, 1000, 1100]\n" + SOLVER.replace("record_s = 0.05", "record_s = 1.0")
@@ -26,18 +25,28 @@ def test_an_interrupt_stops_the_run_and_a_resume_gives_the_clean_result(tmp_path
     done = cli(["run", "long.toml", "--out", "clean", "--threads", "1"], tmp_path)
     assert done.returncode == 0, done.stderr
 
+    # The interrupt comes from another thread once 10 cases are done (as a
+    # Ctrl-C would, whatever the machine's speed).
     events: list = []
-    timer = threading.Timer(0.4, _thread.interrupt_main)
-    timer.start()
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            raceway.run(tmp_path / "long.toml", out=tmp_path / "py", threads=1,
-                        progress=lambda kind, info: events.append((kind, dict(info))))
-    finally:
-        timer.cancel()
+    ten_done = threading.Event()
+
+    def progress(kind: str, info: dict) -> None:
+        events.append((kind, dict(info)))
+        if kind == "case" and info["done"] == 10:
+            ten_done.set()
+
+    def interrupter() -> None:
+        if ten_done.wait(timeout=60):
+            _thread.interrupt_main()
+
+    watcher = threading.Thread(target=interrupter, daemon=True)
+    watcher.start()
+    with pytest.raises(KeyboardInterrupt):
+        raceway.run(tmp_path / "long.toml", out=tmp_path / "py", threads=1, progress=progress)
+    watcher.join()
     stopped = [i for k, i in events if k == "stopped"]
     assert stopped, f"the run told it stopped: {[k for k, _ in events][-5:]}"
-    assert 0 < stopped[0]["committed"] < 48, stopped
+    assert 10 <= stopped[0]["committed"] < 48, stopped
     assert not (tmp_path / "py" / "cases.parquet").exists(), "not finished"
 
     again: list = []

@@ -28,11 +28,12 @@ def test_the_session_is_five_lines_and_it_and_the_package_pass_mypy_strict(tmp_p
     session = readme_session()
     assert len(session.strip().splitlines()) == 5, session
     (tmp_path / "session.py").write_text(session)
-    done = subprocess.run(
-        [sys.executable, "-m", "mypy", "--strict", "--no-incremental", "session.py", "-p", "raceway"],
-        cwd=tmp_path, capture_output=True, text=True, timeout=300,
-    )
-    assert done.returncode == 0, done.stdout + done.stderr
+    for target in (["session.py"], ["-p", "raceway"]):
+        done = subprocess.run(
+            [sys.executable, "-m", "mypy", "--strict", "--no-incremental", *target],
+            cwd=tmp_path, capture_output=True, text=True, timeout=300,
+        )
+        assert done.returncode == 0, done.stdout + done.stderr
 
 
 def test_the_readme_gives_the_install_command() -> None:
