@@ -7,7 +7,7 @@
 //! stream interface, no copies of the columns). The friendly API (input
 //! conversion, progress bars, the `Results` class, docstrings) is
 //! `python/raceway/__init__.py`; the exceptions are `python/raceway/_errors.py`
-//! ([`errors`] raises them).
+//! (`errors.rs` raises them).
 
 #![warn(missing_docs)]
 
