@@ -20,12 +20,15 @@ const TOP_KEYS: &[&str] = &[
     "model",
     "grid",
     "sample",
+    "cases",
     "solver",
     "output",
 ];
 /// Top-level keys of a calibration file (`raceway calibrate`).
 const CALIBRATION_TOP_KEYS: &[&str] =
     &["name", "description", "model", "solver", "fit", "measured"];
+/// Keys of `[cases]`.
+pub const CASES_KEYS: &[&str] = &["file", "row"];
 /// Keys of `[output]`.
 const OUTPUT_KEYS: &[&str] = &["spectra", "spectra_max_hz", "waveforms", "poincare"];
 /// Keys of a range axis.
@@ -56,8 +59,17 @@ pub(super) struct WireSweep {
     pub(super) model: Option<WireTable>,
     pub(super) grid: Option<WireTable>,
     pub(super) sample: Option<Spanned<WireTable>>,
+    pub(super) cases: Option<Spanned<WireCases>>,
     pub(super) solver: Option<WireTable>,
     pub(super) output: Option<WireOutput>,
+}
+
+/// `[cases]` as written (boundary type; read into a `CaseTable`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct WireCases {
+    pub(crate) file: Option<Spanned<String>>,
+    pub(crate) row: Option<Vec<Spanned<WireTable>>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -576,7 +588,7 @@ pub(crate) fn explain_unknown_field(message: &str, file: &str, kind: FileKind) -
                  run it with `raceway calibrate {file}`"
             );
         }
-        (FileKind::Calibration, "grid" | "sample" | "output") => {
+        (FileKind::Calibration, "grid" | "sample" | "cases" | "output") => {
             return format!(
                 "this is a sweep file (it has [{field}]), not a calibration file: run it with \
                  `raceway run {file}` (a calibration file has [fit] and [[measured]] rows \
@@ -591,16 +603,26 @@ pub(crate) fn explain_unknown_field(message: &str, file: &str, kind: FileKind) -
         FileKind::Sweep => OUTPUT_KEYS,
         FileKind::Calibration => &[],
     };
-    let candidates = top.iter().chain(nested).copied().filter(|c| *c != field);
+    let cases: &[&str] = match kind {
+        FileKind::Sweep => CASES_KEYS,
+        FileKind::Calibration => &[],
+    };
+    let candidates = top
+        .iter()
+        .chain(nested)
+        .chain(cases)
+        .copied()
+        .filter(|c| *c != field);
     match closest(field, candidates) {
         Some(c) => format!("{head}; did you mean `{c}`?"),
         None if nested.is_empty() => {
             format!("{head}; allowed at the top level: {}", top.join(", "))
         }
         None => format!(
-            "{head}; allowed at the top level: {}; in [output]: {}",
+            "{head}; allowed at the top level: {}; in [output]: {}; in [cases]: {}",
             top.join(", "),
-            nested.join(", ")
+            nested.join(", "),
+            cases.join(", ")
         ),
     }
 }
