@@ -12,6 +12,7 @@
 #![warn(missing_docs)]
 
 mod errors;
+mod simulate;
 mod sink;
 mod sweep_text;
 mod tables;
@@ -271,6 +272,7 @@ fn _raceway(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(py_sensitivity, m)?)?;
     m.add_function(wrap_pyfunction!(py_calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(tables::read, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_text::toml_from_dict, m)?)?;
     Ok(())
 }

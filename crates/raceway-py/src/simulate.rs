@@ -27,7 +27,10 @@ pub fn simulate<'py>(
     let tables = with_sink(py, progress, move |sink, stop| {
         let table = CaseTable::from_batches("cases", &batches)?;
         let sweep = Sweep::parse_with_cases("<simulate>", &sweep_text, table)?;
-        let opts = SimulateOptions::new().threads(threads).stop(stop).events(sink);
+        let opts = SimulateOptions::new()
+            .threads(threads)
+            .stop(stop)
+            .events(sink);
         run::simulate(&sweep, &opts)
     })?;
     tables_dict(py, tables)

@@ -83,7 +83,7 @@ def test_bad_keys_and_values_raise_sweep_error_with_the_cli_text(tmp_path: Path)
 def test_a_failed_case_is_a_row_with_its_status_and_error() -> None:
     # RK4 at 1 ms is far above its stability limit: that case diverges.
     solver = {"method": "rk4", "settle_s": 0.01, "record_s": 0.1, "sample_rate_hz": 1000, "oversample": 1}
-    t = raceway.simulate([{"step_s": 1e-5}, {"step_s": 1e-3}], solver=solver)
+    t = raceway.simulate([{"speed_rpm": 600, "step_s": 1e-5}, {"speed_rpm": 600, "step_s": 1e-3}], solver=solver)
     assert t.column("status").to_pylist() == ["ok", "failed"]
     error = t.column("error").to_pylist()
     assert error[0] is None and "diverged" in error[1]
