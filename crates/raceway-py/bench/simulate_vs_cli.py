@@ -33,6 +33,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--bin", default=os.environ.get("RACEWAY_BIN", str(repo / "target/release/raceway")))
     args = parser.parse_args()
+    args.bin = os.path.abspath(args.bin)
     tmp = Path(tempfile.mkdtemp(prefix="raceway-bench-"))
 
     t0 = time.perf_counter()
