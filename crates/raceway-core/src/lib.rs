@@ -107,7 +107,8 @@ mod trig;
 pub use error::{CaseError, ParamError, Requirement};
 pub use model::defect::{DefectLocation, DefectPath, DefectProfile};
 pub use model::params::{
-    BallModel, CaseParams, CaseSpec, Housing, MAX_BALLS, Pedestal, RecordedBody, Sensor,
+    BallModel, CaseParams, CaseSpec, Contact, DefectDepthFelt, Housing, MAX_BALLS, Pedestal,
+    RecordedBody, Sensor,
 };
 pub use signal::features::{FEATURE_COLUMNS, Features};
 pub use simulate::{

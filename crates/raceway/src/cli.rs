@@ -601,6 +601,12 @@ fn plan_command(
     if let Some(note) = plan::unresolved_lines_note(&sweep) {
         say!("raceway: {note}");
     }
+    for d in sweep::inert::inert_depths(&sweep).0 {
+        say!(
+            "{}",
+            progress::inert_depth_text(&d.cases, d.depth_set_um, &d.felt_um)
+        );
+    }
     let estimate = run::memory::estimate(&sweep, threads);
     let time = run::time::estimate(&sweep, sweep.case_count(), threads);
     let memory = plan::PlanMemory {

@@ -318,6 +318,20 @@ pub enum Note<'a> {
         /// The plots folder.
         plots_dir: &'a Path,
     },
+    /// `run`: these cases' defect is deeper than a ball's path over it
+    /// sinks at one contact or both (MODEL.md §4: min(R_a, L²/(8 r_eff))
+    /// for a flat spall of width L), so their results are those of the
+    /// felt depth; cases that differ only in depth beyond it give
+    /// identical rows.
+    DefectDepthInert {
+        /// The cases (of the first [`crate::sweep::inert::INERT_DEPTH_CASES`]).
+        cases: &'a [usize],
+        /// The depth set (the profile's deepest point), µm.
+        depth_set_um: f64,
+        /// Each contact whose ball path stops short of it and the depth
+        /// that path reaches, µm.
+        felt_um: &'a [(raceway_core::Contact, f64)],
+    },
 }
 
 #[cfg(test)]

@@ -133,6 +133,14 @@ impl PathTable {
         (self.phi_lo_rad, self.phi_hi_rad)
     }
 
+    /// The deepest point of the profile on the grid and of the ball's path
+    /// over it (w and w_eff, m, into the surface; 0 when none is below it).
+    pub(crate) fn deepest_m(&self) -> (f64, f64) {
+        let profile = self.scaled.iter().fold(0.0f64, |m, &v| m.max(v * self.c_m));
+        let path = self.values_m.iter().fold(0.0f64, |m, &v| m.max(v));
+        (profile, path)
+    }
+
     /// The grid values, m, at φ_k = φ_lo + k (φ_hi − φ_lo)/n.
     #[cfg(test)]
     pub(crate) fn values_m(&self) -> &[f64] {

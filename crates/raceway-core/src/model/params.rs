@@ -246,6 +246,37 @@ pub struct CaseParams {
     path_table_step_scale: f64,
 }
 
+/// A Hertzian contact of a ball: with the outer race or the inner ring.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Contact {
+    /// The ball on the outer race.
+    Outer,
+    /// The ball on the inner ring.
+    Inner,
+}
+
+impl Contact {
+    /// "outer" or "inner".
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Contact::Outer => "outer",
+            Contact::Inner => "inner",
+        }
+    }
+}
+
+/// How deep a defect is and how deep a contact's ball path sinks into it
+/// ([`CaseParams::defect_depths_felt`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DefectDepthFelt {
+    /// The contact.
+    pub contact: Contact,
+    /// The profile's deepest point, m (R_a for a flat spall).
+    pub depth_m: f64,
+    /// The ball path's deepest point, m (≤ `depth_m`).
+    pub felt_m: f64,
+}
+
 /// `Ok` when `value` is finite and `ok`; otherwise the error naming
 /// `field`, its value and the `requirement` it breaks (with `note`).
 fn check(
@@ -600,6 +631,30 @@ impl CaseParams {
             DefectLocation::Inner => (None, Some(depth(false))),
             DefectLocation::Ball => (Some(depth(true)), Some(depth(false))),
         }
+    }
+
+    /// Per contact the defect is on (outer first), how deep it is and how
+    /// deep the ball's path goes into it (MODEL.md §4: a flat spall of
+    /// width L lets the ball sink min(R_a, L²/(8 r_eff)), r_eff that
+    /// contact's); empty for a healthy bearing or `defect_path =
+    /// "pointwise"` (the contact sees the profile itself). A depth set
+    /// beyond the felt one changes nothing.
+    pub fn defect_depths_felt(&self) -> Vec<DefectDepthFelt> {
+        let (outer, inner) = self.contact_depths();
+        [(Contact::Outer, outer), (Contact::Inner, inner)]
+            .into_iter()
+            .filter_map(|(contact, depth)| match depth? {
+                ContactDepth::Path(table) => {
+                    let (depth_m, felt_m) = table.deepest_m();
+                    Some(DefectDepthFelt {
+                        contact,
+                        depth_m,
+                        felt_m,
+                    })
+                }
+                ContactDepth::Pointwise(_) => None,
+            })
+            .collect()
     }
 
     /// Unbalance force amplitude F_u = M e ω_s², N.

@@ -11,7 +11,9 @@ use std::collections::HashMap;
 
 use anyhow::{Result, bail};
 
-use crate::analysis::render::{Figure, Marker, MarkerKind, Series, Style};
+use crate::analysis::render::{
+    Figure, LegendEntry, LegendGroup, Marker, MarkerKind, Series, Style,
+};
 use crate::store::folder::{CaseSpectrum, Results};
 
 /// The features charted by default.
@@ -115,12 +117,14 @@ fn signal_label(results: &Results, row: usize) -> String {
     }
 }
 
+/// "case 7: what" and, on a second line, the case's varying keys
+/// (render wraps or cuts it; the report's caption has it whole).
 fn case_title(results: &Results, row: usize, what: &str) -> String {
     let d = results.describe(row);
     if d.is_empty() {
         format!("case {}: {what}", results.ids[row])
     } else {
-        format!("case {} ({d}): {what}", results.ids[row])
+        format!("case {}: {what}\n{d}", results.ids[row])
     }
 }
 
@@ -134,17 +138,17 @@ pub fn spectrum_figure(results: &Results, row: usize, s: &CaseSpectrum, log: boo
         x_log: false,
         y_log: log,
         x_range: Some((0.0, max_hz)),
-        series: vec![Series {
-            label: None,
-            points: s
-                .freq_hz
+        series: vec![Series::new(
+            None,
+            s.freq_hz
                 .iter()
                 .zip(&s.amp_ms2)
                 .map(|(f, a)| (*f, *a))
                 .collect(),
-            style: Style::Line,
-        }],
+            Style::Line,
+        )],
         markers: defect_markers(results, row, max_hz, true),
+        legend: Vec::new(),
     }
 }
 
@@ -161,18 +165,18 @@ pub fn envelope_figure(results: &Results, row: usize, s: &CaseSpectrum, log: boo
         x_log: false,
         y_log: log,
         x_range: Some((0.0, max_hz)),
-        series: vec![Series {
-            label: None,
-            points: s
-                .freq_hz
+        series: vec![Series::new(
+            None,
+            s.freq_hz
                 .iter()
                 .zip(&s.env_amp_ms2sq)
                 .skip(1) // the DC bin is the mean square
                 .map(|(f, a)| (*f, *a))
                 .collect(),
-            style: Style::Line,
-        }],
+            Style::Line,
+        )],
         markers: defect_markers(results, row, max_hz, false),
+        legend: Vec::new(),
     }
 }
 
@@ -193,17 +197,17 @@ pub fn waveform_figure(results: &Results, row: usize, t: &[f64], a: &[f64]) -> F
         x_log: false,
         y_log: false,
         x_range: None,
-        series: vec![Series {
-            label: None,
-            points: t
-                .iter()
+        series: vec![Series::new(
+            None,
+            t.iter()
                 .zip(a)
                 .take_while(|(ti, _)| **ti - t0 <= len)
                 .map(|(ti, ai)| ((ti - t0) * 1e3, *ai))
                 .collect(),
-            style: Style::Line,
-        }],
+            Style::Line,
+        )],
         markers: Vec::new(),
+        legend: Vec::new(),
     }
 }
 
@@ -268,13 +272,23 @@ fn spans_decades(values: impl Iterator<Item = f64>) -> bool {
 }
 
 /// Series of (x, value) for ok cases, one per value of `by` (and of the
-/// other varying grid keys when the sweep has no sample).
+/// other varying grid keys when the sweep has no sample), with their
+/// legend: the first key's values told by colour and the second's by
+/// line dash and marker, each value said once; with three keys or more,
+/// one colour and one combined entry per series. Drawn as dots
+/// (`dots`), markers (a sample) or lines with markers.
 fn grouped(
     results: &Results,
     layout: &SweepLayout,
+    dots: bool,
     value: impl Fn(usize) -> Vec<f64>,
-) -> (Vec<Series>, bool) {
+) -> (Vec<Series>, Vec<LegendGroup>) {
     let continuous = !results.sampled.is_empty();
+    let style = match (dots, continuous) {
+        (true, _) => Style::Dots,
+        (false, true) => Style::Points,
+        (false, false) => Style::LinePoints,
+    };
     let others: Vec<&String> = if continuous {
         layout.by.iter().collect()
     } else {
@@ -287,7 +301,11 @@ fn grouped(
         );
         o
     };
-    let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    // Per key, its values in order of appearance.
+    let mut values: Vec<Vec<String>> = vec![Vec::new(); others.len()];
+    // Per series: its value index per key, and its points.
+    type Group = (Vec<usize>, Vec<(f64, f64)>);
+    let mut groups: Vec<Group> = Vec::new();
     for row in 0..results.len() {
         if !results.ok(row) {
             continue;
@@ -295,15 +313,21 @@ fn grouped(
         let Some(x) = results.num(&layout.x, row) else {
             continue;
         };
-        let label = others
+        let key: Vec<usize> = others
             .iter()
-            .map(|k| format!("{k} = {}", results.text(k, row)))
-            .collect::<Vec<_>>()
-            .join(", ");
-        let i = match groups.iter().position(|(l, _)| *l == label) {
+            .zip(values.iter_mut())
+            .map(|(k, seen)| {
+                let v = results.text(k, row);
+                seen.iter().position(|s| *s == v).unwrap_or_else(|| {
+                    seen.push(v);
+                    seen.len() - 1
+                })
+            })
+            .collect();
+        let i = match groups.iter().position(|(k, _)| *k == key) {
             Some(i) => i,
             None => {
-                groups.push((label, Vec::new()));
+                groups.push((key, Vec::new()));
                 groups.len() - 1
             }
         };
@@ -311,22 +335,79 @@ fn grouped(
             groups[i].1.push((x, y));
         }
     }
-    let series = groups
+    let two_keys = others.len() <= 2;
+    let series: Vec<Series> = groups
         .into_iter()
-        .map(|(label, mut points)| {
+        .enumerate()
+        .map(|(i, (key, mut points))| {
             points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let label = others
+                .iter()
+                .zip(&key)
+                .map(|(k, v)| {
+                    format!(
+                        "{k} = {}",
+                        values[others.iter().position(|o| o == k).unwrap_or(0)][*v]
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ");
             Series {
                 label: (!label.is_empty()).then_some(label),
                 points,
-                style: if continuous {
-                    Style::Points
+                style,
+                colour: Some(if two_keys {
+                    key.first().copied().unwrap_or(0)
                 } else {
-                    Style::LinePoints
+                    i
+                }),
+                variant: if two_keys {
+                    key.get(1).copied().unwrap_or(0)
+                } else {
+                    0
                 },
             }
         })
         .collect();
-    (series, continuous)
+    let legend = if !two_keys || others.is_empty() {
+        Vec::new()
+    } else {
+        let mut legend = vec![LegendGroup {
+            title: Some(format!("colour: {}", others[0])),
+            entries: values[0]
+                .iter()
+                .enumerate()
+                .map(|(c, v)| LegendEntry {
+                    label: v.clone(),
+                    colour: Some(c),
+                    variant: None,
+                    style: Some(style),
+                })
+                .collect(),
+        }];
+        if let Some(second) = others.get(1) {
+            let how = if continuous {
+                "marker"
+            } else {
+                "line and marker"
+            };
+            legend.push(LegendGroup {
+                title: Some(format!("{how}: {second}")),
+                entries: values[1]
+                    .iter()
+                    .enumerate()
+                    .map(|(d, v)| LegendEntry {
+                        label: v.clone(),
+                        colour: None,
+                        variant: Some(d),
+                        style: Some(style),
+                    })
+                    .collect(),
+            });
+        }
+        legend
+    };
+    (series, legend)
 }
 
 /// A feature against the layout's x axis.
@@ -342,7 +423,7 @@ pub fn sweep_figure(results: &Results, layout: &SweepLayout, feature: &str) -> R
             .unwrap_or_default()
         );
     }
-    let (series, _) = grouped(results, layout, |row| {
+    let (series, legend) = grouped(results, layout, false, |row| {
         results.num(feature, row).into_iter().collect()
     });
     let ys = series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
@@ -366,6 +447,7 @@ pub fn sweep_figure(results: &Results, layout: &SweepLayout, feature: &str) -> R
         x_range: None,
         series,
         markers: Vec::new(),
+        legend,
     })
 }
 
@@ -375,12 +457,9 @@ pub fn bifurcation_figure(
     layout: &SweepLayout,
     sections: &HashMap<usize, Vec<f64>>,
 ) -> Figure {
-    let (mut series, _) = grouped(results, layout, |row| {
+    let (series, legend) = grouped(results, layout, true, |row| {
         sections.get(&results.ids[row]).cloned().unwrap_or_default()
     });
-    for s in &mut series {
-        s.style = Style::Dots;
-    }
     let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
     let x_log = results.log_sampled.contains(&layout.x) || spans_decades(xs);
     Figure {
@@ -395,6 +474,7 @@ pub fn bifurcation_figure(
         x_range: None,
         series,
         markers: Vec::new(),
+        legend,
     }
 }
 

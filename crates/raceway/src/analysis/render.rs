@@ -67,6 +67,52 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// How it is drawn.
     pub style: Style,
+    /// Its colour, an index into the palette (None: its position among
+    /// the figure's series), so one key's value keeps one colour.
+    pub colour: Option<usize>,
+    /// Its line dash and marker shape, for a second key (0: solid line,
+    /// circles; 1: dashed, triangles; 2: dotted, squares; 3: long dashes,
+    /// crosses; cycling).
+    pub variant: usize,
+}
+
+impl Series {
+    /// A series drawn `style`, coloured by its position, solid with
+    /// circles.
+    pub fn new(label: Option<String>, points: Vec<(f64, f64)>, style: Style) -> Series {
+        Series {
+            label,
+            points,
+            style,
+            colour: None,
+            variant: 0,
+        }
+    }
+}
+
+/// One line of a legend: a swatch and its text.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LegendEntry {
+    /// Text.
+    pub label: String,
+    /// Palette index of the swatch (None: grey, for an entry that says
+    /// only a line style or marker).
+    pub colour: Option<usize>,
+    /// Dash and marker variant (see [`Series::variant`]; None: solid, no
+    /// marker shown beyond the style's).
+    pub variant: Option<usize>,
+    /// How the swatch is drawn (None: a filled box, a bar).
+    pub style: Option<Style>,
+}
+
+/// A titled block of legend entries, e.g. "colour: defect_location" and
+/// its values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LegendGroup {
+    /// Heading (None: none).
+    pub title: Option<String>,
+    /// The entries.
+    pub entries: Vec<LegendEntry>,
 }
 
 /// A marked frequency.
@@ -120,6 +166,9 @@ pub struct Figure {
     pub series: Vec<Series>,
     /// Vertical markers.
     pub markers: Vec<Marker>,
+    /// The legend, drawn right of the plotting area (empty: one entry per
+    /// labelled series, the first [`MAX_LEGEND`]).
+    pub legend: Vec<LegendGroup>,
 }
 
 const PALETTE: [RGBColor; 8] = [
@@ -138,8 +187,8 @@ const MARKER_COLORS: [RGBColor; 3] = [
     RGBColor(30, 90, 200),
 ];
 
-/// Most legend entries drawn.
-const MAX_LEGEND: usize = 12;
+/// Most legend entries drawn from series labels.
+pub const MAX_LEGEND: usize = 12;
 
 /// "10⁻³" for integer exponents, else a short number.
 pub(crate) fn pow10_label(v: f64) -> String {
@@ -381,19 +430,18 @@ impl FigureAxes {
         Ok(())
     }
 
-    /// Every series in its palette colour and style, the first
-    /// [`MAX_LEGEND`] labelled ones with a legend entry; how many have one.
+    /// Every series in its colour (its own or its position's), its
+    /// variant's dash and marker shape and its style.
     fn draw_series<'a, DB: DrawingBackend + 'a>(
         &self,
         chart: &mut Chart<'a, DB>,
         fig: &Figure,
-    ) -> Result<usize>
+    ) -> Result<()>
     where
         DB::ErrorType: 'static,
     {
-        let mut legend = 0;
         for (i, s) in fig.series.iter().enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
+            let color = PALETTE[s.colour.unwrap_or(i) % PALETTE.len()];
             let pts: Vec<(f64, f64)> = s
                 .points
                 .iter()
@@ -401,54 +449,378 @@ impl FigureAxes {
                 .map(|(x, y)| (self.tx(*x), self.ty(*y)))
                 .filter(|(x, _)| *x >= self.x0 && *x <= self.x1)
                 .collect();
-            let anno = match s.style {
-                Style::Line => chart
-                    .draw_series(LineSeries::new(pts, color.stroke_width(1)))
-                    .map_err(drawing_error)?,
+            match s.style {
+                Style::Line => draw_line(chart, &pts, s.variant, color.stroke_width(1))?,
                 Style::LinePoints => {
-                    chart
-                        .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
-                        .map_err(drawing_error)?;
-                    chart
-                        .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
-                        .map_err(drawing_error)?
+                    draw_line(chart, &pts, s.variant, color.stroke_width(2))?;
+                    draw_marks(chart, &pts, 4, s.variant, color)?;
                 }
-                Style::Points => chart
-                    .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
-                    .map_err(drawing_error)?,
-                Style::Dots => chart
-                    .draw_series(pts.iter().map(|p| Circle::new(*p, 2, color.filled())))
-                    .map_err(drawing_error)?,
-            };
-            if let Some(label) = &s.label
-                && legend < MAX_LEGEND
-            {
-                legend += 1;
-                anno.label(label.as_str()).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3))
-                });
+                Style::Points => draw_marks(chart, &pts, 4, s.variant, color)?,
+                Style::Dots => {
+                    let size = if s.variant == 0 { 2 } else { 3 };
+                    draw_marks(chart, &pts, size, s.variant, color)?
+                }
             }
         }
-        Ok(legend)
+        Ok(())
     }
 }
 
-/// The legend box, at the upper right.
-fn draw_legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>) -> Result<()>
+/// Dash and gap of each line variant, px (0: solid).
+const DASHES: [(u32, u32); 4] = [(0, 0), (9, 5), (2, 4), (16, 5)];
+
+/// A line through `pts` in `variant`'s dash.
+fn draw_line<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    pts: &[(f64, f64)],
+    variant: usize,
+    style: ShapeStyle,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .label_font((FONT, 14))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(drawing_error)
+    match DASHES[variant % DASHES.len()] {
+        (0, _) => chart
+            .draw_series(LineSeries::new(pts.iter().copied(), style))
+            .map(|_| ())
+            .map_err(drawing_error),
+        (dash, gap) => chart
+            .draw_series(DashedLineSeries::new(pts.iter().copied(), dash, gap, style))
+            .map(|_| ())
+            .map_err(drawing_error),
+    }
 }
 
-/// Draws `fig` on `root`.
+/// Markers of `variant`'s shape (circle, triangle, square, cross) at
+/// `pts`, `size` px.
+fn draw_marks<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    pts: &[(f64, f64)],
+    size: i32,
+    variant: usize,
+    color: RGBColor,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let fill = color.filled();
+    let it = pts.iter().copied();
+    let drawn = match variant % 4 {
+        0 => chart
+            .draw_series(it.map(|p| Circle::new(p, size, fill)))
+            .map(|_| ()),
+        1 => chart
+            .draw_series(it.map(|p| TriangleMarker::new(p, size + 1, fill)))
+            .map(|_| ()),
+        2 => chart
+            .draw_series(it.map(|p| {
+                EmptyElement::at(p) + Rectangle::new([(-size, -size), (size, size)], fill)
+            }))
+            .map(|_| ()),
+        _ => chart
+            .draw_series(it.map(|p| Cross::new(p, size, color.stroke_width(2))))
+            .map(|_| ()),
+    };
+    drawn.map_err(drawing_error)
+}
+
+/// The same markers as [`draw_marks`], one, on a pixel area.
+fn draw_mark_px<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: (i32, i32),
+    variant: usize,
+    color: RGBColor,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let fill = color.filled();
+    let drawn = match variant % 4 {
+        0 => area.draw(&Circle::new(p, 4, fill)),
+        1 => area.draw(&TriangleMarker::new(p, 5, fill)),
+        2 => area.draw(&Rectangle::new(
+            [(p.0 - 4, p.1 - 4), (p.0 + 4, p.1 + 4)],
+            fill,
+        )),
+        _ => area.draw(&Cross::new(p, 4, color.stroke_width(2))),
+    };
+    drawn.map_err(drawing_error)
+}
+
+/// Title font size, px.
+const TITLE_SIZE: u32 = 20;
+/// Legend font size, px.
+const LEGEND_SIZE: u32 = 14;
+/// Height of a legend row, px.
+const LEGEND_ROW: i32 = 20;
+/// Width of a legend swatch and its gap to the text, px.
+const SWATCH: i32 = 34;
+/// The legend box's border colour (its `<rect>` in SVG).
+pub const LEGEND_BORDER: RGBColor = RGBColor(180, 180, 180);
+/// Lines of a title at most.
+const TITLE_LINES: usize = 2;
+
+/// Width of `text` at font size `size`, px: the embedded font's, or, when
+/// wider, 0.62 em a character at the size the SVG backend writes (size /
+/// 1.24), so that text fits a viewer's font of wider letters too.
+fn text_width<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, text: &str, size: u32) -> u32 {
+    let font = (FONT, size).into_font();
+    let rough = (text.chars().count() as f64 * 0.62 * size as f64 / 1.24).ceil() as u32;
+    area.estimate_text_size(text, &TextStyle::from(font))
+        .map_or(rough, |(w, _)| w.max(rough))
+}
+
+/// `text` cut to fit `max_px` with an ellipsis.
+fn fit<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    text: &str,
+    size: u32,
+    max_px: u32,
+) -> String {
+    if text_width(area, text, size) <= max_px {
+        return text.to_string();
+    }
+    let chars: Vec<char> = text.chars().collect();
+    let mut n = chars.len();
+    while n > 1 {
+        n -= 1;
+        let cut: String = chars[..n].iter().collect::<String>().trim_end().to_string() + "…";
+        if text_width(area, &cut, size) <= max_px {
+            return cut;
+        }
+    }
+    "…".into()
+}
+
+/// A title's lines: its own lines (split at `\n`), each wrapped at
+/// spaces to `max_px`; past [`TITLE_LINES`] the last is cut with an
+/// ellipsis (the report's caption has the whole).
+fn title_lines<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    max_px: u32,
+) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for part in title.split('\n') {
+        let mut line = String::new();
+        for word in part.split(' ').filter(|w| !w.is_empty()) {
+            let longer = if line.is_empty() {
+                word.to_string()
+            } else {
+                format!("{line} {word}")
+            };
+            if line.is_empty() || text_width(area, &longer, TITLE_SIZE) <= max_px {
+                line = longer;
+            } else {
+                lines.push(std::mem::take(&mut line));
+                line = word.to_string();
+            }
+        }
+        if !line.is_empty() {
+            lines.push(line);
+        }
+    }
+    if lines.len() > TITLE_LINES {
+        let rest = lines[TITLE_LINES - 1..].join(" ");
+        lines.truncate(TITLE_LINES - 1);
+        lines.push(rest);
+    }
+    lines
+        .into_iter()
+        .map(|l| fit(area, &l, TITLE_SIZE, max_px))
+        .collect()
+}
+
+/// Draws the title centred at the top of `root`; the area below it.
+fn draw_title<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+) -> Result<DrawingArea<DB, Shift>>
+where
+    DB::ErrorType: 'static,
+{
+    let (w, _) = root.dim_in_pixel();
+    let lines = title_lines(root, title, w.saturating_sub(60));
+    let style = TextStyle::from((FONT, TITLE_SIZE).into_font())
+        .color(&BLACK)
+        .pos(plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Center,
+            plotters::style::text_anchor::VPos::Top,
+        ));
+    let line_height = TITLE_SIZE as i32 + 6;
+    for (i, line) in lines.iter().enumerate() {
+        root.draw_text(line, &style, (w as i32 / 2, 10 + i as i32 * line_height))
+            .map_err(drawing_error)?;
+    }
+    let height = 14 + lines.len() as i32 * line_height;
+    Ok(root.split_vertically(height).1)
+}
+
+/// The legend of `fig`: its own, or one entry per labelled series.
+fn legend_of(fig: &Figure) -> Vec<LegendGroup> {
+    if !fig.legend.is_empty() {
+        return fig.legend.clone();
+    }
+    let entries: Vec<LegendEntry> = fig
+        .series
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| {
+            Some(LegendEntry {
+                label: s.label.clone()?,
+                colour: Some(s.colour.unwrap_or(i)),
+                variant: Some(s.variant),
+                style: Some(s.style),
+            })
+        })
+        .take(MAX_LEGEND)
+        .collect();
+    if entries.is_empty() {
+        Vec::new()
+    } else {
+        vec![LegendGroup {
+            title: None,
+            entries,
+        }]
+    }
+}
+
+/// Splits `area` into the plotting area and, when `legend` has entries,
+/// a panel at its right for the legend (its width from the longest text,
+/// at most 30 % of the figure; longer text is cut).
+fn split_for_legend<DB: DrawingBackend>(
+    area: DrawingArea<DB, Shift>,
+    legend: &[LegendGroup],
+) -> (DrawingArea<DB, Shift>, Option<LegendPanel<DB>>) {
+    if legend.iter().all(|g| g.entries.is_empty()) {
+        return (area, None);
+    }
+    let (w, _) = area.dim_in_pixel();
+    let max_text = (w as f64 * 0.30) as u32 - SWATCH as u32 - 20;
+    let widest = legend
+        .iter()
+        .flat_map(|g| {
+            g.title
+                .iter()
+                .map(|t| text_width(&area, t, LEGEND_SIZE))
+                .chain(
+                    g.entries
+                        .iter()
+                        .map(|e| text_width(&area, &e.label, LEGEND_SIZE) + SWATCH as u32),
+                )
+                .collect::<Vec<_>>()
+        })
+        .max()
+        .unwrap_or(0)
+        .min(max_text + SWATCH as u32);
+    let panel_w = widest as i32 + 28;
+    let (plot, panel) = area.split_horizontally(w as i32 - panel_w);
+    (plot, Some((panel, max_text)))
+}
+
+/// The legend's panel and the widest its text may be, px.
+type LegendPanel<DB> = (DrawingArea<DB, Shift>, u32);
+
+/// The legend box at the top of `panel` (its border drawn first), each
+/// group's heading and entries in it.
+fn draw_legend_panel<DB: DrawingBackend>(
+    panel: &DrawingArea<DB, Shift>,
+    legend: &[LegendGroup],
+    max_text: u32,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let (pw, _) = panel.dim_in_pixel();
+    let left = 4;
+    let rows: i32 = legend
+        .iter()
+        .map(|g| g.entries.len() as i32 + g.title.is_some() as i32)
+        .sum();
+    let gaps = legend.len().saturating_sub(1) as i32 * 6;
+    let bottom = 14 + rows * LEGEND_ROW + gaps + 8;
+    let text = TextStyle::from((FONT, LEGEND_SIZE).into_font())
+        .color(&BLACK)
+        .pos(plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Left,
+            plotters::style::text_anchor::VPos::Center,
+        ));
+    let heading = text.color(&RGBColor(80, 80, 80));
+    // The box first, then what is in it.
+    panel
+        .draw(&Rectangle::new(
+            [(left, 14), (pw as i32 - 6, bottom)],
+            LEGEND_BORDER.stroke_width(1),
+        ))
+        .map_err(drawing_error)?;
+    let mut y = 14 + LEGEND_ROW / 2 + 4;
+    for g in legend {
+        if let Some(t) = &g.title {
+            panel
+                .draw_text(
+                    &fit(panel, t, LEGEND_SIZE, max_text + SWATCH as u32),
+                    &heading,
+                    (left + 8, y),
+                )
+                .map_err(drawing_error)?;
+            y += LEGEND_ROW;
+        }
+        for e in &g.entries {
+            draw_swatch(panel, e, (left + 8, y))?;
+            let label = fit(panel, &e.label, LEGEND_SIZE, max_text);
+            panel
+                .draw_text(&label, &text, (left + 8 + SWATCH, y))
+                .map_err(drawing_error)?;
+            y += LEGEND_ROW;
+        }
+        y += 6;
+    }
+    Ok(())
+}
+
+/// One entry's swatch, 26 px wide, starting at `at` (its vertical centre).
+fn draw_swatch<DB: DrawingBackend>(
+    panel: &DrawingArea<DB, Shift>,
+    e: &LegendEntry,
+    at: (i32, i32),
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let color = e
+        .colour
+        .map_or(RGBColor(90, 90, 90), |c| PALETTE[c % PALETTE.len()]);
+    let (x, y) = at;
+    let Some(style) = e.style else {
+        return panel
+            .draw(&Rectangle::new(
+                [(x + 4, y - 6), (x + 22, y + 6)],
+                color.mix(0.8).filled(),
+            ))
+            .map_err(drawing_error);
+    };
+    let variant = e.variant.unwrap_or(0);
+    if matches!(style, Style::Line | Style::LinePoints) {
+        let line = vec![(x, y), (x + 26, y)];
+        let stroke = color.stroke_width(2);
+        match DASHES[variant % DASHES.len()] {
+            (0, _) => panel.draw(&PathElement::new(line, stroke)),
+            (dash, gap) => panel.draw(&plotters::element::DashedPathElement::new(
+                line, dash, gap, stroke,
+            )),
+        }
+        .map_err(drawing_error)?;
+    }
+    if matches!(style, Style::LinePoints | Style::Points | Style::Dots)
+        || e.variant.is_some() && e.colour.is_none()
+    {
+        draw_mark_px(panel, (x + 13, y), variant, color)?;
+    }
+    Ok(())
+}
+
+/// Draws `fig` on `root`: the title (wrapped, at most two lines), the
+/// plotting area and, right of it, the legend.
 pub fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Result<()>
 where
     DB::ErrorType: 'static,
@@ -456,17 +828,21 @@ where
     register_font();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     let axes = FigureAxes::new(fig);
-    let mut chart = ChartBuilder::on(root)
-        .caption(&fig.title, (FONT, 22))
+    let below = draw_title(root, &fig.title)?;
+    let legend = legend_of(fig);
+    let (plot, panel) = split_for_legend(below, &legend);
+    let mut chart = ChartBuilder::on(&plot)
         .margin(14)
+        .margin_top(6)
         .x_label_area_size(50)
         .y_label_area_size(80)
         .build_cartesian_2d(axes.x0..axes.x1, axes.y0..axes.y1)
         .map_err(drawing_error)?;
     axes.draw_mesh(&mut chart, fig)?;
     axes.draw_markers(&mut chart, fig)?;
-    if axes.draw_series(&mut chart, fig)? > 0 {
-        draw_legend(&mut chart)?;
+    axes.draw_series(&mut chart, fig)?;
+    if let Some((panel, max_text)) = panel {
+        draw_legend_panel(&panel, &legend, max_text)?;
     }
     root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(())
@@ -530,7 +906,8 @@ pub struct BarChart {
     pub groups: Vec<BarGroup>,
 }
 
-/// Draws `chart` on `root`.
+/// Draws `chart` on `root`: the title (wrapped), the bars and, right of
+/// them, the legend.
 pub fn draw_bars<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, chart: &BarChart) -> Result<()>
 where
     DB::ErrorType: 'static,
@@ -539,9 +916,25 @@ where
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     let n = chart.categories.len().max(1);
     let (y0, y1) = bar_range(chart);
-    let mut c = ChartBuilder::on(root)
-        .caption(&chart.title, (FONT, 22))
+    let below = draw_title(root, &chart.title)?;
+    let legend = vec![LegendGroup {
+        title: None,
+        entries: chart
+            .groups
+            .iter()
+            .enumerate()
+            .map(|(g, group)| LegendEntry {
+                label: group.label.clone(),
+                colour: Some(g),
+                variant: None,
+                style: None,
+            })
+            .collect(),
+    }];
+    let (plot, panel) = split_for_legend(below, &legend);
+    let mut c = ChartBuilder::on(&plot)
         .margin(14)
+        .margin_top(6)
         .x_label_area_size(60)
         .y_label_area_size(80)
         .build_cartesian_2d(-0.5..(n as f64 - 0.5), y0..y1)
@@ -568,8 +961,8 @@ where
     )))
     .map_err(drawing_error)?;
     draw_category_names(root, &c, chart, y0)?;
-    if !chart.groups.is_empty() {
-        draw_legend(&mut c)?;
+    if let Some((panel, max_text)) = panel {
+        draw_legend_panel(&panel, &legend, max_text)?;
     }
     root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(())
@@ -596,7 +989,7 @@ fn bar_range(chart: &BarChart) -> (f64, f64) {
 }
 
 /// Group `g`'s bars (each `width` wide, side by side within each
-/// category) with their whiskers, and its legend entry.
+/// category) with their whiskers.
 fn draw_bar_group<'a, DB: DrawingBackend + 'a>(
     c: &mut Chart<'a, DB>,
     g: usize,
@@ -608,20 +1001,16 @@ where
 {
     let color = PALETTE[g % PALETTE.len()];
     let left = |i: usize| i as f64 - 0.4 + g as f64 * width;
-    let anno = c
-        .draw_series(group.bars.iter().enumerate().filter_map(|(i, b)| {
-            let (v, _) = (*b)?;
-            v.is_finite().then(|| {
-                Rectangle::new(
-                    [(left(i) + 0.1 * width, 0.0), (left(i) + 0.9 * width, v)],
-                    color.mix(0.8).filled(),
-                )
-            })
-        }))
-        .map_err(drawing_error)?;
-    anno.label(group.label.as_str()).legend(move |(x, y)| {
-        Rectangle::new([(x, y - 5), (x + 16, y + 5)], color.mix(0.8).filled())
-    });
+    c.draw_series(group.bars.iter().enumerate().filter_map(|(i, b)| {
+        let (v, _) = (*b)?;
+        v.is_finite().then(|| {
+            Rectangle::new(
+                [(left(i) + 0.1 * width, 0.0), (left(i) + 0.9 * width, v)],
+                color.mix(0.8).filled(),
+            )
+        })
+    }))
+    .map_err(drawing_error)?;
     for (i, b) in group.bars.iter().enumerate() {
         let Some((_, Some((a, b)))) = *b else {
             continue;
@@ -701,16 +1090,13 @@ mod tests {
             x_log: false,
             y_log: true,
             x_range: None,
-            series: vec![Series {
-                label: Some("a line".into()),
-                points,
-                style: Style::Line,
-            }],
+            series: vec![Series::new(Some("a line".into()), points, Style::Line)],
             markers: vec![Marker {
                 x: 2.0,
                 label: "BPFO".into(),
                 kind: MarkerKind::Defect,
             }],
+            legend: Vec::new(),
         }
     }
 
@@ -756,7 +1142,7 @@ mod tests {
         };
         let png = render_bars_png(&chart, (400, 300)).unwrap();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-        let svg = render_bars_svg(&chart, (400, 300)).unwrap();
+        let svg = render_bars_svg(&chart, (800, 400)).unwrap();
         assert!(svg.contains("speed_rpm") && svg.contains("first order"));
         let empty = BarChart {
             categories: Vec::new(),

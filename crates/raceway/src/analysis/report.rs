@@ -210,11 +210,11 @@ fn sensitivity_charts(
                 let png = render::render_bars_png(&chart, FIGURE_SIZE)?;
                 let _ = writeln!(
                     h,
-                    "<img width=\"{}\" height=\"{}\" alt=\"{}\" src=\"data:image/png;base64,{}\">",
+                    "<figure><img width=\"{}\" height=\"{}\" alt=\"{title}\" src=\"data:image/png;base64,{}\"><figcaption>{title}</figcaption></figure>",
                     FIGURE_SIZE.0,
                     FIGURE_SIZE.1,
-                    esc(&chart.title),
-                    base64(&png)
+                    base64(&png),
+                    title = esc(&chart.title)
                 );
             }
         }
@@ -222,13 +222,15 @@ fn sensitivity_charts(
     Ok(())
 }
 
-fn img(fig: &render::Figure, alt: &str) -> Result<String> {
+/// A figure as an inline PNG with its whole title as the caption (the
+/// image's title may be wrapped or cut to fit).
+fn img(fig: &render::Figure, title: &str) -> Result<String> {
     let png = render::render_png(fig, FIGURE_SIZE)?;
+    let caption = esc(&title.replace('\n', "; "));
     Ok(format!(
-        "<img width=\"{}\" height=\"{}\" alt=\"{}\" src=\"data:image/png;base64,{}\">\n",
+        "<figure><img width=\"{}\" height=\"{}\" alt=\"{caption}\" src=\"data:image/png;base64,{}\"><figcaption>{caption}</figcaption></figure>\n",
         FIGURE_SIZE.0,
         FIGURE_SIZE.1,
-        esc(alt),
         base64(&png)
     ))
 }
@@ -272,7 +274,7 @@ th{background:#eef2f7;cursor:pointer;position:sticky;top:0}\
 th[data-order=asc]::after{content:' \\25B2'}th[data-order=desc]::after{content:' \\25BC'}\
 td.text{text-align:left}tr.failed{background:#fdecec}\
 dl{display:grid;grid-template-columns:max-content auto;gap:2px 14px}dt{font-weight:bold}dd{margin:0}\
-img{max-width:100%;height:auto;border:1px solid #ddd;margin:4px 0}\
+img{max-width:100%;height:auto;border:1px solid #ddd;margin:4px 0}figure{margin:10px 0}figcaption{color:#444;font-size:13px}\
 section.case{border-top:2px solid #ccd;margin-top:1.5em}.note{color:#666}";
 
 const SCRIPT: &str = r#"

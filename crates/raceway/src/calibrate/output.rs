@@ -334,17 +334,23 @@ pub fn figure(cal: &Calibration, outcome: &CalibrationOutcome) -> Figure {
             Vec::new()
         },
         style: Style::Line,
+        colour: Some(7),
+        variant: 1,
     }];
     series.push(Series {
         label: Some("fitted rows".into()),
         points: fitted,
         style: Style::Points,
+        colour: Some(0),
+        variant: 0,
     });
     if !held.is_empty() {
         series.push(Series {
             label: Some("held-out rows".into()),
             points: held,
             style: Style::Points,
+            colour: Some(1),
+            variant: 1,
         });
     }
     Figure {
@@ -360,6 +366,7 @@ pub fn figure(cal: &Calibration, outcome: &CalibrationOutcome) -> Figure {
         x_range: None,
         series,
         markers: Vec::new(),
+        legend: Vec::new(),
     }
 }
 

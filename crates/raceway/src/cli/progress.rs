@@ -270,10 +270,42 @@ fn with_causes(error: &(dyn std::error::Error + 'static)) -> String {
     text
 }
 
+/// `run`'s and `plan`'s words for cases whose defect depth a ball cannot
+/// sink into (MODEL.md §4).
+pub(super) fn inert_depth_text(
+    cases: &[usize],
+    set_um: f64,
+    felt_um: &[(raceway_core::Contact, f64)],
+) -> String {
+    let um = |v: f64| {
+        let s = format!("{v:.2}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
+    let ids: Vec<i64> = cases.iter().map(|&c| c as i64).collect();
+    let felt: Vec<String> = felt_um
+        .iter()
+        .map(|(c, v)| format!("{} µm at the {} contact", um(*v), c.as_str()))
+        .collect();
+    format!(
+        "raceway: {} {}: the defect is {} µm deep, but a ball sinks only {} (the ball-centre path, \
+         MODEL.md §4: at most L²/(8 r_eff) into a spall L wide), so a deeper defect gives the same \
+         result there; widen the spall (defect_arc_deg) for its depth to matter",
+        if cases.len() == 1 { "case" } else { "cases" },
+        id_ranges(&ids),
+        um(set_um),
+        felt.join(" and ")
+    )
+}
+
 /// A note in the command line's words (the flags it names are the CLI's);
 /// None for a note it does not know.
 fn note_text(note: &Note<'_>) -> Option<String> {
     Some(match note {
+        Note::DefectDepthInert {
+            cases,
+            depth_set_um,
+            felt_um,
+        } => inert_depth_text(cases, *depth_set_um, felt_um),
         Note::UnreadableManifestIgnored { error } => {
             format!("raceway: --force: ignoring {}", with_causes(*error))
         }

@@ -53,7 +53,7 @@ use std::time::{Duration, Instant, SystemTime};
 use anyhow::{Context, Result};
 use raceway_core::Workspace;
 
-use crate::events::{Event, Events, NoEvents, RunStarted};
+use crate::events::{Event, Events, NoEvents, Note, RunStarted};
 use crate::run::schedule::{Schedule, batches, reorder_window};
 use crate::run::worker::run_batch;
 use crate::store::output::Outcome;
@@ -212,6 +212,13 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> crate::error::Result<RunReport> 
     )?;
     if session.finished {
         return Ok(finished_report(dir, session.all.len())?);
+    }
+    for d in crate::sweep::inert::inert_depths(sweep).0 {
+        events.event(&Event::Note(Note::DefectDepthInert {
+            cases: &d.cases,
+            depth_set_um: d.depth_set_um,
+            felt_um: &d.felt_um,
+        }));
     }
     let started_at = SystemTime::now();
     let start = Instant::now();

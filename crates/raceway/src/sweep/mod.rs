@@ -19,6 +19,7 @@
 //! Imports: only [`crate::text`] and raceway-core; nothing else of the crate.
 
 pub mod compare;
+pub mod inert;
 pub mod init;
 pub mod keys;
 pub(crate) mod parse;

@@ -91,6 +91,7 @@ pub fn write_json(sweep: &Sweep, memory: &PlanMemory, out: &mut dyn Write) -> io
             "wall_s_estimate": memory.wall_s,
             "needs_allow_long": memory.time_bound_exceeded.is_some(),
         },
+        "inert_depths": crate::sweep::inert::inert_depths_json(sweep),
     });
     let header = serde_json::to_string_pretty(&header).map_err(io::Error::other)?;
     // The header without its closing brace, then "cases" last.

@@ -10,6 +10,8 @@ mod cli;
 mod common;
 mod diff;
 mod events;
+mod figures;
+mod inert_depth;
 mod input_gaps;
 mod library;
 mod resume;
