@@ -271,6 +271,21 @@ fn spans_decades(values: impl Iterator<Item = f64>) -> bool {
     lo > 0.0 && hi / lo >= 100.0
 }
 
+/// The keys the sweep charts draw one series per value of: `by`, and
+/// the other varying grid keys when the sweep has no sample.
+fn grouping_keys<'a>(results: &'a Results, layout: &'a SweepLayout) -> Vec<&'a String> {
+    let mut keys: Vec<&String> = layout.by.iter().collect();
+    if results.sampled.is_empty() {
+        keys.extend(
+            results
+                .varying
+                .iter()
+                .filter(|k| **k != layout.x && Some(*k) != layout.by.as_ref()),
+        );
+    }
+    keys
+}
+
 /// Series of (x, value) for ok cases, one per value of `by` (and of the
 /// other varying grid keys when the sweep has no sample), with their
 /// legend: the first key's values told by colour and the second's by
@@ -289,18 +304,7 @@ fn grouped(
         (false, true) => Style::Points,
         (false, false) => Style::LinePoints,
     };
-    let others: Vec<&String> = if continuous {
-        layout.by.iter().collect()
-    } else {
-        let mut o: Vec<&String> = layout.by.iter().collect();
-        o.extend(
-            results
-                .varying
-                .iter()
-                .filter(|k| **k != layout.x && Some(*k) != layout.by.as_ref()),
-        );
-        o
-    };
+    let others = grouping_keys(results, layout);
     // Per key, its values in order of appearance.
     let mut values: Vec<Vec<String>> = vec![Vec::new(); others.len()];
     // Per series: its value index per key, and its points.
@@ -410,6 +414,19 @@ fn grouped(
     (series, legend)
 }
 
+/// ", by a and b" of the grouping keys (empty: none).
+fn by_text(results: &Results, layout: &SweepLayout) -> String {
+    let keys: Vec<&str> = grouping_keys(results, layout)
+        .iter()
+        .map(|k| k.as_str())
+        .collect();
+    match keys.as_slice() {
+        [] => String::new(),
+        [one] => format!(", by {one}"),
+        [rest @ .., last] => format!(", by {} and {last}", rest.join(", ")),
+    }
+}
+
 /// A feature against the layout's x axis.
 pub fn sweep_figure(results: &Results, layout: &SweepLayout, feature: &str) -> Result<Figure> {
     if !results.columns.contains_key(feature) {
@@ -431,15 +448,7 @@ pub fn sweep_figure(results: &Results, layout: &SweepLayout, feature: &str) -> R
     let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
     let x_log = results.log_sampled.contains(&layout.x) || spans_decades(xs);
     Ok(Figure {
-        title: format!(
-            "{feature} against {}{}",
-            layout.x,
-            layout
-                .by
-                .as_ref()
-                .map(|b| format!(", by {b}"))
-                .unwrap_or_default()
-        ),
+        title: format!("{feature} against {}{}", layout.x, by_text(results, layout)),
         x_label: results.label(&layout.x),
         y_label: results.label(feature),
         x_log,

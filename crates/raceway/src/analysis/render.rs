@@ -1031,7 +1031,8 @@ where
     Ok(())
 }
 
-/// Category names under the axis (at `y0`), at each category's centre.
+/// Category names under the axis (at `y0`), at each category's centre;
+/// every other one a row lower when one is wider than its slot.
 fn draw_category_names<'a, DB: DrawingBackend + 'a>(
     root: &DrawingArea<DB, Shift>,
     c: &Chart<'a, DB>,
@@ -1041,8 +1042,15 @@ fn draw_category_names<'a, DB: DrawingBackend + 'a>(
 where
     DB::ErrorType: 'static,
 {
+    // One category's slot, px; names wider than it go on two rows.
+    let slot = c.backend_coord(&(1.0, y0)).0 - c.backend_coord(&(0.0, y0)).0;
+    let stagger = chart
+        .categories
+        .iter()
+        .any(|n| text_width(root, n, 15) as i32 > slot - 8);
     for (i, name) in chart.categories.iter().enumerate() {
         let (px, py) = c.backend_coord(&(i as f64, y0));
+        let py = if stagger && i % 2 == 1 { py + 22 } else { py };
         let style = TextStyle::from((FONT, 15).into_font()).color(&BLACK).pos(
             plotters::style::text_anchor::Pos::new(
                 plotters::style::text_anchor::HPos::Center,
