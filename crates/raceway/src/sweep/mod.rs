@@ -20,6 +20,7 @@
 
 pub mod cases;
 pub mod compare;
+pub mod inert;
 pub mod init;
 pub mod keys;
 pub(crate) mod parse;
