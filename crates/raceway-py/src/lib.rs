@@ -133,20 +133,7 @@ fn py_plan(
     let threads = thread_count(threads);
     let planned = py.detach(|| -> raceway::Result<Vec<u8>> {
         let (sweep, _) = load_sweep(file, text)?;
-        let estimate = run::memory::estimate(&sweep, threads);
-        let time = run::time::estimate(&sweep, sweep.case_count(), threads);
-        let memory = raceway::sweep::plan::PlanMemory {
-            threads: estimate.threads,
-            peak_bytes: estimate.peak_bytes,
-            workspace_bytes: estimate.workspace_bytes,
-            limit_bytes: run::memory::default_limit_bytes(),
-            cpu_s: time.cpu_s,
-            wall_s: time.wall_s,
-            time_text: time.describe(),
-            time_bound_exceeded: time
-                .too_long()
-                .then(|| raceway::text::fmt_duration(run::time::MAX_WALL_S)),
-        };
+        let memory = run::plan_memory(&sweep, threads);
         let mut out = Vec::new();
         raceway::sweep::plan::write_json(&sweep, &memory, &mut out)
             .map_err(|e| raceway::Error::io("writing the plan to", "memory", e))?;

@@ -607,20 +607,7 @@ fn plan_command(
             progress::inert_depth_text(&d.cases, d.depth_set_um, &d.felt_um)
         );
     }
-    let estimate = run::memory::estimate(&sweep, threads);
-    let time = run::time::estimate(&sweep, sweep.case_count(), threads);
-    let memory = plan::PlanMemory {
-        threads: estimate.threads,
-        peak_bytes: estimate.peak_bytes,
-        workspace_bytes: estimate.workspace_bytes,
-        limit_bytes: run::memory::default_limit_bytes(),
-        cpu_s: time.cpu_s,
-        wall_s: time.wall_s,
-        time_text: time.describe(),
-        time_bound_exceeded: time
-            .too_long()
-            .then(|| run::time::fmt_duration(run::time::MAX_WALL_S)),
-    };
+    let memory = run::plan_memory(&sweep, threads);
     let stdout = std::io::stdout().lock();
     let mut out = std::io::BufWriter::with_capacity(1 << 16, stdout);
     let written = if json {

@@ -167,6 +167,26 @@ impl RunOptions {
     }
 }
 
+/// What `plan` says of running `sweep` on `threads` threads: the
+/// peak-memory and run-time estimates, and the bounds they are held to
+/// (the command line's `plan` and the Python package's `raceway.plan`).
+pub fn plan_memory(sweep: &Sweep, threads: usize) -> crate::sweep::plan::PlanMemory {
+    let estimate = memory::estimate(sweep, threads);
+    let time = time::estimate(sweep, sweep.case_count(), threads);
+    crate::sweep::plan::PlanMemory {
+        threads: estimate.threads,
+        peak_bytes: estimate.peak_bytes,
+        workspace_bytes: estimate.workspace_bytes,
+        limit_bytes: memory::default_limit_bytes(),
+        cpu_s: time.cpu_s,
+        wall_s: time.wall_s,
+        time_text: time.describe(),
+        time_bound_exceeded: time
+            .too_long()
+            .then(|| time::fmt_duration(time::MAX_WALL_S)),
+    }
+}
+
 /// How often the writer looks at the stop flag while it waits for cases.
 pub const STOP_POLL: Duration = Duration::from_millis(50);
 
