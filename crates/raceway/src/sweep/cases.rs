@@ -46,7 +46,7 @@ use sha2::Digest;
 use toml::Spanned;
 
 use crate::error::{FileError, FileKind, Problem};
-use crate::sweep::keys::{self, Bound, KEYS, Key, Kind, Value, fmt_real};
+use crate::sweep::keys::{self, KEYS, Key, Kind, Value};
 use crate::sweep::sample::SpanProblem;
 use crate::sweep::wire::{WireCases, WireTable, scalar};
 use crate::text::closest;
@@ -288,29 +288,7 @@ impl TableProblems {
 /// ceilings: what every case would reject whatever the other keys are).
 fn check_bounds(key: &Key, x: f64) -> Result<(), String> {
     key.check_range(x)?;
-    let low = match key.min {
-        Some(Bound::Inclusive(a)) => x >= a,
-        Some(Bound::Exclusive(a)) => x > a,
-        None => true,
-    };
-    let high = match key.max {
-        Some(Bound::Inclusive(b)) => x <= b,
-        Some(Bound::Exclusive(b)) => x < b,
-        None => true,
-    };
-    if low && high {
-        return Ok(());
-    }
-    let unit = match key.unit {
-        "" | "1" => String::new(),
-        u => format!(" {u}"),
-    };
-    let range = Key { rule: "", ..*key }.range_text();
-    Err(format!(
-        "`{}` = {} is out of range: allowed {range}{unit}",
-        key.name,
-        fmt_real(x)
-    ))
+    key.check_whole_range(x)
 }
 
 /// One cell of key `key`, written as the TOML value `v`: read as in

@@ -166,16 +166,42 @@ impl Key {
         if ok_low && ok_high {
             return Ok(());
         }
+        Err(self.out_of_range(x))
+    }
+
+    /// Whether `x` (file units) is within the key's whole range: its
+    /// ceiling and floor and the solver's bounds (what every case would
+    /// reject, whatever the other keys are); else the problem, as
+    /// [`Key::check_range`] words it.
+    pub fn check_whole_range(&self, x: f64) -> Result<(), String> {
+        let low = match self.min {
+            Some(Bound::Inclusive(a)) => x >= a,
+            Some(Bound::Exclusive(a)) => x > a,
+            None => true,
+        };
+        let high = match self.max {
+            Some(Bound::Inclusive(b)) => x <= b,
+            Some(Bound::Exclusive(b)) => x < b,
+            None => true,
+        };
+        if low && high {
+            return Ok(());
+        }
+        Err(self.out_of_range(x))
+    }
+
+    /// "`key` = x is out of range: allowed [a, b] unit".
+    fn out_of_range(&self, x: f64) -> String {
         let unit = match self.unit {
             "" | "1" => String::new(),
             u => format!(" {u}"),
         };
         let range = Key { rule: "", ..*self }.range_text();
-        Err(format!(
+        format!(
             "`{}` = {} is out of range: allowed {range}{unit}",
             self.name,
             fmt_real(x)
-        ))
+        )
     }
 
     /// The range as text: "> 0", "[0, 90)", "3..=64", "any", with the
