@@ -437,31 +437,11 @@ pub fn read_sections(dir: &Path) -> Result<Option<HashMap<usize, Vec<f64>>>> {
     ))
 }
 
-/// The tables of a results folder as Arrow batches, or of an in-memory run
-/// ([`crate::run::simulate`]): the columns, types and units (each field's
-/// "unit" metadata) of `cases.parquet` and of the long tables.
-#[derive(Clone, Debug)]
-pub struct Tables {
-    /// The rows of `cases.parquet`, in `case_id` order.
-    pub cases: RecordBatch,
-    /// The rows of `spectra.parquet`, when the sweep writes it.
-    pub spectra: Option<RecordBatch>,
-    /// The rows of `waveforms.parquet`, when the sweep writes it.
-    pub waveforms: Option<RecordBatch>,
-    /// The rows of `poincare.parquet`, when the sweep writes it.
-    pub poincare: Option<RecordBatch>,
-    /// Cases that failed (rows whose `status` is "failed").
-    pub failed: usize,
-    /// An in-memory run stopped by its stop flag before every case ran: the
-    /// tables hold the cases that finished. Always false for a folder.
-    pub interrupted: bool,
-}
-
-impl Tables {
+impl crate::store::output::Tables {
     /// Reads every table of the finished results folder `dir`, once it is
     /// found whole ([`integrity::check_folder`]), each [`results::conform`]ed
     /// to raceway's schema (a file another writer rewrote reads as raceway's).
-    pub fn read(dir: &Path) -> Result<Tables> {
+    pub fn read(dir: &Path) -> Result<crate::store::output::Tables> {
         integrity::check_folder(dir)?;
         let cases_path = dir.join("cases.parquet");
         if !cases_path.exists() {
@@ -492,7 +472,7 @@ impl Tables {
                 Ok(None)
             }
         };
-        Ok(Tables {
+        Ok(crate::store::output::Tables {
             cases,
             spectra: long(LongTable::Spectra)?,
             waveforms: long(LongTable::Waveforms)?,

@@ -46,7 +46,7 @@ pub fn read(dir: &Path) -> crate::error::Result<folder::Results> {
     folder::Results::read(dir)
 }
 
-pub use folder::Tables;
+pub use output::Tables;
 
 /// Reads every table of the results folder `dir` as Arrow batches, as
 /// written ([`Tables::read`]).

@@ -812,9 +812,9 @@ impl<'a> ResultsWriter<'a> {
 
 impl ResultsWriter<'_> {
     /// The tables of a writer made by [`ResultsWriter::in_memory`].
-    pub fn finish_in_memory(self) -> Result<crate::store::Tables> {
+    pub fn finish_in_memory(self) -> Result<Tables> {
         let batch = |t: Option<Table>| t.map(Table::finish_in_memory).transpose();
-        Ok(crate::store::Tables {
+        Ok(Tables {
             cases: self.cases.finish_in_memory()?,
             spectra: batch(self.spectra)?,
             waveforms: batch(self.waveforms)?,
@@ -963,4 +963,24 @@ mod tests {
         assert_eq!(s.amp_ms2.len(), 6); // 0, 2, 4, 6, 8, 10 Hz
         assert_eq!(s.env_amp_ms2sq.len(), 6);
     }
+}
+
+/// The tables of a results folder as Arrow batches, or of an in-memory run
+/// ([`crate::run::simulate`]): the columns, types and units (each field's
+/// "unit" metadata) of `cases.parquet` and of the long tables.
+#[derive(Clone, Debug)]
+pub struct Tables {
+    /// The rows of `cases.parquet`, in `case_id` order.
+    pub cases: RecordBatch,
+    /// The rows of `spectra.parquet`, when the sweep writes it.
+    pub spectra: Option<RecordBatch>,
+    /// The rows of `waveforms.parquet`, when the sweep writes it.
+    pub waveforms: Option<RecordBatch>,
+    /// The rows of `poincare.parquet`, when the sweep writes it.
+    pub poincare: Option<RecordBatch>,
+    /// Cases that failed (rows whose `status` is "failed").
+    pub failed: usize,
+    /// An in-memory run stopped by its stop flag before every case ran: the
+    /// tables hold the cases that finished. Always false for a folder.
+    pub interrupted: bool,
 }
