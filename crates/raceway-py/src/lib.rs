@@ -44,8 +44,7 @@ fn load_sweep(file: &str, text: Option<String>) -> raceway::Result<(Sweep, Strin
 fn thread_count(threads: Option<usize>) -> usize {
     threads
         .filter(|&n| n > 0)
-        .or_else(|| std::thread::available_parallelism().ok().map(usize::from))
-        .unwrap_or(1)
+        .unwrap_or_else(run::default_threads)
 }
 
 /// Runs `f` with the GIL released, a [`PySink`] of `progress` as its events
@@ -85,7 +84,7 @@ fn py_run<'py>(
     let (sweep, text) = py
         .detach(|| load_sweep(file, text))
         .map_err(|e| to_py(py, &e))?;
-    let out_dir = out.unwrap_or_else(|| PathBuf::from("results").join(sweep.name()));
+    let out_dir = out.unwrap_or_else(|| run::default_out_dir(&sweep, None));
     let mode = if resume { Mode::Default } else { Mode::Force };
     let dir = out_dir.clone();
     let report = with_sink(py, progress, move |sink, stop| {

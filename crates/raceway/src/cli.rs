@@ -695,12 +695,7 @@ fn run_command(request: RunRequest) -> Result<ExitCode> {
         .map(|s| shard::parse(&s, shards, &|k| std::env::var(k).ok()))
         .transpose()?;
     let out_given = out.is_some();
-    let out_dir = out.unwrap_or_else(|| match shard {
-        Some(s) => PathBuf::from("results")
-            .join(sweep.name())
-            .join(format!("shard-{}-of-{}", s.index, s.count)),
-        None => PathBuf::from("results").join(sweep.name()),
-    });
+    let out_dir = out.unwrap_or_else(|| run::default_out_dir(&sweep, shard));
     let mode = match (resume, force) {
         (true, _) => Mode::Resume,
         (_, true) => Mode::Force,
@@ -784,14 +779,7 @@ fn finished_text(report: &run::RunReport) -> String {
 
 /// `--threads N`, or every core.
 fn thread_count(threads: Option<NonZeroUsize>) -> usize {
-    threads
-        .map(NonZeroUsize::get)
-        .or_else(|| {
-            std::thread::available_parallelism()
-                .ok()
-                .map(NonZeroUsize::get)
-        })
-        .unwrap_or(1)
+    threads.map_or_else(run::default_threads, NonZeroUsize::get)
 }
 
 fn calibrate_command(

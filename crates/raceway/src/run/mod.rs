@@ -113,7 +113,7 @@ impl RunOptions {
     pub fn new(out_dir: impl Into<PathBuf>, sweep_text: impl Into<String>) -> RunOptions {
         RunOptions {
             out_dir: out_dir.into(),
-            threads: std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get),
+            threads: default_threads(),
             sweep_text: sweep_text.into(),
             mode: Mode::Default,
             shard: None,
@@ -184,6 +184,22 @@ pub fn plan_memory(sweep: &Sweep, threads: usize) -> crate::sweep::plan::PlanMem
         time_bound_exceeded: time
             .too_long()
             .then(|| time::fmt_duration(time::MAX_WALL_S)),
+    }
+}
+
+/// The worker threads a run takes when none are asked for: every core
+/// (1 where the count cannot be read).
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+}
+
+/// The results folder a run writes when none is given: `results/<name>`
+/// under the current folder, and `results/<name>/shard-K-of-N` for a shard.
+pub fn default_out_dir(sweep: &Sweep, shard: Option<crate::sweep::shard::Shard>) -> PathBuf {
+    let dir = PathBuf::from("results").join(sweep.name());
+    match shard {
+        Some(s) => dir.join(format!("shard-{}-of-{}", s.index, s.count)),
+        None => dir,
     }
 }
 

@@ -54,7 +54,7 @@ impl SimulateOptions {
     /// Every core, no stop flag, no events, the run-time bound kept.
     pub fn new() -> SimulateOptions {
         SimulateOptions {
-            threads: std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get),
+            threads: crate::run::default_threads(),
             stop: None,
             allow_long: false,
             events: Arc::new(NoEvents),
