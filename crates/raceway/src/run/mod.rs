@@ -236,7 +236,13 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> crate::error::Result<RunReport> 
         Some(s) => crate::sweep::shard::ids(sweep, s),
         None => (0..sweep.case_count()).collect(),
     };
-    check_limits(sweep, opts, all.len())?;
+    check_limits(
+        sweep,
+        opts.threads,
+        all.len(),
+        opts.max_memory_bytes,
+        opts.allow_long,
+    )?;
     let session = Session::open(
         sweep,
         &opts.sweep_text,
@@ -317,18 +323,24 @@ pub fn run(sweep: &Sweep, opts: &RunOptions) -> crate::error::Result<RunReport> 
 }
 
 /// The memory and time checks, before the folder is touched: a refused
-/// run touches nothing (a slip such as settle_s = 1e9 is refused).
-fn check_limits(sweep: &Sweep, opts: &RunOptions, cases: usize) -> crate::error::Result<()> {
-    let estimate = memory::estimate(sweep, opts.threads.min(cases.max(1)));
-    let limit = opts.max_memory_bytes.or_else(memory::default_limit_bytes);
+/// run touches nothing (a slip such as settle_s = 1e9 is refused). The
+/// same for [`simulate`] (no `--max-memory` there: the default bound).
+/// Returns the time estimate.
+fn check_limits(
+    sweep: &Sweep,
+    threads: usize,
+    cases: usize,
+    max_memory_bytes: Option<u64>,
+    allow_long: bool,
+) -> crate::error::Result<time::TimeEstimate> {
+    let estimate = memory::estimate(sweep, threads.min(cases.max(1)));
+    let limit = max_memory_bytes.or_else(memory::default_limit_bytes);
     if let Some(limit) = limit {
-        memory::check(sweep, &estimate, limit, opts.max_memory_bytes.is_some())?;
+        memory::check(sweep, &estimate, limit, max_memory_bytes.is_some())?;
     }
-    time::check(
-        sweep,
-        &time::estimate(sweep, cases, opts.threads),
-        opts.allow_long,
-    )
+    let time = time::estimate(sweep, cases, threads);
+    time::check(sweep, &time, allow_long)?;
+    Ok(time)
 }
 
 /// Runs the session's cases on `threads` workers and commits them in

@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::Result;
 
 use crate::events::{Event, Events, NoEvents};
-use crate::run::{CaseSink, Todo, memory, run_cases, time};
+use crate::run::{CaseSink, Todo, check_limits, run_cases};
 use crate::store::Tables;
 use crate::store::output::{Outcome, ResultsWriter};
 use crate::store::parts::Source;
@@ -27,7 +27,7 @@ pub struct SimulateOptions {
     /// cases in flight end early, and the tables hold the cases that
     /// finished ([`Tables::interrupted`]). None: never stopped.
     pub stop: Option<Arc<AtomicBool>>,
-    /// Run even when the estimated run time is above [`time::MAX_WALL_S`].
+    /// Run even when the estimated run time is above [`crate::run::time::MAX_WALL_S`].
     pub allow_long: bool,
     /// Where the run's events go ([`crate::events`]); [`NoEvents`] by
     /// default.
@@ -117,11 +117,7 @@ pub fn simulate(sweep: &Sweep, opts: &SimulateOptions) -> crate::error::Result<T
     let events: &dyn Events = &*opts.events;
     let cases = sweep.case_count();
     let threads = opts.threads.max(1).min(cases.max(1));
-    if let Some(limit) = memory::default_limit_bytes() {
-        memory::check(sweep, &memory::estimate(sweep, threads), limit, false)?;
-    }
-    let estimate = time::estimate(sweep, cases, threads);
-    time::check(sweep, &estimate, opts.allow_long)?;
+    let estimate = check_limits(sweep, threads, cases, None, opts.allow_long)?;
     events.event(&Event::SimulationStarted {
         cases,
         threads,
