@@ -128,6 +128,16 @@ pub enum Requirement {
         /// 2π/n_b, rad.
         spacing_rad: f64,
     },
+    /// With ball jitter (MODEL.md §11), the defect's window (the arc, plus
+    /// the ball path's margins with `defect_path = "ball"`) widened by six
+    /// jitter standard deviations (two neighbours each up to 3 σ_θ) must be
+    /// no wider than the ball spacing, so that one ball at a time meets it.
+    ArcWithJitter {
+        /// The widened window, rad.
+        window_rad: f64,
+        /// 2π/n_b, rad.
+        spacing_rad: f64,
+    },
 }
 
 impl fmt::Display for Requirement {
@@ -166,6 +176,15 @@ impl fmt::Display for Requirement {
                 "with defect_path = \"ball\" the arc plus the ball path's margins \
                  ({window_rad:.4} rad) must be no wider than the ball spacing \
                  2π/n_b = {spacing_rad:.4} rad: use a smaller arc or defect_path = \"pointwise\""
+            ),
+            Requirement::ArcWithJitter {
+                window_rad,
+                spacing_rad,
+            } => write!(
+                f,
+                "with ball jitter the defect's window plus six jitter deviations \
+                 ({window_rad:.4} rad) must be no wider than the ball spacing \
+                 2π/n_b = {spacing_rad:.4} rad: use a smaller arc or less jitter"
             ),
         }
     }

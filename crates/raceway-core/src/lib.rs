@@ -97,6 +97,7 @@
 pub mod bench_support;
 mod error;
 pub mod model;
+mod random;
 pub mod signal;
 mod simulate;
 pub mod solve;
@@ -110,6 +111,7 @@ pub use model::params::{
     BallModel, CaseParams, CaseSpec, Contact, DefectDepthFelt, Housing, MAX_BALLS, Pedestal,
     RecordedBody, Sensor,
 };
+pub use random::SIGNAL_GENERATOR;
 pub use signal::features::{FEATURE_COLUMNS, Features};
 pub use simulate::{
     CaseResult, EquilibriumSummary, Method, RecordedSignals, Simd, SolverConfig, SolverStats,

@@ -195,6 +195,19 @@ pub struct CaseSpec {
     pub sensor: Option<Sensor>,
     /// A factor on the recorded signal (a transducer's sensitivity).
     pub sensor_gain: f64,
+    /// s, %: the cage turns at ω_c′ = ω_c (1 − s/100) (MODEL.md §11); in
+    /// [0, 10).
+    pub cage_slip_percent: f64,
+    /// σ, % of the ball spacing 2π/n_b: each ball's angle wanders by a
+    /// piecewise-linear offset with knots once a cage turn (MODEL.md §11);
+    /// in [0, 10].
+    pub ball_jitter_percent: f64,
+    /// σ_n, in the recorded signal's units (m/s² times `sensor_gain`): white
+    /// Gaussian noise added to each recorded sample (MODEL.md §11); ≥ 0.
+    pub noise_rms_ms2: f64,
+    /// The seed of the case's random numbers (jitter and noise): they are a
+    /// function of it alone (MODEL.md §11).
+    pub signal_seed: u64,
 }
 
 impl CaseSpec {
@@ -231,6 +244,10 @@ impl CaseSpec {
             signal: RecordedBody::InnerRing,
             sensor: None,
             sensor_gain: 1.0,
+            cage_slip_percent: 0.0,
+            ball_jitter_percent: 0.0,
+            noise_rms_ms2: 0.0,
+            signal_seed: 0,
         }
     }
 }
@@ -488,12 +505,73 @@ fn check_housing_and_sensor(s: &CaseSpec) -> Result<(), ParamError> {
     Ok(())
 }
 
-/// With the ball-centre path on a race, at most one ball may be inside the
-/// window where the path differs from 0: the arc widened by the margins of
-/// its table must be no wider than the ball spacing.
+/// MODEL.md §11: the cage slip in [0, 10) %, the ball jitter in [0, 10] %,
+/// the noise ≥ 0.
+fn check_realism(s: &CaseSpec) -> Result<(), ParamError> {
+    check(
+        "cage_slip_percent",
+        s.cage_slip_percent,
+        (0.0..10.0).contains(&s.cage_slip_percent),
+        Requirement::Within {
+            low: 0.0,
+            high: 10.0,
+            low_closed: true,
+            high_closed: false,
+        },
+        " (the cage turns at ω_c (1 − s/100); real cages slip 1–2 %)",
+    )?;
+    check(
+        "ball_jitter_percent",
+        s.ball_jitter_percent,
+        (0.0..=10.0).contains(&s.ball_jitter_percent),
+        Requirement::Within {
+            low: 0.0,
+            high: 10.0,
+            low_closed: true,
+            high_closed: true,
+        },
+        " (of the ball spacing)",
+    )?;
+    non_negative(
+        "noise_rms_ms2",
+        s.noise_rms_ms2,
+        " (0 is a noiseless record)",
+    )?;
+    Ok(())
+}
+
+/// The largest jitter offset, rad: 3 σ_θ = 3 (σ/100)(2π/n_b) (the deviates
+/// are clipped to ±3, MODEL.md §11).
+pub(crate) fn jitter_margin_rad(s: &CaseSpec) -> f64 {
+    3.0 * s.ball_jitter_percent / 100.0 * ball_spacing_rad(s)
+}
+
+/// With a race defect at most one ball may be inside the window where the
+/// depth differs from 0: the arc, widened by the margins of the ball path's
+/// table (`defect_path = "ball"`) and by twice the largest jitter offset
+/// (two neighbours may each wander 3 σ_θ towards it, MODEL.md §11), must be
+/// no wider than the ball spacing.
 fn check_ball_path_window(s: &CaseSpec) -> Result<(), ParamError> {
-    if s.defect_path != DefectPath::Ball || s.defect_location == DefectLocation::Ball {
+    if s.defect_location == DefectLocation::Ball {
         return Ok(());
+    }
+    let jitter_rad = 2.0 * jitter_margin_rad(s);
+    if s.defect_path != DefectPath::Ball {
+        if jitter_rad == 0.0 {
+            return Ok(());
+        }
+        let window_rad = s.defect_arc_rad + jitter_rad;
+        let spacing_rad = ball_spacing_rad(s);
+        return check(
+            "defect_arc_rad",
+            s.defect_arc_rad,
+            window_rad <= spacing_rad,
+            Requirement::ArcWithJitter {
+                window_rad,
+                spacing_rad,
+            },
+            "",
+        );
     }
     let (rho, r_eff) = ball_path_geometry(s, s.defect_location == DefectLocation::Outer);
     let defect = Defect::new(
@@ -510,6 +588,20 @@ fn check_ball_path_window(s: &CaseSpec) -> Result<(), ParamError> {
         s.defect_arc_rad,
         window_rad <= spacing_rad,
         Requirement::ArcWithPathMargins {
+            window_rad,
+            spacing_rad,
+        },
+        "",
+    )?;
+    if jitter_rad == 0.0 {
+        return Ok(());
+    }
+    let window_rad = window_rad + jitter_rad;
+    check(
+        "defect_arc_rad",
+        s.defect_arc_rad,
+        window_rad <= spacing_rad,
+        Requirement::ArcWithJitter {
             window_rad,
             spacing_rad,
         },
@@ -538,6 +630,7 @@ impl CaseParams {
         check_operation(s)?;
         check_defect(s)?;
         check_housing_and_sensor(s)?;
+        check_realism(s)?;
         check_ball_path_window(s)?;
         let hertz = HertzConstants::from_geometry(
             s.ball_diameter_m,

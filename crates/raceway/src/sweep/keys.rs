@@ -326,6 +326,10 @@ pub const KEYS: &[Key] = &[
     key("sensor_resonance_hz", Model, Real, "Hz", "sensor_resonance_hz", "mounted accelerometer's resonance f_r (0 = none)").at_least(0.0).ceiling(1e7),
     key("sensor_damping_ratio", Model, Real, "1", "sensor_damping_ratio", "accelerometer damping ratio (with a resonance)").above(0.0).ceiling(100.0),
     key("sensor_gain", Model, Real, "1", "sensor_gain", "factor on the recorded signal").above(0.0).ceiling(1e12),
+    key("cage_slip_percent", Model, Real, "%", "cage_slip_percent", "cage slip s: the cage turns at FTF (1 - s/100)").at_least(0.0).below(10.0),
+    key("ball_jitter_percent", Model, Real, "%", "ball_jitter_percent", "ball jitter σ: each ball's place wanders by σ % of the ball spacing (knots once a cage turn)").at_least(0.0).at_most(10.0).rule("with a race defect, the arc plus six deviations within the ball spacing"),
+    key("noise_rms_ms2", Model, Real, "m/s^2", "noise_rms_ms2", "white measurement noise σ_n on each recorded sample (after sensor_gain)").at_least(0.0).ceiling(1e9),
+    key("signal_seed", Model, Count, "1", "signal_seed", "seed of the case's jitter and noise (an axis of seeds gives replicates)").at_least(0.0).ceiling(9007199254740991.0),
     key("method", Solver, Choice(METHODS), "", "", "integrator"),
     key("step_s", Solver, Real, "s", "", "RK4 step (rk4 only)").above(0.0).rule("dividing 1/(oversample × sample_rate_hz), below the RK4 stability limit"),
     key("rtol", Solver, Real, "1", "", "relative tolerance (adaptive only)").at_least(1e-14).at_most(0.1),
@@ -449,6 +453,10 @@ pub fn defaults() -> Vec<Value> {
             "sensor_resonance_hz" => r(s.sensor.map_or(0.0, |x| x.resonance_hz)),
             "sensor_damping_ratio" => r(DEFAULT_SENSOR_DAMPING_RATIO),
             "sensor_gain" => r(s.sensor_gain),
+            "cage_slip_percent" => r(s.cage_slip_percent),
+            "ball_jitter_percent" => r(s.ball_jitter_percent),
+            "noise_rms_ms2" => r(s.noise_rms_ms2),
+            "signal_seed" => Value::Count(s.signal_seed),
             "method" => Value::Choice(method),
             "step_s" => step_s.clone(),
             "rtol" => Value::Real(DEFAULT_RTOL),
@@ -558,6 +566,17 @@ pub fn param_error_in_file_terms(
                     "with defect_path = \"ball\" the arc plus the ball path's margins \
                      ({:.2} deg) must be no wider than the ball spacing 360/n_balls = {:.2} deg: \
                      use a smaller defect_arc_deg or defect_path = \"pointwise\"",
+                    window_rad.to_degrees(),
+                    spacing_rad.to_degrees()
+                ),
+                Requirement::ArcWithJitter {
+                    window_rad,
+                    spacing_rad,
+                } => format!(
+                    "with ball_jitter_percent the defect's window (the arc, plus the ball \
+                     path's margins with defect_path = \"ball\") and six jitter deviations \
+                     ({:.2} deg) must be no wider than the ball spacing 360/n_balls = {:.2} deg: \
+                     use a smaller defect_arc_deg or a smaller ball_jitter_percent",
                     window_rad.to_degrees(),
                     spacing_rad.to_degrees()
                 ),
@@ -685,6 +704,13 @@ pub fn assemble(values: &[Value], keep_spectrum: bool) -> (CaseSpec, SolverConfi
         damping_ratio: real("sensor_damping_ratio"),
     });
     spec.sensor_gain = real("sensor_gain");
+    spec.cage_slip_percent = real("cage_slip_percent");
+    spec.ball_jitter_percent = real("ball_jitter_percent");
+    spec.noise_rms_ms2 = real("noise_rms_ms2");
+    spec.signal_seed = match values[idx("signal_seed")] {
+        Value::Count(n) => n,
+        ref v => unreachable!("signal_seed is {v:?}, not a count"),
+    };
     let mut config = SolverConfig::contract_defaults();
     config.method = match word("method") {
         "adaptive" => Method::Adaptive { rtol: real("rtol") },
@@ -793,6 +819,10 @@ mod tests {
             "sensor_resonance_hz",
             "sensor_damping_ratio",
             "sensor_gain",
+            "cage_slip_percent",
+            "ball_jitter_percent",
+            "noise_rms_ms2",
+            "signal_seed",
         ] {
             assert!(key_of_spec_field(field).is_some(), "{field}");
         }
