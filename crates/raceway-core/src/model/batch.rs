@@ -21,10 +21,34 @@ use std::cell::Cell;
 use crate::model::bearing::{BearingCommon, ContactObserver, InertialBearing};
 use crate::model::defect::DefectProfile;
 use crate::model::defect_path::ContactDepth;
-use crate::model::lanes::V;
+use crate::model::lanes::{V, sin_cos_small};
 use crate::model::massless::MasslessBearing;
 use crate::model::params::{BallModel, CaseParams, MAX_BALLS};
 use crate::solve::ode::OdeSystem;
+
+/// A jittered batch's knot values at one time, per lane (MODEL.md §11).
+#[derive(Clone, Copy, Debug)]
+struct JitterKnots<'a, const L: usize> {
+    /// The segment's first knot values, per lane (one per ball).
+    start: [&'a [f64]; L],
+    /// Its last.
+    end: [&'a [f64]; L],
+    /// The fraction of the segment, per lane.
+    fraction: V<L>,
+}
+
+impl<const L: usize> JitterKnots<'_, L> {
+    /// Ball j's directions (cos θ_j, sin θ_j) turned by its offset
+    /// ε_j = e0 + f (e1 − e0): the operations of the lone model's
+    /// `jitter::rotate`, lane by lane.
+    #[inline(always)]
+    fn turn(&self, j: usize, ct: V<L>, st: V<L>) -> (V<L>, V<L>) {
+        let e0 = V(std::array::from_fn(|l| self.start[l][j]));
+        let e1 = V(std::array::from_fn(|l| self.end[l][j]));
+        let (se, ce) = sin_cos_small(e0 + self.fraction * (e1 - e0));
+        (ct * ce - st * se, st * ce + ct * se)
+    }
+}
 
 /// One lane's own (scalar) model: what the recording loop asks of a lane
 /// alone (the divergence guard, the Poincaré section's partial steps), by
@@ -49,6 +73,14 @@ impl LaneModel {
         match self {
             LaneModel::Inertial(m) => &m.common,
             LaneModel::Massless(m) => &m.common,
+        }
+    }
+
+    /// Draws the lane's ball jitter for a run of `duration_s` (MODEL.md §11).
+    pub(crate) fn set_ball_jitter(&mut self, params: &CaseParams, duration_s: f64) {
+        match self {
+            LaneModel::Inertial(m) => m.common.set_ball_jitter(params, duration_s),
+            LaneModel::Massless(m) => m.common.set_ball_jitter(params, duration_s),
         }
     }
 
@@ -150,6 +182,9 @@ pub(crate) struct BearingBatch<const L: usize> {
     housing: bool,
     /// Whether the lanes have a sensor resonance (all or none).
     sensor: bool,
+    /// Whether the lanes' balls jitter (all or none, MODEL.md §11): their
+    /// knots are each lane's own (`BearingCommon::jitter`).
+    jitter: bool,
     /// cos, sin of each ball's direction at t = 0, per ball per lane (the
     /// first n_b entries).
     ball_cos0: [[f64; L]; MAX_BALLS],
@@ -212,11 +247,13 @@ impl<const L: usize> BearingBatch<L> {
         let n_balls = first.n_balls();
         let housing = first.housing.is_some();
         let sensor = first.sensor.is_some();
+        let jitter = first.jitter.is_some();
         if lanes.iter().any(|m| {
             m.balls() != balls
                 || m.common().n_balls() != n_balls
                 || m.common().housing.is_some() != housing
                 || m.common().sensor.is_some() != sensor
+                || m.common().jitter.is_some() != jitter
         }) {
             return None;
         }
@@ -291,6 +328,7 @@ impl<const L: usize> BearingBatch<L> {
             massless,
             housing,
             sensor,
+            jitter,
             ball_cos0,
             ball_sin0,
             ball_index,
@@ -410,6 +448,15 @@ impl<const L: usize> BearingBatch<L> {
         let mut ball = j - n * (j - half_n).div(n).round_small();
         let a = V::splat(TAU) * ball;
         let a = a.div(n) + angle;
+        // With jitter, the ball's own offset, as `defect_depth` adds it.
+        let a = if self.jitter {
+            a + V(std::array::from_fn(|l| {
+                let jitter = self.lanes[l].common().jitter.as_ref();
+                jitter.map_or(0.0, |j| j.offset_rad(t_s, ball.0[l] as usize))
+            }))
+        } else {
+            a
+        };
         let a = a - V::splat(TAU) * a.div(V::splat(TAU)).round_small();
         let phi = a + V(self.defect_half_arc_rad);
         let mut inside = [false; L];
@@ -462,6 +509,30 @@ impl<const L: usize> BearingBatch<L> {
             }
         }
         (ball.0, outer, inner)
+    }
+
+    /// Per lane, the ball-jitter segment's knot values at `t_s` and the
+    /// fraction into it (MODEL.md §11); `None` for a batch without jitter.
+    #[inline(always)]
+    fn jitter_at(&self, t_s: f64) -> Option<JitterKnots<'_, L>> {
+        if !self.jitter {
+            return None;
+        }
+        let mut fraction = [0.0; L];
+        let mut start: [&[f64]; L] = [&[]; L];
+        let mut end: [&[f64]; L] = [&[]; L];
+        for l in 0..L {
+            let jitter = self.lanes[l].common().jitter.as_ref();
+            let jitter = jitter.expect("every lane of a jittered batch jitters");
+            let (k, f) = jitter.segment(t_s);
+            (start[l], end[l]) = jitter.knots(k);
+            fraction[l] = f;
+        }
+        Some(JitterKnots {
+            start,
+            end,
+            fraction: V(fraction),
+        })
     }
 
     /// f(t, y) of every lane into `dy`; with `TRACK_FORCE` also each lane's
@@ -522,6 +593,7 @@ impl<const L: usize> BearingBatch<L> {
         // Per lane, the one ball that can meet the defect and the depths of
         // its contacts (0 when it is outside or the bearing is healthy).
         let (defect_ball, outer_depth, inner_depth) = self.defect_depths(t_s);
+        let jitter = self.jitter_at(t_s);
         let (x, yy) = if housing {
             (V(y[0]) - V(y[h0]), V(y[1]) - V(y[h0 + 1]))
         } else {
@@ -542,10 +614,14 @@ impl<const L: usize> BearingBatch<L> {
         let mut q_maxv = V::splat(0.0);
         if MASSLESS {
             let (k, g2) = (V(self.series_k), V(self.half_clearance_m));
-            for ((c0, s0), ball) in balls {
+            for (j, ((c0, s0), ball)) in balls.enumerate() {
                 let (c0, s0) = (V(*c0), V(*s0));
                 let ct = c0 * cr - s0 * sr;
                 let st = s0 * cr + c0 * sr;
+                let (ct, st) = match &jitter {
+                    Some(knots) => knots.turn(j, ct, st),
+                    None => (ct, st),
+                };
                 // As for the inertial w_i: x − (+0) is x exactly, so lanes
                 // whose scalar model has no such subtraction match it.
                 let wi = V(inner_depth).where_equal(V(defect_ball), V(*ball));
@@ -565,14 +641,22 @@ impl<const L: usize> BearingBatch<L> {
             let (ki, ko, g4) = (self.inner_k, self.outer_k, self.quarter_clearance_m);
             let (fc, cb) = (self.centrifugal_force_n, self.ball_damping_ns_per_m);
             let (ki, ko, g4, fc, cb, inv_mb) = (V(ki), V(ko), V(g4), V(fc), V(cb), V(inv_mb));
-            for ((((((c0, s0), ball), uj), vj), duj), dvj) in
-                balls.zip(u).zip(v).zip(du.iter_mut()).zip(dv.iter_mut())
+            for (j, ((((((c0, s0), ball), uj), vj), duj), dvj)) in balls
+                .zip(u)
+                .zip(v)
+                .zip(du.iter_mut())
+                .zip(dv.iter_mut())
+                .enumerate()
             {
                 *duj = *vj;
                 let (c0, s0, uj, vj) = (V(*c0), V(*s0), V(*uj), V(*vj));
                 let wo = V(outer_depth).where_equal(V(defect_ball), V(*ball));
                 let ct = c0 * cr - s0 * sr;
                 let st = s0 * cr + c0 * sr;
+                let (ct, st) = match &jitter {
+                    Some(knots) => knots.turn(j, ct, st),
+                    None => (ct, st),
+                };
                 let r = x * ct + yy * st;
                 // w_i is +0 in lanes whose defect is off the inner contact, and
                 // x − (+0) is x exactly: those lanes match the scalar model,
@@ -620,14 +704,19 @@ impl<const L: usize> BearingBatch<L> {
             dy[h0 + 3] = ay_h.0;
             if !MASSLESS {
                 // ü_j −= ẍ_h cos θ_j + ÿ_h sin θ_j.
-                for ((c0, s0), dvj) in self.ball_cos0[..n]
+                for (j, ((c0, s0), dvj)) in self.ball_cos0[..n]
                     .iter()
                     .zip(&self.ball_sin0[..n])
                     .zip(dy[4 + n..4 + 2 * n].iter_mut())
+                    .enumerate()
                 {
                     let (c0, s0) = (V(*c0), V(*s0));
                     let ct = c0 * cr - s0 * sr;
                     let st = s0 * cr + c0 * sr;
+                    let (ct, st) = match &jitter {
+                        Some(knots) => knots.turn(j, ct, st),
+                        None => (ct, st),
+                    };
                     *dvj = (V(*dvj) - (ax_h * ct + ay_h * st)).0;
                 }
             }

@@ -15,7 +15,8 @@ use std::f64::consts::PI;
 use crate::model::defect::DefectLocation;
 use crate::model::defect_site::{DefectHit, DefectSite};
 use crate::model::housing::{HousingMount, SensorDynamics};
-use crate::model::lanes::V;
+use crate::model::jitter::{BallJitter, rotate};
+use crate::model::lanes::{V, sin_cos_small};
 use crate::model::params::{BallModel, CaseParams, Housing, MAX_BALLS, RecordedBody};
 use crate::solve::ode::OdeSystem;
 
@@ -52,6 +53,9 @@ pub(crate) struct BearingCommon {
     pub(crate) record_housing: bool,
     /// The factor on the recorded signal.
     pub(crate) sensor_gain: f64,
+    /// The balls' jitter knots (MODEL.md §11), when the case has jitter:
+    /// set with the run's duration by `set_ball_jitter`.
+    pub(crate) jitter: Option<BallJitter>,
     /// The last evaluation time and its (sin, cos) of ω_c t and ω_s t:
     /// RK4 evaluates twice at t + h/2 and Dormand–Prince twice at t + h, so
     /// a one-entry cache saves a quarter (a sixth) of the trig.
@@ -74,8 +78,8 @@ impl BearingCommon {
             ball_cos0: padded_table(f64::cos),
             ball_sin0: padded_table(f64::sin),
             ball_offset_rad,
-            cage_speed_rad_s: params.kinematics().cage_speed_rad_s,
-            shaft_speed_rad_s: params.kinematics().shaft_speed_rad_s,
+            cage_speed_rad_s: params.ball_kinematics().cage_speed_rad_s,
+            shaft_speed_rad_s: params.ball_kinematics().shaft_speed_rad_s,
             unbalance_force_n: params.unbalance_force_n(),
             load_n: s.load_n,
             shaft_mass_kg: s.shaft_mass_kg,
@@ -99,6 +103,7 @@ impl BearingCommon {
             }),
             record_housing: s.signal == RecordedBody::Housing,
             sensor_gain: s.sensor_gain,
+            jitter: None,
             trig_cache: Cell::new((f64::NAN, [0.0; 4])),
         }
     }
@@ -150,6 +155,12 @@ impl BearingCommon {
         }
     }
 
+    /// Draws the case's ball jitter (MODEL.md §11) for a run of
+    /// `duration_s` from t = 0 (none without jitter).
+    pub(crate) fn set_ball_jitter(&mut self, params: &CaseParams, duration_s: f64) {
+        self.jitter = BallJitter::new(params, duration_s);
+    }
+
     /// Number of balls.
     pub(crate) fn n_balls(&self) -> usize {
         self.ball_offset_rad.len()
@@ -160,9 +171,10 @@ impl BearingCommon {
     /// w_o,j into `outer_depth_out` and, when given, the inner contact's
     /// w_i,j into `inner_depth_out` (slices of length n_b).
     ///
-    /// θ_j = θ_d + 2π(j−1)/n_b + ω_c t: one `sin_cos` of ω_c t per call, then
-    /// each ball's direction is a rotation of its precomputed one. The
-    /// defect is evaluated only for the one ball that can meet it.
+    /// θ_j = θ_d + 2π(j−1)/n_b + ω_c t (+ ε_j(t) with jitter): one `sin_cos`
+    /// of ω_c t per call, then each ball's direction is a rotation of its
+    /// precomputed one (then by ε_j). The defect is evaluated only for the
+    /// one ball that can meet it.
     #[inline(always)]
     pub(crate) fn ball_geometry(
         &self,
@@ -181,6 +193,15 @@ impl BearingCommon {
         {
             *c = c0 * cr - s0 * sr;
             *s = s0 * cr + c0 * sr;
+        }
+        if let Some(jitter) = &self.jitter {
+            let (k, f) = jitter.segment(t_s);
+            let (e0, e1) = jitter.knots(k);
+            for (j, (c, s)) in cos_out.iter_mut().zip(sin_out.iter_mut()).enumerate() {
+                let e = BallJitter::interpolate(e0[j], e1[j], f);
+                let (se, ce) = sin_cos_small(V([e]));
+                (*c, *s) = rotate(*c, *s, ce.0[0], se.0[0]);
+            }
         }
         outer_depth_out.fill(0.0);
         let hit = self.defect_depth(t_s);
@@ -206,13 +227,19 @@ impl BearingCommon {
                 // The arc is no wider than the ball spacing (validated), so
                 // at most one ball is inside it: the one whose angle from
                 // the defect centre, α_j = 2π j/n_b + Ω t, is nearest 0, with
-                // Ω = ω_c (outer race) or ω_c − ω_s (inner ring).
+                // Ω = ω_c (outer race) or ω_c − ω_s (inner ring). With
+                // jitter, that ball's own offset moves it (no other ball
+                // can reach the arc: the window leaves room for 3 σ_θ each).
                 let angle = site.rate_rad_s * t_s;
                 let n = self.ball_offset_rad.len();
                 let spacing = std::f64::consts::TAU / n as f64;
                 let j = (crate::trig::round_small(-angle / spacing) as i64).rem_euclid(n as i64)
                     as usize;
                 let alpha = self.ball_offset_rad[j] + angle;
+                let alpha = match &self.jitter {
+                    Some(jitter) => alpha + jitter.offset_rad(t_s, j),
+                    None => alpha,
+                };
                 Some(match (&site.outer, &site.inner) {
                     (Some(outer), _) => DefectHit {
                         ball: j,
@@ -304,9 +331,7 @@ impl InertialBearing {
 /// Zeroing 64-element buffers costs a quarter of an evaluation, measured.
 pub(crate) const SMALL_BALLS: usize = 16;
 
-/// Balls per pass of the lone inertial case's ball loop: 8 lanes (one
-/// AVX-512 vector, two AVX2 ones, four SSE2 ones); 7 balls fill one pass.
-pub(crate) const BALL_CHUNK: usize = 8;
+pub(crate) use crate::model::lanes::BALL_CHUNK;
 
 /// Lane l's offset in a pass: the ball index within the pass, as f64.
 const CHUNK_LANE: [f64; BALL_CHUNK] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
@@ -624,6 +649,11 @@ impl InertialBearing {
         // −0.0 is the identity of IEEE addition, as in the scalar `sum`.
         let (mut sx, mut sy, mut hx, mut hy) = (-0.0f64, -0.0f64, -0.0f64, -0.0f64);
         let mut q_max = 0.0f64;
+        let jitter = c.jitter.as_ref().map(|jitter| {
+            let (k, f) = jitter.segment(t_s);
+            let (e0, e1) = jitter.knots(k);
+            (e0, e1, B::splat(f))
+        });
         let state_v = &y[4 + n..4 + 2 * n];
         let (du, dv) = dy[4..4 + 2 * n].split_at_mut(n);
         du.copy_from_slice(state_v);
@@ -635,6 +665,10 @@ impl InertialBearing {
             let s0 = B::load(&c.ball_sin0[base..]);
             let ct = c0 * crv - s0 * srv;
             let st = s0 * crv + c0 * srv;
+            let (ct, st) = match jitter {
+                Some((e0, e1, f)) => jitter_pass(ct, st, &e0[base..], &e1[base..], f),
+                None => (ct, st),
+            };
             // u's window from the state: past n_b it reads u̇ (or zeros at
             // the state's end), for padding lanes only.
             let uj = B::load_padded(&y[4 + base..]);
@@ -706,8 +740,26 @@ impl InertialBearing {
             let (ax_h, ay_h) =
                 c.finish_housing(mount, h0, sums.housing_x_n, sums.housing_y_n, y, dy);
             let dv = &mut dy[4 + n..4 + 2 * n];
-            for ((d, &c0), &s0) in dv.iter_mut().zip(&c.ball_cos0).zip(&c.ball_sin0) {
+            let jitter = c.jitter.as_ref().map(|jitter| {
+                let (k, f) = jitter.segment(t_s);
+                let (e0, e1) = jitter.knots(k);
+                (e0, e1, f)
+            });
+            for (j, ((d, &c0), &s0)) in dv
+                .iter_mut()
+                .zip(&c.ball_cos0)
+                .zip(&c.ball_sin0)
+                .enumerate()
+            {
                 let (ct, st) = (c0 * cr - s0 * sr, s0 * cr + c0 * sr);
+                let (ct, st) = match jitter {
+                    Some((e0, e1, f)) => {
+                        let e = BallJitter::interpolate(e0[j], e1[j], f);
+                        let (se, ce) = sin_cos_small(V([e]));
+                        rotate(ct, st, ce.0[0], se.0[0])
+                    }
+                    None => (ct, st),
+                };
                 *d -= ax_h * ct + ay_h * st;
             }
             c.finish_sensor(h0 + 4, h0, y, dy);
@@ -715,6 +767,22 @@ impl InertialBearing {
             c.finish_sensor(h0, h0, y, dy);
         }
     }
+}
+
+/// One pass's directions turned by the balls' jitter offsets: ε = e0 +
+/// f (e1 − e0) from the segment's knot values (`e0`, `e1` from the pass's
+/// first ball), then (cos, sin) of θ + ε by [`rotate`], lane by lane.
+#[inline(always)]
+fn jitter_pass(
+    ct: V<BALL_CHUNK>,
+    st: V<BALL_CHUNK>,
+    e0: &[f64],
+    e1: &[f64],
+    f: V<BALL_CHUNK>,
+) -> (V<BALL_CHUNK>, V<BALL_CHUNK>) {
+    let (e0, e1) = (V::<BALL_CHUNK>::load(e0), V::<BALL_CHUNK>::load(e1));
+    let (se, ce) = sin_cos_small(e0 + f * (e1 - e0));
+    (ct * ce - st * se, st * ce + ct * se)
 }
 
 impl OdeSystem for InertialBearing {

@@ -34,7 +34,7 @@ pub(crate) struct DefectHit {
 impl DefectSite {
     pub(crate) fn new(params: &CaseParams) -> DefectSite {
         let s = params.spec();
-        let k = params.kinematics();
+        let k = params.ball_kinematics();
         let (outer, inner) = params.contact_depths();
         DefectSite {
             location: s.defect_location,

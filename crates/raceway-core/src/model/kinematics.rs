@@ -50,6 +50,31 @@ impl Kinematics {
     }
 }
 
+impl Kinematics {
+    /// The kinematics the balls follow with a cage slip of `slip_percent`
+    /// s (MODEL.md §11): ω_c′ = ω_c (1 − s/100), FTF′ = FTF (1 − s/100),
+    /// BPFO′ = n_b FTF′, BPFI′ = n_b (f_s − FTF′), BSF′ = BSF (1 − s/100)
+    /// (the ball's spin relative to the cage, ω_c (D_p/d_b)(1 + γ), slips
+    /// with it). With s = 0, `self` unchanged, bit for bit.
+    pub(crate) fn slipped(&self, n_balls: usize, slip_percent: f64) -> Kinematics {
+        if slip_percent == 0.0 {
+            return *self;
+        }
+        let keep = 1.0 - slip_percent / 100.0;
+        let n = n_balls as f64;
+        let ftf_hz = self.ftf_hz * keep;
+        Kinematics {
+            shaft_speed_rad_s: self.shaft_speed_rad_s,
+            cage_speed_rad_s: self.cage_speed_rad_s * keep,
+            shaft_hz: self.shaft_hz,
+            bpfo_hz: n * ftf_hz,
+            bpfi_hz: n * (self.shaft_hz - ftf_hz),
+            ftf_hz,
+            bsf_hz: self.bsf_hz * keep,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -32,6 +32,7 @@ pub(crate) mod equilibrium;
 pub(crate) mod hertz;
 pub(crate) mod housing;
 mod invariants;
+pub(crate) mod jitter;
 pub(crate) mod kinematics;
 pub(crate) mod lanes;
 mod literal_tests;

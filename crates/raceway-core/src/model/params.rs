@@ -258,6 +258,8 @@ pub struct CaseParams {
     spec: CaseSpec,
     hertz: HertzConstants,
     kinematics: Kinematics,
+    /// What the balls follow: `kinematics` with the cage slip (MODEL.md §11).
+    ball_kinematics: Kinematics,
     /// Factor on the ball-centre path tables' grid step (1 by default;
     /// convergence checks halve it).
     path_table_step_scale: f64,
@@ -648,10 +650,12 @@ impl CaseParams {
             s.contact_angle_rad,
             s.speed_rpm,
         );
+        let ball_kinematics = kinematics.slipped(s.n_balls, s.cage_slip_percent);
         Ok(CaseParams {
             spec,
             hertz,
             kinematics,
+            ball_kinematics,
             path_table_step_scale: 1.0,
         })
     }
@@ -666,14 +670,22 @@ impl CaseParams {
         &self.hertz
     }
 
-    /// Speeds and characteristic frequencies (MODEL.md §2).
+    /// Speeds and characteristic frequencies (MODEL.md §2): the kinematic
+    /// values, the feature columns' and where the lines are searched.
     pub fn kinematics(&self) -> &Kinematics {
         &self.kinematics
     }
 
-    /// Centrifugal force on one ball, F_c = m_b (D_p/2) ω_c², N.
+    /// What the balls follow: [`CaseParams::kinematics`] with the cage slip
+    /// (MODEL.md §11; the same values without slip).
+    pub fn ball_kinematics(&self) -> &Kinematics {
+        &self.ball_kinematics
+    }
+
+    /// Centrifugal force on one ball, F_c = m_b (D_p/2) ω_c′², N (ω_c′ the
+    /// slipped cage speed, MODEL.md §11).
     pub fn centrifugal_force_n(&self) -> f64 {
-        let w = self.kinematics.cage_speed_rad_s;
+        let w = self.ball_kinematics.cage_speed_rad_s;
         self.spec.ball_mass_kg * 0.5 * self.spec.pitch_diameter_m * w * w
     }
 

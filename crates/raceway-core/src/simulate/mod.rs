@@ -27,6 +27,7 @@ use crate::model::bearing::{ContactObserver, InertialBearing, state_scales};
 use crate::model::equilibrium::Equilibrium;
 use crate::model::massless::MasslessBearing;
 use crate::model::params::{BallModel, CaseParams};
+use crate::random::{NormalDeviates, Stream};
 use crate::signal::features::{Features, spectral_features, time_stats};
 use crate::signal::sampling::Decimator;
 use crate::signal::spectrum::SpectrumPlan;
@@ -164,8 +165,9 @@ impl Workspace {
         // Batchable cases, grouped by shape, in case order.
         // What the lanes of a batch share: the ball model, the ball count
         // (the state's layout; any count fits the batch's ball arrays),
-        // a pedestal, a sensor.
-        type Shape = (BallModel, usize, bool, bool);
+        // a pedestal, a sensor, whether the balls jitter (MODEL.md §11: a
+        // case without jitter keeps the loop without it, bit for bit).
+        type Shape = (BallModel, usize, bool, bool, bool);
         let mut groups: Vec<(Shape, Vec<usize>)> = Vec::new();
         let mut single: Vec<usize> = Vec::new();
         for (i, p) in prepared.iter().enumerate() {
@@ -183,6 +185,7 @@ impl Workspace {
                 spec.n_balls,
                 spec.housing != crate::model::params::Housing::Rigid,
                 spec.sensor.is_some(),
+                spec.ball_jitter_percent != 0.0,
             );
             match groups.iter_mut().find(|(s, _)| *s == shape) {
                 Some((_, ids)) => ids.push(i),
@@ -266,9 +269,18 @@ impl Workspace {
             guard: &prepared.guard,
             params,
         };
+        let duration_s = prepared.plan.duration_s();
         match spec.balls {
-            BallModel::Inertial => self.record(&InertialBearing::new(params), &job),
-            BallModel::Massless => self.record(&MasslessBearing::new(params), &job),
+            BallModel::Inertial => {
+                let mut model = InertialBearing::new(params);
+                model.common.set_ball_jitter(params, duration_s);
+                self.record(&model, &job)
+            }
+            BallModel::Massless => {
+                let mut model = MasslessBearing::new(params);
+                model.common.set_ball_jitter(params, duration_s);
+                self.record(&model, &job)
+            }
         }
     }
 
@@ -287,8 +299,12 @@ impl Workspace {
             by.resize(internal_len, 0.0);
             bx.resize(internal_len, 0.0);
         }
-        let batch = BearingBatch::<L>::new(std::array::from_fn(|l| LaneModel::new(params[l])))
-            .expect("one ball model, ball count and state layout");
+        let batch = BearingBatch::<L>::new(std::array::from_fn(|l| {
+            let mut model = LaneModel::new(params[l]);
+            model.set_ball_jitter(params[l], preps[l].plan.duration_s());
+            model
+        }))
+        .expect("one ball model, ball count, state layout and jitter");
         let recordings = self.record_lanes_of(&batch, preps);
         let mut results = recordings.into_iter().enumerate().map(|(l, rec)| {
             rec.map(|rec| {
@@ -342,6 +358,7 @@ impl Workspace {
         let eq = &prepared.eq;
         let n = config.record_len();
         self.decimate(config);
+        self.add_noise(params, config);
         let features = self.features(params, config, eq, &recording);
         let plan = self.spectrum.as_ref().expect("planned by the features");
         let spectrum = config.keep_spectrum.then(|| SpectrumOutput {
@@ -390,6 +407,29 @@ impl Workspace {
         if config.keep_signals {
             self.recorded_x.resize(n, 0.0);
             decimator.decimate(&self.internal_x, &mut self.recorded_x);
+        }
+    }
+
+    /// Adds the case's measurement noise (MODEL.md §11) to the decimated
+    /// `recorded_y` (and `recorded_x` when the signals are kept): white
+    /// Gaussian, σ_n `noise_rms_ms2` in the recorded signal's units, each
+    /// component from its own stream of the case's `signal_seed`, sample
+    /// by sample. Nothing without noise.
+    fn add_noise(&mut self, params: &CaseParams, config: &SolverConfig) {
+        let spec = params.spec();
+        let sigma = spec.noise_rms_ms2;
+        if sigma == 0.0 {
+            return;
+        }
+        let add = |samples: &mut [f64], stream| {
+            let mut deviates = NormalDeviates::new(spec.signal_seed, stream);
+            for x in samples {
+                *x += sigma * deviates.next();
+            }
+        };
+        add(&mut self.recorded_y, Stream::NoiseY);
+        if config.keep_signals {
+            add(&mut self.recorded_x, Stream::NoiseX);
         }
     }
 
@@ -539,6 +579,85 @@ mod tests {
             keep_spectrum: true,
             ..SolverConfig::contract_defaults()
         }
+    }
+
+    /// MODEL.md §11: cases with slip, jitter and noise are bitwise the
+    /// same alone and batched on every instruction set, whatever their
+    /// lane (the same case at lanes 0 and 5, among cases of other seeds,
+    /// slips, locations, a pedestal with a sensor, a massless group); the
+    /// jittered cases are grouped apart from plain ones (which keep their
+    /// loop); the seed changes the signal, and a plain case's result is
+    /// untouched by its seed.
+    #[test]
+    fn realistic_cases_are_bitwise_alone_and_in_any_lane() {
+        use crate::model::defect::DefectLocation;
+        use crate::model::params::{Housing, Pedestal, RecordedBody, Sensor};
+        let real = |rpm: f64, seed: u64, f: &dyn Fn(&mut CaseSpec)| {
+            let mut s = CaseSpec::paper_table1(rpm);
+            s.cage_slip_percent = 1.0;
+            s.ball_jitter_percent = 1.5;
+            s.noise_rms_ms2 = 0.05;
+            s.signal_seed = seed;
+            f(&mut s);
+            CaseParams::new(s).unwrap()
+        };
+        let same = |_: &mut CaseSpec| {};
+        let inner = |s: &mut CaseSpec| s.defect_location = DefectLocation::Inner;
+        let ball = |s: &mut CaseSpec| s.defect_location = DefectLocation::Ball;
+        let mounted = |s: &mut CaseSpec| {
+            s.housing = Housing::Pedestal(Pedestal::model_defaults());
+            s.signal = RecordedBody::Housing;
+            s.sensor = Some(Sensor {
+                resonance_hz: 3000.0,
+                damping_ratio: 0.05,
+            });
+        };
+        let massless = |s: &mut CaseSpec| s.balls = BallModel::Massless;
+        let target = real(1200.0, 3, &same);
+        let cases = [
+            target.clone(),
+            real(1200.0, 4, &same),
+            real(900.0, 3, &inner),
+            real(600.0, 9, &ball),
+            case(1200.0, 10.0, 1000.0),
+            target.clone(),
+            real(1500.0, 1, &|s| s.cage_slip_percent = 2.0),
+            real(1000.0, 2, &|s| s.ball_jitter_percent = 0.5),
+            real(1200.0, 3, &mounted),
+            real(800.0, 5, &mounted),
+            real(1200.0, 3, &massless),
+            real(700.0, 6, &massless),
+        ];
+        let refs: Vec<&CaseParams> = cases.iter().collect();
+        let config = short_config();
+        let mut ws = Workspace::new();
+        ws.set_simd(Simd::Baseline);
+        let alone: Vec<_> = cases.iter().map(|p| ws.simulate(p, &config)).collect();
+        assert_same(&alone[0], &alone[5], "the same case twice");
+        let (a, b) = (alone[0].as_ref().unwrap(), alone[1].as_ref().unwrap());
+        assert_ne!(a.features.rms_ms2, b.features.rms_ms2, "seeds 3 and 4");
+        for simd in Simd::available() {
+            let mut ws = Workspace::new();
+            ws.set_simd(simd);
+            for (i, (a, b)) in alone
+                .iter()
+                .zip(&ws.simulate_batch(&refs, &config))
+                .enumerate()
+            {
+                assert_same(a, b, &format!("case {i} batched with {simd:?}"));
+            }
+            // The plain case runs alone (its group has one case).
+            assert_eq!(ws.batched_cases, 10, "cases in lanes with {simd:?}");
+        }
+        let mut seeded = CaseSpec::paper_table1(1200.0);
+        seeded.signal_seed = 77;
+        let plain = CaseParams::new(CaseSpec::paper_table1(1200.0)).unwrap();
+        let plain = ws.simulate(&plain, &config);
+        assert_same(
+            &plain,
+            &ws.simulate(&CaseParams::new(seeded).unwrap(), &config),
+            "a seed without jitter or noise",
+        );
     }
 
     /// Batched cases are bitwise the cases run alone, on every instruction

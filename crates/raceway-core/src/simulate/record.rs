@@ -101,7 +101,7 @@ pub(super) fn prepare(params: &CaseParams, config: &SolverConfig) -> Result<Prep
         period_s,
     };
     let plan = RecordPlan {
-        section_period_s: 1.0 / params.kinematics().bpfo_hz,
+        section_period_s: 1.0 / params.ball_kinematics().bpfo_hz,
         section_tolerance_relative: period_tolerance_relative(match config.method {
             Method::Rk4 { step_s } => Some(step_s),
             Method::Adaptive { .. } => None,
@@ -267,6 +267,14 @@ pub(super) struct RecordPlan {
     pub(super) settle_periods: u64,
     pub(super) period_s: f64,
     pub(super) internal_len: usize,
+}
+
+impl RecordPlan {
+    /// The simulated time from t = 0 to the record's end, s: the settle's
+    /// and the record's internal sample periods.
+    pub(super) fn duration_s(&self) -> f64 {
+        (self.settle_periods as f64 + self.internal_len as f64) * self.period_s
+    }
 }
 
 pub(super) struct Guard {
