@@ -833,3 +833,274 @@ fn a_soft_mount_is_not_a_divergence() {
         assert_eq!(r.unwrap().features.rms_ms2, alone.features.rms_ms2);
     }
 }
+
+// ---- MODEL.md §11: slip, jitter, noise ----
+
+/// The paper's rig at `rpm` with a cage slip, a ball jitter and a noise.
+fn realistic_spec(rpm: f64, slip: f64, jitter: f64, noise: f64, seed: u64) -> CaseSpec {
+    let mut s = CaseSpec::paper_table1(rpm);
+    s.cage_slip_percent = slip;
+    s.ball_jitter_percent = jitter;
+    s.noise_rms_ms2 = noise;
+    s.signal_seed = seed;
+    s
+}
+
+/// RK4 at 2.5 µs, 20 kHz, a `record_s` record after 0.1 s.
+fn realistic_config(record_s: f64, keep_signals: bool) -> SolverConfig {
+    let mut c = SolverConfig::contract_defaults();
+    c.method = Method::Rk4 { step_s: 2.5e-6 };
+    c.settle_s = 0.1;
+    c.record_s = record_s;
+    c.keep_signals = keep_signals;
+    c.keep_spectrum = true;
+    c
+}
+
+#[test]
+fn a_slipping_cage_moves_every_line_where_section_11_says() {
+    use raceway_core::DefectLocation;
+    let slip = 1.5;
+    let keep = 1.0 - slip / 100.0;
+    let at = |location: DefectLocation, slip: f64| {
+        let mut s = realistic_spec(1200.0, slip, 0.0, 0.0, 0);
+        s.defect_location = location;
+        CaseParams::new(s).unwrap()
+    };
+    let cases = [
+        at(DefectLocation::Outer, slip),
+        at(DefectLocation::Inner, slip),
+        at(DefectLocation::Ball, slip),
+        at(DefectLocation::Outer, 0.0),
+    ];
+    let refs: Vec<&CaseParams> = cases.iter().collect();
+    let results = Workspace::new().simulate_batch(&refs, &realistic_config(1.0, false));
+    let f: Vec<_> = results
+        .iter()
+        .map(|r| r.as_ref().unwrap().features.clone())
+        .collect();
+    let kin = cases[0].kinematics();
+    let n_b = cases[0].spec().n_balls as f64;
+    let ftf_slipped = kin.ftf_hz * keep;
+    // The kinematic columns stay §2's.
+    assert_eq!(f[0].bpfo_hz, f[3].bpfo_hz);
+    let bpfo = kin.bpfo_hz * keep;
+    assert!(
+        rel(f[0].bpfo_peak_hz, bpfo) < 1e-3,
+        "BPFO′ {} vs {bpfo}",
+        f[0].bpfo_peak_hz
+    );
+    assert!(
+        rel(f[3].bpfo_peak_hz, kin.bpfo_hz) < 1e-3,
+        "no slip {}",
+        f[3].bpfo_peak_hz
+    );
+    let bpfi = n_b * (kin.shaft_hz - ftf_slipped);
+    assert!(
+        rel(f[1].bpfi_peak_hz, bpfi) < 1e-3,
+        "BPFI′ {} vs {bpfi}",
+        f[1].bpfi_peak_hz
+    );
+    // FTF′: ball 1 carries the defect through the load zone once a cage
+    // turn, so the squared envelope of a ball defect has its line at FTF′
+    // (the raw spectrum's FTF band holds a mix of combination lines). Over
+    // 20 s at 2 kHz (bins of 0.05 Hz, against a ±2 % band of 0.14 Hz).
+    let mut long = realistic_config(20.0, false);
+    long.sample_rate_hz = 2000.0;
+    long.method = Method::Rk4 { step_s: 5e-6 };
+    let envelope_ftf = |p: &CaseParams| {
+        let r = simulate(p, &long).unwrap();
+        let env = &r.spectrum.as_ref().unwrap().env_amp_ms2sq;
+        find_peak(
+            env,
+            long.record_len(),
+            long.sample_rate_hz,
+            kin.ftf_hz,
+            0.02,
+        )
+        .freq_hz
+    };
+    let ball = envelope_ftf(&cases[2]);
+    let unslipped = envelope_ftf(&at(DefectLocation::Ball, 0.0));
+    assert!(
+        rel(unslipped, kin.ftf_hz) < 1e-3,
+        "FTF {unslipped} vs {}",
+        kin.ftf_hz
+    );
+    assert!(
+        rel(ball, ftf_slipped) < 1e-3,
+        "FTF′ {ball} vs {ftf_slipped}"
+    );
+    println!(
+        "slip {slip} %: BPFO′ {:.4} Hz (expected {bpfo:.4}), BPFI′ {:.4} ({bpfi:.4}), FTF′ {:.4} ({ftf_slipped:.4})",
+        f[0].bpfo_peak_hz, f[1].bpfi_peak_hz, ball
+    );
+}
+
+/// The Hann-windowed DFT of `x` at `freq_hz` (complex, as (re, im)).
+fn line_at(x: &[f64], sample_rate_hz: f64, freq_hz: f64) -> (f64, f64) {
+    let n = x.len();
+    let (mut re, mut im) = (0.0, 0.0);
+    for (i, v) in x.iter().enumerate() {
+        let w = 0.5 - 0.5 * (std::f64::consts::TAU * i as f64 / n as f64).cos();
+        let (s, c) = (std::f64::consts::TAU * freq_hz * i as f64 / sample_rate_hz).sin_cos();
+        re += w * v * c;
+        im -= w * v * s;
+    }
+    (re, im)
+}
+
+#[test]
+fn jitter_smears_the_high_harmonics_as_section_11_predicts() {
+    // 32 seeds at σ = 1 %, and the same case without jitter; the complex
+    // line at k × BPFO′ averaged over the seeds, over the clean line, must
+    // fall within §11's factor exp(−(2π k σ_e/100)²/2) for σ_e between
+    // σ/√2 and σ, widened by three standard errors of the seeds' mean.
+    let sigma = 1.0;
+    let seeds = 32u64;
+    let record_s = 0.5;
+    let mut cases: Vec<CaseParams> = (1..=seeds)
+        .map(|seed| CaseParams::new(realistic_spec(1200.0, 1.0, sigma, 0.0, seed)).unwrap())
+        .collect();
+    cases.push(CaseParams::new(realistic_spec(1200.0, 1.0, 0.0, 0.0, 0)).unwrap());
+    let refs: Vec<&CaseParams> = cases.iter().collect();
+    let config = realistic_config(record_s, true);
+    let results = Workspace::new().simulate_batch(&refs, &config);
+    let signal = |i: usize| {
+        let r = results[i].as_ref().unwrap();
+        r.signals.as_ref().unwrap().accel_y_ms2.clone()
+    };
+    let bpfo = cases[0].ball_kinematics().bpfo_hz;
+    let clean = signal(seeds as usize);
+    let jittered: Vec<Vec<f64>> = (0..seeds as usize).map(signal).collect();
+    println!("| k | measured | expected (σ_e = σ .. σ/√2) | 3 × standard error |");
+    println!("|---|---|---|---|");
+    for k in [1u32, 10, 20, 30] {
+        let f = k as f64 * bpfo;
+        let (cr, ci) = line_at(&clean, config.sample_rate_hz, f);
+        let clean_amp = cr.hypot(ci);
+        let lines: Vec<(f64, f64)> = jittered
+            .iter()
+            .map(|x| line_at(x, config.sample_rate_hz, f))
+            .collect();
+        let s = seeds as f64;
+        let (mr, mi) = lines
+            .iter()
+            .fold((0.0, 0.0), |(a, b), (r, i)| (a + r / s, b + i / s));
+        let spread = lines
+            .iter()
+            .map(|(r, i)| (r - mr).powi(2) + (i - mi).powi(2))
+            .sum::<f64>()
+            / (s - 1.0);
+        let standard_error = (spread / s).sqrt() / clean_amp;
+        let measured = mr.hypot(mi) / clean_amp;
+        let phase = std::f64::consts::TAU * k as f64 * sigma / 100.0;
+        let (low, high) = ((-phase * phase / 2.0).exp(), (-phase * phase / 4.0).exp());
+        println!(
+            "| {k} | {measured:.3} | {low:.3} .. {high:.3} | {:.3} |",
+            3.0 * standard_error
+        );
+        assert!(
+            measured >= low - 3.0 * standard_error && measured <= high + 3.0 * standard_error,
+            "k = {k}: {measured:.3} outside [{low:.3}, {high:.3}] ± {:.3}",
+            3.0 * standard_error
+        );
+    }
+}
+
+#[test]
+fn two_percent_jitter_erases_the_high_harmonics_but_keeps_the_first_line_and_the_envelope() {
+    let clean = CaseParams::new(realistic_spec(1200.0, 1.0, 0.0, 0.0, 0)).unwrap();
+    let jittered = CaseParams::new(realistic_spec(1200.0, 1.0, 2.0, 0.0, 11)).unwrap();
+    let config = realistic_config(1.0, false);
+    let results = Workspace::new().simulate_batch(&[&clean, &jittered], &config);
+    let (a, b) = (results[0].as_ref().unwrap(), results[1].as_ref().unwrap());
+    let bpfo = clean.ball_kinematics().bpfo_hz;
+    // Peak over median of the amplitude spectrum in ±1 % of k × BPFO′.
+    let prominence = |s: &raceway_core::SpectrumOutput, k: u32| {
+        let f = k as f64 * bpfo;
+        let lo = ((f * 0.99) / s.bin_hz).ceil() as usize;
+        let hi = ((f * 1.01) / s.bin_hz).floor() as usize;
+        let mut band = s.amp_ms2[lo..=hi].to_vec();
+        let peak = band.iter().cloned().fold(0.0, f64::max);
+        band.sort_by(f64::total_cmp);
+        peak / band[band.len() / 2]
+    };
+    let (sa, sb) = (a.spectrum.as_ref().unwrap(), b.spectrum.as_ref().unwrap());
+    let clean_prominence: Vec<f64> = (30..=40).map(|k| prominence(sa, k)).collect();
+    let jittered_prominence: Vec<f64> = (30..=40).map(|k| prominence(sb, k)).collect();
+    println!(
+        "harmonics 30-40, peak/median clean {clean_prominence:.1?}, σ = 2 % {jittered_prominence:.1?}"
+    );
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    assert!(median(&clean_prominence) > 20.0, "{clean_prominence:?}");
+    assert!(
+        median(&jittered_prominence) < 5.0,
+        "{jittered_prominence:?}"
+    );
+    let (fa, fb) = (&a.features, &b.features);
+    assert!(
+        rel(fb.bpfo_peak_amp_ms2, fa.bpfo_peak_amp_ms2) <= 0.10,
+        "first line {} vs {}",
+        fb.bpfo_peak_amp_ms2,
+        fa.bpfo_peak_amp_ms2
+    );
+    assert!(
+        rel(fb.env_bpfo_amp_ms2sq, fa.env_bpfo_amp_ms2sq) <= 0.10,
+        "envelope line {} vs {}",
+        fb.env_bpfo_amp_ms2sq,
+        fa.env_bpfo_amp_ms2sq
+    );
+    // A jittered response is not periodic.
+    assert_eq!(fb.response_period, 0.0, "periodicity of a jittered case");
+}
+
+#[test]
+fn noise_adds_its_variance_and_a_flat_floor() {
+    // The healthy bearing's rms₀ is 0.11 m/s² (the unbalance's shaft line).
+    let sigma_n = 3.0;
+    let healthy = |noise: f64, seed: u64| {
+        let mut s = realistic_spec(1200.0, 0.0, 0.0, noise, seed);
+        s.defect_amplitude_m = 0.0;
+        CaseParams::new(s).unwrap()
+    };
+    let cases = [
+        healthy(0.0, 0),
+        healthy(sigma_n, 1),
+        healthy(sigma_n, 2),
+        healthy(sigma_n, 1),
+    ];
+    let refs: Vec<&CaseParams> = cases.iter().collect();
+    let config = realistic_config(1.0, false);
+    let results = Workspace::new().simulate_batch(&refs, &config);
+    let r: Vec<_> = results.iter().map(|r| r.as_ref().unwrap()).collect();
+    let rms0 = r[0].features.rms_ms2;
+    assert!(rms0 < 0.1 * sigma_n, "rms₀ {rms0} is not well below σ_n");
+    let excess = r[1].features.rms_ms2.powi(2) - rms0 * rms0;
+    assert!(
+        rel(excess, sigma_n * sigma_n) < 0.03,
+        "rms² − rms₀² = {excess}"
+    );
+    // Hann amplitude of white noise: E A² = 4 σ² Σw²/(Σw)² = 6 σ²/N; the
+    // largest of M bins exceeds √(E A² (ln M + 5)) with probability e⁻⁵.
+    let n = config.record_len() as f64;
+    let spectrum = r[1].spectrum.as_ref().unwrap();
+    let m = spectrum.amp_ms2.len() as f64;
+    let ceiling = (6.0 * sigma_n * sigma_n / n * (m.ln() + 5.0)).sqrt();
+    let highest = spectrum.amp_ms2[1..].iter().cloned().fold(0.0, f64::max);
+    assert!(
+        highest < ceiling,
+        "a line of {highest} above the noise's {ceiling}"
+    );
+    assert_ne!(r[1].features.rms_ms2, r[2].features.rms_ms2, "two seeds");
+    assert_eq!(
+        r[1].features.values(),
+        r[3].features.values(),
+        "one seed twice"
+    );
+    assert!(r[1].spectrum == r[3].spectrum);
+}
