@@ -238,10 +238,13 @@ impl SweepLayout {
         }
         let x = match x {
             Some(x) => x.to_string(),
+            // Not the signal seeds while another key varies: they are
+            // replicates, drawn as their spread.
             None => match results
                 .varying
                 .iter()
                 .find(|k| *k == "speed_rpm")
+                .or_else(|| results.varying.iter().find(|k| k.as_str() != SEED_KEY))
                 .or_else(|| results.varying.first())
             {
                 Some(k) => k.clone(),
@@ -250,11 +253,12 @@ impl SweepLayout {
         };
         let by = match by {
             Some(b) => Some(b.to_string()),
-            // A grid axis: a sampled key has a value per case, not lines.
+            // A grid axis: a sampled key has a value per case, not lines;
+            // the signal seeds are replicates, drawn as their spread.
             None => results
                 .varying
                 .iter()
-                .filter(|k| **k != x)
+                .filter(|k| **k != x && k.as_str() != SEED_KEY)
                 .find(|k| !results.sampled.contains(k))
                 .cloned(),
         };
@@ -271,19 +275,110 @@ fn spans_decades(values: impl Iterator<Item = f64>) -> bool {
     lo > 0.0 && hi / lo >= 100.0
 }
 
+/// The key whose values are replicates of one condition (MODEL.md §11).
+pub const SEED_KEY: &str = "signal_seed";
+
+/// The number of signal seeds the sweep charts draw the spread over
+/// (mean and min–max) instead of a line per seed: the distinct
+/// `signal_seed` values of the ok cases, when it varies, is not sampled
+/// and is neither the x axis nor `--by` (None: no spread).
+pub fn seeds_spread(results: &Results, layout: &SweepLayout) -> Option<usize> {
+    let key = SEED_KEY.to_string();
+    if !results.varying.contains(&key)
+        || results.sampled.contains(&key)
+        || layout.x == key
+        || layout.by.as_ref() == Some(&key)
+    {
+        return None;
+    }
+    let mut seeds: Vec<String> = (0..results.len())
+        .filter(|&row| results.ok(row))
+        .map(|row| results.text(SEED_KEY, row))
+        .collect();
+    seeds.sort();
+    seeds.dedup();
+    (seeds.len() >= 2).then_some(seeds.len())
+}
+
 /// The keys the sweep charts draw one series per value of: `by`, and
-/// the other varying grid keys when the sweep has no sample.
+/// the other varying grid keys when the sweep has no sample (not the
+/// signal seeds when the charts draw their spread, [`seeds_spread`]).
 fn grouping_keys<'a>(results: &'a Results, layout: &'a SweepLayout) -> Vec<&'a String> {
     let mut keys: Vec<&String> = layout.by.iter().collect();
     if results.sampled.is_empty() {
-        keys.extend(
-            results
-                .varying
-                .iter()
-                .filter(|k| **k != layout.x && Some(*k) != layout.by.as_ref()),
-        );
+        let spread = seeds_spread(results, layout).is_some();
+        keys.extend(results.varying.iter().filter(|k| {
+            **k != layout.x && Some(*k) != layout.by.as_ref() && !(spread && *k == SEED_KEY)
+        }));
     }
     keys
+}
+
+/// Each series' points (several per x: one per seed) as the spread over
+/// them, per x: a [`Style::Band`] from the least to the greatest value
+/// (unlabelled, in the series' colour) and the series itself through the
+/// mean. Non-finite values are left out.
+fn spread(series: Vec<Series>) -> Vec<Series> {
+    let mut bands = Vec::new();
+    let mut means = Vec::new();
+    for s in series {
+        // (x, mean, min, max), x ascending (the points are sorted by x).
+        let mut at: Vec<(f64, f64, f64, f64, usize)> = Vec::new();
+        for &(x, y) in s
+            .points
+            .iter()
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+        {
+            match at.last_mut() {
+                Some(last) if last.0 == x => {
+                    last.1 += y;
+                    last.2 = last.2.min(y);
+                    last.3 = last.3.max(y);
+                    last.4 += 1;
+                }
+                _ => at.push((x, y, y, y, 1)),
+            }
+        }
+        let band: Vec<(f64, f64)> = at
+            .iter()
+            .map(|p| (p.0, p.2))
+            .chain(at.iter().rev().map(|p| (p.0, p.3)))
+            .collect();
+        bands.push(Series {
+            label: None,
+            points: band,
+            style: Style::Band,
+            colour: s.colour,
+            variant: s.variant,
+        });
+        means.push(Series {
+            points: at.iter().map(|p| (p.0, p.1 / p.4 as f64)).collect(),
+            ..s
+        });
+    }
+    bands.extend(means);
+    bands
+}
+
+/// The legend group that says what a spread chart draws.
+fn spread_legend(seeds: usize) -> LegendGroup {
+    LegendGroup {
+        title: Some(format!("over {seeds} signal seeds")),
+        entries: vec![
+            LegendEntry {
+                label: "mean".into(),
+                colour: None,
+                variant: None,
+                style: Some(Style::Line),
+            },
+            LegendEntry {
+                label: "min–max".into(),
+                colour: None,
+                variant: None,
+                style: Some(Style::Band),
+            },
+        ],
+    }
 }
 
 /// Series of (x, value) for ok cases, one per value of `by` (and of the
@@ -440,15 +535,50 @@ pub fn sweep_figure(results: &Results, layout: &SweepLayout, feature: &str) -> R
             .unwrap_or_default()
         );
     }
-    let (series, legend) = grouped(results, layout, false, |row| {
+    let (mut series, mut legend) = grouped(results, layout, false, |row| {
         results.num(feature, row).into_iter().collect()
     });
+    let seeds = seeds_spread(results, layout);
+    if let Some(seeds) = seeds {
+        series = spread(series);
+        if legend.is_empty() {
+            // The series' own labels (three grouping keys or more), then
+            // what the band is.
+            let entries: Vec<LegendEntry> = series
+                .iter()
+                .enumerate()
+                .filter_map(|(i, s)| {
+                    Some(LegendEntry {
+                        label: s.label.clone()?,
+                        colour: Some(s.colour.unwrap_or(i)),
+                        variant: Some(s.variant),
+                        style: Some(s.style),
+                    })
+                })
+                .take(crate::analysis::render::MAX_LEGEND)
+                .collect();
+            if !entries.is_empty() {
+                legend.push(LegendGroup {
+                    title: None,
+                    entries,
+                });
+            }
+        }
+        legend.push(spread_legend(seeds));
+    }
     let ys = series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
     let y_log = spans_decades(ys);
     let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
     let x_log = results.log_sampled.contains(&layout.x) || spans_decades(xs);
     Ok(Figure {
-        title: format!("{feature} against {}{}", layout.x, by_text(results, layout)),
+        title: format!(
+            "{feature} against {}{}{}",
+            layout.x,
+            by_text(results, layout),
+            seeds
+                .map(|n| format!(": mean and min–max over {n} seeds"))
+                .unwrap_or_default()
+        ),
         x_label: results.label(&layout.x),
         y_label: results.label(feature),
         x_log,
@@ -492,6 +622,33 @@ mod tests {
     use super::*;
     use crate::analysis::render::pow10_label;
     use crate::store::folder::pretty_unit;
+
+    #[test]
+    fn the_spread_over_seeds_is_a_band_and_a_mean_line() {
+        let points = vec![(1.0, 2.0), (1.0, 4.0), (2.0, 1.0), (2.0, 5.0), (2.0, 3.0)];
+        let s = Series {
+            label: Some("load_n = 1000".into()),
+            points,
+            style: Style::LinePoints,
+            colour: Some(3),
+            variant: 1,
+        };
+        let out = spread(vec![s]);
+        assert_eq!(out.len(), 2);
+        assert_eq!(out[0].style, Style::Band);
+        assert_eq!(out[0].label, None);
+        assert_eq!(out[0].colour, Some(3));
+        // Lower edge left to right, upper edge back.
+        assert_eq!(
+            out[0].points,
+            vec![(1.0, 2.0), (2.0, 1.0), (2.0, 5.0), (1.0, 4.0)]
+        );
+        assert_eq!(out[1].style, Style::LinePoints);
+        assert_eq!(out[1].label.as_deref(), Some("load_n = 1000"));
+        assert_eq!(out[1].points, vec![(1.0, 3.0), (2.0, 3.0)]);
+        let legend = spread_legend(4);
+        assert_eq!(legend.title.as_deref(), Some("over 4 signal seeds"));
+    }
 
     #[test]
     fn log_axes_only_when_values_span_decades() {

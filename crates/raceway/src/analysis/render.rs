@@ -56,6 +56,11 @@ pub enum Style {
     Points,
     /// Small dots (many points).
     Dots,
+    /// A shaded band (e.g. a min–max range): `points` run along its lower
+    /// edge left to right and back along its upper edge, one closed
+    /// polygon filled lightly in the series' colour, drawn under the
+    /// lines.
+    Band,
 }
 
 /// One series of a figure.
@@ -440,7 +445,18 @@ impl FigureAxes {
     where
         DB::ErrorType: 'static,
     {
-        for (i, s) in fig.series.iter().enumerate() {
+        // Bands first, so that every line and marker lies on top of them.
+        let bands = fig
+            .series
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.style == Style::Band);
+        let others = fig
+            .series
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.style != Style::Band);
+        for (i, s) in bands.chain(others) {
             let color = PALETTE[s.colour.unwrap_or(i) % PALETTE.len()];
             let pts: Vec<(f64, f64)> = s
                 .points
@@ -460,11 +476,24 @@ impl FigureAxes {
                     let size = if s.variant == 0 { 2 } else { 3 };
                     draw_marks(chart, &pts, size, s.variant, color)?
                 }
+                Style::Band => {
+                    if pts.len() >= 3 {
+                        chart
+                            .draw_series(std::iter::once(Polygon::new(
+                                pts,
+                                color.mix(BAND_OPACITY).filled(),
+                            )))
+                            .map_err(drawing_error)?;
+                    }
+                }
             }
         }
         Ok(())
     }
 }
+
+/// The opacity of a [`Style::Band`]'s fill.
+const BAND_OPACITY: f64 = 0.22;
 
 /// Dash and gap of each line variant, px (0: solid).
 const DASHES: [(u32, u32); 4] = [(0, 0), (9, 5), (2, 4), (16, 5)];
@@ -799,6 +828,14 @@ where
             ))
             .map_err(drawing_error);
     };
+    if style == Style::Band {
+        return panel
+            .draw(&Rectangle::new(
+                [(x, y - 6), (x + 26, y + 6)],
+                color.mix(BAND_OPACITY).filled(),
+            ))
+            .map_err(drawing_error);
+    }
     let variant = e.variant.unwrap_or(0);
     if matches!(style, Style::Line | Style::LinePoints) {
         let line = vec![(x, y), (x + 26, y)];

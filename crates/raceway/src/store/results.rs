@@ -373,10 +373,67 @@ pub fn cases_path(path: &Path) -> PathBuf {
     }
 }
 
-/// Reads and checks a cases table, [`conform`]ed to raceway's schema.
+/// The key columns a later raceway added to `cases.parquet`, whose
+/// default is what every case of an older table was run with (MODEL.md
+/// §11: no slip, no jitter, no noise, seed 0).
+pub const KEY_COLUMNS_ADDED_LATER: &[&str] = &[
+    "cage_slip_percent",
+    "ball_jitter_percent",
+    "noise_rms_ms2",
+    "signal_seed",
+];
+
+/// `batch` with each of [`KEY_COLUMNS_ADDED_LATER`] it lacks added, every
+/// row the key's default (a table of raceway before the key: its cases
+/// were run at that default, so the column says what they were).
+fn with_later_key_columns(batch: RecordBatch) -> Result<RecordBatch> {
+    use crate::sweep::keys::{KEYS, Value, defaults};
+    let missing: Vec<usize> = KEYS
+        .iter()
+        .enumerate()
+        .filter(|(_, k)| {
+            KEY_COLUMNS_ADDED_LATER.contains(&k.name) && batch.column_by_name(k.name).is_none()
+        })
+        .map(|(i, _)| i)
+        .collect();
+    if missing.is_empty() {
+        return Ok(batch);
+    }
+    let defaults = defaults();
+    let rows = batch.num_rows();
+    let mut fields: Vec<Field> = batch
+        .schema()
+        .fields()
+        .iter()
+        .map(|f| f.as_ref().clone())
+        .collect();
+    let mut columns = batch.columns().to_vec();
+    for i in missing {
+        let name = KEYS[i].name;
+        let column: ArrayRef = match defaults[i] {
+            Value::Real(x) => std::sync::Arc::new(arrow::array::Float64Array::from(vec![x; rows])),
+            Value::Count(n) => std::sync::Arc::new(arrow::array::Int64Array::from(vec![
+                i64::try_from(n)?;
+                rows
+            ])),
+            ref v => bail!("the default of `{name}` is {v:?}, not a number"),
+        };
+        fields.push(Field::new(name, column.data_type().clone(), false));
+        columns.push(column);
+    }
+    let schema = Schema::new(fields).with_metadata(batch.schema().metadata().clone());
+    Ok(RecordBatch::try_new(std::sync::Arc::new(schema), columns)?)
+}
+
+/// Reads and checks a cases table, [`conform`]ed to raceway's schema (the
+/// key columns a later raceway added filled with their defaults).
 pub fn read_cases(path: &Path) -> Result<Cases> {
     let mut file = read_parquet(path)?;
-    file.batch = conform(path, &file.batch, &output::cases_schema(), "cases")?;
+    let batch = with_later_key_columns(std::mem::replace(
+        &mut file.batch,
+        RecordBatch::new_empty(std::sync::Arc::new(Schema::empty())),
+    ))?;
+    file.batch = conform(path, &batch, &output::cases_schema(), "cases")?;
     let ids = case_ids(path, &file.batch)?;
     Ok(Cases { file, ids })
 }
@@ -445,6 +502,28 @@ mod tests {
             ],
         )
         .unwrap()
+    }
+
+    #[test]
+    fn a_table_before_the_signal_keys_gets_their_defaults() {
+        let have = raceway_batch();
+        let got = with_later_key_columns(have.clone()).unwrap();
+        assert_eq!(got.num_columns(), have.num_columns() + 4);
+        for name in ["cage_slip_percent", "ball_jitter_percent", "noise_rms_ms2"] {
+            let c = got
+                .column_by_name(name)
+                .unwrap()
+                .as_primitive::<Float64Type>();
+            assert_eq!(c.values().to_vec(), vec![0.0; 3], "{name}");
+        }
+        let seed = got.column_by_name("signal_seed").unwrap();
+        assert_eq!(
+            seed.as_primitive::<Int64Type>().values().to_vec(),
+            vec![0; 3]
+        );
+        // A table that has them keeps its own.
+        let again = with_later_key_columns(got.clone()).unwrap();
+        assert_eq!(again, got);
     }
 
     #[test]

@@ -94,6 +94,13 @@ pub struct Summary {
     /// The shard folders a merged folder was made of.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merged_from: Option<Vec<ShardRun>>,
+    /// How the random numbers of the signal (ball jitter, measurement
+    /// noise; MODEL.md §11) are made from each case's `signal_seed`:
+    /// `raceway_core::SIGNAL_GENERATOR`. Written by every run and merge
+    /// (whether or not a case uses them); absent in folders of raceway
+    /// before §11.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub signal_generator: Option<String>,
 }
 
 /// A run's case counts.
@@ -329,6 +336,7 @@ impl Summary {
             invocations: None,
             set_aside_parts: None,
             merged_from: None,
+            signal_generator: Some(raceway_core::SIGNAL_GENERATOR.to_string()),
         };
         summary.set_counts(sweep.case_count(), tables.failed, wall_s, None);
         summary

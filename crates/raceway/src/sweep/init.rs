@@ -33,6 +33,10 @@ pub const SHIPPED: &[(&str, &str)] = &[
         include_str!("../../../../sweeps/paper-speed.toml"),
     ),
     (
+        "realistic",
+        include_str!("../../../../sweeps/realistic.toml"),
+    ),
+    (
         "rig-conditions",
         include_str!("../../../../sweeps/rig-conditions.toml"),
     ),

@@ -119,7 +119,7 @@ pub(super) fn allowed(key: &keys::Key) -> String {
     match key.kind {
         Kind::Real if key.unit == "1" => "a number".into(),
         Kind::Real => format!("a number in {}", key.unit),
-        Kind::Count => "a whole number".into(),
+        Kind::Count => "a whole number >= 0".into(),
         Kind::Choice(words) => format!("one of {}", crate::text::quoted(words)),
     }
 }

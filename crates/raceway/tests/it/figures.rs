@@ -218,6 +218,7 @@ fn every_figure_of_the_shipped_sweeps_keeps_its_text_inside_and_its_data_clear_o
         "paper-defect",
         "paper-speed",
         "rig-pedestal",
+        "realistic",
     ] {
         let dir = run_short(tmp.path(), sweep, &shortened(&format!("{sweep}.toml"), &[]));
         figures.extend(plotted(&dir));

@@ -15,6 +15,7 @@ mod figures;
 mod inert_depth;
 mod input_gaps;
 mod library;
+mod realistic;
 mod resume;
 mod schema;
 mod sensitivity;
