@@ -16,7 +16,7 @@
 //! integrators know nothing of this: the generic
 //! [`crate::solve::integrate::Rk4`] steps the batch as one system.
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 
 use crate::model::bearing::{BearingCommon, ContactObserver, InertialBearing};
 use crate::model::defect::DefectProfile;
@@ -26,28 +26,18 @@ use crate::model::massless::MasslessBearing;
 use crate::model::params::{BallModel, CaseParams, MAX_BALLS};
 use crate::solve::ode::OdeSystem;
 
-/// A jittered batch's knot values at one time, per lane (MODEL.md §11).
-#[derive(Clone, Copy, Debug)]
-struct JitterKnots<'a, const L: usize> {
-    /// The segment's first knot values, per lane (one per ball).
-    start: [&'a [f64]; L],
-    /// Its last.
-    end: [&'a [f64]; L],
-    /// The fraction of the segment, per lane.
-    fraction: V<L>,
-}
-
-impl<const L: usize> JitterKnots<'_, L> {
-    /// Ball j's directions (cos θ_j, sin θ_j) turned by its offset
-    /// ε_j = e0 + f (e1 − e0): the operations of the lone model's
-    /// `jitter::rotate`, lane by lane.
-    #[inline(always)]
-    fn turn(&self, j: usize, ct: V<L>, st: V<L>) -> (V<L>, V<L>) {
-        let e0 = V(std::array::from_fn(|l| self.start[l][j]));
-        let e1 = V(std::array::from_fn(|l| self.end[l][j]));
-        let (se, ce) = sin_cos_small(e0 + self.fraction * (e1 - e0));
-        (ct * ce - st * se, st * ce + ct * se)
-    }
+/// Ball j's directions (cos θ_j, sin θ_j) turned by its jitter offset,
+/// from the cached (cos ε, sin ε) of every ball: the lone model's
+/// `jitter::rotate`, lane by lane.
+#[inline(always)]
+fn turn<const L: usize>(
+    cache: &(f64, Vec<[f64; L]>, Vec<[f64; L]>),
+    j: usize,
+    ct: V<L>,
+    st: V<L>,
+) -> (V<L>, V<L>) {
+    let (ce, se) = (V(cache.1[j]), V(cache.2[j]));
+    (ct * ce - st * se, st * ce + ct * se)
 }
 
 /// One lane's own (scalar) model: what the recording loop asks of a lane
@@ -236,6 +226,10 @@ pub(crate) struct BearingBatch<const L: usize> {
     /// The last evaluation time and [sin ω_c t, cos ω_c t, sin ω_s t, cos ω_s t]
     /// per lane (all lanes share the time).
     trig_cache: Cell<(f64, [[f64; L]; 4])>,
+    /// A jittered batch's (cos ε_j, sin ε_j) per ball and lane at the last
+    /// evaluation time (RK4 evaluates each time twice): the time, then the
+    /// cosines and sines, ball-major.
+    jitter_cache: RefCell<(f64, Vec<[f64; L]>, Vec<[f64; L]>)>,
 }
 
 impl<const L: usize> BearingBatch<L> {
@@ -377,6 +371,7 @@ impl<const L: usize> BearingBatch<L> {
                 }
             }),
             trig_cache: Cell::new((f64::NAN, [[0.0; L]; 4])),
+            jitter_cache: RefCell::new((f64::NAN, vec![[0.0; L]; n_balls], vec![[0.0; L]; n_balls])),
             lanes,
         })
     }
@@ -511,28 +506,39 @@ impl<const L: usize> BearingBatch<L> {
         (ball.0, outer, inner)
     }
 
-    /// Per lane, the ball-jitter segment's knot values at `t_s` and the
-    /// fraction into it (MODEL.md §11); `None` for a batch without jitter.
+    /// Per ball and lane, (cos ε_j, sin ε_j) of the balls' jitter offsets
+    /// at `t_s` (MODEL.md §11), from the one-entry cache when `t_s`
+    /// repeats; `None` for a batch without jitter. ε_j = e0 + f (e1 − e0)
+    /// from each lane's segment, then `sin_cos_small`: the operations of
+    /// the lone model's, lane by lane.
     #[inline(always)]
-    fn jitter_at(&self, t_s: f64) -> Option<JitterKnots<'_, L>> {
+    fn jitter_at(&self, t_s: f64) -> Option<std::cell::Ref<'_, (f64, Vec<[f64; L]>, Vec<[f64; L]>)>> {
         if !self.jitter {
             return None;
         }
-        let mut fraction = [0.0; L];
-        let mut start: [&[f64]; L] = [&[]; L];
-        let mut end: [&[f64]; L] = [&[]; L];
-        for l in 0..L {
-            let jitter = self.lanes[l].common().jitter.as_ref();
-            let jitter = jitter.expect("every lane of a jittered batch jitters");
-            let (k, f) = jitter.segment(t_s);
-            (start[l], end[l]) = jitter.knots(k);
-            fraction[l] = f;
+        if self.jitter_cache.borrow().0 != t_s {
+            let mut fraction = [0.0; L];
+            let mut start: [&[f64]; L] = [&[]; L];
+            let mut end: [&[f64]; L] = [&[]; L];
+            for l in 0..L {
+                let jitter = self.lanes[l].common().jitter.as_ref();
+                let jitter = jitter.expect("every lane of a jittered batch jitters");
+                let (k, f) = jitter.segment(t_s);
+                (start[l], end[l]) = jitter.knots(k);
+                fraction[l] = f;
+            }
+            let f = V(fraction);
+            let mut cache = self.jitter_cache.borrow_mut();
+            let (t_cached, cosines, sines) = &mut *cache;
+            for (j, (c, s)) in cosines.iter_mut().zip(sines.iter_mut()).enumerate() {
+                let e0 = V(std::array::from_fn(|l| start[l][j]));
+                let e1 = V(std::array::from_fn(|l| end[l][j]));
+                let (se, ce) = sin_cos_small(e0 + f * (e1 - e0));
+                (*c, *s) = (ce.0, se.0);
+            }
+            *t_cached = t_s;
         }
-        Some(JitterKnots {
-            start,
-            end,
-            fraction: V(fraction),
-        })
+        Some(self.jitter_cache.borrow())
     }
 
     /// f(t, y) of every lane into `dy`; with `TRACK_FORCE` also each lane's
@@ -619,7 +625,7 @@ impl<const L: usize> BearingBatch<L> {
                 let ct = c0 * cr - s0 * sr;
                 let st = s0 * cr + c0 * sr;
                 let (ct, st) = match &jitter {
-                    Some(knots) => knots.turn(j, ct, st),
+                    Some(cache) => turn(cache, j, ct, st),
                     None => (ct, st),
                 };
                 // As for the inertial w_i: x − (+0) is x exactly, so lanes
@@ -654,7 +660,7 @@ impl<const L: usize> BearingBatch<L> {
                 let ct = c0 * cr - s0 * sr;
                 let st = s0 * cr + c0 * sr;
                 let (ct, st) = match &jitter {
-                    Some(knots) => knots.turn(j, ct, st),
+                    Some(cache) => turn(cache, j, ct, st),
                     None => (ct, st),
                 };
                 let r = x * ct + yy * st;
@@ -714,7 +720,7 @@ impl<const L: usize> BearingBatch<L> {
                     let ct = c0 * cr - s0 * sr;
                     let st = s0 * cr + c0 * sr;
                     let (ct, st) = match &jitter {
-                        Some(knots) => knots.turn(j, ct, st),
+                        Some(cache) => turn(cache, j, ct, st),
                         None => (ct, st),
                     };
                     *dvj = (V(*dvj) - (ax_h * ct + ay_h * st)).0;
