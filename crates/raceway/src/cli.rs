@@ -81,14 +81,19 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Fit the model's unknowns to a rig's measured features (MODEL.md §10):
-    /// writes calibration.json, trace.parquet, calibrated.toml and
-    /// calibration.png to results/<name>-calibration/.
+    /// writes calibration.json, trace.parquet, calibrated.toml (and
+    /// calibrated-<variant>.toml per other variant), calibration.png and
+    /// profile.png to results/<name>-calibration/.
     Calibrate {
         /// The calibration file (see sweeps/README.md, "Calibration").
         file: PathBuf,
         /// Output folder [default: results/<name>-calibration]
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        /// Cross-validate: one refit per fitted row without it (as
+        /// `[fit] cross_validate = "leave-one-out"`).
+        #[arg(long)]
+        cross_validate: bool,
         /// Worker threads [default: all cores]
         #[arg(long, value_name = "N")]
         threads: Option<NonZeroUsize>,
@@ -565,7 +570,12 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Report { dir, out } => report_command(&dir, out),
         Command::Merge(args) => merge_command(&args),
         Command::Sensitivity(args) => sensitivity_command(&args),
-        Command::Calibrate { file, out, threads } => calibrate_command(&file, out, threads),
+        Command::Calibrate {
+            file,
+            out,
+            cross_validate,
+            threads,
+        } => calibrate_command(&file, out, cross_validate, threads),
         Command::Run {
             sweep: sweep_path,
             out,
@@ -785,9 +795,13 @@ fn thread_count(threads: Option<NonZeroUsize>) -> usize {
 fn calibrate_command(
     file: &std::path::Path,
     out: Option<PathBuf>,
+    cross_validate: bool,
     threads: Option<NonZeroUsize>,
 ) -> Result<ExitCode> {
-    let (cal, text) = raceway::calibrate::load(file)?;
+    let (mut cal, text) = raceway::calibrate::load(file)?;
+    if cross_validate && !cal.fit.cross_validate {
+        cal = cal.with_cross_validation()?;
+    }
     let out_dir = out.unwrap_or_else(|| raceway::calibrate::default_out_dir(&cal));
     let threads = thread_count(threads);
     // The folder is claimed before the search (new, empty or a raceway
@@ -796,8 +810,23 @@ fn calibrate_command(
     let claim =
         raceway::store::ownership::claim(&out_dir, &raceway::store::ownership::CALIBRATION)?;
     let (stop, which) = signals::signals()?;
+    let mut cost = String::new();
+    if !cal.variants.is_empty() {
+        cost.push_str(&format!(
+            ", {}",
+            count(cal.variants.len(), "variant", "variants")
+        ));
+    }
+    if cal.fit.cross_validate {
+        let folds = cal.folds().len();
+        cost.push_str(&format!(
+            ", leave-one-out: {} of at most {} each",
+            count(folds, "refit", "refits"),
+            cal.fit.refit_budget(cal.params.len())
+        ));
+    }
     say!(
-        "raceway: calibrating {} ({}{}, {}, at most {}) on {} -> {}",
+        "raceway: calibrating {} ({}{}, {}{cost}, at most {}) on {} -> {}",
         file.display(),
         count(cal.params.len(), "free parameter", "free parameters"),
         if cal.gain.is_some() {
@@ -806,7 +835,11 @@ fn calibrate_command(
             ""
         },
         count(cal.rows.len(), "row", "rows"),
-        count(cal.fit.budget, "evaluation", "evaluations"),
+        count(
+            raceway::calibrate::evaluation_budget(&cal),
+            "evaluation",
+            "evaluations"
+        ),
         count(threads, "thread", "threads"),
         out_dir.display()
     );
@@ -817,36 +850,84 @@ fn calibrate_command(
         &stop,
     )?;
     let files = raceway::calibrate::output::write(&claim, &cal, &outcome, &text)?;
-    let best = &outcome.trace[outcome.best];
+    let record = raceway::calibrate::output::calibration_json(&cal, &outcome, &text);
     let mut summary = format!(
         "raceway: objective {:.4e} after {} in {:.1} s ({:.1} evaluations/s)\n",
-        best.objective,
-        count(outcome.trace.len(), "evaluation", "evaluations"),
+        record.objective,
+        count(record.evaluations, "evaluation", "evaluations"),
         outcome.wall_s,
-        outcome.trace.len() as f64 / outcome.wall_s.max(1e-9)
+        record.evaluations_per_s
     );
-    for (j, (p, x)) in cal
-        .params
-        .iter()
-        .zip(raceway::calibrate::output::fitted_values(&cal, &outcome))
-        .enumerate()
+    if let Some(v) = &record.variant {
+        summary.push_str(&format!(
+            "  variant {v} (the best of {})\n",
+            cal.variants.len()
+        ));
+    }
+    let interval = |low: Option<f64>, high: Option<f64>, word: Option<&str>| match (low, high, word)
     {
-        let note = match outcome.determination.get(j) {
-            Some(d) if !d.determined => "  (not determined by the data)",
-            _ => "",
+        (Some(l), Some(h), _) => format!(
+            "  95 % [{}, {}]",
+            raceway::sweep::keys::fmt_real(l),
+            raceway::sweep::keys::fmt_real(h)
+        ),
+        (_, _, Some(w)) => format!("  (not determined: {w})"),
+        _ => String::new(),
+    };
+    for p in &record.parameters {
+        let note = match p.determined {
+            Some(false) if p.interval.as_deref() == Some("determined") || p.interval.is_none() => {
+                "  (not determined by the data)".to_string()
+            }
+            _ => interval(p.interval_low, p.interval_high, p.interval.as_deref()),
         };
         summary.push_str(&format!(
             "  {} = {}{note}\n",
-            p.name(),
-            raceway::sweep::keys::fmt_real(x)
+            p.key,
+            raceway::sweep::keys::fmt_real(p.value)
         ));
     }
-    if let (Some(g), Some(x)) = (&cal.gain, best.gain) {
+    if let (Some(g), Some(x)) = (
+        &record.sensor_gain,
+        record.sensor_gain.as_ref().and_then(|g| g.value),
+    ) {
         summary.push_str(&format!(
-            "  {} = {} (closed form)\n",
-            g.name(),
-            raceway::sweep::keys::fmt_real(x)
+            "  sensor_gain = {} (closed form){}\n",
+            raceway::sweep::keys::fmt_real(x),
+            interval(g.interval_low, g.interval_high, g.interval.as_deref())
         ));
+    }
+    let pct = |x: Option<f64>| x.map_or_else(|| "-".to_string(), |x| format!("{x:.1} %"));
+    summary.push_str(&format!(
+        "  error: fitted {}, held out {}",
+        pct(record.mean_abs_error_percent_fitted),
+        pct(record.mean_abs_error_percent_holdout)
+    ));
+    if let Some(loo) = &record.loo {
+        summary.push_str(&format!(
+            ", leave-one-out {} ({} of {} folds)",
+            pct(loo.mean_abs_error_percent),
+            loo.folds_done,
+            loo.folds_total
+        ));
+    }
+    summary.push('\n');
+    if let Some(ranking) = &record.ranking {
+        summary.push_str(&format!(
+            "  {:<4} {:<16} {:>12} {:>10} {:>10} {:>10}\n",
+            "rank", "variant", "objective", "fitted", "held out", "loo"
+        ));
+        for v in ranking {
+            summary.push_str(&format!(
+                "  {:<4} {:<16} {:>12.4e} {:>10} {:>10} {:>10}\n",
+                v.rank,
+                v.variant,
+                v.objective,
+                pct(v.mean_abs_error_percent_fitted),
+                pct(v.mean_abs_error_percent_holdout),
+                pct(v.loo_percent)
+            ));
+        }
     }
     for f in &files {
         summary.push_str(&format!("  {}\n", f.display()));
@@ -856,7 +937,7 @@ fn calibrate_command(
         let signal = which.load(std::sync::atomic::Ordering::Relaxed);
         say!(
             "raceway: stopped by signal {signal}: the best point of {} and the trace are written",
-            count(outcome.trace.len(), "evaluation", "evaluations")
+            count(record.evaluations, "evaluation", "evaluations")
         );
         return Ok(ExitCode::from(128 + signal as u8));
     }

@@ -194,6 +194,14 @@ pub enum Event<'a> {
         /// The lowest objective so far.
         best_objective: f64,
     },
+    /// A calibration's fit (of one variant, or of the base) starts its
+    /// leave-one-out refits (the evaluations that follow include theirs).
+    CrossValidationStarted {
+        /// The variant's name, when the file has variants.
+        variant: Option<&'a str>,
+        /// Refits to make (one per fold).
+        folds: usize,
+    },
     /// A calibration's search ended (its budget spent, converged, or
     /// stopped).
     CalibrationEnded,

@@ -1,7 +1,9 @@
 //! `raceway report` of a calibration folder (`raceway calibrate`'s
-//! output): the fit's summary, its parameters (fitted value, bounds,
-//! whether the data determine it), every measured row's errors, and the
-//! measured-against-model figure, inlined. Read from `calibration.json` and
+//! output): the fit's summary, its parameters (fitted value, 95 %
+//! interval, bounds, whether the data determine it), the variants' ranking,
+//! every measured row's errors, each left-out row's prediction, the
+//! measured-against-model figure and the objective's profile along each
+//! parameter, inlined. Read from `calibration.json` and
 //! `calibration.png` alone (data, not the calibrate module).
 
 use std::fmt::Write as _;
@@ -76,6 +78,11 @@ pub fn html(dir: &Path) -> crate::error::Result<String> {
     }
     let record = CalibrationRecord::read(dir)?;
     let run_id = verified_run(dir, &record)?;
+    // A figure is the calibration's when its set lists it (a folder of
+    // raceway before the set: when it is there).
+    let listed: Option<Vec<String>> =
+        CalibrationSet::read(dir)?.map(|set| set.files.into_iter().map(|f| f.name).collect());
+    let is_listed = |name: &str| listed.as_ref().is_none_or(|l| l.iter().any(|f| f == name));
     let mut h = String::new();
     let _ = write!(
         h,
@@ -85,14 +92,27 @@ pub fn html(dir: &Path) -> crate::error::Result<String> {
     );
     summary_list(&mut h, &record);
     parameters_table(&mut h, &record);
+    ranking_table(&mut h, &record);
     rows_table(&mut h, &record);
-    let png = dir.join("calibration.png");
-    if let Ok(bytes) = std::fs::read(&png) {
-        let _ = writeln!(
-            h,
-            "<h2 id=\"figure\">Measured against model</h2>\n<img width=\"1000\" height=\"600\" alt=\"measured against model\" src=\"data:image/png;base64,{}\">",
-            base64(&bytes)
-        );
+    loo_table(&mut h, &record);
+    for (file, id, title) in [
+        ("calibration.png", "figure", "Measured against model"),
+        (
+            "profile.png",
+            "profile",
+            "The objective along each parameter through the fit",
+        ),
+    ] {
+        if !is_listed(file) {
+            continue;
+        }
+        if let Ok(bytes) = std::fs::read(dir.join(file)) {
+            let _ = writeln!(
+                h,
+                "<h2 id=\"{id}\">{title}</h2>\n<img width=\"1000\" height=\"600\" alt=\"{title}\" src=\"data:image/png;base64,{}\">",
+                base64(&bytes)
+            );
+        }
     }
     h.push_str("</body>\n</html>\n");
     Ok(h)
@@ -115,6 +135,33 @@ fn summary_list(h: &mut String, j: &CalibrationRecord) {
         "mean |error| of the held-out rows",
         &format!("{} %", maybe(j.mean_abs_error_percent_holdout)),
     );
+    if let Some(loo) = &j.loo {
+        dd(
+            "leave-one-out mean |error| (loo)",
+            &format!(
+                "{} % ({} of {} folds, at most {} evaluations each)",
+                maybe(loo.mean_abs_error_percent),
+                loo.folds_done,
+                loo.folds_total,
+                loo.refit_budget
+            ),
+        );
+    }
+    if let Some(v) = &j.variant {
+        dd("variant (chosen)", v);
+    }
+    if let Some(i) = &j.intervals {
+        dd(
+            "intervals",
+            &format!(
+                "95 %: {} residuals, {} free parameters, s = {}, t = {}",
+                i.residuals,
+                i.parameters,
+                maybe(i.residual_sd),
+                maybe(i.t_quantile)
+            ),
+        );
+    }
     dd(
         "evaluations",
         &format!(
@@ -140,14 +187,19 @@ fn summary_list(h: &mut String, j: &CalibrationRecord) {
 /// Each fitted parameter (and the sensor gain): value, bounds, scale,
 /// whether the data determine it.
 fn parameters_table(h: &mut String, j: &CalibrationRecord) {
-    h.push_str("<h2 id=\"parameters\">Fitted parameters</h2>\n<table>\n<thead><tr><th>parameter</th><th>value</th><th>min</th><th>max</th><th>scale</th><th>determined by the data</th><th>objective rise at ±5 % of the range</th></tr></thead>\n<tbody>\n");
+    h.push_str("<h2 id=\"parameters\">Fitted parameters</h2>\n<table>\n<thead><tr><th>parameter</th><th>value</th><th>95 % interval</th><th>min</th><th>max</th><th>scale</th><th>determined by the data</th><th>objective rise at ±5 % of the range</th></tr></thead>\n<tbody>\n");
     for p in &j.parameters {
         let _ = writeln!(
             h,
-            "<tr><td class=\"text\">{} ({})</td><td>{}</td><td>{}</td><td>{}</td><td class=\"text\">{}</td><td class=\"text\">{}</td><td>{}</td></tr>",
+            "<tr><td class=\"text\">{} ({})</td><td>{}</td><td class=\"text\">{}</td><td>{}</td><td>{}</td><td class=\"text\">{}</td><td class=\"text\">{}</td><td>{}</td></tr>",
             esc(&p.key),
             esc(&p.unit),
             fmt_real(p.value),
+            esc(&interval(
+                p.interval_low,
+                p.interval_high,
+                p.interval.as_deref()
+            )),
             fmt_real(p.min),
             fmt_real(p.max),
             esc(p.scale.as_str()),
@@ -162,11 +214,80 @@ fn parameters_table(h: &mut String, j: &CalibrationRecord) {
     if let Some(g) = &j.sensor_gain {
         let _ = writeln!(
             h,
-            "<tr><td class=\"text\">sensor_gain (1)</td><td>{}</td><td>{}</td><td>{}</td><td class=\"text\">log</td><td class=\"text\">closed form</td><td>-</td></tr>",
+            "<tr><td class=\"text\">sensor_gain (1)</td><td>{}</td><td class=\"text\">{}</td><td>{}</td><td>{}</td><td class=\"text\">log</td><td class=\"text\">closed form</td><td>-</td></tr>",
             maybe(g.value),
+            esc(&interval(
+                g.interval_low,
+                g.interval_high,
+                g.interval.as_deref()
+            )),
             fmt_real(g.min),
             fmt_real(g.max)
         );
+    }
+    h.push_str("</tbody>\n</table>\n");
+}
+
+/// An interval as the report shows it: its ends, or why there is none.
+fn interval(low: Option<f64>, high: Option<f64>, word: Option<&str>) -> String {
+    match (low, high, word) {
+        (Some(l), Some(h), _) => format!("[{}, {}]", fmt_real(l), fmt_real(h)),
+        (_, _, Some(w)) => format!("not determined ({w})"),
+        _ => "-".into(),
+    }
+}
+
+/// The variants, best first: objective, fitted, held-out and loo errors.
+fn ranking_table(h: &mut String, j: &CalibrationRecord) {
+    let Some(ranking) = &j.ranking else {
+        return;
+    };
+    h.push_str("<h2 id=\"ranking\">Variants, best first</h2>\n<table>\n<thead><tr><th>rank</th><th>variant</th><th>settings</th><th>objective</th><th>fitted error %</th><th>held-out error %</th><th>loo %</th><th>calibrated file</th></tr></thead>\n<tbody>\n");
+    for v in ranking {
+        let settings: Vec<String> = v
+            .settings
+            .iter()
+            .map(|(k, x)| format!("{k} = {}", num(x)))
+            .collect();
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td class=\"text\">{}{}</td><td class=\"text\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"text\">{}</td></tr>",
+            v.rank,
+            esc(&v.variant),
+            if v.chosen { " (chosen)" } else { "" },
+            esc(&settings.join(", ")),
+            fmt_real(v.objective),
+            maybe(v.mean_abs_error_percent_fitted),
+            maybe(v.mean_abs_error_percent_holdout),
+            maybe(v.loo_percent),
+            esc(&v.calibrated_toml),
+        );
+    }
+    h.push_str("</tbody>\n</table>\n");
+}
+
+/// Each left-out row's features against its refit's prediction.
+fn loo_table(h: &mut String, j: &CalibrationRecord) {
+    let Some(loo) = &j.loo else {
+        return;
+    };
+    h.push_str("<h2 id=\"loo\">Leave-one-out: each fitted row predicted by the fit without it</h2>\n<table>\n<thead><tr><th>lines</th><th>feature</th><th>measured</th><th>predicted</th><th>error %</th><th>refit objective</th><th>refit evaluations</th></tr></thead>\n<tbody>\n");
+    for fold in &loo.folds {
+        let lines: Vec<String> = fold.lines.iter().map(|l| l.to_string()).collect();
+        for f in &fold.features {
+            let _ = writeln!(
+                h,
+                "<tr><td class=\"text\">{}</td><td class=\"text\">{} ({})</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                esc(&lines.join(", ")),
+                esc(&f.feature),
+                esc(&f.unit),
+                fmt_real(f.measured),
+                maybe(f.model),
+                maybe(f.error_percent),
+                fmt_real(fold.objective),
+                fold.evaluations,
+            );
+        }
     }
     h.push_str("</tbody>\n</table>\n");
 }

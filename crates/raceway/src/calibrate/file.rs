@@ -12,12 +12,17 @@
 //! seed = 1                     # shifts the Sobol design (Cranley–Patterson)
 //! starts = 32                  # Sobol points of the global start
 //! refine = 3                   # best starts refined by Nelder–Mead
-//! budget = 200                 # most evaluations in all
+//! budget = 200                 # most evaluations of one fit
+//! cross_validate = "leave-one-out"   # optional: one refit per fitted row without it
 //! inner_damping_ns_per_m = { min = 100, max = 10000, scale = "log" }
 //! sensor_gain = { min = 0.1, max = 10, scale = "log" }   # solved in closed form
+//! [[variant]]                  # optional: alternative model forms, each fitted
+//! name = "sine"
+//! defect_profile = "sine"      # any [model] key that is neither free nor a condition
 //! [[measured]]
 //! speed_rpm = 300              # conditions: any [model] key
 //! bpfo_peak_amp_ms2 = 0.0328   # measured features: any feature column
+//! bpfo_peak_hz = { value = 11.9, weight = 0.5 }   # with a weight (default 1)
 //! holdout = false              # true: reported, not fitted
 //! ```
 
@@ -34,8 +39,15 @@ use crate::sweep::wire::{FileKind, LineIndex, WireTable, scalar};
 use crate::sweep::{FileError, Origin, Problem, Sweep};
 use crate::text::closest;
 
-/// Keys of `[fit]` that are not free parameters.
+/// Keys of `[fit]` that are not free parameters (whole numbers).
 pub const FIT_SETTINGS: &[&str] = &["seed", "starts", "refine", "budget"];
+/// The `[fit]` key that asks for cross-validation, and its one value.
+pub const CROSS_VALIDATE_KEY: &str = "cross_validate";
+/// The value of [`CROSS_VALIDATE_KEY`]: leave one fitted row out per refit.
+pub const LEAVE_ONE_OUT: &str = "leave-one-out";
+/// Fewest fitted rows (counted as [`Calibration::folds`]) cross-validation
+/// takes: with two, each refit fits one row.
+pub const MIN_CROSS_VALIDATED_ROWS: usize = 3;
 /// The key solved in closed form when free: a factor on the signal.
 pub const GAIN_KEY: &str = "sensor_gain";
 /// Most evaluations one calibration may ask for.
@@ -50,6 +62,7 @@ struct WireCalibration {
     model: Option<WireTable>,
     solver: Option<WireTable>,
     fit: Option<Spanned<WireTable>>,
+    variant: Option<Vec<Spanned<WireTable>>>,
     measured: Option<Vec<Spanned<WireTable>>>,
 }
 
@@ -85,6 +98,16 @@ impl FreeParam {
         x.clamp(self.min, self.max)
     }
 
+    /// The same map at any u, not clamped (an interval's ends beyond the
+    /// bounds), file units.
+    pub fn value_unclamped(&self, u: f64) -> f64 {
+        use crate::sweep::sample::{exp, ln};
+        match self.scale {
+            Scale::Linear => self.min + u * (self.max - self.min),
+            Scale::Log => exp(ln(self.min) + u * (ln(self.max) - ln(self.min))),
+        }
+    }
+
     /// The key's name.
     pub fn name(&self) -> &'static str {
         KEYS[self.key].name
@@ -100,8 +123,24 @@ pub struct MeasuredRow {
     pub conditions: Vec<(usize, Value)>,
     /// The measured features: (index into [`FEATURE_COLUMNS`], value).
     pub features: Vec<(usize, f64)>,
+    /// Each feature's weight in the objective (> 0, default 1), in the
+    /// order of `features`.
+    pub weights: Vec<f64>,
     /// Reported, not fitted.
     pub holdout: bool,
+}
+
+/// One `[[variant]]`: an alternative setting of `[model]` keys (word or
+/// fixed keys, neither free nor a row's condition), fitted with the same
+/// rows and free parameters as every other variant.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Variant {
+    /// Its `name`.
+    pub name: String,
+    /// 1-based line of its `[[variant]]` header.
+    pub line: usize,
+    /// The keys it sets: (key index, value), file units, in file order.
+    pub settings: Vec<(usize, Value)>,
 }
 
 /// `[fit]`'s search settings.
@@ -113,8 +152,31 @@ pub struct FitSettings {
     pub starts: usize,
     /// Best starts refined by Nelder–Mead.
     pub refine: usize,
-    /// Most evaluations in all (global, refinement and the final probes).
+    /// Most evaluations of one fit (global, refinement and the final
+    /// probes); each cross-validation refit has its own
+    /// ([`FitSettings::refit_budget`]).
     pub budget: usize,
+    /// `cross_validate = "leave-one-out"` (or `--cross-validate`).
+    pub cross_validate: bool,
+}
+
+impl FitSettings {
+    /// The budget of one cross-validation refit: Nelder–Mead from the full
+    /// fit's best point, with the budget the full fit's refinements had
+    /// (`budget` less the design and the final probes of `params` searched
+    /// parameters).
+    pub fn refit_budget(&self, params: usize) -> usize {
+        self.budget
+            .saturating_sub(self.starts + probes_per_fit(params))
+            .max(params + 2)
+    }
+}
+
+/// The final probes of one fit with `params` searched parameters: six per
+/// parameter (at ±1 %, ±5 % and ±15 % of its range: the Jacobian of the
+/// intervals, whether the data determine it, its profile).
+pub fn probes_per_fit(params: usize) -> usize {
+    6 * params
 }
 
 /// A validated calibration.
@@ -130,6 +192,11 @@ pub struct Calibration {
     pub rows: Vec<MeasuredRow>,
     /// The search settings.
     pub fit: FitSettings,
+    /// The `[[variant]]`s, in file order (empty: the base alone).
+    pub variants: Vec<Variant>,
+    /// Which variant [`Calibration::row_values`] applies (None: the base
+    /// alone); set by [`Calibration::variant`].
+    pub active_variant: Option<usize>,
 }
 
 /// The power of the signal's gain g in a feature (MODEL.md §7, §9): 1 for
@@ -206,6 +273,13 @@ impl Calibration {
             .map(|row| measured_row(row, &free.free, &lines, &mut problems))
             .collect();
         check_rows_fit_something(&rows, free.gain.as_ref(), &mut problems);
+        let variants: Vec<Variant> = wire
+            .variant
+            .unwrap_or_default()
+            .iter()
+            .map(|v| variant(v, &free.free, &rows, &lines, &mut problems))
+            .collect();
+        check_variant_names(&variants, &mut problems);
         if problems.list.is_empty()
             && let Some(base) = base
         {
@@ -215,13 +289,91 @@ impl Calibration {
                 gain: free.gain,
                 rows,
                 fit,
+                variants,
+                active_variant: None,
             };
-            cal.check_rows_physics(&mut problems);
+            if cal.fit.cross_validate
+                && let Err(message) = cal.check_cross_validation()
+            {
+                problems.push(free.cross_validate_span.clone(), message);
+            }
+            if cal.variants.is_empty() {
+                cal.check_rows_physics(&mut problems);
+            } else {
+                for v in 0..cal.variants.len() {
+                    cal.variant(v).check_rows_physics(&mut problems);
+                }
+            }
             if problems.list.is_empty() {
                 return Ok(cal);
             }
         }
         Err(fail(problems.into_sorted()))
+    }
+
+    /// This calibration with variant `v` applied (its settings over the
+    /// base's `[model]`).
+    pub fn variant(&self, v: usize) -> Calibration {
+        let mut cal = self.clone();
+        cal.active_variant = Some(v);
+        cal
+    }
+
+    /// The name of the applied variant, if any.
+    pub fn variant_name(&self) -> Option<&str> {
+        self.active_variant.map(|v| self.variants[v].name.as_str())
+    }
+
+    /// This calibration with the rows `rows` held out (a cross-validation
+    /// refit's).
+    pub fn without_rows(&self, rows: &[usize]) -> Calibration {
+        let mut cal = self.clone();
+        for &r in rows {
+            cal.rows[r].holdout = true;
+        }
+        cal
+    }
+
+    /// The cross-validation's folds: the fitted rows grouped by their
+    /// conditions (rows that share every condition and differ only in
+    /// their features count as one row, MODEL.md §10), each group's rows
+    /// in file order, the groups in order of their first row.
+    pub fn folds(&self) -> Vec<Vec<usize>> {
+        let mut folds: Vec<Vec<usize>> = Vec::new();
+        for (r, row) in self.rows.iter().enumerate().filter(|(_, row)| !row.holdout) {
+            let same = |other: &MeasuredRow| {
+                other.conditions.len() == row.conditions.len()
+                    && row.conditions.iter().all(|c| other.conditions.contains(c))
+            };
+            match folds.iter_mut().find(|f| same(&self.rows[f[0]])) {
+                Some(f) => f.push(r),
+                None => folds.push(vec![r]),
+            }
+        }
+        folds
+    }
+
+    /// Whether the fitted rows are enough to cross-validate (at least
+    /// [`MIN_CROSS_VALIDATED_ROWS`] folds), or the message.
+    pub fn check_cross_validation(&self) -> Result<(), String> {
+        let n = self.folds().len();
+        if n < MIN_CROSS_VALIDATED_ROWS {
+            return Err(format!(
+                "leave-one-out cross-validation needs at least {MIN_CROSS_VALIDATED_ROWS} fitted rows \
+                 with distinct conditions, not {n}: add rows, mark fewer `holdout`, or remove \
+                 `{CROSS_VALIDATE_KEY}`"
+            ));
+        }
+        Ok(())
+    }
+
+    /// Turns cross-validation on (the command line's `--cross-validate`),
+    /// or says why the rows cannot be cross-validated.
+    pub fn with_cross_validation(mut self) -> crate::error::Result<Calibration> {
+        self.check_cross_validation()
+            .map_err(|m| crate::error::Error::invalid_argument("--cross-validate", m))?;
+        self.fit.cross_validate = true;
+        Ok(self)
     }
 
     /// Every row's physics at the centre and the corners of the bounds,
@@ -242,9 +394,16 @@ impl Calibration {
                 .iter()
                 .find_map(|p| self.case_params(r, p, 1.0).err())
             {
+                let variant = match self.active_variant {
+                    Some(v) => format!(
+                        " with the [[variant]] `{}` (line {})",
+                        self.variants[v].name, self.variants[v].line
+                    ),
+                    None => String::new(),
+                };
                 problems.push(
                     None,
-                    format!("the [[measured]] row at line {}: {e}", row.line),
+                    format!("the [[measured]] row at line {}{variant}: {e}", row.line),
                 );
             }
         }
@@ -254,6 +413,11 @@ impl Calibration {
     /// per searched parameter) with the signal's gain `gain`, file units.
     pub fn row_values(&self, row: usize, unit: &[f64], gain: f64) -> Vec<Value> {
         let mut values = self.base.case_values(0);
+        if let Some(v) = self.active_variant {
+            for (i, x) in &self.variants[v].settings {
+                values[*i] = x.clone();
+            }
+        }
         for (i, v) in &self.rows[row].conditions {
             values[*i] = v.clone();
         }
@@ -331,6 +495,8 @@ fn add_base_problems(e: FileError, problems: &mut Problems<'_>) {
 /// row does not also set one).
 struct FreeParams {
     settings: BTreeMap<&'static str, u64>,
+    cross_validate: bool,
+    cross_validate_span: Option<std::ops::Range<usize>>,
     params: Vec<FreeParam>,
     gain: Option<FreeParam>,
     free: Vec<bool>,
@@ -340,6 +506,8 @@ impl FreeParams {
     fn new() -> FreeParams {
         FreeParams {
             settings: BTreeMap::new(),
+            cross_validate: false,
+            cross_validate_span: None,
             params: Vec::new(),
             gain: None,
             free: vec![false; KEYS.len()],
@@ -356,6 +524,20 @@ impl FreeParams {
         problems: &mut Problems<'_>,
     ) {
         let name = k.get_ref().as_str();
+        if name == CROSS_VALIDATE_KEY {
+            self.cross_validate_span = Some(v.span());
+            match v.get_ref() {
+                toml::Value::String(s) if s == LEAVE_ONE_OUT => self.cross_validate = true,
+                other => problems.push(
+                    Some(v.span()),
+                    format!(
+                        "`{CROSS_VALIDATE_KEY}` in [fit] takes \"{LEAVE_ONE_OUT}\", not `{other}` \
+                         (remove it for no cross-validation)"
+                    ),
+                ),
+            }
+            return;
+        }
         if let Some(setting) = FIT_SETTINGS.iter().find(|s| **s == name) {
             match v.get_ref() {
                 toml::Value::Integer(n) if *n >= 0 => {
@@ -373,7 +555,8 @@ impl FreeParams {
                 name,
                 KEYS.iter()
                     .map(|k| k.name)
-                    .chain(FIT_SETTINGS.iter().copied()),
+                    .chain(FIT_SETTINGS.iter().copied())
+                    .chain([CROSS_VALIDATE_KEY]),
             )
             .map_or(String::new(), |c| format!("; did you mean `{c}`?"));
             problems.push(
@@ -481,6 +664,7 @@ impl FreeParams {
             starts: setting("starts", 32) as usize,
             refine: setting("refine", 3) as usize,
             budget: setting("budget", 200) as usize,
+            cross_validate: self.cross_validate,
         };
         if fit_span.is_some() && self.params.is_empty() && self.gain.is_none() {
             problems.push(fit_span.clone(), "`[fit]` names no free parameter".into());
@@ -494,7 +678,7 @@ impl FreeParams {
                 ),
             );
         }
-        let probes = 2 * self.params.len();
+        let probes = probes_per_fit(self.params.len());
         if fit.budget < fit.starts + probes + fit.refine || fit.budget > MAX_BUDGET {
             problems.push(
                 fit_span,
@@ -592,6 +776,7 @@ fn measured_row(
         line: lines.at(row.span().start).0,
         conditions: Vec::new(),
         features: Vec::new(),
+        weights: Vec::new(),
         holdout: false,
     };
     for (k, v) in row.get_ref() {
@@ -627,15 +812,9 @@ impl MeasuredRow {
                 ),
             }
         } else if let Some(f) = FEATURE_COLUMNS.iter().position(|c| c.0 == name) {
-            match number(v.get_ref()) {
-                Some(x) if x > 0.0 && x.is_finite() => self.features.push((f, x)),
-                _ => problems.push(
-                    Some(v.span()),
-                    format!(
-                        "measured `{name}` = {} must be a number > 0 (the objective compares logarithms)",
-                        v.get_ref()
-                    ),
-                ),
+            if let Some((x, w)) = measured_feature(name, v, problems) {
+                self.features.push((f, x));
+                self.weights.push(w);
             }
         } else if let Some(i) = keys::index(name) {
             self.check_condition(i, k, v, free, problems);
@@ -684,6 +863,167 @@ impl MeasuredRow {
                 Ok(value) => self.conditions.push((i, value)),
                 Err(msg) => problems.push(Some(v.span()), msg),
             }
+        }
+    }
+}
+
+/// A measured feature's value and weight: `name = 0.43`, or
+/// `name = { value = 0.43, weight = 2 }` (the weight > 0, default 1), or
+/// the problem.
+fn measured_feature(
+    name: &str,
+    v: &Spanned<toml::Value>,
+    problems: &mut Problems<'_>,
+) -> Option<(f64, f64)> {
+    let (value, weight) = match v.get_ref() {
+        toml::Value::Table(t) => {
+            if let Some(extra) = t
+                .keys()
+                .find(|k| !["value", "weight"].contains(&k.as_str()))
+            {
+                problems.push(
+                    Some(v.span()),
+                    format!(
+                        "unknown key `{extra}` in measured `{name}`: it takes `value` and an optional `weight`"
+                    ),
+                );
+                return None;
+            }
+            let Some(value) = t.get("value") else {
+                problems.push(
+                    Some(v.span()),
+                    format!("measured `{name}` needs its `value`: `{name} = {{ value = …, weight = 1 }}`"),
+                );
+                return None;
+            };
+            (value.clone(), t.get("weight").cloned())
+        }
+        other => (other.clone(), None),
+    };
+    let Some(x) = number(&value).filter(|x| *x > 0.0 && x.is_finite()) else {
+        problems.push(
+            Some(v.span()),
+            format!(
+                "measured `{name}` = {value} must be a number > 0 (the objective compares logarithms)"
+            ),
+        );
+        return None;
+    };
+    let w = match weight {
+        None => 1.0,
+        Some(w) => match number(&w).filter(|w| *w > 0.0 && w.is_finite()) {
+            Some(w) => w,
+            None => {
+                problems.push(
+                    Some(v.span()),
+                    format!(
+                        "the weight of measured `{name}` must be a number > 0, not `{w}` (remove the feature to leave it out)"
+                    ),
+                );
+                return None;
+            }
+        },
+    };
+    Some((x, w))
+}
+
+/// One `[[variant]]`: its `name` and the `[model]` keys it sets, none free
+/// in `[fit]` (`free`) and none a condition of a row of `rows`.
+fn variant(
+    table: &Spanned<WireTable>,
+    free: &[bool],
+    rows: &[MeasuredRow],
+    lines: &LineIndex,
+    problems: &mut Problems<'_>,
+) -> Variant {
+    let mut v = Variant {
+        name: String::new(),
+        line: lines.at(table.span().start).0,
+        settings: Vec::new(),
+    };
+    let mut named = false;
+    for (k, value) in table.get_ref() {
+        let name = k.get_ref().as_str();
+        if name == "name" {
+            match value.get_ref() {
+                toml::Value::String(s) if !s.is_empty() => {
+                    v.name = s.clone();
+                    named = true;
+                }
+                other => problems.push(
+                    Some(value.span()),
+                    format!("a [[variant]]'s `name` must be a non-empty string, not `{other}`"),
+                ),
+            }
+            continue;
+        }
+        let Some(i) = keys::index(name) else {
+            let hint = closest(name, KEYS.iter().map(|k| k.name).chain(["name"]))
+                .map_or(String::new(), |c| format!("; did you mean `{c}`?"));
+            problems.push(
+                Some(k.span()),
+                format!("unknown key `{name}` in [[variant]]: not a [model] key or `name`{hint}"),
+            );
+            continue;
+        };
+        if KEYS[i].section != Section::Model {
+            problems.push(
+                Some(k.span()),
+                format!("`{name}` is a [solver] key: a [[variant]] sets [model] keys"),
+            );
+        } else if free[i] {
+            problems.push(
+                Some(k.span()),
+                format!(
+                    "`{name}` is free in [fit] and cannot be set by a [[variant]] too: every variant fits the same free parameters"
+                ),
+            );
+        } else if let Some(row) = rows
+            .iter()
+            .find(|r| r.conditions.iter().any(|(c, _)| *c == i))
+        {
+            problems.push(
+                Some(k.span()),
+                format!(
+                    "`{name}` is a condition of the [[measured]] row at line {}: a [[variant]] cannot set it (a variant changes the model, not the measurement)",
+                    row.line
+                ),
+            );
+        } else {
+            match scalar(&KEYS[i], value.get_ref()) {
+                Ok(x) => v.settings.push((i, x)),
+                Err(msg) => problems.push(Some(value.span()), msg),
+            }
+        }
+    }
+    if !named {
+        problems.push(
+            Some(table.span()),
+            "this [[variant]] has no `name` (e.g. `name = \"dent\"`)".into(),
+        );
+    } else if table.get_ref().len() == 1 {
+        problems.push(
+            Some(table.span()),
+            format!("the [[variant]] `{}` sets no [model] key", v.name),
+        );
+    }
+    v
+}
+
+/// Every variant's name is its own.
+fn check_variant_names(variants: &[Variant], problems: &mut Problems<'_>) {
+    for (i, v) in variants.iter().enumerate() {
+        if let Some(first) = variants[..i]
+            .iter()
+            .find(|w| w.name == v.name && !v.name.is_empty())
+        {
+            problems.push(
+                None,
+                format!(
+                    "two [[variant]]s are named `{}` (lines {} and {}): rename one",
+                    v.name, first.line, v.line
+                ),
+            );
         }
     }
 }

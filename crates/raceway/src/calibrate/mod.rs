@@ -1,16 +1,29 @@
 //! `raceway calibrate`: the model's unknowns fitted to a rig's measured
 //! features (MODEL.md §10).
 //!
-//! The objective is the mean over the fitted rows and their measured
-//! features of (ln(model/measured))², a failed case or a model value ≤ 0
-//! counting (ln 10⁻⁶)². One evaluation runs every row as one batch of cases
+//! The objective is the weighted mean over the fitted rows and their
+//! measured features of (ln(model/measured))² (each feature's `weight`,
+//! default 1), a failed case or a model value ≤ 0 counting (ln 10⁻⁶)². One
+//! evaluation runs every row as one batch of cases
 //! (`Workspace::simulate_batch`). The search works in unit coordinates (one
 //! per free parameter, mapped linearly or logarithmically onto its bounds):
 //! a Sobol design evaluated in parallel, then Nelder–Mead from the best few
-//! of its points, in parallel, then two probes per parameter at ±5 % of its
-//! range around the best point, which say whether the data determine it.
-//! `sensor_gain`, a factor on the signal, is not searched: for each
-//! evaluation its best value is the closed-form least-squares one.
+//! of its points, in parallel, then six probes per parameter at ±1 %, ±5 %
+//! and ±15 % of its range around the best point: the ±5 % ones say whether
+//! the data determine it, the ±1 % ones are the Jacobian of its 95 %
+//! interval (MODEL.md §10), all six its profile. `sensor_gain`, a factor on
+//! the signal, is not searched: for each evaluation its best value is the
+//! closed-form least-squares one.
+//!
+//! With `cross_validate`, each fitted row (rows of the same conditions
+//! together: a fold) is left out in turn and the fit made again from the
+//! full fit's best point (Nelder–Mead, [`file::FitSettings::refit_budget`]),
+//! predicting it: its error is the row's leave-one-out error. With
+//! `[[variant]]`s, each variant is fitted (and cross-validated) alike and
+//! they are ranked by their leave-one-out error (by the objective without
+//! cross-validation). Variants and folds are independent searches, run on
+//! the one thread pool (`par_iter`, results collected by index: the same on
+//! any number of threads).
 //!
 //! Files: [`mod@file`] (the calibration file), [`search`] (the optimiser,
 //! knowing nothing of bearings), [`output`] (the results folder).
@@ -33,8 +46,10 @@ use raceway_core::{CaseParams, Workspace};
 use rayon::prelude::*;
 
 use crate::calibrate::file::gain_power;
-pub use crate::calibrate::file::{Calibration, FreeParam, MeasuredRow};
-use crate::calibrate::search::{best_gain, nelder_mead, shifted_sobol};
+pub use crate::calibrate::file::{Calibration, FreeParam, MeasuredRow, Variant};
+use crate::calibrate::search::{
+    best_gain, inverse_normal_diagonal, nelder_mead, shifted_sobol, student_t_975,
+};
 use crate::events::{Event, Events, NoEvents};
 
 /// The objective's value for a failed case or a model value ≤ 0:
@@ -44,8 +59,23 @@ pub fn failure_penalty() -> f64 {
     l * l
 }
 
-/// Half-width of the final probes around the best point, unit coordinates.
+/// Half-width of the probes that say whether the data determine a
+/// parameter, unit coordinates.
 pub const PROBE_STEP: f64 = 0.05;
+/// Half-width of the central differences of the intervals' Jacobian,
+/// unit coordinates.
+pub const JACOBIAN_STEP: f64 = 0.01;
+/// The final probes' offsets from the best point along each parameter, unit
+/// coordinates, in the order they are made: the Jacobian's, the
+/// determination's and the profile's outer pair.
+pub const PROBE_OFFSETS: [f64; 6] = [
+    -JACOBIAN_STEP,
+    JACOBIAN_STEP,
+    -PROBE_STEP,
+    PROBE_STEP,
+    -0.15,
+    0.15,
+];
 
 /// Which stage of the search an evaluation belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -56,6 +86,8 @@ pub enum Phase {
     Local,
     /// A probe around the best point.
     Probe,
+    /// A Nelder–Mead step of a cross-validation refit.
+    Refit,
 }
 
 impl Phase {
@@ -65,6 +97,7 @@ impl Phase {
             Phase::Global => "sobol",
             Phase::Local => "nelder-mead",
             Phase::Probe => "probe",
+            Phase::Refit => "refit",
         }
     }
 }
@@ -95,7 +128,8 @@ pub struct Determination {
     /// min(J(x* + δ e_j), J(x* − δ e_j)) − J(x*), δ = [`PROBE_STEP`] (only
     /// the side inside the bounds when x* is on one).
     pub objective_rise: f64,
-    /// The rise is above [`determined_threshold`].
+    /// The rise is above [`determined_threshold`] and the parameter's
+    /// interval, when there are degrees of freedom for one, is determined.
     pub determined: bool,
 }
 
@@ -105,20 +139,170 @@ pub fn determined_threshold(best: f64) -> f64 {
     (1e-3 * best).max(1e-10)
 }
 
-/// What a calibration found.
+/// What an interval of MODEL.md §10 says of one free parameter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IntervalStatus {
+    /// The 95 % interval is within a span of the bounds' width.
+    Determined,
+    /// JᵀJ is singular in the parameter: the data do not move with it, or
+    /// move with it as with another.
+    Singular,
+    /// The interval is wider than the bounds.
+    WiderThanBounds,
+    /// No more fitted residuals than free parameters (m ≤ p).
+    NoDegreesOfFreedom,
+    /// A case failed at a point of the Jacobian.
+    CaseFailed,
+}
+
+impl IntervalStatus {
+    /// The word in calibration.json.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            IntervalStatus::Determined => "determined",
+            IntervalStatus::Singular => "singular",
+            IntervalStatus::WiderThanBounds => "wider than the bounds",
+            IntervalStatus::NoDegreesOfFreedom => "no degrees of freedom",
+            IntervalStatus::CaseFailed => "a case failed",
+        }
+    }
+}
+
+/// One free parameter's 95 % interval (MODEL.md §10), file units.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Interval {
+    /// Lower end (None unless determined).
+    pub low: Option<f64>,
+    /// Upper end (None unless determined).
+    pub high: Option<f64>,
+    /// What the interval says.
+    pub status: IntervalStatus,
+}
+
+/// The parameter intervals of a fit (MODEL.md §10): with m fitted
+/// residuals r_i = √w_i ln(model_i/measured_i) and p free parameters (the
+/// searched ones in unit coordinates, and ln g for a free gain),
+/// s² = Σ r_i²/(m − p), J the m × p Jacobian of r by central differences
+/// at ±[`JACOBIAN_STEP`] (the gain held at its fitted value; ∂r/∂ln g =
+/// √w_i times the feature's power of the gain), covariance s² (JᵀJ)⁻¹,
+/// half-width t(0.975; m − p) σ_j.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Intervals {
+    /// m.
+    pub residuals: usize,
+    /// p.
+    pub parameters: usize,
+    /// s (None when m ≤ p).
+    pub residual_sd: Option<f64>,
+    /// t(0.975; m − p) (None when m ≤ p).
+    pub t_quantile: Option<f64>,
+    /// Per searched parameter.
+    pub params: Vec<Interval>,
+    /// The gain's, when it is free.
+    pub gain: Option<Interval>,
+}
+
+/// One cross-validation refit: a fold's rows left out, fitted again.
 #[derive(Clone, Debug)]
-pub struct CalibrationOutcome {
-    /// Every evaluation, in a deterministic order: the design, then each
-    /// refined start's steps in turn, then the probes.
+pub struct Fold {
+    /// The rows left out (indices into the calibration's rows).
+    pub rows: Vec<usize>,
+    /// Every evaluation of the refit, in order.
+    pub trace: Vec<Evaluation>,
+    /// Index into `trace` of its best evaluation, whose model values of
+    /// `rows` are their predictions.
+    pub best: usize,
+}
+
+/// The leave-one-out cross-validation of a fit.
+#[derive(Clone, Debug)]
+pub struct Loo {
+    /// The folds done, in fold order (a fold a stop cut short is left out).
+    pub folds: Vec<Fold>,
+    /// Folds in all.
+    pub folds_total: usize,
+    /// Mean |error| % of the left-out rows' features at their folds' fits
+    /// (`loo`; None when no fold is done or none predicted).
+    pub mean_abs_error_percent: Option<f64>,
+}
+
+/// One fit: of the calibration, or of one of its variants.
+#[derive(Clone, Debug)]
+pub struct Fit {
+    /// The variant fitted (index into `Calibration::variants`; None: the
+    /// base alone).
+    pub variant: Option<usize>,
+    /// Every evaluation of the full fit, in a deterministic order: the
+    /// design, then each refined start's steps in turn, then the probes.
     pub trace: Vec<Evaluation>,
     /// Index into `trace` of the best evaluation.
     pub best: usize,
-    /// Per searched parameter.
+    /// Per searched parameter (empty when a stop came before the probes).
     pub determination: Vec<Determination>,
+    /// The point the probes were made around (the best before them; None
+    /// when a stop came first), unit coordinates.
+    pub probe_centre: Option<Vec<f64>>,
+    /// The intervals (None when a stop came before the probes).
+    pub intervals: Option<Intervals>,
+    /// The cross-validation (None without, or when a stop came first).
+    pub loo: Option<Loo>,
+}
+
+impl Fit {
+    /// The best evaluation.
+    pub fn best(&self) -> &Evaluation {
+        &self.trace[self.best]
+    }
+
+    /// Evaluations made, the refits' included.
+    pub fn evaluations(&self) -> usize {
+        self.trace.len()
+            + self
+                .loo
+                .as_ref()
+                .map_or(0, |l| l.folds.iter().map(|f| f.trace.len()).sum())
+    }
+
+    /// What the variants are ranked by: the leave-one-out error when there
+    /// is one, else the objective.
+    fn rank_key(&self) -> f64 {
+        match &self.loo {
+            Some(Loo {
+                mean_abs_error_percent: Some(loo),
+                ..
+            }) => *loo,
+            _ => self.best().objective,
+        }
+    }
+}
+
+/// What a calibration found.
+#[derive(Clone, Debug)]
+pub struct CalibrationOutcome {
+    /// One fit per variant (in file order), or the one fit of the base.
+    pub fits: Vec<Fit>,
+    /// Index into `fits` of the chosen one: the lowest leave-one-out
+    /// error when every fit has one, else the lowest objective (the first
+    /// of equals).
+    pub chosen: usize,
+    /// `fits` indices from best to worst, by the same measure.
+    pub ranking: Vec<usize>,
     /// Wall time, s.
     pub wall_s: f64,
     /// Stopped by a signal before the search ended.
     pub interrupted: bool,
+}
+
+impl CalibrationOutcome {
+    /// The chosen fit.
+    pub fn fit(&self) -> &Fit {
+        &self.fits[self.chosen]
+    }
+
+    /// Evaluations made in all (every variant's, the refits' included).
+    pub fn evaluations(&self) -> usize {
+        self.fits.iter().map(Fit::evaluations).sum()
+    }
 }
 
 /// Options of [`calibrate`].
@@ -155,6 +339,17 @@ impl std::fmt::Debug for CalibrateOptions {
             .field("threads", &self.threads)
             .finish_non_exhaustive()
     }
+}
+
+/// The most evaluations `cal` may make: per variant, its budget and, with
+/// cross-validation, one refit budget per fold (said before it runs).
+pub fn evaluation_budget(cal: &Calibration) -> usize {
+    let refits = if cal.fit.cross_validate {
+        cal.folds().len() * cal.fit.refit_budget(cal.params.len())
+    } else {
+        0
+    };
+    cal.variants.len().max(1) * (cal.fit.budget + refits)
 }
 
 /// Runs every row of `cal` at unit point `unit` as one batch and scores it.
@@ -196,7 +391,7 @@ pub fn evaluate(cal: &Calibration, ws: &mut Workspace, unit: &[f64], phase: Phas
         })
         .collect();
     let gain = cal.gain.as_ref().map(|g| {
-        let entries: Vec<(i32, f64, f64)> = cal
+        let entries: Vec<(i32, f64, f64, f64)> = cal
             .rows
             .iter()
             .zip(&raw)
@@ -204,7 +399,10 @@ pub fn evaluate(cal: &Calibration, ws: &mut Workspace, unit: &[f64], phase: Phas
             .flat_map(|(row, f)| {
                 row.features
                     .iter()
-                    .filter_map(move |&(k, measured)| f.map(|f| (gain_power(k), f[k], measured)))
+                    .zip(&row.weights)
+                    .filter_map(move |(&(k, measured), &w)| {
+                        f.map(|f| (gain_power(k), f[k], measured, w))
+                    })
             })
             .collect();
         best_gain(&entries, g.min, g.max).unwrap_or_else(|| 1f64.clamp(g.min, g.max))
@@ -237,94 +435,120 @@ pub fn evaluate(cal: &Calibration, ws: &mut Workspace, unit: &[f64], phase: Phas
     }
 }
 
-/// MODEL.md §10: the mean over fitted rows and features of
-/// (ln(model/measured))², (ln 10⁻⁶)² for a failed case or a model ≤ 0
-/// (the logarithms by the deterministic `sweep::sample::ln`, so every
-/// machine scores alike).
+/// MODEL.md §10: the weighted mean over fitted rows and features of
+/// (ln(model/measured))², Σ w r² / Σ w (each feature's weight w, default
+/// 1), (ln 10⁻⁶)² for a failed case or a model ≤ 0 (the logarithms by the
+/// deterministic `sweep::sample::ln`, so every machine scores alike).
 pub fn objective(cal: &Calibration, model: &[Vec<Option<f64>>]) -> f64 {
-    let (mut sum, mut n) = (0.0, 0usize);
+    let (mut sum, mut total_weight) = (0.0, 0.0);
     for (row, values) in cal.rows.iter().zip(model) {
         if row.holdout {
             continue;
         }
-        for (&(_, measured), m) in row.features.iter().zip(values) {
-            sum += match m {
+        for ((&(_, measured), m), &w) in row.features.iter().zip(values).zip(&row.weights) {
+            sum += w * match m {
                 Some(m) if *m > 0.0 && m.is_finite() => {
                     let r = crate::sweep::sample::ln(*m) - crate::sweep::sample::ln(measured);
                     r * r
                 }
                 _ => failure_penalty(),
             };
-            n += 1;
+            total_weight += w;
         }
     }
-    sum / n.max(1) as f64
+    if total_weight > 0.0 {
+        sum / total_weight
+    } else {
+        0.0
+    }
 }
 
-/// Runs the calibration: the design, the refinements and the probes
-/// (see the module's documentation). `stop` is polled between
-/// evaluations; when it is set the search ends with what it has.
+/// Runs the calibration: per variant (or the base alone), the design, the
+/// refinements and the probes, then the cross-validation's refits (see the
+/// module's documentation); the variants ranked. `stop` is polled between
+/// evaluations; when it is set the search ends with what it has (the
+/// folds done kept, a fold cut short left out).
 pub fn calibrate(
     cal: &Calibration,
     opts: &CalibrateOptions,
     stop: &AtomicBool,
 ) -> crate::error::Result<CalibrationOutcome> {
     let start_time = Instant::now();
-    let d = cal.params.len();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.threads.max(1))
         .build()
         .context("starting the worker threads")?;
-    let total = cal.fit.budget;
     let events = &*opts.events;
-    events.event(&Event::CalibrationStarted { budget: total });
+    events.event(&Event::CalibrationStarted {
+        budget: evaluation_budget(cal),
+    });
     let best_so_far = Mutex::new(f64::INFINITY);
+    // The best objective of the full fits (a refit's is of fewer rows).
     let note = |e: &Evaluation| {
         let mut best = best_so_far.lock().unwrap_or_else(|p| p.into_inner());
-        if e.objective < *best {
+        if e.phase != Phase::Refit && e.objective < *best {
             *best = e.objective;
         }
         events.event(&Event::EvaluationDone {
             best_objective: *best,
         });
     };
-    let search = Search {
-        cal,
-        pool: &pool,
-        note: &note,
-        stop,
+    let forms: Vec<Calibration> = if cal.variants.is_empty() {
+        vec![cal.clone()]
+    } else {
+        (0..cal.variants.len()).map(|v| cal.variant(v)).collect()
     };
-    let mut trace = search.design();
-    if d > 0 && !search.stopped() {
-        let refined = search.refine(&trace);
-        trace.extend(refined);
-    }
-    let best = best_index(&trace).context("no evaluation finished")?;
-    let mut determination = Vec::with_capacity(d);
-    let interrupted = search.stopped();
-    if d > 0 && !interrupted {
-        let (probed, determined) = search.probe(&trace[best]);
-        determination = determined;
-        trace.extend(probed);
-    }
+    let fits: Vec<Option<Fit>> = pool.install(|| {
+        forms
+            .par_iter()
+            .map(|form| {
+                let search = Search {
+                    cal: form,
+                    pool: &pool,
+                    note: &note,
+                    events,
+                    stop,
+                };
+                search.fit()
+            })
+            .collect()
+    });
     events.event(&Event::CalibrationEnded);
-    // A probe may have found a better point: it is reported as the best.
-    let best = best_index(&trace).context("no evaluation finished")?;
+    let fits: Vec<Fit> = fits.into_iter().flatten().collect();
+    if fits.is_empty() {
+        return Err(anyhow::anyhow!("no evaluation finished").into());
+    }
+    let mut ranking: Vec<usize> = (0..fits.len()).collect();
+    let by_loo = fits.iter().all(|f| {
+        f.loo
+            .as_ref()
+            .is_some_and(|l| l.mean_abs_error_percent.is_some())
+    });
+    let key = |f: &Fit| {
+        if by_loo {
+            f.rank_key()
+        } else {
+            f.best().objective
+        }
+    };
+    ranking.sort_by(|&a, &b| key(&fits[a]).total_cmp(&key(&fits[b])));
     Ok(CalibrationOutcome {
-        trace,
-        best,
-        determination,
+        chosen: ranking[0],
+        ranking,
+        fits,
         wall_s: start_time.elapsed().as_secs_f64(),
-        interrupted,
+        interrupted: stop.load(Ordering::Relaxed),
     })
 }
 
-/// The search's stages, each evaluating in parallel on `pool` and telling
-/// `note` of every evaluation; `stop` polled between evaluations.
+/// The search's stages of one fit, each evaluating in parallel on `pool`
+/// and telling `note` of every evaluation; `stop` polled between
+/// evaluations.
 struct Search<'a> {
     cal: &'a Calibration,
     pool: &'a rayon::ThreadPool,
     note: &'a (dyn Fn(&Evaluation) + Sync),
+    events: &'a dyn Events,
     stop: &'a AtomicBool,
 }
 
@@ -332,6 +556,48 @@ impl Search<'_> {
     /// The stop flag is set.
     fn stopped(&self) -> bool {
         self.stop.load(Ordering::Relaxed)
+    }
+
+    /// The full fit, its probes and intervals, then its cross-validation
+    /// (None: a stop came before any evaluation finished).
+    fn fit(&self) -> Option<Fit> {
+        let d = self.cal.params.len();
+        let mut trace = self.design();
+        if d > 0 && !self.stopped() {
+            let refined = self.refine(&trace);
+            trace.extend(refined);
+        }
+        let best = best_index(&trace)?;
+        let mut determination = Vec::new();
+        let mut intervals = None;
+        let mut probe_centre = None;
+        if !self.stopped() {
+            probe_centre = Some(trace[best].unit.clone());
+            let probed = self.probe(&trace[best]);
+            determination = determination_of(&probed, &trace[best]);
+            let found = intervals_of(self.cal, &trace[best], &probed);
+            for (d, i) in determination.iter_mut().zip(&found.params) {
+                d.determined &= matches!(
+                    i.status,
+                    IntervalStatus::Determined | IntervalStatus::NoDegreesOfFreedom
+                );
+            }
+            intervals = Some(found);
+            trace.extend(probed);
+        }
+        // A probe may have found a better point: it is reported as the best.
+        let best = best_index(&trace)?;
+        let loo = (self.cal.fit.cross_validate && !self.stopped())
+            .then(|| self.cross_validate(&trace[best].unit));
+        Some(Fit {
+            variant: self.cal.active_variant,
+            trace,
+            best,
+            determination,
+            probe_centre,
+            intervals,
+            loo,
+        })
     }
 
     /// The global stage: the shifted Sobol design (one point, the empty
@@ -368,7 +634,7 @@ impl Search<'_> {
     /// them; each start's steps in turn.
     fn refine(&self, trace: &[Evaluation]) -> Vec<Evaluation> {
         let (cal, fit) = (self.cal, &self.cal.fit);
-        let probes = 2 * cal.params.len();
+        let probes = file::probes_per_fit(cal.params.len());
         let mut order: Vec<usize> = (0..trace.len()).collect();
         order.sort_by(|&a, &b| trace[a].objective.total_cmp(&trace[b].objective));
         let starts: Vec<Vec<f64>> = order
@@ -399,21 +665,20 @@ impl Search<'_> {
         runs.into_iter().flatten().collect()
     }
 
-    /// The probes: does each parameter matter? Two evaluations per
-    /// parameter at ±[`PROBE_STEP`] around `best` (clamped into the cube),
-    /// and what they say.
-    fn probe(&self, best: &Evaluation) -> (Vec<Evaluation>, Vec<Determination>) {
+    /// The probes: per parameter, the evaluations at [`PROBE_OFFSETS`]
+    /// around `best` (clamped into the cube), parameter by parameter.
+    fn probe(&self, best: &Evaluation) -> Vec<Evaluation> {
         let centre = &best.unit;
         let points: Vec<Vec<f64>> = (0..self.cal.params.len())
             .flat_map(|j| {
-                [-PROBE_STEP, PROBE_STEP].map(|s| {
+                PROBE_OFFSETS.map(|s| {
                     let mut p = centre.clone();
                     p[j] = (p[j] + s).clamp(0.0, 1.0);
                     p
                 })
             })
             .collect();
-        let probed: Vec<Evaluation> = self.pool.install(|| {
+        self.pool.install(|| {
             points
                 .par_iter()
                 .map_init(Workspace::new, |ws, u| {
@@ -422,23 +687,89 @@ impl Search<'_> {
                     e
                 })
                 .collect()
+        })
+    }
+
+    /// Leave-one-out: per fold, a refit without its rows from `x0` (the
+    /// full fit's best point), the folds in parallel.
+    fn cross_validate(&self, x0: &[f64]) -> Loo {
+        let folds = self.cal.folds();
+        let budget = self.cal.fit.refit_budget(self.cal.params.len());
+        self.events.event(&Event::CrossValidationStarted {
+            variant: self.cal.variant_name(),
+            folds: folds.len(),
         });
-        let determination = determination(&probed, centre, best.objective);
-        (probed, determination)
+        let done: Vec<Option<Fold>> = self.pool.install(|| {
+            folds
+                .par_iter()
+                .map_init(Workspace::new, |ws, rows| {
+                    if self.stopped() {
+                        return None;
+                    }
+                    let cal = self.cal.without_rows(rows);
+                    let mut trace = Vec::new();
+                    let mut f = |x: &[f64]| {
+                        let e = evaluate(&cal, ws, x, Phase::Refit);
+                        let j = e.objective;
+                        (self.note)(&e);
+                        trace.push(e);
+                        j
+                    };
+                    if x0.is_empty() {
+                        f(x0);
+                    } else {
+                        nelder_mead(&mut f, x0, 0.1, budget, 1e-7, 1e-14, &|| self.stopped());
+                    }
+                    // A refit a stop cut short is not done.
+                    if self.stopped() {
+                        return None;
+                    }
+                    let best = best_index(&trace)?;
+                    Some(Fold {
+                        rows: rows.clone(),
+                        trace,
+                        best,
+                    })
+                })
+                .collect()
+        });
+        let folds_total = folds.len();
+        let folds: Vec<Fold> = done.into_iter().flatten().collect();
+        let errors: Vec<f64> = folds
+            .iter()
+            .flat_map(|f| {
+                let best = &f.trace[f.best];
+                f.rows.iter().flat_map(move |&r| {
+                    self.cal.rows[r]
+                        .features
+                        .iter()
+                        .zip(&best.model[r])
+                        .filter_map(|((_, y), m)| m.map(|m| (100.0 * (m - y) / y).abs()))
+                })
+            })
+            .collect();
+        Loo {
+            folds,
+            folds_total,
+            mean_abs_error_percent: (!errors.is_empty())
+                .then(|| errors.iter().sum::<f64>() / errors.len() as f64),
+        }
     }
 }
 
-/// Per parameter, the rise of the objective from `j_best` at `centre` to
-/// the better of its two probes in `probed` (in parameter order).
-fn determination(probed: &[Evaluation], centre: &[f64], j_best: f64) -> Vec<Determination> {
+/// Per parameter, the rise of the objective from the best evaluation to
+/// the better of its two probes at ±[`PROBE_STEP`] in `probed` (six per
+/// parameter, [`PROBE_OFFSETS`]' order).
+fn determination_of(probed: &[Evaluation], best: &Evaluation) -> Vec<Determination> {
+    let (centre, j_best) = (&best.unit, best.objective);
     probed
-        .chunks(2)
+        .chunks(PROBE_OFFSETS.len())
         .enumerate()
-        .map(|(j, pair)| {
+        .map(|(j, probes)| {
             // A probe clamped back onto the best point (it sits on a bound)
             // says nothing: the other side decides.
             let moved = |e: &Evaluation| e.unit[j] != centre[j];
-            let rise = pair
+            let rise = probes[2..4]
                 .iter()
                 .filter(|e| moved(e))
                 .map(|e| e.objective)
@@ -450,6 +781,137 @@ fn determination(probed: &[Evaluation], centre: &[f64], j_best: f64) -> Vec<Dete
             }
         })
         .collect()
+}
+
+/// The weighted residuals √w ln(model/measured) of the fitted features of
+/// `e`, its gain replaced by `gain` (the fit's: the Jacobian holds the
+/// gain), in row and feature order; None when a case failed or a model
+/// value is ≤ 0.
+fn residuals_at_gain(cal: &Calibration, e: &Evaluation, gain: Option<f64>) -> Option<Vec<f64>> {
+    use crate::sweep::sample::ln;
+    let mut out = Vec::new();
+    for (row, model) in cal.rows.iter().zip(&e.model) {
+        if row.holdout {
+            continue;
+        }
+        for ((&(k, y), m), &w) in row.features.iter().zip(model).zip(&row.weights) {
+            let m = m.filter(|m| *m > 0.0 && m.is_finite())?;
+            let mut r = ln(m) - ln(y);
+            if let (Some(g), Some(ge)) = (gain, e.gain) {
+                r += f64::from(gain_power(k)) * (ln(g) - ln(ge));
+            }
+            out.push(w.sqrt() * r);
+        }
+    }
+    Some(out)
+}
+
+/// The intervals of MODEL.md §10 at `best` from the Jacobian probes in
+/// `probed` ([`PROBE_OFFSETS`]' first pair of each parameter), see
+/// [`Intervals`].
+fn intervals_of(cal: &Calibration, best: &Evaluation, probed: &[Evaluation]) -> Intervals {
+    use crate::sweep::sample::ln;
+    let searched = cal.params.len();
+    let gain = best.gain.filter(|_| cal.gain.is_some());
+    let p = searched + usize::from(gain.is_some());
+    let centre = residuals_at_gain(cal, best, gain);
+    let m = cal
+        .rows
+        .iter()
+        .filter(|r| !r.holdout)
+        .map(|r| r.features.len())
+        .sum::<usize>();
+    let all = |status| Interval {
+        low: None,
+        high: None,
+        status,
+    };
+    let unanswered = |status| Intervals {
+        residuals: m,
+        parameters: p,
+        residual_sd: None,
+        t_quantile: None,
+        params: vec![all(status); searched],
+        gain: gain.map(|_| all(status)),
+    };
+    if m <= p {
+        return unanswered(IntervalStatus::NoDegreesOfFreedom);
+    }
+    let Some(centre) = centre else {
+        return unanswered(IntervalStatus::CaseFailed);
+    };
+    // J, m × p, row-major: the searched parameters' columns by central
+    // differences (one-sided where a probe was clamped onto the centre),
+    // then the gain's.
+    let mut jacobian = vec![0.0; m * p];
+    for j in 0..searched {
+        let pair = &probed[j * PROBE_OFFSETS.len()..j * PROBE_OFFSETS.len() + 2];
+        let side = |e: &Evaluation| -> Option<(f64, Vec<f64>)> {
+            if e.unit[j] == best.unit[j] {
+                Some((best.unit[j], centre.clone()))
+            } else {
+                Some((e.unit[j], residuals_at_gain(cal, e, gain)?))
+            }
+        };
+        let (Some((u_minus, r_minus)), Some((u_plus, r_plus))) = (side(&pair[0]), side(&pair[1]))
+        else {
+            return unanswered(IntervalStatus::CaseFailed);
+        };
+        let h = u_plus - u_minus;
+        for i in 0..m {
+            jacobian[i * p + j] = (r_plus[i] - r_minus[i]) / h;
+        }
+    }
+    if gain.is_some() {
+        let mut i = 0;
+        for row in cal.rows.iter().filter(|r| !r.holdout) {
+            for (&(k, _), &w) in row.features.iter().zip(&row.weights) {
+                jacobian[i * p + searched] = w.sqrt() * f64::from(gain_power(k));
+                i += 1;
+            }
+        }
+    }
+    let dof = m - p;
+    let s2 = centre.iter().map(|r| r * r).sum::<f64>() / dof as f64;
+    let t = student_t_975(dof);
+    let diagonal = inverse_normal_diagonal(&jacobian, p);
+    let half_width = |j: usize| diagonal[j].map(|d| t * (s2 * d).sqrt());
+    let params = cal
+        .params
+        .iter()
+        .enumerate()
+        .map(|(j, param)| match half_width(j) {
+            None => all(IntervalStatus::Singular),
+            Some(h) if !(2.0 * h <= 1.0) => all(IntervalStatus::WiderThanBounds),
+            Some(h) => Interval {
+                low: Some(param.value_unclamped(best.unit[j] - h)),
+                high: Some(param.value_unclamped(best.unit[j] + h)),
+                status: IntervalStatus::Determined,
+            },
+        })
+        .collect();
+    let gain = match (gain, &cal.gain) {
+        (Some(g), Some(bounds)) => Some(match half_width(searched) {
+            None => all(IntervalStatus::Singular),
+            Some(h) if !(2.0 * h <= ln(bounds.max) - ln(bounds.min)) => {
+                all(IntervalStatus::WiderThanBounds)
+            }
+            Some(h) => Interval {
+                low: Some(g * crate::sweep::sample::exp(-h)),
+                high: Some(g * crate::sweep::sample::exp(h)),
+                status: IntervalStatus::Determined,
+            },
+        }),
+        _ => None,
+    };
+    Intervals {
+        residuals: m,
+        parameters: p,
+        residual_sd: Some(s2.sqrt()),
+        t_quantile: Some(t),
+        params,
+        gain,
+    }
 }
 
 fn best_index(trace: &[Evaluation]) -> Option<usize> {

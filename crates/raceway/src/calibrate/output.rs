@@ -1,9 +1,13 @@
 //! A calibration's results folder: `calibration.json` (the fit and every
-//! row's errors), `trace.parquet` (every evaluation), `calibrated.toml` (a
-//! runnable sweep file with the fitted values fixed) and
-//! `calibration.png` (measured against model). Each file is written to a
+//! row's errors, the intervals, the cross-validation, the variants'
+//! ranking), `trace.parquet` (every evaluation, each variant's and refit's
+//! too), `calibrated.toml` (a runnable sweep file with the chosen fit's
+//! values fixed; `calibrated-<variant>.toml` beside it for every other
+//! variant), `calibration.png` (measured against model) and `profile.png`
+//! (the objective along each parameter). Each file is written to a
 //! temporary name and renamed into place.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -16,18 +20,35 @@ use raceway_core::FEATURE_COLUMNS;
 use serde_json::json;
 
 use crate::analysis::render::{Figure, Series, Style, render_png};
-use crate::calibrate::{Calibration, CalibrationOutcome, determined_threshold};
+use crate::calibrate::{
+    Calibration, CalibrationOutcome, Fit, Interval, JACOBIAN_STEP, PROBE_OFFSETS, Phase,
+    determined_threshold,
+};
 use crate::store::calibration::{
     CALIBRATION_JSON, CalibrationRecord, FeatureAtFit, FitRecord, FittedGain, FittedParameter,
-    RowAtFit,
+    FoldRecord, IntervalsRecord, LooRecord, RowAtFit, VariantRecord,
 };
 use crate::store::output::{self, VERSION};
 use crate::store::ownership::{self, CalibrationSet, Claim, SetFile};
 use crate::sweep::keys::{self, KEYS, Value};
 
-/// The fitted value of every searched parameter, file units.
+/// The calibration `cal` as fitted by `fit` (its variant applied).
+pub fn form_of(cal: &Calibration, fit: &Fit) -> Calibration {
+    match fit.variant {
+        Some(v) => cal.variant(v),
+        None => cal.clone(),
+    }
+}
+
+/// The fitted value of every searched parameter of the chosen fit, file
+/// units.
 pub fn fitted_values(cal: &Calibration, outcome: &CalibrationOutcome) -> Vec<f64> {
-    let best = &outcome.trace[outcome.best];
+    values_of(cal, outcome.fit())
+}
+
+/// The fitted value of every searched parameter of `fit`, file units.
+pub fn values_of(cal: &Calibration, fit: &Fit) -> Vec<f64> {
+    let best = fit.best();
     cal.params
         .iter()
         .zip(&best.unit)
@@ -41,12 +62,8 @@ fn error_pct(model: Option<f64>, measured: f64) -> Option<f64> {
 }
 
 /// Mean |error| % over the fitted (or held-out) rows' features.
-fn mean_abs_error_pct(
-    cal: &Calibration,
-    outcome: &CalibrationOutcome,
-    holdout: bool,
-) -> Option<f64> {
-    let best = &outcome.trace[outcome.best];
+fn mean_abs_error_pct(cal: &Calibration, fit: &Fit, holdout: bool) -> Option<f64> {
+    let best = fit.best();
     let errors: Vec<f64> = cal
         .rows
         .iter()
@@ -62,14 +79,17 @@ fn mean_abs_error_pct(
     (!errors.is_empty()).then(|| errors.iter().sum::<f64>() / errors.len() as f64)
 }
 
-/// `calibration.json`'s content (its `run_id` set by [`fn@write`]).
+/// `calibration.json`'s content (its `run_id` set by [`fn@write`]): the
+/// chosen fit at the top level, the ranking of every variant beside it.
 pub fn calibration_json(
     cal: &Calibration,
     outcome: &CalibrationOutcome,
     file_text: &str,
 ) -> CalibrationRecord {
-    let best = &outcome.trace[outcome.best];
-    let evaluations = outcome.trace.len();
+    let fit = outcome.fit();
+    let form = form_of(cal, fit);
+    let best = fit.best();
+    let evaluations = outcome.evaluations();
     CalibrationRecord {
         name: cal.base.name().to_string(),
         file: cal.base.file().to_string(),
@@ -79,18 +99,13 @@ pub fn calibration_json(
         git_commit: output::GIT_COMMIT.into(),
         run_id: None,
         objective: best.objective,
-        objective_definition: "mean over fitted rows and features of (ln(model/measured))^2; a failed case or model <= 0 counts (ln 1e-6)^2 (MODEL.md §10)".into(),
-        parameters: fitted_parameters(cal, outcome),
-        sensor_gain: cal.gain.as_ref().map(|g| FittedGain {
-            value: best.gain,
-            min: g.min,
-            max: g.max,
-            closed_form: true,
-        }),
+        objective_definition: "weighted mean over fitted rows and features of (ln(model/measured))^2 (each feature's weight, default 1); a failed case or model <= 0 counts (ln 1e-6)^2 (MODEL.md §10)".into(),
+        parameters: fitted_parameters(&form, fit),
+        sensor_gain: fitted_gain(&form, fit),
         determined_threshold: determined_threshold(best.objective),
-        rows: rows_at_fit(cal, outcome),
-        mean_abs_error_percent_fitted: mean_abs_error_pct(cal, outcome, false),
-        mean_abs_error_percent_holdout: mean_abs_error_pct(cal, outcome, true),
+        rows: rows_at_fit(&form, fit),
+        mean_abs_error_percent_fitted: mean_abs_error_pct(&form, fit, false),
+        mean_abs_error_percent_holdout: mean_abs_error_pct(&form, fit, true),
         evaluations,
         cases_run: evaluations * cal.rows.len(),
         wall_s: outcome.wall_s,
@@ -102,17 +117,171 @@ pub fn calibration_json(
             refine: cal.fit.refine,
             budget: cal.fit.budget,
         },
+        variant: form.variant_name().map(str::to_string),
+        intervals: fit.intervals.as_ref().map(|i| IntervalsRecord {
+            confidence: 0.95,
+            residuals: i.residuals,
+            parameters: i.parameters,
+            residual_sd: i.residual_sd,
+            t_quantile: i.t_quantile,
+            jacobian_step: JACOBIAN_STEP,
+        }),
+        loo: loo_record(&form, fit),
+        ranking: (!cal.variants.is_empty()).then(|| ranking(cal, outcome)),
     }
 }
 
-/// Each searched parameter at the fit, with whether the data determine it.
-fn fitted_parameters(cal: &Calibration, outcome: &CalibrationOutcome) -> Vec<FittedParameter> {
-    let values = fitted_values(cal, outcome);
+/// Every variant's fit, best first.
+fn ranking(cal: &Calibration, outcome: &CalibrationOutcome) -> Vec<VariantRecord> {
+    outcome
+        .ranking
+        .iter()
+        .enumerate()
+        .map(|(place, &f)| {
+            let fit = &outcome.fits[f];
+            let form = form_of(cal, fit);
+            let settings = fit
+                .variant
+                .map(|v| {
+                    cal.variants[v]
+                        .settings
+                        .iter()
+                        .map(|(k, x)| (KEYS[*k].name.to_string(), value_json(x)))
+                        .collect()
+                })
+                .unwrap_or_default();
+            let loo = loo_record(&form, fit);
+            VariantRecord {
+                variant: form.variant_name().unwrap_or("base").to_string(),
+                rank: place + 1,
+                chosen: f == outcome.chosen,
+                settings,
+                objective: fit.best().objective,
+                mean_abs_error_percent_fitted: mean_abs_error_pct(&form, fit, false),
+                mean_abs_error_percent_holdout: mean_abs_error_pct(&form, fit, true),
+                loo_percent: loo.as_ref().and_then(|l| l.mean_abs_error_percent),
+                parameters: fitted_parameters(&form, fit),
+                sensor_gain: fitted_gain(&form, fit),
+                calibrated_toml: calibrated_name(&form, f == outcome.chosen),
+                loo,
+            }
+        })
+        .collect()
+}
+
+/// The file name of a fit's calibrated sweep: `calibrated.toml` for the
+/// chosen one, `calibrated-<variant>.toml` for the others.
+pub fn calibrated_name(form: &Calibration, chosen: bool) -> String {
+    match form.variant_name() {
+        Some(v) if !chosen => format!("calibrated-{}.toml", file_safe(v)),
+        _ => "calibrated.toml".into(),
+    }
+}
+
+/// A variant's name as a file name's part: letters, digits, `-` and `_`
+/// kept, anything else `_`.
+fn file_safe(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// A fit's cross-validation as recorded.
+fn loo_record(form: &Calibration, fit: &Fit) -> Option<LooRecord> {
+    let loo = fit.loo.as_ref()?;
+    let folds = loo
+        .folds
+        .iter()
+        .map(|fold| {
+            let best = &fold.trace[fold.best];
+            let mut parameters: BTreeMap<String, f64> = form
+                .params
+                .iter()
+                .zip(&best.unit)
+                .map(|(p, u)| (p.name().to_string(), p.value(*u)))
+                .collect();
+            if let (Some(g), Some(x)) = (&form.gain, best.gain) {
+                parameters.insert(g.name().to_string(), x);
+            }
+            FoldRecord {
+                lines: fold.rows.iter().map(|&r| form.rows[r].line).collect(),
+                objective: best.objective,
+                evaluations: fold.trace.len(),
+                parameters,
+                features: fold
+                    .rows
+                    .iter()
+                    .flat_map(|&r| {
+                        form.rows[r]
+                            .features
+                            .iter()
+                            .zip(&best.model[r])
+                            .map(|((k, y), m)| feature_at_fit(*k, *y, *m))
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    Some(LooRecord {
+        mean_abs_error_percent: loo.mean_abs_error_percent,
+        folds_done: loo.folds.len(),
+        folds_total: loo.folds_total,
+        refit_budget: form.fit.refit_budget(form.params.len()),
+        folds,
+    })
+}
+
+fn feature_at_fit(k: usize, measured: f64, model: Option<f64>) -> FeatureAtFit {
+    FeatureAtFit {
+        feature: FEATURE_COLUMNS[k].0.into(),
+        unit: FEATURE_COLUMNS[k].1.into(),
+        measured,
+        model,
+        error_percent: error_pct(model, measured),
+    }
+}
+
+/// An interval's ends and word, as recorded.
+fn interval_fields(i: Option<&Interval>) -> (Option<f64>, Option<f64>, Option<String>) {
+    match i {
+        Some(i) => (i.low, i.high, Some(i.status.as_str().to_string())),
+        None => (None, None, None),
+    }
+}
+
+/// The fitted gain, when free.
+fn fitted_gain(form: &Calibration, fit: &Fit) -> Option<FittedGain> {
+    let g = form.gain.as_ref()?;
+    let (interval_low, interval_high, interval) =
+        interval_fields(fit.intervals.as_ref().and_then(|i| i.gain.as_ref()));
+    Some(FittedGain {
+        value: fit.best().gain,
+        min: g.min,
+        max: g.max,
+        closed_form: true,
+        interval_low,
+        interval_high,
+        interval,
+    })
+}
+
+/// Each searched parameter at the fit, with whether the data determine it
+/// and its interval.
+fn fitted_parameters(cal: &Calibration, fit: &Fit) -> Vec<FittedParameter> {
+    let values = values_of(cal, fit);
     cal.params
         .iter()
         .enumerate()
         .map(|(j, p)| {
-            let d = outcome.determination.get(j);
+            let d = fit.determination.get(j);
+            let (interval_low, interval_high, interval) =
+                interval_fields(fit.intervals.as_ref().and_then(|i| i.params.get(j)));
             FittedParameter {
                 key: p.name().into(),
                 unit: KEYS[p.key].unit.into(),
@@ -122,14 +291,17 @@ fn fitted_parameters(cal: &Calibration, outcome: &CalibrationOutcome) -> Vec<Fit
                 scale: p.scale.into(),
                 determined: d.map(|d| d.determined),
                 objective_rise_at_5_percent: d.map(|d| d.objective_rise),
+                interval_low,
+                interval_high,
+                interval,
             }
         })
         .collect()
 }
 
 /// Every measured row against the model at the fit.
-fn rows_at_fit(cal: &Calibration, outcome: &CalibrationOutcome) -> Vec<RowAtFit> {
-    let best = &outcome.trace[outcome.best];
+fn rows_at_fit(cal: &Calibration, fit: &Fit) -> Vec<RowAtFit> {
+    let best = fit.best();
     cal.rows
         .iter()
         .zip(&best.model)
@@ -147,13 +319,7 @@ fn rows_at_fit(cal: &Calibration, outcome: &CalibrationOutcome) -> Vec<RowAtFit>
                 .features
                 .iter()
                 .zip(model)
-                .map(|((k, y), m)| FeatureAtFit {
-                    feature: FEATURE_COLUMNS[*k].0.into(),
-                    unit: FEATURE_COLUMNS[*k].1.into(),
-                    measured: *y,
-                    model: *m,
-                    error_percent: error_pct(*m, *y),
-                })
+                .map(|((k, y), m)| feature_at_fit(*k, *y, *m))
                 .collect(),
         })
         .collect()
@@ -172,7 +338,14 @@ fn value_json(v: &Value) -> serde_json::Value {
 /// condition an axis of its distinct values; the grid is their product,
 /// which holds every measured row).
 pub fn calibrated_toml(cal: &Calibration, outcome: &CalibrationOutcome) -> String {
-    let best = &outcome.trace[outcome.best];
+    calibrated_toml_of(cal, outcome.fit())
+}
+
+/// `calibrated.toml` of one fit (`cal`: the calibration, its variants not
+/// applied): the variant's settings fixed too.
+pub fn calibrated_toml_of(cal: &Calibration, fit: &Fit) -> String {
+    let cal = &form_of(cal, fit);
+    let best = fit.best();
     let mut model: Vec<(usize, Value)> = Vec::new();
     let base = cal.base.case_values(0);
     for (i, origin) in cal.base.origin().iter().enumerate() {
@@ -180,7 +353,13 @@ pub fn calibrated_toml(cal: &Calibration, outcome: &CalibrationOutcome) -> Strin
             model.push((i, base[i].clone()));
         }
     }
-    for (p, x) in cal.params.iter().zip(fitted_values(cal, outcome)) {
+    if let Some(v) = cal.active_variant {
+        for (k, x) in &cal.variants[v].settings {
+            model.retain(|(m, _)| m != k);
+            model.push((*k, x.clone()));
+        }
+    }
+    for (p, x) in cal.params.iter().zip(values_of(cal, fit)) {
         model.push((p.key, Value::Real(keys::tidy(x))));
     }
     if let (Some(g), Some(x)) = (&cal.gain, best.gain) {
@@ -223,11 +402,14 @@ pub fn calibrated_toml(cal: &Calibration, outcome: &CalibrationOutcome) -> Strin
         Value::Absent => String::new(),
     };
     let mut out = String::new();
+    let variant = cal
+        .variant_name()
+        .map_or(String::new(), |v| format!(" (variant `{v}`)"));
     let _ = writeln!(
         out,
-        "# Written by `raceway calibrate {}` (raceway {VERSION}): the base model\n# with the fitted values fixed, objective {:.4e}. Run it with\n# `raceway run calibrated.toml`.",
+        "# Written by `raceway calibrate {}` (raceway {VERSION}): the base model{variant}\n# with the fitted values fixed, objective {:.4e}. Run it with\n# `raceway run` on this file.",
         cal.base.file(),
-        best.objective
+        best.objective,
     );
     let _ = writeln!(out, "name = \"{}-calibrated\"", cal.base.name());
     let _ = writeln!(out, "\n[model]");
@@ -263,9 +445,29 @@ pub fn calibrated_toml(cal: &Calibration, outcome: &CalibrationOutcome) -> Strin
 }
 
 /// `trace.parquet`'s batch: evaluation, phase, start, each parameter
-/// (file units, its unit in the field metadata), the gain, the objective.
+/// (file units, its unit in the field metadata), the gain, the objective,
+/// then (with variants or cross-validation) `variant` and `fold` (the
+/// refit's fold, 0-based; null: the full fit): every fit's evaluations,
+/// the variants in file order, each fit's then its refits' in fold order.
 pub fn trace_batch(cal: &Calibration, outcome: &CalibrationOutcome) -> Result<RecordBatch> {
-    let trace = &outcome.trace;
+    let mut fits: Vec<&Fit> = outcome.fits.iter().collect();
+    fits.sort_by_key(|f| f.variant);
+    // (evaluation, variant, fold)
+    let mut trace: Vec<(&crate::calibrate::Evaluation, Option<usize>, Option<usize>)> = Vec::new();
+    for fit in &fits {
+        trace.extend(fit.trace.iter().map(|e| (e, fit.variant, None)));
+        if let Some(loo) = &fit.loo {
+            for fold in &loo.folds {
+                // The fold's index among all folds of the fit.
+                let index = cal
+                    .folds()
+                    .iter()
+                    .position(|f| *f == fold.rows)
+                    .unwrap_or(0);
+                trace.extend(fold.trace.iter().map(|e| (e, fit.variant, Some(index))));
+            }
+        }
+    }
     let mut fields = vec![
         Field::new("evaluation", DataType::Int64, false),
         Field::new("phase", DataType::Utf8, false),
@@ -274,10 +476,10 @@ pub fn trace_batch(cal: &Calibration, outcome: &CalibrationOutcome) -> Result<Re
     let mut columns: Vec<ArrayRef> = vec![
         Arc::new(Int64Array::from_iter_values(0..trace.len() as i64)),
         Arc::new(StringArray::from_iter_values(
-            trace.iter().map(|e| e.phase.as_str()),
+            trace.iter().map(|(e, _, _)| e.phase.as_str()),
         )),
         Arc::new(Int64Array::from_iter(
-            trace.iter().map(|e| e.start.map(|s| s as i64)),
+            trace.iter().map(|(e, _, _)| e.start.map(|s| s as i64)),
         )),
     ];
     for (j, p) in cal.params.iter().enumerate() {
@@ -286,26 +488,38 @@ pub fn trace_batch(cal: &Calibration, outcome: &CalibrationOutcome) -> Result<Re
                 .with_metadata([("unit", KEYS[p.key].unit)]),
         );
         columns.push(Arc::new(Float64Array::from_iter_values(
-            trace.iter().map(|e| p.value(e.unit[j])),
+            trace.iter().map(|(e, _, _)| p.value(e.unit[j])),
         )));
     }
     if let Some(g) = &cal.gain {
         fields.push(Field::new(g.name(), DataType::Float64, true));
         columns.push(Arc::new(Float64Array::from_iter(
-            trace.iter().map(|e| e.gain),
+            trace.iter().map(|(e, _, _)| e.gain),
         )));
     }
     fields.push(Field::new("objective", DataType::Float64, false));
     columns.push(Arc::new(Float64Array::from_iter_values(
-        trace.iter().map(|e| e.objective),
+        trace.iter().map(|(e, _, _)| e.objective),
     )));
+    if !cal.variants.is_empty() || cal.fit.cross_validate {
+        fields.push(Field::new("variant", DataType::Utf8, true));
+        columns.push(Arc::new(StringArray::from_iter(
+            trace
+                .iter()
+                .map(|(_, v, _)| v.map(|v| cal.variants[v].name.as_str())),
+        )));
+        fields.push(Field::new("fold", DataType::Int64, true));
+        columns.push(Arc::new(Int64Array::from_iter(
+            trace.iter().map(|(_, _, f)| f.map(|f| f as i64)),
+        )));
+    }
     RecordBatch::try_new(Arc::new(Schema::new(fields)), columns).context("building the trace table")
 }
 
 /// Measured against model, log–log, the fitted and the held-out features
 /// as two series and the line model = measured.
 pub fn figure(cal: &Calibration, outcome: &CalibrationOutcome) -> Figure {
-    let best = &outcome.trace[outcome.best];
+    let best = outcome.fit().best();
     let mut fitted = Vec::new();
     let mut held = Vec::new();
     for (row, model) in cal.rows.iter().zip(&best.model) {
@@ -353,9 +567,39 @@ pub fn figure(cal: &Calibration, outcome: &CalibrationOutcome) -> Figure {
             variant: 1,
         });
     }
+    // Each left-out row as its refit predicted it.
+    let fit = outcome.fit();
+    if let Some(loo) = &fit.loo {
+        let points: Vec<(f64, f64)> = loo
+            .folds
+            .iter()
+            .flat_map(|fold| {
+                let best = &fold.trace[fold.best];
+                fold.rows.iter().flat_map(move |&r| {
+                    cal.rows[r]
+                        .features
+                        .iter()
+                        .zip(&best.model[r])
+                        .filter_map(|((_, y), m)| m.filter(|m| *m > 0.0).map(|m| (*y, m)))
+                })
+            })
+            .collect();
+        if !points.is_empty() {
+            series.push(Series {
+                label: Some("left out (leave-one-out)".into()),
+                points,
+                style: Style::Points,
+                colour: Some(2),
+                variant: 2,
+            });
+        }
+    }
+    let variant = form_of(cal, fit)
+        .variant_name()
+        .map_or(String::new(), |v| format!(", variant {v}"));
     Figure {
         title: format!(
-            "{}: measured against calibrated model (objective {:.3e})",
+            "{}: measured against calibrated model (objective {:.3e}{variant})",
             cal.base.name(),
             best.objective
         ),
@@ -368,6 +612,63 @@ pub fn figure(cal: &Calibration, outcome: &CalibrationOutcome) -> Figure {
         markers: Vec::new(),
         legend: Vec::new(),
     }
+}
+
+/// The objective along each searched parameter through the chosen fit's
+/// best point: the best point and its six probes per parameter
+/// ([`PROBE_OFFSETS`]), x the offset from the fit as a fraction of the
+/// parameter's range (its scale's unit coordinate), one series per
+/// parameter; None without searched parameters or probes.
+pub fn profile_figure(cal: &Calibration, outcome: &CalibrationOutcome) -> Option<Figure> {
+    let fit = outcome.fit();
+    let best = fit.best();
+    let probes: Vec<&crate::calibrate::Evaluation> = fit
+        .trace
+        .iter()
+        .filter(|e| e.phase == Phase::Probe)
+        .collect();
+    let d = cal.params.len();
+    if d == 0 || probes.len() != d * PROBE_OFFSETS.len() {
+        return None;
+    }
+    let centre = fit.probe_centre.as_ref()?;
+    let series = cal
+        .params
+        .iter()
+        .enumerate()
+        .map(|(j, p)| {
+            let mut points: Vec<(f64, f64)> = probes
+                [j * PROBE_OFFSETS.len()..(j + 1) * PROBE_OFFSETS.len()]
+                .iter()
+                .map(|e| (e.unit[j] - centre[j], e.objective))
+                .chain([(best.unit[j] - centre[j], best.objective)])
+                .filter(|(_, y)| *y > 0.0)
+                .collect();
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            points.dedup_by(|a, b| a.0 == b.0);
+            Series {
+                label: Some(format!("{} ({})", p.name(), KEYS[p.key].unit)),
+                points,
+                style: Style::LinePoints,
+                colour: Some(j),
+                variant: 0,
+            }
+        })
+        .collect();
+    Some(Figure {
+        title: format!(
+            "{}: the objective along each parameter through the fit",
+            cal.base.name()
+        ),
+        x_label: "offset from the fit (fraction of the parameter's range, in its scale)".into(),
+        y_label: "objective".into(),
+        x_log: false,
+        y_log: true,
+        x_range: None,
+        series,
+        markers: Vec::new(),
+        legend: Vec::new(),
+    })
 }
 
 /// Writes the calibration's files into the folder of `claim` (taken
@@ -384,6 +685,10 @@ pub fn write(
     file_text: &str,
 ) -> crate::error::Result<Vec<PathBuf>> {
     let dir = claim.dir();
+    // The files of the calibration this one replaces: those it does not
+    // write again (another variant's calibrated-<variant>.toml, a
+    // profile.png) are removed once the new set is complete.
+    let previous = CalibrationSet::read(dir)?;
     let mut set = CalibrationSet {
         state: "running".into(),
         run_id: ownership::new_run_id(),
@@ -404,13 +709,24 @@ pub fn write(
         &trace_batch(cal, outcome)?,
         output::properties(&cal.base, "trace", 65_536)?,
     )?;
-    let toml_path = output::write_durably(dir, "calibrated.toml", |f| {
-        Ok(f.write_all(calibrated_toml(cal, outcome).as_bytes())?)
-    })?;
+    let mut files = vec![json_path, trace_path];
+    for (f, fit) in outcome.fits.iter().enumerate() {
+        let name = calibrated_name(&form_of(cal, fit), f == outcome.chosen);
+        files.push(output::write_durably(dir, &name, |file| {
+            Ok(file.write_all(calibrated_toml_of(cal, fit).as_bytes())?)
+        })?);
+    }
     let png = render_png(&figure(cal, outcome), (1000, 600))?;
-    let png_path = output::write_durably(dir, "calibration.png", |f| Ok(f.write_all(&png)?))?;
+    files.push(output::write_durably(dir, "calibration.png", |f| {
+        Ok(f.write_all(&png)?)
+    })?);
+    if let Some(profile) = profile_figure(cal, outcome) {
+        let png = render_png(&profile, (1000, 600))?;
+        files.push(output::write_durably(dir, "profile.png", |f| {
+            Ok(f.write_all(&png)?)
+        })?);
+    }
     output::sync_dir(dir)?;
-    let files = vec![json_path, trace_path, toml_path, png_path];
     for p in &files {
         set.files.push(SetFile {
             name: p
@@ -422,5 +738,19 @@ pub fn write(
     }
     set.state = "complete".into();
     set.write(dir)?;
+    for old in previous.iter().flat_map(|p| &p.files) {
+        if !set.files.iter().any(|f| f.name == old.name) && !old.name.contains('/') {
+            let path = dir.join(&old.name);
+            std::fs::remove_file(&path)
+                .or_else(|e| {
+                    if e.kind() == std::io::ErrorKind::NotFound {
+                        Ok(())
+                    } else {
+                        Err(e)
+                    }
+                })
+                .map_err(|e| crate::error::Error::io("removing a replaced file", &path, e))?;
+        }
+    }
     Ok(files)
 }

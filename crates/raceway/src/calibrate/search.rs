@@ -216,24 +216,104 @@ fn fold(z: f64) -> f64 {
     if t <= 1.0 { t } else { 2.0 - t }
 }
 
-/// The signal gain that minimises Σ (ln(g^p m) − ln y)² over the fitted
+/// The signal gain that minimises Σ w (ln(g^p m) − ln y)² over the fitted
 /// entries (p: the feature's power of the gain, m the model at g = 1, y
-/// the measurement; entries with m ≤ 0 or p = 0 do not depend on g):
-/// ln g = Σ p (ln y − ln m) / Σ p², clamped to [ln g_min, ln g_max] (the
-/// objective is a parabola in ln g, so the clamp is the bounded optimum),
-/// with the deterministic ln/exp of [`crate::sweep::sample`].
-/// None when no entry depends on g.
-pub fn best_gain(entries: &[(i32, f64, f64)], min: f64, max: f64) -> Option<f64> {
+/// the measurement, w its weight; entries with m ≤ 0 or p = 0 do not
+/// depend on g): ln g = Σ w p (ln y − ln m) / Σ w p², clamped to
+/// [ln g_min, ln g_max] (the objective is a parabola in ln g, so the clamp
+/// is the bounded optimum), with the deterministic ln/exp of
+/// [`crate::sweep::sample`]. Entries are `(p, m, y, w)`. None when no
+/// entry depends on g.
+pub fn best_gain(entries: &[(i32, f64, f64, f64)], min: f64, max: f64) -> Option<f64> {
     let (mut num, mut den) = (0.0, 0.0);
-    for &(p, model, measured) in entries {
+    for &(p, model, measured, w) in entries {
         if p == 0 || !(model > 0.0 && model.is_finite()) {
             continue;
         }
         let p = f64::from(p);
-        num += p * (ln(measured) - ln(model));
-        den += p * p;
+        num += w * p * (ln(measured) - ln(model));
+        den += w * p * p;
     }
     (den > 0.0).then(|| exp(num / den).clamp(min, max))
+}
+
+/// The diagonal of (JᵀJ)⁻¹ for the m × p Jacobian `jacobian` (row-major,
+/// `p` columns), per column: None where the column is zero (its parameter
+/// moves no residual: (JᵀJ) singular in it) or where the other columns'
+/// JᵀJ is singular (a Cholesky pivot ≤ 1e-12 of its diagonal: columns
+/// that move the residuals alike). A zero column is left out of the
+/// others' solve (it is independent of them).
+pub fn inverse_normal_diagonal(jacobian: &[f64], p: usize) -> Vec<Option<f64>> {
+    let m = if p == 0 { 0 } else { jacobian.len() / p };
+    let col_norm = |j: usize| (0..m).map(|i| jacobian[i * p + j].powi(2)).sum::<f64>();
+    let largest = (0..p).map(col_norm).fold(0.0, f64::max);
+    let kept: Vec<usize> = (0..p)
+        .filter(|&j| {
+            let n = col_norm(j);
+            n.is_finite() && n > 1e-24 * largest && n > 0.0
+        })
+        .collect();
+    let q = kept.len();
+    let mut out = vec![None; p];
+    if q == 0 {
+        return out;
+    }
+    // A = JᵀJ over the kept columns, then its Cholesky factor L (A = L Lᵀ).
+    let mut a = vec![0.0; q * q];
+    for (x, &jx) in kept.iter().enumerate() {
+        for (y, &jy) in kept.iter().enumerate() {
+            a[x * q + y] = (0..m)
+                .map(|i| jacobian[i * p + jx] * jacobian[i * p + jy])
+                .sum();
+        }
+    }
+    let mut l = vec![0.0; q * q];
+    for x in 0..q {
+        for y in 0..=x {
+            let s: f64 = (0..y).map(|k| l[x * q + k] * l[y * q + k]).sum();
+            if x == y {
+                let pivot = a[x * q + x] - s;
+                if !(pivot > 1e-12 * a[x * q + x]) {
+                    return out;
+                }
+                l[x * q + x] = pivot.sqrt();
+            } else {
+                l[x * q + y] = (a[x * q + y] - s) / l[y * q + y];
+            }
+        }
+    }
+    // (A⁻¹)_jj = ‖L⁻¹ e_j‖²: solve L v = e_j.
+    for (x, &j) in kept.iter().enumerate() {
+        let mut v = vec![0.0; q];
+        for r in 0..q {
+            let rhs = if r == x { 1.0 } else { 0.0 };
+            let s: f64 = (0..r).map(|k| l[r * q + k] * v[k]).sum();
+            v[r] = (rhs - s) / l[r * q + r];
+        }
+        out[j] = Some(v.iter().map(|x| x * x).sum());
+    }
+    out
+}
+
+/// Student's t quantile t(0.975; ν), ν ≥ 1 degrees of freedom (the 95 %
+/// two-sided interval's factor): tabulated to ν = 30, then the
+/// Cornish–Fisher expansion in 1/ν about z = 1.959964 (error below 1e-5).
+pub fn student_t_975(dof: usize) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.706205, 4.302653, 3.182446, 2.776445, 2.570582, 2.446912, 2.364624, 2.306004, 2.262157,
+        2.228139, 2.200985, 2.178813, 2.160369, 2.144787, 2.131450, 2.119905, 2.109816, 2.100922,
+        2.093024, 2.085963, 2.079614, 2.073873, 2.068658, 2.063899, 2.059539, 2.055529, 2.051831,
+        2.048407, 2.045230, 2.042272,
+    ];
+    if (1..=30).contains(&dof) {
+        return TABLE[dof - 1];
+    }
+    let z: f64 = 1.959_963_985;
+    let n = dof.max(1) as f64;
+    let (z3, z5, z7) = (z.powi(3), z.powi(5), z.powi(7));
+    z + (z3 + z) / (4.0 * n)
+        + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * n * n)
+        + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * n * n * n)
 }
 
 #[cfg(test)]
@@ -293,15 +373,50 @@ mod tests {
         // Model at g = 1 is exactly measured / 3 (amplitude) and / 9
         // (squared): g = 3. A frequency entry (p = 0) is ignored.
         let entries = [
-            (1, 0.1, 0.3),
-            (2, 0.02, 0.18),
-            (0, 50.0, 49.0),
-            (1, 2.0, 6.0),
+            (1, 0.1, 0.3, 1.0),
+            (2, 0.02, 0.18, 2.0),
+            (0, 50.0, 49.0, 1.0),
+            (1, 2.0, 6.0, 0.5),
         ];
         let g = best_gain(&entries, 0.01, 100.0).unwrap();
         assert!((g - 3.0).abs() < 1e-12, "{g}");
         assert_eq!(best_gain(&entries, 0.01, 2.0), Some(2.0), "clamped");
-        assert_eq!(best_gain(&[(0, 1.0, 2.0)], 0.1, 10.0), None);
+        assert_eq!(best_gain(&[(0, 1.0, 2.0, 1.0)], 0.1, 10.0), None);
+        // Weights pull the gain towards the heavier entry: ln g is their
+        // weighted mean of ln(y/m) (here ln 2 and ln 4, weights 3 and 1).
+        let g = best_gain(&[(1, 1.0, 2.0, 3.0), (1, 1.0, 4.0, 1.0)], 0.01, 100.0).unwrap();
+        let want = ((3.0 * 2f64.ln() + 4f64.ln()) / 4.0).exp();
+        assert!((g / want - 1.0).abs() < 1e-12, "{g} vs {want}");
+    }
+
+    #[test]
+    fn the_inverse_normal_diagonal_is_that_of_a_least_squares_fit() {
+        // J = [[1, 0], [1, 1], [1, 2]]: JᵀJ = [[3, 3], [3, 5]], its inverse
+        // [[5/6, −1/2], [−1/2, 1/2]].
+        let j = [1.0, 0.0, 1.0, 1.0, 1.0, 2.0];
+        let d = inverse_normal_diagonal(&j, 2);
+        assert!((d[0].unwrap() - 5.0 / 6.0).abs() < 1e-12, "{d:?}");
+        assert!((d[1].unwrap() - 0.5).abs() < 1e-12, "{d:?}");
+        // A zero column: that parameter None, the other as if alone.
+        let j = [1.0, 0.0, 1.0, 0.0, 1.0, 0.0];
+        let d = inverse_normal_diagonal(&j, 2);
+        assert!(
+            (d[0].unwrap() - 1.0 / 3.0).abs() < 1e-12 && d[1].is_none(),
+            "{d:?}"
+        );
+        // Two columns alike: singular, both None.
+        let j = [1.0, 2.0, 1.0, 2.0, 3.0, 6.0];
+        assert_eq!(inverse_normal_diagonal(&j, 2), vec![None, None]);
+    }
+
+    #[test]
+    fn the_t_quantile_is_tabulated_then_expanded() {
+        assert_eq!(student_t_975(1), 12.706205);
+        assert_eq!(student_t_975(30), 2.042272);
+        // Published: t(0.975; 40) = 2.021075, 120: 1.979930; large ν → z.
+        assert!((student_t_975(40) - 2.021075).abs() < 2e-5);
+        assert!((student_t_975(120) - 1.979930).abs() < 1e-5);
+        assert!((student_t_975(1_000_000) - 1.959964).abs() < 1e-5);
     }
 
     #[test]

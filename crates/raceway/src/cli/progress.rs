@@ -178,6 +178,14 @@ impl Events for CalibrationBar {
                     bar.inc(1);
                 }
             }
+            Event::CrossValidationStarted { variant, folds } => {
+                if let Some(bar) = &*bar {
+                    bar.println(format!(
+                        "raceway: leave-one-out{}: {folds} refits",
+                        variant.map_or(String::new(), |v| format!(" of {v}"))
+                    ));
+                }
+            }
             Event::CalibrationEnded => {
                 if let Some(bar) = bar.take() {
                     bar.finish_and_clear();

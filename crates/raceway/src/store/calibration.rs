@@ -65,6 +65,100 @@ pub struct CalibrationRecord {
     pub interrupted: bool,
     /// The search's settings.
     pub fit: FitRecord,
+    /// The chosen `[[variant]]` (absent: the file has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variant: Option<String>,
+    /// What the parameters' intervals rest on (MODEL.md §10; absent when
+    /// a stop came before the probes, or in folders of raceway before
+    /// intervals).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intervals: Option<IntervalsRecord>,
+    /// The chosen fit's leave-one-out cross-validation (absent: none ran).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loo: Option<LooRecord>,
+    /// Every variant, best first (absent: the file has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ranking: Option<Vec<VariantRecord>>,
+}
+
+/// What the 95 % intervals rest on: s² = Σ r²/(m − p), covariance
+/// s² (JᵀJ)⁻¹, Student's t with m − p degrees of freedom.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct IntervalsRecord {
+    /// The intervals' confidence (0.95).
+    pub confidence: f64,
+    /// m: fitted residuals (features of fitted rows).
+    pub residuals: usize,
+    /// p: free parameters (searched, and the gain when free).
+    pub parameters: usize,
+    /// s, the residuals' standard deviation (null when m ≤ p).
+    pub residual_sd: Option<f64>,
+    /// t(0.975; m − p) (null when m ≤ p).
+    pub t_quantile: Option<f64>,
+    /// The Jacobian's central-difference step, fraction of each range.
+    pub jacobian_step: f64,
+}
+
+/// A fit's leave-one-out cross-validation (MODEL.md §10).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LooRecord {
+    /// Mean |error| % of the left-out rows' features, each predicted by
+    /// the fit without it (null: no fold done).
+    pub mean_abs_error_percent: Option<f64>,
+    /// Folds done (a stop may leave some out).
+    pub folds_done: usize,
+    /// Folds in all (fitted rows; rows of the same conditions together).
+    pub folds_total: usize,
+    /// Most evaluations of one refit.
+    pub refit_budget: usize,
+    /// Each fold done.
+    pub folds: Vec<FoldRecord>,
+}
+
+/// One refit without a fold's rows, and its prediction of them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct FoldRecord {
+    /// The left-out rows' lines in the calibration file.
+    pub lines: Vec<usize>,
+    /// The refit's objective (over the other fitted rows).
+    pub objective: f64,
+    /// The refit's evaluations.
+    pub evaluations: usize,
+    /// The refit's parameters (key → value, file units; the gain too when
+    /// free).
+    pub parameters: BTreeMap<String, f64>,
+    /// The left-out features against the refit's predictions.
+    pub features: Vec<FeatureAtFit>,
+}
+
+/// One `[[variant]]`'s fit, as ranked.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct VariantRecord {
+    /// Its name.
+    pub variant: String,
+    /// Its place, 1 = best (by loo when every variant has one, else by the
+    /// objective).
+    pub rank: usize,
+    /// Whether it is the chosen one (`calibrated.toml`).
+    pub chosen: bool,
+    /// The `[model]` keys it sets (key → value, file units).
+    pub settings: BTreeMap<String, serde_json::Value>,
+    /// Its objective at its fit.
+    pub objective: f64,
+    /// Mean |error| over the fitted rows' features, % (null: none).
+    pub mean_abs_error_percent_fitted: Option<f64>,
+    /// Mean |error| over the held-out rows' features, % (null: none).
+    pub mean_abs_error_percent_holdout: Option<f64>,
+    /// Its leave-one-out error, % (null: no cross-validation).
+    pub loo_percent: Option<f64>,
+    /// Its fitted parameters.
+    pub parameters: Vec<FittedParameter>,
+    /// Its gain, when free.
+    pub sensor_gain: Option<FittedGain>,
+    /// Its sweep file of the fitted values, in the folder.
+    pub calibrated_toml: String,
+    /// Its cross-validation (null: none ran).
+    pub loo: Option<LooRecord>,
 }
 
 /// One searched parameter at the fit.
@@ -87,6 +181,17 @@ pub struct FittedParameter {
     /// The objective's rise at ±5 % of the range from the fit (null: not
     /// assessed).
     pub objective_rise_at_5_percent: Option<f64>,
+    /// The 95 % interval's lower end, file units (absent: not determined).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interval_low: Option<f64>,
+    /// The 95 % interval's upper end, file units (absent: not determined).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interval_high: Option<f64>,
+    /// What the interval says: "determined", "singular", "wider than the
+    /// bounds", "no degrees of freedom", "a case failed" (absent: not
+    /// assessed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interval: Option<String>,
 }
 
 /// The fitted sensor gain.
@@ -100,6 +205,15 @@ pub struct FittedGain {
     pub max: f64,
     /// Always true: the gain is solved in closed form, not searched.
     pub closed_form: bool,
+    /// The 95 % interval's lower end (absent: not determined).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interval_low: Option<f64>,
+    /// The 95 % interval's upper end (absent: not determined).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interval_high: Option<f64>,
+    /// What the interval says (as a parameter's; absent: not assessed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interval: Option<String>,
 }
 
 /// One measured row at the fit.

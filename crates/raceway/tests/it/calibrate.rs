@@ -435,7 +435,8 @@ fn assert_one_complete_set(dir: &Path) {
             "calibration.json",
             "trace.parquet",
             "calibrated.toml",
-            "calibration.png"
+            "calibration.png",
+            "profile.png"
         ]
     );
 }
@@ -616,4 +617,436 @@ fn a_second_writer_is_refused_while_a_calibration_or_a_run_holds_the_folder() {
     ] {
         assert!(!dir.join("r").join(f).exists(), "{f}");
     }
+}
+
+// Calibration II (issue 27): cross-validation, variants, intervals,
+// weighted features.
+
+/// The pedestal the measurements of the tests below are made on.
+const TRUE_STIFFNESS_N_PER_M: f64 = 2.0e7;
+const TRUE_MOUNT_DAMPING_NS_PER_M: f64 = 3000.0;
+/// Six speeds: the BPFO line's harmonics sweep towards the mount's
+/// resonance (near 200 Hz), which ties the stiffness and the damping.
+const PEDESTAL_SPEEDS: [f64; 6] = [600.0, 800.0, 1000.0, 1200.0, 1400.0, 1600.0];
+const PEDESTAL_FEATURES: [&str; 3] = ["bpfo_peak_amp_ms2", "rms_ms2", "kurtosis"];
+/// The relative noise put on measured value i (a fixed list of about 1 %).
+const NOISE: [f64; 18] = [
+    0.008, -0.011, 0.004, -0.006, 0.012, -0.003, 0.009, -0.010, 0.002, -0.007, 0.011, 0.005,
+    -0.009, 0.006, -0.004, 0.010, -0.012, 0.003,
+];
+
+/// Measurements made by raceway on the pedestal at the known values; per
+/// speed of [`PEDESTAL_SPEEDS`], the features of [`PEDESTAL_FEATURES`].
+fn pedestal_measurements(dir: &Path) -> Vec<Vec<f64>> {
+    let speeds: Vec<String> = PEDESTAL_SPEEDS.iter().map(|s| s.to_string()).collect();
+    let sweep = format!(
+        "name = \"truth\"\n[model]\nload_n = 1000\nhousing = \"pedestal\"\nsignal = \"housing\"\n\
+         housing_stiffness_n_per_m = {TRUE_STIFFNESS_N_PER_M}\n\
+         housing_damping_ns_per_m = {TRUE_MOUNT_DAMPING_NS_PER_M}\nsensor_gain = {TRUE_GAIN}\n\
+         [grid]\nspeed_rpm = [{}]\n{FAST}",
+        speeds.join(", ")
+    );
+    std::fs::write(dir.join("pedestal-truth.toml"), sweep).unwrap();
+    let out = raceway(
+        dir,
+        &["run", "pedestal-truth.toml", "--out", "pedestal-truth"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let cases = read(&dir.join("pedestal-truth/cases.parquet"));
+    let columns: Vec<Vec<f64>> = PEDESTAL_FEATURES
+        .iter()
+        .map(|f| column(&cases, f))
+        .collect();
+    (0..PEDESTAL_SPEEDS.len())
+        .map(|i| columns.iter().map(|c| c[i]).collect())
+        .collect()
+}
+
+/// A calibration of the mount's stiffness and damping and the gain to
+/// the first `rows` measurements, each value times (1 + `noise` · NOISE[i]);
+/// `extra` goes into [fit], `variants` after it.
+fn pedestal_file(
+    measured: &[Vec<f64>],
+    rows: usize,
+    noise: f64,
+    extra: &str,
+    variants: &str,
+) -> String {
+    let mut text = format!(
+        "name = \"pedestal\"\n[model]\nload_n = 1000\nhousing = \"pedestal\"\nsignal = \"housing\"\n{FAST}\
+         [fit]\nseed = 3\nstarts = 12\nrefine = 2\nbudget = 110\n{extra}\
+         housing_stiffness_n_per_m = {{ min = 5e6, max = 8e7, scale = \"log\" }}\n\
+         housing_damping_ns_per_m = {{ min = 500, max = 20000, scale = \"log\" }}\n\
+         sensor_gain = {{ min = 0.2, max = 20, scale = \"log\" }}\n{variants}"
+    );
+    let mut i = 0;
+    for (speed, row) in PEDESTAL_SPEEDS.iter().zip(measured).take(rows) {
+        text.push_str(&format!("[[measured]]\nspeed_rpm = {speed}\n"));
+        for (f, y) in PEDESTAL_FEATURES.iter().zip(row) {
+            let y = y * (1.0 + noise * NOISE[i]);
+            i += 1;
+            if *f == "kurtosis" {
+                // Kurtosis does not scale with the gain: weighted lower.
+                text.push_str(&format!("{f} = {{ value = {y:e}, weight = 0.5 }}\n"));
+            } else {
+                text.push_str(&format!("{f} = {y:e}\n"));
+            }
+        }
+    }
+    text
+}
+
+fn interval_of(p: &serde_json::Value) -> Option<(f64, f64)> {
+    Some((p["interval_low"].as_f64()?, p["interval_high"].as_f64()?))
+}
+
+/// Noise-free measurements of a soft mount: the pedestal variant
+/// predicts every left-out row within 1 %; a rigid housing cannot fit
+/// them and ranks last; calibrated.toml is the pedestal's; the same file
+/// gives the same result, bit for bit, on 1 and 2 threads.
+#[test]
+fn leave_one_out_ranks_the_variants_and_recovers_noise_free_values() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let measured = pedestal_measurements(dir);
+    let variants = "[[variant]]\nname = \"rigid\"\nhousing = \"rigid\"\nsignal = \"inner_ring\"\n\
+                    [[variant]]\nname = \"pedestal\"\nhousing = \"pedestal\"\n";
+    let text = pedestal_file(
+        &measured,
+        4,
+        0.0,
+        "cross_validate = \"leave-one-out\"\n",
+        variants,
+    );
+    let json = calibrate(dir, "loo.toml", &text, "loo", "2");
+    assert_eq!(json["variant"], "pedestal", "{}", json["ranking"]);
+    let ranking = json["ranking"].as_array().unwrap();
+    assert_eq!(ranking.len(), 2);
+    assert_eq!(ranking[0]["variant"], "pedestal");
+    assert_eq!(
+        ranking[1]["variant"], "rigid",
+        "the rigid housing ranks last"
+    );
+    let loo = ranking[0]["loo_percent"].as_f64().unwrap();
+    let loo_rigid = ranking[1]["loo_percent"].as_f64().unwrap();
+    assert!(loo < 1.0, "noise-free loo {loo} %");
+    assert!(loo_rigid > 10.0 * loo.max(0.1), "rigid loo {loo_rigid} %");
+    assert_eq!(json["loo"]["folds_done"], 4);
+    assert_eq!(json["loo"]["folds_total"], 4);
+    assert_eq!(json["loo"]["folds"].as_array().unwrap().len(), 4);
+    for (key, truth) in [
+        ("housing_stiffness_n_per_m", TRUE_STIFFNESS_N_PER_M),
+        ("housing_damping_ns_per_m", TRUE_MOUNT_DAMPING_NS_PER_M),
+    ] {
+        let value = parameter(&json, key)["value"].as_f64().unwrap();
+        assert!(
+            (value / truth - 1.0).abs() < 0.02,
+            "{key} = {value}, truth {truth}"
+        );
+    }
+    // Each variant's sweep file, the chosen one as calibrated.toml.
+    let chosen = std::fs::read_to_string(dir.join("loo/calibrated.toml")).unwrap();
+    assert!(chosen.contains("housing = \"pedestal\"") && chosen.contains("variant `pedestal`"));
+    let other = std::fs::read_to_string(dir.join("loo/calibrated-rigid.toml")).unwrap();
+    assert!(other.contains("housing = \"rigid\""), "{other}");
+    // The trace holds every evaluation, the refits' included.
+    let trace = read(&dir.join("loo/trace.parquet"));
+    assert_eq!(
+        trace.num_rows() as u64,
+        json["evaluations"].as_u64().unwrap()
+    );
+    // The report: the ranking, the leave-one-out table, both figures.
+    let out = raceway(dir, &["report", "loo"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let html = std::fs::read_to_string(dir.join("loo/report.html")).unwrap();
+    for needle in [
+        "Variants, best first",
+        "pedestal (chosen)",
+        "Leave-one-out: each fitted row predicted",
+        "The objective along each parameter",
+        "95 % interval",
+    ] {
+        assert!(html.contains(needle), "no `{needle}` in the report");
+    }
+    // One thread: the same, bit for bit (variants and folds on the pool).
+    let again = calibrate(dir, "loo.toml", &text, "loo-1", "1");
+    for key in [
+        "parameters",
+        "objective",
+        "loo",
+        "ranking",
+        "sensor_gain",
+        "evaluations",
+    ] {
+        assert_eq!(again[key], json[key], "{key}");
+    }
+}
+
+/// Measurements with about 1 % noise: each value is recovered within its
+/// reported 95 % interval, and the intervals of six rows are narrower
+/// than those of three.
+#[test]
+fn noisy_values_are_recovered_within_intervals_that_shrink_with_rows() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let measured = pedestal_measurements(dir);
+    let six = calibrate(
+        dir,
+        "six.toml",
+        &pedestal_file(&measured, 6, 1.0, "", ""),
+        "six",
+        "2",
+    );
+    let three = calibrate(
+        dir,
+        "three.toml",
+        &pedestal_file(&measured, 3, 1.0, "", ""),
+        "three",
+        "2",
+    );
+    assert_eq!(six["intervals"]["residuals"], 18);
+    assert_eq!(six["intervals"]["parameters"], 3);
+    for (key, truth) in [
+        ("housing_stiffness_n_per_m", TRUE_STIFFNESS_N_PER_M),
+        ("housing_damping_ns_per_m", TRUE_MOUNT_DAMPING_NS_PER_M),
+    ] {
+        let p = parameter(&six, key);
+        let (low, high) = interval_of(p).unwrap_or_else(|| panic!("{key}: no interval: {p}"));
+        assert!(
+            low <= truth && truth <= high,
+            "{key}: truth {truth} not in [{low}, {high}]"
+        );
+        assert_eq!(p["interval"], "determined");
+        let q = parameter(&three, key);
+        // Three rows: narrower than the bounds or not, wider than six's.
+        match interval_of(q) {
+            Some((l3, h3)) => assert!(
+                h3 / l3 > high / low,
+                "{key}: [{l3}, {h3}] vs [{low}, {high}]"
+            ),
+            None => assert_ne!(q["interval"], "determined", "{q}"),
+        }
+    }
+    let g = &six["sensor_gain"];
+    let (low, high) = (
+        g["interval_low"].as_f64().unwrap(),
+        g["interval_high"].as_f64().unwrap(),
+    );
+    assert!(
+        low <= TRUE_GAIN && TRUE_GAIN <= high,
+        "gain: [{low}, {high}]"
+    );
+}
+
+/// Far below a stiff mount's resonance, its damping moves nothing the
+/// rows measure: not determined, with no interval.
+#[test]
+fn a_parameter_the_data_cannot_see_gets_no_interval() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // 4.5 kHz: far above every line of 300–600 rpm.
+    let mut text = format!(
+        "name = \"stiff\"\n[model]\nload_n = 1000\nhousing = \"pedestal\"\nsignal = \"housing\"\n\
+         housing_stiffness_n_per_m = 1e10\n{FAST}\
+         [fit]\nstarts = 6\nrefine = 1\nbudget = 40\n\
+         housing_damping_ns_per_m = {{ min = 10, max = 10000, scale = \"log\" }}\n\
+         sensor_gain = {{ min = 0.1, max = 10, scale = \"log\" }}\n"
+    );
+    for (speed, rms, amp) in [(300, 0.011, 0.002), (450, 0.03, 0.008), (600, 0.06, 0.02)] {
+        text.push_str(&format!(
+            "[[measured]]\nspeed_rpm = {speed}\nrms_ms2 = {rms}\nbpfo_peak_amp_ms2 = {amp}\n"
+        ));
+    }
+    let json = calibrate(dir, "stiff.toml", &text, "stiff", "2");
+    let p = parameter(&json, "housing_damping_ns_per_m");
+    assert_eq!(p["determined"], false, "{p}");
+    assert!(interval_of(p).is_none(), "{p}");
+    let word = p["interval"].as_str().unwrap();
+    assert!(word == "singular" || word == "wider than the bounds", "{p}");
+}
+
+/// A stop during the refits (a sink sets the flag at the sixth refit
+/// evaluation, one thread): the full fit and the folds done are kept and
+/// written; the fold cut short is left out.
+#[test]
+fn a_stop_during_the_refits_keeps_the_folds_done() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+    struct StopAfter {
+        stop: Arc<AtomicBool>,
+        refits: AtomicBool,
+        seen: AtomicUsize,
+    }
+    impl raceway::events::Events for StopAfter {
+        fn event(&self, e: &raceway::events::Event<'_>) {
+            match e {
+                raceway::events::Event::CrossValidationStarted { .. } => {
+                    self.refits.store(true, Ordering::SeqCst)
+                }
+                raceway::events::Event::EvaluationDone { .. }
+                    if self.refits.load(Ordering::SeqCst) =>
+                {
+                    if self.seen.fetch_add(1, Ordering::SeqCst) + 1 == 40 {
+                        self.stop.store(true, Ordering::SeqCst);
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let mut text = format!(
+        "name = \"stop\"\n[model]\nload_n = 1000\n{FAST}[fit]\nstarts = 3\nrefine = 1\nbudget = 40\n\
+         cross_validate = \"leave-one-out\"\n\
+         inner_damping_ns_per_m = {{ min = 300, max = 8000, scale = \"log\" }}\n"
+    );
+    for (speed, rms) in [
+        (600, 20.0),
+        (700, 26.0),
+        (800, 31.0),
+        (900, 37.0),
+        (1000, 45.0),
+        (1100, 52.0),
+    ] {
+        text.push_str(&format!(
+            "[[measured]]\nspeed_rpm = {speed}\nrms_ms2 = {rms}\n"
+        ));
+    }
+    let file = dir.join("stop.toml");
+    std::fs::write(&file, &text).unwrap();
+    let (cal, text) = raceway::calibrate::load(&file).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let sink = Arc::new(StopAfter {
+        stop: stop.clone(),
+        refits: AtomicBool::new(false),
+        seen: AtomicUsize::new(0),
+    });
+    let options = raceway::calibrate::CalibrateOptions::new(1).events(sink);
+    let outcome = raceway::calibrate::calibrate(&cal, &options, &stop).unwrap();
+    assert!(outcome.interrupted);
+    let loo = outcome.fit().loo.as_ref().expect("the refits began");
+    assert_eq!(loo.folds_total, 6);
+    assert!(
+        (1..6).contains(&loo.folds.len()),
+        "{} folds done",
+        loo.folds.len()
+    );
+    let claim =
+        raceway::store::ownership::claim(&dir.join("out"), &raceway::store::ownership::CALIBRATION)
+            .unwrap();
+    raceway::calibrate::output::write(&claim, &cal, &outcome, &text).unwrap();
+    let json = json_file(&dir.join("out/calibration.json"));
+    assert_eq!(json["interrupted"], true);
+    assert_eq!(
+        json["loo"]["folds_done"].as_u64().unwrap() as usize,
+        loo.folds.len()
+    );
+    assert_eq!(json["loo"]["folds_total"], 6);
+    assert!(json["parameters"][0]["value"].as_f64().is_some());
+    assert!(
+        json["parameters"][0]["determined"].is_boolean(),
+        "the full fit's probes were made"
+    );
+}
+
+#[test]
+fn bad_variants_weights_and_cross_validation_are_refused_naming_the_place() {
+    let head = format!("name = \"c\"\n[model]\nload_n = 1000\n{FAST}");
+    let fit = "[fit]\ninner_damping_ns_per_m = { min = 300, max = 8000, scale = \"log\" }\n";
+    let rows = "[[measured]]\nspeed_rpm = 600\nrms_ms2 = 20\n[[measured]]\nspeed_rpm = 900\nrms_ms2 = 30\n\
+                [[measured]]\nspeed_rpm = 1200\nrms_ms2 = 40\n";
+    let cases: Vec<(String, Vec<&str>)> = vec![
+        (
+            format!("{head}{fit}[[variant]]\nname = \"v\"\ninner_damping_ns_per_m = 500\n{rows}"),
+            vec![
+                "c.toml:15:1",
+                "`inner_damping_ns_per_m` is free in [fit] and cannot be set by a [[variant]]",
+            ],
+        ),
+        (
+            format!("{head}{fit}[[variant]]\nname = \"v\"\nspeed_rpm = 500\n{rows}"),
+            vec![
+                "c.toml:15:1",
+                "`speed_rpm` is a condition of the [[measured]] row at line 16",
+            ],
+        ),
+        (
+            format!("{head}{fit}[[variant]]\nname = \"v\"\ndefect_profil = \"dent\"\n{rows}"),
+            vec![
+                "c.toml:15:1",
+                "unknown key `defect_profil` in [[variant]]",
+                "did you mean `defect_profile`",
+            ],
+        ),
+        (
+            format!("{head}{fit}[[variant]]\ndefect_profile = \"dent\"\n{rows}"),
+            vec!["this [[variant]] has no `name`"],
+        ),
+        (
+            format!(
+                "{head}{fit}[[variant]]\nname = \"v\"\ndefect_profile = \"dent\"\n\
+                 [[variant]]\nname = \"v\"\ndefect_profile = \"sine\"\n{rows}"
+            ),
+            vec!["two [[variant]]s are named `v` (lines 13 and 16)"],
+        ),
+        (
+            format!(
+                "{head}{fit}[[measured]]\nspeed_rpm = 600\nrms_ms2 = {{ value = 20, weight = 0 }}\n"
+            ),
+            vec![
+                "c.toml:15:11",
+                "the weight of measured `rms_ms2` must be a number > 0",
+            ],
+        ),
+        (
+            format!(
+                "{head}{fit}[[measured]]\nspeed_rpm = 600\nrms_ms2 = {{ value = 20, weight = -1 }}\n"
+            ),
+            vec!["c.toml:15:11", "must be a number > 0"],
+        ),
+        (
+            format!("{head}{fit}[[measured]]\nspeed_rpm = 600\nrms_ms2 = {{ weight = 2 }}\n"),
+            vec!["c.toml:15:11", "needs its `value`"],
+        ),
+        (
+            format!(
+                "{head}{fit}cross_validate = \"leave-one-out\"\n[[measured]]\nspeed_rpm = 600\nrms_ms2 = 20\n\
+                 [[measured]]\nspeed_rpm = 900\nrms_ms2 = 30\n[[measured]]\nspeed_rpm = 1200\nrms_ms2 = 40\nholdout = true\n"
+            ),
+            vec![
+                "c.toml:13:18",
+                "cross-validation needs at least 3 fitted rows",
+                "not 2",
+            ],
+        ),
+        (
+            format!("{head}{fit}cross_validate = \"k-fold\"\n{rows}"),
+            vec!["c.toml:13:18", "takes \"leave-one-out\""],
+        ),
+    ];
+    for (text, needles) in cases {
+        let err = rejected(&text);
+        for needle in needles {
+            assert!(err.contains(needle), "no `{needle}` in\n{err}\nfor\n{text}");
+        }
+    }
+    // --cross-validate with two fitted rows: refused, nothing written.
+    let tmp = tempfile::tempdir().unwrap();
+    let two = format!(
+        "{head}{fit}[[measured]]\nspeed_rpm = 600\nrms_ms2 = 20\n[[measured]]\nspeed_rpm = 900\nrms_ms2 = 30\n"
+    );
+    std::fs::write(tmp.path().join("c.toml"), two).unwrap();
+    let out = raceway(
+        tmp.path(),
+        &["calibrate", "c.toml", "--cross-validate", "--out", "out"],
+    );
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--cross-validate") && err.contains("at least 3 fitted rows"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("out").exists());
 }
