@@ -370,8 +370,12 @@ impl Calibration {
     /// Turns cross-validation on (the command line's `--cross-validate`),
     /// or says why the rows cannot be cross-validated.
     pub fn with_cross_validation(mut self) -> crate::error::Result<Calibration> {
-        self.check_cross_validation()
-            .map_err(|m| crate::error::Error::invalid_argument("--cross-validate", m))?;
+        self.check_cross_validation().map_err(|m| {
+            crate::error::Error::invalid_argument(
+                "--cross-validate",
+                format!("--cross-validate: {m}"),
+            )
+        })?;
         self.fit.cross_validate = true;
         Ok(self)
     }
@@ -1061,16 +1065,42 @@ fn check_rows_fit_something(
 mod tests {
     use super::*;
 
-    /// The shipped paper calibration validates (it is run by hand and in
-    /// the benchmark, not in the tests: 25 s on two cores).
+    /// The shipped paper calibrations validate (they are run by hand and
+    /// in the benchmark, not in the tests: minutes on two cores).
     #[test]
-    fn the_shipped_paper_calibration_is_valid() {
+    fn the_shipped_paper_calibrations_are_valid() {
         let text = include_str!("../../../../sweeps/paper-calibration.toml");
         let cal = Calibration::parse("paper-calibration.toml", text).unwrap();
-        assert_eq!(cal.rows.len(), 4);
-        assert_eq!(cal.rows.iter().filter(|r| r.holdout).count(), 1);
+        assert_eq!(cal.rows.len(), 7);
+        assert_eq!(cal.folds().len(), 7);
+        assert!(cal.rows.iter().all(|r| !r.holdout));
         assert_eq!(cal.params.len(), 2);
         assert!(cal.gain.is_some());
+        assert!(cal.fit.cross_validate);
+        let names: Vec<&str> = cal.variants.iter().map(|v| v.name.as_str()).collect();
+        assert_eq!(names, ["sine", "dent"]);
+        let text = include_str!("../../../../sweeps/paper-calibration-speed.toml");
+        let cal = Calibration::parse("paper-calibration-speed.toml", text).unwrap();
+        assert_eq!(cal.rows.len(), 4);
+        assert_eq!(cal.rows.iter().filter(|r| r.holdout).count(), 1);
+        assert!(cal.variants.is_empty() && !cal.fit.cross_validate);
+    }
+
+    /// A feature's weight: `{ value, weight }`, 1 by default; rows of the
+    /// same conditions are one fold.
+    #[test]
+    fn weights_and_folds_are_read() {
+        let text = "name = \"c\"\n[model]\nload_n = 1000\n[fit]\n\
+                    inner_damping_ns_per_m = { min = 100, max = 1000 }\n\
+                    [[measured]]\nspeed_rpm = 300\nrms_ms2 = { value = 2, weight = 0.25 }\nkurtosis = 3\n\
+                    [[measured]]\nspeed_rpm = 300\nbpfo_peak_hz = 11.9\n\
+                    [[measured]]\nspeed_rpm = 600\nrms_ms2 = 5\n";
+        let cal = Calibration::parse("c.toml", text).unwrap();
+        assert_eq!(cal.rows[0].features.len(), 2);
+        assert_eq!(cal.rows[0].weights.len(), 2);
+        assert!(cal.rows[0].weights.contains(&0.25) && cal.rows[0].weights.contains(&1.0));
+        assert_eq!(cal.folds(), vec![vec![0, 1], vec![2]]);
+        assert!(cal.check_cross_validation().is_err(), "two folds");
     }
 
     /// The base (the file's [model] and [solver]) is validated as a sweep

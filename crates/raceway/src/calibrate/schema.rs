@@ -9,7 +9,7 @@
 use raceway_core::FEATURE_COLUMNS;
 use serde_json::{Map, Value as Json, json};
 
-use crate::calibrate::file::MAX_BUDGET;
+use crate::calibrate::file::{CROSS_VALIDATE_KEY, LEAVE_ONE_OUT, MAX_BUDGET};
 use crate::sweep::keys::{KEYS, Kind, Section};
 use crate::sweep::schema::{DRAFT, bounded_range, fixed_table, name_property, value_defs};
 
@@ -51,11 +51,29 @@ pub fn calibration_schema() -> Json {
         }
         fit.insert(name.into(), obj);
     }
+    fit.insert(
+        CROSS_VALIDATE_KEY.into(),
+        json!({
+            "description": "one refit per fitted row without it, predicting it (MODEL.md §10)",
+            "enum": [LEAVE_ONE_OUT],
+        }),
+    );
     for k in KEYS
         .iter()
         .filter(|k| k.section == Section::Model && k.kind == Kind::Real)
     {
         fit.insert(k.name.into(), bounded_range(k, "free parameter"));
+    }
+    let mut variant = Map::new();
+    variant.insert(
+        "name".into(),
+        json!({ "description": "the variant's name (calibrated-<name>.toml)", "type": "string", "minLength": 1 }),
+    );
+    for k in KEYS.iter().filter(|k| k.section == Section::Model) {
+        variant.insert(
+            k.name.into(),
+            json!({ "$ref": format!("#/$defs/{}", k.name) }),
+        );
     }
     let mut row = Map::new();
     for k in KEYS.iter().filter(|k| k.section == Section::Model) {
@@ -68,9 +86,19 @@ pub fn calibration_schema() -> Json {
         row.insert(
             name.into(),
             json!({
-                "description": format!("measured `{name}` ({unit}), > 0 (the objective compares logarithms)"),
-                "type": "number",
-                "exclusiveMinimum": 0,
+                "description": format!("measured `{name}` ({unit}), > 0 (the objective compares logarithms), or {{ value, weight }} (weight > 0, default 1)"),
+                "oneOf": [
+                    { "type": "number", "exclusiveMinimum": 0 },
+                    {
+                        "type": "object",
+                        "properties": {
+                            "value": { "type": "number", "exclusiveMinimum": 0 },
+                            "weight": { "type": "number", "exclusiveMinimum": 0, "default": 1 },
+                        },
+                        "required": ["value"],
+                        "additionalProperties": false,
+                    },
+                ],
             }),
         );
     }
@@ -100,6 +128,17 @@ pub fn calibration_schema() -> Json {
                 "properties": fit,
                 "additionalProperties": false,
                 "minProperties": 1,
+            },
+            "variant": {
+                "description": "[[variant]]: alternative settings of [model] keys (neither free nor a row's condition), each fitted and ranked",
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "properties": variant,
+                    "required": ["name"],
+                    "additionalProperties": false,
+                    "minProperties": 2,
+                },
             },
             "measured": {
                 "description": "[[measured]]: one row each: conditions ([model] keys), measured features, holdout",

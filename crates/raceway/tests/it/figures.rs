@@ -6,7 +6,7 @@
 //! case spectra, envelopes and waveforms, sweep charts and bifurcation
 //! diagrams of each sweep in `sweeps/` (run short), the sensitivity bar
 //! charts of `sensitivity-example.toml` (N = 8) and the calibration
-//! figure of `paper-calibration.toml` (a small budget).
+//! figure of `paper-calibration-speed.toml` (a small budget).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -264,14 +264,14 @@ fn every_figure_of_the_shipped_sweeps_keeps_its_text_inside_and_its_data_clear_o
     }
 
     let cal_text = shortened(
-        "paper-calibration.toml",
+        "paper-calibration-speed.toml",
         &[
             ("starts = 32", "starts = 3"),
             ("refine = 3", "refine = 1"),
-            ("budget = 300", "budget = 12"),
+            ("budget = 300", "budget = 16"),
         ],
     );
-    let cal_file = tmp.path().join("paper-calibration.toml");
+    let cal_file = tmp.path().join("paper-calibration-speed.toml");
     std::fs::write(&cal_file, cal_text).unwrap();
     let (cal, _) = raceway::calibrate::load(&cal_file).unwrap();
     let options =

@@ -91,11 +91,11 @@ fn rejected_fixtures_are_rejected_with_their_message() {
 #[test]
 fn accepted_fixtures_and_shipped_sweeps_plan() {
     let mut files = tomls("tests/schema/accepted");
-    files.extend(
-        tomls("sweeps")
-            .into_iter()
-            .filter(|f| !f.ends_with("paper-calibration.toml")),
-    );
+    files.extend(tomls("sweeps").into_iter().filter(|f| {
+        !std::fs::read_to_string(f)
+            .unwrap_or_default()
+            .contains("\n[[measured]]")
+    }));
     assert!(files.len() >= 7);
     for file in files {
         let out = raceway(&repo(), &["plan", file.to_str().unwrap()]);
