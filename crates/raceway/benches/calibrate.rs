@@ -28,13 +28,13 @@ fn main() {
         let stop = AtomicBool::new(false);
         let outcome = calibrate::calibrate(&cal, &CalibrateOptions::new(threads), &stop)
             .expect("the calibration runs");
-        let n = outcome.trace.len();
+        let n = outcome.evaluations();
         println!(
             "| {threads} | {:.1} | {n} | {:.1} | {:.1} | {:.4e} |",
             outcome.wall_s,
             n as f64 / outcome.wall_s,
             (n * cal.rows.len()) as f64 / outcome.wall_s,
-            outcome.trace[outcome.best].objective
+            outcome.fit().best().objective
         );
         last = Some(outcome);
     }
@@ -47,7 +47,7 @@ fn main() {
     {
         println!("{} = {x:.6e}", p.name());
     }
-    if let Some(g) = outcome.trace[outcome.best].gain {
+    if let Some(g) = outcome.fit().best().gain {
         println!("sensor_gain = {g:.6e} (closed form)");
     }
 }

@@ -882,7 +882,7 @@ fn intervals_of(cal: &Calibration, best: &Evaluation, probed: &[Evaluation]) -> 
         .enumerate()
         .map(|(j, param)| match half_width(j) {
             None => all(IntervalStatus::Singular),
-            Some(h) if !(2.0 * h <= 1.0) => all(IntervalStatus::WiderThanBounds),
+            Some(h) if h.is_nan() || 2.0 * h > 1.0 => all(IntervalStatus::WiderThanBounds),
             Some(h) => Interval {
                 low: Some(param.value_unclamped(best.unit[j] - h)),
                 high: Some(param.value_unclamped(best.unit[j] + h)),
@@ -893,7 +893,7 @@ fn intervals_of(cal: &Calibration, best: &Evaluation, probed: &[Evaluation]) -> 
     let gain = match (gain, &cal.gain) {
         (Some(g), Some(bounds)) => Some(match half_width(searched) {
             None => all(IntervalStatus::Singular),
-            Some(h) if !(2.0 * h <= ln(bounds.max) - ln(bounds.min)) => {
+            Some(h) if h.is_nan() || 2.0 * h > ln(bounds.max) - ln(bounds.min) => {
                 all(IntervalStatus::WiderThanBounds)
             }
             Some(h) => Interval {

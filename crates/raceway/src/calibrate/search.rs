@@ -244,7 +244,7 @@ pub fn best_gain(entries: &[(i32, f64, f64, f64)], min: f64, max: f64) -> Option
 /// that move the residuals alike). A zero column is left out of the
 /// others' solve (it is independent of them).
 pub fn inverse_normal_diagonal(jacobian: &[f64], p: usize) -> Vec<Option<f64>> {
-    let m = if p == 0 { 0 } else { jacobian.len() / p };
+    let m = jacobian.len().checked_div(p).unwrap_or(0);
     let col_norm = |j: usize| (0..m).map(|i| jacobian[i * p + j].powi(2)).sum::<f64>();
     let largest = (0..p).map(col_norm).fold(0.0, f64::max);
     let kept: Vec<usize> = (0..p)
@@ -273,7 +273,7 @@ pub fn inverse_normal_diagonal(jacobian: &[f64], p: usize) -> Vec<Option<f64>> {
             let s: f64 = (0..y).map(|k| l[x * q + k] * l[y * q + k]).sum();
             if x == y {
                 let pivot = a[x * q + x] - s;
-                if !(pivot > 1e-12 * a[x * q + x]) {
+                if pivot.is_nan() || pivot <= 1e-12 * a[x * q + x] {
                     return out;
                 }
                 l[x * q + x] = pivot.sqrt();

@@ -884,11 +884,10 @@ fn a_stop_during_the_refits_keeps_the_folds_done() {
                     self.refits.store(true, Ordering::SeqCst)
                 }
                 raceway::events::Event::EvaluationDone { .. }
-                    if self.refits.load(Ordering::SeqCst) =>
+                    if self.refits.load(Ordering::SeqCst)
+                        && self.seen.fetch_add(1, Ordering::SeqCst) + 1 == 40 =>
                 {
-                    if self.seen.fetch_add(1, Ordering::SeqCst) + 1 == 40 {
-                        self.stop.store(true, Ordering::SeqCst);
-                    }
+                    self.stop.store(true, Ordering::SeqCst);
                 }
                 _ => {}
             }
