@@ -26,16 +26,15 @@ use crate::model::massless::MasslessBearing;
 use crate::model::params::{BallModel, CaseParams, MAX_BALLS};
 use crate::solve::ode::OdeSystem;
 
+/// A jittered batch's cached (cos ε_j, sin ε_j): the time, then per ball
+/// the lanes' cosines and their sines.
+type JitterCache<const L: usize> = (f64, Vec<[f64; L]>, Vec<[f64; L]>);
+
 /// Ball j's directions (cos θ_j, sin θ_j) turned by its jitter offset,
 /// from the cached (cos ε, sin ε) of every ball: the lone model's
 /// `jitter::rotate`, lane by lane.
 #[inline(always)]
-fn turn<const L: usize>(
-    cache: &(f64, Vec<[f64; L]>, Vec<[f64; L]>),
-    j: usize,
-    ct: V<L>,
-    st: V<L>,
-) -> (V<L>, V<L>) {
+fn turn<const L: usize>(cache: &JitterCache<L>, j: usize, ct: V<L>, st: V<L>) -> (V<L>, V<L>) {
     let (ce, se) = (V(cache.1[j]), V(cache.2[j]));
     (ct * ce - st * se, st * ce + ct * se)
 }
@@ -229,7 +228,7 @@ pub(crate) struct BearingBatch<const L: usize> {
     /// A jittered batch's (cos ε_j, sin ε_j) per ball and lane at the last
     /// evaluation time (RK4 evaluates each time twice): the time, then the
     /// cosines and sines, ball-major.
-    jitter_cache: RefCell<(f64, Vec<[f64; L]>, Vec<[f64; L]>)>,
+    jitter_cache: RefCell<JitterCache<L>>,
 }
 
 impl<const L: usize> BearingBatch<L> {
@@ -371,7 +370,11 @@ impl<const L: usize> BearingBatch<L> {
                 }
             }),
             trig_cache: Cell::new((f64::NAN, [[0.0; L]; 4])),
-            jitter_cache: RefCell::new((f64::NAN, vec![[0.0; L]; n_balls], vec![[0.0; L]; n_balls])),
+            jitter_cache: RefCell::new((
+                f64::NAN,
+                vec![[0.0; L]; n_balls],
+                vec![[0.0; L]; n_balls],
+            )),
             lanes,
         })
     }
@@ -512,7 +515,7 @@ impl<const L: usize> BearingBatch<L> {
     /// from each lane's segment, then `sin_cos_small`: the operations of
     /// the lone model's, lane by lane.
     #[inline(always)]
-    fn jitter_at(&self, t_s: f64) -> Option<std::cell::Ref<'_, (f64, Vec<[f64; L]>, Vec<[f64; L]>)>> {
+    fn jitter_at(&self, t_s: f64) -> Option<std::cell::Ref<'_, JitterCache<L>>> {
         if !self.jitter {
             return None;
         }

@@ -575,17 +575,24 @@ impl Search<'_> {
             probe_centre = Some(trace[best].unit.clone());
             let probed = self.probe(&trace[best]);
             determination = determination_of(&probed, &trace[best]);
-            let found = intervals_of(self.cal, &trace[best], &probed);
+            let found = intervals_of(self.cal, &trace[best], &probed, &trace[best]);
             for (d, i) in determination.iter_mut().zip(&found.params) {
                 d.determined &= matches!(
                     i.status,
                     IntervalStatus::Determined | IntervalStatus::NoDegreesOfFreedom
                 );
             }
-            intervals = Some(found);
-            trace.extend(probed);
+            trace.extend(probed.iter().cloned());
+            // A probe may have found a better point: it is reported as the
+            // best, and the intervals (the Jacobian of the probes around
+            // the previous best) are placed around it.
+            let reported = best_index(&trace)?;
+            intervals = Some(if reported == best {
+                found
+            } else {
+                intervals_of(self.cal, &trace[best], &probed, &trace[reported])
+            });
         }
-        // A probe may have found a better point: it is reported as the best.
         let best = best_index(&trace)?;
         let loo = (self.cal.fit.cross_validate && !self.stopped())
             .then(|| self.cross_validate(&trace[best].unit));
@@ -806,10 +813,16 @@ fn residuals_at_gain(cal: &Calibration, e: &Evaluation, gain: Option<f64>) -> Op
     Some(out)
 }
 
-/// The intervals of MODEL.md §10 at `best` from the Jacobian probes in
-/// `probed` ([`PROBE_OFFSETS`]' first pair of each parameter), see
+/// The intervals of MODEL.md §10 from the Jacobian probes in `probed`
+/// ([`PROBE_OFFSETS`]' first pair of each parameter) around `best`, placed
+/// around `reported` (`best`, or a probe that did better), see
 /// [`Intervals`].
-fn intervals_of(cal: &Calibration, best: &Evaluation, probed: &[Evaluation]) -> Intervals {
+fn intervals_of(
+    cal: &Calibration,
+    best: &Evaluation,
+    probed: &[Evaluation],
+    reported: &Evaluation,
+) -> Intervals {
     use crate::sweep::sample::ln;
     let searched = cal.params.len();
     let gain = best.gain.filter(|_| cal.gain.is_some());
@@ -884,13 +897,13 @@ fn intervals_of(cal: &Calibration, best: &Evaluation, probed: &[Evaluation]) -> 
             None => all(IntervalStatus::Singular),
             Some(h) if h.is_nan() || 2.0 * h > 1.0 => all(IntervalStatus::WiderThanBounds),
             Some(h) => Interval {
-                low: Some(param.value_unclamped(best.unit[j] - h)),
-                high: Some(param.value_unclamped(best.unit[j] + h)),
+                low: Some(param.value_unclamped(reported.unit[j] - h)),
+                high: Some(param.value_unclamped(reported.unit[j] + h)),
                 status: IntervalStatus::Determined,
             },
         })
         .collect();
-    let gain = match (gain, &cal.gain) {
+    let gain = match (reported.gain.filter(|_| gain.is_some()), &cal.gain) {
         (Some(g), Some(bounds)) => Some(match half_width(searched) {
             None => all(IntervalStatus::Singular),
             Some(h) if h.is_nan() || 2.0 * h > ln(bounds.max) - ln(bounds.min) => {

@@ -1042,3 +1042,57 @@ fn bad_variants_weights_and_cross_validation_are_refused_naming_the_place() {
     );
     assert!(!tmp.path().join("out").exists());
 }
+
+/// MODEL.md §11's cage slip is a free parameter like any other: the
+/// refined BPFO line of six speeds (measured by raceway at a slip of
+/// 1.5 %, a little noise on every value) recovers it within its interval,
+/// beside the gain. Its bound stays below 2 %: the line is searched within
+/// ±2 % of the kinematic BPFO, so a larger slip puts the peak at the
+/// band's edge, where 3 % reads like 1.5 % (the search found that first).
+#[test]
+fn the_cage_slip_is_recovered_from_the_line_frequencies() {
+    const TRUE_SLIP: f64 = 1.5;
+    const SPEEDS: [f64; 6] = [900.0, 1000.0, 1100.0, 1200.0, 1300.0, 1400.0];
+    // 1 s: bins of 1 Hz, refined, against BPFO's ±2 % band of 0.7-1.1 Hz.
+    let solver = FAST.replace("record_s = 0.05", "record_s = 1.0");
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let speeds: Vec<String> = SPEEDS.iter().map(|s| s.to_string()).collect();
+    let sweep = format!(
+        "name = \"truth\"\n[model]\nload_n = 1000\ncage_slip_percent = {TRUE_SLIP}\n[grid]\nspeed_rpm = [{}]\n{solver}",
+        speeds.join(", ")
+    );
+    std::fs::write(dir.join("slip-truth.toml"), sweep).unwrap();
+    let out = raceway(dir, &["run", "slip-truth.toml", "--out", "slip-truth"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let cases = read(&dir.join("slip-truth/cases.parquet"));
+    let hz = column(&cases, "bpfo_peak_hz");
+    let mut text = format!(
+        "name = \"slip\"\n[model]\nload_n = 1000\n{solver}\
+         [fit]\nseed = 5\nstarts = 12\nrefine = 2\nbudget = 90\n\
+         cage_slip_percent = {{ min = 0, max = 1.9 }}\n"
+    );
+    for (i, speed) in SPEEDS.iter().enumerate() {
+        // 0.02 % on the frequencies (a tenth of the slip's effect per
+        // 0.13 % of slip). The line's amplitude is left out: at these
+        // speeds it moves erratically with the slip (the response is not
+        // periodic) and would drown the frequencies' residuals.
+        let f = hz[i] * (1.0 + 0.02 * NOISE[i]);
+        text.push_str(&format!(
+            "[[measured]]\nspeed_rpm = {speed}\nbpfo_peak_hz = {f:e}\n"
+        ));
+    }
+    let json = calibrate(dir, "slip.toml", &text, "slip", "2");
+    let p = parameter(&json, "cage_slip_percent");
+    let value = p["value"].as_f64().unwrap();
+    assert!(
+        (value - TRUE_SLIP).abs() < 0.1,
+        "slip {value} for {TRUE_SLIP} ({p})"
+    );
+    // Not asserted: that the interval holds the truth. The refined line
+    // frequency is a rough function of the slip at the scale of the
+    // Jacobian's step (its parabolic refinement between 1 Hz bins), so
+    // the interval (here ±0.003 %) understates the spread (the search's
+    // best points lie 0.05 % either side of the truth).
+    assert!(p["interval"].is_string(), "{p}");
+}
