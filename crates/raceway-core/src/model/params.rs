@@ -557,14 +557,15 @@ fn check_ball_path_window(s: &CaseSpec) -> Result<(), ParamError> {
     if s.defect_location == DefectLocation::Ball {
         return Ok(());
     }
+    let spacing_rad = ball_spacing_rad(s);
     let jitter_rad = 2.0 * jitter_margin_rad(s);
-    if s.defect_path != DefectPath::Ball {
+    // The window, widened by the jitter, within the spacing.
+    let with_jitter = |window_rad: f64| {
         if jitter_rad == 0.0 {
             return Ok(());
         }
-        let window_rad = s.defect_arc_rad + jitter_rad;
-        let spacing_rad = ball_spacing_rad(s);
-        return check(
+        let window_rad = window_rad + jitter_rad;
+        check(
             "defect_arc_rad",
             s.defect_arc_rad,
             window_rad <= spacing_rad,
@@ -573,7 +574,10 @@ fn check_ball_path_window(s: &CaseSpec) -> Result<(), ParamError> {
                 spacing_rad,
             },
             "",
-        );
+        )
+    };
+    if s.defect_path != DefectPath::Ball {
+        return with_jitter(s.defect_arc_rad);
     }
     let (rho, r_eff) = ball_path_geometry(s, s.defect_location == DefectLocation::Outer);
     let defect = Defect::new(
@@ -584,7 +588,6 @@ fn check_ball_path_window(s: &CaseSpec) -> Result<(), ParamError> {
     );
     let window_rad = s.defect_arc_rad
         + 2.0 * (PathTable::margin_rad(&defect, rho, r_eff) + 3.0 * PATH_TABLE_STEP_M / rho);
-    let spacing_rad = ball_spacing_rad(s);
     check(
         "defect_arc_rad",
         s.defect_arc_rad,
@@ -595,20 +598,7 @@ fn check_ball_path_window(s: &CaseSpec) -> Result<(), ParamError> {
         },
         "",
     )?;
-    if jitter_rad == 0.0 {
-        return Ok(());
-    }
-    let window_rad = window_rad + jitter_rad;
-    check(
-        "defect_arc_rad",
-        s.defect_arc_rad,
-        window_rad <= spacing_rad,
-        Requirement::ArcWithJitter {
-            window_rad,
-            spacing_rad,
-        },
-        "",
-    )
+    with_jitter(window_rad)
 }
 
 /// The ball spacing 2π/n_b, rad.

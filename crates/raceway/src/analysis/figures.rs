@@ -544,25 +544,7 @@ pub fn sweep_figure(results: &Results, layout: &SweepLayout, feature: &str) -> R
         if legend.is_empty() {
             // The series' own labels (three grouping keys or more), then
             // what the band is.
-            let entries: Vec<LegendEntry> = series
-                .iter()
-                .enumerate()
-                .filter_map(|(i, s)| {
-                    Some(LegendEntry {
-                        label: s.label.clone()?,
-                        colour: Some(s.colour.unwrap_or(i)),
-                        variant: Some(s.variant),
-                        style: Some(s.style),
-                    })
-                })
-                .take(crate::analysis::render::MAX_LEGEND)
-                .collect();
-            if !entries.is_empty() {
-                legend.push(LegendGroup {
-                    title: None,
-                    entries,
-                });
-            }
+            legend = crate::analysis::render::series_legend(&series);
         }
         legend.push(spread_legend(seeds));
     }

@@ -685,13 +685,18 @@ where
     Ok(root.split_vertically(height).1)
 }
 
-/// The legend of `fig`: its own, or one entry per labelled series.
+/// The legend of `fig`: its own, or [`series_legend`].
 fn legend_of(fig: &Figure) -> Vec<LegendGroup> {
     if !fig.legend.is_empty() {
         return fig.legend.clone();
     }
-    let entries: Vec<LegendEntry> = fig
-        .series
+    series_legend(&fig.series)
+}
+
+/// One legend entry per labelled series (at most [`MAX_LEGEND`]), as one
+/// untitled group; none when no series has a label.
+pub fn series_legend(series: &[Series]) -> Vec<LegendGroup> {
+    let entries: Vec<LegendEntry> = series
         .iter()
         .enumerate()
         .filter_map(|(i, s)| {

@@ -25,6 +25,10 @@ pub const SHIPPED: &[(&str, &str)] = &[
         include_str!("../../../../sweeps/paper-calibration.toml"),
     ),
     (
+        "paper-calibration-speed",
+        include_str!("../../../../sweeps/paper-calibration-speed.toml"),
+    ),
+    (
         "paper-defect",
         include_str!("../../../../sweeps/paper-defect.toml"),
     ),
