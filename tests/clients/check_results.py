@@ -32,10 +32,13 @@ PARAMETERS = {
     "housing": None, "housing_mass_kg": "kg", "housing_stiffness_n_per_m": "N/m",
     "housing_damping_ns_per_m": "N*s/m", "signal": None, "sensor_resonance_hz": "Hz",
     "sensor_damping_ratio": "1", "sensor_gain": "1",
+    "cage_slip_percent": "%", "ball_jitter_percent": "%", "noise_rms_ms2": "m/s^2",
+    "signal_seed": "1",
     "method": None, "step_s": "s", "rtol": "1", "settle_s": "s",
     "record_s": "s", "sample_rate_hz": "Hz", "oversample": "1",
 }
-INTEGER_COLUMNS = {"case_id", "n_balls", "oversample", "steps", "rejected_steps", "rhs_evals"}
+INTEGER_COLUMNS = {"case_id", "n_balls", "signal_seed", "oversample", "steps", "rejected_steps",
+                   "rhs_evals"}
 STRING_COLUMNS = {"status", "error", "defect_profile", "defect_location", "defect_path",
                   "balls", "housing", "signal", "method"}
 SPECTRA_COLUMNS = {"case_id": "1", "freq_hz": "Hz", "amp_ms2": "m/s^2", "env_amp_ms2sq": "(m/s^2)^2"}
